@@ -1,0 +1,1 @@
+"""The problem both methods solve: units, case, EOS, probes, run records."""

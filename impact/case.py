@@ -1,0 +1,341 @@
+"""Case files: loading, validation and the resolved case (SPEC §1 "Case files", §10).
+
+Every key a case may hold is declared once, in `PARAMETERS`, with its physical kind, its
+default (REQUIRED when the case must give it) and its meaning. A case file is TOML; values
+may carry units as strings ("100 m/s"); bare numbers are internal units (cm, g, µs).
+Problems are reported as `CaseError`, whose message names the key, the value and what is
+allowed; the command-line tools turn it into exit status 2.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .eos import eos_parameters
+from .units import UnitError, to_internal
+
+REQUIRED = object()
+
+
+class CaseError(ValueError):
+    """A case that cannot be run; the message says which key, which value, what is allowed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    kind: str                 # unit kind (impact.units), or "str", "int", "bool", "choice", "times"
+    default: Any
+    meaning: str
+    check: Callable[[Any], bool] | None = None
+    allowed: str = ""         # words for the error message when `check` fails
+    choices: tuple = ()
+
+
+def _positive(x):
+    return x > 0
+
+
+def _nonnegative(x):
+    return x >= 0
+
+
+P = Parameter
+PARAMETERS: dict[str, Parameter] = {
+    "name": P("str", REQUIRED, "case name, used in record summaries and report paths"),
+    "geometry.shape": P("choice", REQUIRED, "body shape", choices=("cylinder",)),
+    "geometry.radius": P("length", REQUIRED, "cylinder radius R", _positive, "a length > 0"),
+    "geometry.height": P("length", REQUIRED, "cylinder height H", _positive, "a length > 0"),
+    "impact.velocity": P("velocity", REQUIRED, "speed towards the wall", _positive, "a speed > 0"),
+    "material.density": P("density", REQUIRED, "initial density ρ0", _positive, "a density > 0"),
+    "material.viscosity": P("viscosity", 0.0, "dynamic viscosity", _nonnegative, "a viscosity >= 0"),
+    "material.pressure_cutoff": P("pressure", -math.inf,
+                                  "most tensile pressure the liquid holds (default: none, eq. 15)",
+                                  lambda x: x <= 0, "a pressure <= 0"),
+    "material.eos.model": P("choice", REQUIRED, "equation of state", choices=("gruneisen",)),
+    "material.eos.C": P("velocity", REQUIRED, "Us–up intercept C", _positive, "a speed > 0"),
+    "material.eos.S1": P("dimensionless", REQUIRED, "Us–up slope S1", _nonnegative, "a number >= 0"),
+    "material.eos.S2": P("dimensionless", REQUIRED, "Us–up coefficient S2"),
+    "material.eos.S3": P("dimensionless", REQUIRED, "Us–up coefficient S3"),
+    "material.eos.gamma0": P("dimensionless", REQUIRED, "Grüneisen gamma γ0", _nonnegative, "a number >= 0"),
+    "material.eos.a": P("dimensionless", REQUIRED, "first-order volume correction a"),
+    "material.eos.E0": P("pressure", REQUIRED, "initial internal energy per initial volume",
+                         _nonnegative, "an energy per volume >= 0"),
+    # --- SPH solver settings (sph/) ---
+    "sph.layout": P("choice", "rings", "initial particles: the paper's 16×92 model, rings or a lattice",
+                    choices=("paper", "rings", "lattice")),
+    "sph.resolution": P("int", 1, "particle spacing divided by this factor", _positive, "an integer >= 1"),
+    "sph.spacing": P("length", 0.0, "base particle spacing for rings/lattice (0: R/5.5)",
+                     _nonnegative, "a length >= 0"),
+    "sph.t_end": P("time", REQUIRED, "end time of the SPH run", _positive, "a time > 0"),
+    "sph.snapshots": P("times", (), "times of the particle snapshots"),
+    "sph.kernel": P("choice", "quadratic", "smoothing kernel",
+                    choices=("quadratic", "cubic_spline", "wendland_c2")),
+    "sph.h_factor": P("dimensionless", 1.3, "initial h over particle spacing",
+                      lambda x: 0.8 <= x <= 3.0, "a number in [0.8, 3]"),
+    "sph.variable_h": P("bool", True, "evolve h by dh/dt = (h/3)∇·v (SPEC §2.3)"),
+    "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
+                     choices=("continuity", "summation")),
+    "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",
+                     lambda x: 0 < x <= 1, "a number in (0, 1]"),
+    "sph.av_alpha": P("dimensionless", 1.0, "Monaghan artificial viscosity α", _nonnegative, "a number >= 0"),
+    "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β", _nonnegative, "a number >= 0"),
+    "sph.av_eta2": P("dimensionless", 0.01, "η²/h² regulariser of the viscosity terms", _positive, "a number > 0"),
+    "sph.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
+    # --- FEM reference settings (reference_fem/) ---
+    "fem.element_size": P("length", 0.01, "element size of the r–z mesh", _positive, "a length > 0"),
+    "fem.refine": P("int", 1, "element size divided by this factor", _positive, "an integer >= 1"),
+    "fem.t_end": P("time", REQUIRED, "end time of the FEM run (or first inverted element)", _positive, "a time > 0"),
+    "fem.snapshots": P("times", (), "times of the mesh snapshots"),
+    "fem.courant": P("dimensionless", 0.9, "safety factor of the stable time step",
+                     lambda x: 0 < x <= 1, "a number in (0, 1]"),
+    "fem.bulk_q1": P("dimensionless", 1.5, "quadratic bulk viscosity coefficient Q1", _nonnegative, "a number >= 0"),
+    "fem.bulk_q2": P("dimensionless", 0.06, "linear bulk viscosity coefficient Q2", _nonnegative, "a number >= 0"),
+    "fem.hourglass_qh": P("dimensionless", 0.1, "Flanagan–Belytschko viscous hourglass coefficient",
+                          _nonnegative, "a number >= 0"),
+    "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
+}
+SECTIONS = {"geometry", "impact", "material", "material.eos", "sph", "fem"}
+PROBE_KEYS = {"name": "str", "r": "length", "z": "length"}
+
+@dataclasses.dataclass(frozen=True)
+class Probe:
+    name: str
+    r: float
+    z: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """A validated case: `values` maps every declared key to its internal-unit value."""
+    values: dict
+    probes: tuple
+    source: str = ""
+
+    def __getitem__(self, key):
+        return self.values[key]
+
+    @property
+    def radius(self):
+        return self.values["geometry.radius"]
+
+    @property
+    def height(self):
+        return self.values["geometry.height"]
+
+    @property
+    def velocity(self):
+        return self.values["impact.velocity"]
+
+    @property
+    def rho0(self):
+        return self.values["material.density"]
+
+    @property
+    def name(self):
+        return self.values["name"]
+
+    def eos(self) -> np.ndarray:
+        v = self.values
+        return eos_parameters(v["material.density"], v["material.eos.C"], v["material.eos.S1"],
+                              v["material.eos.S2"], v["material.eos.S3"], v["material.eos.gamma0"],
+                              v["material.eos.a"], v["material.pressure_cutoff"])
+
+    def shock_speed(self) -> float:
+        """Us = C + S1·u of the impact (SPEC §7)."""
+        return self.values["material.eos.C"] + self.values["material.eos.S1"] * self.velocity
+
+    def water_hammer_pressure(self) -> float:
+        """ρ0·Us·u, the bottom-centre pressure until the edge release arrives (SPEC §7)."""
+        return self.rho0 * self.shock_speed() * self.velocity
+
+    def section(self, solver: str) -> dict:
+        """The resolved values a solver depends on: the problem plus its own settings."""
+        return {k: v for k, v in self.values.items()
+                if not (k.startswith("sph.") or k.startswith("fem.")) or k.startswith(solver + ".")}
+
+    def hash(self, solver: str) -> str:
+        """Hash of the resolved case and the solver's settings (SPEC §3 `case_hash`)."""
+        payload = {"solver": solver, "values": _jsonable(self.section(solver)),
+                   "probes": [dataclasses.asdict(p) for p in self.probes]}
+        text = json.dumps(payload, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def to_dict(self) -> dict:
+        return {"values": _jsonable(self.values), "probes": [dataclasses.asdict(p) for p in self.probes]}
+
+
+def _jsonable(values: dict) -> dict:
+    out = {}
+    for k, v in values.items():
+        if isinstance(v, float) and math.isinf(v):
+            v = "-inf" if v < 0 else "inf"
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[k] = v
+    return out
+
+
+def _flatten(table: dict, prefix: str, out: dict, where: str):
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict):
+            if dotted not in SECTIONS:
+                raise CaseError(_unknown(dotted, value, where))
+            _flatten(value, dotted + ".", out, where)
+        else:
+            out[dotted] = value
+
+
+def _unknown(key, value, where):
+    known = list(PARAMETERS) + sorted(SECTIONS) + ["probes"]
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    hint = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(PARAMETERS)}"
+    return f"{where}: unknown key {key!r} (value {value!r}){hint}"
+
+
+def _resolve(key: str, raw, where: str):
+    par = PARAMETERS[key]
+    kind = par.kind
+    bad = f"{where}: key {key!r} has value {raw!r}"
+    if kind == "str":
+        if not isinstance(raw, str) or not raw.strip():
+            raise CaseError(f"{bad}; allowed: a non-empty string")
+        return raw
+    if kind == "choice":
+        if raw not in par.choices:
+            raise CaseError(f"{bad}; allowed: one of {', '.join(map(repr, par.choices))}")
+        return raw
+    if kind == "bool":
+        if not isinstance(raw, bool):
+            raise CaseError(f"{bad}; allowed: true or false")
+        return raw
+    if kind == "int":
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            raise CaseError(f"{bad}; allowed: {par.allowed or 'an integer'}")
+        value = raw
+    elif kind == "times":
+        if not isinstance(raw, (list, tuple)):
+            raise CaseError(f"{bad}; allowed: a list of times, e.g. [\"0 us\", \"9 us\"]")
+        try:
+            return tuple(sorted(to_internal(t, "time") for t in raw))
+        except UnitError as exc:
+            raise CaseError(f"{bad}; {exc}; allowed: times such as \"9 us\"") from None
+    else:
+        try:
+            value = to_internal(raw, kind)
+        except UnitError as exc:
+            raise CaseError(f"{bad}; {exc}; allowed: {par.allowed or 'a ' + kind}") from None
+        if not math.isfinite(value) and not (key == "material.pressure_cutoff" and value == -math.inf):
+            raise CaseError(f"{bad}; allowed: a finite number")
+    if par.check is not None and not par.check(value):
+        raise CaseError(f"{bad}; allowed: {par.allowed}")
+    return value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """`KEY=VALUE` from the command line; VALUE is read as TOML, else taken as a string."""
+    if "=" not in text:
+        raise CaseError(f"--set {text!r}: expected KEY=VALUE, e.g. sph.courant=0.2")
+    key, value = text.split("=", 1)
+    key, value = key.strip(), value.strip()
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return key, parsed
+
+
+def load_case(path, overrides: dict | None = None) -> Case:
+    """Read, complete with defaults and validate a case file."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise CaseError(f"case file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{path}: not valid TOML ({exc})") from None
+    return case_from_dict(raw, overrides, where=str(path))
+
+
+def case_from_dict(raw: dict, overrides: dict | None = None, where: str = "case") -> Case:
+    raw = dict(raw)
+    probes_raw = raw.pop("probes", [])
+    flat: dict = {}
+    _flatten(raw, "", flat, where)
+    for key, value in (overrides or {}).items():
+        if key not in PARAMETERS:
+            raise CaseError(_unknown(key, value, "--set"))
+        flat[key] = value
+    for key in flat:
+        if key not in PARAMETERS:
+            raise CaseError(_unknown(key, flat[key], where))
+    values = {}
+    for key, par in PARAMETERS.items():
+        if key in flat:
+            values[key] = _resolve(key, flat[key], where)
+        elif par.default is REQUIRED:
+            raise CaseError(f"{where}: missing key {key!r} ({par.meaning}); allowed: "
+                            f"{par.allowed or ('one of ' + ', '.join(map(repr, par.choices)) if par.choices else 'a ' + par.kind)}")
+        else:
+            values[key] = par.default
+    for solver in ("sph", "fem"):
+        # A shortened run (--t-end) keeps the snapshots that fall inside it.
+        if f"{solver}.t_end" in (overrides or {}) and f"{solver}.snapshots" not in (overrides or {}):
+            t_end = values[f"{solver}.t_end"]
+            values[f"{solver}.snapshots"] = tuple(t for t in values[f"{solver}.snapshots"] if t <= t_end)
+    probes = _resolve_probes(probes_raw, values, where)
+    _check_consistency(values, where)
+    return Case(values=values, probes=probes, source=where)
+
+
+def _resolve_probes(probes_raw, values, where) -> tuple:
+    if not isinstance(probes_raw, list):
+        raise CaseError(f"{where}: key 'probes' has value {probes_raw!r}; allowed: an array of tables [[probes]]")
+    R, H = values["geometry.radius"], values["geometry.height"]
+    probes, seen = [], set()
+    for i, entry in enumerate(probes_raw):
+        tag = f"{where}: probes[{i}]"
+        if not isinstance(entry, dict):
+            raise CaseError(f"{tag} has value {entry!r}; allowed: a table with name, r, z")
+        for key in entry:
+            if key not in PROBE_KEYS:
+                close = difflib.get_close_matches(key, list(PROBE_KEYS), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise CaseError(f"{tag}: unknown key {key!r} (value {entry[key]!r}); allowed: name, r, z{hint}")
+        for key in PROBE_KEYS:
+            if key not in entry:
+                raise CaseError(f"{tag}: missing key {key!r}; allowed: name (string), r and z (lengths)")
+        name = entry["name"]
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
+            raise CaseError(f"{tag}: key 'name' has value {name!r}; allowed: letters, digits and _ , starting with a letter")
+        if name in seen:
+            raise CaseError(f"{tag}: key 'name' has value {name!r}, already used; allowed: a unique name")
+        seen.add(name)
+        try:
+            r = to_internal(entry["r"], "length")
+            z = to_internal(entry["z"], "length")
+        except UnitError as exc:
+            raise CaseError(f"{tag} ({name}): {exc}; allowed: lengths such as \"0.1 cm\"") from None
+        if not (0 <= r <= R) or not (0 <= z <= H):
+            raise CaseError(f"{tag} ({name}): point (r={r!r}, z={z!r}) cm is outside the body; "
+                            f"allowed: 0 <= r <= {R} and 0 <= z <= {H} cm")
+        probes.append(Probe(name, r, z))
+    return tuple(probes)
+
+
+def _check_consistency(values, where):
+    for solver in ("sph", "fem"):
+        t_end = values[f"{solver}.t_end"]
+        for t in values[f"{solver}.snapshots"]:
+            if not (0 <= t <= t_end):
+                raise CaseError(f"{where}: key '{solver}.snapshots' has value {t!r} us; "
+                                f"allowed: times in [0, {solver}.t_end = {t_end}] us")

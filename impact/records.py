@@ -1,0 +1,190 @@
+"""Run records, the contract between the solvers and the comparisons (SPEC §3).
+
+A run writes one directory atomically: everything goes into a hidden sibling
+`.<name>.partial-<pid>` and is renamed to `<name>` only when `summary.json` is written,
+so a directory named like the run always holds a finished record (of any status).
+    summary.json   method, case, case_hash, status, message, t_reached, steps, wall_s,
+                   n_particles or n_elements/n_nodes, code_version, units, probes, ...
+    history.csv    t, then <probe>.<qty>, globals energy.*, wall.force, shape.*
+    snapshots/     one VTU per snapshot time and snapshots.pvd
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .units import RECORD_UNITS
+
+STATUSES = ("complete", "element_inverted", "failed", "interrupted")
+SUMMARY_KEYS = ("method", "case", "case_hash", "status", "message", "t_reached", "steps",
+                "wall_s", "code_version", "units")
+PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
+
+
+class RecordError(ValueError):
+    """A directory that is not a readable run record."""
+
+
+def code_version() -> str:
+    """`git describe` of the source tree, or "unknown" outside a git checkout."""
+    here = Path(__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=here,
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def _clean_json(obj):
+    """Non-finite floats become strings: JSON has no inf/NaN."""
+    if isinstance(obj, dict):
+        return {k: _clean_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean_json(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
+
+
+class RunRecordWriter:
+    """Collects a run's history and snapshots; `finish` makes the record appear atomically."""
+
+    def __init__(self, out_dir, method: str, case_name: str, case_hash: str):
+        self.out_dir = Path(out_dir).resolve()
+        self.out_dir.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp_dir = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
+        if self.tmp_dir.exists():
+            shutil.rmtree(self.tmp_dir)
+        (self.tmp_dir / "snapshots").mkdir(parents=True)
+        self.method, self.case_name, self.case_hash = method, case_name, case_hash
+        self.columns: list[str] | None = None
+        self.rows: list[list[float]] = []
+        self.snapshots: list[tuple[float, str]] = []
+
+    def add_history(self, row: dict):
+        if self.columns is None:
+            self.columns = list(row)
+            if self.columns[0] != "t":
+                raise ValueError("the first history column must be 't'")
+        self.rows.append([row[c] for c in self.columns])
+
+    def add_snapshot(self, t: float, points: np.ndarray, point_data: dict, cells=None):
+        """One VTU at time t; `cells` is meshio's cell list (default: one vertex per point)."""
+        import meshio
+
+        points = np.asarray(points, dtype=np.float64)
+        if cells is None:
+            cells = [("vertex", np.arange(len(points), dtype=np.int64)[:, None])]
+        name = f"snapshot_{len(self.snapshots):03d}.vtu"
+        mesh = meshio.Mesh(points, cells, point_data={k: np.asarray(v) for k, v in point_data.items()})
+        meshio.write(self.tmp_dir / "snapshots" / name, mesh, binary=True)
+        self.snapshots.append((t, name))
+
+    def _write_pvd(self):
+        lines = ['<?xml version="1.0"?>',
+                 '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+                 '  <Collection>']
+        for t, name in self.snapshots:
+            lines.append(f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(name)}/>')
+        lines += ['  </Collection>', '</VTKFile>', '']
+        (self.tmp_dir / "snapshots" / "snapshots.pvd").write_text("\n".join(lines))
+
+    def _write_history(self):
+        with open(self.tmp_dir / "history.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(self.columns or ["t"])
+            for row in self.rows:
+                writer.writerow([repr(float(v)) for v in row])
+
+    def finish(self, status: str, message: str, t_reached: float, steps: int, wall_s: float,
+               **extra) -> Path:
+        if status not in STATUSES:
+            raise ValueError(f"status {status!r} not in {STATUSES}")
+        self._write_history()
+        self._write_pvd()
+        summary = {"method": self.method, "case": self.case_name, "case_hash": self.case_hash,
+                   "status": status, "message": message, "t_reached": float(t_reached),
+                   "steps": int(steps), "wall_s": float(wall_s), "code_version": code_version(),
+                   "units": RECORD_UNITS, "snapshot_times": [t for t, _ in self.snapshots]}
+        summary.update(extra)
+        text = json.dumps(_clean_json(summary), indent=2, default=_json_default)
+        (self.tmp_dir / "summary.json").write_text(text + "\n")
+        old = None
+        if self.out_dir.exists():
+            old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
+            os.replace(self.out_dir, old)
+        os.replace(self.tmp_dir, self.out_dir)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.out_dir
+
+    def abandon(self):
+        shutil.rmtree(self.tmp_dir, ignore_errors=True)
+
+
+def read_summary(run_dir) -> dict:
+    run_dir = Path(run_dir)
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: not a run record (no summary.json)")
+    try:
+        summary = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RecordError(f"{path}: damaged summary ({exc})") from None
+    if not isinstance(summary, dict):
+        raise RecordError(f"{path}: summary is not a JSON object")
+    missing = [k for k in SUMMARY_KEYS if k not in summary]
+    if missing:
+        raise RecordError(f"{path}: not a run record summary (missing {', '.join(missing)})")
+    if summary["status"] not in STATUSES:
+        raise RecordError(f"{path}: status {summary['status']!r} not one of {STATUSES}")
+    return summary
+
+
+def read_history(run_dir):
+    """history.csv as a pandas DataFrame (all columns float)."""
+    import pandas as pd
+
+    path = Path(run_dir) / "history.csv"
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: no history.csv")
+    try:
+        frame = pd.read_csv(path, dtype=np.float64)
+    except Exception as exc:
+        raise RecordError(f"{path}: damaged history ({exc.__class__.__name__}: {exc})") from None
+    if len(frame.columns) == 0 or frame.columns[0] != "t":
+        raise RecordError(f"{path}: first column must be 't'")
+    return frame
+
+
+def read_snapshots(run_dir) -> list[tuple[float, Path]]:
+    """(time, VTU path) of each snapshot, from the .pvd collection."""
+    import xml.etree.ElementTree as ET
+
+    pvd = Path(run_dir) / "snapshots" / "snapshots.pvd"
+    if not pvd.is_file():
+        raise RecordError(f"{run_dir}: no snapshots/snapshots.pvd")
+    try:
+        root = ET.parse(pvd).getroot()
+    except ET.ParseError as exc:
+        raise RecordError(f"{pvd}: damaged collection ({exc})") from None
+    return [(float(ds.get("timestep")), pvd.parent / ds.get("file")) for ds in root.iter("DataSet")]

@@ -1,0 +1,78 @@
+"""Units: case values with units (strings) to the internal cm-g-µs system (SPEC §1).
+
+Internal units: length cm, mass g, time µs. Derived: velocity cm/µs (100 m/s = 0.01),
+pressure Mbar (= 1e12 dyn/cm² = 100 GPa), energy 1e5 J, viscosity g/(cm·µs)
+(1.18 mPa·s = 1.18e-8). A bare number is already in internal units.
+"""
+from __future__ import annotations
+
+import functools
+
+import pint
+
+# The internal unit of each physical kind a case value can have.
+INTERNAL_UNITS = {
+    "length": "cm",
+    "time": "us",
+    "velocity": "cm/us",
+    "density": "g/cm^3",
+    "pressure": "Mbar",
+    "viscosity": "g/(cm*us)",
+    "energy": "g*cm^2/us^2",
+    "dimensionless": "",
+}
+
+# Recorded in every run record so a reader never has to guess.
+RECORD_UNITS = {
+    "length": "cm",
+    "time": "us",
+    "velocity": "cm/us",
+    "density": "g/cm^3",
+    "pressure": "Mbar",
+    "energy": "1e5 J (g*cm^2/us^2)",
+    "force": "Mbar*cm^2 (1e7 N)",
+    "mass": "g",
+}
+
+
+@functools.lru_cache(maxsize=1)
+def registry() -> pint.UnitRegistry:
+    ureg = pint.UnitRegistry()
+    ureg.define("Mbar = 1e11 * Pa")
+    return ureg
+
+
+class UnitError(ValueError):
+    """A value whose unit is missing, unparseable or of the wrong kind."""
+
+
+def to_internal(value, kind: str) -> float:
+    """Convert a case value to internal units.
+
+    `value` is a number (already internal) or a string such as "100 m/s";
+    `kind` is a key of INTERNAL_UNITS. Raises UnitError naming what is allowed.
+    """
+    if kind not in INTERNAL_UNITS:
+        raise KeyError(f"unknown physical kind {kind!r}")
+    if isinstance(value, bool):
+        raise UnitError(f"expected a number or a string with units of {kind}, got a boolean")
+    if isinstance(value, (int, float)):
+        return float(value)
+    if not isinstance(value, str):
+        raise UnitError(f"expected a number or a string with units of {kind}, got {type(value).__name__}")
+    ureg = registry()
+    try:
+        q = ureg.Quantity(value.strip())
+    except Exception as exc:  # pint raises several types for bad text
+        raise UnitError(f"cannot parse {value!r} as a quantity ({exc.__class__.__name__})") from None
+    target = INTERNAL_UNITS[kind]
+    if kind == "dimensionless":
+        if not q.dimensionless:
+            raise UnitError(f"{value!r} has units {q.units:~}, expected a pure number")
+        return float(q.to("").magnitude)
+    if q.dimensionless and not q.unitless:
+        raise UnitError(f"{value!r} has no units of {kind} (e.g. {target})")
+    try:
+        return float(q.to(target).magnitude)
+    except pint.DimensionalityError:
+        raise UnitError(f"{value!r} is not a {kind} (convertible to {target})") from None

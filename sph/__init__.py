@@ -1,0 +1,1 @@
+"""The SPH particle method of SPEC §4 (3D, Numba)."""

@@ -1,0 +1,66 @@
+"""Central-difference time stepping with a CFL time step (paper eq. 8, SPEC §4).
+
+    v^{n+1/2} = v^{n−1/2} + ½(Δt^{n+1/2} + Δt^{n−1/2}) a^n
+    x^{n+1}   = x^n + Δt^{n+1/2} v^{n+1/2}
+Density, energy and h advance with rates evaluated from v^{n+1/2}, centred in the step.
+The velocity at the integer time, for records, is v^n = v^{n−1/2} + ½Δt^{n−1/2} a^n.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from impact.eos import gruneisen_linear_form, P_CUT, RHO0
+
+
+@njit(cache=True)
+def cfl_time_step(h, c, mu_max, acc, courant, alpha, beta):
+    """Δt = courant · min_I h_I / (c_I + 1.2(α c_I + β max_J|μ_IJ|)), the Monaghan CFL
+    condition with the artificial-viscosity term, and the force condition
+    Δt ≤ courant · min_I sqrt(h_I/|a_I|)."""
+    dt_cfl = math.inf
+    dt_force = math.inf
+    for i in range(h.shape[0]):
+        signal = c[i] + 1.2 * (alpha * c[i] + beta * mu_max[i])
+        if signal > 0.0:
+            dt_cfl = min(dt_cfl, h[i] / signal)
+        a = math.sqrt(acc[i, 0] ** 2 + acc[i, 1] ** 2 + acc[i, 2] ** 2)
+        if a > 0.0:
+            dt_force = min(dt_force, math.sqrt(h[i] / a))
+    return courant * min(dt_cfl, dt_force)
+
+
+def clamp_to_target(t, dt, target):
+    """Shorten Δt so the run lands exactly on `target` (a snapshot or the end time),
+    splitting the remainder in two rather than leaving a sliver of a step."""
+    remaining = target - t
+    if dt >= remaining:
+        return remaining
+    if 2.0 * dt > remaining:
+        return 0.5 * remaining
+    return dt
+
+
+@njit(cache=True)
+def energy_update(e, rho_old, rho_new, p_old, rho_dot, heating, dt, par):
+    """e^{n+1} from de/dt = (p/ρ²)ρ̇ + q with p/ρ² averaged over the step (trapezoid).
+
+    The Grüneisen EOS is linear in E = ρ0·e (p = A(ρ) + B(ρ)E), so the implicit average
+    has a closed form, particle by particle; this keeps the energy balance second order in
+    Δt (the same device as the FEM's energy update, SPEC §5). `rho_dot` is the ρ̇ the
+    density advances with, so pressure work and compression match exactly.
+    """
+    rho0 = par[RHO0]
+    out = np.empty_like(e)
+    for i in range(e.shape[0]):
+        d = dt * rho_dot[i]
+        r2 = rho_new[i] * rho_new[i]
+        e_star = e[i] + dt * heating[i] + 0.5 * p_old[i] / (rho_old[i] * rho_old[i]) * d
+        a, b = gruneisen_linear_form(rho_new[i], par)
+        e_new = (e_star + 0.5 * d * a / r2) / (1.0 - 0.5 * d * b * rho0 / r2)
+        if a + b * rho0 * e_new < par[P_CUT]:
+            e_new = e_star + 0.5 * d * par[P_CUT] / r2
+        out[i] = e_new
+    return out

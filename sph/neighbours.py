@@ -1,0 +1,88 @@
+"""Neighbour search: a cell list rebuilt every step, then a CSR neighbour list (SPEC §4).
+
+Cells are cubes of side 2·h_max, so every partner of a particle within its support lies in
+the 27 cells around it: O(N). The list is built in gather form (each particle lists its own
+partners, in a fixed order), which keeps the rate kernels race-free and deterministic.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def build_cells(position, cell_size):
+    """Counting sort of points into cells. Returns (origin, dims, cell_start, order)."""
+    n = position.shape[0]
+    origin = np.empty(3)
+    dims = np.empty(3, dtype=np.int64)
+    for d in range(3):
+        lo = position[0, d]
+        hi = position[0, d]
+        for i in range(n):
+            lo = min(lo, position[i, d])
+            hi = max(hi, position[i, d])
+        origin[d] = lo
+        dims[d] = int((hi - lo) / cell_size) + 1
+    n_cells = dims[0] * dims[1] * dims[2]
+    cell_of = np.empty(n, dtype=np.int64)
+    count = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(n):
+        ix = int((position[i, 0] - origin[0]) / cell_size)
+        iy = int((position[i, 1] - origin[1]) / cell_size)
+        iz = int((position[i, 2] - origin[2]) / cell_size)
+        c = (ix * dims[1] + iy) * dims[2] + iz
+        cell_of[i] = c
+        count[c + 1] += 1
+    for c in range(n_cells):
+        count[c + 1] += count[c]
+    cell_start = count.copy()
+    fill = count[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return origin, dims, cell_start, order
+
+
+@njit(cache=True, parallel=True)
+def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, order):
+    """Partners J ≠ I with |x_I − x_J| < h_I + h_J (= 2·h̄_IJ) for each I < n_query.
+
+    `position` and `h` hold the queried particles first, then any others (wall ghosts).
+    Returns (start, index): the partners of I are index[start[I]:start[I+1]].
+    """
+    count = np.zeros(n_query + 1, dtype=np.int64)
+    for pass_ in range(2):
+        if pass_ == 1:
+            for i in range(n_query):
+                count[i + 1] += count[i]
+            index = np.empty(count[n_query], dtype=np.int64)
+        else:
+            index = np.empty(0, dtype=np.int64)
+        for i in prange(n_query):
+            xi, yi, zi, hi = position[i, 0], position[i, 1], position[i, 2], h[i]
+            cx = int((xi - origin[0]) / cell_size)
+            cy = int((yi - origin[1]) / cell_size)
+            cz = int((zi - origin[2]) / cell_size)
+            k = count[i] if pass_ == 1 else 0
+            for ax in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+                for ay in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                    for az in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+                        c = (ax * dims[1] + ay) * dims[2] + az
+                        for s in range(cell_start[c], cell_start[c + 1]):
+                            j = order[s]
+                            if j == i:
+                                continue
+                            dx = xi - position[j, 0]
+                            dy = yi - position[j, 1]
+                            dz = zi - position[j, 2]
+                            reach = hi + h[j]
+                            if dx * dx + dy * dy + dz * dz < reach * reach:
+                                if pass_ == 1:
+                                    index[k] = j
+                                k += 1
+            if pass_ == 0:
+                count[i + 1] = k
+    return count, index

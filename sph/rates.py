@@ -1,0 +1,190 @@
+"""The SPH rate equations (SPEC §2, §4), one Numba kernel per physical rate.
+
+All kernels run in gather form over the real particles I < n_real; partners J come from the
+CSR neighbour list and may be wall ghosts (J ≥ n_real). Pair quantities use h̄ = (h_I+h_J)/2.
+Arrays are plain: position x (M,3), velocity v (M,3), mass m, density rho, pressure p,
+sound speed c, smoothing length h, each of length M = n_real + n_ghosts.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .kernels import kernel_dwdr, kernel_value
+
+
+@njit(cache=True, inline="always")
+def artificial_viscosity(vdotx, r2, hbar, cbar, rhobar, alpha, beta, eta2):
+    """Monaghan's Π_IJ (SPEC §4): (−α c̄ μ + β μ²)/ρ̄ for approaching pairs, else 0.
+
+    Returns (Π, μ); μ = h̄ v_IJ·x_IJ/(r² + η²h̄²) also enters the CFL time step.
+    """
+    if vdotx >= 0.0:
+        return 0.0, 0.0
+    mu = hbar * vdotx / (r2 + eta2 * hbar * hbar)
+    return (-alpha * cbar * mu + beta * mu * mu) / rhobar, mu
+
+
+@njit(cache=True, parallel=True)
+def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
+    """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (SPEC §2.2).
+
+    The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
+    In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes).
+    Returns (acceleration, wall part of a_z, max |μ_IJ| per particle for the time step).
+    """
+    acc = np.zeros((n_real, 3))
+    wall_az = np.zeros(n_real)
+    mu_max = np.zeros(n_real)
+    for i in prange(n_real):
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        waz = 0.0
+        mmax = 0.0
+        pi_i = p[i] / (rho[i] * rho[i])
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            r2 = dx * dx + dy * dy + dz * dz
+            r = math.sqrt(r2)
+            hbar = 0.5 * (h[i] + h[j])
+            dwdr = kernel_dwdr(r / hbar, hbar, kernel_id)
+            if dwdr == 0.0 or r == 0.0:
+                continue
+            gx = dwdr * dx / r
+            gy = dwdr * dy / r
+            gz = dwdr * dz / r
+            dvx = v[i, 0] - v[j, 0]
+            dvy = v[i, 1] - v[j, 1]
+            dvz = v[i, 2] - v[j, 2]
+            vdotx = dvx * dx + dvy * dy + dvz * dz
+            ghost = j >= n_real
+            if ghost:
+                term = max(p[i], 0.0) / (rho[i] * rho[i]) + max(p[j], 0.0) / (rho[j] * rho[j])
+            else:
+                term = pi_i + p[j] / (rho[j] * rho[j])
+            visc, mu = artificial_viscosity(vdotx, r2, hbar, 0.5 * (c[i] + c[j]),
+                                            0.5 * (rho[i] + rho[j]), alpha, beta, eta2)
+            mmax = max(mmax, abs(mu))
+            coef = m[j] * (term + visc)
+            fx = -coef * gx
+            fy = -coef * gy
+            fz = -coef * gz
+            if viscosity > 0.0:
+                k = m[j] * 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) / (r2 + eta2 * hbar * hbar)
+                fx += k * dvx
+                fy += k * dvy
+                fz += k * dvz
+            ax += fx
+            ay += fy
+            az += fz
+            if ghost:
+                waz += fz
+        acc[i, 0] = ax
+        acc[i, 1] = ay
+        acc[i, 2] = az
+        wall_az[i] = waz
+        mu_max[i] = mmax
+    return acc, wall_az, mu_max
+
+
+@njit(cache=True, parallel=True)
+def continuity_rate(x, v, m, h, n_real, start, index, kernel_id):
+    """ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ (paper eq. 10).
+
+    Returns (ρ̇, ρ̇_wall): the total and the part from wall ghosts, which the energy
+    equation needs apart (the wall does no tensile work).
+    """
+    out = np.zeros(n_real)
+    out_wall = np.zeros(n_real)
+    for i in prange(n_real):
+        acc = 0.0
+        acc_wall = 0.0
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            hbar = 0.5 * (h[i] + h[j])
+            dwdr = kernel_dwdr(r / hbar, hbar, kernel_id)
+            if dwdr == 0.0 or r == 0.0:
+                continue
+            vdotg = ((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) * dwdr / r
+            acc += m[j] * vdotg
+            if j >= n_real:
+                acc_wall += m[j] * vdotg
+        out[i] = acc
+        out_wall[i] = acc_wall
+    return out, out_wall
+
+
+@njit(cache=True, parallel=True)
+def heating_rate(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
+    """Dissipative part of the energy equation (SPEC §4): ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ plus
+    viscous heating −½ Σ_J K_IJ |v_IJ|², K_IJ the (negative) Morris coefficient of the
+    momentum equation, so that each dissipative force's work reappears as heat.
+
+    The reversible part, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ, sums over all
+    particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the latter, particle by
+    particle, in the closed-form energy update (`integrate.energy_update`).
+    """
+    out = np.zeros(n_real)
+    for i in prange(n_real):
+        acc = 0.0
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            r2 = dx * dx + dy * dy + dz * dz
+            r = math.sqrt(r2)
+            hbar = 0.5 * (h[i] + h[j])
+            dwdr = kernel_dwdr(r / hbar, hbar, kernel_id)
+            if dwdr == 0.0 or r == 0.0:
+                continue
+            dvx = v[i, 0] - v[j, 0]
+            dvy = v[i, 1] - v[j, 1]
+            dvz = v[i, 2] - v[j, 2]
+            vdotx = dvx * dx + dvy * dy + dvz * dz
+            visc, _ = artificial_viscosity(vdotx, r2, hbar, 0.5 * (c[i] + c[j]),
+                                           0.5 * (rho[i] + rho[j]), alpha, beta, eta2)
+            acc += 0.5 * m[j] * visc * vdotx * dwdr / r
+            if viscosity > 0.0:
+                k = m[j] * 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) / (r2 + eta2 * hbar * hbar)
+                acc -= 0.5 * k * (dvx * dvx + dvy * dvy + dvz * dvz)
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def smoothing_length_rate(h, rho, rho_dot):
+    """ḣ = (h/3)∇·v = −h ρ̇/(3ρ) (SPEC §2.3), so h ∝ ρ^(−1/3)."""
+    n = rho_dot.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = -h[i] * rho_dot[i] / (3.0 * rho[i])
+    return out
+
+
+@njit(cache=True, parallel=True)
+def summation_density(x, m, h, n_real, start, index, kernel_id):
+    """ρ_I = Σ_J m_J W_IJ including I itself (paper eq. 4), the optional density."""
+    out = np.zeros(n_real)
+    for i in prange(n_real):
+        acc = m[i] * kernel_value(0.0, h[i], kernel_id)
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            hbar = 0.5 * (h[i] + h[j])
+            acc += m[j] * kernel_value(r / hbar, hbar, kernel_id)
+        out[i] = acc
+    return out

@@ -1,0 +1,76 @@
+"""The rigid frictionless wall z = 0 as mirror (ghost) particles (SPEC §4).
+
+Each real particle closer to the wall than 2·h_max gets an image reflected through z = 0
+with v_z negated and the same mass, density, energy, h and pressure. For a flat frictionless
+wall this is exact: the images make the wall a symmetry plane. The wall only pushes: the rate
+kernels drop tensile pressure in pairs with a ghost, so liquid in tension can lift off.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def mirror_sources(position, reach):
+    """Indices of the real particles whose images can touch any real particle (z < reach)."""
+    n = position.shape[0]
+    k = 0
+    for i in range(n):
+        if position[i, 2] < reach:
+            k += 1
+    src = np.empty(k, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if position[i, 2] < reach:
+            src[k] = i
+            k += 1
+    return src
+
+
+@njit(cache=True)
+def with_ghosts(source, position, velocity, mass, rho, pressure, sound_speed, h):
+    """Real particles followed by their mirror images: arrays of length N + len(source)."""
+    n = position.shape[0]
+    g = source.shape[0]
+    x = np.empty((n + g, 3))
+    v = np.empty((n + g, 3))
+    m = np.empty(n + g)
+    r = np.empty(n + g)
+    p = np.empty(n + g)
+    c = np.empty(n + g)
+    hh = np.empty(n + g)
+    x[:n] = position
+    v[:n] = velocity
+    m[:n] = mass
+    r[:n] = rho
+    p[:n] = pressure
+    c[:n] = sound_speed
+    hh[:n] = h
+    for k in range(g):
+        i = source[k]
+        x[n + k, 0] = position[i, 0]
+        x[n + k, 1] = position[i, 1]
+        x[n + k, 2] = -position[i, 2]
+        v[n + k, 0] = velocity[i, 0]
+        v[n + k, 1] = velocity[i, 1]
+        v[n + k, 2] = -velocity[i, 2]
+        m[n + k] = mass[i]
+        r[n + k] = rho[i]
+        p[n + k] = pressure[i]
+        c[n + k] = sound_speed[i]
+        hh[n + k] = h[i]
+    return x, v, m, r, p, c, hh
+
+
+@njit(cache=True)
+def mirrored_velocity(source, velocity, out):
+    """Refresh the ghosts' velocities (rows N.. of `out`) after a velocity update."""
+    n = velocity.shape[0]
+    out[:n] = velocity
+    for k in range(source.shape[0]):
+        i = source[k]
+        out[n + k, 0] = velocity[i, 0]
+        out[n + k, 1] = velocity[i, 1]
+        out[n + k, 2] = -velocity[i, 2]
+    return out
