@@ -1,0 +1,1 @@
+"""Comparisons of run records: the paper's figures, metrics and the report (SPEC §6)."""

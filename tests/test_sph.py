@@ -1,0 +1,184 @@
+"""The SPH solver against conservation laws and the analytic anchors of SPEC §7."""
+import math
+
+import meshio
+import numpy as np
+import pytest
+
+from impact.case import load_case
+from impact.probes import arrival_time, bottom_centre_probe, plateau_pressure
+from impact.records import read_history, read_snapshots, read_summary
+from sph.neighbours import build_cells, neighbour_list
+from sph.rates import momentum_rate
+from sph.run import run
+
+from .conftest import PAPER
+
+
+def _plateau_error(case, out):
+    h = read_history(out)
+    probe = bottom_centre_probe(case.probes)
+    plateau = plateau_pressure(h["t"], h[f"{probe}.p"], case.radius, case["material.eos.C"])
+    return plateau / case.water_hammer_pressure() - 1.0
+
+
+def _arrival_error(case, out, probe):
+    """(measured − z/Us, allowed): a front is smeared over the kernel support, so an SPH
+    probe can see it up to one support radius 2h0 early or late: |error| ≤ 2h0/Us."""
+    s, h = read_summary(out), read_history(out)
+    z0, Us = s["probes"][probe]["z0"], case.shock_speed()
+    t_arr = arrival_time(h["t"], h[f"{probe}.p"], z0, Us)
+    return t_arr - z0 / Us, 2.0 * s["h0"] / Us
+
+
+def _conservation_checks(case, out):
+    s, h = read_summary(out), read_history(out)
+    assert s["status"] == "complete", s["message"]
+    # Masses never change in SPH and the Voronoi masses sum to ρ0πR²H (SPEC §4: 1e-4).
+    t_snap, vtu = read_snapshots(out)[-1]
+    snap = meshio.read(vtu)
+    exact_mass = case.rho0 * math.pi * case.radius**2 * case.height
+    assert snap.point_data["mass"].sum() == pytest.approx(exact_mass, rel=1e-4)
+    # Total energy: pairwise-conservative rates, central differences and a trapezoidal
+    # closed-form energy update; the issue allows 1 % drift.
+    e = h["energy.total"].to_numpy()
+    assert np.abs(e / e[0] - 1).max() < 0.01
+    assert e[0] == pytest.approx(0.5 * exact_mass * case.velocity**2, rel=1e-4)
+    # No particle below the wall: the run's own check stops at the first one (status
+    # "failed"), so "complete" covers every step; the last snapshot confirms it.
+    assert snap.points[:, 2].min() >= 0.0
+    # Lateral momentum: real pairs are antisymmetric and mirror pairs cancel in x, y, so it
+    # stays at round-off of the axial momentum M·u.
+    m, v = snap.point_data["mass"], snap.point_data["velocity"]
+    lateral = np.abs((m[:, None] * v[:, :2]).sum(axis=0)).max()
+    assert lateral < 1e-9 * exact_mass * case.velocity
+    # SPEC §2.3: dh/dt = (h/3)∇·v keeps h ∝ ρ^(−1/3); the explicit update of h and ρ
+    # keeps h·ρ^(1/3) to first order in Δρ/ρ per step (~1e-3), so 1 % bounds the drift.
+    hr = snap.point_data["h"] * snap.point_data["density"] ** (1 / 3)
+    assert np.abs(hr / (s["h0"] * case.rho0 ** (1 / 3)) - 1).max() < 0.01
+
+
+def test_paper_case_conserves_mass_energy_momentum(paper_run_res1):
+    case, out, _ = paper_run_res1
+    _conservation_checks(case, out)
+    assert read_summary(out)["t_reached"] == pytest.approx(10.0)
+
+
+def test_plateau_resolution_1_within_15_percent(paper_run_res1):
+    case, out, _ = paper_run_res1
+    # SPEC §7: at resolution 1 the kernel support is half the radius, so the release
+    # arrives early and SPH overshoots; 15 % is the SPEC's allowance.
+    assert abs(_plateau_error(case, out)) < 0.15
+
+
+def test_plateau_converges_with_resolution(paper_run_res1, paper_run_res2):
+    e1 = _plateau_error(*paper_run_res1[:2])
+    e2 = _plateau_error(*paper_run_res2[:2])
+    # Halving the spacing halves the smoothing of the wall start-up: the error must fall.
+    assert abs(e2) < abs(e1)
+    assert abs(e2) < 0.15
+
+
+@pytest.mark.parametrize("probe", ["p2_L8"])
+def test_shock_arrival_within_kernel_smoothing_and_converging(paper_run_res1, paper_run_res2, probe):
+    err1, allowed1 = _arrival_error(*paper_run_res1[:2], probe)
+    err2, allowed2 = _arrival_error(*paper_run_res2[:2], probe)
+    assert abs(err1) < allowed1
+    assert abs(err2) < allowed2
+    assert abs(err2) < abs(err1)
+
+
+OTHER_CASE = """
+name = "other"
+[geometry]
+shape = "cylinder"
+radius = "3 mm"
+height = "0.6 cm"
+[impact]
+velocity = "150 m/s"
+[material]
+density = "2.5 g/cm^3"
+viscosity = "1.18 mPa*s"
+[material.eos]
+model = "gruneisen"
+C = "0.5386 cm/us"
+S1 = 1.339
+S2 = 0.0
+S3 = 0.0
+gamma0 = 1.97
+a = 0.48
+E0 = 0.0
+[sph]
+layout = "rings"
+t_end = "1.2 us"
+snapshots = ["1.2 us"]
+[fem]
+t_end = "1 us"
+[[probes]]
+name = "centre"
+r = "0 cm"
+z = "0.02 cm"
+[[probes]]
+name = "mid"
+r = "0.05 cm"
+z = "0.3 cm"
+"""
+
+
+@pytest.fixture(scope="module")
+def other_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("other")
+    (d / "other.toml").write_text(OTHER_CASE)
+    case = load_case(d / "other.toml")
+    out = d / "run"
+    run(case, out, quiet=True)
+    return case, out
+
+
+def test_other_cylinder_conservation(other_run):
+    _conservation_checks(*other_run)
+
+
+def test_other_cylinder_shock_arrival(other_run):
+    case, out = other_run
+    err, allowed = _arrival_error(case, out, "mid")
+    assert abs(err) < allowed
+
+
+def test_runs_are_deterministic(tmp_path):
+    case = load_case(PAPER, {"sph.t_end": 1.0, "sph.snapshots": ["0 us", "0.5 us", "1 us"]})
+    a, b = tmp_path / "a", tmp_path / "b"
+    run(case, a, quiet=True)
+    run(case, b, quiet=True)
+    # Gather-form kernels sum each particle's partners in a fixed order: bitwise equal.
+    assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes()
+    for (ta, pa), (tb, pb) in zip(read_snapshots(a), read_snapshots(b)):
+        ma, mb = meshio.read(pa), meshio.read(pb)
+        assert ta == tb and np.array_equal(ma.points, mb.points)
+        for key in ma.point_data:
+            assert np.array_equal(ma.point_data[key], mb.point_data[key])
+
+
+def test_momentum_equation_reproduces_a_pressure_gradient():
+    """SPEC §2 correction 2: with the squares, v̇ = −∇p/ρ. A cubic lattice with a linear
+    pressure p = p0 + g·z must accelerate interior particles at −g/ρ (the paper's eq. 7
+    without squares would give −g, wrong by the factor ρ = 2.5)."""
+    dx, rho0, p0, g = 0.05, 2.5, 0.01, 0.02
+    n = 12
+    idx = np.arange(n) * dx
+    x = np.array(np.meshgrid(idx, idx, idx, indexing="ij")).reshape(3, -1).T.copy()
+    N = len(x)
+    h = np.full(N, 1.3 * dx)
+    m = np.full(N, rho0 * dx**3)
+    rho = np.full(N, rho0)
+    p = p0 + g * x[:, 2]
+    c = np.full(N, 0.5)
+    v = np.zeros((N, 3))
+    origin, dims, cs, order = build_cells(x, 2 * h.max())
+    start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
+    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, 1.0, 2.0, 0.01, 0.0)
+    interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
+    # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
+    # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
+    assert acc[interior, 2] == pytest.approx(-g / rho0, rel=0.05)
+    assert np.abs(acc[interior, :2]).max() < 1e-10
