@@ -27,6 +27,18 @@ def artificial_viscosity(vdotx, r2, hbar, cbar, rhobar, alpha, beta, eta2):
     return (-alpha * cbar * mu + beta * mu * mu) / rhobar, mu
 
 
+@njit(cache=True, inline="always")
+def pair_geometry(x, h, i, j, kernel_id):
+    """Separation x_I − x_J, r², r, h̄ = (h_I + h_J)/2 and dW/dr of one pair."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    r2 = dx * dx + dy * dy + dz * dz
+    r = math.sqrt(r2)
+    hbar = 0.5 * (h[i] + h[j])
+    return dx, dy, dz, r2, r, hbar, kernel_dwdr(r / hbar, hbar, kernel_id)
+
+
 @njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (SPEC §2.2).
@@ -47,13 +59,7 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
         pi_i = p[i] / (rho[i] * rho[i])
         for s in range(start[i], start[i + 1]):
             j = index[s]
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            dz = x[i, 2] - x[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            r = math.sqrt(r2)
-            hbar = 0.5 * (h[i] + h[j])
-            dwdr = kernel_dwdr(r / hbar, hbar, kernel_id)
+            dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
             if dwdr == 0.0 or r == 0.0:
                 continue
             gx = dwdr * dx / r
@@ -107,12 +113,7 @@ def continuity_rate(x, v, m, h, n_real, start, index, kernel_id):
         acc_wall = 0.0
         for s in range(start[i], start[i + 1]):
             j = index[s]
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            dz = x[i, 2] - x[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            hbar = 0.5 * (h[i] + h[j])
-            dwdr = kernel_dwdr(r / hbar, hbar, kernel_id)
+            dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
             if dwdr == 0.0 or r == 0.0:
                 continue
             vdotg = ((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) * dwdr / r
@@ -139,13 +140,7 @@ def heating_rate(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, bet
         acc = 0.0
         for s in range(start[i], start[i + 1]):
             j = index[s]
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            dz = x[i, 2] - x[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            r = math.sqrt(r2)
-            hbar = 0.5 * (h[i] + h[j])
-            dwdr = kernel_dwdr(r / hbar, hbar, kernel_id)
+            dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
             if dwdr == 0.0 or r == 0.0:
                 continue
             dvx = v[i, 0] - v[j, 0]
