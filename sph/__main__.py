@@ -27,8 +27,7 @@ def main(argv=None) -> int:
         if args.resolution is not None:
             overrides["sph.resolution"] = args.resolution
         case = load_case(args.case, overrides)
-        from .layout import build_layout  # noqa: F401  (import cost after validation only)
-        from .run import run
+        from .run import run  # Numba start-up only after the case is valid
         summary = run(case, args.out, quiet=args.quiet)
     except CaseError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -231,7 +231,7 @@ def _history_row(t, x, v, p, rho, probes, kinetic, internal, wall_force):
     r, vr = _radial(x, v)
     row = {"t": t}
     for pp in probes:
-        i, ring = pp.index, pp.ring
+        i = pp.index
         row[f"{pp.name}.p"] = p[i]
         row[f"{pp.name}.rho"] = rho[i]
         row[f"{pp.name}.ur"] = r[i] - pp.r0
