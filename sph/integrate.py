@@ -17,13 +17,13 @@ from impact.eos import gruneisen_linear_form, P_CUT, RHO0
 
 @njit(cache=True)
 def cfl_time_step(h, c, mu_max, acc, courant, alpha, beta):
-    """Δt = courant · min_I h_I / (c_I + 1.2(α c_I + β max_J|μ_IJ|)), the Monaghan CFL
+    """Δt = courant · min_I h_I / (c_I + 1.2(α_I c_I + β_I max_J|μ_IJ|)), the Monaghan CFL
     condition with the artificial-viscosity term, and the force condition
     Δt ≤ courant · min_I sqrt(h_I/|a_I|)."""
     dt_cfl = math.inf
     dt_force = math.inf
     for i in range(h.shape[0]):
-        signal = c[i] + 1.2 * (alpha * c[i] + beta * mu_max[i])
+        signal = c[i] + 1.2 * (alpha[i] * c[i] + beta[i] * mu_max[i])
         if signal > 0.0:
             dt_cfl = min(dt_cfl, h[i] / signal)
         a = math.sqrt(acc[i, 0] ** 2 + acc[i, 1] ** 2 + acc[i, 2] ** 2)

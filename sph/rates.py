@@ -45,6 +45,7 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
 
     The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
     In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes).
+    `alpha`, `beta` are per-particle viscosity coefficients; a pair uses their means.
     Returns (acceleration, wall part of a_z, max |μ_IJ| per particle for the time step).
     """
     acc = np.zeros((n_real, 3))
@@ -75,7 +76,8 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
             else:
                 term = pi_i + p[j] / (rho[j] * rho[j])
             visc, mu = artificial_viscosity(vdotx, r2, hbar, 0.5 * (c[i] + c[j]),
-                                            0.5 * (rho[i] + rho[j]), alpha, beta, eta2)
+                                            0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
+                                            0.5 * (beta[i] + beta[j]), eta2)
             mmax = max(mmax, abs(mu))
             coef = m[j] * (term + visc)
             fx = -coef * gx
@@ -148,7 +150,8 @@ def heating_rate(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, bet
             dvz = v[i, 2] - v[j, 2]
             vdotx = dvx * dx + dvy * dy + dvz * dz
             visc, _ = artificial_viscosity(vdotx, r2, hbar, 0.5 * (c[i] + c[j]),
-                                           0.5 * (rho[i] + rho[j]), alpha, beta, eta2)
+                                           0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
+                                           0.5 * (beta[i] + beta[j]), eta2)
             acc += 0.5 * m[j] * visc * vdotx * dwdr / r
             if viscosity > 0.0:
                 k = m[j] * 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) / (r2 + eta2 * hbar * hbar)
@@ -182,4 +185,18 @@ def summation_density(x, m, h, n_real, start, index, kernel_id):
             hbar = 0.5 * (h[i] + h[j])
             acc += m[j] * kernel_value(r / hbar, hbar, kernel_id)
         out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def viscosity_switch_rate(alpha, alpha_min, alpha_max, decay, h, c, rho, rho_dot):
+    """Morris & Monaghan (1997) time-dependent α:
+    α̇ = −(α − α_min)·decay·c/h + max(−∇·v, 0)(α_max − α), with ∇·v = −ρ̇/ρ.
+    The AV stays where the flow is compressed and dies away in a shear or spreading flow,
+    where α = 1 would act as a viscosity ν ≈ αhc/10 far above the liquid's."""
+    n = alpha.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        compression = max(rho_dot[i] / rho[i], 0.0)
+        out[i] = -(alpha[i] - alpha_min) * decay * c[i] / h[i] + compression * (alpha_max - alpha[i])
     return out

@@ -26,7 +26,7 @@ from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
 from .neighbours import build_cells, neighbour_list
 from .rates import (continuity_rate, heating_rate, momentum_rate, smoothing_length_rate,
-                    summation_density)
+                    summation_density, viscosity_switch_rate)
 from .wall import mirror_sources, mirrored_velocity, with_ghosts
 
 TIME_EPS = 1e-9  # µs; times closer than this are the same instant
@@ -96,7 +96,9 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     layout = build_layout(case)
     n = layout.n
     kid = KERNEL_IDS[case["sph.kernel"]]
-    alpha, beta, eta2 = case["sph.av_alpha"], case["sph.av_beta"], case["sph.av_eta2"]
+    alpha_max, beta_max, eta2 = case["sph.av_alpha"], case["sph.av_beta"], case["sph.av_eta2"]
+    switch = case["sph.av_switch"] == "morris_monaghan"
+    alpha_min = min(case["sph.av_alpha_min"], alpha_max)
     viscosity = case["material.viscosity"]
     eos = case.eos()
     rho0 = case.rho0
@@ -113,6 +115,8 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     e = np.full(n, case["material.eos.E0"] / rho0)
     h0 = case["sph.h_factor"] * layout.spacing
     h = np.full(n, h0)
+    # With the switch, α starts at its maximum: the impact is a shock along the whole wall.
+    alpha = np.full(n, alpha_max)
     p = np.empty(n)
     c = np.empty(n)
     probes = resolve_probes(case, layout)
@@ -141,8 +145,12 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
                 rho = summation_density(xg, mg, hg, n, start, index, kid)
                 pressure_and_sound_speed(rho, e, eos, p, c)
                 xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
+            # β scales with α so that the pair keeps the ratio av_beta/av_alpha.
+            beta = alpha * (beta_max / alpha_max) if alpha_max > 0 else np.full(n, beta_max)
+            alpha_g = np.concatenate((alpha, alpha[src]))
+            beta_g = np.concatenate((beta, beta[src]))
             acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, start, index,
-                                                 kid, alpha, beta, eta2, viscosity)
+                                                 kid, alpha_g, beta_g, eta2, viscosity)
             v_now = v_half + 0.5 * dt_prev * acc
 
             snap_now = bool(pending_snaps) and abs(pending_snaps[0] - t) < TIME_EPS
@@ -156,7 +164,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
                                                 float(np.dot(m, wall_az))))
             if snap_now:
                 writer.add_snapshot(t, x, {"pressure": p, "density": rho, "velocity": v_now, "h": h,
-                                           "mass": m, "internal_energy": e,
+                                           "mass": m, "internal_energy": e, "av_alpha": alpha,
                                            "particle_id": np.arange(n, dtype=np.int64)})
                 pending_snaps.pop(0)
             bad = _diagnose(x, v_now, rho, e, h, h0, t)
@@ -177,7 +185,11 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             # its images change neither its density nor (energy_update) its energy.
             rho_dot = np.where(p < 0.0, rho_dot - rho_dot_wall, rho_dot)
             heating = heating_rate(xg, vg, mg, rhog, cg, hg, n, start, index, kid,
-                                   alpha, beta, eta2, viscosity)
+                                   alpha_g, beta_g, eta2, viscosity)
+            if switch:
+                alpha += dt * viscosity_switch_rate(alpha, alpha_min, alpha_max, case["sph.av_decay"],
+                                                    h, c, rho, rho_dot)
+                np.clip(alpha, alpha_min, alpha_max, out=alpha)
             if case["sph.variable_h"]:
                 h += dt * smoothing_length_rate(h, rho, rho_dot)
             x += dt * v_half

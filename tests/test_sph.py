@@ -176,9 +176,40 @@ def test_momentum_equation_reproduces_a_pressure_gradient():
     v = np.zeros((N, 3))
     origin, dims, cs, order = build_cells(x, 2 * h.max())
     start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
-    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, 1.0, 2.0, 0.01, 0.0)
+    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0)
     interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
     # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
     # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
     assert acc[interior, 2] == pytest.approx(-g / rho0, rel=0.05)
     assert np.abs(acc[interior, :2]).max() < 1e-10
+
+
+def test_viscosity_switch_relaxes_to_its_balance():
+    """Morris–Monaghan α̇ = −(α − α_min)k + s(α_max − α), k = ℓc/h, s = max(ρ̇/ρ, 0): with no
+    compression α decays towards α_min at rate k; under steady compression s the rate
+    vanishes at α* = (k·α_min + s·α_max)/(k + s) (algebra, so only round-off is allowed)."""
+    from sph.rates import viscosity_switch_rate
+
+    h, c, rho = np.full(3, 0.06), np.full(3, 0.54), np.full(3, 2.5)
+    k, s = 0.2 * 0.54 / 0.06, 0.5
+    star = (k * 0.05 + s * 1.0) / (k + s)
+    alpha = np.array([1.0, 0.05, star])
+    rho_dot = np.array([0.0, -0.3, s * 2.5])
+    rate = viscosity_switch_rate(alpha, 0.05, 1.0, 0.2, h, c, rho, rho_dot)
+    assert rate[0] == pytest.approx(-0.95 * k, rel=1e-12)
+    assert rate[1] == 0.0                       # expansion is no source; α_min is a fixed point
+    assert abs(rate[2]) < 1e-12
+
+
+def test_viscosity_switch_lets_the_liquid_spread(tmp_path):
+    """With a constant α = 1 the viscosity ν ≈ αhc/10 makes the flow's Reynolds number
+    u·R/ν ≈ 1, and the spreading stalls; the switch lowers α away from the impact shock,
+    so more kinetic energy survives the same time (a one-sided, physical check)."""
+    kept = {}
+    for switch in ("none", "morris_monaghan"):
+        case = load_case(PAPER, {"sph.t_end": 8.0, "sph.av_switch": switch})
+        s = run(case, tmp_path / switch, quiet=True)
+        e = read_history(tmp_path / switch)
+        kept[switch] = e["energy.kinetic"].iloc[-1] / e["energy.kinetic"].iloc[0]
+        assert s["status"] == "complete" and abs(s["energy_relative_error"]) < 0.01
+    assert kept["morris_monaghan"] > 1.3 * kept["none"]
