@@ -109,6 +109,7 @@ PARAMETERS: dict[str, Parameter] = {
     "fem.bulk_q2": P("dimensionless", 0.06, "linear bulk viscosity coefficient Q2", _nonnegative, "a number >= 0"),
     "fem.hourglass_qh": P("dimensionless", 0.1, "Flanagan–Belytschko viscous hourglass coefficient",
                           _nonnegative, "a number >= 0"),
+    "fem.uniaxial_strain": P("bool", False, "hold v_r = 0 everywhere (a verification mode: 1D strain)"),
     "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
 }
 SECTIONS = {"geometry", "impact", "material", "material.eos", "sph", "fem"}

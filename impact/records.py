@@ -87,7 +87,7 @@ class RunRecordWriter:
                 raise ValueError("the first history column must be 't'")
         self.rows.append([row[c] for c in self.columns])
 
-    def add_snapshot(self, t: float, points: np.ndarray, point_data: dict, cells=None):
+    def add_snapshot(self, t: float, points: np.ndarray, point_data: dict, cells=None, cell_data=None):
         """One VTU at time t; `cells` is meshio's cell list (default: one vertex per point)."""
         import meshio
 
@@ -95,7 +95,8 @@ class RunRecordWriter:
         if cells is None:
             cells = [("vertex", np.arange(len(points), dtype=np.int64)[:, None])]
         name = f"snapshot_{len(self.snapshots):03d}.vtu"
-        mesh = meshio.Mesh(points, cells, point_data={k: np.asarray(v) for k, v in point_data.items()})
+        mesh = meshio.Mesh(points, cells, point_data={k: np.asarray(v) for k, v in point_data.items()},
+                           cell_data=cell_data)
         meshio.write(self.tmp_dir / "snapshots" / name, mesh, binary=True)
         self.snapshots.append((t, name))
 

@@ -1,0 +1,1 @@
+"""The axisymmetric Lagrangian FEM reference of SPEC §5 (scikit-fem mesh and mass, Numba loop)."""

@@ -1,0 +1,67 @@
+"""Nodal forces (SPEC §5): mean-dilatation pressure with bulk viscosity, the physical
+viscosity's deviatoric stress, and Flanagan–Belytschko viscous hourglass control.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def bulk_viscosity(rho, length, sound_speed, vol_strain_rate, q1, q2):
+    """q = ρl(Q1²·l·ε̇v² − Q2·c·ε̇v) in compression (ε̇v < 0), else 0 (LS-DYNA form)."""
+    n = rho.shape[0]
+    q = np.zeros(n)
+    for e in range(n):
+        ev = vol_strain_rate[e]
+        if ev < 0.0:
+            q[e] = rho[e] * length[e] * (q1 * q1 * length[e] * ev * ev - q2 * sound_speed[e] * ev)
+    return q
+
+
+@njit(cache=True)
+def nodal_forces(x, v, conn, dvdx, total_pressure, b, volume, r_c, rates, viscosity, hg_coef):
+    """Force on each node (N, 2) and each element's hourglass power (E,), the rate at which
+    hourglass control removes kinetic energy.
+
+    f_a = (p + q) ∂V/∂x_a                               (−∫Bᵀσ dV for σ = −(p+q)I)
+        − V [s_rr b_a,r + s_rz b_a,z + s_θθ N_a/r_c,  s_rz b_a,r + s_zz b_a,z]
+        − C_hg γ_a (Σ_b γ_b v_b)                         (viscous hourglass control)
+    with s = 2μ(ε̇ − ⅓ tr ε̇), γ_a = ¼[h_a − (h·r) b_a,r − (h·z) b_a,z], h = (1, −1, 1, −1):
+    γ is orthogonal to every linear field, so the control resists only the hourglass mode.
+    """
+    n_nodes = x.shape[0]
+    force = np.zeros((n_nodes, 2))
+    hg_power = np.zeros(conn.shape[0])
+    h = np.array([1.0, -1.0, 1.0, -1.0])
+    gamma = np.empty(4)
+    for e in range(conn.shape[0]):
+        P = total_pressure[e]
+        err, ezz, erz, ett = rates[e, 0], rates[e, 1], rates[e, 2], rates[e, 3]
+        mean = (err + ezz + ett) / 3.0
+        two_mu = 2.0 * viscosity
+        s_rr = two_mu * (err - mean)
+        s_zz = two_mu * (ezz - mean)
+        s_tt = two_mu * (ett - mean)
+        s_rz = two_mu * erz
+        h_r = 0.0
+        h_z = 0.0
+        for a in range(4):
+            h_r += h[a] * x[conn[e, a], 0]
+            h_z += h[a] * x[conn[e, a], 1]
+        q_r = 0.0
+        q_z = 0.0
+        for a in range(4):
+            gamma[a] = 0.25 * (h[a] - h_r * b[e, a, 0] - h_z * b[e, a, 1])
+            q_r += gamma[a] * v[conn[e, a], 0]
+            q_z += gamma[a] * v[conn[e, a], 1]
+        c_hg = hg_coef[e]
+        hoop = s_tt * 0.25 / r_c[e] if r_c[e] > 0.0 else 0.0
+        for a in range(4):
+            n = conn[e, a]
+            force[n, 0] += (P * dvdx[e, a, 0] - volume[e] * (s_rr * b[e, a, 0] + s_rz * b[e, a, 1] + hoop)
+                            - c_hg * gamma[a] * q_r)
+            force[n, 1] += (P * dvdx[e, a, 1] - volume[e] * (s_rz * b[e, a, 0] + s_zz * b[e, a, 1])
+                            - c_hg * gamma[a] * q_z)
+        hg_power[e] = c_hg * (q_r * q_r + q_z * q_z)
+    return force, hg_power

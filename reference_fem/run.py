@@ -1,0 +1,258 @@
+"""The FEM run: case → r–z mesh → explicit central-difference loop → run record (SPEC §5).
+
+One step, from t^n (x^n, v^{n−1/2}, E^n per element):
+  1. geometry at x^n (volume, ∂V/∂x, b, corner Jacobians: stop if one is ≤ 0);
+  2. ρ = m_e/V, p from the shared EOS, rates and bulk viscosity q from v^n (predicted);
+  3. nodal forces, a = f/M; history/snapshot at t^n; Δt = 0.9·min l/(Q + √(Q² + c²));
+  4. v^{n+1/2} by the central difference, axis and wall constraints, x^{n+1};
+  5. energy per element in closed form, dU = −(½(p^n + p^{n+1}) + q) dV + viscous work.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from impact.case import Case
+from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
+from impact.records import RunRecordWriter
+
+from .contact import apply_constraints
+from .forces import bulk_viscosity, nodal_forces
+from .mesh import AxisymmetricMesh, build_mesh
+from .operators import element_geometry, strain_rates, volume_rate
+
+TIME_EPS = 1e-9
+
+
+class ProbePoint:
+    """A material point: its element and the shape-function weights at its (r, z)."""
+
+    def __init__(self, name, r, z, mesh: AxisymmetricMesh):
+        dr, dz = mesh.element_size
+        nr, nz = mesh.shape
+        i = min(int(r / dr), nr - 1)
+        j = min(int(z / dz), nz - 1)
+        corners = mesh.nodes[mesh.elements]
+        lo = corners.min(axis=1)
+        hit = np.flatnonzero((np.abs(lo[:, 0] - i * dr) < 1e-9 * dr) & (np.abs(lo[:, 1] - j * dz) < 1e-9 * dz))
+        self.name, self.r0, self.z0 = name, r, z
+        self.element = int(hit[0])
+        nodes = mesh.elements[self.element]
+        # Bilinear weights on the initial rectangle: N_a = (1 ± ξ)(1 ± η)/4.
+        xi = (r - lo[self.element, 0]) / dr
+        eta = (z - lo[self.element, 1]) / dz
+        w = []
+        for n in nodes:
+            rn, zn = mesh.nodes[n]
+            wr = xi if rn > lo[self.element, 0] + 0.5 * dr else 1.0 - xi
+            wz = eta if zn > lo[self.element, 1] + 0.5 * dz else 1.0 - eta
+            w.append(wr * wz)
+        self.nodes, self.weights = nodes, np.array(w)
+
+
+def _progress(t_end):
+    if not sys.stderr.isatty() or os.environ.get("CI"):
+        return None
+    from tqdm import tqdm
+    return tqdm(total=t_end, unit="us", desc="fem", file=sys.stderr,
+                bar_format="{desc} {n:.3f}/{total:.1f} us |{bar}| {elapsed}<{remaining} {postfix}")
+
+
+def energy_update(E, V0, volume_old, volume_new, p_old, q, rho_new, viscous_work, par):
+    """E^{n+1} (per initial volume) from dU = −(½(p^n + p^{n+1}) + q) dV + W_visc, U = E·V0;
+    p^{n+1} = A(ρ) + B(ρ)E^{n+1} makes the trapezoid rule explicit (SPEC §5)."""
+    dV = volume_new - volume_old
+    out = np.empty_like(E)
+    for e in range(E.shape[0]):
+        a, b = gruneisen_linear_form(rho_new[e], par)
+        u_star = E[e] * V0[e] - (0.5 * p_old[e] + q[e]) * dV[e] + viscous_work[e]
+        E_new = (u_star - 0.5 * a * dV[e]) / (V0[e] + 0.5 * b * dV[e])
+        if a + b * E_new < par[P_CUT]:
+            E_new = (u_star - 0.5 * par[P_CUT] * dV[e]) / V0[e]
+        out[e] = E_new
+    return out
+
+
+def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: float = 1.0) -> dict:
+    """Run the FEM reference on `case`, write the record to `out_dir`; return the summary.
+
+    `initial_nodes` replaces the mesh's initial node positions and `dt_scale` multiplies the
+    stable time step: both exist to force failures in tests, not for production runs.
+    """
+    wall_start = time.perf_counter()
+    mesh = build_mesh(case)
+    conn = mesh.elements
+    x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
+    n_nodes, n_el = mesh.n_nodes, mesh.n_elements
+    M = mesh.lumped_mass
+    eos = case.eos()
+    rho0 = case.rho0
+    q1, q2, qh = case["fem.bulk_q1"], case["fem.bulk_q2"], case["fem.hourglass_qh"]
+    viscosity = case["material.viscosity"]
+    t_end = case["fem.t_end"]
+    every = case["fem.history_every"]
+    radial_fixed = case["fem.uniaxial_strain"]
+    on_axis = mesh.nodes[:, 0] <= 1e-12 * case.radius
+
+    volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
+    V0 = volume.copy()
+    m_el = rho0 * V0
+    E = np.full(n_el, case["material.eos.E0"])
+    v_half = np.zeros((n_nodes, 2))
+    v_half[:, 1] = -case.velocity
+    acc = np.zeros((n_nodes, 2))
+    p = np.empty(n_el)
+    c = np.empty(n_el)
+    probes = [ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes]
+
+    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"))
+    targets = sorted(set(case["fem.snapshots"]) | {t_end})
+    pending = list(case["fem.snapshots"])
+    t, step, dt_prev = 0.0, 0, 0.0
+    hourglass_energy = 0.0
+    contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
+    wall_force = 0.0
+    status, message = "complete", ""
+    energy0 = None
+    bar = None if quiet else _progress(t_end)
+    try:
+        while True:
+            rho = m_el / np.abs(volume)
+            # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
+            pressure_and_sound_speed(rho, E / rho0, eos, p, c)
+            if min_jac.min() <= 0.0:
+                e_bad = int(np.argmin(min_jac))
+                status = "element_inverted"
+                message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): corner Jacobian "
+                           f"{min_jac[e_bad]:.3g} cm^2, nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
+                # The state at the inversion stays in the records (velocity v^{n−1/2}).
+                kinetic = 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_half, v_half)))
+                internal = float(np.dot(E, V0))
+                energy0 = kinetic + internal if energy0 is None else energy0
+                writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
+                                                hourglass_energy, contact_energy, wall_force))
+                break
+            v_now = v_half + 0.5 * dt_prev * acc
+            rates = strain_rates(v_now, conn, b, r_c)
+            vol_rate = volume_rate(v_now, conn, dvdx) / volume
+            q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
+            hg_coef = qh * rho * c * 2.0 * math.pi * r_c * np.sqrt(area)
+            force, hg_power = nodal_forces(x, v_now, conn, dvdx, p + q, b, volume, r_c, rates,
+                                           viscosity, hg_coef)
+            acc = force / M[:, None]
+            # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
+            # the free velocity below respect them: v_r = 0 on the axis (or everywhere in
+            # the uniaxial mode), and a node resting on the wall is not pulled into it.
+            acc[on_axis | radial_fixed, 0] = 0.0
+            on_wall = x[:, 1] <= 0.0
+            pushed = on_wall & (acc[:, 1] < 0.0)
+            resting_reaction = -float(np.dot(M[pushed], acc[pushed, 1]))
+            acc[pushed, 1] = 0.0
+
+            kinetic = 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_now, v_now)))
+            internal = float(np.dot(E, V0))
+            if energy0 is None:
+                energy0 = kinetic + internal + hourglass_energy + contact_energy
+            snap_now = bool(pending) and abs(pending[0] - t) < TIME_EPS
+            last = t >= t_end - TIME_EPS
+            if step % every == 0 or snap_now or last:
+                writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
+                                                hourglass_energy, contact_energy, wall_force))
+            if snap_now:
+                _snapshot(writer, t, x, v_now, p, rho, conn, n_nodes)
+                pending.pop(0)
+            if not (np.isfinite(x).all() and np.isfinite(v_now).all() and np.isfinite(E).all()):
+                bad = int(np.argmax(~np.isfinite(E))) if not np.isfinite(E).all() else -1
+                raise FloatingPointError(f"non-finite state at t = {t:.6g} us (element {bad})")
+            if last:
+                break
+
+            signal = q2 * c + q1 * q1 * length * np.abs(np.minimum(vol_rate, 0.0))
+            speed = signal + np.sqrt(signal**2 + c**2)
+            dt = dt_scale * case["fem.courant"] * float(np.min(length[speed > 0] / speed[speed > 0]))
+            target = next(tt for tt in targets if tt > t + TIME_EPS)
+            remaining = target - t
+            dt = remaining if dt >= remaining else (0.5 * remaining if 2 * dt > remaining else dt)
+            dt_mean = 0.5 * (dt_prev + dt)
+            v_half += dt_mean * acc
+            v_free = v_half.copy()
+            wall_dv = apply_constraints(x, v_half, dt, on_axis, radial_fixed)
+            wall_force = resting_reaction + float(np.dot(M, wall_dv)) / dt_mean
+            # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
+            # constrained nodes, so the balance K + I + hourglass + contact is closed.
+            contact_energy += 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_free, v_free)
+                                                 - np.einsum("ij,ij->i", v_half, v_half)))
+            hourglass_energy += dt * float(hg_power.sum())
+            viscous_work = dt * volume * (2 * viscosity) * (
+                rates[:, 0]**2 + rates[:, 1]**2 + rates[:, 3]**2 + 2 * rates[:, 2]**2
+                - (rates[:, 0] + rates[:, 1] + rates[:, 3])**2 / 3.0)
+            x += dt * v_half
+            volume_old = volume
+            volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
+            E = energy_update(E, V0, volume_old, volume, p, q, m_el / volume, viscous_work, eos)
+            t = target if abs(target - (t + dt)) < TIME_EPS else t + dt
+            step += 1
+            dt_prev = dt
+            if bar is not None:
+                bar.n = t
+                bar.set_postfix_str(f"step {step} dt {dt:.2e} us", refresh=False)
+                bar.update(0)
+    except FloatingPointError as exc:
+        status, message = "failed", str(exc)
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted at t = {t:.6g} us, step {step}"
+    finally:
+        if bar is not None:
+            bar.close()
+    wall_s = time.perf_counter() - wall_start
+    energy_now = kinetic + internal + hourglass_energy + contact_energy
+    if status == "complete":
+        message = f"reached t_end = {t_end} us in {step} steps"
+    extra = {
+        "n_elements": n_el, "n_nodes": n_nodes, "element_size": list(mesh.element_size),
+        "element_steps_per_s": n_el * step / wall_s if wall_s > 0 else 0.0,
+        "energy_initial": energy0, "energy_final": energy_now,
+        "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
+        "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
+        "mass_total": float(M.sum()),
+        "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
+        "resolved_case": case.to_dict(),
+    }
+    writer.finish(status, message, t, step, wall_s, **extra)
+    return dict(extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
+
+
+def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, wall_force):
+    row = {"t": t}
+    for pp in probes:
+        w, nodes = pp.weights, pp.nodes
+        r_now = float(np.dot(w, x[nodes, 0]))
+        row[f"{pp.name}.p"] = p[pp.element]
+        row[f"{pp.name}.rho"] = rho[pp.element]
+        row[f"{pp.name}.ur"] = r_now - pp.r0
+        row[f"{pp.name}.vr"] = float(np.dot(w, v[nodes, 0]))
+        row[f"{pp.name}.vz"] = float(np.dot(w, v[nodes, 1]))
+    row["energy.kinetic"] = kinetic
+    row["energy.internal"] = internal
+    row["energy.hourglass"] = hourglass
+    row["energy.contact"] = contact
+    row["energy.total"] = kinetic + internal + hourglass + contact
+    row["wall.force"] = wall_force
+    row["shape.radius"] = float(x[:, 0].max())
+    row["shape.height"] = float(x[:, 1].max())
+    return row
+
+
+def _snapshot(writer, t, x, v, p, rho, conn, n_nodes):
+    # Element values to nodes by plain averaging, for the point data the contract asks for.
+    count = np.bincount(conn.ravel(), minlength=n_nodes).astype(float)
+    p_node = np.bincount(conn.ravel(), weights=np.repeat(p, 4), minlength=n_nodes) / count
+    rho_node = np.bincount(conn.ravel(), weights=np.repeat(rho, 4), minlength=n_nodes) / count
+    points = np.column_stack([x, np.zeros(len(x))])
+    velocity = np.column_stack([v, np.zeros(len(v))])
+    writer.add_snapshot(t, points, {"pressure": p_node, "density": rho_node, "velocity": velocity},
+                        cells=[("quad", conn)], cell_data={"pressure": [p], "density": [rho]})

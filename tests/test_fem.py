@@ -1,0 +1,142 @@
+"""The axisymmetric FEM reference (SPEC §5) against exact facts and the SPEC §7 anchors."""
+import math
+
+import numpy as np
+import pytest
+
+from impact.case import load_case
+from impact.probes import arrival_time, plateau_pressure
+from impact.records import read_history, read_summary
+from reference_fem.mesh import build_mesh
+from reference_fem.operators import element_geometry, strain_rates
+from reference_fem.run import run
+
+from .conftest import PAPER
+
+
+def test_lumped_mass_is_the_cylinder_mass(paper_case):
+    mesh = build_mesh(paper_case)
+    # 2×2 Gauss integrates 2πr·N_a·N_b exactly on the rectangles: round-off only.
+    assert mesh.lumped_mass.sum() == pytest.approx(2.5 * math.pi * 0.24**2 * 0.75, rel=1e-12)
+    assert mesh.n_elements == 24 * 75
+
+
+def _distorted_mesh(case, seed=3):
+    mesh = build_mesh(case)
+    x = mesh.nodes.copy()
+    rng = np.random.default_rng(seed)
+    interior = (x[:, 0] > 1e-9) & (x[:, 0] < case.radius - 1e-9) & (x[:, 1] > 1e-9) & (x[:, 1] < case.height - 1e-9)
+    x[interior] += rng.uniform(-0.25, 0.25, (interior.sum(), 2)) * np.array(mesh.element_size)
+    return mesh, x
+
+
+def test_patch_test_linear_velocity_gives_exact_rates(paper_case):
+    mesh, x = _distorted_mesh(paper_case)
+    vol, dvdx, b, area, r_c, length, jac = element_geometry(x, mesh.elements)
+    assert (jac > 0).all()
+    a, bb, c, d = 0.3, -0.2, 0.15, 0.05
+    v = np.column_stack([a * x[:, 0] + bb * x[:, 1], c * x[:, 0] + d * x[:, 1]])
+    rates = strain_rates(v, mesh.elements, b, r_c)
+    z_c = x[mesh.elements, 1].mean(axis=1)
+    # Uniform-gradient derivatives reproduce linear fields exactly (round-off, 1e-12);
+    # ε̇θθ = v_r/r at the centroid (r_c, z_c), where v_r is the mean of the nodal values.
+    assert np.allclose(rates[:, 0], a, atol=1e-12)
+    assert np.allclose(rates[:, 1], d, atol=1e-12)
+    assert np.allclose(rates[:, 2], 0.5 * (bb + c), atol=1e-12)
+    assert np.allclose(rates[:, 3], (a * r_c + bb * z_c) / r_c, rtol=1e-12)
+
+
+def test_volume_and_its_gradient(paper_case):
+    mesh, x = _distorted_mesh(paper_case)
+    conn = mesh.elements
+    vol0, *_ = element_geometry(mesh.nodes, conn)
+    r, z = mesh.nodes[conn, 0], mesh.nodes[conn, 1]
+    # Pappus on the undistorted rectangles: V = π(r2² − r1²)(z2 − z1), exactly.
+    exact = math.pi * (r.max(1)**2 - r.min(1)**2) * (z.max(1) - z.min(1))
+    assert np.allclose(vol0, exact, rtol=1e-12)
+    vol, dvdx, *_ = element_geometry(x, conn)
+    # ∂V/∂x_a against central differences (V is cubic in the coordinates: the error is
+    # O(δ²) ≈ 1e-16 relative, so 1e-8 is round-off).
+    e, a, k, d = 100, 2, 0, 1e-7
+    xp, xm = x.copy(), x.copy()
+    xp[conn[e, a], k] += d
+    xm[conn[e, a], k] -= d
+    fd = (element_geometry(xp, conn)[0][e] - element_geometry(xm, conn)[0][e]) / (2 * d)
+    assert dvdx[e, a, k] == pytest.approx(fd, rel=1e-8)
+
+
+def test_uniaxial_strain_shock_matches_rankine_hugoniot(tmp_path, paper_case):
+    """v_r held at 0: a 1D shock. Its pressure is ρ0·Us·u and its speed Us (SPEC §7)."""
+    case = load_case(PAPER, {"fem.t_end": 1.4, "fem.uniaxial_strain": True})
+    run(case, tmp_path / "run", quiet=True)
+    h = read_history(tmp_path / "run")
+    s = read_summary(tmp_path / "run")
+    assert s["status"] == "complete"
+    Us, p_h = case.shock_speed(), case.water_hammer_pressure()
+    # Behind the shock the state is uniform: mean over a window after the front passed.
+    for probe in ("p21_L1", "p2_L8"):
+        z = s["probes"][probe]["z0"]
+        window = (h["t"] > z / Us + 0.15) & (h["t"] < 1.3)
+        # 2 % (the issue's limit): the Q1/Q2 viscosity rounds the front but not the jump.
+        assert h.loc[window, f"{probe}.p"].mean() == pytest.approx(p_h, rel=0.02)
+    # Shock speed: the mean from the wall (t = 0) to each probe, z0/t_arrival, in the
+    # material frame (a Lagrangian probe is met at t = z0/Us).
+    for probe in ("p2_L8", "p2_L12"):
+        z = s["probes"][probe]["z0"]
+        assert z / arrival_time(h["t"], h[f"{probe}.p"], z, Us) == pytest.approx(Us, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def fem_paper(tmp_path_factory):
+    case = load_case(PAPER, {"fem.t_end": 10.95})
+    out = tmp_path_factory.mktemp("fem") / "run"
+    run(case, out, quiet=True)
+    return case, out
+
+
+def test_paper_case_conservation(fem_paper):
+    case, out = fem_paper
+    s, h = read_summary(out), read_history(out)
+    assert s["status"] == "complete", s["message"]
+    assert s["mass_total"] == pytest.approx(case.rho0 * math.pi * case.radius**2 * case.height, rel=1e-12)
+    e = h["energy.total"].to_numpy()
+    # The balance K + I + hourglass + contact (the work the kinematic wall removes) is
+    # closed by the scheme up to O(Δt²) terms; the issue allows 1 %.
+    assert np.abs(e / e[0] - 1).max() < 0.01
+    # Hourglass control must stay a small correction: below 10 % of internal energy.
+    assert (h["energy.hourglass"] < 0.1 * h["energy.internal"]).iloc[10:].all()
+
+
+def test_paper_case_plateau_and_arrivals(fem_paper):
+    case, out = fem_paper
+    s, h = read_summary(out), read_history(out)
+    plateau = plateau_pressure(h["t"], h["p1.p"], case.radius, case["material.eos.C"])
+    # SPEC §7: the FEM resolves the front (0.01 cm ≈ 0.02 µs of travel): within 5 %.
+    assert plateau == pytest.approx(case.water_hammer_pressure(), rel=0.05)
+    for probe in ("p2_L8", "p2_L12"):
+        z = s["probes"][probe]["z0"]
+        assert arrival_time(h["t"], h[f"{probe}.p"], z, case.shock_speed()) == pytest.approx(z / case.shock_speed(), rel=0.05)
+
+
+def test_inverted_mesh_stops_cleanly_with_records(tmp_path, paper_case):
+    mesh = build_mesh(paper_case)
+    x = mesh.nodes.copy()
+    e = mesh.elements[500]
+    # Push one node of element 500 through the opposite corner: a negative Jacobian.
+    x[e[0]] = x[e[2]] + (x[e[2]] - x[e[0]])
+    case = load_case(PAPER, {"fem.t_end": 1.0})
+    s = run(case, tmp_path / "run", quiet=True, initial_nodes=x)
+    assert s["status"] == "element_inverted"
+    summary = read_summary(tmp_path / "run")
+    assert summary["status"] == "element_inverted" and "inverted at t = 0" in summary["message"]
+    assert "element" in summary["message"]
+    assert len(read_history(tmp_path / "run")) >= 1
+
+
+def test_oversized_time_step_is_caught(tmp_path):
+    case = load_case(PAPER, {"fem.t_end": 2.0})
+    s = run(case, tmp_path / "run", quiet=True, dt_scale=4.0)
+    # Four times the stable step: the explicit scheme diverges; the run must end as an
+    # inversion or a diagnosed failure, with a readable record, never as "complete".
+    assert s["status"] in ("element_inverted", "failed")
+    assert read_summary(tmp_path / "run")["status"] == s["status"]
