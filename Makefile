@@ -10,9 +10,10 @@ REPORT  := reports/paper
 
 IMPACT_SRC      := $(wildcard impact/*.py)
 SPH_SRC         := $(wildcard sph/*.py)
+FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv test report bench clean-runs
+.PHONY: all venv test report check bench clean-runs
 all: report
 
 $(STAMP): pyproject.toml
@@ -33,18 +34,38 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-# A run's stamp is written only when the solver exits 0 (status "complete"), so a failed
-# or interrupted run is never taken as done.
+# A run's stamp is written only when the solver exits 0 (status "complete", or for the FEM
+# "element_inverted", its normal end), so a failed or interrupted run is never taken as done.
 $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
 	$(PY) -m sph run $(CASE) --out $(RUNS)/sph
 	touch $@
 
-$(REPORT)/figures.json: $(RUNS)/sph.done $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
-	$(PY) -m comparisons report --case $(CASE) --sph $(RUNS)/sph --out $(REPORT)
+# The finest SPH resolution the comparison gates use: resolution 2 over the FEM's window.
+$(RUNS)/sph_res2.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res2 --resolution 2 --t-end 10.95
+	touch $@
 
-report: $(REPORT)/figures.json
+$(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem
+	touch $@
+
+RUN_STAMPS := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/fem.done
+COMPARE    := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --fem $(RUNS)/fem
+
+$(REPORT)/report.md: $(RUN_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
+	$(PY) -m comparisons report $(COMPARE) --out $(REPORT)
+
+report: $(REPORT)/report.md
+
+# The gates on the full runs of `make report` (CI runs the same code path on short runs).
+check: $(RUN_STAMPS) | $(STAMP)
+	$(PY) -m comparisons check $(COMPARE)
 
 bench: $(STAMP)
 	$(PY) -m sph.bench

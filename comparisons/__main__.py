@@ -1,72 +1,60 @@
-"""`python -m comparisons report ...`: the paper's figures from run records (SPEC §6, §8)."""
+"""`python -m comparisons report|check --case CASE.toml --sph DIR [--sph DIR ...] --fem DIR --out DIR`
+
+`report` writes reports/<case>/ (report.md, index.html, figures); `check` prints every
+declared check with value, limit and PASS/FAIL and exits 1 when a gate fails. Both read
+run records only (SPEC §6, §8).
+"""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 
 from impact.case import CaseError, load_case
-from impact.records import RecordError, read_history, read_snapshots, read_summary
+from impact.records import RecordError
 
-from . import figures
-from .render import render_deformation
-
-
-def report(args) -> int:
-    case = load_case(args.case)
-    sph_dir = args.sph[0]
-    summary = read_summary(sph_dir)
-    history = read_history(sph_dir)
-    snapshots = read_snapshots(sph_dir)
-    fem = None
-    if args.fem:
-        read_summary(args.fem)
-        fem = read_history(args.fem)
-    if summary["case"] != case.name:
-        print(f"comparisons: warning: {sph_dir} is a run of case {summary['case']!r}, "
-              f"not {case.name!r}", file=sys.stderr)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    run = f"SPH ({summary['status']}, t = {summary['t_reached']:g} µs)"
-    entries = [
-        (figures.fig2_pressure(history, out / "fig2_pressure.png", fem),
-         f"Fig. 2: pressure at p2, p21, p63 in layers 1 (red), 8 (green), 12 (blue), 0–3 µs; {run}"),
-        (figures.fig3_radial_velocity_short(history, out / "fig3_radial_velocity.png", fem),
-         f"Fig. 3: radial velocity of bottom-layer probes p1, p2, p8, p21, p39, p63, 0–3 µs; {run}"),
-        (figures.fig7_radial_velocity_long(history, out / "fig7_radial_velocity_long.png"),
-         f"Fig. 7: radial velocity of the same probes over the whole run; {run}"),
-    ]
-    paths, renderer = render_deformation(snapshots, out)
-    times = ", ".join(f"{t:g}" for t, _ in snapshots)
-    for path in paths[:-1]:
-        entries.append((path, f"Fig. 6 frame: SPH particles coloured by speed ({renderer})"))
-    if paths:
-        entries.append((paths[-1], f"Fig. 6: deformation at t = {times} µs ({renderer})"))
-    listing = {"case": case.name, "sph": str(sph_dir), "fig6_renderer": renderer,
-               "figures": [{"file": Path(p).name, "caption": c} for p, c in entries]}
-    (out / "figures.json").write_text(json.dumps(listing, indent=2, ensure_ascii=False) + "\n")
-    print(f"wrote {len(entries)} figures to {out} (Fig. 6 by {renderer})")
-    return 0
+from .checks import evaluate, failing_gates, format_table, load_run
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m comparisons",
-                                     description="Compare run records; rebuild the paper's figures.")
+    parser = argparse.ArgumentParser(prog="python -m comparisons", description="Compare run records.")
     sub = parser.add_subparsers(dest="command", required=True)
-    rep = sub.add_parser("report", help="write the paper's figures from run records")
-    rep.add_argument("--case", required=True, help="case file (TOML)")
-    rep.add_argument("--sph", action="append", required=True, metavar="DIR",
-                     help="SPH run record (repeatable; the first is plotted)")
-    rep.add_argument("--fem", metavar="DIR", help="FEM run record (dashed in Figs. 2 and 3)")
-    rep.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    rep.set_defaults(func=report)
+    for name, text in (("report", "write the report and its figures"), ("check", "evaluate the declared checks")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("--case", required=True, help="case file (TOML)")
+        p.add_argument("--sph", action="append", default=[], metavar="DIR",
+                       help="SPH run record (repeat for several resolutions)")
+        p.add_argument("--fem", metavar="DIR", help="FEM run record")
+        p.add_argument("--out", help="output directory (report: required)")
     args = parser.parse_args(argv)
+    if not args.sph:
+        parser.error("at least one --sph record is needed")
     try:
-        return args.func(args)
-    except (RecordError, CaseError) as exc:
-        print(f"python -m comparisons: error: {exc}", file=sys.stderr)
+        case = load_case(args.case)
+        runs = [load_run(d, "sph") for d in args.sph] + ([load_run(args.fem, "fem")] if args.fem else [])
+    except (CaseError, RecordError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
+    for run in runs:
+        if run.summary["case"] != case.name:
+            print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
+            return 2
+    if args.command == "report":
+        if not args.out:
+            parser.error("report needs --out")
+        from .report import build
+        md, results = build(case, runs, args.out)
+        gates = failing_gates(results)
+        print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
+        return 0
+    results = evaluate(case, runs)
+    print(format_table(results))
+    gates = failing_gates(results)
+    for r in gates:
+        print(f"GATE {r.status}: {r.id} ({r.run}): {r.detail}", file=sys.stderr)
+    n_gates = sum(1 for r in results if r.kind == "gate")
+    unmet = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
+    print(f"gates: {n_gates - len(gates)} of {n_gates} pass; findings: {unmet} not met (they never fail the build)")
+    return 1 if gates else 0
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The paper's history figures (Figs. 2, 3 and 7) drawn from run-record histories.
+"""The paper's history figures (Figs. 2–5 and 7), the energy balance and the flow phases.
 
 Each function takes already-loaded history DataFrames (impact.records.read_history) and an
 output path, writes one PNG and returns its path. SPH curves are solid; when a FEM history
@@ -96,3 +96,126 @@ def fig7_radial_velocity_long(history_sph, out):
     t_end = float(history_sph["t"].max())
     return _radial_velocity([(history_sph, "-")], out,
                             f"Fig. 7 — radial velocity, 0–{t_end:g} µs", (0.0, t_end))
+
+
+CM_TO_MM = 10.0
+SPH_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown",
+               "tab:pink", "tab:olive", "tab:cyan")
+PHASE_PROBES = VR_PROBES
+PAPER_PHASE_BOUNDARIES = (0.7, 10.0, 60.0)
+
+
+def _save(fig, out):
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+    return out
+
+
+def _p8_figure(sph_histories, fem_history, qty, scale, out, title, ylabel, t_max):
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for (label, frame), colour in zip(sph_histories.items(), SPH_COLOURS * 10):
+        if frame is None:
+            continue
+        part = frame[frame["t"] <= t_max]
+        if f"p8.{qty}" in part:
+            ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=colour, ls="-", lw=1.4,
+                    label=label)
+        if f"p8.ring.{qty}" in part:
+            ax.plot(part["t"], part[f"p8.ring.{qty}"] * scale, color=colour, ls=":", lw=0.9,
+                    label=f"{label} ring mean")
+    if fem_history is not None and f"p8.{qty}" in fem_history:
+        part = fem_history[fem_history["t"] <= t_max]
+        ax.plot(part["t"], part[f"p8.{qty}"] * scale, color="black", ls="--", lw=1.4,
+                label="FEM")
+    ax.set_title(title)
+    ax.set_xlabel("t (µs)")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(0.0, t_max)
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    return _save(fig, out)
+
+
+def fig45_p8(sph_histories, fem_history, out_ur, out_vr, t_max=10.95):
+    """Paper Figs. 4 and 5: radial displacement (mm) and radial velocity (m/s) of probe p8.
+
+    `sph_histories` maps a label ("SPH 1472 particles", "SPH resolution 2", ...) to a
+    history; each is a solid line, its ring mean (`p8.ring.*`, where present) a thin dotted
+    line of the same colour. `fem_history` (or None) is dashed black. Returns both paths.
+    """
+    path_ur = _p8_figure(sph_histories, fem_history, "ur", CM_TO_MM, out_ur,
+                         "Fig. 4 — radial displacement of particle 8", "radial displacement (mm)",
+                         t_max)
+    path_vr = _p8_figure(sph_histories, fem_history, "vr", CM_PER_US_TO_M_PER_S, out_vr,
+                         "Fig. 5 — radial velocity of particle 8", "radial velocity (m/s)",
+                         t_max)
+    return path_ur, path_vr
+
+
+def energy_balance(histories, out):
+    """One panel per run: each energy.* column over the initial energy.total, against t (µs)."""
+    items = [(label, frame) for label, frame in histories.items() if frame is not None]
+    n = max(len(items), 1)
+    fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.0), squeeze=False, sharey=True)
+    for ax, (label, frame) in zip(axes[0], items):
+        columns = [c for c in frame.columns if c.startswith("energy.")]
+        e0 = float(frame["energy.total"].iloc[0]) if "energy.total" in frame else 0.0
+        if not e0:
+            e0 = max((float(frame[c].abs().max()) for c in columns), default=1.0) or 1.0
+        for col in columns:
+            ax.plot(frame["t"], frame[col] / e0, lw=1.6 if col == "energy.total" else 1.2,
+                    color="black" if col == "energy.total" else None,
+                    label=col.removeprefix("energy."))
+        ax.set_title(label)
+        ax.set_xlabel("t (µs)")
+        ax.set_xlim(0.0, float(frame["t"].max()))
+        ax.grid(alpha=0.3)
+        if columns:
+            ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("energy / initial total energy")
+    fig.suptitle("Energy balance")
+    return _save(fig, out)
+
+
+def phases(history_sph, centres, rate, boundaries, paper_boundaries, out):
+    """Fig. 7-like phase plot: radial velocity of the six probes (m/s, left axis), the
+    velocity-line crossing rate (crossings per µs, right axis, a step line), the phase
+    boundaries found (solid; None entries are skipped) and the paper's (dashed grey)."""
+    fig, ax = plt.subplots(figsize=(8, 5.4))
+    t_end = float(history_sph["t"].max())
+    for probe, colour in zip(PHASE_PROBES, VR_COLOURS):
+        col = f"{probe}.vr"
+        if col in history_sph:
+            ax.plot(history_sph["t"], history_sph[col] * CM_PER_US_TO_M_PER_S, color=colour,
+                    lw=1.1, label=probe)
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel("t (µs)")
+    ax.set_ylabel("radial velocity (m/s)")
+    ax.set_xlim(0.0, t_end)
+    ax.grid(alpha=0.3)
+    twin = ax.twinx()
+    handles = []
+    if centres is not None and len(centres):
+        handles += twin.step(centres, rate, where="mid", color="teal", lw=1.1, alpha=0.8,
+                             label="crossing rate")
+    twin.set_ylabel("crossings per µs")
+    twin.set_ylim(bottom=0.0)
+    found = [b for b in (boundaries or []) if b is not None]
+    for i, b in enumerate(found):
+        line = ax.axvline(b, color="black", ls="-", lw=2.0)
+        if i == 0:
+            line.set_label("boundaries found")
+    for i, b in enumerate(paper_boundaries or []):
+        line = ax.axvline(b, color="0.5", ls="--", lw=1.2)
+        if i == 0:
+            line.set_label("paper boundaries")
+    h1, l1 = ax.get_legend_handles_labels()
+    ax.legend(h1 + handles, l1 + [h.get_label() for h in handles], fontsize=8, ncol=5,
+              loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
+    ax.set_title(f"Flow phases — radial velocity and crossing rate, 0–{t_end:g} µs")
+    return _save(fig, out)

@@ -4,7 +4,8 @@ Particles are drawn as spheres with pyvista (VTK, off screen), all frames with t
 camera and bounds so the spreading on the wall is visible, coloured by velocity magnitude
 (or pressure). Where VTK cannot render (no EGL/OSMesa, a crash in its set-up), the frames
 are drawn with matplotlib's 3D scatter instead. A subprocess probe guards the first
-attempt, so a VTK crash cannot take this process down.
+attempt, so a VTK crash cannot take this process down. FEM snapshots (r-z quad meshes),
+where given, are drawn with matplotlib as the mirrored section, under the SPH frames.
 """
 from __future__ import annotations
 
@@ -131,36 +132,113 @@ def _render_matplotlib(frames, out_dir, scalar):
     return paths
 
 
-def _strip(paths, times, out):
-    """The frames side by side, titled (a) t = 0 µs, (b) …, as the paper's Fig. 6."""
+def _fem_frame_name(t):
+    return f"fig6_fem_t{t:05.1f}us.png"
+
+
+def _load_fem(fem_snapshots):
+    """[(t, r-z node coordinates (n, 2), quads (m, 4), point_data)] from FEM snapshot VTUs."""
+    import meshio
+
+    frames = []
+    for t, path in fem_snapshots:
+        mesh = meshio.read(path)
+        quads = np.concatenate([np.asarray(b.data) for b in mesh.cells if b.type == "quad"]
+                               or [np.zeros((0, 4), dtype=int)])
+        frames.append((float(t), np.asarray(mesh.points)[:, :2], quads, mesh.point_data))
+    return frames
+
+
+def _render_fem(fem_frames, out_dir, scalar, reach, top):
+    """The FEM r-z mesh at each time, mirrored to negative r (the body's section), with
+    element edges drawn and elements filled by the node-mean of `scalar`; all frames on the
+    same axes limits (reach in r, top in z) and equal aspect."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    label, value, clim = SCALARS[scalar]
+    paths = []
+    for t, rz, quads, data in fem_frames:
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        nodal = value(data) if all(k in data for k in ("velocity", "pressure")) else None
+        for sign in (1.0, -1.0):
+            polys = rz[quads] * np.array([sign, 1.0])
+            coll = PolyCollection(polys, edgecolors="black", linewidths=0.15, cmap="jet")
+            if nodal is not None:
+                coll.set_array(nodal[quads].mean(axis=1))
+                coll.set_clim(*clim)
+            else:
+                coll.set_facecolor("lightsteelblue")
+            ax.add_collection(coll)
+        ax.axhline(0.0, color="0.4", lw=1.5)
+        ax.axvline(0.0, color="0.5", lw=0.5, ls=":")
+        ax.set_xlim(-1.05 * reach, 1.05 * reach)
+        ax.set_ylim(-0.03 * top, 1.05 * top)
+        ax.set_aspect("equal")
+        ax.set_xlabel("r (cm), mirrored")
+        ax.set_ylabel("z (cm)")
+        ax.set_title(f"FEM t = {t:g} µs")
+        if nodal is not None:
+            fig.colorbar(coll, ax=ax, shrink=0.8, label=label)
+        path = Path(out_dir) / _fem_frame_name(t)
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _strip(paths, times, out, fem_rows=None):
+    """The frames side by side, titled (a) t = 0 µs, (b) …, as the paper's Fig. 6; with
+    `fem_rows` (one FEM PNG path or None per frame) a second row shows the FEM mesh under
+    each SPH frame, or an empty panel where the FEM mesh no longer exists."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(paths), figsize=(3.2 * len(paths), 3.2), squeeze=False)
+    rows = 1 if fem_rows is None else 2
+    fig, axes = plt.subplots(rows, len(paths), figsize=(3.2 * len(paths), 3.2 * rows),
+                             squeeze=False)
     for i, (ax, path, t) in enumerate(zip(axes[0], paths, times)):
         ax.imshow(plt.imread(path))
         ax.set_title(f"({chr(ord('a') + i)}) t = {t:g} µs")
         ax.axis("off")
-    fig.suptitle("Fig. 6 — deformation of the liquid cylinder on the wall")
+    if fem_rows is not None:
+        for ax, fem_path in zip(axes[1], fem_rows):
+            ax.axis("off")
+            if fem_path is not None:
+                ax.imshow(plt.imread(fem_path))
+            else:
+                ax.text(0.5, 0.5, "FEM mesh no longer valid", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=10, color="0.35")
+                ax.add_patch(plt.Rectangle((0.04, 0.1), 0.92, 0.8, transform=ax.transAxes,
+                                           fill=False, ec="0.7", ls="--"))
+    fig.suptitle("Fig. 6 — deformation of the liquid cylinder on the wall"
+                 + ("" if fem_rows is None else " (top SPH, bottom FEM)"))
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return Path(out)
 
 
-def render_deformation(snapshots, out_dir, scalar="speed", renderer="auto"):
+def render_deformation(snapshots, out_dir, fem_snapshots=None, renderer=None, scalar="speed"):
     """Paper Fig. 6 from [(t, vtu_path), ...]: one PNG per time plus fig6_deformation.png.
 
-    Returns (paths, renderer_name); the strip is the last path. `renderer` is "auto"
-    (pyvista, else matplotlib) or "matplotlib".
+    With `fem_snapshots` ([(t, vtu_path), ...] of r-z quad meshes) each FEM time also gets
+    fig6_fem_t…us.png, and the strip gets a second row: under each SPH frame the FEM mesh
+    at that time (times equal within 1e-6), else an empty "FEM mesh no longer valid" panel.
+    Returns (paths, renderer_name): SPH frames, then FEM frames, the strip last.
+    `renderer` is "auto" or None (pyvista, else matplotlib) or "matplotlib".
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     frames = _load(snapshots)
     if not frames:
         return [], "none"
+    renderer = renderer or "auto"
     name = probe_pyvista() if renderer == "auto" else None
     paths = None
     if name is not None:
@@ -172,5 +250,18 @@ def render_deformation(snapshots, out_dir, scalar="speed", renderer="auto"):
     if paths is None:
         name = "matplotlib"
         paths = _render_matplotlib(frames, out_dir, scalar)
-    strip = _strip(paths, [t for t, _, _ in frames], out_dir / "fig6_deformation.png")
-    return paths + [strip], name
+    times = [t for t, _, _ in frames]
+    fem_paths, fem_rows = [], None
+    if fem_snapshots:
+        fem_frames = _load_fem(fem_snapshots)
+        reach, top = _bounds(frames)
+        for _, rz, _, _ in fem_frames:
+            reach = max(reach, float(np.abs(rz[:, 0]).max()))
+            top = max(top, float(rz[:, 1].max()))
+        fem_paths = _render_fem(fem_frames, out_dir, scalar, reach, top)
+        fem_rows = []
+        for t in times:
+            match = [p for (tf, _, _, _), p in zip(fem_frames, fem_paths) if abs(tf - t) <= 1e-6]
+            fem_rows.append(match[0] if match else None)
+    strip = _strip(paths, times, out_dir / "fig6_deformation.png", fem_rows)
+    return paths + fem_paths + [strip], name

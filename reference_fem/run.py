@@ -136,12 +136,13 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
                 writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
                                                 hourglass_energy, contact_energy, wall_force))
                 break
-            v_now = v_half + 0.5 * dt_prev * acc
-            rates = strain_rates(v_now, conn, b, r_c)
-            vol_rate = volume_rate(v_now, conn, dvdx) / volume
+            # Rates, q and hourglass forces from v^n predicted with the last acceleration.
+            v_pred = v_half + 0.5 * dt_prev * acc
+            rates = strain_rates(v_pred, conn, b, r_c)
+            vol_rate = volume_rate(v_pred, conn, dvdx) / volume
             q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
             hg_coef = qh * rho * c * 2.0 * math.pi * r_c * np.sqrt(area)
-            force, hg_power = nodal_forces(x, v_now, conn, dvdx, p + q, b, volume, r_c, rates,
+            force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates,
                                            viscosity, hg_coef)
             acc = force / M[:, None]
             # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
@@ -152,6 +153,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             pushed = on_wall & (acc[:, 1] < 0.0)
             resting_reaction = -float(np.dot(M[pushed], acc[pushed, 1]))
             acc[pushed, 1] = 0.0
+            v_now = v_half + 0.5 * dt_prev * acc   # v^n for the records (paper eq. 8)
 
             kinetic = 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_now, v_now)))
             internal = float(np.dot(E, V0))

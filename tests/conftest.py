@@ -25,13 +25,28 @@ def _sph_run(tmp_path_factory, name, **overrides):
     return case, out, summary
 
 
+# The comparison window of the paper's Figs. 4 and 5 (and of comparisons/tolerances.toml).
+T_COMPARE = 10.95
+
+
 @pytest.fixture(scope="session")
 def paper_run_res1(tmp_path_factory):
-    """The paper case at resolution 1 to 10 µs (the issue's verification run)."""
-    return _sph_run(tmp_path_factory, "paper_res1", **{"sph.t_end": 10.0})
+    """The paper case at resolution 1 over the comparison window."""
+    return _sph_run(tmp_path_factory, "paper_res1", **{"sph.t_end": T_COMPARE})
 
 
 @pytest.fixture(scope="session")
 def paper_run_res2(tmp_path_factory):
-    """Resolution 2 to 2 µs: long enough for the plateau and arrivals at layers 8 and 12."""
-    return _sph_run(tmp_path_factory, "paper_res2", **{"sph.t_end": 2.0, "sph.resolution": 2})
+    """Resolution 2 over the comparison window: the finest SPH the CI gates afford."""
+    return _sph_run(tmp_path_factory, "paper_res2", **{"sph.t_end": T_COMPARE, "sph.resolution": 2})
+
+
+@pytest.fixture(scope="session")
+def fem_paper_run(tmp_path_factory):
+    """The FEM on the paper mesh over the comparison window."""
+    from reference_fem.run import run
+
+    case = load_case(PAPER, {"fem.t_end": T_COMPARE})
+    out = tmp_path_factory.mktemp("fem_paper") / "run"
+    run(case, out, quiet=True)
+    return case, out

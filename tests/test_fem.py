@@ -86,16 +86,8 @@ def test_uniaxial_strain_shock_matches_rankine_hugoniot(tmp_path, paper_case):
         assert z / arrival_time(h["t"], h[f"{probe}.p"], z, Us) == pytest.approx(Us, rel=0.02)
 
 
-@pytest.fixture(scope="module")
-def fem_paper(tmp_path_factory):
-    case = load_case(PAPER, {"fem.t_end": 10.95})
-    out = tmp_path_factory.mktemp("fem") / "run"
-    run(case, out, quiet=True)
-    return case, out
-
-
-def test_paper_case_conservation(fem_paper):
-    case, out = fem_paper
+def test_paper_case_conservation(fem_paper_run):
+    case, out = fem_paper_run
     s, h = read_summary(out), read_history(out)
     assert s["status"] == "complete", s["message"]
     assert s["mass_total"] == pytest.approx(case.rho0 * math.pi * case.radius**2 * case.height, rel=1e-12)
@@ -107,8 +99,8 @@ def test_paper_case_conservation(fem_paper):
     assert (h["energy.hourglass"] < 0.1 * h["energy.internal"]).iloc[10:].all()
 
 
-def test_paper_case_plateau_and_arrivals(fem_paper):
-    case, out = fem_paper
+def test_paper_case_plateau_and_arrivals(fem_paper_run):
+    case, out = fem_paper_run
     s, h = read_summary(out), read_history(out)
     plateau = plateau_pressure(h["t"], h["p1.p"], case.radius, case["material.eos.C"])
     # SPEC §7: the FEM resolves the front (0.01 cm ≈ 0.02 µs of travel): within 5 %.

@@ -61,7 +61,7 @@ def _conservation_checks(case, out):
 def test_paper_case_conserves_mass_energy_momentum(paper_run_res1):
     case, out, _ = paper_run_res1
     _conservation_checks(case, out)
-    assert read_summary(out)["t_reached"] == pytest.approx(10.0)
+    assert read_summary(out)["t_reached"] == pytest.approx(10.95)
 
 
 def test_plateau_resolution_1_within_15_percent(paper_run_res1):

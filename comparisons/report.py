@@ -1,0 +1,137 @@
+"""The report of a case: figures, metrics table, statuses, deviations, phases (SPEC §6).
+
+Writes `report.md` and a self-contained `index.html` (figures embedded as data URIs) into
+the output directory, from run records only.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import re
+from pathlib import Path
+
+from impact.records import code_version
+
+from . import figures
+from .checks import evaluate, failing_gates, format_table
+from .phases import PAPER_BOUNDARIES, find_phases
+from .render import render_deformation
+
+DEVIATIONS = [
+    "Kernel normalisation: eq. (11) with 1/(πh³) integrates to 1.6 in 3D; Johnson's quadratic kernel normalised in 3D, 5/(4πh³)(3q²/16 − 3q/4 + 3/4), is used.",
+    "Momentum: eq. (7) lacks the squares; v̇_I = Σ m_J (σ_I/ρ_I² + σ_J/ρ_J²)·∇W_IJ is used.",
+    "Smoothing length: eq. (13) lacks the dimension; dh/dt = (h/3)∇·v is used (h ∝ ρ^(−1/3)).",
+    "EOS: eq. (14)'s denominator is squared (LS-DYNA form), which reproduces the linear Us–up Hugoniot exactly; E is internal energy per initial volume.",
+]
+
+
+def build(case, runs, out_dir) -> tuple[Path, list]:
+    """Write every figure and the report; return (report.md path, check results)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
+    fem = next((r for r in runs if r.method == "fem"), None)
+    main_sph = sph[0]   # the paper's own resolution when given
+    h_fem = fem.history if fem else None
+    results = evaluate(case, runs)
+    figs = []
+    figs.append((figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
+                 "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"))
+    figs.append((figures.fig3_radial_velocity_short(main_sph.history, out / "fig3_radial_velocity.png", h_fem),
+                 "Fig. 3: radial velocity of the bottom probes p1 … p63, 0–3 µs"))
+    ur, vr = figures.fig45_p8({r.label: r.history for r in sph}, h_fem,
+                              out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
+    figs.append((ur, "Fig. 4: radial displacement of p8, SPH (each resolution) against FEM, 0–10.95 µs"))
+    figs.append((vr, "Fig. 5: radial velocity of p8, SPH against FEM, 0–10.95 µs"))
+    paths, renderer = render_deformation(main_sph.snapshots, out, fem_snapshots=fem.snapshots if fem else None)
+    if paths:
+        figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
+                                f"({renderer}), the FEM r–z mesh below while it lives"))
+    figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png"),
+                 "Fig. 7: radial velocity of the bottom probes over the whole SPH run"))
+    figs.append((figures.energy_balance({r.label: r.history for r in runs}, out / "energy_balance.png"),
+                 "Energy balance of every run, relative to the initial total"))
+    boundaries, centres, rate = find_phases(main_sph.history)
+    figs.append((figures.phases(main_sph.history, centres, rate, list(boundaries), list(PAPER_BOUNDARIES),
+                                out / "phases.png"),
+                 "Flow phases: radial-velocity lines, their crossing rate, boundaries found (solid) and the paper's (dashed)"))
+
+    def fmt(t):
+        return "not found" if t is None else f"{t:.3g} µs"
+
+    lines = [f"# {case.name}: SPH against FEM", "",
+             f"Code version `{code_version()}`. Case `{case.source}`: R = {case.radius} cm, H = {case.height} cm, "
+             f"u = {case.velocity * 1e4:g} m/s, ρ0 = {case.rho0} g/cm³; ρ0·Us·u = {case.water_hammer_pressure():.5g} Mbar, "
+             f"Us = {case.shock_speed():.5g} cm/µs.", "",
+             "## Runs", "", "| run | record | status | reached | steps | wall |", "|---|---|---|---|---|---|"]
+    for r in runs:
+        s = r.summary
+        lines.append(f"| {r.label} | `{r.path}` | {s['status']} | {s['t_reached']:.4g} µs | {s['steps']} | {s['wall_s']:.1f} s |")
+        if s["status"] != "complete":
+            lines.append(f"|  | {s['message']} | | | | |")
+    gates = failing_gates(results)
+    n_find = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
+    lines += ["", "## Checks", "",
+              f"Gates failing: **{len(gates)}**; findings not met: **{n_find}** (a finding never fails the build). "
+              "Limits and their reasons are declared in `comparisons/tolerances.toml`.", "", format_table(results), ""]
+    agree = [r for r in results if r.id.startswith("agreement.") and r.value is not None]
+    if agree:
+        lines += ["What this workbench finds: the paper says SPH and FEA \"agree well\" for particle 8. Here the "
+                  "Sprague–Geers combined error of SPH against the FEM is "
+                  + "; ".join(f"{r.value:.2f} ({r.id}, limit {r.limit:.2f})" for r in agree) + ".", ""]
+    lines += ["## Flow phases", "",
+              "Read off the SPH radial-velocity lines of the bottom probes (definitions in `comparisons/phases.py`):", "",
+              "| boundary | found | paper |", "|---|---|---|",
+              f"| end of impact, steady flow begins | {fmt(boundaries[0])} | 0.7 µs |",
+              f"| neighbouring lines tangle | {fmt(boundaries[1])} | 10 µs |",
+              f"| new steady flow | {fmt(boundaries[2])} | 60 µs |", "",
+              "## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + ["", "## Figures", ""]
+    for path, caption in figs:
+        lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]
+    md = out / "report.md"
+    md.write_text("\n".join(lines) + "\n")
+    (out / "index.html").write_text(_html(lines, out))
+    (out / "checks.json").write_text(json.dumps([r.__dict__ for r in results], indent=1, default=str) + "\n")
+    return md, results
+
+
+def _html(md_lines, out) -> str:
+    """A small Markdown-to-HTML for this report's own lines; images become data URIs."""
+    body, table = [], []
+
+    def inline(text):
+        text = html.escape(text)
+        text = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", text)
+        text = re.sub(r"`(.+?)`", r"<code>\1</code>", text)
+        return re.sub(r"(?<![\w*])\*(.+?)\*(?!\w)", r"<i>\1</i>", text)
+
+    def flush():
+        if table:
+            rows = [r for r in table if not set(r.replace("|", "").strip()) <= {"-"}]
+            cells = [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows]
+            head = "".join(f"<th>{inline(c)}</th>" for c in cells[0])
+            rest = "".join("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in row) + "</tr>" for row in cells[1:])
+            body.append(f"<table><tr>{head}</tr>{rest}</table>")
+            table.clear()
+
+    for line in md_lines:
+        if line.startswith("|"):
+            table.append(line)
+            continue
+        flush()
+        m = re.match(r"!\[(.*)\]\((.*)\)", line)
+        if m:
+            data = base64.b64encode((out / m.group(2)).read_bytes()).decode()
+            body.append(f'<figure><img alt="{html.escape(m.group(1))}" src="data:image/png;base64,{data}"></figure>')
+        elif line.startswith("## "):
+            body.append(f"<h2>{inline(line[3:])}</h2>")
+        elif line.startswith("# "):
+            body.append(f"<h1>{inline(line[2:])}</h1>")
+        elif line.strip():
+            body.append(f"<p>{inline(line)}</p>")
+    flush()
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+             "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:3px 5px;vertical-align:top}"
+             "img{max-width:100%}code{background:#f3f3f3}")
+    return f"<!doctype html><html><head><meta charset='utf-8'><title>jetbench report</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n"
