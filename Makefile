@@ -68,7 +68,7 @@ check: $(RUN_STAMPS) | $(STAMP)
 	$(PY) -m comparisons check $(COMPARE)
 
 bench: $(STAMP)
-	$(PY) -m sph.bench
+	$(PY) -m comparisons.bench
 
 clean-runs:
 	rm -rf runs

@@ -97,6 +97,8 @@ PARAMETERS: dict[str, Parameter] = {
     "sph.av_decay": P("dimensionless", 0.2, "Morris–Monaghan decay: α relaxes over h/(av_decay·c)",
                       _positive, "a number > 0"),
     "sph.av_eta2": P("dimensionless", 0.01, "η²/h² regulariser of the viscosity terms", _positive, "a number > 0"),
+    "sph.neighbour_skin": P("dimensionless", 0.1, "Verlet skin of the neighbour list, in units of h0 (0: rebuild every step)",
+                            _nonnegative, "a number >= 0"),
     "sph.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
     # --- FEM reference settings (reference_fem/) ---
     "fem.element_size": P("length", 0.01, "element size of the r–z mesh", _positive, "a length > 0"),

@@ -15,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+from numba import njit
 
 from impact.case import Case
 from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
@@ -62,6 +63,7 @@ def _progress(t_end):
                 bar_format="{desc} {n:.3f}/{total:.1f} us |{bar}| {elapsed}<{remaining} {postfix}")
 
 
+@njit(cache=True)
 def energy_update(E, V0, volume_old, volume_new, p_old, q, rho_new, viscous_work, par):
     """E^{n+1} (per initial volume) from dU = −(½(p^n + p^{n+1}) + q) dV + W_visc, U = E·V0;
     p^{n+1} = A(ρ) + B(ρ)E^{n+1} makes the trapezoid rule explicit (SPEC §5)."""
@@ -130,8 +132,8 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
                 message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): corner Jacobian "
                            f"{min_jac[e_bad]:.3g} cm^2, nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
                 # The state at the inversion stays in the records (velocity v^{n−1/2}).
-                kinetic = 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_half, v_half)))
-                internal = float(np.dot(E, V0))
+                kinetic = 0.5 * float((M[:, None] * v_half * v_half).sum())
+                internal = float((E * V0).sum())
                 energy0 = kinetic + internal if energy0 is None else energy0
                 writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
                                                 hourglass_energy, contact_energy, wall_force))
@@ -151,12 +153,12 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             acc[on_axis | radial_fixed, 0] = 0.0
             on_wall = x[:, 1] <= 0.0
             pushed = on_wall & (acc[:, 1] < 0.0)
-            resting_reaction = -float(np.dot(M[pushed], acc[pushed, 1]))
+            resting_reaction = -float((M[pushed] * acc[pushed, 1]).sum())
             acc[pushed, 1] = 0.0
             v_now = v_half + 0.5 * dt_prev * acc   # v^n for the records (paper eq. 8)
 
-            kinetic = 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_now, v_now)))
-            internal = float(np.dot(E, V0))
+            kinetic = 0.5 * float((M[:, None] * v_now * v_now).sum())
+            internal = float((E * V0).sum())
             if energy0 is None:
                 energy0 = kinetic + internal + hourglass_energy + contact_energy
             snap_now = bool(pending) and abs(pending[0] - t) < TIME_EPS
@@ -183,11 +185,10 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             v_half += dt_mean * acc
             v_free = v_half.copy()
             wall_dv = apply_constraints(x, v_half, dt, on_axis, radial_fixed)
-            wall_force = resting_reaction + float(np.dot(M, wall_dv)) / dt_mean
+            wall_force = resting_reaction + float((M * wall_dv).sum()) / dt_mean
             # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
             # constrained nodes, so the balance K + I + hourglass + contact is closed.
-            contact_energy += 0.5 * float(np.dot(M, np.einsum("ij,ij->i", v_free, v_free)
-                                                 - np.einsum("ij,ij->i", v_half, v_half)))
+            contact_energy += 0.5 * float((M[:, None] * (v_free * v_free - v_half * v_half)).sum())
             hourglass_energy += dt * float(hg_power.sum())
             viscous_work = dt * volume * (2 * viscosity) * (
                 rates[:, 0]**2 + rates[:, 1]**2 + rates[:, 3]**2 + 2 * rates[:, 2]**2
@@ -232,12 +233,12 @@ def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact,
     row = {"t": t}
     for pp in probes:
         w, nodes = pp.weights, pp.nodes
-        r_now = float(np.dot(w, x[nodes, 0]))
+        r_now = float((w * x[nodes, 0]).sum())
         row[f"{pp.name}.p"] = p[pp.element]
         row[f"{pp.name}.rho"] = rho[pp.element]
         row[f"{pp.name}.ur"] = r_now - pp.r0
-        row[f"{pp.name}.vr"] = float(np.dot(w, v[nodes, 0]))
-        row[f"{pp.name}.vz"] = float(np.dot(w, v[nodes, 1]))
+        row[f"{pp.name}.vr"] = float((w * v[nodes, 0]).sum())
+        row[f"{pp.name}.vz"] = float((w * v[nodes, 1]).sum())
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
     row["energy.hourglass"] = hourglass

@@ -14,32 +14,49 @@ SUPPORT = 2.0  # every kernel here vanishes for q >= 2
 
 
 @njit(cache=True, inline="always")
-def kernel_value(q, h, kernel_id):
-    """W(q, h). Quadratic: Johnson et al. (1996) normalised in 3D, SPEC §2.1."""
+def kernel_value_inv(q, hinv, kernel_id):
+    """W(q) with hinv = 1/h (multiplications only, for the pair loops)."""
     if q >= 2.0:
         return 0.0
+    h3 = hinv * hinv * hinv
     if kernel_id == 0:
-        return 5.0 / (4.0 * math.pi * h ** 3) * (3.0 / 16.0 * q * q - 0.75 * q + 0.75)
+        return 5.0 / (4.0 * math.pi) * h3 * (3.0 / 16.0 * q * q - 0.75 * q + 0.75)
     if kernel_id == 1:
-        sigma = 1.0 / (math.pi * h ** 3)
         if q < 1.0:
-            return sigma * (1.0 - 1.5 * q * q + 0.75 * q ** 3)
-        return sigma * 0.25 * (2.0 - q) ** 3
+            return h3 / math.pi * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+        s = 2.0 - q
+        return h3 / math.pi * 0.25 * s * s * s
     s = 1.0 - 0.5 * q
-    return 21.0 / (16.0 * math.pi * h ** 3) * s ** 4 * (2.0 * q + 1.0)
+    s2 = s * s
+    return 21.0 / (16.0 * math.pi) * h3 * s2 * s2 * (2.0 * q + 1.0)
 
 
 @njit(cache=True, inline="always")
-def kernel_dwdr(q, h, kernel_id):
-    """dW/dr at q = r/h. Quadratic: 5/(4πh⁴)(3q/8 − 3/4), SPEC §2.1."""
+def kernel_dwdr_inv(q, hinv, kernel_id):
+    """dW/dr at q with hinv = 1/h. Quadratic: 5/(4πh⁴)(3q/8 − 3/4), SPEC §2.1."""
+    h2 = hinv * hinv
+    h4 = h2 * h2
+    if kernel_id == 0:
+        # 3q/8 − 3/4 reaches 0 at q = 2: min(…, 0) is the support cut without a branch.
+        return 5.0 / (4.0 * math.pi) * h4 * min(0.375 * q - 0.75, 0.0)
     if q >= 2.0:
         return 0.0
-    if kernel_id == 0:
-        return 5.0 / (4.0 * math.pi * h ** 4) * (0.375 * q - 0.75)
     if kernel_id == 1:
-        sigma = 1.0 / (math.pi * h ** 4)
         if q < 1.0:
-            return sigma * (-3.0 * q + 2.25 * q * q)
-        return -sigma * 0.75 * (2.0 - q) ** 2
+            return h4 / math.pi * (-3.0 * q + 2.25 * q * q)
+        s = 2.0 - q
+        return -h4 / math.pi * 0.75 * s * s
     s = 1.0 - 0.5 * q
-    return 21.0 / (16.0 * math.pi * h ** 4) * (-5.0 * q) * s ** 3
+    return 21.0 / (16.0 * math.pi) * h4 * (-5.0 * q) * s * s * s
+
+
+@njit(cache=True)
+def kernel_value(q, h, kernel_id):
+    """W(q, h) (Johnson's quadratic normalised in 3D, SPEC §2.1; cubic spline; Wendland C2)."""
+    return kernel_value_inv(q, 1.0 / h, kernel_id)
+
+
+@njit(cache=True)
+def kernel_dwdr(q, h, kernel_id):
+    """dW/dr at q = r/h."""
+    return kernel_dwdr_inv(q, 1.0 / h, kernel_id)

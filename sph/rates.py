@@ -1,4 +1,5 @@
-"""The SPH rate equations (SPEC §2, §4), one Numba kernel per physical rate.
+"""The SPH rate equations (SPEC §2, §4) as Numba kernels: the momentum rate, and the
+continuity and heating rates in one pass (they share every pair quantity).
 
 All kernels run in gather form over the real particles I < n_real; partners J come from the
 CSR neighbour list and may be wall ghosts (J ≥ n_real). Pair quantities use h̄ = (h_I+h_J)/2.
@@ -12,19 +13,32 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import kernel_dwdr, kernel_value
+from .kernels import kernel_dwdr_inv, kernel_value_inv
 
 
 @njit(cache=True, inline="always")
-def artificial_viscosity(vdotx, r2, hbar, cbar, rhobar, alpha, beta, eta2):
-    """Monaghan's Π_IJ (SPEC §4): (−α c̄ μ + β μ²)/ρ̄ for approaching pairs, else 0.
-
-    Returns (Π, μ); μ = h̄ v_IJ·x_IJ/(r² + η²h̄²) also enters the CFL time step.
+def artificial_viscosity(vdotx, hbar, inv_denominator, cbar, rhobar, alpha, beta):
+    """Monaghan's Π_IJ (SPEC §4): (−α c̄ μ + β μ²)/ρ̄ for approaching pairs, else 0, with
+    μ = h̄ v_IJ·x_IJ/(r² + η²h̄²); `inv_denominator` is 1/(r² + η²h̄²), shared with the
+    physical viscosity. Returns (Π, μ); μ also enters the CFL time step.
     """
-    if vdotx >= 0.0:
-        return 0.0, 0.0
-    mu = hbar * vdotx / (r2 + eta2 * hbar * hbar)
+    # Written without a branch (μ = 0 for separating pairs): the sign of v·x varies from
+    # pair to pair, and a mispredicted branch costs more than the arithmetic.
+    mu = hbar * min(vdotx, 0.0) * inv_denominator
     return (-alpha * cbar * mu + beta * mu * mu) / rhobar, mu
+
+
+@njit(cache=True, parallel=True)
+def pressure_terms(p, rho):
+    """p/ρ² of every particle, and with tension dropped, max(p, 0)/ρ² (for wall pairs)."""
+    n = p.shape[0]
+    full = np.empty(n)
+    pushing = np.empty(n)
+    for i in prange(n):
+        inv = 1.0 / (rho[i] * rho[i])
+        full[i] = p[i] * inv
+        pushing[i] = max(p[i], 0.0) * inv
+    return full, pushing
 
 
 @njit(cache=True, inline="always")
@@ -35,8 +49,9 @@ def pair_geometry(x, h, i, j, kernel_id):
     dz = x[i, 2] - x[j, 2]
     r2 = dx * dx + dy * dy + dz * dz
     r = math.sqrt(r2)
-    hbar = 0.5 * (h[i] + h[j])
-    return dx, dy, dz, r2, r, hbar, kernel_dwdr(r / hbar, hbar, kernel_id)
+    hsum = h[i] + h[j]
+    hinv = 2.0 / hsum
+    return dx, dy, dz, r2, r, 0.5 * hsum, kernel_dwdr_inv(r * hinv, hinv, kernel_id)
 
 
 @njit(cache=True, parallel=True)
@@ -51,40 +66,39 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     acc = np.zeros((n_real, 3))
     wall_az = np.zeros(n_real)
     mu_max = np.zeros(n_real)
+    p_term, p_term_wall = pressure_terms(p, rho)
     for i in prange(n_real):
         ax = 0.0
         ay = 0.0
         az = 0.0
         waz = 0.0
         mmax = 0.0
-        pi_i = p[i] / (rho[i] * rho[i])
         for s in range(start[i], start[i + 1]):
             j = index[s]
             dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
             if dwdr == 0.0 or r == 0.0:
                 continue
-            gx = dwdr * dx / r
-            gy = dwdr * dy / r
-            gz = dwdr * dz / r
+            grad = dwdr / r                      # ∇_I W = grad·(x_I − x_J)
             dvx = v[i, 0] - v[j, 0]
             dvy = v[i, 1] - v[j, 1]
             dvz = v[i, 2] - v[j, 2]
             vdotx = dvx * dx + dvy * dy + dvz * dz
             ghost = j >= n_real
             if ghost:
-                term = max(p[i], 0.0) / (rho[i] * rho[i]) + max(p[j], 0.0) / (rho[j] * rho[j])
+                term = p_term_wall[i] + p_term_wall[j]
             else:
-                term = pi_i + p[j] / (rho[j] * rho[j])
-            visc, mu = artificial_viscosity(vdotx, r2, hbar, 0.5 * (c[i] + c[j]),
+                term = p_term[i] + p_term[j]
+            inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
+            visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
                                             0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
-                                            0.5 * (beta[i] + beta[j]), eta2)
+                                            0.5 * (beta[i] + beta[j]))
             mmax = max(mmax, abs(mu))
-            coef = m[j] * (term + visc)
-            fx = -coef * gx
-            fy = -coef * gy
-            fz = -coef * gz
+            coef = -m[j] * (term + visc) * grad
+            fx = coef * dx
+            fy = coef * dy
+            fz = coef * dz
             if viscosity > 0.0:
-                k = m[j] * 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) / (r2 + eta2 * hbar * hbar)
+                k = 2.0 * m[j] * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
                 fx += k * dvx
                 fy += k * dvy
                 fz += k * dvz
@@ -102,44 +116,26 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
 
 
 @njit(cache=True, parallel=True)
-def continuity_rate(x, v, m, h, n_real, start, index, kernel_id):
-    """ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ (paper eq. 10).
+def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
+    """Two rates in one pass over the pairs (they share every pair quantity):
 
-    Returns (ρ̇, ρ̇_wall): the total and the part from wall ghosts, which the energy
-    equation needs apart (the wall does no tensile work).
+    continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, returned with ρ̇_wall, its
+    part from wall ghosts, which the wall's unilateral rule needs apart;
+    heating (SPEC §4): q_I = ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ − ½ Σ_J K_IJ |v_IJ|², K_IJ the
+    (negative) Morris coefficient of the momentum equation, so each dissipative force's work
+    reappears as heat.
+
+    The reversible part of the energy equation, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ,
+    sums over all particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the
+    latter, particle by particle, in the closed-form energy update (`integrate.energy_update`).
     """
-    out = np.zeros(n_real)
-    out_wall = np.zeros(n_real)
+    rho_dot = np.zeros(n_real)
+    rho_dot_wall = np.zeros(n_real)
+    heating = np.zeros(n_real)
     for i in prange(n_real):
         acc = 0.0
         acc_wall = 0.0
-        for s in range(start[i], start[i + 1]):
-            j = index[s]
-            dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-            if dwdr == 0.0 or r == 0.0:
-                continue
-            vdotg = ((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) * dwdr / r
-            acc += m[j] * vdotg
-            if j >= n_real:
-                acc_wall += m[j] * vdotg
-        out[i] = acc
-        out_wall[i] = acc_wall
-    return out, out_wall
-
-
-@njit(cache=True, parallel=True)
-def heating_rate(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
-    """Dissipative part of the energy equation (SPEC §4): ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ plus
-    viscous heating −½ Σ_J K_IJ |v_IJ|², K_IJ the (negative) Morris coefficient of the
-    momentum equation, so that each dissipative force's work reappears as heat.
-
-    The reversible part, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ, sums over all
-    particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the latter, particle by
-    particle, in the closed-form energy update (`integrate.energy_update`).
-    """
-    out = np.zeros(n_real)
-    for i in prange(n_real):
-        acc = 0.0
+        heat = 0.0
         for s in range(start[i], start[i + 1]):
             j = index[s]
             dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
@@ -149,15 +145,22 @@ def heating_rate(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, bet
             dvy = v[i, 1] - v[j, 1]
             dvz = v[i, 2] - v[j, 2]
             vdotx = dvx * dx + dvy * dy + dvz * dz
-            visc, _ = artificial_viscosity(vdotx, r2, hbar, 0.5 * (c[i] + c[j]),
+            drho = m[j] * vdotx * (dwdr / r)
+            acc += drho
+            if j >= n_real:
+                acc_wall += drho
+            inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
+            visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
                                            0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
-                                           0.5 * (beta[i] + beta[j]), eta2)
-            acc += 0.5 * m[j] * visc * vdotx * dwdr / r
+                                           0.5 * (beta[i] + beta[j]))
+            heat += 0.5 * visc * drho
             if viscosity > 0.0:
-                k = m[j] * 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) / (r2 + eta2 * hbar * hbar)
-                acc -= 0.5 * k * (dvx * dvx + dvy * dvy + dvz * dvz)
-        out[i] = acc
-    return out
+                k = 2.0 * m[j] * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                heat -= 0.5 * k * (dvx * dvx + dvy * dvy + dvz * dvz)
+        rho_dot[i] = acc
+        rho_dot_wall[i] = acc_wall
+        heating[i] = heat
+    return rho_dot, rho_dot_wall, heating
 
 
 @njit(cache=True)
@@ -175,15 +178,15 @@ def summation_density(x, m, h, n_real, start, index, kernel_id):
     """ρ_I = Σ_J m_J W_IJ including I itself (paper eq. 4), the optional density."""
     out = np.zeros(n_real)
     for i in prange(n_real):
-        acc = m[i] * kernel_value(0.0, h[i], kernel_id)
+        acc = m[i] * kernel_value_inv(0.0, 1.0 / h[i], kernel_id)
         for s in range(start[i], start[i + 1]):
             j = index[s]
             dx = x[i, 0] - x[j, 0]
             dy = x[i, 1] - x[j, 1]
             dz = x[i, 2] - x[j, 2]
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            hbar = 0.5 * (h[i] + h[j])
-            acc += m[j] * kernel_value(r / hbar, hbar, kernel_id)
+            hinv = 2.0 / (h[i] + h[j])
+            acc += m[j] * kernel_value_inv(r * hinv, hinv, kernel_id)
         out[i] = acc
     return out
 

@@ -19,13 +19,13 @@ import numpy as np
 
 from impact.case import Case
 from impact.eos import pressure_and_sound_speed
-from impact.records import RunRecordWriter
+from impact.records import PROBE_QUANTITIES, RunRecordWriter
 
 from .integrate import cfl_time_step, clamp_to_target, energy_update
 from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
 from .neighbours import build_cells, neighbour_list
-from .rates import (continuity_rate, heating_rate, momentum_rate, smoothing_length_rate,
+from .rates import (continuity_and_heating_rates, momentum_rate, smoothing_length_rate,
                     summation_density, viscosity_switch_rate)
 from .wall import mirror_sources, mirrored_velocity, with_ghosts
 
@@ -65,7 +65,7 @@ class BlowUp(RuntimeError):
     pass
 
 
-def _diagnose(x, v, rho, e, h, h0, t):
+def _diagnose(x, v, rho, e, h, h0, t, particle_id):
     """First particle in a non-physical state, as a sentence; None if all are sound."""
     checks = (
         (~np.isfinite(x).all(axis=1) | ~np.isfinite(v).all(axis=1) | ~np.isfinite(rho) | ~np.isfinite(e),
@@ -77,7 +77,7 @@ def _diagnose(x, v, rho, e, h, h0, t):
     for bad, what in checks:
         if bad.any():
             i = int(np.argmax(bad))
-            return (f"{what} at t = {t:.6g} us: particle {i} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
+            return (f"{what} at t = {t:.6g} us: particle {particle_id[i]} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
                     f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
     return None
 
@@ -120,27 +120,49 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     p = np.empty(n)
     c = np.empty(n)
     probes = resolve_probes(case, layout)
+    probe_table = ProbeTable(probes)
 
     writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"))
     targets = sorted({tt for tt in case["sph.snapshots"]} | {t_end})
     pending_snaps = list(case["sph.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
+    skin = case["sph.neighbour_skin"] * h0
+    x_build = h_build = None
+    n_builds = 0
     acc = np.zeros((n, 3))
+    particle_id = np.arange(n, dtype=np.int64)   # the layout's index of each stored particle
+    position_of = np.arange(n, dtype=np.int64)   # where each layout particle is stored now
     status, message = "complete", ""
     energy0 = None
     dt_min, dt_max = math.inf, 0.0
     bar = None if quiet else _progress(t_end)
     try:
         while True:
+            # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
+            # cores the Numba kernels need.)
+            # Verlet list: pairs within h_I + h_J + skin at the last build stay complete
+            # while 2(largest displacement + largest growth of h) < skin; then rebuild.
+            moved = 0.0 if x_build is None else float(np.sqrt(((x - x_build) ** 2).sum(axis=1)).max())
+            grown = 0.0 if h_build is None else float(np.maximum(h - h_build, 0.0).max())
+            rebuild = x_build is None or 2.0 * (moved + grown) >= skin
+            if rebuild:
+                h_max = float(h.max())
+                reach = SUPPORT * h_max + skin
+                # Store particles in cell order, so that neighbours sit close in memory.
+                perm = build_cells(x, reach)[3]
+                x, v_half, m, rho, e, h, alpha, acc = (a[perm] for a in (x, v_half, m, rho, e, h, alpha, acc))
+                particle_id = particle_id[perm]
+                position_of[particle_id] = np.arange(n)
+                src = mirror_sources(x, reach)
+                x_build, h_build = x.copy(), h.copy()
+                n_builds += 1
             pressure_and_sound_speed(rho, e, eos, p, c)
-            h_max = float(h.max())
-            reach = SUPPORT * h_max
-            src = mirror_sources(x, reach)
             # Velocities at t^n for the forces, predicted with the previous acceleration.
             v_pred = v_half + 0.5 * dt_prev * acc
             xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
-            origin, dims, cell_start, order = build_cells(xg, reach)
-            start, index = neighbour_list(xg, hg, n, reach, origin, dims, cell_start, order)
+            if rebuild:
+                origin, dims, cell_start, order = build_cells(xg, reach)
+                start, index = neighbour_list(xg, hg + 0.5 * skin, n, reach, origin, dims, cell_start, order)
             if use_summation:
                 rho = summation_density(xg, mg, hg, n, start, index, kid)
                 pressure_and_sound_speed(rho, e, eos, p, c)
@@ -155,19 +177,21 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
 
             snap_now = bool(pending_snaps) and abs(pending_snaps[0] - t) < TIME_EPS
             last = t >= t_end - TIME_EPS
-            kinetic = 0.5 * float(np.dot(m, np.einsum("ij,ij->i", v_now, v_now)))
-            internal = float(np.dot(m, e))
+            kinetic = 0.5 * float((m[:, None] * v_now * v_now).sum())
+            internal = float((m * e).sum())
             if energy0 is None:
                 energy0 = kinetic + internal
             if step % every == 0 or snap_now or last:
-                writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
-                                                float(np.dot(m, wall_az))))
+                writer.add_history(_history_row(t, x, v_now, p, rho, probe_table, position_of,
+                                                kinetic, internal, float((m * wall_az).sum())))
             if snap_now:
-                writer.add_snapshot(t, x, {"pressure": p, "density": rho, "velocity": v_now, "h": h,
-                                           "mass": m, "internal_energy": e, "av_alpha": alpha,
-                                           "particle_id": np.arange(n, dtype=np.int64)})
+                # Snapshots list particles in layout order, whatever the storage order.
+                k = position_of
+                writer.add_snapshot(t, x[k], {"pressure": p[k], "density": rho[k], "velocity": v_now[k],
+                                              "h": h[k], "mass": m[k], "internal_energy": e[k],
+                                              "av_alpha": alpha[k], "particle_id": particle_id[k]})
                 pending_snaps.pop(0)
-            bad = _diagnose(x, v_now, rho, e, h, h0, t)
+            bad = _diagnose(x, v_now, rho, e, h, h0, t, particle_id)
             if bad:
                 raise BlowUp(bad)
             if last:
@@ -180,12 +204,11 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             dt = clamp_to_target(t, dt, target)
             v_half += 0.5 * (dt_prev + dt) * acc
             vg = mirrored_velocity(src, v_half, vg)
-            rho_dot, rho_dot_wall = continuity_rate(xg, vg, mg, hg, n, start, index, kid)
+            rho_dot, rho_dot_wall, heating = continuity_and_heating_rates(
+                xg, vg, mg, rhog, cg, hg, n, start, index, kid, alpha_g, beta_g, eta2, viscosity)
             # The wall only pushes (SPEC §4): a particle in tension is not held by it, so
             # its images change neither its density nor (energy_update) its energy.
             rho_dot = np.where(p < 0.0, rho_dot - rho_dot_wall, rho_dot)
-            heating = heating_rate(xg, vg, mg, rhog, cg, hg, n, start, index, kid,
-                                   alpha_g, beta_g, eta2, viscosity)
             if switch:
                 alpha += dt * viscosity_switch_rate(alpha, alpha_min, alpha_max, case["sph.av_decay"],
                                                     h, c, rho, rho_dot)
@@ -224,6 +247,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
         "dt_min": dt_min if step else 0.0,
         "dt_max": dt_max,
         "mean_neighbours": float(len(index)) / n,
+        "neighbour_builds": n_builds,
         "energy_initial": energy0,
         "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
@@ -239,23 +263,33 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     return summary
 
 
-def _history_row(t, x, v, p, rho, probes, kinetic, internal, wall_force):
+class ProbeTable:
+    """The probes' particles as arrays, so a history row is a few gathers, not a loop."""
+
+    def __init__(self, probes):
+        self.names = [pp.name for pp in probes]
+        self.index = np.array([pp.index for pp in probes], dtype=np.int64)
+        self.r0 = np.array([pp.r0 for pp in probes])
+        width = max((len(pp.ring) for pp in probes), default=1)
+        self.ring = np.zeros((len(probes), width), dtype=np.int64)
+        self.weight = np.zeros((len(probes), width))
+        for k, pp in enumerate(probes):
+            self.ring[k, :len(pp.ring)] = pp.ring
+            self.weight[k, :len(pp.ring)] = 1.0 / len(pp.ring)
+        self.columns = [f"{name}.{q}" for name in self.names for q in PROBE_QUANTITIES]
+        self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
+
+
+def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, wall_force):
     r, vr = _radial(x, v)
+    i = position_of[table.index]
+    point = np.stack([p[i], rho[i], r[i] - table.r0, vr[i], v[i, 2]]).T.ravel()
+    ring, w = position_of[table.ring], table.weight
+    ring_mean = np.stack([(p[ring] * w).sum(1), (rho[ring] * w).sum(1), (r[ring] * w).sum(1) - table.r0,
+                          (vr[ring] * w).sum(1), (v[ring, 2] * w).sum(1)]).T.ravel()
     row = {"t": t}
-    for pp in probes:
-        i = pp.index
-        row[f"{pp.name}.p"] = p[i]
-        row[f"{pp.name}.rho"] = rho[i]
-        row[f"{pp.name}.ur"] = r[i] - pp.r0
-        row[f"{pp.name}.vr"] = vr[i]
-        row[f"{pp.name}.vz"] = v[i, 2]
-    for pp in probes:
-        ring = pp.ring
-        row[f"{pp.name}.ring.p"] = p[ring].mean()
-        row[f"{pp.name}.ring.rho"] = rho[ring].mean()
-        row[f"{pp.name}.ring.ur"] = (r[ring] - pp.r0).mean()
-        row[f"{pp.name}.ring.vr"] = vr[ring].mean()
-        row[f"{pp.name}.ring.vz"] = v[ring, 2].mean()
+    row.update(zip(table.columns, point.tolist()))
+    row.update(zip(table.ring_columns, ring_mean.tolist()))
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
     row["energy.total"] = kinetic + internal

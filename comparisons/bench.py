@@ -1,0 +1,91 @@
+"""`python -m comparisons.bench` (make bench): the speed table of SPEC §9.
+
+Each measurement runs a solver's command in a fresh process and reads its run record, so
+the bench sees exactly what a user runs; peak memory is the child's maximum resident set.
+"Cold" runs with an empty Numba cache (JIT compilation included), "warm" with the cache
+the cold run filled. The table is printed and written to reports/bench/bench.json.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from impact.records import read_summary
+
+ROOT = Path(__file__).resolve().parent.parent
+CASE = ROOT / "cases" / "paper.toml"
+# (label, command module, extra arguments, simulated µs): short runs where the full one is long.
+SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
+            ("sph res 2", ["--resolution", "2", "--t-end", "2"]),
+            ("sph res 4", ["--resolution", "4", "--t-end", "0.2"])]
+FEM_RUNS = [("fem 0.01 cm", ["--t-end", "10"]),
+            ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025", "--t-end", "0.5"])]
+
+
+def _run(module, args, out, cache_dir):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    start = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", module, "run", str(CASE), "--out", str(out), "--quiet", *args],
+                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - start
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"{module} {' '.join(args)} failed: {proc.stderr.read().decode()[-500:]}")
+    return wall, usage.ru_maxrss * 1024, read_summary(out)
+
+
+def main():
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for module, runs in (("sph", SPH_RUNS), ("reference_fem", FEM_RUNS)):
+            cache = tmp / f"cache-{module}"
+            cache.mkdir()
+            for k, (label, args) in enumerate(runs):
+                cold = None
+                if k == 0:  # the first run of each solver compiles into the empty cache
+                    cold, _, _ = _run(module, args, tmp / f"cold-{k}-{module}", cache)
+                wall, rss, s = _run(module, args, tmp / f"warm-{k}-{module}", cache)
+                row = {"run": label, "steps": s["steps"], "wall_s": s["wall_s"], "process_s": wall,
+                       "cold_process_s": cold, "peak_rss_mb": rss / 2**20, "t_reached_us": s["t_reached"]}
+                if module == "sph":
+                    n = s["n_particles"]
+                    row.update(particles=n, neighbours=s["mean_neighbours"],
+                               particle_steps_per_s=s["particle_steps_per_s"],
+                               pairs_per_s=s["particle_steps_per_s"] * s["mean_neighbours"])
+                else:
+                    row.update(elements=s["n_elements"], element_steps_per_s=s["element_steps_per_s"])
+                rows.append(row)
+    sph = [r for r in rows if "particles" in r]
+    if len(sph) >= 2:
+        # Memory per particle from the growth of peak RSS between the smallest and largest run.
+        a, b = sph[0], sph[-1]
+        per_particle = (b["peak_rss_mb"] - a["peak_rss_mb"]) * 2**20 / (b["particles"] - a["particles"])
+    else:
+        per_particle = None
+    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+    print(f"machine: {machine}")
+    print(f"{'run':<15}{'size':>9}{'steps':>7}{'nbrs':>6}{'rate/s':>10}{'pairs/s':>10}{'wall s':>8}{'cold s':>8}{'RSS MB':>8}")
+    for r in rows:
+        size = r.get("particles", r.get("elements"))
+        rate = r.get("particle_steps_per_s", r.get("element_steps_per_s"))
+        nb = f"{r['neighbours']:.0f}" if "neighbours" in r else "-"
+        pairs = f"{r['pairs_per_s']:.3g}" if "pairs_per_s" in r else "-"
+        cold = f"{r['cold_process_s']:.1f}" if r["cold_process_s"] else "-"
+        print(f"{r['run']:<15}{size:>9}{r['steps']:>7}{nb:>6}{rate:>10.3g}{pairs:>10}{r['wall_s']:>8.2f}{cold:>8}{r['peak_rss_mb']:>8.0f}")
+    if per_particle is not None:
+        print(f"memory per particle (RSS growth {sph[0]['run']} → {sph[-1]['run']}): {per_particle:.0f} bytes")
+    out = ROOT / "reports" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").write_text(json.dumps({"machine": machine, "runs": rows,
+                                                "bytes_per_particle": per_particle}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
