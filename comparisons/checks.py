@@ -10,7 +10,6 @@ import math
 import tomllib
 from pathlib import Path
 
-import numpy as np
 
 from impact.probes import arrival_time, bottom_centre_probe, plateau_pressure
 from impact.records import RecordError, read_history, read_snapshots, read_summary

@@ -54,12 +54,7 @@ def _finish(fig, ax, out, title, ylabel, with_fem, t_range):
         labels += ["SPH", "FEM"]
     if handles:
         ax.legend(handles, labels, fontsize=8, ncol=2 if len(handles) > 6 else 1)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=DPI)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def fig2_pressure(history_sph, out, history_fem=None):

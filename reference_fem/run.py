@@ -10,8 +10,6 @@ One step, from t^n (x^n, v^{n−1/2}, E^n per element):
 from __future__ import annotations
 
 import math
-import os
-import sys
 import time
 
 import numpy as np
@@ -19,6 +17,7 @@ from numba import njit
 
 from impact.case import Case
 from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
+from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
 
 from .contact import apply_constraints
@@ -53,14 +52,6 @@ class ProbePoint:
             wz = eta if zn > lo[self.element, 1] + 0.5 * dz else 1.0 - eta
             w.append(wr * wz)
         self.nodes, self.weights = nodes, np.array(w)
-
-
-def _progress(t_end):
-    if not sys.stderr.isatty() or os.environ.get("CI"):
-        return None
-    from tqdm import tqdm
-    return tqdm(total=t_end, unit="us", desc="fem", file=sys.stderr,
-                bar_format="{desc} {n:.3f}/{total:.1f} us |{bar}| {elapsed}<{remaining} {postfix}")
 
 
 @njit(cache=True)
@@ -120,7 +111,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
     wall_force = 0.0
     status, message = "complete", ""
     energy0 = None
-    bar = None if quiet else _progress(t_end)
+    bar = None if quiet else progress_bar(t_end, "fem")
     try:
         while True:
             rho = m_el / np.abs(volume)
@@ -200,10 +191,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             t = target if abs(target - (t + dt)) < TIME_EPS else t + dt
             step += 1
             dt_prev = dt
-            if bar is not None:
-                bar.n = t
-                bar.set_postfix_str(f"step {step} dt {dt:.2e} us", refresh=False)
-                bar.update(0)
+            advance(bar, t, step, dt)
     except FloatingPointError as exc:
         status, message = "failed", str(exc)
     except KeyboardInterrupt:

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import sys
 import time
 
 import numpy as np
 
 from impact.case import Case
 from impact.eos import pressure_and_sound_speed
+from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, RunRecordWriter
 
 from .integrate import cfl_time_step, clamp_to_target, energy_update
@@ -82,14 +81,6 @@ def _diagnose(x, v, rho, e, h, h0, t, particle_id):
     return None
 
 
-def _progress(t_end):
-    if not sys.stderr.isatty() or os.environ.get("CI"):
-        return None
-    from tqdm import tqdm
-    return tqdm(total=t_end, unit="us", desc="sph", file=sys.stderr,
-                bar_format="{desc} {n:.3f}/{total:.1f} us |{bar}| {elapsed}<{remaining} {postfix}")
-
-
 def run(case: Case, out_dir, quiet: bool = False) -> dict:
     """Run the SPH method on `case` and write the run record to `out_dir`. Returns the summary."""
     wall_start = time.perf_counter()
@@ -135,7 +126,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     status, message = "complete", ""
     energy0 = None
     dt_min, dt_max = math.inf, 0.0
-    bar = None if quiet else _progress(t_end)
+    bar = None if quiet else progress_bar(t_end, "sph")
     try:
         while True:
             # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
@@ -224,10 +215,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             step += 1
             dt_prev = dt
             dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
-            if bar is not None:
-                bar.n = t
-                bar.set_postfix_str(f"step {step} dt {dt:.2e} us", refresh=False)
-                bar.update(0)
+            advance(bar, t, step, dt)
     except BlowUp as exc:
         status, message = "failed", str(exc)
     except KeyboardInterrupt:

@@ -1,5 +1,4 @@
 """Mie–Grüneisen EOS (SPEC §1, §2 correction 4)."""
-import numpy as np
 import pytest
 
 from impact.eos import eos_parameters, gruneisen_pressure, gruneisen_sound_speed, hugoniot_state
