@@ -58,9 +58,9 @@ def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, or
         if pass_ == 1:
             for i in range(n_query):
                 count[i + 1] += count[i]
-            index = np.empty(count[n_query], dtype=np.int64)
+            index = np.empty(count[n_query], dtype=np.int32)   # 4 bytes a pair: memory
         else:
-            index = np.empty(0, dtype=np.int64)
+            index = np.empty(0, dtype=np.int32)
         for i in prange(n_query):
             xi, yi, zi, hi = position[i, 0], position[i, 1], position[i, 2], h[i]
             cx = int((xi - origin[0]) / cell_size)
@@ -81,7 +81,7 @@ def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, or
                             reach = hi + h[j]
                             if dx * dx + dy * dy + dz * dz < reach * reach:
                                 if pass_ == 1:
-                                    index[k] = j
+                                    index[k] = np.int32(j)
                                 k += 1
             if pass_ == 0:
                 count[i + 1] = k

@@ -152,6 +152,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             v_pred = v_half + 0.5 * dt_prev * acc
             xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
             if rebuild:
+                start = index = None   # free the old list before the new one is built
                 origin, dims, cell_start, order = build_cells(xg, reach)
                 start, index = neighbour_list(xg, hg + 0.5 * skin, n, reach, origin, dims, cell_start, order)
             if use_summation:
