@@ -1,0 +1,47 @@
+"""The `run` command both solvers share (SPEC §8):
+`python -m SOLVER run CASE.toml --out DIR [--t-end US] [--<factor> K] [--set KEY=VALUE ...]`.
+
+A case error exits with status 2 before anything is written.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .case import CaseError, load_case, parse_override
+
+
+def run_command(argv, *, prog, solver, description, factor, factor_key, factor_help, load_runner,
+                figure_of_merit, ok_statuses=("complete",)) -> int:
+    """Parse the command line, validate the case, call the solver, print its figure of merit.
+
+    `solver` is the case section ("sph" or "fem"); `factor` the name of the resolution option
+    and `factor_key` the case key it sets; `load_runner()` imports and returns the solver's
+    run(case, out_dir, quiet) only after the case is valid, so a bad case fails fast.
+    """
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    sub = parser.add_subparsers(dest="command", required=True)
+    run_p = sub.add_parser("run", help="run a case and write its run record")
+    run_p.add_argument("case", help="case file (TOML)")
+    run_p.add_argument("--out", required=True, help="run record directory")
+    run_p.add_argument("--t-end", type=str, help=f"end time (µs, or with units) instead of {solver}.t_end")
+    run_p.add_argument(f"--{factor}", type=int, help=factor_help)
+    run_p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help=f"override a dotted case key, e.g. {solver}.courant=0.2")
+    run_p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        overrides = dict(parse_override(s) for s in args.set)
+        if args.t_end is not None:
+            overrides[f"{solver}.t_end"] = parse_override(f"v={args.t_end}")[1]
+        if getattr(args, factor) is not None:
+            overrides[factor_key] = getattr(args, factor)
+        case = load_case(args.case, overrides)
+        summary = load_runner()(case, args.out, quiet=args.quiet)
+    except CaseError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(figure_of_merit(case, summary))
+    if summary["status"] != "complete":
+        print(f"  {summary['message']}", file=sys.stderr)
+    return 0 if summary["status"] in ok_statuses else 1
