@@ -4,7 +4,7 @@ viscosity's deviatoric stress, and Flanagan–Belytschko viscous hourglass contr
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -19,8 +19,9 @@ def bulk_viscosity(rho, length, sound_speed, vol_strain_rate, q1, q2):
     return q
 
 
-@njit(cache=True)
-def nodal_forces(x, v, conn, dvdx, total_pressure, b, volume, r_c, rates, viscosity, hg_coef):
+@njit(cache=True, parallel=True)
+def nodal_forces(x, v, conn, dvdx, total_pressure, b, volume, r_c, rates, viscosity, hg_coef,
+                 node_start, node_elements, node_corners):
     """Force on each node (N, 2) and each element's hourglass power (E,), the rate at which
     hourglass control removes kinetic energy.
 
@@ -31,11 +32,10 @@ def nodal_forces(x, v, conn, dvdx, total_pressure, b, volume, r_c, rates, viscos
     γ is orthogonal to every linear field, so the control resists only the hourglass mode.
     """
     n_nodes = x.shape[0]
-    force = np.zeros((n_nodes, 2))
-    hg_power = np.zeros(conn.shape[0])
-    h = np.array([1.0, -1.0, 1.0, -1.0])
-    gamma = np.empty(4)
-    for e in range(conn.shape[0]):
+    n_el = conn.shape[0]
+    element_force = np.empty((n_el, 4, 2))
+    hg_power = np.zeros(n_el)
+    for e in prange(n_el):
         P = total_pressure[e]
         err, ezz, erz, ett = rates[e, 0], rates[e, 1], rates[e, 2], rates[e, 3]
         mean = (err + ezz + ett) / 3.0
@@ -44,24 +44,46 @@ def nodal_forces(x, v, conn, dvdx, total_pressure, b, volume, r_c, rates, viscos
         s_zz = two_mu * (ezz - mean)
         s_tt = two_mu * (ett - mean)
         s_rz = two_mu * erz
+        # Hourglass mode h = (1, −1, 1, −1): h_a = 1 − 2(a mod 2).
         h_r = 0.0
         h_z = 0.0
         for a in range(4):
-            h_r += h[a] * x[conn[e, a], 0]
-            h_z += h[a] * x[conn[e, a], 1]
+            sign = 1.0 - 2.0 * (a % 2)
+            h_r += sign * x[conn[e, a], 0]
+            h_z += sign * x[conn[e, a], 1]
         q_r = 0.0
         q_z = 0.0
         for a in range(4):
-            gamma[a] = 0.25 * (h[a] - h_r * b[e, a, 0] - h_z * b[e, a, 1])
-            q_r += gamma[a] * v[conn[e, a], 0]
-            q_z += gamma[a] * v[conn[e, a], 1]
+            g = 0.25 * ((1.0 - 2.0 * (a % 2)) - h_r * b[e, a, 0] - h_z * b[e, a, 1])
+            q_r += g * v[conn[e, a], 0]
+            q_z += g * v[conn[e, a], 1]
         c_hg = hg_coef[e]
         hoop = s_tt * 0.25 / r_c[e] if r_c[e] > 0.0 else 0.0
         for a in range(4):
-            n = conn[e, a]
-            force[n, 0] += (P * dvdx[e, a, 0] - volume[e] * (s_rr * b[e, a, 0] + s_rz * b[e, a, 1] + hoop)
-                            - c_hg * gamma[a] * q_r)
-            force[n, 1] += (P * dvdx[e, a, 1] - volume[e] * (s_rz * b[e, a, 0] + s_zz * b[e, a, 1])
-                            - c_hg * gamma[a] * q_z)
+            g = 0.25 * ((1.0 - 2.0 * (a % 2)) - h_r * b[e, a, 0] - h_z * b[e, a, 1])
+            element_force[e, a, 0] = (P * dvdx[e, a, 0] - volume[e] * (s_rr * b[e, a, 0] + s_rz * b[e, a, 1] + hoop)
+                                      - c_hg * g * q_r)
+            element_force[e, a, 1] = (P * dvdx[e, a, 1] - volume[e] * (s_rz * b[e, a, 0] + s_zz * b[e, a, 1])
+                                      - c_hg * g * q_z)
         hg_power[e] = c_hg * (q_r * q_r + q_z * q_z)
+    # Gather each node's share from its elements (no two threads write one node).
+    force = np.zeros((n_nodes, 2))
+    for n in prange(n_nodes):
+        fr = 0.0
+        fz = 0.0
+        for k in range(node_start[n], node_start[n + 1]):
+            fr += element_force[node_elements[k], node_corners[k], 0]
+            fz += element_force[node_elements[k], node_corners[k], 1]
+        force[n, 0] = fr
+        force[n, 1] = fz
     return force, hg_power
+
+
+def node_element_lists(conn, n_nodes):
+    """CSR lists of (element, corner) around each node, in element order (deterministic)."""
+    nodes = conn.ravel()
+    order = np.argsort(nodes, kind="stable")
+    start = np.zeros(n_nodes + 1, dtype=np.int64)
+    np.add.at(start, nodes + 1, 1)
+    start = np.cumsum(start)
+    return start, (order // 4).astype(np.int64), (order % 4).astype(np.int64)

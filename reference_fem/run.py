@@ -21,7 +21,7 @@ from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
 
 from .contact import apply_constraints
-from .forces import bulk_viscosity, nodal_forces
+from .forces import bulk_viscosity, nodal_forces, node_element_lists
 from .mesh import AxisymmetricMesh, build_mesh
 from .operators import element_geometry, strain_rates, volume_rate
 
@@ -90,6 +90,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
     every = case["fem.history_every"]
     radial_fixed = case["fem.uniaxial_strain"]
     on_axis = mesh.nodes[:, 0] <= 1e-12 * case.radius
+    node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
 
     volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
     V0 = volume.copy()
@@ -136,7 +137,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
             hg_coef = qh * rho * c * 2.0 * math.pi * r_c * np.sqrt(area)
             force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates,
-                                           viscosity, hg_coef)
+                                           viscosity, hg_coef, node_start, node_elements, node_corners)
             acc = force / M[:, None]
             # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
             # the free velocity below respect them: v_r = 0 on the axis (or everywhere in
