@@ -14,6 +14,7 @@ import math
 import time
 
 import numpy as np
+from numba import njit
 
 from impact.case import Case
 from impact.eos import pressure_and_sound_speed
@@ -60,25 +61,53 @@ def _radial(x, v):
     return r, vr
 
 
+@njit(cache=True)
+def verlet_drift(x, x_build, h, h_build):
+    """Largest displacement plus largest growth of h since the neighbour list was built."""
+    moved = 0.0
+    grown = 0.0
+    for i in range(h.shape[0]):
+        d = (x[i, 0] - x_build[i, 0]) ** 2 + (x[i, 1] - x_build[i, 1]) ** 2 + (x[i, 2] - x_build[i, 2]) ** 2
+        moved = max(moved, d)
+        grown = max(grown, h[i] - h_build[i])
+    return math.sqrt(moved) + grown
+
+
 class BlowUp(RuntimeError):
     pass
 
 
+BAD_STATES = ("non-finite state", "density <= 0", "h outside [0.1, 10] x h0", "particle below the wall z = 0")
+
+
+@njit(cache=True)
+def first_bad_particle(x, v, rho, e, h, h0):
+    """(check, particle) of the first failed check in BAD_STATES order, or (-1, -1)."""
+    n = rho.shape[0]
+    for check in range(4):
+        for i in range(n):
+            if check == 0:
+                bad = not (np.isfinite(rho[i]) and np.isfinite(e[i]) and np.isfinite(x[i, 0]) and np.isfinite(x[i, 1])
+                           and np.isfinite(x[i, 2]) and np.isfinite(v[i, 0]) and np.isfinite(v[i, 1]) and np.isfinite(v[i, 2]))
+            elif check == 1:
+                bad = rho[i] <= 0.0
+            elif check == 2:
+                bad = h[i] < 0.1 * h0 or h[i] > 10.0 * h0
+            else:
+                bad = x[i, 2] < 0.0
+            if bad:
+                return check, i
+    return -1, -1
+
+
 def _diagnose(x, v, rho, e, h, h0, t, particle_id):
     """First particle in a non-physical state, as a sentence; None if all are sound."""
-    checks = (
-        (~np.isfinite(x).all(axis=1) | ~np.isfinite(v).all(axis=1) | ~np.isfinite(rho) | ~np.isfinite(e),
-         "non-finite state"),
-        (rho <= 0.0, "density <= 0"),
-        ((h < 0.1 * h0) | (h > 10.0 * h0), f"h outside [0.1, 10] x h0 = {h0:.4g} cm"),
-        (x[:, 2] < 0.0, "particle below the wall z = 0"),
-    )
-    for bad, what in checks:
-        if bad.any():
-            i = int(np.argmax(bad))
-            return (f"{what} at t = {t:.6g} us: particle {particle_id[i]} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
-                    f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
-    return None
+    check, i = first_bad_particle(x, v, rho, e, h, h0)
+    if check < 0:
+        return None
+    what = BAD_STATES[check] + (f" = {h0:.4g} cm" if check == 2 else "")
+    return (f"{what} at t = {t:.6g} us: particle {particle_id[i]} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
+            f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
 
 
 def run(case: Case, out_dir, quiet: bool = False) -> dict:
@@ -133,9 +162,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             # cores the Numba kernels need.)
             # Verlet list: pairs within h_I + h_J + skin at the last build stay complete
             # while 2(largest displacement + largest growth of h) < skin; then rebuild.
-            moved = 0.0 if x_build is None else float(np.sqrt(((x - x_build) ** 2).sum(axis=1)).max())
-            grown = 0.0 if h_build is None else float(np.maximum(h - h_build, 0.0).max())
-            rebuild = x_build is None or 2.0 * (moved + grown) >= skin
+            rebuild = x_build is None or 2.0 * verlet_drift(x, x_build, h, h_build) >= skin
             if rebuild:
                 h_max = float(h.max())
                 reach = SUPPORT * h_max + skin

@@ -213,3 +213,21 @@ def test_viscosity_switch_lets_the_liquid_spread(tmp_path):
         kept[switch] = e["energy.kinetic"].iloc[-1] / e["energy.kinetic"].iloc[0]
         assert s["status"] == "complete" and abs(s["energy_relative_error"]) < 0.01
     assert kept["morris_monaghan"] > 1.3 * kept["none"]
+
+
+def test_blow_up_diagnosis_names_the_first_bad_particle():
+    from sph.run import _diagnose
+
+    n = 5
+    x = np.zeros((n, 3)) + 0.1
+    v = np.zeros((n, 3))
+    rho, e, h = np.full(n, 2.5), np.zeros(n), np.full(n, 0.06)
+    ids = np.array([10, 11, 12, 13, 14])
+    assert _diagnose(x, v, rho, e, h, 0.06, 1.0, ids) is None
+    rho[3] = 0.0
+    x[2, 2] = -0.01
+    # Checks run in order (non-finite, density, h, wall): the density one fires first.
+    msg = _diagnose(x, v, rho, e, h, 0.06, 1.0, ids)
+    assert msg.startswith("density <= 0 at t = 1 us: particle 13")
+    v[4, 0] = np.nan
+    assert _diagnose(x, v, rho, e, h, 0.06, 1.0, ids).startswith("non-finite state at t = 1 us: particle 14")
