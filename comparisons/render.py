@@ -64,6 +64,14 @@ def _bounds(frames):
     return reach, max(hi[2], 0.0)
 
 
+def _save_frame(fig, path):
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
 def _frame_name(t):
     return f"fig6_t{t:05.1f}us.png"
 
@@ -126,9 +134,7 @@ def _render_matplotlib(frames, out_dir, scalar):
         ax.set_title(f"t = {t:g} µs")
         fig.colorbar(sc, ax=ax, shrink=0.6, label=label)
         path = Path(out_dir) / _frame_name(t)
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save_frame(fig, path))
     return paths
 
 
@@ -184,9 +190,7 @@ def _render_fem(fem_frames, out_dir, scalar, reach, top):
         if nodal is not None:
             fig.colorbar(coll, ax=ax, shrink=0.8, label=label)
         path = Path(out_dir) / _fem_frame_name(t)
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save_frame(fig, path))
     return paths
 
 

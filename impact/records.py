@@ -138,9 +138,6 @@ class RunRecordWriter:
             shutil.rmtree(old, ignore_errors=True)
         return self.out_dir
 
-    def abandon(self):
-        shutil.rmtree(self.tmp_dir, ignore_errors=True)
-
 
 def read_summary(run_dir) -> dict:
     run_dir = Path(run_dir)

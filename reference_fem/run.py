@@ -19,13 +19,13 @@ from impact.case import Case
 from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
 from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
+from impact.schedule import OutputTimes
 
 from .contact import apply_constraints
 from .forces import bulk_viscosity, nodal_forces, node_element_lists
 from .mesh import AxisymmetricMesh, build_mesh
 from .operators import element_geometry, strain_rates, volume_rate
 
-TIME_EPS = 1e-9
 
 
 class ProbePoint:
@@ -104,8 +104,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
     probes = [ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes]
 
     writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"))
-    targets = sorted(set(case["fem.snapshots"]) | {t_end})
-    pending = list(case["fem.snapshots"])
+    times = OutputTimes(t_end, case["fem.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
     hourglass_energy = 0.0
     contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
@@ -153,14 +152,14 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             internal = float((E * V0).sum())
             if energy0 is None:
                 energy0 = kinetic + internal + hourglass_energy + contact_energy
-            snap_now = bool(pending) and abs(pending[0] - t) < TIME_EPS
-            last = t >= t_end - TIME_EPS
+            snap_now = times.snapshot_due(t)
+            last = times.finished(t)
             if step % every == 0 or snap_now or last:
                 writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
                                                 hourglass_energy, contact_energy, wall_force))
             if snap_now:
                 _snapshot(writer, t, x, v_now, p, rho, conn, n_nodes)
-                pending.pop(0)
+                times.snapshot_taken()
             if not (np.isfinite(x).all() and np.isfinite(v_now).all() and np.isfinite(E).all()):
                 bad = int(np.argmax(~np.isfinite(E))) if not np.isfinite(E).all() else -1
                 raise FloatingPointError(f"non-finite state at t = {t:.6g} us (element {bad})")
@@ -170,9 +169,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             signal = q2 * c + q1 * q1 * length * np.abs(np.minimum(vol_rate, 0.0))
             speed = signal + np.sqrt(signal**2 + c**2)
             dt = dt_scale * case["fem.courant"] * float(np.min(length[speed > 0] / speed[speed > 0]))
-            target = next(tt for tt in targets if tt > t + TIME_EPS)
-            remaining = target - t
-            dt = remaining if dt >= remaining else (0.5 * remaining if 2 * dt > remaining else dt)
+            dt, t_next = times.step(t, dt)
             dt_mean = 0.5 * (dt_prev + dt)
             v_half += dt_mean * acc
             v_free = v_half.copy()
@@ -189,7 +186,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             volume_old = volume
             volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
             E = energy_update(E, V0, volume_old, volume, p, q, m_el / volume, viscous_work, eos)
-            t = target if abs(target - (t + dt)) < TIME_EPS else t + dt
+            t = t_next
             step += 1
             dt_prev = dt
             advance(bar, t, step, dt)

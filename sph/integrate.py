@@ -32,17 +32,6 @@ def cfl_time_step(h, c, mu_max, acc, courant, alpha, beta):
     return courant * min(dt_cfl, dt_force)
 
 
-def clamp_to_target(t, dt, target):
-    """Shorten Δt so the run lands exactly on `target` (a snapshot or the end time),
-    splitting the remainder in two rather than leaving a sliver of a step."""
-    remaining = target - t
-    if dt >= remaining:
-        return remaining
-    if 2.0 * dt > remaining:
-        return 0.5 * remaining
-    return dt
-
-
 @njit(cache=True)
 def energy_update(e, rho_old, rho_new, p_old, rho_dot, heating, dt, par):
     """e^{n+1} from de/dt = (p/ρ²)ρ̇ + q with p/ρ² averaged over the step (trapezoid).

@@ -181,14 +181,3 @@ def build_layout(case: Case) -> Layout:
         desc = f"{kind}: {n_layers} layers x {len(xy)} particles, spacing {spacing:.5g} cm, Voronoi masses"
     areas = voronoi_areas(xy, R)
     return _stack(xy, ring, areas, n_layers, H, rho0, desc)
-
-
-def estimated_particles(case: Case) -> int:
-    """Particle count of a layout, estimated without building it (for memory checks)."""
-    R, H = case.radius, case.height
-    k = case["sph.resolution"]
-    if case["sph.layout"] == "paper":
-        spacing = PAPER_MODEL["ring_spacing"] / k
-    else:
-        spacing = (case["sph.spacing"] or R / 5.5) / k
-    return int(math.pi * R * R * H / spacing ** 3) + 1

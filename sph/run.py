@@ -20,17 +20,15 @@ from impact.case import Case
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, RunRecordWriter
+from impact.schedule import OutputTimes
 
-from .integrate import cfl_time_step, clamp_to_target, energy_update
+from .integrate import cfl_time_step, energy_update
 from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
 from .neighbours import build_cells, neighbour_list
 from .rates import (continuity_and_heating_rates, momentum_rate, smoothing_length_rate,
                     summation_density, viscosity_switch_rate)
 from .wall import mirror_sources, mirrored_velocity, with_ghosts
-
-TIME_EPS = 1e-9  # µs; times closer than this are the same instant
-
 
 @dataclasses.dataclass
 class ProbeParticles:
@@ -143,8 +141,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     probe_table = ProbeTable(probes)
 
     writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"))
-    targets = sorted({tt for tt in case["sph.snapshots"]} | {t_end})
-    pending_snaps = list(case["sph.snapshots"])
+    times = OutputTimes(t_end, case["sph.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
     skin = case["sph.neighbour_skin"] * h0
     x_build = h_build = None
@@ -194,8 +191,8 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
                                                  kid, alpha_g, beta_g, eta2, viscosity)
             v_now = v_half + 0.5 * dt_prev * acc
 
-            snap_now = bool(pending_snaps) and abs(pending_snaps[0] - t) < TIME_EPS
-            last = t >= t_end - TIME_EPS
+            snap_now = times.snapshot_due(t)
+            last = times.finished(t)
             kinetic = 0.5 * float((m[:, None] * v_now * v_now).sum())
             internal = float((m * e).sum())
             if energy0 is None:
@@ -209,7 +206,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
                 writer.add_snapshot(t, x[k], {"pressure": p[k], "density": rho[k], "velocity": v_now[k],
                                               "h": h[k], "mass": m[k], "internal_energy": e[k],
                                               "av_alpha": alpha[k], "particle_id": particle_id[k]})
-                pending_snaps.pop(0)
+                times.snapshot_taken()
             bad = _diagnose(x, v_now, rho, e, h, h0, t, particle_id)
             if bad:
                 raise BlowUp(bad)
@@ -219,8 +216,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             dt = cfl_time_step(h, c, mu_max, acc, courant, alpha, beta)
             if not (dt > 0.0 and math.isfinite(dt)):
                 raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {step}")
-            target = next(tt for tt in targets if tt > t + TIME_EPS)
-            dt = clamp_to_target(t, dt, target)
+            dt, t_next = times.step(t, dt)
             v_half += 0.5 * (dt_prev + dt) * acc
             vg = mirrored_velocity(src, v_half, vg)
             rho_dot, rho_dot_wall, heating = continuity_and_heating_rates(
@@ -239,7 +235,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             e = energy_update(e, rho, rho_new, p, rho_dot, heating, dt, eos)
             if not use_summation:
                 rho = rho_new
-            t = target if abs(target - (t + dt)) < TIME_EPS else t + dt
+            t = t_next
             step += 1
             dt_prev = dt
             dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)

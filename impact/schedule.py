@@ -1,0 +1,36 @@
+"""The times a run must land on exactly: its snapshots and its end (SPEC §3).
+
+Both solvers shorten their stable Δt to hit these instants, so snapshots and the last
+history row sit at the requested times and two runs of a case share them.
+"""
+from __future__ import annotations
+
+TIME_EPS = 1e-9  # µs; times closer than this are the same instant
+
+
+class OutputTimes:
+    def __init__(self, t_end: float, snapshots):
+        self.t_end = t_end
+        self.pending = sorted(snapshots)
+        self.targets = sorted(set(self.pending) | {t_end})
+
+    def snapshot_due(self, t: float) -> bool:
+        return bool(self.pending) and abs(self.pending[0] - t) < TIME_EPS
+
+    def snapshot_taken(self):
+        self.pending.pop(0)
+
+    def finished(self, t: float) -> bool:
+        return t >= self.t_end - TIME_EPS
+
+    def step(self, t: float, dt: float) -> tuple[float, float]:
+        """(Δt, t + Δt) with Δt shortened to land exactly on the next target, the remainder
+        split in two rather than leaving a sliver of a step."""
+        target = next(tt for tt in self.targets if tt > t + TIME_EPS)
+        remaining = target - t
+        if dt >= remaining:
+            dt = remaining
+        elif 2.0 * dt > remaining:
+            dt = 0.5 * remaining
+        t_next = target if abs(target - (t + dt)) < TIME_EPS else t + dt
+        return dt, t_next
