@@ -23,7 +23,7 @@ CASE = ROOT / "cases" / "paper.toml"
 # (label, command module, extra arguments, simulated µs): short runs where the full one is long.
 SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
             ("sph res 2", ["--resolution", "2", "--t-end", "2"]),
-            ("sph res 4", ["--resolution", "4", "--t-end", "0.2"])]
+            ("sph res 4", ["--resolution", "4", "--t-end", "0.5"])]
 FEM_RUNS = [("fem 0.01 cm", ["--t-end", "10"]),
             ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025", "--t-end", "0.5"])]
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # Index of each parameter in the array passed to the kernels.
 RHO0, C0, S1, S2, S3, GAMMA0, A_COEF, P_CUT = range(8)
@@ -83,11 +83,11 @@ def gruneisen_sound_speed(rho, E, par):
     return math.sqrt(max(c2, 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def pressure_and_sound_speed(rho, e, par, p_out, c_out):
     """Vectorised EOS over particles/elements: e is specific internal energy (per mass)."""
     rho0 = par[RHO0]
-    for i in range(rho.shape[0]):
+    for i in prange(rho.shape[0]):
         E = rho0 * e[i]
         p_out[i] = gruneisen_pressure(rho[i], E, par)
         c_out[i] = gruneisen_sound_speed(rho[i], E, par)

@@ -1,13 +1,22 @@
-"""Neighbour search: a cell list rebuilt every step, then a CSR neighbour list (SPEC §4).
+"""Neighbour search: a cell list, then a CSR half neighbour list (SPEC §4).
 
-Cells are cubes of side 2·h_max, so every partner of a particle within its support lies in
-the 27 cells around it: O(N). The list is built in gather form (each particle lists its own
-partners, in a fixed order), which keeps the rate kernels race-free and deterministic.
+Cells are cubes of side 2·h_max (plus the Verlet skin), so every partner of a particle within
+its support lies in the 27 cells around it: O(N). The list holds each pair once, under its
+lower index: the rate kernels evaluate a pair once and give both partners their terms
+(`rates`). It is built in a fixed order, so the kernels are deterministic.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def _cell_index(position, i, cell_size, origin, dims):
+    ix = int((position[i, 0] - origin[0]) / cell_size)
+    iy = int((position[i, 1] - origin[1]) / cell_size)
+    iz = int((position[i, 2] - origin[2]) / cell_size)
+    return (ix * dims[1] + iy) * dims[2] + iz
 
 
 @njit(cache=True)
@@ -28,10 +37,7 @@ def build_cells(position, cell_size):
     cell_of = np.empty(n, dtype=np.int64)
     count = np.zeros(n_cells + 1, dtype=np.int64)
     for i in range(n):
-        ix = int((position[i, 0] - origin[0]) / cell_size)
-        iy = int((position[i, 1] - origin[1]) / cell_size)
-        iz = int((position[i, 2] - origin[2]) / cell_size)
-        c = (ix * dims[1] + iy) * dims[2] + iz
+        c = _cell_index(position, i, cell_size, origin, dims)
         cell_of[i] = c
         count[c + 1] += 1
     for c in range(n_cells):
@@ -48,11 +54,24 @@ def build_cells(position, cell_size):
 
 @njit(cache=True, parallel=True)
 def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, order):
-    """Partners J ≠ I with |x_I − x_J| < h_I + h_J (= 2·h̄_IJ) for each I < n_query.
+    """Partners J > I with |x_I − x_J| < h_I + h_J (= 2·h̄_IJ) for each I < n_query.
 
-    `position` and `h` hold the queried particles first, then any others (wall ghosts).
+    `position` and `h` hold the queried particles first, then any others (wall ghosts, which
+    are thus partners of every queried particle near them and never query themselves).
     Returns (start, index): the partners of I are index[start[I]:start[I+1]].
     """
+    # When the queried particles are stored in cell order (the solver stores them so), every
+    # queried J in an earlier cell than I's has J < I: such a cell offers only its ghosts,
+    # which the counting sort lists after its queried particles. Skipping the rest halves
+    # the distance tests and leaves the list unchanged.
+    cell_sorted = True
+    previous = -1
+    for i in range(n_query):
+        c = _cell_index(position, i, cell_size, origin, dims)
+        if c < previous:
+            cell_sorted = False
+            break
+        previous = c
     count = np.zeros(n_query + 1, dtype=np.int64)
     for pass_ in range(2):
         if pass_ == 1:
@@ -66,14 +85,20 @@ def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, or
             cx = int((xi - origin[0]) / cell_size)
             cy = int((yi - origin[1]) / cell_size)
             cz = int((zi - origin[2]) / cell_size)
+            own = (cx * dims[1] + cy) * dims[2] + cz
             k = count[i] if pass_ == 1 else 0
             for ax in range(max(cx - 1, 0), min(cx + 2, dims[0])):
                 for ay in range(max(cy - 1, 0), min(cy + 2, dims[1])):
                     for az in range(max(cz - 1, 0), min(cz + 2, dims[2])):
                         c = (ax * dims[1] + ay) * dims[2] + az
-                        for s in range(cell_start[c], cell_start[c + 1]):
+                        first, end = cell_start[c], cell_start[c + 1]
+                        if cell_sorted and c < own:
+                            while end > first and order[end - 1] >= n_query:
+                                end -= 1
+                            first, end = end, cell_start[c + 1]
+                        for s in range(first, end):
                             j = order[s]
-                            if j == i:
+                            if j <= i:
                                 continue
                             dx = xi - position[j, 0]
                             dy = yi - position[j, 1]

@@ -1,8 +1,14 @@
 """The SPH rate equations (SPEC §2, §4) as Numba kernels: the momentum rate, and the
 continuity and heating rates in one pass (they share every pair quantity).
 
-All kernels run in gather form over the real particles I < n_real; partners J come from the
-CSR neighbour list and may be wall ghosts (J ≥ n_real). Pair quantities use h̄ = (h_I+h_J)/2.
+Each pair is evaluated once, from a half neighbour list (`neighbours.neighbour_list`: the
+partners J > I of each real particle I, wall ghosts J ≥ n_real included). Every pair term is
+symmetric or antisymmetric under I ↔ J, because pair quantities use the means h̄ = (h_I+h_J)/2,
+c̄, ρ̄, ᾱ, β̄: the term for I gives the term for J by swapping m_J for m_I (and the sign of
+∇W). Ghosts receive nothing. The pairs are split into `n_chunks` contiguous blocks of I of
+equal pair count; a block adds its terms into its own buffer, and the buffers are summed in
+block order: no two threads write one place, and the sums do not depend on thread timing.
+
 Arrays are plain: position x (M,3), velocity v (M,3), mass m, density rho, pressure p,
 sound speed c, smoothing length h, each of length M = n_real + n_ghosts.
 """
@@ -10,10 +16,16 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_dwdr_inv, kernel_value_inv
+
+
+def default_chunks() -> int:
+    """One block of pairs per Numba thread."""
+    return numba.get_num_threads()
 
 
 @njit(cache=True, inline="always")
@@ -54,8 +66,27 @@ def pair_geometry(x, h, i, j, kernel_id):
     return dx, dy, dz, r2, r, 0.5 * hsum, kernel_dwdr_inv(r * hinv, hinv, kernel_id)
 
 
+@njit(cache=True)
+def chunk_bounds(start, n_chunks):
+    """Block boundaries over I: block k is I in [bounds[k], bounds[k+1]), holding about
+    1/n_chunks of the pairs (the list's CSR offsets are its cumulative pair counts)."""
+    n = start.shape[0] - 1
+    bounds = np.empty(n_chunks + 1, dtype=np.int64)
+    bounds[0] = 0
+    total = start[n]
+    i = 0
+    for k in range(1, n_chunks):
+        target = total * k // n_chunks
+        while i < n and start[i] < target:
+            i += 1
+        bounds[k] = i
+    bounds[n_chunks] = n
+    return bounds
+
+
 @njit(cache=True, parallel=True)
-def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
+def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
+                  n_chunks):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (SPEC §2.2).
 
     The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
@@ -63,60 +94,90 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     `alpha`, `beta` are per-particle viscosity coefficients; a pair uses their means.
     Returns (acceleration, wall part of a_z, max |μ_IJ| per particle for the time step).
     """
-    acc = np.zeros((n_real, 3))
-    wall_az = np.zeros(n_real)
-    mu_max = np.zeros(n_real)
+    # Per block: a_x, a_y, a_z, wall a_z, max|μ|.
+    buf = np.zeros((n_chunks, n_real, 5))
     p_term, p_term_wall = pressure_terms(p, rho)
+    bounds = chunk_bounds(start, n_chunks)
+    for k in prange(n_chunks):
+        b = buf[k]
+        for i in range(bounds[k], bounds[k + 1]):
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            waz = 0.0
+            mmax = b[i, 4]
+            for s in range(start[i], start[i + 1]):
+                j = index[s]
+                dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
+                if dwdr == 0.0 or r == 0.0:
+                    continue
+                grad = dwdr / r                      # ∇_I W = grad·(x_I − x_J) = −∇_J W
+                dvx = v[i, 0] - v[j, 0]
+                dvy = v[i, 1] - v[j, 1]
+                dvz = v[i, 2] - v[j, 2]
+                vdotx = dvx * dx + dvy * dy + dvz * dz
+                ghost = j >= n_real
+                if ghost:
+                    term = p_term_wall[i] + p_term_wall[j]
+                else:
+                    term = p_term[i] + p_term[j]
+                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
+                visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
+                                                0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
+                                                0.5 * (beta[i] + beta[j]))
+                abs_mu = abs(mu)
+                mmax = max(mmax, abs_mu)
+                # The pair force per unit mass of each partner: a_I += m_J f, a_J −= m_I f.
+                coef = -(term + visc) * grad
+                fx = coef * dx
+                fy = coef * dy
+                fz = coef * dz
+                if viscosity > 0.0:
+                    kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                    fx += kv * dvx
+                    fy += kv * dvy
+                    fz += kv * dvz
+                ax += m[j] * fx
+                ay += m[j] * fy
+                az += m[j] * fz
+                if ghost:
+                    waz += m[j] * fz
+                else:
+                    b[j, 0] -= m[i] * fx
+                    b[j, 1] -= m[i] * fy
+                    b[j, 2] -= m[i] * fz
+                    b[j, 4] = max(b[j, 4], abs_mu)
+            b[i, 0] += ax
+            b[i, 1] += ay
+            b[i, 2] += az
+            b[i, 3] += waz
+            b[i, 4] = mmax
+    acc = np.empty((n_real, 3))
+    wall_az = np.empty(n_real)
+    mu_max = np.empty(n_real)
     for i in prange(n_real):
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        waz = 0.0
-        mmax = 0.0
-        for s in range(start[i], start[i + 1]):
-            j = index[s]
-            dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-            if dwdr == 0.0 or r == 0.0:
-                continue
-            grad = dwdr / r                      # ∇_I W = grad·(x_I − x_J)
-            dvx = v[i, 0] - v[j, 0]
-            dvy = v[i, 1] - v[j, 1]
-            dvz = v[i, 2] - v[j, 2]
-            vdotx = dvx * dx + dvy * dy + dvz * dz
-            ghost = j >= n_real
-            if ghost:
-                term = p_term_wall[i] + p_term_wall[j]
-            else:
-                term = p_term[i] + p_term[j]
-            inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
-            visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
-                                            0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
-                                            0.5 * (beta[i] + beta[j]))
-            mmax = max(mmax, abs(mu))
-            coef = -m[j] * (term + visc) * grad
-            fx = coef * dx
-            fy = coef * dy
-            fz = coef * dz
-            if viscosity > 0.0:
-                k = 2.0 * m[j] * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
-                fx += k * dvx
-                fy += k * dvy
-                fz += k * dvz
-            ax += fx
-            ay += fy
-            az += fz
-            if ghost:
-                waz += fz
-        acc[i, 0] = ax
-        acc[i, 1] = ay
-        acc[i, 2] = az
-        wall_az[i] = waz
-        mu_max[i] = mmax
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        sw = 0.0
+        mm = 0.0
+        for k in range(n_chunks):
+            sx += buf[k, i, 0]
+            sy += buf[k, i, 1]
+            sz += buf[k, i, 2]
+            sw += buf[k, i, 3]
+            mm = max(mm, buf[k, i, 4])
+        acc[i, 0] = sx
+        acc[i, 1] = sy
+        acc[i, 2] = sz
+        wall_az[i] = sw
+        mu_max[i] = mm
     return acc, wall_az, mu_max
 
 
 @njit(cache=True, parallel=True)
-def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity):
+def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
+                                 n_chunks):
     """Two rates in one pass over the pairs (they share every pair quantity):
 
     continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, returned with ρ̇_wall, its
@@ -129,65 +190,98 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
     sums over all particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the
     latter, particle by particle, in the closed-form energy update (`integrate.energy_update`).
     """
-    rho_dot = np.zeros(n_real)
-    rho_dot_wall = np.zeros(n_real)
-    heating = np.zeros(n_real)
+    # Per block: ρ̇, ρ̇ from the wall, heating. v_IJ·∇_I W_IJ = v_JI·∇_J W_JI, so each term
+    # of J is that of I with m_I in place of m_J.
+    buf = np.zeros((n_chunks, n_real, 3))
+    bounds = chunk_bounds(start, n_chunks)
+    for k in prange(n_chunks):
+        b = buf[k]
+        for i in range(bounds[k], bounds[k + 1]):
+            drho_i = 0.0
+            drho_wall = 0.0
+            heat_i = 0.0
+            for s in range(start[i], start[i + 1]):
+                j = index[s]
+                dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
+                if dwdr == 0.0 or r == 0.0:
+                    continue
+                dvx = v[i, 0] - v[j, 0]
+                dvy = v[i, 1] - v[j, 1]
+                dvz = v[i, 2] - v[j, 2]
+                vdotx = dvx * dx + dvy * dy + dvz * dz
+                compression = vdotx * (dwdr / r)
+                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
+                visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
+                                               0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
+                                               0.5 * (beta[i] + beta[j]))
+                heat = 0.5 * visc * compression
+                if viscosity > 0.0:
+                    kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                    heat -= 0.5 * kv * (dvx * dvx + dvy * dvy + dvz * dvz)
+                drho_i += m[j] * compression
+                heat_i += m[j] * heat
+                if j >= n_real:
+                    drho_wall += m[j] * compression
+                else:
+                    b[j, 0] += m[i] * compression
+                    b[j, 2] += m[i] * heat
+            b[i, 0] += drho_i
+            b[i, 1] += drho_wall
+            b[i, 2] += heat_i
+    rho_dot = np.empty(n_real)
+    rho_dot_wall = np.empty(n_real)
+    heating = np.empty(n_real)
     for i in prange(n_real):
-        acc = 0.0
-        acc_wall = 0.0
-        heat = 0.0
-        for s in range(start[i], start[i + 1]):
-            j = index[s]
-            dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-            if dwdr == 0.0 or r == 0.0:
-                continue
-            dvx = v[i, 0] - v[j, 0]
-            dvy = v[i, 1] - v[j, 1]
-            dvz = v[i, 2] - v[j, 2]
-            vdotx = dvx * dx + dvy * dy + dvz * dz
-            drho = m[j] * vdotx * (dwdr / r)
-            acc += drho
-            if j >= n_real:
-                acc_wall += drho
-            inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
-            visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
-                                           0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
-                                           0.5 * (beta[i] + beta[j]))
-            heat += 0.5 * visc * drho
-            if viscosity > 0.0:
-                k = 2.0 * m[j] * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
-                heat -= 0.5 * k * (dvx * dvx + dvy * dvy + dvz * dvz)
-        rho_dot[i] = acc
-        rho_dot_wall[i] = acc_wall
-        heating[i] = heat
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for k in range(n_chunks):
+            s0 += buf[k, i, 0]
+            s1 += buf[k, i, 1]
+            s2 += buf[k, i, 2]
+        rho_dot[i] = s0
+        rho_dot_wall[i] = s1
+        heating[i] = s2
     return rho_dot, rho_dot_wall, heating
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def smoothing_length_rate(h, rho, rho_dot):
     """ḣ = (h/3)∇·v = −h ρ̇/(3ρ) (SPEC §2.3), so h ∝ ρ^(−1/3)."""
     n = rho_dot.shape[0]
     out = np.empty(n)
-    for i in range(n):
+    for i in prange(n):
         out[i] = -h[i] * rho_dot[i] / (3.0 * rho[i])
     return out
 
 
 @njit(cache=True, parallel=True)
-def summation_density(x, m, h, n_real, start, index, kernel_id):
+def summation_density(x, m, h, n_real, start, index, kernel_id, n_chunks):
     """ρ_I = Σ_J m_J W_IJ including I itself (paper eq. 4), the optional density."""
-    out = np.zeros(n_real)
+    buf = np.zeros((n_chunks, n_real))
+    bounds = chunk_bounds(start, n_chunks)
+    for k in prange(n_chunks):
+        b = buf[k]
+        for i in range(bounds[k], bounds[k + 1]):
+            acc = m[i] * kernel_value_inv(0.0, 1.0 / h[i], kernel_id)
+            for s in range(start[i], start[i + 1]):
+                j = index[s]
+                dx = x[i, 0] - x[j, 0]
+                dy = x[i, 1] - x[j, 1]
+                dz = x[i, 2] - x[j, 2]
+                r = math.sqrt(dx * dx + dy * dy + dz * dz)
+                hinv = 2.0 / (h[i] + h[j])
+                w = kernel_value_inv(r * hinv, hinv, kernel_id)
+                acc += m[j] * w
+                if j < n_real:
+                    b[j] += m[i] * w
+            b[i] += acc
+    out = np.empty(n_real)
     for i in prange(n_real):
-        acc = m[i] * kernel_value_inv(0.0, 1.0 / h[i], kernel_id)
-        for s in range(start[i], start[i + 1]):
-            j = index[s]
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            dz = x[i, 2] - x[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            hinv = 2.0 / (h[i] + h[j])
-            acc += m[j] * kernel_value_inv(r * hinv, hinv, kernel_id)
-        out[i] = acc
+        total = 0.0
+        for k in range(n_chunks):
+            total += buf[k, i]
+        out[i] = total
     return out
 
 

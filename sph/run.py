@@ -14,7 +14,7 @@ import math
 import time
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from impact.case import Case
 from impact.eos import pressure_and_sound_speed
@@ -22,13 +22,13 @@ from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, RunRecordWriter
 from impact.schedule import OutputTimes
 
-from .integrate import cfl_time_step, energy_update
+from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
 from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
 from .neighbours import build_cells, neighbour_list
-from .rates import (continuity_and_heating_rates, momentum_rate, smoothing_length_rate,
+from .rates import (continuity_and_heating_rates, default_chunks, momentum_rate, smoothing_length_rate,
                     summation_density, viscosity_switch_rate)
-from .wall import mirror_sources, mirrored_velocity, with_ghosts
+from .wall import mirror_sources, mirrored_velocity, unilateral_wall_rate, with_ghosts
 
 @dataclasses.dataclass
 class ProbeParticles:
@@ -52,19 +52,12 @@ def resolve_probes(case: Case, layout: Layout) -> list[ProbeParticles]:
     return out
 
 
-def _radial(x, v):
-    r = np.hypot(x[:, 0], x[:, 1])
-    safe = np.where(r > 0.0, r, 1.0)
-    vr = np.where(r > 0.0, (x[:, 0] * v[:, 0] + x[:, 1] * v[:, 1]) / safe, 0.0)
-    return r, vr
-
-
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def verlet_drift(x, x_build, h, h_build):
     """Largest displacement plus largest growth of h since the neighbour list was built."""
     moved = 0.0
     grown = 0.0
-    for i in range(h.shape[0]):
+    for i in prange(h.shape[0]):   # max is exact: the parallel result is the serial one
         d = (x[i, 0] - x_build[i, 0]) ** 2 + (x[i, 1] - x_build[i, 1]) ** 2 + (x[i, 2] - x_build[i, 2]) ** 2
         moved = max(moved, d)
         grown = max(grown, h[i] - h_build[i])
@@ -76,6 +69,20 @@ class BlowUp(RuntimeError):
 
 
 BAD_STATES = ("non-finite state", "density <= 0", "h outside [0.1, 10] x h0", "particle below the wall z = 0")
+
+
+@njit(cache=True, parallel=True)
+def count_bad_particles(x, v, rho, e, h, h0):
+    """How many particles fail any check of BAD_STATES (one parallel pass; 0 nearly always)."""
+    bad = 0
+    for i in prange(rho.shape[0]):
+        sound = (np.isfinite(rho[i]) and np.isfinite(e[i]) and np.isfinite(x[i, 0]) and np.isfinite(x[i, 1])
+                 and np.isfinite(x[i, 2]) and np.isfinite(v[i, 0]) and np.isfinite(v[i, 1])
+                 and np.isfinite(v[i, 2]) and rho[i] > 0.0 and h[i] >= 0.1 * h0 and h[i] <= 10.0 * h0
+                 and x[i, 2] >= 0.0)
+        if not sound:
+            bad += 1
+    return bad
 
 
 @njit(cache=True)
@@ -100,9 +107,9 @@ def first_bad_particle(x, v, rho, e, h, h0):
 
 def _diagnose(x, v, rho, e, h, h0, t, particle_id):
     """First particle in a non-physical state, as a sentence; None if all are sound."""
-    check, i = first_bad_particle(x, v, rho, e, h, h0)
-    if check < 0:
+    if count_bad_particles(x, v, rho, e, h, h0) == 0:
         return None
+    check, i = first_bad_particle(x, v, rho, e, h, h0)
     what = BAD_STATES[check] + (f" = {h0:.4g} cm" if check == 2 else "")
     return (f"{what} at t = {t:.6g} us: particle {particle_id[i]} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
             f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
@@ -152,7 +159,11 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     status, message = "complete", ""
     energy0 = None
     dt_min, dt_max = math.inf, 0.0
+    # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
+    # thread timing), so a run is bitwise reproducible on the same machine and threads.
+    n_chunks = default_chunks()
     bar = None if quiet else progress_bar(t_end, "sph")
+    loop_start = time.perf_counter()
     try:
         while True:
             # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
@@ -163,8 +174,12 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             if rebuild:
                 h_max = float(h.max())
                 reach = SUPPORT * h_max + skin
-                # Store particles in cell order, so that neighbours sit close in memory.
-                perm = build_cells(x, reach)[3]
+                # Store particles in cell order, so that neighbours sit close in memory; the
+                # cells are those of the list below (particles and their wall images), which
+                # lets the neighbour search skip every earlier cell's particles.
+                images = x[mirror_sources(x, reach)] * np.array([1.0, 1.0, -1.0])
+                order = build_cells(np.concatenate((x, images)), reach)[3]
+                perm = order[order < n]
                 x, v_half, m, rho, e, h, alpha, acc = (a[perm] for a in (x, v_half, m, rho, e, h, alpha, acc))
                 particle_id = particle_id[perm]
                 position_of[particle_id] = np.arange(n)
@@ -180,7 +195,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
                 origin, dims, cell_start, order = build_cells(xg, reach)
                 start, index = neighbour_list(xg, hg + 0.5 * skin, n, reach, origin, dims, cell_start, order)
             if use_summation:
-                rho = summation_density(xg, mg, hg, n, start, index, kid)
+                rho = summation_density(xg, mg, hg, n, start, index, kid, n_chunks)
                 pressure_and_sound_speed(rho, e, eos, p, c)
                 xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
             # β scales with α so that the pair keeps the ratio av_beta/av_alpha.
@@ -188,13 +203,12 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             alpha_g = np.concatenate((alpha, alpha[src]))
             beta_g = np.concatenate((beta, beta[src]))
             acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, start, index,
-                                                 kid, alpha_g, beta_g, eta2, viscosity)
+                                                 kid, alpha_g, beta_g, eta2, viscosity, n_chunks)
             v_now = v_half + 0.5 * dt_prev * acc
 
             snap_now = times.snapshot_due(t)
             last = times.finished(t)
-            kinetic = 0.5 * float((m[:, None] * v_now * v_now).sum())
-            internal = float((m * e).sum())
+            kinetic, internal = kinetic_and_internal_energy(m, v_now, e)
             if energy0 is None:
                 energy0 = kinetic + internal
             if step % every == 0 or snap_now or last:
@@ -220,10 +234,10 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             v_half += 0.5 * (dt_prev + dt) * acc
             vg = mirrored_velocity(src, v_half, vg)
             rho_dot, rho_dot_wall, heating = continuity_and_heating_rates(
-                xg, vg, mg, rhog, cg, hg, n, start, index, kid, alpha_g, beta_g, eta2, viscosity)
+                xg, vg, mg, rhog, cg, hg, n, start, index, kid, alpha_g, beta_g, eta2, viscosity, n_chunks)
             # The wall only pushes (SPEC §4): a particle in tension is not held by it, so
             # its images change neither its density nor (energy_update) its energy.
-            rho_dot = np.where(p < 0.0, rho_dot - rho_dot_wall, rho_dot)
+            rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
             if switch:
                 alpha += dt * viscosity_switch_rate(alpha, alpha_min, alpha_max, case["sph.av_decay"],
                                                     h, c, rho, rho_dot)
@@ -249,16 +263,22 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             bar.close()
 
     wall_s = time.perf_counter() - wall_start
+    loop_s = time.perf_counter() - loop_start
+    # The half list holds each real pair once and each real–ghost pair once.
+    ghost_pairs = int(np.count_nonzero(index >= n))
     energy_now = kinetic + internal
     summary_extra = {
         "n_particles": n,
         "layout": layout.description,
         "spacing": layout.spacing,
         "h0": h0,
-        "particle_steps_per_s": n * step / wall_s if wall_s > 0 else 0.0,
+        # Throughput of the time loop (set-up, e.g. the Voronoi masses, excluded).
+        "loop_s": loop_s,
+        "particle_steps_per_s": n * step / loop_s if loop_s > 0 else 0.0,
+        "pairs_per_step": int(len(index)),
         "dt_min": dt_min if step else 0.0,
         "dt_max": dt_max,
-        "mean_neighbours": float(len(index)) / n,
+        "mean_neighbours": float(2 * len(index) - ghost_pairs) / n,
         "neighbour_builds": n_builds,
         "energy_initial": energy0,
         "energy_final": energy_now,
@@ -292,13 +312,52 @@ class ProbeTable:
         self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
 
 
+@njit(cache=True)
+def body_extent(x):
+    """(largest distance from the axis, largest height) of the particles: the shape columns."""
+    r2_max = 0.0
+    z_max = -math.inf
+    for i in range(x.shape[0]):
+        r2_max = max(r2_max, x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
+        z_max = max(z_max, x[i, 2])
+    return math.sqrt(r2_max), z_max
+
+
+@njit(cache=True)
+def probe_values(x, v, p, rho, point, ring, weight, r0):
+    """Per probe, the PROBE_QUANTITIES (p, ρ, u_r, v_r, v_z) of its particle, then their
+    ring means: two (n_probes, 5) arrays. `point` and `ring` are storage positions."""
+    n_probes = point.shape[0]
+    at_point = np.empty((n_probes, 5))
+    ring_mean = np.zeros((n_probes, 5))
+    for k in range(n_probes):
+        for s in range(-1, ring.shape[1]):
+            i = point[k] if s < 0 else ring[k, s]
+            r = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
+            vr = (x[i, 0] * v[i, 0] + x[i, 1] * v[i, 1]) / r if r > 0.0 else 0.0
+            if s < 0:
+                at_point[k, 0] = p[i]
+                at_point[k, 1] = rho[i]
+                at_point[k, 2] = r - r0[k]
+                at_point[k, 3] = vr
+                at_point[k, 4] = v[i, 2]
+            else:
+                w = weight[k, s]
+                ring_mean[k, 0] += w * p[i]
+                ring_mean[k, 1] += w * rho[i]
+                ring_mean[k, 2] += w * r
+                ring_mean[k, 3] += w * vr
+                ring_mean[k, 4] += w * v[i, 2]
+        ring_mean[k, 2] -= r0[k]
+    return at_point, ring_mean
+
+
 def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, wall_force):
-    r, vr = _radial(x, v)
-    i = position_of[table.index]
-    point = np.stack([p[i], rho[i], r[i] - table.r0, vr[i], v[i, 2]]).T.ravel()
-    ring, w = position_of[table.ring], table.weight
-    ring_mean = np.stack([(p[ring] * w).sum(1), (rho[ring] * w).sum(1), (r[ring] * w).sum(1) - table.r0,
-                          (vr[ring] * w).sum(1), (v[ring, 2] * w).sum(1)]).T.ravel()
+    # The probes' particles in one compiled pass; the shape in another.
+    point, ring_mean = probe_values(x, v, p, rho, position_of[table.index], position_of[table.ring],
+                                    table.weight, table.r0)
+    point, ring_mean = point.ravel(), ring_mean.ravel()
+    radius, height = body_extent(x)
     row = {"t": t}
     row.update(zip(table.columns, point.tolist()))
     row.update(zip(table.ring_columns, ring_mean.tolist()))
@@ -306,6 +365,6 @@ def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, inter
     row["energy.internal"] = internal
     row["energy.total"] = kinetic + internal
     row["wall.force"] = wall_force
-    row["shape.radius"] = float(r.max())
-    row["shape.height"] = float(x[:, 2].max())
+    row["shape.radius"] = radius
+    row["shape.height"] = height
     return row

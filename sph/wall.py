@@ -8,7 +8,7 @@ kernels drop tensile pressure in pairs with a ghost, so liquid in tension can li
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -28,7 +28,7 @@ def mirror_sources(position, reach):
     return src
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def with_ghosts(source, position, velocity, mass, rho, pressure, sound_speed, h):
     """Real particles followed by their mirror images: arrays of length N + len(source)."""
     n = position.shape[0]
@@ -40,13 +40,15 @@ def with_ghosts(source, position, velocity, mass, rho, pressure, sound_speed, h)
     p = np.empty(n + g)
     c = np.empty(n + g)
     hh = np.empty(n + g)
-    x[:n] = position
-    v[:n] = velocity
-    m[:n] = mass
-    r[:n] = rho
-    p[:n] = pressure
-    c[:n] = sound_speed
-    hh[:n] = h
+    for i in prange(n):
+        for d in range(3):
+            x[i, d] = position[i, d]
+            v[i, d] = velocity[i, d]
+        m[i] = mass[i]
+        r[i] = rho[i]
+        p[i] = pressure[i]
+        c[i] = sound_speed[i]
+        hh[i] = h[i]
     for k in range(g):
         i = source[k]
         x[n + k, 0] = position[i, 0]
@@ -63,14 +65,26 @@ def with_ghosts(source, position, velocity, mass, rho, pressure, sound_speed, h)
     return x, v, m, r, p, c, hh
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def mirrored_velocity(source, velocity, out):
     """Refresh the ghosts' velocities (rows N.. of `out`) after a velocity update."""
     n = velocity.shape[0]
-    out[:n] = velocity
+    for i in prange(n):
+        for d in range(3):
+            out[i, d] = velocity[i, d]
     for k in range(source.shape[0]):
         i = source[k]
         out[n + k, 0] = velocity[i, 0]
         out[n + k, 1] = velocity[i, 1]
         out[n + k, 2] = -velocity[i, 2]
+    return out
+
+
+@njit(cache=True, parallel=True)
+def unilateral_wall_rate(rate, rate_from_wall, pressure):
+    """The wall only pushes (SPEC §4): for a particle in tension (p < 0) the wall images'
+    part of a rate is taken out, so the wall neither holds it nor changes its density."""
+    out = np.empty_like(rate)
+    for i in prange(rate.shape[0]):
+        out[i] = rate[i] - rate_from_wall[i] if pressure[i] < 0.0 else rate[i]
     return out

@@ -176,12 +176,39 @@ def test_momentum_equation_reproduces_a_pressure_gradient():
     v = np.zeros((N, 3))
     origin, dims, cs, order = build_cells(x, 2 * h.max())
     start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
-    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0)
+    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0, 2)
     interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
     # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
     # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
     assert acc[interior, 2] == pytest.approx(-g / rho0, rel=0.05)
     assert np.abs(acc[interior, :2]).max() < 1e-10
+
+
+@pytest.mark.parametrize("cell_ordered", [True, False])
+def test_half_neighbour_list_holds_every_pair_once(cell_ordered):
+    """The list contract the pair-symmetric kernels rely on: every pair of queried particles
+    with |x_I − x_J| < h_I + h_J appears exactly once, under the lower index, and every
+    (queried, other) pair under the queried one; nothing else. Checked against brute force,
+    with the queried particles stored in cell order (the skip of earlier cells applies) and
+    shuffled (it must not)."""
+    rng = np.random.default_rng(7)
+    n_query, n_other = 400, 80
+    x = rng.random((n_query + n_other, 3))
+    h = 0.06 + 0.03 * rng.random(n_query + n_other)
+    reach = 2 * h.max()
+    if cell_ordered:
+        order = build_cells(x, reach)[3]
+        real = order[order < n_query]
+        x = np.concatenate((x[real], x[n_query:]))
+        h = np.concatenate((h[real], h[n_query:]))
+    origin, dims, cs, order = build_cells(x, reach)
+    start, index = neighbour_list(x, h, n_query, reach, origin, dims, cs, order)
+    listed = {(i, int(j)) for i in range(n_query) for j in index[start[i]:start[i + 1]]}
+    assert len(listed) == len(index)                       # no pair twice
+    d = np.linalg.norm(x[:n_query, None, :] - x[None, :, :], axis=2)
+    close = d < h[:n_query, None] + h[None, :]
+    expected = {(i, j) for i, j in zip(*np.nonzero(close)) if j > i}
+    assert listed == expected
 
 
 def test_viscosity_switch_relaxes_to_its_balance():
