@@ -7,6 +7,7 @@ lower index: the rate kernels evaluate a pair once and give both partners their 
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -52,14 +53,44 @@ def build_cells(position, cell_size):
     return origin, dims, cell_start, order
 
 
-@njit(cache=True, parallel=True)
-def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, order):
+def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, order, expected_pairs=0):
     """Partners J > I with |x_I − x_J| < h_I + h_J (= 2·h̄_IJ) for each I < n_query.
 
     `position` and `h` hold the queried particles first, then any others (wall ghosts, which
     are thus partners of every queried particle near them and never query themselves).
     Returns (start, index): the partners of I are index[start[I]:start[I+1]].
+
+    The search runs once when `expected_pairs` (e.g. the last list's length) leaves room
+    enough; otherwise a first pass counts, and a second fills exactly.
     """
+    n_blocks = max(1, min(n_query, 4 * numba.get_num_threads()))
+    if expected_pairs > 0:
+        # Room for 25 % more pairs than expected, shared among the blocks by particle count.
+        room = np.full(n_blocks, int(1.25 * expected_pairs / n_blocks) + 64, dtype=np.int64)
+    else:
+        room = np.zeros(n_blocks, dtype=np.int64)
+    start, index, fits = _search(position, h, n_query, cell_size, origin, dims, cell_start, order, room)
+    if not fits:
+        bounds = _block_bounds(n_query, n_blocks)
+        room = start[bounds[1:]] - start[bounds[:-1]]   # the exact pairs of each block
+        start, index, fits = _search(position, h, n_query, cell_size, origin, dims, cell_start, order, room)
+    return start, index
+
+
+@njit(cache=True)
+def _block_bounds(n, n_blocks):
+    bounds = np.empty(n_blocks + 1, dtype=np.int64)
+    for k in range(n_blocks + 1):
+        bounds[k] = n * k // n_blocks
+    return bounds
+
+
+@njit(cache=True, parallel=True)
+def _search(position, h, n_query, cell_size, origin, dims, cell_start, order, room):
+    """One pass of the search. Block k of the queried particles writes its pairs into its own
+    stretch of `room[k]` entries, then the stretches are closed up into one CSR list.
+    Returns (start, index, fits); when a block ran out of room, fits is False and only
+    `start` (the counts) is valid."""
     # When the queried particles are stored in cell order (the solver stores them so), every
     # queried J in an earlier cell than I's has J < I: such a cell offers only its ghosts,
     # which the counting sort lists after its queried particles. Skipping the rest halves
@@ -72,21 +103,23 @@ def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, or
             cell_sorted = False
             break
         previous = c
+    n_blocks = room.shape[0]
+    bounds = _block_bounds(n_query, n_blocks)
+    offset = np.zeros(n_blocks + 1, dtype=np.int64)
+    for k in range(n_blocks):
+        offset[k + 1] = offset[k] + room[k]
+    index = np.empty(offset[n_blocks], dtype=np.int32)   # 4 bytes a pair: memory
     count = np.zeros(n_query + 1, dtype=np.int64)
-    for pass_ in range(2):
-        if pass_ == 1:
-            for i in range(n_query):
-                count[i + 1] += count[i]
-            index = np.empty(count[n_query], dtype=np.int32)   # 4 bytes a pair: memory
-        else:
-            index = np.empty(0, dtype=np.int32)
-        for i in prange(n_query):
+    for blk in prange(n_blocks):
+        w = offset[blk]
+        end_room = offset[blk + 1]
+        for i in range(bounds[blk], bounds[blk + 1]):
             xi, yi, zi, hi = position[i, 0], position[i, 1], position[i, 2], h[i]
             cx = int((xi - origin[0]) / cell_size)
             cy = int((yi - origin[1]) / cell_size)
             cz = int((zi - origin[2]) / cell_size)
             own = (cx * dims[1] + cy) * dims[2] + cz
-            k = count[i] if pass_ == 1 else 0
+            k = 0
             for ax in range(max(cx - 1, 0), min(cx + 2, dims[0])):
                 for ay in range(max(cy - 1, 0), min(cy + 2, dims[1])):
                     for az in range(max(cz - 1, 0), min(cz + 2, dims[2])):
@@ -105,9 +138,23 @@ def neighbour_list(position, h, n_query, cell_size, origin, dims, cell_start, or
                             dz = zi - position[j, 2]
                             reach = hi + h[j]
                             if dx * dx + dy * dy + dz * dz < reach * reach:
-                                if pass_ == 1:
-                                    index[k] = np.int32(j)
+                                if w < end_room:
+                                    index[w] = np.int32(j)
+                                w += 1
                                 k += 1
-            if pass_ == 0:
-                count[i + 1] = k
-    return count, index
+            count[i + 1] = k
+    for i in range(n_query):
+        count[i + 1] += count[i]
+    fits = True
+    for blk in range(n_blocks):
+        if count[bounds[blk + 1]] - count[bounds[blk]] > room[blk]:
+            fits = False
+    if not fits:
+        return count, index[:0], False
+    # Close up the stretches, left to right (each moves left, so a forward copy is safe).
+    for blk in range(1, n_blocks):
+        src = offset[blk]
+        dst = count[bounds[blk]]
+        for s in range(count[bounds[blk + 1]] - dst):
+            index[dst + s] = index[src + s]
+    return count, index[:count[n_query]], True

@@ -153,6 +153,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     skin = case["sph.neighbour_skin"] * h0
     x_build = h_build = None
     n_builds = 0
+    expected_pairs = 0   # the last list's length: room for the next one-pass search
     acc = np.zeros((n, 3))
     particle_id = np.arange(n, dtype=np.int64)   # the layout's index of each stored particle
     position_of = np.arange(n, dtype=np.int64)   # where each layout particle is stored now
@@ -193,7 +194,9 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             if rebuild:
                 start = index = None   # free the old list before the new one is built
                 origin, dims, cell_start, order = build_cells(xg, reach)
-                start, index = neighbour_list(xg, hg + 0.5 * skin, n, reach, origin, dims, cell_start, order)
+                start, index = neighbour_list(xg, hg + 0.5 * skin, n, reach, origin, dims, cell_start, order,
+                                              expected_pairs)
+                expected_pairs = len(index)
             if use_summation:
                 rho = summation_density(xg, mg, hg, n, start, index, kid, n_chunks)
                 pressure_and_sound_speed(rho, e, eos, p, c)

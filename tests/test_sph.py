@@ -209,6 +209,11 @@ def test_half_neighbour_list_holds_every_pair_once(cell_ordered):
     close = d < h[:n_query, None] + h[None, :]
     expected = {(i, j) for i, j in zip(*np.nonzero(close)) if j > i}
     assert listed == expected
+    # The one-pass search (room from an expected count, ample or far too small) must give
+    # the very same list as the counting search.
+    for expected_pairs in (len(index), 1):
+        start2, index2 = neighbour_list(x, h, n_query, reach, origin, dims, cs, order, expected_pairs)
+        assert np.array_equal(start2, start) and np.array_equal(index2, index)
 
 
 def test_viscosity_switch_relaxes_to_its_balance():
