@@ -23,7 +23,8 @@ CASE = ROOT / "cases" / "paper.toml"
 # (label, command module, extra arguments, simulated µs): short runs where the full one is long.
 SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
             ("sph res 2", ["--resolution", "2", "--t-end", "2"]),
-            ("sph res 4", ["--resolution", "4", "--t-end", "0.5"])]
+            ("sph res 4", ["--resolution", "4", "--t-end", "0.5"]),
+            ("sph paper 90us", ["--resolution", "1"])]
 FEM_RUNS = [("fem 0.01 cm", ["--t-end", "10"]),
             ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025", "--t-end", "0.5"])]
 
@@ -62,7 +63,7 @@ def main():
                 else:
                     row.update(elements=s["n_elements"], element_steps_per_s=s["element_steps_per_s"])
                 rows.append(row)
-    sph = [r for r in rows if "particles" in r]
+    sph = [r for r in rows if "particles" in r and r["run"] != "sph paper 90us"]
     if len(sph) >= 2:
         # Memory per particle from the growth of peak RSS between the smallest and largest run.
         a, b = sph[0], sph[-1]
@@ -81,10 +82,31 @@ def main():
         print(f"{r['run']:<15}{size:>9}{r['steps']:>7}{nb:>6}{rate:>10.3g}{pairs:>10}{r['wall_s']:>8.2f}{cold:>8}{r['peak_rss_mb']:>8.0f}")
     if per_particle is not None:
         print(f"memory per particle (RSS growth {sph[0]['run']} → {sph[-1]['run']}): {per_particle:.0f} bytes")
+    targets = _targets(rows, per_particle)
+    for name, value, limit, met in targets:
+        print(f"target {name}: {value:.3g} (limit {limit:g}) {'met' if met else 'NOT met'}")
     out = ROOT / "reports" / "bench"
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps({"machine": machine, "runs": rows,
-                                                "bytes_per_particle": per_particle}, indent=1) + "\n")
+                                                "bytes_per_particle": per_particle,
+                                                "targets": [dict(zip(("target", "value", "limit", "met"), t))
+                                                            for t in targets]}, indent=1) + "\n")
+
+
+def _targets(rows, per_particle):
+    """SPEC §9 targets that these runs measure: (name, value, limit, met)."""
+    by = {r["run"]: r for r in rows}
+    out = []
+    if "sph paper 90us" in by:
+        wall = by["sph paper 90us"]["wall_s"]
+        out.append(("SPH paper case to 90 us, wall s", wall, 10.0, wall <= 10.0))
+    big = [r for r in rows if r.get("particles", 0) >= 90_000]
+    if big:
+        rate = big[0]["particle_steps_per_s"]
+        out.append(("SPH particle-steps/s at >= 90k particles", rate, 1e6, rate >= 1e6))
+    if per_particle is not None:
+        out.append(("SPH bytes per particle", per_particle, 1024.0, per_particle <= 1024.0))
+    return out
 
 
 if __name__ == "__main__":
