@@ -7,6 +7,9 @@ STAMP   := $(VENV)/.installed
 CASE    := cases/paper.toml
 RUNS    := runs/paper
 REPORT  := reports/paper
+# Extra solver options for the runs below (e.g. SPH_ARGS="--checkpoint-every 500").
+SPH_ARGS ?=
+FEM_ARGS ?=
 
 IMPACT_SRC      := $(wildcard impact/*.py)
 SPH_SRC         := $(wildcard sph/*.py)
@@ -35,24 +38,25 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 # A run's stamp is written only when the solver exits 0 (status "complete", or for the FEM
-# "element_inverted", its normal end), so a failed or interrupted run is never taken as done.
+# "element_inverted", its normal end), so a failed, interrupted or killed run is never taken
+# as done, and the next `make report` runs it again.
 $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m sph run $(CASE) --out $(RUNS)/sph
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph $(SPH_ARGS)
 	touch $@
 
 # The finest SPH resolution the comparison gates use: resolution 2 over the FEM's window.
 $(RUNS)/sph_res2.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res2 --resolution 2 --t-end 10.95
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res2 --resolution 2 --t-end 10.95 $(SPH_ARGS)
 	touch $@
 
 $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem $(FEM_ARGS)
 	touch $@
 
 RUN_STAMPS := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/fem.done

@@ -100,6 +100,9 @@ PARAMETERS: dict[str, Parameter] = {
     "sph.neighbour_skin": P("dimensionless", 0.1, "Verlet skin of the neighbour list, in units of h0 (0: rebuild every step)",
                             _nonnegative, "a number >= 0"),
     "sph.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
+    "sph.max_energy_error": P("dimensionless", 0.05,
+                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
+                              _positive, "a number > 0"),
     # --- FEM reference settings (reference_fem/) ---
     "fem.element_size": P("length", 0.01, "element size of the r–z mesh", _positive, "a length > 0"),
     "fem.refine": P("int", 1, "element size divided by this factor", _positive, "an integer >= 1"),
@@ -113,6 +116,9 @@ PARAMETERS: dict[str, Parameter] = {
                           _nonnegative, "a number >= 0"),
     "fem.uniaxial_strain": P("bool", False, "hold v_r = 0 everywhere (a verification mode: 1D strain)"),
     "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
+    "fem.max_energy_error": P("dimensionless", 0.05,
+                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
+                              _positive, "a number > 0"),
 }
 SECTIONS = {"geometry", "impact", "material", "material.eos", "sph", "fem"}
 PROBE_KEYS = {"name": "str", "r": "length", "z": "length"}
@@ -350,3 +356,72 @@ def _check_consistency(values, where):
             if not (0 <= t <= t_end):
                 raise CaseError(f"{where}: key '{solver}.snapshots' has value {t!r} us; "
                                 f"allowed: times in [0, {solver}.t_end = {t_end}] us")
+
+
+# Planning figures for the memory check, with a margin over what `make bench` measures
+# (about 0.9 kB per SPH particle, 0.6 kB per FEM element, beyond the interpreter's own).
+SPH_BYTES_PER_PARTICLE = 1500
+FEM_BYTES_PER_ELEMENT = 1000
+PAPER_PARTICLES = 1472
+
+
+def estimated_size(case: Case, solver: str) -> int:
+    """Particles (sph) or elements (fem) the case will make, estimated before allocating."""
+    R, H = case.radius, case.height
+    if solver == "sph":
+        k = case["sph.resolution"]
+        if case["sph.layout"] == "paper":
+            return PAPER_PARTICLES * k ** 3
+        spacing = (case["sph.spacing"] or R / 5.5) / k
+        return int(math.pi * R * R * H / spacing ** 3) + 1
+    size = case["fem.element_size"] / case["fem.refine"]
+    return math.ceil(R / size) * math.ceil(H / size)
+
+
+def available_memory() -> int:
+    """Bytes this process may still use: MemAvailable, capped by a cgroup limit if one is set."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            import os
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return 1 << 62
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit.isdigit():
+            avail = min(avail, int(limit))
+    except OSError:
+        pass
+    return avail
+
+
+def check_memory(case: Case, solver: str, available: int | None = None):
+    """CaseError naming the resolution key when the run would not fit in memory (SPEC §10)."""
+    available = available_memory() if available is None else available
+    size = estimated_size(case, solver)
+    if solver == "sph":
+        key, what, per = "sph.resolution", "particles", SPH_BYTES_PER_PARTICLE
+    else:
+        key, what, per = "fem.refine", "elements", FEM_BYTES_PER_ELEMENT
+    need = size * per
+    if need <= available:
+        return
+    # Size grows as factor³ (SPH) or factor² (FEM): the limit that would fit.
+    power = 3 if solver == "sph" else 2
+    shrink = (available / need) ** (1.0 / power)
+    if solver == "fem" and case["fem.refine"] == 1:
+        key, value = "fem.element_size", case["fem.element_size"]
+        allowed = f"fem.element_size >= {value / shrink:.3g} cm here"
+    else:
+        value = case[key]
+        allowed = f"{key} <= {max(int(value * shrink), 0)} here"
+    raise CaseError(f"{case.source}: key {key!r} has value {value}: about {size:.3g} {what}, which need about "
+                    f"{need / 1e9:.3g} GB, more than the {available / 1e9:.3g} GB available on this machine; "
+                    f"allowed: {allowed}")

@@ -1,14 +1,18 @@
 """The `run` command both solvers share (SPEC §8):
 `python -m SOLVER run CASE.toml --out DIR [--t-end US] [--<factor> K] [--set KEY=VALUE ...]`.
 
-A case error exits with status 2 before anything is written.
+Exit status: 0 when the run ends normally, 1 when it fails (a blow-up), 2 for a bad case or
+an unusable record to resume (nothing is written), 128 + the signal's number when a signal
+interrupted it (130 for Ctrl-C, 143 for SIGTERM; the record has a checkpoint).
 """
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from .case import CaseError, load_case, parse_override
+from .records import RecordError
 
 
 def run_command(argv, *, prog, solver, description, factor, factor_key, factor_help, load_runner,
@@ -29,6 +33,10 @@ def run_command(argv, *, prog, solver, description, factor, factor_key, factor_h
     run_p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help=f"override a dotted case key, e.g. {solver}.courant=0.2")
     run_p.add_argument("--quiet", action="store_true", help="no progress bar")
+    run_p.add_argument("--resume", action="store_true",
+                       help="continue the interrupted run in --out from its checkpoint (same case and options)")
+    run_p.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
+                       help="publish a resumable record every STEPS steps (default: only when interrupted)")
     args = parser.parse_args(argv)
     try:
         overrides = dict(parse_override(s) for s in args.set)
@@ -36,12 +44,17 @@ def run_command(argv, *, prog, solver, description, factor, factor_key, factor_h
             overrides[f"{solver}.t_end"] = parse_override(f"v={args.t_end}")[1]
         if getattr(args, factor) is not None:
             overrides[factor_key] = getattr(args, factor)
+        if args.checkpoint_every < 0:
+            raise CaseError(f"--checkpoint-every has value {args.checkpoint_every}; allowed: a number of steps >= 0")
         case = load_case(args.case, overrides)
-        summary = load_runner()(case, args.out, quiet=args.quiet)
-    except CaseError as exc:
+        summary = load_runner()(case, args.out, quiet=args.quiet, resume=args.resume,
+                                checkpoint_every=args.checkpoint_every)
+    except (CaseError, RecordError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(figure_of_merit(case, summary))
     if summary["status"] != "complete":
         print(f"  {summary['message']}", file=sys.stderr)
+    if summary["status"] == "interrupted" and summary.get("signal"):
+        return 128 + int(signal.Signals[summary["signal"]])
     return 0 if summary["status"] in ok_statuses else 1

@@ -7,6 +7,12 @@ so a directory named like the run always holds a finished record (of any status)
                    n_particles or n_elements/n_nodes, code_version, units, probes, ...
     history.csv    t, then <probe>.<qty>, globals energy.*, wall.force, shape.*
     snapshots/     one VTU per snapshot time and snapshots.pvd
+    checkpoint.npz only in an "interrupted" record: the solver state to `--resume` from
+
+While a run is going, no directory is named like it: a record of an earlier run there is moved
+aside when the new run starts (and deleted when it ends), so a run killed outright leaves no
+record that claims to be complete. A run may publish an "interrupted" record with a checkpoint
+as it goes (`--checkpoint-every`); the final record replaces it.
 """
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ import numpy as np
 from .units import RECORD_UNITS
 
 STATUSES = ("complete", "element_inverted", "failed", "interrupted")
+CHECKPOINT = "checkpoint.npz"
 SUMMARY_KEYS = ("method", "case", "case_hash", "status", "message", "t_reached", "steps",
                 "wall_s", "code_version", "units")
 PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
@@ -68,17 +75,49 @@ def _clean_json(obj):
 class RunRecordWriter:
     """Collects a run's history and snapshots; `finish` makes the record appear atomically."""
 
-    def __init__(self, out_dir, method: str, case_name: str, case_hash: str):
+    def __init__(self, out_dir, method: str, case_name: str, case_hash: str, resume: bool = False):
+        """A new record at `out_dir`; with `resume`, one that goes on from the interrupted
+        record there (its history rows and snapshots are kept; `checkpoint_state` has the
+        state to continue from)."""
         self.out_dir = Path(out_dir).resolve()
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp_dir = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
-        if self.tmp_dir.exists():
-            shutil.rmtree(self.tmp_dir)
-        (self.tmp_dir / "snapshots").mkdir(parents=True)
         self.method, self.case_name, self.case_hash = method, case_name, case_hash
         self.columns: list[str] | None = None
         self.rows: list[list[float]] = []
         self.snapshots: list[tuple[float, str]] = []
+        self.checkpoint_state: dict | None = None
+        self.previous_wall_s = 0.0
+        _remove_stale_partials(self.out_dir)
+        self.tmp_dir = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
+        if self.tmp_dir.exists():
+            shutil.rmtree(self.tmp_dir)
+        if resume:
+            self._take_over_interrupted()
+        else:
+            (self.tmp_dir / "snapshots").mkdir(parents=True)
+        # No directory named like the run while it runs (see the module docstring).
+        self.aside = None
+        if self.out_dir.exists():
+            self.aside = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
+            os.replace(self.out_dir, self.aside)
+
+    def _take_over_interrupted(self):
+        summary = read_summary(self.out_dir)
+        where = str(self.out_dir)
+        if summary["method"] != self.method:
+            raise RecordError(f"{where}: a {summary['method']!r} record; cannot resume it with the {self.method!r} solver")
+        if summary["status"] != "interrupted":
+            raise RecordError(f"{where}: status {summary['status']!r}; only an 'interrupted' record can be resumed")
+        if summary["case_hash"] != self.case_hash:
+            raise RecordError(f"{where}: made from another case or other settings (case_hash "
+                              f"{summary['case_hash']} there, {self.case_hash} now); resume with the same case "
+                              f"file and options")
+        self.checkpoint_state = read_checkpoint(self.out_dir)
+        self.previous_wall_s = float(summary.get("wall_s", 0.0))
+        history = read_history_rows(self.out_dir)
+        self.columns, self.rows = history if history is not None else (None, [])
+        self.snapshots = [(t, path.name) for t, path in read_snapshots(self.out_dir)]
+        shutil.copytree(self.out_dir, self.tmp_dir, ignore=shutil.ignore_patterns(CHECKPOINT))
 
     def add_history(self, row: dict):
         if self.columns is None:
@@ -100,43 +139,132 @@ class RunRecordWriter:
         meshio.write(self.tmp_dir / "snapshots" / name, mesh, binary=True)
         self.snapshots.append((t, name))
 
-    def _write_pvd(self):
+    def _write_pvd(self, directory: Path | None = None):
+        directory = directory or self.tmp_dir
         lines = ['<?xml version="1.0"?>',
                  '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
                  '  <Collection>']
         for t, name in self.snapshots:
             lines.append(f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(name)}/>')
         lines += ['  </Collection>', '</VTKFile>', '']
-        (self.tmp_dir / "snapshots" / "snapshots.pvd").write_text("\n".join(lines))
+        (directory / "snapshots" / "snapshots.pvd").write_text("\n".join(lines))
 
-    def _write_history(self):
-        with open(self.tmp_dir / "history.csv", "w", newline="") as fh:
+    def _write_history(self, directory: Path | None = None):
+        directory = directory or self.tmp_dir
+        with open(directory / "history.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(self.columns or ["t"])
             for row in self.rows:
                 writer.writerow([repr(float(v)) for v in row])
 
+    def _write_summary(self, directory: Path, status, message, t_reached, steps, wall_s, extra):
+        summary = {"method": self.method, "case": self.case_name, "case_hash": self.case_hash,
+                   "status": status, "message": message, "t_reached": float(t_reached),
+                   "steps": int(steps), "wall_s": float(self.previous_wall_s + wall_s),
+                   "code_version": code_version(), "units": RECORD_UNITS,
+                   "snapshot_times": [t for t, _ in self.snapshots]}
+        summary.update(extra)
+        text = json.dumps(_clean_json(summary), indent=2, default=_json_default)
+        (directory / "summary.json").write_text(text + "\n")
+
+    def _replace_record(self, directory: Path):
+        """Rename `directory` to the record's name, over whatever is there."""
+        old = None
+        if self.out_dir.exists():
+            old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}-swap")
+            os.replace(self.out_dir, old)
+        os.replace(directory, self.out_dir)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def checkpoint(self, message: str, t_reached: float, steps: int, wall_s: float, state: dict, **extra):
+        """Publish an "interrupted" record of the run so far, with `state` (arrays and numbers,
+        saved without pickling) to resume from; the run itself goes on."""
+        stage = self.out_dir.with_name(f".{self.out_dir.name}.checkpoint-{os.getpid()}")
+        if stage.exists():
+            shutil.rmtree(stage)
+        shutil.copytree(self.tmp_dir, stage)
+        self._write_history(stage)
+        self._write_pvd(stage)
+        _save_checkpoint(stage, state)
+        self._write_summary(stage, "interrupted", message, t_reached, steps, wall_s,
+                            dict(extra, checkpoint=CHECKPOINT))
+        self._replace_record(stage)
+
     def finish(self, status: str, message: str, t_reached: float, steps: int, wall_s: float,
-               **extra) -> Path:
+               checkpoint_state: dict | None = None, **extra) -> Path:
+        """Publish the record; an "interrupted" one may carry the state to resume from."""
         if status not in STATUSES:
             raise ValueError(f"status {status!r} not in {STATUSES}")
         self._write_history()
         self._write_pvd()
-        summary = {"method": self.method, "case": self.case_name, "case_hash": self.case_hash,
-                   "status": status, "message": message, "t_reached": float(t_reached),
-                   "steps": int(steps), "wall_s": float(wall_s), "code_version": code_version(),
-                   "units": RECORD_UNITS, "snapshot_times": [t for t, _ in self.snapshots]}
-        summary.update(extra)
-        text = json.dumps(_clean_json(summary), indent=2, default=_json_default)
-        (self.tmp_dir / "summary.json").write_text(text + "\n")
-        old = None
-        if self.out_dir.exists():
-            old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
-            os.replace(self.out_dir, old)
-        os.replace(self.tmp_dir, self.out_dir)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        if checkpoint_state is not None:
+            _save_checkpoint(self.tmp_dir, checkpoint_state)
+            extra = dict(extra, checkpoint=CHECKPOINT)
+        self._write_summary(self.tmp_dir, status, message, t_reached, steps, wall_s, extra)
+        self._replace_record(self.tmp_dir)
+        if self.aside is not None:
+            shutil.rmtree(self.aside, ignore_errors=True)
         return self.out_dir
+
+    def abandon(self):
+        """Drop the work directory (a run that ends before it has anything to record) and
+        put back any earlier record that was moved aside."""
+        shutil.rmtree(self.tmp_dir, ignore_errors=True)
+        if self.aside is not None and not self.out_dir.exists():
+            os.replace(self.aside, self.out_dir)
+
+
+def _save_checkpoint(directory: Path, state: dict):
+    arrays = {k: np.asarray(v) for k, v in state.items()}
+    odd = [k for k, a in arrays.items() if a.dtype == object]
+    if odd:
+        raise TypeError(f"checkpoint state {odd} is not plain numbers or arrays")
+    with open(directory / CHECKPOINT, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _remove_stale_partials(out_dir: Path):
+    """Work directories of runs into `out_dir` whose process is gone (killed outright)."""
+    for path in out_dir.parent.glob(f".{out_dir.name}.*-*"):
+        pid_text = path.name.rsplit("-", 1)[-1]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid_text), 0)
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+        except PermissionError:
+            pass
+
+
+def read_checkpoint(run_dir) -> dict:
+    """The state saved in an interrupted record (NumPy arrays; nothing is unpickled)."""
+    path = Path(run_dir) / CHECKPOINT
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: no {CHECKPOINT}; this interrupted record cannot be resumed")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (ValueError, OSError, EOFError, KeyError) as exc:
+        raise RecordError(f"{path}: damaged or foreign checkpoint ({exc.__class__.__name__}: {exc})") from None
+
+
+def read_history_rows(run_dir):
+    """(columns, rows) of history.csv exactly as written (repr of floats), or None if empty."""
+    path = Path(run_dir) / "history.csv"
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: no history.csv")
+    try:
+        with open(path, newline="") as fh:
+            lines = list(csv.reader(fh))
+        columns = lines[0]
+        rows = [[float(v) for v in line] for line in lines[1:]]
+    except (IndexError, ValueError, csv.Error, UnicodeDecodeError) as exc:
+        raise RecordError(f"{path}: damaged history ({exc})") from None
+    if any(len(r) != len(columns) for r in rows):
+        raise RecordError(f"{path}: damaged history (rows of unequal length)")
+    return (columns, rows) if rows else None
 
 
 def read_summary(run_dir) -> dict:

@@ -15,7 +15,8 @@ import time
 import numpy as np
 from numba import njit
 
-from impact.case import Case
+from impact.case import Case, check_memory
+from impact.interrupt import StopRequest
 from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
 from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
@@ -70,13 +71,27 @@ def energy_update(E, V0, volume_old, volume_new, p_old, q, rho_new, viscous_work
     return out
 
 
-def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: float = 1.0) -> dict:
+# The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
+STATE_ARRAYS = ("x", "v_half", "acc", "E", "pending_snapshots")
+STATE_NUMBERS = ("t", "step", "dt_prev", "hourglass_energy", "contact_energy", "wall_force", "energy0",
+                 "kinetic", "internal")
+
+
+class BlowUp(RuntimeError):
+    pass
+
+
+def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
+        initial_nodes=None, dt_scale: float = 1.0) -> dict:
     """Run the FEM reference on `case`, write the record to `out_dir`; return the summary.
 
+    `resume` continues the interrupted record in `out_dir` from its checkpoint;
+    `checkpoint_every` > 0 publishes a resumable record every that many steps.
     `initial_nodes` replaces the mesh's initial node positions and `dt_scale` multiplies the
     stable time step: both exist to force failures in tests, not for production runs.
     """
     wall_start = time.perf_counter()
+    check_memory(case, "fem")
     mesh = build_mesh(case)
     conn = mesh.elements
     x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
@@ -103,7 +118,7 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
     c = np.empty(n_el)
     probes = [ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes]
 
-    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"))
+    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume)
     times = OutputTimes(t_end, case["fem.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
     hourglass_energy = 0.0
@@ -111,9 +126,42 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
     wall_force = 0.0
     status, message = "complete", ""
     energy0 = None
+    kinetic = internal = math.nan
+    max_energy_error = case["fem.max_energy_error"]
+    if resume:
+        st = writer.checkpoint_state
+        x, v_half, acc, E, pending = (st[k].copy() for k in STATE_ARRAYS)
+        times.pending = pending.tolist()
+        t, dt_prev, hourglass_energy, contact_energy, wall_force, energy0, kinetic, internal = (
+            float(st[k]) for k in ("t", "dt_prev", "hourglass_energy", "contact_energy", "wall_force", "energy0",
+                                   "kinetic", "internal"))
+        step = int(st["step"])
+        volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
+
+    def state():
+        """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
+        return dict(x=x, v_half=v_half, acc=acc, E=E, pending_snapshots=np.array(times.pending, dtype=float),
+                    t=t, step=step, dt_prev=dt_prev, hourglass_energy=hourglass_energy,
+                    contact_energy=contact_energy, wall_force=wall_force, energy0=energy0,
+                    kinetic=kinetic, internal=internal)
+
+    step0 = step
+    checkpoint = None
     bar = None if quiet else progress_bar(t_end, "fem")
+    stop = StopRequest()
     try:
+        stop.__enter__()
         while True:
+            # Stop requests and periodic checkpoints at the top of a step (state whole).
+            if energy0 is not None and stop.requested:
+                status = "interrupted"
+                message = (f"{stop.signal_name} at t = {t:.6g} us, step {step}; "
+                           f"continue with: python -m reference_fem run CASE --out DIR --resume")
+                checkpoint = state()
+                break
+            if energy0 is not None and checkpoint_every > 0 and step > step0 and step % checkpoint_every == 0:
+                writer.checkpoint(f"checkpoint at t = {t:.6g} us, step {step}; the run was going on",
+                                  t, step, time.perf_counter() - wall_start, state())
             rho = m_el / np.abs(volume)
             # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
             pressure_and_sound_speed(rho, E / rho0, eos, p, c)
@@ -160,9 +208,16 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             if snap_now:
                 _snapshot(writer, t, x, v_now, p, rho, conn, n_nodes)
                 times.snapshot_taken()
-            if not (np.isfinite(x).all() and np.isfinite(v_now).all() and np.isfinite(E).all()):
-                bad = int(np.argmax(~np.isfinite(E))) if not np.isfinite(E).all() else -1
-                raise FloatingPointError(f"non-finite state at t = {t:.6g} us (element {bad})")
+            bad = _diagnose(t, x, v_now, E, rho, p, conn)
+            if bad:
+                raise BlowUp(bad)
+            drift = (kinetic + internal + hourglass_energy + contact_energy - energy0) / energy0
+            if not abs(drift) <= max_energy_error:
+                e_max = int(np.nanargmax(np.where(np.isfinite(E), np.abs(E), np.inf)))
+                raise BlowUp(f"total energy changed by {100 * drift:+.3g} % of its initial value (limit "
+                             f"fem.max_energy_error = {100 * max_energy_error:.3g} %) at t = {t:.6g} us; largest "
+                             f"internal energy in element {e_max}: E = {E[e_max]:.6g}, rho = {rho[e_max]:.6g}, "
+                             f"p = {p[e_max]:.6g}, nodes {conn[e_max].tolist()} at {x[conn[e_max]].tolist()}")
             if last:
                 break
 
@@ -190,11 +245,15 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
             step += 1
             dt_prev = dt
             advance(bar, t, step, dt)
-    except FloatingPointError as exc:
+    except BlowUp as exc:
         status, message = "failed", str(exc)
     except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted at t = {t:.6g} us, step {step}"
+        status, message = "interrupted", f"aborted by a second Ctrl-C at t = {t:.6g} us, step {step}; no checkpoint"
+    except BaseException:
+        writer.abandon()
+        raise
     finally:
+        stop.__exit__()
         if bar is not None:
             bar.close()
     wall_s = time.perf_counter() - wall_start
@@ -203,7 +262,9 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
         message = f"reached t_end = {t_end} us in {step} steps"
     extra = {
         "n_elements": n_el, "n_nodes": n_nodes, "element_size": list(mesh.element_size),
-        "element_steps_per_s": n_el * step / wall_s if wall_s > 0 else 0.0,
+        "element_steps_per_s": n_el * (step - step0) / wall_s if wall_s > 0 else 0.0,
+        "resumed_from_step": step0 if resume else None,
+        "signal": stop.signal_name or None,
         "energy_initial": energy0, "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
@@ -211,8 +272,29 @@ def run(case: Case, out_dir, quiet: bool = False, initial_nodes=None, dt_scale: 
         "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
         "resolved_case": case.to_dict(),
     }
-    writer.finish(status, message, t, step, wall_s, **extra)
+    writer.finish(status, message, t, step, wall_s, checkpoint_state=checkpoint, **extra)
     return dict(extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
+
+
+def _diagnose(t, x, v, E, rho, p, conn):
+    """The first node or element in a non-physical state, as a sentence; None if all are sound."""
+    node_bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1))
+    if node_bad.any():
+        i = int(np.argmax(node_bad))
+        return f"non-finite state at t = {t:.6g} us: node {i} at x = {x[i].tolist()}, v = {v[i].tolist()}"
+    element_bad = ~(np.isfinite(E) & np.isfinite(p) & np.isfinite(rho))
+    if element_bad.any():
+        k = int(np.argmax(element_bad))
+        return (f"non-finite state at t = {t:.6g} us: element {k} (nodes {conn[k].tolist()}): E = {E[k]!r}, "
+                f"rho = {rho[k]!r}, p = {p[k]!r}")
+    if (rho <= 0.0).any():
+        k = int(np.argmax(rho <= 0.0))
+        return f"density <= 0 at t = {t:.6g} us: element {k} (nodes {conn[k].tolist()}): rho = {rho[k]!r}"
+    below = x[:, 1] < -1e-9
+    if below.any():
+        i = int(np.argmax(below))
+        return f"node below the wall z = 0 at t = {t:.6g} us: node {i} at x = {x[i].tolist()}, v = {v[i].tolist()}"
+    return None
 
 
 def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, wall_force):

@@ -16,7 +16,8 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from impact.case import Case
+from impact.case import Case, check_memory
+from impact.interrupt import StopRequest
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, RunRecordWriter
@@ -68,6 +69,15 @@ class BlowUp(RuntimeError):
     pass
 
 
+def _energy_diagnosis(drift, limit, t, x, v, rho, e, h, particle_id):
+    """The energy check's sentence, naming the particle of largest specific energy."""
+    specific = 0.5 * (v * v).sum(axis=1) + e
+    i = int(np.nanargmax(np.where(np.isfinite(specific), specific, np.inf)))
+    return (f"total energy changed by {100 * drift:+.3g} % of its initial value (limit sph.max_energy_error = "
+            f"{100 * limit:.3g} %) at t = {t:.6g} us; largest specific energy at particle {particle_id[i]}: "
+            f"x = {x[i].tolist()}, v = {v[i].tolist()}, rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
+
+
 BAD_STATES = ("non-finite state", "density <= 0", "h outside [0.1, 10] x h0", "particle below the wall z = 0")
 
 
@@ -115,9 +125,24 @@ def _diagnose(x, v, rho, e, h, h0, t, particle_id):
             f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
 
 
-def run(case: Case, out_dir, quiet: bool = False) -> dict:
-    """Run the SPH method on `case` and write the run record to `out_dir`. Returns the summary."""
+# The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
+# bit (the Verlet list and the pair-block count included, as they fix the order of sums).
+STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "acc", "particle_id", "position_of",
+                "x_build", "h_build", "src", "start", "index", "pending_snapshots")
+STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
+                 "n_chunks", "kinetic", "internal")
+
+
+def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
+        dt_scale: float = 1.0) -> dict:
+    """Run the SPH method on `case` and write the run record to `out_dir`. Returns the summary.
+
+    `resume` continues the interrupted record in `out_dir` from its checkpoint;
+    `checkpoint_every` > 0 publishes a resumable record every that many steps. `dt_scale`
+    multiplies the CFL time step: it exists to force blow-ups in tests, not for production.
+    """
     wall_start = time.perf_counter()
+    check_memory(case, "sph")
     layout = build_layout(case)
     n = layout.n
     kid = KERNEL_IDS[case["sph.kernel"]]
@@ -147,7 +172,8 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     probes = resolve_probes(case, layout)
     probe_table = ProbeTable(probes)
 
-    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"))
+    max_energy_error = case["sph.max_energy_error"]
+    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume)
     times = OutputTimes(t_end, case["sph.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
     skin = case["sph.neighbour_skin"] * h0
@@ -163,10 +189,44 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
     # thread timing), so a run is bitwise reproducible on the same machine and threads.
     n_chunks = default_chunks()
+    kinetic = internal = math.nan
+    src = start = index = np.zeros(0, dtype=np.int64)
+    if resume:
+        st = writer.checkpoint_state
+        (x, v_half, m, rho, e, h, alpha, acc, particle_id, position_of, x_build, h_build, src, start,
+         index, pending) = (st[k] for k in STATE_ARRAYS)
+        times.pending = pending.tolist()
+        t, dt_prev, energy0, dt_min, dt_max, kinetic, internal = (
+            float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal"))
+        step, n_builds, expected_pairs, n_chunks = (int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks"))
+
+    def state():
+        """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
+        return dict(x=x, v_half=v_half, m=m, rho=rho, e=e, h=h, alpha=alpha, acc=acc, particle_id=particle_id,
+                    position_of=position_of, x_build=x_build, h_build=h_build, src=src, start=start,
+                    index=index, pending_snapshots=np.array(times.pending, dtype=float), t=t, step=step,
+                    dt_prev=dt_prev, n_builds=n_builds, expected_pairs=expected_pairs, energy0=energy0,
+                    dt_min=dt_min, dt_max=dt_max, n_chunks=n_chunks, kinetic=kinetic, internal=internal)
+
+    step0 = step
+    checkpoint = None
     bar = None if quiet else progress_bar(t_end, "sph")
     loop_start = time.perf_counter()
+    stop = StopRequest()
     try:
+        stop.__enter__()
         while True:
+            # A stop request (SIGINT/SIGTERM) or a periodic checkpoint is served here, at the
+            # top of a step, where the state is whole (none before the first neighbour list).
+            if x_build is not None and stop.requested:
+                status = "interrupted"
+                message = (f"{stop.signal_name} at t = {t:.6g} us, step {step}; "
+                           f"continue with: python -m sph run CASE --out DIR --resume")
+                checkpoint = state()
+                break
+            if x_build is not None and checkpoint_every > 0 and step > step0 and step % checkpoint_every == 0:
+                writer.checkpoint(f"checkpoint at t = {t:.6g} us, step {step}; the run was going on",
+                                  t, step, time.perf_counter() - wall_start, state())
             # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
             # cores the Numba kernels need.)
             # Verlet list: pairs within h_I + h_J + skin at the last build stay complete
@@ -227,10 +287,13 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
             bad = _diagnose(x, v_now, rho, e, h, h0, t, particle_id)
             if bad:
                 raise BlowUp(bad)
+            drift = (kinetic + internal - energy0) / energy0
+            if not abs(drift) <= max_energy_error:
+                raise BlowUp(_energy_diagnosis(drift, max_energy_error, t, x, v_now, rho, e, h, particle_id))
             if last:
                 break
 
-            dt = cfl_time_step(h, c, mu_max, acc, courant, alpha, beta)
+            dt = dt_scale * cfl_time_step(h, c, mu_max, acc, courant, alpha, beta)
             if not (dt > 0.0 and math.isfinite(dt)):
                 raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {step}")
             dt, t_next = times.step(t, dt)
@@ -260,8 +323,12 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     except BlowUp as exc:
         status, message = "failed", str(exc)
     except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted at t = {t:.6g} us, step {step}"
+        status, message = "interrupted", f"aborted by a second Ctrl-C at t = {t:.6g} us, step {step}; no checkpoint"
+    except BaseException:
+        writer.abandon()
+        raise
     finally:
+        stop.__exit__()
         if bar is not None:
             bar.close()
 
@@ -277,11 +344,14 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
         "h0": h0,
         # Throughput of the time loop (set-up, e.g. the Voronoi masses, excluded).
         "loop_s": loop_s,
-        "particle_steps_per_s": n * step / loop_s if loop_s > 0 else 0.0,
+        "particle_steps_per_s": n * (step - step0) / loop_s if loop_s > 0 else 0.0,
         "pairs_per_step": int(len(index)),
         "dt_min": dt_min if step else 0.0,
         "dt_max": dt_max,
         "mean_neighbours": float(2 * len(index) - ghost_pairs) / n,
+        "n_chunks": n_chunks,
+        "resumed_from_step": step0 if resume else None,
+        "signal": stop.signal_name or None,
         "neighbour_builds": n_builds,
         "energy_initial": energy0,
         "energy_final": energy_now,
@@ -293,7 +363,7 @@ def run(case: Case, out_dir, quiet: bool = False) -> dict:
     }
     if status == "complete":
         message = f"reached t_end = {t_end} us in {step} steps"
-    writer.finish(status, message, t, step, wall_s, **summary_extra)
+    writer.finish(status, message, t, step, wall_s, checkpoint_state=checkpoint, **summary_extra)
     summary = dict(summary_extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
     return summary
 
