@@ -43,3 +43,20 @@ class StopRequest:
             signal.signal(s, handler)
         self._previous.clear()
         return False
+
+
+def serve_at_step_top(stop: StopRequest, writer, module: str, t: float, step: int, first_step: int,
+                      checkpoint_every: int, elapsed_s: float, state):
+    """What both time loops do at the top of a step, where their state is whole.
+
+    Publishes a periodic checkpoint when one is due (`state()` gives the solver's state);
+    when a stop was requested, returns (message, state) for the interrupted record, and the
+    loop ends. Otherwise returns None.
+    """
+    if stop.requested:
+        return (f"{stop.signal_name} at t = {t:.6g} us, step {step}; "
+                f"continue with: python -m {module} run CASE --out DIR --resume", state())
+    if checkpoint_every > 0 and step > first_step and step % checkpoint_every == 0:
+        writer.checkpoint(f"checkpoint at t = {t:.6g} us, step {step}; the run was going on",
+                          t, step, elapsed_s, state())
+    return None

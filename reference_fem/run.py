@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from impact.case import Case, check_memory
-from impact.interrupt import StopRequest
+from impact.interrupt import StopRequest, serve_at_step_top
 from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
 from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
@@ -153,15 +153,11 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         stop.__enter__()
         while True:
             # Stop requests and periodic checkpoints at the top of a step (state whole).
-            if energy0 is not None and stop.requested:
-                status = "interrupted"
-                message = (f"{stop.signal_name} at t = {t:.6g} us, step {step}; "
-                           f"continue with: python -m reference_fem run CASE --out DIR --resume")
-                checkpoint = state()
+            served = energy0 is not None and serve_at_step_top(stop, writer, "reference_fem", t, step, step0, checkpoint_every,
+                                                   time.perf_counter() - wall_start, state)
+            if served:
+                status, (message, checkpoint) = "interrupted", served
                 break
-            if energy0 is not None and checkpoint_every > 0 and step > step0 and step % checkpoint_every == 0:
-                writer.checkpoint(f"checkpoint at t = {t:.6g} us, step {step}; the run was going on",
-                                  t, step, time.perf_counter() - wall_start, state())
             rho = m_el / np.abs(volume)
             # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
             pressure_and_sound_speed(rho, E / rho0, eos, p, c)

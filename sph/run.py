@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from impact.case import Case, check_memory
-from impact.interrupt import StopRequest
+from impact.interrupt import StopRequest, serve_at_step_top
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, RunRecordWriter
@@ -218,15 +218,11 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         while True:
             # A stop request (SIGINT/SIGTERM) or a periodic checkpoint is served here, at the
             # top of a step, where the state is whole (none before the first neighbour list).
-            if x_build is not None and stop.requested:
-                status = "interrupted"
-                message = (f"{stop.signal_name} at t = {t:.6g} us, step {step}; "
-                           f"continue with: python -m sph run CASE --out DIR --resume")
-                checkpoint = state()
+            served = x_build is not None and serve_at_step_top(stop, writer, "sph", t, step, step0, checkpoint_every,
+                                                   time.perf_counter() - wall_start, state)
+            if served:
+                status, (message, checkpoint) = "interrupted", served
                 break
-            if x_build is not None and checkpoint_every > 0 and step > step0 and step % checkpoint_every == 0:
-                writer.checkpoint(f"checkpoint at t = {t:.6g} us, step {step}; the run was going on",
-                                  t, step, time.perf_counter() - wall_start, state())
             # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
             # cores the Numba kernels need.)
             # Verlet list: pairs within h_I + h_J + skin at the last build stay complete
