@@ -3,6 +3,8 @@ viscosity's deviatoric stress, and Flanagan–Belytschko viscous hourglass contr
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -17,6 +19,17 @@ def bulk_viscosity(rho, length, sound_speed, vol_strain_rate, q1, q2):
         if ev < 0.0:
             q[e] = rho[e] * length[e] * (q1 * q1 * length[e] * ev * ev - q2 * sound_speed[e] * ev)
     return q
+
+
+@njit(cache=True, parallel=True)
+def hourglass_coefficient(qh, rho, sound_speed, r_c, area):
+    """C_hg = QH·ρ·c·2πr_c·√A per element, the Flanagan–Belytschko viscous coefficient
+    (the ring's circumference 2πr_c makes the planar form axisymmetric)."""
+    n = rho.shape[0]
+    out = np.empty(n)
+    for e in prange(n):
+        out[e] = qh * rho[e] * sound_speed[e] * 2.0 * math.pi * r_c[e] * math.sqrt(area[e])
+    return out
 
 
 @njit(cache=True, parallel=True)

@@ -28,11 +28,10 @@ def element_geometry(x, conn):
     length = np.empty(n_el)
     min_jac = np.empty(n_el)
     for e in prange(n_el):
-        r = np.empty(4)
-        z = np.empty(4)
-        for a in range(4):
-            r[a] = x[conn[e, a], 0]
-            z[a] = x[conn[e, a], 1]
+        # Corner coordinates as tuples, not arrays: no allocation per element.
+        n0, n1, n2, n3 = conn[e, 0], conn[e, 1], conn[e, 2], conn[e, 3]
+        r = (x[n0, 0], x[n1, 0], x[n2, 0], x[n3, 0])
+        z = (x[n0, 1], x[n1, 1], x[n2, 1], x[n3, 1])
         vol = 0.0
         ar = 0.0
         for i in range(4):
@@ -100,12 +99,12 @@ def strain_rates(v, conn, b, r_c):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def volume_rate(v, conn, dvdx):
     """V̇_e = Σ_a ∂V/∂x_a · v_a (exact for the Pappus volume)."""
     n_el = conn.shape[0]
     out = np.empty(n_el)
-    for e in range(n_el):
+    for e in prange(n_el):
         acc = 0.0
         for a in range(4):
             n = conn[e, a]

@@ -17,13 +17,15 @@ from numba import njit
 
 from impact.case import Case, check_memory
 from impact.interrupt import StopRequest, serve_at_step_top
-from impact.eos import gruneisen_linear_form, pressure_and_sound_speed, P_CUT
+from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
 from impact.schedule import OutputTimes
 
 from .contact import apply_constraints
-from .forces import bulk_viscosity, nodal_forces, node_element_lists
+from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces, node_element_lists
+from .integrate import (constrained_acceleration, count_unsound, energy_update, kinetic_energy,
+                        kinetic_energy_removed, resting_reaction, stable_time_step, viscous_work, weighted_sum)
 from .mesh import AxisymmetricMesh, build_mesh
 from .operators import element_geometry, strain_rates, volume_rate
 
@@ -53,22 +55,6 @@ class ProbePoint:
             wz = eta if zn > lo[self.element, 1] + 0.5 * dz else 1.0 - eta
             w.append(wr * wz)
         self.nodes, self.weights = nodes, np.array(w)
-
-
-@njit(cache=True)
-def energy_update(E, V0, volume_old, volume_new, p_old, q, rho_new, viscous_work, par):
-    """E^{n+1} (per initial volume) from dU = −(½(p^n + p^{n+1}) + q) dV + W_visc, U = E·V0;
-    p^{n+1} = A(ρ) + B(ρ)E^{n+1} makes the trapezoid rule explicit (SPEC §5)."""
-    dV = volume_new - volume_old
-    out = np.empty_like(E)
-    for e in range(E.shape[0]):
-        a, b = gruneisen_linear_form(rho_new[e], par)
-        u_star = E[e] * V0[e] - (0.5 * p_old[e] + q[e]) * dV[e] + viscous_work[e]
-        E_new = (u_star - 0.5 * a * dV[e]) / (V0[e] + 0.5 * b * dV[e])
-        if a + b * E_new < par[P_CUT]:
-            E_new = (u_star - 0.5 * par[P_CUT] * dV[e]) / V0[e]
-        out[e] = E_new
-    return out
 
 
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
@@ -167,8 +153,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): corner Jacobian "
                            f"{min_jac[e_bad]:.3g} cm^2, nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
                 # The state at the inversion stays in the records (velocity v^{n−1/2}).
-                kinetic = 0.5 * float((M[:, None] * v_half * v_half).sum())
-                internal = float((E * V0).sum())
+                kinetic, internal = kinetic_energy(M, v_half), weighted_sum(E, V0)
                 energy0 = kinetic + internal if energy0 is None else energy0
                 writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
                                                 hourglass_energy, contact_energy, wall_force))
@@ -178,22 +163,17 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             rates = strain_rates(v_pred, conn, b, r_c)
             vol_rate = volume_rate(v_pred, conn, dvdx) / volume
             q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
-            hg_coef = qh * rho * c * 2.0 * math.pi * r_c * np.sqrt(area)
+            hg_coef = hourglass_coefficient(qh, rho, c, r_c, area)
             force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates,
                                            viscosity, hg_coef, node_start, node_elements, node_corners)
-            acc = force / M[:, None]
             # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
             # the free velocity below respect them: v_r = 0 on the axis (or everywhere in
             # the uniaxial mode), and a node resting on the wall is not pulled into it.
-            acc[on_axis | radial_fixed, 0] = 0.0
-            on_wall = x[:, 1] <= 0.0
-            pushed = on_wall & (acc[:, 1] < 0.0)
-            resting_reaction = -float((M[pushed] * acc[pushed, 1]).sum())
-            acc[pushed, 1] = 0.0
+            acc, held = constrained_acceleration(force, M, x, on_axis, radial_fixed)
+            reaction = resting_reaction(force, M, held)
             v_now = v_half + 0.5 * dt_prev * acc   # v^n for the records (paper eq. 8)
 
-            kinetic = 0.5 * float((M[:, None] * v_now * v_now).sum())
-            internal = float((E * V0).sum())
+            kinetic, internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
             if energy0 is None:
                 energy0 = kinetic + internal + hourglass_energy + contact_energy
             snap_now = times.snapshot_due(t)
@@ -204,9 +184,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             if snap_now:
                 _snapshot(writer, t, x, v_now, p, rho, conn, n_nodes)
                 times.snapshot_taken()
-            bad = _diagnose(t, x, v_now, E, rho, p, conn)
-            if bad:
-                raise BlowUp(bad)
+            if count_unsound(x, v_now, E, rho, p):
+                raise BlowUp(_diagnose(t, x, v_now, E, rho, p, conn))
             drift = (kinetic + internal + hourglass_energy + contact_energy - energy0) / energy0
             if not abs(drift) <= max_energy_error:
                 e_max = int(np.nanargmax(np.where(np.isfinite(E), np.abs(E), np.inf)))
@@ -217,26 +196,22 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             if last:
                 break
 
-            signal = q2 * c + q1 * q1 * length * np.abs(np.minimum(vol_rate, 0.0))
-            speed = signal + np.sqrt(signal**2 + c**2)
-            dt = dt_scale * case["fem.courant"] * float(np.min(length[speed > 0] / speed[speed > 0]))
+            dt = dt_scale * case["fem.courant"] * stable_time_step(length, c, vol_rate, q1, q2)
             dt, t_next = times.step(t, dt)
             dt_mean = 0.5 * (dt_prev + dt)
             v_half += dt_mean * acc
             v_free = v_half.copy()
             wall_dv = apply_constraints(x, v_half, dt, on_axis, radial_fixed)
-            wall_force = resting_reaction + float((M * wall_dv).sum()) / dt_mean
+            wall_force = reaction + weighted_sum(M, wall_dv) / dt_mean
             # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
             # constrained nodes, so the balance K + I + hourglass + contact is closed.
-            contact_energy += 0.5 * float((M[:, None] * (v_free * v_free - v_half * v_half)).sum())
+            contact_energy += kinetic_energy_removed(M, v_free, v_half)
             hourglass_energy += dt * float(hg_power.sum())
-            viscous_work = dt * volume * (2 * viscosity) * (
-                rates[:, 0]**2 + rates[:, 1]**2 + rates[:, 3]**2 + 2 * rates[:, 2]**2
-                - (rates[:, 0] + rates[:, 1] + rates[:, 3])**2 / 3.0)
+            work = viscous_work(rates, volume, viscosity, dt)
             x += dt * v_half
             volume_old = volume
             volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
-            E = energy_update(E, V0, volume_old, volume, p, q, m_el / volume, viscous_work, eos)
+            E = energy_update(E, V0, volume_old, volume, p, q, m_el / volume, work, eos)
             t = t_next
             step += 1
             dt_prev = dt
