@@ -25,8 +25,9 @@ SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
             ("sph res 2", ["--resolution", "2", "--t-end", "2"]),
             ("sph res 4", ["--resolution", "4", "--t-end", "0.5"]),
             ("sph paper 90us", ["--resolution", "1"])]
-FEM_RUNS = [("fem 0.01 cm", ["--t-end", "10"]),
-            ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025", "--t-end", "0.5"])]
+# The FEM runs go to fem.t_end (30 µs) or, as they do, to their first inverted element.
+FEM_RUNS = [("fem 0.01 cm", []),
+            ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025"])]
 
 
 def _run(module, args, out, cache_dir):
@@ -106,6 +107,11 @@ def _targets(rows, per_particle):
         out.append(("SPH particle-steps/s at >= 90k particles", rate, 1e6, rate >= 1e6))
     if per_particle is not None:
         out.append(("SPH bytes per particle", per_particle, 1024.0, per_particle <= 1024.0))
+    for run, limit in (("fem 0.01 cm", 20.0), ("fem 0.0025 cm", 120.0)):
+        if run in by:
+            r = by[run]
+            out.append((f"{run} to 30 us or its inversion (reached {r['t_reached_us']:.4g} us), wall s",
+                        r["wall_s"], limit, r["wall_s"] <= limit))
     return out
 
 
