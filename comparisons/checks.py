@@ -52,11 +52,18 @@ class Result:
         return self.kind == "gate" and self.status != "PASS"
 
 
+# The ends of a run that comparisons accept: its end time, or the FEM's first inverted element.
+FINISHED = ("complete", "element_inverted")
+
+
 def load_run(path, expected_method=None) -> Run:
     path = Path(path)
     summary = read_summary(path)
     if expected_method and summary["method"] != expected_method:
         raise RecordError(f"{path}: a {summary['method']} record where a {expected_method} record was expected")
+    if summary["status"] not in FINISHED:
+        raise RecordError(f"{path}: status {summary['status']!r} ({summary['message']}); a comparison needs a "
+                          f"finished run ({' or '.join(FINISHED)}): resume it (--resume) or run it again")
     history = read_history(path)
     resolution = None
     if summary["method"] == "sph":

@@ -220,6 +220,19 @@ def test_resume_refuses_another_case(tmp_path, monkeypatch, capsys):
     assert read_summary(out)["status"] == "interrupted"          # still resumable
 
 
+def test_comparisons_refuse_an_interrupted_record(tmp_path, monkeypatch, capsys):
+    """A half-run is never compared as if it were done: `comparisons check` exits 2 naming
+    the record's status."""
+    import sph.run as module
+    from comparisons.__main__ import main as compare
+
+    _signal_at_step(monkeypatch, module, 5, signal.SIGINT)
+    module.run(load_case(PAPER, {"sph.t_end": 1.0}), tmp_path / "sph", quiet=True)
+    monkeypatch.undo()
+    assert compare(["check", "--case", str(PAPER), "--sph", str(tmp_path / "sph"), "--fem", str(tmp_path / "sph")]) == 2
+    assert "status 'interrupted'" in capsys.readouterr().err
+
+
 # --- records: damaged, foreign, no pickles --------------------------------------------------
 
 def test_damaged_and_foreign_records_give_clear_errors(tmp_path):
