@@ -139,8 +139,7 @@ class RunRecordWriter:
         meshio.write(self.tmp_dir / "snapshots" / name, mesh, binary=True)
         self.snapshots.append((t, name))
 
-    def _write_pvd(self, directory: Path | None = None):
-        directory = directory or self.tmp_dir
+    def _write_pvd(self, directory: Path):
         lines = ['<?xml version="1.0"?>',
                  '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
                  '  <Collection>']
@@ -149,8 +148,7 @@ class RunRecordWriter:
         lines += ['  </Collection>', '</VTKFile>', '']
         (directory / "snapshots" / "snapshots.pvd").write_text("\n".join(lines))
 
-    def _write_history(self, directory: Path | None = None):
-        directory = directory or self.tmp_dir
+    def _write_history(self, directory: Path):
         with open(directory / "history.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(self.columns or ["t"])
@@ -177,6 +175,17 @@ class RunRecordWriter:
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
 
+    def _publish(self, directory: Path, status, message, t_reached, steps, wall_s, state, extra):
+        """Complete `directory` as a record (with the checkpoint `state` unless None) and
+        rename it to the record's name."""
+        self._write_history(directory)
+        self._write_pvd(directory)
+        if state is not None:
+            _save_checkpoint(directory, state)
+            extra = dict(extra, checkpoint=CHECKPOINT)
+        self._write_summary(directory, status, message, t_reached, steps, wall_s, extra)
+        self._replace_record(directory)
+
     def checkpoint(self, message: str, t_reached: float, steps: int, wall_s: float, state: dict, **extra):
         """Publish an "interrupted" record of the run so far, with `state` (arrays and numbers,
         saved without pickling) to resume from; the run itself goes on."""
@@ -184,32 +193,21 @@ class RunRecordWriter:
         if stage.exists():
             shutil.rmtree(stage)
         shutil.copytree(self.tmp_dir, stage)
-        self._write_history(stage)
-        self._write_pvd(stage)
-        _save_checkpoint(stage, state)
-        self._write_summary(stage, "interrupted", message, t_reached, steps, wall_s,
-                            dict(extra, checkpoint=CHECKPOINT))
-        self._replace_record(stage)
+        self._publish(stage, "interrupted", message, t_reached, steps, wall_s, state, extra)
 
     def finish(self, status: str, message: str, t_reached: float, steps: int, wall_s: float,
                checkpoint_state: dict | None = None, **extra) -> Path:
         """Publish the record; an "interrupted" one may carry the state to resume from."""
         if status not in STATUSES:
             raise ValueError(f"status {status!r} not in {STATUSES}")
-        self._write_history()
-        self._write_pvd()
-        if checkpoint_state is not None:
-            _save_checkpoint(self.tmp_dir, checkpoint_state)
-            extra = dict(extra, checkpoint=CHECKPOINT)
-        self._write_summary(self.tmp_dir, status, message, t_reached, steps, wall_s, extra)
-        self._replace_record(self.tmp_dir)
+        self._publish(self.tmp_dir, status, message, t_reached, steps, wall_s, checkpoint_state, extra)
         if self.aside is not None:
             shutil.rmtree(self.aside, ignore_errors=True)
         return self.out_dir
 
     def abandon(self):
-        """Drop the work directory (a run that ends before it has anything to record) and
-        put back any earlier record that was moved aside."""
+        """Drop the work directory (a run ended by an unexpected error, with no record to
+        publish) and put back any earlier record that was moved aside."""
         shutil.rmtree(self.tmp_dir, ignore_errors=True)
         if self.aside is not None and not self.out_dir.exists():
             os.replace(self.aside, self.out_dir)

@@ -13,10 +13,9 @@ import math
 import time
 
 import numpy as np
-from numba import njit
 
 from impact.case import Case, check_memory
-from impact.interrupt import StopRequest, serve_at_step_top
+from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
@@ -63,10 +62,6 @@ STATE_NUMBERS = ("t", "step", "dt_prev", "hourglass_energy", "contact_energy", "
                  "kinetic", "internal")
 
 
-class BlowUp(RuntimeError):
-    pass
-
-
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
         initial_nodes=None, dt_scale: float = 1.0) -> dict:
     """Run the FEM reference on `case`, write the record to `out_dir`; return the summary.
@@ -110,7 +105,6 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     hourglass_energy = 0.0
     contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
     wall_force = 0.0
-    status, message = "complete", ""
     energy0 = None
     kinetic = internal = math.nan
     max_energy_error = case["fem.max_energy_error"]
@@ -132,25 +126,19 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     kinetic=kinetic, internal=internal)
 
     step0 = step
-    checkpoint = None
-    bar = None if quiet else progress_bar(t_end, "fem")
-    stop = StopRequest()
-    try:
-        stop.__enter__()
+    with TimeLoop(writer, "reference_fem", checkpoint_every, t, step,
+                  None if quiet else progress_bar(t_end, "fem")) as loop:
         while True:
             # Stop requests and periodic checkpoints at the top of a step (state whole).
-            served = energy0 is not None and serve_at_step_top(stop, writer, "reference_fem", t, step, step0, checkpoint_every,
-                                                   time.perf_counter() - wall_start, state)
-            if served:
-                status, (message, checkpoint) = "interrupted", served
+            if energy0 is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
                 break
             rho = m_el / np.abs(volume)
             # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
             pressure_and_sound_speed(rho, E / rho0, eos, p, c)
             if min_jac.min() <= 0.0:
                 e_bad = int(np.argmin(min_jac))
-                status = "element_inverted"
-                message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): corner Jacobian "
+                loop.status = "element_inverted"
+                loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): corner Jacobian "
                            f"{min_jac[e_bad]:.3g} cm^2, nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
                 # The state at the inversion stays in the records (velocity v^{n−1/2}).
                 kinetic, internal = kinetic_energy(M, v_half), weighted_sum(E, V0)
@@ -186,13 +174,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 times.snapshot_taken()
             if count_unsound(x, v_now, E, rho, p):
                 raise BlowUp(_diagnose(t, x, v_now, E, rho, p, conn))
-            drift = (kinetic + internal + hourglass_energy + contact_energy - energy0) / energy0
-            if not abs(drift) <= max_energy_error:
-                e_max = int(np.nanargmax(np.where(np.isfinite(E), np.abs(E), np.inf)))
-                raise BlowUp(f"total energy changed by {100 * drift:+.3g} % of its initial value (limit "
-                             f"fem.max_energy_error = {100 * max_energy_error:.3g} %) at t = {t:.6g} us; largest "
-                             f"internal energy in element {e_max}: E = {E[e_max]:.6g}, rho = {rho[e_max]:.6g}, "
-                             f"p = {p[e_max]:.6g}, nodes {conn[e_max].tolist()} at {x[conn[e_max]].tolist()}")
+            check_energy_drift(kinetic + internal + hourglass_energy + contact_energy, energy0, max_energy_error,
+                               "fem.max_energy_error", t, lambda: _largest_energy_element(E, rho, p, x, conn))
             if last:
                 break
 
@@ -215,18 +198,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             t = t_next
             step += 1
             dt_prev = dt
-            advance(bar, t, step, dt)
-    except BlowUp as exc:
-        status, message = "failed", str(exc)
-    except KeyboardInterrupt:
-        status, message = "interrupted", f"aborted by a second Ctrl-C at t = {t:.6g} us, step {step}; no checkpoint"
-    except BaseException:
-        writer.abandon()
-        raise
-    finally:
-        stop.__exit__()
-        if bar is not None:
-            bar.close()
+            advance(loop.bar, t, step, dt)
+    status, message = loop.status, loop.message
     wall_s = time.perf_counter() - wall_start
     energy_now = kinetic + internal + hourglass_energy + contact_energy
     if status == "complete":
@@ -235,7 +208,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "n_elements": n_el, "n_nodes": n_nodes, "element_size": list(mesh.element_size),
         "element_steps_per_s": n_el * (step - step0) / wall_s if wall_s > 0 else 0.0,
         "resumed_from_step": step0 if resume else None,
-        "signal": stop.signal_name or None,
+        "signal": loop.signal_name or None,
         "energy_initial": energy0, "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
@@ -243,8 +216,15 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
         "resolved_case": case.to_dict(),
     }
-    writer.finish(status, message, t, step, wall_s, checkpoint_state=checkpoint, **extra)
+    writer.finish(status, message, t, step, wall_s, checkpoint_state=loop.checkpoint, **extra)
     return dict(extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
+
+
+def _largest_energy_element(E, rho, p, x, conn):
+    """The energy check's culprit: the element of largest internal energy, as words."""
+    k = int(np.nanargmax(np.where(np.isfinite(E), np.abs(E), np.inf)))
+    return (f"largest internal energy in element {k}: E = {E[k]:.6g}, rho = {rho[k]:.6g}, p = {p[k]:.6g}, "
+            f"nodes {conn[k].tolist()} at {x[conn[k]].tolist()}")
 
 
 def _diagnose(t, x, v, E, rho, p, conn):

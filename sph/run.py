@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from impact.case import Case, check_memory
-from impact.interrupt import StopRequest, serve_at_step_top
+from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, RunRecordWriter
@@ -65,17 +65,12 @@ def verlet_drift(x, x_build, h, h_build):
     return math.sqrt(moved) + grown
 
 
-class BlowUp(RuntimeError):
-    pass
-
-
-def _energy_diagnosis(drift, limit, t, x, v, rho, e, h, particle_id):
-    """The energy check's sentence, naming the particle of largest specific energy."""
+def _largest_energy_particle(x, v, rho, e, h, particle_id):
+    """The energy check's culprit: the particle of largest specific energy, as words."""
     specific = 0.5 * (v * v).sum(axis=1) + e
     i = int(np.nanargmax(np.where(np.isfinite(specific), specific, np.inf)))
-    return (f"total energy changed by {100 * drift:+.3g} % of its initial value (limit sph.max_energy_error = "
-            f"{100 * limit:.3g} %) at t = {t:.6g} us; largest specific energy at particle {particle_id[i]}: "
-            f"x = {x[i].tolist()}, v = {v[i].tolist()}, rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
+    return (f"largest specific energy at particle {particle_id[i]}: x = {x[i].tolist()}, v = {v[i].tolist()}, "
+            f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
 
 
 BAD_STATES = ("non-finite state", "density <= 0", "h outside [0.1, 10] x h0", "particle below the wall z = 0")
@@ -183,7 +178,6 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     acc = np.zeros((n, 3))
     particle_id = np.arange(n, dtype=np.int64)   # the layout's index of each stored particle
     position_of = np.arange(n, dtype=np.int64)   # where each layout particle is stored now
-    status, message = "complete", ""
     energy0 = None
     dt_min, dt_max = math.inf, 0.0
     # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
@@ -209,19 +203,12 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     dt_min=dt_min, dt_max=dt_max, n_chunks=n_chunks, kinetic=kinetic, internal=internal)
 
     step0 = step
-    checkpoint = None
-    bar = None if quiet else progress_bar(t_end, "sph")
     loop_start = time.perf_counter()
-    stop = StopRequest()
-    try:
-        stop.__enter__()
+    with TimeLoop(writer, "sph", checkpoint_every, t, step, None if quiet else progress_bar(t_end, "sph")) as loop:
         while True:
-            # A stop request (SIGINT/SIGTERM) or a periodic checkpoint is served here, at the
-            # top of a step, where the state is whole (none before the first neighbour list).
-            served = x_build is not None and serve_at_step_top(stop, writer, "sph", t, step, step0, checkpoint_every,
-                                                   time.perf_counter() - wall_start, state)
-            if served:
-                status, (message, checkpoint) = "interrupted", served
+            # Stop requests and periodic checkpoints are served at the top of a step, where
+            # the state is whole (none before the first neighbour list).
+            if x_build is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
                 break
             # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
             # cores the Numba kernels need.)
@@ -283,9 +270,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             bad = _diagnose(x, v_now, rho, e, h, h0, t, particle_id)
             if bad:
                 raise BlowUp(bad)
-            drift = (kinetic + internal - energy0) / energy0
-            if not abs(drift) <= max_energy_error:
-                raise BlowUp(_energy_diagnosis(drift, max_energy_error, t, x, v_now, rho, e, h, particle_id))
+            check_energy_drift(kinetic + internal, energy0, max_energy_error, "sph.max_energy_error", t,
+                               lambda: _largest_energy_particle(x, v_now, rho, e, h, particle_id))
             if last:
                 break
 
@@ -315,18 +301,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             step += 1
             dt_prev = dt
             dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
-            advance(bar, t, step, dt)
-    except BlowUp as exc:
-        status, message = "failed", str(exc)
-    except KeyboardInterrupt:
-        status, message = "interrupted", f"aborted by a second Ctrl-C at t = {t:.6g} us, step {step}; no checkpoint"
-    except BaseException:
-        writer.abandon()
-        raise
-    finally:
-        stop.__exit__()
-        if bar is not None:
-            bar.close()
+            advance(loop.bar, t, step, dt)
+    status, message = loop.status, loop.message
 
     wall_s = time.perf_counter() - wall_start
     loop_s = time.perf_counter() - loop_start
@@ -347,7 +323,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "mean_neighbours": float(2 * len(index) - ghost_pairs) / n,
         "n_chunks": n_chunks,
         "resumed_from_step": step0 if resume else None,
-        "signal": stop.signal_name or None,
+        "signal": loop.signal_name or None,
         "neighbour_builds": n_builds,
         "energy_initial": energy0,
         "energy_final": energy_now,
@@ -359,7 +335,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     }
     if status == "complete":
         message = f"reached t_end = {t_end} us in {step} steps"
-    writer.finish(status, message, t, step, wall_s, checkpoint_state=checkpoint, **summary_extra)
+    writer.finish(status, message, t, step, wall_s, checkpoint_state=loop.checkpoint, **summary_extra)
     summary = dict(summary_extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
     return summary
 
