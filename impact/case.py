@@ -160,6 +160,11 @@ class Case:
     def name(self):
         return self.values["name"]
 
+    def base_spacing(self) -> float:
+        """The rings/lattice particle spacing before the resolution factor: sph.spacing, or
+        R/5.5 when it is 0."""
+        return self.values["sph.spacing"] or self.radius / 5.5
+
     def eos(self) -> np.ndarray:
         v = self.values
         return eos_parameters(v["material.density"], v["material.eos.C"], v["material.eos.S1"],
@@ -362,7 +367,7 @@ def _check_consistency(values, where):
 # (about 0.9 kB per SPH particle, 0.6 kB per FEM element, beyond the interpreter's own).
 SPH_BYTES_PER_PARTICLE = 1500
 FEM_BYTES_PER_ELEMENT = 1000
-PAPER_PARTICLES = 1472
+PAPER_PARTICLES = 1472   # sph/layout.py PAPER_MODEL: 16 layers x 92 (tests/test_layout.py ties the two)
 
 
 def estimated_size(case: Case, solver: str) -> int:
@@ -372,7 +377,7 @@ def estimated_size(case: Case, solver: str) -> int:
         k = case["sph.resolution"]
         if case["sph.layout"] == "paper":
             return PAPER_PARTICLES * k ** 3
-        spacing = (case["sph.spacing"] or R / 5.5) / k
+        spacing = case.base_spacing() / k
         return int(math.pi * R * R * H / spacing ** 3) + 1
     size = case["fem.element_size"] / case["fem.refine"]
     return math.ceil(R / size) * math.ceil(H / size)

@@ -172,7 +172,7 @@ def build_layout(case: Case) -> Layout:
             desc = f"paper refined x{k}: {PAPER_MODEL['layers'] * k} layers x {len(xy)} particles, Voronoi masses"
         n_layers = PAPER_MODEL["layers"] * k
     else:
-        spacing = (case["sph.spacing"] or R / 5.5) / k
+        spacing = case.base_spacing() / k
         n_layers = max(1, int(round(H / spacing)))
         if kind == "rings":
             xy, ring = _ring_cross_section(*_rings_for_spacing(R, spacing))

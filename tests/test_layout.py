@@ -67,3 +67,19 @@ def test_paper_layout_needs_the_paper_geometry():
     case = load_case(PAPER, {"geometry.radius": "0.3 cm"})
     with pytest.raises(CaseError, match="sph.layout.*paper.*geometry.radius"):
         build_layout(case)
+
+
+@pytest.mark.parametrize("layout", ["paper", "rings", "lattice"])
+@pytest.mark.parametrize("resolution", [1, 2])
+def test_memory_estimate_bounds_the_particle_count(layout, resolution):
+    """The memory check sizes a run before any allocation (SPEC §10), from the case alone:
+    exact for the paper model at resolution 1 (1472), and otherwise never below the real
+    count nor above it by more than the 25 % its planning margin allows for."""
+    from impact.case import estimated_size
+
+    case = load_case(PAPER, {"sph.layout": layout, "sph.resolution": resolution})
+    n = build_layout(case).n
+    estimate = estimated_size(case, "sph")
+    if layout == "paper" and resolution == 1:
+        assert estimate == n == 1472
+    assert n <= estimate <= 1.25 * n
