@@ -263,3 +263,12 @@ def test_blow_up_diagnosis_names_the_first_bad_particle():
     assert msg.startswith("density <= 0 at t = 1 us: particle 13")
     v[4, 0] = np.nan
     assert _diagnose(x, v, rho, e, h, 0.06, 1.0, ids).startswith("non-finite state at t = 1 us: particle 14")
+
+
+def test_profile_times_passes_the_loop_really_calls():
+    """`python -m sph.profile` times the loop's passes by name: each must exist in sph.run,
+    or the profile would silently report it as Python overhead."""
+    import sph.run
+    from sph.profile import PASSES
+
+    assert [name for name in PASSES if not callable(getattr(sph.run, name, None))] == []
