@@ -55,6 +55,10 @@ PARAMETERS: dict[str, Parameter] = {
     "geometry.radius": P("length", REQUIRED, "cylinder radius R", _positive, "a length > 0"),
     "geometry.height": P("length", REQUIRED, "cylinder height H", _positive, "a length > 0"),
     "impact.velocity": P("velocity", REQUIRED, "speed towards the wall", _positive, "a speed > 0"),
+    "impact.wall": P("choice", "unilateral",
+                     "the rigid frictionless wall: unilateral (pushes only; liquid may lift off) or "
+                     "bilateral (also holds liquid in tension); nothing crosses it either way",
+                     choices=("unilateral", "bilateral")),
     "material.density": P("density", REQUIRED, "initial density ρ0", _positive, "a density > 0"),
     "material.viscosity": P("viscosity", 0.0, "dynamic viscosity", _nonnegative, "a viscosity >= 0"),
     "material.pressure_cutoff": P("pressure", -math.inf,
@@ -91,8 +95,9 @@ PARAMETERS: dict[str, Parameter] = {
     "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β (scaled with α/av_alpha)",
                      _nonnegative, "a number >= 0"),
     "sph.av_switch": P("choice", "none",
-                       "artificial viscosity: constant α (none) or Morris–Monaghan α between av_alpha_min and av_alpha",
-                       choices=("morris_monaghan", "none")),
+                       "artificial viscosity: constant α (none), Morris–Monaghan α between av_alpha_min and "
+                       "av_alpha, Balsara's shear limiter on a constant α, or both",
+                       choices=("none", "morris_monaghan", "balsara", "morris_monaghan_balsara")),
     "sph.av_alpha_min": P("dimensionless", 0.05, "floor of the Morris–Monaghan α", _nonnegative, "a number >= 0"),
     "sph.av_decay": P("dimensionless", 0.2, "Morris–Monaghan decay: α relaxes over h/(av_decay·c)",
                       _positive, "a number > 0"),

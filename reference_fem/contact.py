@@ -1,5 +1,7 @@
 """Boundary conditions (SPEC §5): v_r = 0 on the axis; the wall z = 0 as a unilateral,
 frictionless contact — a node that would cross it is stopped on it, and may lift off later.
+With `impact.wall = "bilateral"` a node that has reached the wall stays on it (the wall
+holds liquid in tension too), and slides along it freely.
 """
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from numba import njit
 
 
 @njit(cache=True)
-def apply_constraints(x, v_half, dt, on_axis, radial_fixed):
+def apply_constraints(x, v_half, dt, on_axis, radial_fixed, wall_pulls):
     """Constrain v^{n+1/2} in place; returns the velocity change the wall gave each node (z)."""
     n = x.shape[0]
     wall_dv = np.zeros(n)
@@ -16,7 +18,7 @@ def apply_constraints(x, v_half, dt, on_axis, radial_fixed):
         if on_axis[i] or radial_fixed:
             v_half[i, 0] = 0.0
         z_next = x[i, 1] + dt * v_half[i, 1]
-        if z_next < 0.0:
+        if z_next < 0.0 or (wall_pulls and x[i, 1] <= 0.0):
             v_new = -x[i, 1] / dt          # land exactly on the wall, not through it
             wall_dv[i] = v_new - v_half[i, 1]
             v_half[i, 1] = v_new

@@ -28,9 +28,10 @@ def stable_time_step(length, c, vol_rate, q1, q2):
 
 
 @njit(cache=True, parallel=True)
-def constrained_acceleration(force, mass, x, on_axis, radial_fixed):
+def constrained_acceleration(force, mass, x, on_axis, radial_fixed, wall_pulls):
     """a = f/M with the constraints applied to it: a_r = 0 on the axis (or everywhere in the
-    uniaxial mode), and a node resting on the wall (z ≤ 0) is not pulled into it. Returns
+    uniaxial mode), and a node resting on the wall (z ≤ 0) is not pulled into it (nor, with
+    `wall_pulls`, away from it). Returns
     (a, which nodes the wall holds); Σ −M a_z over those is the wall's resting reaction."""
     n = mass.shape[0]
     acc = np.empty((n, 2))
@@ -38,7 +39,7 @@ def constrained_acceleration(force, mass, x, on_axis, radial_fixed):
     for i in prange(n):
         acc[i, 0] = 0.0 if (on_axis[i] or radial_fixed) else force[i, 0] / mass[i]
         az = force[i, 1] / mass[i]
-        if x[i, 1] <= 0.0 and az < 0.0:
+        if x[i, 1] <= 0.0 and (az < 0.0 or wall_pulls):
             held[i] = True
             az = 0.0
         acc[i, 1] = az

@@ -85,6 +85,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     t_end = case["fem.t_end"]
     every = case["fem.history_every"]
     radial_fixed = case["fem.uniaxial_strain"]
+    wall_pulls = case["impact.wall"] == "bilateral"
     on_axis = mesh.nodes[:, 0] <= 1e-12 * case.radius
     node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
 
@@ -157,7 +158,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
             # the free velocity below respect them: v_r = 0 on the axis (or everywhere in
             # the uniaxial mode), and a node resting on the wall is not pulled into it.
-            acc, held = constrained_acceleration(force, M, x, on_axis, radial_fixed)
+            acc, held = constrained_acceleration(force, M, x, on_axis, radial_fixed, wall_pulls)
             reaction = resting_reaction(force, M, held)
             v_now = v_half + 0.5 * dt_prev * acc   # v^n for the records (paper eq. 8)
 
@@ -184,7 +185,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             dt_mean = 0.5 * (dt_prev + dt)
             v_half += dt_mean * acc
             v_free = v_half.copy()
-            wall_dv = apply_constraints(x, v_half, dt, on_axis, radial_fixed)
+            wall_dv = apply_constraints(x, v_half, dt, on_axis, radial_fixed, wall_pulls)
             wall_force = reaction + weighted_sum(M, wall_dv) / dt_mean
             # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
             # constrained nodes, so the balance K + I + hourglass + contact is closed.

@@ -86,11 +86,12 @@ def chunk_bounds(start, n_chunks):
 
 @njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
-                  n_chunks):
+                  n_chunks, wall_pulls):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (SPEC §2.2).
 
     The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
-    In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes).
+    In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes), unless
+    `wall_pulls` (impact.wall = "bilateral").
     `alpha`, `beta` are per-particle viscosity coefficients; a pair uses their means.
     Returns (acceleration, wall part of a_z, max |μ_IJ| per particle for the time step).
     """
@@ -117,7 +118,7 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
                 dvz = v[i, 2] - v[j, 2]
                 vdotx = dvx * dx + dvy * dy + dvz * dz
                 ghost = j >= n_real
-                if ghost:
+                if ghost and not wall_pulls:
                     term = p_term_wall[i] + p_term_wall[j]
                 else:
                     term = p_term[i] + p_term[j]
@@ -177,7 +178,7 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
 
 @njit(cache=True, parallel=True)
 def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
-                                 n_chunks):
+                                 n_chunks, want_curl):
     """Two rates in one pass over the pairs (they share every pair quantity):
 
     continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, returned with ρ̇_wall, its
@@ -189,10 +190,14 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
     The reversible part of the energy equation, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ,
     sums over all particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the
     latter, particle by particle, in the closed-form energy update (`integrate.energy_update`).
+
+    With `want_curl`, also |∇×v_I| = |(1/ρ_I) Σ_J m_J v_JI × ∇_I W_IJ| (Monaghan 1992), for
+    Balsara's limiter; otherwise that array is zero. Returns (ρ̇, ρ̇_wall, heating, |∇×v|).
     """
-    # Per block: ρ̇, ρ̇ from the wall, heating. v_IJ·∇_I W_IJ = v_JI·∇_J W_JI, so each term
-    # of J is that of I with m_I in place of m_J.
-    buf = np.zeros((n_chunks, n_real, 3))
+    # Per block: ρ̇, ρ̇ from the wall, heating, and Σ m_J v_IJ × x_IJ·grad (curl, 3).
+    # v_IJ·∇_I W_IJ = v_JI·∇_J W_JI and v_IJ × ∇_I W_IJ = v_JI × ∇_J W_JI, so each term of J
+    # is that of I with m_I in place of m_J.
+    buf = np.zeros((n_chunks, n_real, 6 if want_curl else 3))
     bounds = chunk_bounds(start, n_chunks)
     for k in prange(n_chunks):
         b = buf[k]
@@ -225,12 +230,25 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                 else:
                     b[j, 0] += m[i] * compression
                     b[j, 2] += m[i] * heat
+                if want_curl:
+                    g = dwdr / r
+                    wx = (dvy * dz - dvz * dy) * g
+                    wy = (dvz * dx - dvx * dz) * g
+                    wz = (dvx * dy - dvy * dx) * g
+                    b[i, 3] += m[j] * wx
+                    b[i, 4] += m[j] * wy
+                    b[i, 5] += m[j] * wz
+                    if j < n_real:
+                        b[j, 3] += m[i] * wx
+                        b[j, 4] += m[i] * wy
+                        b[j, 5] += m[i] * wz
             b[i, 0] += drho_i
             b[i, 1] += drho_wall
             b[i, 2] += heat_i
     rho_dot = np.empty(n_real)
     rho_dot_wall = np.empty(n_real)
     heating = np.empty(n_real)
+    curl = np.zeros(n_real)
     for i in prange(n_real):
         s0 = 0.0
         s1 = 0.0
@@ -242,7 +260,16 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
         rho_dot[i] = s0
         rho_dot_wall[i] = s1
         heating[i] = s2
-    return rho_dot, rho_dot_wall, heating
+        if want_curl:
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
+            for k in range(n_chunks):
+                cx += buf[k, i, 3]
+                cy += buf[k, i, 4]
+                cz += buf[k, i, 5]
+            curl[i] = math.sqrt(cx * cx + cy * cy + cz * cz) / rho[i]
+    return rho_dot, rho_dot_wall, heating, curl
 
 
 @njit(cache=True, parallel=True)
@@ -296,4 +323,17 @@ def viscosity_switch_rate(alpha, alpha_min, alpha_max, decay, h, c, rho, rho_dot
     for i in range(n):
         compression = max(rho_dot[i] / rho[i], 0.0)
         out[i] = -(alpha[i] - alpha_min) * decay * c[i] / h[i] + compression * (alpha_max - alpha[i])
+    return out
+
+
+@njit(cache=True, parallel=True)
+def balsara_factor(rho, rho_dot, curl, c, h):
+    """Balsara's (1995) shear limiter f_I = |∇·v| / (|∇·v| + |∇×v| + 1e-4 c/h), with
+    ∇·v = −ρ̇/ρ: near 1 in a compression (the shock at the wall), near 0 in a shear flow,
+    where a constant α would act as a viscosity ν ≈ αhc/10. It multiplies α and β."""
+    n = rho.shape[0]
+    out = np.empty(n)
+    for i in prange(n):
+        div = abs(rho_dot[i] / rho[i])
+        out[i] = div / (div + curl[i] + 1e-4 * c[i] / h[i])
     return out

@@ -27,9 +27,9 @@ from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
 from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
 from .neighbours import build_cells, neighbour_list
-from .rates import (continuity_and_heating_rates, default_chunks, momentum_rate, smoothing_length_rate,
-                    summation_density, viscosity_switch_rate)
-from .wall import mirror_sources, mirrored_velocity, unilateral_wall_rate, with_ghosts
+from .rates import (balsara_factor, continuity_and_heating_rates, default_chunks, momentum_rate,
+                    smoothing_length_rate, summation_density, viscosity_switch_rate)
+from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
 
 @dataclasses.dataclass
 class ProbeParticles:
@@ -122,10 +122,10 @@ def _diagnose(x, v, rho, e, h, h0, t, particle_id):
 
 # The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
 # bit (the Verlet list and the pair-block count included, as they fix the order of sums).
-STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "acc", "particle_id", "position_of",
+STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "position_of",
                 "x_build", "h_build", "src", "start", "index", "pending_snapshots")
 STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
-                 "n_chunks", "kinetic", "internal")
+                 "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force")
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -142,7 +142,11 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     n = layout.n
     kid = KERNEL_IDS[case["sph.kernel"]]
     alpha_max, beta_max, eta2 = case["sph.av_alpha"], case["sph.av_beta"], case["sph.av_eta2"]
-    switch = case["sph.av_switch"] == "morris_monaghan"
+    # The dissipation option (sph.av_switch): Morris–Monaghan evolves α per particle;
+    # Balsara multiplies α and β by the shear limiter f (from the last continuity pass).
+    switch = case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara")
+    limiter = case["sph.av_switch"] in ("balsara", "morris_monaghan_balsara")
+    wall_pulls = case["impact.wall"] == "bilateral"
     alpha_min = min(case["sph.av_alpha_min"], alpha_max)
     viscosity = case["material.viscosity"]
     eos = case.eos()
@@ -162,6 +166,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     h = np.full(n, h0)
     # With the switch, α starts at its maximum: the impact is a shock along the whole wall.
     alpha = np.full(n, alpha_max)
+    balsara = np.ones(n)   # f = 1 at the start: the impact compresses the whole bottom face
     p = np.empty(n)
     c = np.empty(n)
     probes = resolve_probes(case, layout)
@@ -184,23 +189,28 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     # thread timing), so a run is bitwise reproducible on the same machine and threads.
     n_chunks = default_chunks()
     kinetic = internal = math.nan
+    contact_energy = 0.0   # kinetic energy the wall removes when it stops a particle (SPEC §4)
+    wall_stop_force = 0.0  # Σ m Δv_z/Δt of the last step's wall stops, part of wall.force
     src = start = index = np.zeros(0, dtype=np.int64)
     if resume:
         st = writer.checkpoint_state
-        (x, v_half, m, rho, e, h, alpha, acc, particle_id, position_of, x_build, h_build, src, start,
+        (x, v_half, m, rho, e, h, alpha, balsara, acc, particle_id, position_of, x_build, h_build, src, start,
          index, pending) = (st[k] for k in STATE_ARRAYS)
         times.pending = pending.tolist()
-        t, dt_prev, energy0, dt_min, dt_max, kinetic, internal = (
-            float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal"))
+        t, dt_prev, energy0, dt_min, dt_max, kinetic, internal, contact_energy, wall_stop_force = (
+            float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
+                                   "contact_energy", "wall_stop_force"))
         step, n_builds, expected_pairs, n_chunks = (int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks"))
 
     def state():
         """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        return dict(x=x, v_half=v_half, m=m, rho=rho, e=e, h=h, alpha=alpha, acc=acc, particle_id=particle_id,
+        return dict(x=x, v_half=v_half, m=m, rho=rho, e=e, h=h, alpha=alpha, balsara=balsara, acc=acc,
+                    particle_id=particle_id,
                     position_of=position_of, x_build=x_build, h_build=h_build, src=src, start=start,
                     index=index, pending_snapshots=np.array(times.pending, dtype=float), t=t, step=step,
                     dt_prev=dt_prev, n_builds=n_builds, expected_pairs=expected_pairs, energy0=energy0,
-                    dt_min=dt_min, dt_max=dt_max, n_chunks=n_chunks, kinetic=kinetic, internal=internal)
+                    dt_min=dt_min, dt_max=dt_max, n_chunks=n_chunks, kinetic=kinetic, internal=internal,
+                    contact_energy=contact_energy, wall_stop_force=wall_stop_force)
 
     step0 = step
     loop_start = time.perf_counter()
@@ -224,7 +234,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 images = x[mirror_sources(x, reach)] * np.array([1.0, 1.0, -1.0])
                 order = build_cells(np.concatenate((x, images)), reach)[3]
                 perm = order[order < n]
-                x, v_half, m, rho, e, h, alpha, acc = (a[perm] for a in (x, v_half, m, rho, e, h, alpha, acc))
+                x, v_half, m, rho, e, h, alpha, balsara, acc = (a[perm] for a in
+                                                                (x, v_half, m, rho, e, h, alpha, balsara, acc))
                 particle_id = particle_id[perm]
                 position_of[particle_id] = np.arange(n)
                 src = mirror_sources(x, reach)
@@ -244,12 +255,15 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 rho = summation_density(xg, mg, hg, n, start, index, kid, n_chunks)
                 pressure_and_sound_speed(rho, e, eos, p, c)
                 xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
-            # β scales with α so that the pair keeps the ratio av_beta/av_alpha.
+            # β scales with α so that the pair keeps the ratio av_beta/av_alpha; the limiter
+            # scales both.
             beta = alpha * (beta_max / alpha_max) if alpha_max > 0 else np.full(n, beta_max)
-            alpha_g = np.concatenate((alpha, alpha[src]))
-            beta_g = np.concatenate((beta, beta[src]))
+            alpha_used = alpha * balsara if limiter else alpha
+            beta_used = beta * balsara if limiter else beta
+            alpha_g = np.concatenate((alpha_used, alpha_used[src]))
+            beta_g = np.concatenate((beta_used, beta_used[src]))
             acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, start, index,
-                                                 kid, alpha_g, beta_g, eta2, viscosity, n_chunks)
+                                                 kid, alpha_g, beta_g, eta2, viscosity, n_chunks, wall_pulls)
             v_now = v_half + 0.5 * dt_prev * acc
 
             snap_now = times.snapshot_due(t)
@@ -258,41 +272,50 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             if energy0 is None:
                 energy0 = kinetic + internal
             if step % every == 0 or snap_now or last:
+                # The wall's force: its images' push, plus the last step's stops (as the FEM's).
                 writer.add_history(_history_row(t, x, v_now, p, rho, probe_table, position_of,
-                                                kinetic, internal, float((m * wall_az).sum())))
+                                                kinetic, internal, contact_energy,
+                                                float((m * wall_az).sum()) + wall_stop_force))
             if snap_now:
                 # Snapshots list particles in layout order, whatever the storage order.
                 k = position_of
                 writer.add_snapshot(t, x[k], {"pressure": p[k], "density": rho[k], "velocity": v_now[k],
                                               "h": h[k], "mass": m[k], "internal_energy": e[k],
-                                              "av_alpha": alpha[k], "particle_id": particle_id[k]})
+                                              "av_alpha": alpha_used[k], "particle_id": particle_id[k]})
                 times.snapshot_taken()
             bad = _diagnose(x, v_now, rho, e, h, h0, t, particle_id)
             if bad:
                 raise BlowUp(bad)
-            check_energy_drift(kinetic + internal, energy0, max_energy_error, "sph.max_energy_error", t,
+            check_energy_drift(kinetic + internal + contact_energy, energy0, max_energy_error, "sph.max_energy_error", t,
                                lambda: _largest_energy_particle(x, v_now, rho, e, h, particle_id))
             if last:
                 break
 
-            dt = dt_scale * cfl_time_step(h, c, mu_max, acc, courant, alpha, beta)
+            dt = dt_scale * cfl_time_step(h, c, mu_max, acc, courant, alpha_used, beta_used)
             if not (dt > 0.0 and math.isfinite(dt)):
                 raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {step}")
             dt, t_next = times.step(t, dt)
             v_half += 0.5 * (dt_prev + dt) * acc
+            removed, impulse = stop_at_wall(x, v_half, m, dt)
+            contact_energy += removed
+            wall_stop_force = impulse / (0.5 * (dt_prev + dt))
             vg = mirrored_velocity(src, v_half, vg)
-            rho_dot, rho_dot_wall, heating = continuity_and_heating_rates(
-                xg, vg, mg, rhog, cg, hg, n, start, index, kid, alpha_g, beta_g, eta2, viscosity, n_chunks)
+            rho_dot, rho_dot_wall, heating, curl = continuity_and_heating_rates(
+                xg, vg, mg, rhog, cg, hg, n, start, index, kid, alpha_g, beta_g, eta2, viscosity, n_chunks,
+                limiter)
             # The wall only pushes (SPEC §4): a particle in tension is not held by it, so
             # its images change neither its density nor (energy_update) its energy.
-            rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
+            if not wall_pulls:
+                rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
+            if limiter:
+                balsara = balsara_factor(rho, rho_dot, curl, c, h)
             if switch:
                 alpha += dt * viscosity_switch_rate(alpha, alpha_min, alpha_max, case["sph.av_decay"],
                                                     h, c, rho, rho_dot)
                 np.clip(alpha, alpha_min, alpha_max, out=alpha)
             if case["sph.variable_h"]:
                 h += dt * smoothing_length_rate(h, rho, rho_dot)
-            x += dt * v_half
+            drift(x, v_half, dt)
             rho_new = rho + dt * rho_dot
             e = energy_update(e, rho, rho_new, p, rho_dot, heating, dt, eos)
             if not use_summation:
@@ -308,7 +331,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     loop_s = time.perf_counter() - loop_start
     # The half list holds each real pair once and each real–ghost pair once.
     ghost_pairs = int(np.count_nonzero(index >= n))
-    energy_now = kinetic + internal
+    energy_now = kinetic + internal + contact_energy
     summary_extra = {
         "n_particles": n,
         "layout": layout.description,
@@ -325,6 +348,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "resumed_from_step": step0 if resume else None,
         "signal": loop.signal_name or None,
         "neighbour_builds": n_builds,
+        "contact_energy": contact_energy,
         "energy_initial": energy0,
         "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
@@ -397,7 +421,7 @@ def probe_values(x, v, p, rho, point, ring, weight, r0):
     return at_point, ring_mean
 
 
-def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, wall_force):
+def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, contact, wall_force):
     # The probes' particles in one compiled pass; the shape in another.
     point, ring_mean = probe_values(x, v, p, rho, position_of[table.index], position_of[table.ring],
                                     table.weight, table.r0)
@@ -408,7 +432,8 @@ def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, inter
     row.update(zip(table.ring_columns, ring_mean.tolist()))
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
-    row["energy.total"] = kinetic + internal
+    row["energy.contact"] = contact
+    row["energy.total"] = kinetic + internal + contact
     row["wall.force"] = wall_force
     row["shape.radius"] = radius
     row["shape.height"] = height

@@ -176,7 +176,8 @@ def test_momentum_equation_reproduces_a_pressure_gradient():
     v = np.zeros((N, 3))
     origin, dims, cs, order = build_cells(x, 2 * h.max())
     start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
-    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0, 2)
+    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0, 2,
+                              False)
     interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
     # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
     # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
@@ -272,3 +273,65 @@ def test_profile_times_passes_the_loop_really_calls():
     from sph.profile import PASSES
 
     assert [name for name in PASSES if not callable(getattr(sph.run, name, None))] == []
+
+
+def _lattice(n=12, dx=0.05, rho0=2.5):
+    idx = np.arange(n) * dx
+    x = np.array(np.meshgrid(idx, idx, idx, indexing="ij")).reshape(3, -1).T.copy()
+    N = len(x)
+    h = np.full(N, 1.3 * dx)
+    interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
+    return x, h, np.full(N, rho0 * dx**3), np.full(N, rho0), interior
+
+
+def test_balsara_limiter_tells_compression_from_rotation():
+    """Balsara's f = |∇·v|/(|∇·v| + |∇×v| + 1e-4c/h) on a lattice: a uniform compression
+    v = −εx (∇·v = −3ε, ∇×v = 0) gives f = 1 and a rigid rotation v = ω × x (∇·v = 0,
+    |∇×v| = 2ω) gives f = 0, each to the lattice's discrete-moment error (a few per cent
+    at h = 1.3dx, as in the momentum test); the SPH curl itself must be 2ω to 5 %."""
+    from sph.rates import balsara_factor, continuity_and_heating_rates
+
+    x, h, m, rho, interior = _lattice()
+    N = len(x)
+    c = np.full(N, 0.5)
+    origin, dims, cs, order = build_cells(x, 2 * h.max())
+    start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
+    eps, omega = 0.01, 0.02
+    centre = x.mean(axis=0)
+    ones = np.ones(N)
+    results = {}
+    for name, v in (("compression", -eps * (x - centre)),
+                    ("rotation", omega * np.column_stack([-(x[:, 1] - centre[1]), x[:, 0] - centre[0], np.zeros(N)]))):
+        rho_dot, _, _, curl = continuity_and_heating_rates(x, v, m, rho, c, h, N, start, index, 0, 0 * ones, 0 * ones,
+                                                           0.01, 0.0, 2, True)
+        results[name] = (rho_dot, curl, balsara_factor(rho, rho_dot, curl, c, h))
+    rho_dot, curl, f = results["compression"]
+    assert rho_dot[interior] == pytest.approx(3 * eps * rho[interior], rel=0.05)
+    assert np.abs(curl[interior]).max() < 1e-10
+    # With no curl, f = |∇·v|/(|∇·v| + 1e-4c/h): 0.976 here (the c/h term keeps f finite).
+    div = 3 * eps
+    assert f[interior] == pytest.approx(div / (div + 1e-4 * c[0] / h[0]), rel=0.01)
+    rho_dot, curl, f = results["rotation"]
+    assert curl[interior] == pytest.approx(2 * omega, rel=0.05)
+    assert f[interior].max() < 0.01
+
+
+def test_wall_stop_lands_particles_on_it_and_counts_the_energy():
+    """SPEC §4 wall rule: a particle that would cross z = 0 in a step gets v_z = −z/Δt and
+    lands on the wall; ½m(v_z² − v_z'²) is the contact energy and m(v_z' − v_z) the impulse
+    (exact algebra, so to round-off); a particle that does not reach the wall is untouched."""
+    from sph.wall import drift, stop_at_wall
+
+    x = np.array([[0.1, 0.0, 0.001], [0.2, 0.0, 0.05], [0.3, 0.0, 0.0]])
+    v = np.array([[0.0, 0.0, -0.01], [0.0, 0.0, -0.01], [0.002, 0.0, -0.003]])
+    m = np.array([1e-3, 2e-3, 3e-3])
+    dt = 0.2
+    v0 = v.copy()
+    removed, impulse = stop_at_wall(x, v, m, dt)
+    v_new = np.array([-0.001 / dt, -0.01, 0.0])
+    assert np.allclose(v[:, 2], v_new, rtol=0, atol=1e-18)
+    assert removed == pytest.approx((0.5 * m * (v0[:, 2] ** 2 - v_new**2)).sum(), rel=1e-12)
+    assert impulse == pytest.approx((m * (v_new - v0[:, 2])).sum(), rel=1e-12)
+    drift(x, v, dt)
+    assert x[0, 2] == 0.0 and x[2, 2] == 0.0 and x[2, 0] == pytest.approx(0.3 + 0.002 * dt)
+    assert x[1, 2] == pytest.approx(0.05 - 0.01 * dt)
