@@ -12,7 +12,7 @@ import sys
 from impact.case import CaseError, load_case
 from impact.records import RecordError
 
-from .checks import evaluate, failing_gates, format_table, load_run
+from .checks import evaluate, failing_gates, format_table, load_run, one_physical_model
 
 
 def main(argv=None) -> int:
@@ -38,6 +38,10 @@ def main(argv=None) -> int:
         if run.summary["case"] != case.name:
             print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
             return 2
+    problem = one_physical_model(case, args.case, runs)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     if args.command == "report":
         if not args.out:
             parser.error("report needs --out")

@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 
 
-from impact.probes import arrival_time, bottom_centre_probe, plateau_pressure
+from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
 from impact.records import RecordError, read_history, read_snapshots, read_summary
 
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
@@ -74,6 +74,76 @@ def load_run(path, expected_method=None) -> Run:
     return Run(label, summary["method"], path, summary, history, resolution)
 
 
+def is_physical_key(key: str) -> bool:
+    """A key of the physical model (geometry, impact, material, material.eos): not the name,
+    not a solver's setting."""
+    return key != "name" and not key.startswith(("sph.", "fem."))
+
+
+def physical_model(summary) -> dict:
+    """The physical model a record solves: its resolved case's physical keys, as stored in
+    JSON (an infinite float as the string "-inf" or "inf"). For a case file itself, pass
+    {"resolved_case": case.to_dict()}."""
+    try:
+        values = summary["resolved_case"]["values"]
+    except (KeyError, TypeError):
+        raise RecordError("the record has no resolved_case: its physical model is unknown, "
+                          "so it cannot be compared with anything; run it again") from None
+    return {k: v for k, v in values.items() if is_physical_key(k)}
+
+
+def _as_number(value):
+    """A JSON number (not a bool), or an infinity written as a string, as a float; else None."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if value in ("-inf", "inf"):
+        return float(value)
+    return None
+
+
+def _same_value(a, b) -> bool:
+    x, y = _as_number(a), _as_number(b)
+    if x is not None and y is not None:
+        # Internal-unit floats from the same case file agree to the last bits; 1e-12 allows
+        # only the rounding of a unit conversion done in another order.
+        return x == y or math.isclose(x, y, rel_tol=1e-12, abs_tol=0.0)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_value(u, v) for u, v in zip(a, b))
+    return type(a) is type(b) and a == b
+
+
+def model_difference(there: dict, here: dict) -> str | None:
+    """The first physical key (sorted) where two models differ, as "key 'K' is A there and B
+    here", or None when they are the same model. A key that one model lacks is a difference."""
+    def show(model, key):
+        return repr(model[key]) if key in model else "absent"
+    for key in sorted(set(there) | set(here)):
+        if key not in there or key not in here or not _same_value(there[key], here[key]):
+            return f"key {key!r} is {show(there, key)} there and {show(here, key)} here"
+    return None
+
+
+def one_physical_model(case, case_label, runs) -> str | None:
+    """Why these runs cannot be compared (SPEC §6: records of different physical models are
+    never compared), or None. The first run is compared with the case file, every other run
+    with the first, so all of them with each other and with the case; the message names the
+    two sides and the first key that differs."""
+    anchor = (case_label, physical_model({"resolved_case": case.to_dict()}))
+    for i, run in enumerate(runs):
+        try:
+            model = physical_model(run.summary)
+        except RecordError as exc:
+            return f"{run.path}: {exc}"
+        diff = model_difference(model, anchor[1])
+        if diff:
+            return f"{run.path} solves a different physical model than {anchor[0]}: {diff}; comparisons need one model"
+        if i == 0:
+            anchor = (run.path, model)
+    return None
+
+
 def load_tolerances(path=TOLERANCES) -> dict:
     return tomllib.loads(Path(path).read_text())
 
@@ -118,6 +188,57 @@ def _pick_sph(runs, resolution):
     return matches[0] if matches else None
 
 
+def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
+    """The SPH arrival check (SPEC §7): |τ|, the lag of best correlation of the SPH probe's
+    pressure with the FEM's over [0, 2z/Us], against limit = "kernel", the kernel support's
+    travel time 2h0/Us. A front the correlation does not resolve (peak correlation below the
+    entry's min_correlation, or no pressure rise in the window) is a finding, judged the same."""
+    probe = entry["measure"].split(":", 1)[1]
+    if not targets:
+        return [Result(run="—", value=None, limit=None, status="NOT EVALUATED", detail="no sph run", **base)]
+    if fem is None:
+        return [Result(run=run.label, value=None, limit=None, status="NOT EVALUATED",
+                       detail=f"needs a FEM run (the reference history of {probe})", **base) for run in targets]
+    results = []
+    Us = case.shock_speed()
+    for run in targets:
+        try:
+            if entry["limit"] != "kernel":
+                raise ValueError(f"limit {entry['limit']!r}; an SPH arrival's limit is \"kernel\" (2h0/Us)")
+            min_corr = float(entry["min_correlation"])
+            h0 = float(run.summary["h0"])
+            limit = 2.0 * h0 / Us
+            z_sph, z_fem = run.summary["probes"][probe]["z0"], fem.summary["probes"][probe]["z0"]
+            column = f"{probe}.p"
+            hs, hf = run.history, fem.history
+            # The window is the reference's: [0, 2z/Us] at the FEM probe's height.
+            tau, corr = arrival_lag(hf["t"], hf[column], hs["t"], hs[column], z_fem, Us)
+        except (KeyError, ValueError) as exc:
+            results.append(Result(run=run.label, value=None, limit=None, status="NOT EVALUATED",
+                                  detail=f"cannot evaluate: {exc}", **base))
+            continue
+        width = 2.0 * z_fem / Us
+        rise = float(hs.loc[hs["t"] <= width, column].max())
+        value = abs(tau)
+        detail = (f"τ = {tau:+.4f} µs (SPH {'later' if tau >= 0 else 'earlier'} than {fem.label}), correlation "
+                  f"{corr:.3f} of {column} over 0–{width:.4g} µs; limit = 2h0/Us = 2 × {h0:.4g} cm / "
+                  f"{Us:.5g} cm/µs = {limit:.4g} µs")
+        if abs(z_sph - z_fem) > 1e-9 * z_fem:
+            detail += (f"; the SPH probe particle starts at z = {z_sph:.4g} cm, the FEM probe at {z_fem:.4g} cm "
+                       f"({(z_sph - z_fem) / Us:+.4f} µs of shock travel, inside τ)")
+        reasons = []
+        if corr < min_corr:
+            reasons.append(f"peak correlation {corr:.3f} < {min_corr:g}")
+        if not rise > 0.0:
+            reasons.append(f"the SPH pressure does not rise over 0–{width:.4g} µs (max {rise:.3g} Mbar)")
+        kind = base["kind"]
+        if reasons:
+            kind, detail = "finding", f"front not resolved: {'; '.join(reasons)}. {detail}"
+        results.append(Result(run=run.label, value=value, limit=limit, status="PASS" if value <= limit else "FAIL",
+                              detail=detail, **dict(base, kind=kind)))
+    return results
+
+
 def agreement(sph_run, fem_run, column, window):
     """Sprague–Geers (M, P, C), peak difference and peak-time difference of SPH against FEM."""
     hf, hs = fem_run.history, sph_run.history
@@ -141,6 +262,9 @@ def evaluate(case, runs, tolerances=None) -> list[Result]:
             targets = [r for r in runs if r.method == applies]
             if "resolution" in entry and applies == "sph":
                 targets = [r for r in targets if r.resolution == int(entry["resolution"])]
+            if applies == "sph" and measure.startswith("arrival:"):
+                results.extend(_sph_arrival_results(entry, base, targets, fem, case))
+                continue
             if not targets:
                 results.append(Result(run="—", value=None, limit=entry["limit"], status="NOT EVALUATED",
                                       detail=f"no {applies} run" + (f" at resolution {entry['resolution']}" if "resolution" in entry else ""), **base))

@@ -67,3 +67,59 @@ def test_foreign_record_is_a_clear_error(tmp_path, capsys):
     code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(tmp_path)])
     assert code == 2
     assert "not a run record" in capsys.readouterr().err
+
+
+def _copy_record(src, dst, edit):
+    """A copy of a run record whose summary.json is changed by `edit(summary)`."""
+    import json
+    import shutil
+
+    shutil.copytree(src, dst)
+    summary = json.loads((dst / "summary.json").read_text())
+    edit(summary)
+    (dst / "summary.json").write_text(json.dumps(summary))
+    return dst
+
+
+def test_model_difference_names_the_key_and_both_values():
+    from comparisons.checks import model_difference
+
+    here = {"material.density": 2.5, "material.pressure_cutoff": "-inf", "geometry.shape": "cylinder"}
+    assert model_difference(dict(here), here) is None
+    # Relative 1e-12 is the rounding a unit conversion may leave; 1e-9 is a different model.
+    assert model_difference(dict(here, **{"material.density": 2.5 * (1 + 1e-14)}), here) is None
+    assert "'material.density'" in model_difference(dict(here, **{"material.density": 2.5 * (1 + 1e-9)}), here)
+    diff = model_difference(dict(here, **{"material.pressure_cutoff": 0.0}), here)
+    assert diff == "key 'material.pressure_cutoff' is 0.0 there and '-inf' here"
+    assert model_difference({k: v for k, v in here.items() if k != "geometry.shape"}, here) == \
+        "key 'geometry.shape' is absent there and 'cylinder' here"
+
+
+def test_records_of_different_physical_models_are_refused(paper_run_res1, fem_paper_run, tmp_path, capsys):
+    """SPEC §6: records of different physical models are never compared (exit 2)."""
+    sph, fem = paper_run_res1[1], fem_paper_run[1]
+
+    def denser(summary):
+        summary["resolved_case"]["values"]["material.density"] *= 1.01
+
+    # An SPH record of another density than the case file.
+    other = _copy_record(sph, tmp_path / "sph_denser", denser)
+    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(other), "--fem", str(fem)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{other} solves a different physical model than {PAPER}: key 'material.density'" in err
+    # A FEM record of another density than the SPH record it is compared with.
+    other = _copy_record(fem, tmp_path / "fem_denser", denser)
+    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(sph), "--fem", str(other)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{other} solves a different physical model than {sph}: key 'material.density'" in err
+    # A record that does not say which model it solved cannot be compared either.
+    other = _copy_record(sph, tmp_path / "sph_unknown", lambda s: s.pop("resolved_case"))
+    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(other), "--fem", str(fem)])
+    assert code == 2 and "no resolved_case" in capsys.readouterr().err
+    # Solver settings are not the physical model: another SPH Courant number is compared.
+    other = _copy_record(sph, tmp_path / "sph_courant",
+                         lambda s: s["resolved_case"]["values"].__setitem__("sph.courant", 0.2))
+    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(other), "--fem", str(fem)])
+    assert code != 2 and "different physical model" not in capsys.readouterr().err
