@@ -16,7 +16,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv test report check bench clean-runs
+.PHONY: all venv test test-slow report check bench clean-runs
 all: report
 
 $(STAMP): pyproject.toml
@@ -37,6 +37,11 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+# The slow tests (every SPH dissipation option on the paper case to 90 µs at resolutions 1
+# and 2, about 15 minutes on 2 cores); not part of CI.
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
 # A run's stamp is written only when the solver exits 0 (status "complete", or for the FEM
 # "element_inverted", its normal end), so a failed, interrupted or killed run is never taken
 # as done, and the next `make report` runs it again.
@@ -46,11 +51,13 @@ $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	$(PY) -m sph run $(CASE) --out $(RUNS)/sph $(SPH_ARGS)
 	touch $@
 
-# The finest SPH resolution the comparison gates use: resolution 2 over the FEM's window.
-$(RUNS)/sph_res2.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
+# The convergence levels (SPEC §6) over the comparison window: SPH resolutions 2 and 4 (the
+# 90 µs run above is resolution 1), FEM meshes 0.02 and 0.005 cm (the paper mesh, 0.01 cm,
+# runs to 30 µs or its first inverted element below).
+$(RUNS)/sph_res%.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res2 --resolution 2 --t-end 10.95 $(SPH_ARGS)
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res$* --resolution $* --t-end 10.95 $(SPH_ARGS)
 	touch $@
 
 $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
@@ -59,11 +66,45 @@ $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem $(FEM_ARGS)
 	touch $@
 
-RUN_STAMPS := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/fem.done
-COMPARE    := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --fem $(RUNS)/fem
+$(RUNS)/fem_%.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_$* --set fem.element_size=$* --t-end 10.95 $(FEM_ARGS)
+	touch $@
 
-$(REPORT)/report.md: $(RUN_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
-	$(PY) -m comparisons report $(COMPARE) --out $(REPORT)
+# The sensitivity rows (SPEC §6): one factor changed from the default case at 1472
+# particles over the comparison window; rows that change the physical model get a FEM run
+# of that model on the paper mesh (FEM_SET_<row>).
+SENS_ROWS := tension bilateral_wall av_constant av_morris_monaghan av_morris_monaghan_balsara \
+             kernel_cubic kernel_wendland h_factor_1.5 summation_density
+SET_tension                    := material.pressure_cutoff=-inf
+SET_bilateral_wall             := impact.wall=bilateral
+SET_av_constant                := sph.av_switch=none
+SET_av_morris_monaghan         := sph.av_switch=morris_monaghan
+SET_av_morris_monaghan_balsara := sph.av_switch=morris_monaghan_balsara
+SET_kernel_cubic               := sph.kernel=cubic_spline
+SET_kernel_wendland            := sph.kernel=wendland_c2
+SET_h_factor_1.5               := sph.h_factor=1.5
+SET_summation_density          := sph.density=summation
+FEM_SET_tension                := material.pressure_cutoff=-inf
+FEM_SET_bilateral_wall         := impact.wall=bilateral
+SENS := $(RUNS)/sensitivity
+
+$(SENS)/%.done: $(CASE) $(SPH_SRC) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(SENS)/$*
+	@rm -f $@
+	$(PY) -m sph run $(CASE) --out $(SENS)/$*/sph --t-end 10.95 --set $(SET_$*) --quiet
+	$(if $(FEM_SET_$*),$(PY) -m reference_fem run $(CASE) --out $(SENS)/$*/fem --t-end 10.95 --set $(FEM_SET_$*) --quiet)
+	touch $@
+
+RUN_STAMPS  := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/sph_res4.done \
+               $(RUNS)/fem.done $(RUNS)/fem_0.02.done $(RUNS)/fem_0.005.done
+SENS_STAMPS := $(SENS_ROWS:%=$(SENS)/%.done)
+COMPARE     := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --sph $(RUNS)/sph_res4 \
+               --fem $(RUNS)/fem_0.005 --fem $(RUNS)/fem --fem $(RUNS)/fem_0.02
+
+$(REPORT)/report.md: $(RUN_STAMPS) $(SENS_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
+	$(PY) -m comparisons report $(COMPARE) --sensitivity $(SENS) --out $(REPORT)
 
 report: $(REPORT)/report.md
 

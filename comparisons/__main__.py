@@ -1,8 +1,11 @@
-"""`python -m comparisons report|check --case CASE.toml --sph DIR [--sph DIR ...] --fem DIR --out DIR`
+"""`python -m comparisons report|check --case CASE.toml --sph DIR [--sph DIR ...] --fem DIR [--fem DIR ...] --out DIR`
 
 `report` writes reports/<case>/ (report.md, index.html, figures); `check` prints every
 declared check with value, limit and PASS/FAIL and exits 1 when a gate fails. Both read
-run records only (SPEC §6, §8).
+run records only (SPEC §6, §8). Several SPH resolutions and several FEM meshes make the
+convergence study; the finest of each method is compared with the other. `report
+--sensitivity DIR` adds the sensitivity table from a folder of rows (comparisons/sensitivity.py).
+Records of different physical models are refused (exit 2).
 """
 from __future__ import annotations
 
@@ -23,14 +26,18 @@ def main(argv=None) -> int:
         p.add_argument("--case", required=True, help="case file (TOML)")
         p.add_argument("--sph", action="append", default=[], metavar="DIR",
                        help="SPH run record (repeat for several resolutions)")
-        p.add_argument("--fem", metavar="DIR", help="FEM run record")
+        p.add_argument("--fem", action="append", default=[], metavar="DIR",
+                       help="FEM run record (repeat for several meshes)")
         p.add_argument("--out", help="output directory (report: required)")
+        if name == "report":
+            p.add_argument("--sensitivity", metavar="DIR",
+                           help="folder of sensitivity rows, each ROW/sph (and ROW/fem where the model changes)")
     args = parser.parse_args(argv)
     if not args.sph:
         parser.error("at least one --sph record is needed")
     try:
         case = load_case(args.case)
-        runs = [load_run(d, "sph") for d in args.sph] + ([load_run(args.fem, "fem")] if args.fem else [])
+        runs = [load_run(d, "sph") for d in args.sph] + [load_run(d, "fem") for d in args.fem]
     except (CaseError, RecordError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -46,7 +53,15 @@ def main(argv=None) -> int:
         if not args.out:
             parser.error("report needs --out")
         from .report import build
-        md, results = build(case, runs, args.out)
+        rows = None
+        if args.sensitivity:
+            from .sensitivity import load_rows
+            try:
+                rows = load_rows(args.sensitivity)
+            except (RecordError, OSError) as exc:
+                print(f"error: sensitivity: {exc}", file=sys.stderr)
+                return 2
+        md, results = build(case, runs, args.out, sensitivity_rows=rows)
         gates = failing_gates(results)
         print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
         return 0

@@ -14,6 +14,7 @@ from pathlib import Path
 from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
 from impact.records import RecordError, read_history, read_snapshots, read_summary
 
+from .quantities import spacing_of
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
 
 TOLERANCES = Path(__file__).with_name("tolerances.toml")
@@ -49,7 +50,9 @@ class Result:
 
     @property
     def fails_check(self):
-        return self.kind == "gate" and self.status != "PASS"
+        # NOT RUN: a check for one SPH resolution when no run at that resolution was given
+        # (the CI's short form has no resolution 4); it is listed, and fails nothing.
+        return self.kind == "gate" and self.status not in ("PASS", "NOT RUN")
 
 
 # The ends of a run that comparisons accept: its end time, or the FEM's first inverted element.
@@ -252,7 +255,8 @@ def evaluate(case, runs, tolerances=None) -> list[Result]:
     tol = tolerances or load_tolerances()
     window = tuple(tol["window"]["compare"])
     unc = tol["uncertainty"]
-    fem = next((r for r in runs if r.method == "fem"), None)
+    fem_all = sorted((r for r in runs if r.method == "fem"), key=lambda r: spacing_of(r.summary))
+    fem = fem_all[0] if fem_all else None     # the finest mesh is the reference
     sph_all = [r for r in runs if r.method == "sph"]
     results = []
     for entry in tol["check"]:
@@ -266,19 +270,29 @@ def evaluate(case, runs, tolerances=None) -> list[Result]:
                 results.extend(_sph_arrival_results(entry, base, targets, fem, case))
                 continue
             if not targets:
-                results.append(Result(run="—", value=None, limit=entry["limit"], status="NOT EVALUATED",
-                                      detail=f"no {applies} run" + (f" at resolution {entry['resolution']}" if "resolution" in entry else ""), **base))
+                results.append(Result(run="—", value=None, limit=entry["limit"],
+                                      status="NOT RUN" if "resolution" in entry and sph_all else "NOT EVALUATED",
+                                      detail=f"no {applies} run" + (f" at resolution {entry['resolution']} given" if "resolution" in entry else ""), **base))
             for run in targets:
                 try:
                     value, detail = _run_measure(measure, run, case)
                     status = "PASS" if value <= entry["limit"] else "FAIL"
                 except (KeyError, ValueError) as exc:
                     value, detail, status = None, f"cannot evaluate: {exc}", "NOT EVALUATED"
+                # A gate that holds from a declared spacing down: coarser levels (there for
+                # the convergence study) are judged the same and shown as findings.
+                run_kind = kind
+                if "max_spacing" in entry and spacing_of(run.summary) > entry["max_spacing"] * (1 + 1e-9):
+                    run_kind = "finding"
+                    detail += f"; spacing {spacing_of(run.summary):.4g} cm is coarser than this gate's {entry['max_spacing']} cm"
                 results.append(Result(run=run.label, value=value, limit=entry["limit"], status=status,
-                                      detail=detail, **base))
+                                      detail=detail, **dict(base, kind=run_kind)))
             continue
         # SPH against FEM.
         kind_of, column = measure.split(":", 1)
+        if kind_of == "extrapolates":
+            results.append(_extrapolates_result(entry, base, sph_all, fem_all, case, tol["convergence"]))
+            continue
         resolutions = sorted({r.resolution for r in sph_all})
         if fem is None or not sph_all:
             results.append(Result(run="—", value=None, limit=None, status="NOT EVALUATED",
@@ -306,19 +320,50 @@ def evaluate(case, runs, tolerances=None) -> list[Result]:
                                       detail=f"no SPH run at resolution {entry.get('resolution')}", **base))
                 continue
             a = agreement(sph_run, fem, column, window)
-            # The SPH's own numerical uncertainty: how much it moves between resolutions.
+            # The SPH's own numerical uncertainty: how much it moves between resolutions; the
+            # FEM's likewise between its two finest meshes when two are given.
             sph_change = agreement(finest, coarse, column, window)["C"]
-            limit = unc["fem"] + sph_change + unc["methods_allowance"]
+            fem_unc, fem_from = fem_uncertainty(fem_all, column, window, unc["fem"])
+            limit = fem_unc + sph_change + unc["methods_allowance"]
             results.append(Result(run=f"{sph_run.label} vs {fem.label}", value=a["C"], limit=limit,
                                   status="PASS" if a["C"] <= limit else "FAIL",
                                   detail=(f"M {a['M']:+.3f}, P {a['P']:.3f}; peak {100 * a['peak']:+.1f} %, "
                                           f"peak time {a['peak_time']:+.3f} µs over {a['window'][0]:.3g}–{a['window'][1]:.4g} µs; "
-                                          f"limit = {unc['fem']} (FEM) + {sph_change:.3f} (SPH res {coarse.resolution}→{finest.resolution}) "
+                                          f"limit = {fem_unc:.3f} (FEM, {fem_from}) + {sph_change:.3f} (SPH res {coarse.resolution}→{finest.resolution}) "
                                           f"+ {unc['methods_allowance']} (methods)"), **base))
         except (KeyError, ValueError) as exc:
             results.append(Result(run="—", value=None, limit=None, status="NOT EVALUATED",
                                   detail=f"cannot evaluate: {exc}", **base))
     return results
+
+
+def fem_uncertainty(fem_runs, column, window, declared):
+    """(uncertainty, where it comes from): the Sprague–Geers C of the finest FEM mesh against
+    the next one when two or more are given, else the declared value."""
+    if len(fem_runs) < 2:
+        return declared, "declared"
+    c = agreement(fem_runs[0], fem_runs[1], column, window)["C"]
+    return c, f"{fem_runs[1].label} → {fem_runs[0].label}"
+
+
+def _extrapolates_result(entry, base, sph_runs, fem_runs, case, settings) -> Result:
+    """SPEC §6 gate: the two methods' Richardson extrapolates of a quantity agree within
+    their combined GCI + the entry's allowance."""
+    from .convergence import convergence_of, extrapolates_agree
+
+    key = entry["measure"].split(":", 1)[1]
+    try:
+        conv_s = convergence_of(sph_runs, case, key, settings)
+        conv_f = convergence_of(fem_runs, case, key, settings)
+    except ValueError as exc:
+        return Result(run="—", value=None, limit=None, status="NOT EVALUATED", detail=f"cannot evaluate: {exc}", **base)
+    diff, limit = extrapolates_agree(conv_s, conv_f, entry["allowance"])
+    detail = (f"SPH {conv_s.extrapolate:.5g} (GCI {100 * conv_s.gci:.2f} %, {len(conv_s.values)} levels"
+              f"{'; ' + conv_s.note if conv_s.note else ''}), FEM {conv_f.extrapolate:.5g} (GCI {100 * conv_f.gci:.2f} %, "
+              f"{len(conv_f.values)} levels{'; ' + conv_f.note if conv_f.note else ''}); limit = GCI_SPH + GCI_FEM + "
+              f"{entry['allowance']}")
+    return Result(run=f"SPH {len(conv_s.values)} levels vs FEM {len(conv_f.values)} levels", value=diff, limit=limit,
+                  status="PASS" if diff <= limit else "FAIL", detail=detail, **base)
 
 
 def failing_gates(results):

@@ -8,6 +8,7 @@ extrapolate and the fine-grid GCI = Fs·|(f2 − f1)/f1|/(r^p − 1) with Fs = 1
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 
@@ -29,6 +30,87 @@ def observed_order(f_fine, f_medium, f_coarse, ratio):
 def grid_convergence_index(f_fine, f_medium, ratio, order, safety=SAFETY_FACTOR):
     """Fine-grid GCI, relative: Fs·|(f_medium − f_fine)/f_fine|/(r^p − 1)."""
     return safety * abs((f_medium - f_fine) / f_fine) / (ratio**order - 1.0)
+
+
+def observed_order_uneven(f_fine, f_medium, f_coarse, r21, r32, iterations=100):
+    """p for refinement ratios r21 = h2/h1, r32 = h3/h2 that differ a little (Celik et al.
+    2008, the fixed point p = |ln|ε32/ε21| + q(p)|/ln r21); equals `observed_order` for r21 = r32."""
+    e21, e32 = f_medium - f_fine, f_coarse - f_medium
+    if e21 == 0 or e32 / e21 <= 0:
+        raise ValueError(f"no monotone convergence: differences {e32:.4g} and {e21:.4g} (oscillatory or converged)")
+    p = math.log(e32 / e21) / math.log(r21)
+    for _ in range(iterations):
+        q = math.log((r21**p - 1.0) / (r32**p - 1.0)) if p > 0 else 0.0
+        p = abs(math.log(abs(e32 / e21)) + q) / math.log(r21)
+    return p
+
+
+@dataclasses.dataclass
+class Convergence:
+    """One quantity over a method's levels, finest first (SPEC §6 convergence)."""
+    spacings: list
+    values: list
+    order: float | None        # observed order (None: fewer than 3 levels, or not monotone)
+    order_used: float          # the order behind the extrapolate and the GCI
+    extrapolate: float
+    gci: float                 # relative uncertainty of the extrapolate (fine-grid GCI)
+    note: str
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+def convergence(spacings, values, assumed_order=1.0, order_bounds=(0.5, 2.0)) -> Convergence:
+    """Order, Richardson extrapolate and GCI of a quantity on 2 or 3+ levels.
+
+    Three levels (the finest three): the observed order, bounded to `order_bounds` for the
+    extrapolate (an order above the schemes' formal 2 or near 0 is not believed), Fs = 1.25.
+    Two levels, or three that do not converge monotonically: `assumed_order` and Fs = 3
+    (Roache's factor when the order is not observed)."""
+    pairs = sorted(zip(spacings, values))
+    h = [a for a, _ in pairs]
+    f = [b for _, b in pairs]
+    if len(f) < 2:
+        raise ValueError("a convergence study needs at least two levels")
+    order, note, safety = None, "", SAFETY_FACTOR
+    if len(f) >= 3:
+        try:
+            order = observed_order_uneven(f[0], f[1], f[2], h[1] / h[0], h[2] / h[1])
+        except ValueError as exc:
+            note = str(exc)
+    else:
+        note = f"two levels: order {assumed_order} assumed"
+    if order is None:
+        used, safety = assumed_order, 3.0
+        note = note or f"order {assumed_order} assumed"
+    else:
+        used = min(max(order, order_bounds[0]), order_bounds[1])
+        if used != order:
+            note = f"observed order {order:.3g} bounded to {used:g}"
+    r = h[1] / h[0]
+    extrapolate = f[0] + (f[0] - f[1]) / (r**used - 1.0)
+    gci = safety * abs((f[1] - f[0]) / f[0]) / (r**used - 1.0)
+    return Convergence(h, f, order, used, extrapolate, gci, note)
+
+
+def extrapolates_agree(a: Convergence, b: Convergence, allowance):
+    """(relative difference of the two extrapolates, its limit GCI_a + GCI_b + allowance)."""
+    diff = abs(a.extrapolate - b.extrapolate) / abs(b.extrapolate)
+    return diff, a.gci + b.gci + allowance
+
+
+def convergence_of(runs, case, key, settings) -> Convergence:
+    """The convergence of quantity `key` (comparisons.quantities.CONVERGENCE_QUANTITIES) over
+    one method's runs, each at its own spacing; `settings` is tolerances.toml [convergence]."""
+    from .quantities import CONVERGENCE_QUANTITIES, spacing_of
+
+    fn = CONVERGENCE_QUANTITIES[key][3]
+    if len(runs) < 2:
+        method = runs[0].method.upper() if runs else "a method"
+        raise ValueError(f"{method} has {len(runs)} level(s); a convergence study needs two or more")
+    spacings = [spacing_of(r.summary) for r in runs]
+    values = [fn(r.history, case) for r in runs]
+    return convergence(spacings, values, settings["assumed_order"], tuple(settings["order_bounds"]))
 
 
 def value_at(run_dir, column, t):

@@ -214,3 +214,29 @@ def phases(history_sph, centres, rate, boundaries, paper_boundaries, out):
               loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
     ax.set_title(f"Flow phases — radial velocity and crossing rate, 0–{t_end:g} µs")
     return _save(fig, out)
+
+
+def convergence(studies, out):
+    """Log–log change against spacing: one panel per quantity, |f(h) − f_extrapolate| /
+    |f_extrapolate| of each method's levels (SPH circles, FEM squares), with the observed
+    order in the legend. `studies` maps quantity label -> {method: Convergence}."""
+    n = max(len(studies), 1)
+    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 4.0), squeeze=False)
+    for ax, (label, by_method) in zip(axes[0], studies.items()):
+        for method, conv in by_method.items():
+            if conv is None:
+                continue
+            err = [abs(v / conv.extrapolate - 1.0) for v in conv.values]
+            h = [s for s, e in zip(conv.spacings, err) if e > 0]
+            err = [e for e in err if e > 0]
+            order = "not observed" if conv.order is None else f"{conv.order:.2f}"
+            ax.loglog(h, err, marker="o" if method == "SPH" else "s", lw=1.2,
+                      label=f"{method} (order {order})")
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("spacing (cm)")
+        ax.grid(alpha=0.3, which="both")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("|f − extrapolate| / |extrapolate|")
+    fig.suptitle("Convergence: change against spacing (each method against its own extrapolate)")
+    return _save(fig, out)

@@ -14,7 +14,9 @@ from pathlib import Path
 from impact.records import code_version
 
 from . import figures
-from .checks import evaluate, failing_gates, format_table
+from .checks import evaluate, failing_gates, fem_uncertainty, format_table, agreement, load_tolerances
+from .convergence import convergence_of
+from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from .phases import PAPER_BOUNDARIES, find_phases
 from .render import render_deformation
 
@@ -26,12 +28,80 @@ DEVIATIONS = [
 ]
 
 
-def build(case, runs, out_dir) -> tuple[Path, list]:
+def convergence_section(case, sph, fem_runs, tol, out):
+    """Markdown lines and the figure of the two methods' convergence (SPEC §6)."""
+    settings = tol["convergence"]
+    lines = ["## Convergence", "",
+             "Each quantity at every level, the observed order (Celik's fixed point for near-constant ratios), "
+             "the Richardson extrapolate and its GCI; orders are bounded to "
+             f"{settings['order_bounds']} for the extrapolate, and with two levels order {settings['assumed_order']} "
+             "is assumed with Fs = 3. The last column is the difference of the two methods' extrapolates against "
+             "their combined GCI.", "",
+             "| quantity | method | levels (spacing cm: value) | observed order | extrapolate | GCI | note |",
+             "|---|---|---|---|---|---|---|"]
+    studies = {}
+    summary = []
+    for key, (label, scale, unit, _) in CONVERGENCE_QUANTITIES.items():
+        studies[label] = {}
+        for method, group in (("SPH", sph), ("FEM", fem_runs)):
+            try:
+                conv = convergence_of(group, case, key, settings)
+            except (ValueError, KeyError) as exc:
+                lines.append(f"| {label} | {method} | — | — | — | — | {exc} |")
+                studies[label][method] = None
+                continue
+            studies[label][method] = conv
+            levels = "; ".join(f"{h:.4g}: {v * scale:.4g}" for h, v in zip(conv.spacings, conv.values))
+            order = "—" if conv.order is None else f"{conv.order:.2f}"
+            lines.append(f"| {label} ({unit}) | {method} | {levels} | {order} | {conv.extrapolate * scale:.4g} "
+                         f"| {100 * conv.gci:.2f} % | {conv.note} |")
+        s_, f_ = studies[label].get("SPH"), studies[label].get("FEM")
+        if s_ and f_:
+            diff = s_.extrapolate / f_.extrapolate - 1.0
+            summary.append(f"| {label} | {s_.extrapolate * scale:.4g} {unit} | {f_.extrapolate * scale:.4g} {unit} "
+                           f"| {100 * diff:+.2f} % | ± {100 * (s_.gci + f_.gci):.2f} % |")
+    lines += ["", "| quantity | SPH extrapolate | FEM extrapolate | SPH − FEM | combined GCI |", "|---|---|---|---|---|"]
+    lines += summary + [""]
+    path = figures.convergence(studies, out / "convergence.png")
+    return lines, (path, "Convergence: each quantity's change against spacing, log–log, SPH and FEM")
+
+
+def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, window):
+    """Markdown lines of the sensitivity table. A row's verdict is the test of the default's
+    resolution-1 agreement checks, with their derived limits (FEM uncertainty + the default
+    SPH's change with resolution + the allowance); without them, FEM uncertainty + allowance."""
+    from .sensitivity import evaluate_rows, table
+
+    unc = tol["uncertainty"]
+    limits = {}
+    for column in ("p8.ur", "p8.vr"):
+        derived = next((r.limit for r in results if r.id == f"agreement.{column}.paper" and r.limit is not None), None)
+        limits[column] = derived if derived is not None else (
+            fem_uncertainty(fem_runs, column, window, unc["fem"])[0] + unc["methods_allowance"])
+    evaluated = evaluate_rows(case, main_sph, fem, rows, window, limits)
+    lines = ["## Sensitivity at the paper's 1472 particles", "",
+             "One factor changed per row from the default case. Each row is compared with a FEM run of its own "
+             "physical model on the paper mesh (rows that change only a numerical SPH setting share the default's). "
+             "\"Agree well\" asks that the Sprague–Geers C of p8's displacement and velocity over "
+             f"{window[0]:g}–{window[1]:g} µs are both within the limits of the default's resolution-1 agreement "
+             "checks.", ""]
+    return lines + table(evaluated, limits) + [""]
+
+
+def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    tol = load_tolerances()
+    window = tuple(tol["window"]["compare"])
     sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
-    fem = next((r for r in runs if r.method == "fem"), None)
+    fem_runs = sorted([r for r in runs if r.method == "fem"], key=lambda r: spacing_of(r.summary))
+    fem = fem_runs[0] if fem_runs else None                   # the finest mesh: the reference
+    # Fig. 6 shows the mesh of the longest FEM run (the paper mesh runs to its inversion).
+    fem_long = max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None
+    # The sensitivity rows' FEM runs are on the case's own mesh: their default-model twin.
+    fem_paper = min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - case["fem.element_size"] / case["fem.refine"]),
+                    default=None)
     main_sph = sph[0]   # the paper's own resolution when given
     h_fem = fem.history if fem else None
     results = evaluate(case, runs)
@@ -44,7 +114,7 @@ def build(case, runs, out_dir) -> tuple[Path, list]:
                               out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
     figs.append((ur, "Fig. 4: radial displacement of p8, SPH (each resolution) against FEM, 0–10.95 µs"))
     figs.append((vr, "Fig. 5: radial velocity of p8, SPH against FEM, 0–10.95 µs"))
-    paths, renderer = render_deformation(main_sph.snapshots, out, fem_snapshots=fem.snapshots if fem else None)
+    paths, renderer = render_deformation(main_sph.snapshots, out, fem_snapshots=fem_long.snapshots if fem_long else None)
     if paths:
         figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
                                 f"({renderer}), the FEM r–z mesh below while it lives"))
@@ -86,7 +156,13 @@ def build(case, runs, out_dir) -> tuple[Path, list]:
               f"| end of impact, steady flow begins | {fmt(boundaries[0])} | 0.7 µs |",
               f"| neighbouring lines tangle | {fmt(boundaries[1])} | 10 µs |",
               f"| new steady flow | {fmt(boundaries[2])} | 60 µs |", "",
-              "## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + ["", "## Figures", ""]
+              ]
+    conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out)
+    lines += conv_lines
+    figs.append(conv_fig)
+    if sensitivity_rows is not None:
+        lines += sensitivity_section(case, main_sph, fem_paper, fem_runs, sensitivity_rows, results, tol, window)
+    lines += ["## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + ["", "## Figures", ""]
     for path, caption in figs:
         lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]
     md = out / "report.md"

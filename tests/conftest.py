@@ -41,12 +41,22 @@ def paper_run_res2(tmp_path_factory):
     return _sph_run(tmp_path_factory, "paper_res2", **{"sph.t_end": T_COMPARE, "sph.resolution": 2})
 
 
-@pytest.fixture(scope="session")
-def fem_paper_run(tmp_path_factory):
-    """The FEM on the paper mesh over the comparison window."""
+def _fem_run(tmp_path_factory, name, **overrides):
     from reference_fem.run import run
 
-    case = load_case(PAPER, {"fem.t_end": T_COMPARE})
-    out = tmp_path_factory.mktemp("fem_paper") / "run"
+    case = load_case(PAPER, dict({"fem.t_end": T_COMPARE}, **overrides))
+    out = tmp_path_factory.mktemp(name) / "run"
     run(case, out, quiet=True)
     return case, out
+
+
+@pytest.fixture(scope="session")
+def fem_paper_run(tmp_path_factory):
+    """The FEM on the paper mesh (0.01 cm) over the comparison window."""
+    return _fem_run(tmp_path_factory, "fem_paper")
+
+
+@pytest.fixture(scope="session")
+def fem_coarse_run(tmp_path_factory):
+    """The FEM on the 0.02 cm mesh: the second level of the CI's convergence study."""
+    return _fem_run(tmp_path_factory, "fem_coarse", **{"fem.element_size": 0.02})

@@ -122,9 +122,11 @@ def _arrival_entry(check_id):
 
 
 def _fake_run(method, t, p):
-    summary = {"probes": {"p2_L8": {"z0": Z}}}
+    summary = {"method": method, "probes": {"p2_L8": {"z0": Z}}}
     if method == "sph":
-        summary["h0"] = H0
+        summary.update(h0=H0, spacing=H0 / 1.3)
+    else:
+        summary["element_size"] = [0.01, 0.01]
     label = f"{method} fake"
     return Run(label, method, Path(label), summary, pd.DataFrame({"t": t, "p2_L8.p": p}),
                1 if method == "sph" else None)

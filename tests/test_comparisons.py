@@ -45,14 +45,21 @@ def test_phases_of_synthetic_lines():
     assert 10 <= start <= 14 and 56 <= steady <= 60
 
 
-def test_gates_pass_on_the_ci_runs(paper_run_res1, paper_run_res2, fem_paper_run, capsys):
-    """The CI form of `make check`: the declared gates on SPH resolutions 1 and 2 and the FEM
-    paper mesh to 10.95 µs, through the same command a user runs."""
+def test_gates_pass_on_the_ci_runs(paper_run_res1, paper_run_res2, fem_paper_run, fem_coarse_run, capsys):
+    """The CI form of `make check`: the declared gates on SPH resolutions 1 and 2 and FEM
+    meshes 0.02 and 0.01 cm to 10.95 µs, through the same command a user runs; the limits
+    that are derived come from these runs (two levels each: order 1 assumed, Fs = 3)."""
     code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
-                             "--sph", str(paper_run_res2[1]), "--fem", str(fem_paper_run[1])])
+                             "--sph", str(paper_run_res2[1]), "--fem", str(fem_paper_run[1]),
+                             "--fem", str(fem_coarse_run[1])])
     out = capsys.readouterr()
     assert code == 0, out.out + out.err
-    assert "NOT EVALUATED" not in "".join(l for l in out.out.splitlines() if "| gate |" in l)
+    gate_rows = [l for l in out.out.splitlines() if "| gate |" in l]
+    assert "NOT EVALUATED" not in "".join(gate_rows)
+    # The particle-8 gates are evaluated here, not skipped: agreement of the finest SPH with
+    # the finest FEM, and the two extrapolates.
+    for gate in ("agreement.p8.ur.finest", "agreement.p8.vr.finest", "extrapolates.p8.ur"):
+        assert any(l.startswith(f"| {gate} |") and "**PASS**" in l for l in gate_rows), gate
 
 
 def test_a_two_resolution_gate_is_not_silently_passed(paper_run_res1, fem_paper_run, capsys):

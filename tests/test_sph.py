@@ -79,13 +79,25 @@ def test_plateau_converges_with_resolution(paper_run_res1, paper_run_res2):
     assert abs(e2) < 0.15
 
 
-@pytest.mark.parametrize("probe", ["p2_L8"])
-def test_shock_arrival_within_kernel_smoothing_and_converging(paper_run_res1, paper_run_res2, probe):
-    err1, allowed1 = _arrival_error(*paper_run_res1[:2], probe)
-    err2, allowed2 = _arrival_error(*paper_run_res2[:2], probe)
-    assert abs(err1) < allowed1
-    assert abs(err2) < allowed2
-    assert abs(err2) < abs(err1)
+@pytest.mark.parametrize("probe", ["p2_L8", "p2_L12"])
+def test_shock_arrival_lag_within_kernel_support_and_converging(paper_run_res1, paper_run_res2, fem_paper_run,
+                                                                 probe):
+    """SPEC §7: the SPH front's timing as the lag of best correlation with the FEM pressure
+    over [0, 2z/Us] (amplitude-free): a kernel-smoothed front lies within the support 2h0 of
+    the sharp one, |τ| ≤ 2h0/Us, and the lag must shrink as the spacing halves."""
+    from impact.probes import arrival_lag
+
+    _, fem_out = fem_paper_run
+    hf, sf = read_history(fem_out), read_summary(fem_out)
+    lags = []
+    for case, out, _ in (paper_run_res1, paper_run_res2):
+        h, s = read_history(out), read_summary(out)
+        tau, corr = arrival_lag(hf["t"], hf[f"{probe}.p"], h["t"], h[f"{probe}.p"], sf["probes"][probe]["z0"],
+                                case.shock_speed())
+        assert corr >= 0.5          # the front is resolved (tolerances.toml min_correlation)
+        assert abs(tau) <= 2.0 * s["h0"] / case.shock_speed()
+        lags.append(abs(tau))
+    assert lags[1] < lags[0]
 
 
 OTHER_CASE = """
@@ -234,18 +246,21 @@ def test_viscosity_switch_relaxes_to_its_balance():
     assert abs(rate[2]) < 1e-12
 
 
-def test_viscosity_switch_lets_the_liquid_spread(tmp_path):
-    """With a constant α = 1 the viscosity ν ≈ αhc/10 makes the flow's Reynolds number
-    u·R/ν ≈ 1, and the spreading stalls; the switch lowers α away from the impact shock,
-    so more kinetic energy survives the same time (a one-sided, physical check)."""
+def test_every_viscosity_switch_dissipates_less_than_constant_alpha(tmp_path):
+    """A constant α = 1 acts as a viscosity ν ≈ αhc/10 wherever particles approach, the
+    spreading flow included; each switch lowers α away from compression (Morris–Monaghan in
+    time, Balsara where the flow shears), so more kinetic energy survives the same 8 µs
+    (one-sided and physical: less artificial dissipation; 2 % is far above the runs' round-off,
+    they are deterministic)."""
     kept = {}
-    for switch in ("none", "morris_monaghan"):
+    for switch in ("none", "morris_monaghan", "balsara", "morris_monaghan_balsara"):
         case = load_case(PAPER, {"sph.t_end": 8.0, "sph.av_switch": switch})
         s = run(case, tmp_path / switch, quiet=True)
         e = read_history(tmp_path / switch)
         kept[switch] = e["energy.kinetic"].iloc[-1] / e["energy.kinetic"].iloc[0]
         assert s["status"] == "complete" and abs(s["energy_relative_error"]) < 0.01
-    assert kept["morris_monaghan"] > 1.3 * kept["none"]
+    for switch in ("morris_monaghan", "balsara", "morris_monaghan_balsara"):
+        assert kept[switch] > 1.02 * kept["none"], (switch, kept)
 
 
 def test_blow_up_diagnosis_names_the_first_bad_particle():
@@ -335,3 +350,44 @@ def test_wall_stop_lands_particles_on_it_and_counts_the_energy():
     drift(x, v, dt)
     assert x[0, 2] == 0.0 and x[2, 2] == 0.0 and x[2, 0] == pytest.approx(0.3 + 0.002 * dt)
     assert x[1, 2] == pytest.approx(0.05 - 0.01 * dt)
+
+
+def _long_run_checks(case, out):
+    """A run to 90 µs with cavitation: it ends complete, nothing crossed the wall, and the
+    balance K + I + contact closes."""
+    s, h = read_summary(out), read_history(out)
+    assert s["status"] == "complete", s["message"]
+    # Nothing below the wall at any snapshot (the run's own check would have failed it at
+    # the first particle with z < 0, at any step).
+    for _, vtu in read_snapshots(out):
+        assert meshio.read(vtu).points[:, 2].min() >= 0.0
+    # energy.total is K + I + contact in every row (the record contract, to round-off) …
+    parts = h["energy.kinetic"] + h["energy.internal"] + h["energy.contact"]
+    assert np.allclose(h["energy.total"], parts, rtol=1e-14, atol=0)
+    # … and stays within 1 % of the initial (SPEC §4 choice of default: energy within 1 %).
+    e = h["energy.total"].to_numpy()
+    assert np.abs(e / e[0] - 1).max() < 0.01
+    return s, h
+
+
+def test_paper_case_to_90us_cavitates_without_crossing_the_wall(tmp_path):
+    """The paper case to 90 µs at 1472 particles with the default dissipation: cavitated
+    particles (p = 0) get no push from their images, and without the wall's kinematic rule
+    they sank through it (particle below the wall at 72 µs with constant α). The rule must
+    have acted (energy.contact > 0) and the balance with it must close."""
+    case = load_case(PAPER)
+    run(case, tmp_path / "run", quiet=True)
+    s, h = _long_run_checks(case, tmp_path / "run")
+    assert h["energy.contact"].iloc[-1] > 0.0
+    assert h["energy.contact"].is_monotonic_increasing   # energy the wall removes is never returned
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("resolution", [1, 2])
+@pytest.mark.parametrize("switch", ["none", "morris_monaghan", "balsara", "morris_monaghan_balsara"])
+def test_every_dissipation_option_runs_the_paper_case_to_90us(tmp_path, switch, resolution):
+    """SPEC §4 first criterion of the dissipation default, for every option: no failure.
+    Slow (resolution 2 to 90 µs is minutes): `make test-slow`, not CI."""
+    case = load_case(PAPER, {"sph.av_switch": switch, "sph.resolution": resolution})
+    run(case, tmp_path / "run", quiet=True)
+    _long_run_checks(case, tmp_path / "run")

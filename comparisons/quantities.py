@@ -1,0 +1,139 @@
+"""The scalar quantities read off one run record: those the convergence study and the
+sensitivity table report (SPEC §6), and the long-run state the dissipation study compares.
+
+Each takes a loaded history (impact.records.read_history) and the case; none runs a solver.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from impact.probes import bottom_centre_probe, plateau_pressure
+
+T_P8 = 10.95            # µs: the end of the paper's Figs. 4 and 5
+VR_WINDOW = (1.0, 5.0)  # µs: p8's steady radial flow after the impact phase (paper §4.2)
+
+
+def value_at(history, column, t):
+    """A history column at time t, linearly interpolated; ValueError outside the run."""
+    ts = history["t"].to_numpy()
+    if column not in history:
+        raise ValueError(f"no column {column!r}")
+    if not (ts[0] <= t <= ts[-1] + 1e-9):
+        raise ValueError(f"t = {t} us is outside the run (0–{ts[-1]:.4g} us)")
+    return float(np.interp(t, ts, history[column].to_numpy()))
+
+
+def window_mean(history, column, t0, t1):
+    """Trapezoidal time mean of a column over [t0, t1] (uneven time steps weigh evenly)."""
+    ts = history["t"].to_numpy()
+    if ts[-1] < t1 - 1e-9:
+        raise ValueError(f"the run ends at {ts[-1]:.4g} us, before {t1} us")
+    inside = (ts >= t0) & (ts <= t1)
+    y = history[column].to_numpy()[inside]
+    return float(np.trapezoid(y, ts[inside]) / (ts[inside][-1] - ts[inside][0]))
+
+
+def p8_displacement(history, case):
+    """p8's radial displacement at 10.95 µs (cm): the end point of Fig. 4."""
+    return value_at(history, "p8.ur", T_P8)
+
+
+def p8_mean_radial_velocity(history, case):
+    """p8's mean radial velocity over 1–5 µs (cm/µs): the level of Fig. 5's steady flow."""
+    return window_mean(history, "p8.vr", *VR_WINDOW)
+
+
+def plateau(history, case):
+    """The bottom-centre plateau pressure (Mbar, SPEC §7)."""
+    probe = bottom_centre_probe(case.probes)
+    return plateau_pressure(history["t"], history[f"{probe}.p"], case.radius, case["material.eos.C"])
+
+
+# The quantities of the convergence study (SPEC §6): key -> (label, unit scale, unit, function).
+CONVERGENCE_QUANTITIES = {
+    "p8.ur": ("p8 u_r at 10.95 µs", 1.0, "cm", p8_displacement),
+    "p8.vr_1_5": ("p8 mean v_r over 1–5 µs", 1e4, "m/s", p8_mean_radial_velocity),
+    "plateau": ("bottom-centre plateau", 100.0, "GPa", plateau),
+}
+
+
+def late_state(history, t=85.0):
+    """Shape and kinetic energy at t (the last Fig. 6 frame): radius, height (cm), KE/KE0."""
+    ke0 = float(history["energy.kinetic"].iloc[0])
+    return {"radius": value_at(history, "shape.radius", t), "height": value_at(history, "shape.height", t),
+            "ke_ratio": value_at(history, "energy.kinetic", t) / ke0}
+
+
+def spacing_of(summary) -> float:
+    """The run's resolution as a length (cm): SPH particle spacing or FEM element size."""
+    if summary["method"] == "sph":
+        return float(summary["spacing"])
+    size = summary.get("element_size")
+    if not size:
+        raise ValueError("the FEM record has no element_size")
+    return float(max(size))
+
+
+def relative(value, reference):
+    return value / reference - 1.0 if reference else math.nan
+
+
+def run_row(path, case) -> dict:
+    """The quantities of one record as a table row (missing ones as None, e.g. a short run)."""
+    from impact.records import read_history, read_summary
+    from .metrics import energy_error
+
+    summary, history = read_summary(path), read_history(path)
+    row = {"record": str(path), "method": summary["method"], "status": summary["status"],
+           "t_reached": summary["t_reached"], "steps": summary["steps"], "wall_s": summary["wall_s"],
+           "energy_error": energy_error(history["t"], history["energy.total"])}
+    for key, (_, scale, _, fn) in CONVERGENCE_QUANTITIES.items():
+        try:
+            row[key] = fn(history, case) * scale
+        except ValueError:
+            row[key] = None
+    row["plateau_error"] = relative(row["plateau"] / 100.0, case.water_hammer_pressure()) if row["plateau"] else None
+    try:
+        row.update(late_state(history))
+    except ValueError:
+        row.update(radius=None, height=None, ke_ratio=None)
+    return row
+
+
+def main(argv=None) -> int:
+    """`python -m comparisons.quantities --case CASE RUN [RUN ...]`: one Markdown row per record."""
+    import argparse
+    import sys
+
+    from impact.case import CaseError, load_case
+    from impact.records import RecordError
+
+    parser = argparse.ArgumentParser(prog="python -m comparisons.quantities", description=main.__doc__)
+    parser.add_argument("--case", required=True)
+    parser.add_argument("runs", nargs="+")
+    args = parser.parse_args(argv)
+    try:
+        case = load_case(args.case)
+        rows = [run_row(p, case) for p in args.runs]
+    except (CaseError, RecordError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    def f(v, fmt):
+        return "—" if v is None else format(v, fmt)
+
+    print("| record | status | reached (µs) | steps | energy error | p8 u_r 10.95 µs (cm) | p8 v_r 1–5 µs (m/s) "
+          "| plateau (GPa) | plateau − ρ0Usu | R, H at 85 µs (cm) | KE/KE0 at 85 µs |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['record']} | {r['status']} | {r['t_reached']:.4g} | {r['steps']} | {100 * r['energy_error']:.3f} % "
+              f"| {f(r['p8.ur'], '.4f')} | {f(r['p8.vr_1_5'], '.1f')} | {f(r['plateau'], '.4g')} "
+              f"| {f(r['plateau_error'] and 100 * r['plateau_error'], '+.1f')} % "
+              f"| {f(r['radius'], '.3f')}, {f(r['height'], '.3f')} | {f(r['ke_ratio'], '.3g')} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
