@@ -16,7 +16,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv test test-slow report check bench clean-runs
+.PHONY: all venv test test-slow report check bench dissipation-study clean-runs
 all: report
 
 $(STAMP): pyproject.toml
@@ -111,6 +111,19 @@ report: $(REPORT)/report.md
 # The gates on the full runs of `make report` (CI runs the same code path on short runs).
 check: $(RUN_STAMPS) | $(STAMP)
 	$(PY) -m comparisons check $(COMPARE)
+
+# The study behind the SPH dissipation default (README "Artificial viscosity"): every
+# sph.av_switch option on the paper case to 90 µs at resolutions 1 and 2, and to 10.95 µs at
+# resolution 4, then one table of the quantities that decide (about 40 minutes on 2 cores).
+AV_OPTIONS := none morris_monaghan balsara morris_monaghan_balsara
+STUDY      := runs/dissipation
+dissipation-study: $(RUNS)/fem.done $(RUNS)/fem_0.02.done $(RUNS)/fem_0.005.done | $(STAMP)
+	@mkdir -p $(STUDY)
+	@for av in $(AV_OPTIONS); do for res in 1 2 4; do d=$(STUDY)/$$av.res$$res; \
+	   t=$$( [ $$res = 4 ] && echo "--t-end 10.95" ); \
+	   [ -f $$d/summary.json ] || $(PY) -m sph run $(CASE) --out $$d --resolution $$res $$t \
+	     --set sph.av_switch=$$av --quiet || exit 1; done; done
+	$(PY) -m comparisons.quantities --case $(CASE) $(STUDY)/*.res* $(RUNS)/fem_0.005 $(RUNS)/fem $(RUNS)/fem_0.02
 
 bench: $(STAMP)
 	$(PY) -m comparisons.bench

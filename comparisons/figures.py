@@ -220,9 +220,15 @@ def convergence(studies, out):
     """Log–log change against spacing: one panel per quantity, |f(h) − f_extrapolate| /
     |f_extrapolate| of each method's levels (SPH circles, FEM squares), with the observed
     order in the legend. `studies` maps quantity label -> {method: Convergence}."""
+    from matplotlib.ticker import NullFormatter
+
     n = max(len(studies), 1)
-    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 4.0), squeeze=False)
-    for ax, (label, by_method) in zip(axes[0], studies.items()):
+    cols = min(n, 2)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5.5 * cols, 4.0 * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax, (label, by_method) in zip(axes.flat, studies.items()):
         for method, conv in by_method.items():
             if conv is None:
                 continue
@@ -234,9 +240,10 @@ def convergence(studies, out):
                       label=f"{method} (order {order})")
         ax.set_title(label, fontsize=10)
         ax.set_xlabel("spacing (cm)")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_ylabel("|f − extrapolate| / |extrapolate|")
         ax.grid(alpha=0.3, which="both")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    axes[0][0].set_ylabel("|f − extrapolate| / |extrapolate|")
     fig.suptitle("Convergence: change against spacing (each method against its own extrapolate)")
     return _save(fig, out)

@@ -40,6 +40,14 @@ def p8_displacement(history, case):
     return value_at(history, "p8.ur", T_P8)
 
 
+def p8_ring_displacement(history, case):
+    """The mean radial displacement of p8's ring at 10.95 µs (cm): the SPH estimate of the
+    axisymmetric field, free of one particle's azimuthal noise; a FEM record (axisymmetric,
+    no ring columns) gives its material point."""
+    column = "p8.ring.ur" if "p8.ring.ur" in history else "p8.ur"
+    return value_at(history, column, T_P8)
+
+
 def p8_mean_radial_velocity(history, case):
     """p8's mean radial velocity over 1–5 µs (cm/µs): the level of Fig. 5's steady flow."""
     return window_mean(history, "p8.vr", *VR_WINDOW)
@@ -55,6 +63,7 @@ def plateau(history, case):
 CONVERGENCE_QUANTITIES = {
     "p8.ur": ("p8 u_r at 10.95 µs", 1.0, "cm", p8_displacement),
     "p8.vr_1_5": ("p8 mean v_r over 1–5 µs", 1e4, "m/s", p8_mean_radial_velocity),
+    "p8.ring.ur": ("p8 ring-mean u_r at 10.95 µs", 1.0, "cm", p8_ring_displacement),
     "plateau": ("bottom-centre plateau", 100.0, "GPa", plateau),
 }
 
@@ -95,10 +104,12 @@ def run_row(path, case) -> dict:
         except ValueError:
             row[key] = None
     row["plateau_error"] = relative(row["plateau"] / 100.0, case.water_hammer_pressure()) if row["plateau"] else None
-    try:
-        row.update(late_state(history))
-    except ValueError:
-        row.update(radius=None, height=None, ke_ratio=None)
+    for suffix, t in (("_10", T_P8), ("", 85.0)):
+        try:
+            state = late_state(history, t)
+        except ValueError:
+            state = dict(radius=None, height=None, ke_ratio=None)
+        row.update({k + suffix: v for k, v in state.items()})
     return row
 
 
@@ -125,12 +136,14 @@ def main(argv=None) -> int:
         return "—" if v is None else format(v, fmt)
 
     print("| record | status | reached (µs) | steps | energy error | p8 u_r 10.95 µs (cm) | p8 v_r 1–5 µs (m/s) "
-          "| plateau (GPa) | plateau − ρ0Usu | R, H at 85 µs (cm) | KE/KE0 at 85 µs |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| plateau (GPa) | plateau − ρ0Usu | R, H at 10.95 µs (cm) | KE/KE0 at 10.95 µs "
+          "| R, H at 85 µs (cm) | KE/KE0 at 85 µs |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['record']} | {r['status']} | {r['t_reached']:.4g} | {r['steps']} | {100 * r['energy_error']:.3f} % "
               f"| {f(r['p8.ur'], '.4f')} | {f(r['p8.vr_1_5'], '.1f')} | {f(r['plateau'], '.4g')} "
               f"| {f(r['plateau_error'] and 100 * r['plateau_error'], '+.1f')} % "
+              f"| {f(r['radius_10'], '.3f')}, {f(r['height_10'], '.3f')} | {f(r['ke_ratio_10'], '.3g')} "
               f"| {f(r['radius'], '.3f')}, {f(r['height'], '.3f')} | {f(r['ke_ratio'], '.3g')} |")
     return 0
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .checks import agreement, load_run, model_difference
+from .checks import agreement, load_run, model_difference, physical_model
 from .quantities import CONVERGENCE_QUANTITIES
 
 # Keys that only say how long or how finely a run records, not what it solves.
@@ -57,7 +57,7 @@ def evaluate_rows(case, default_sph, default_fem, rows, window, limits):
         row["plateau_error"] = (row["plateau"] / 100.0 / case.water_hammer_pressure() - 1.0
                                 if row["plateau"] is not None else None)
         row["status"] = sph.summary["status"]
-        if reference is None or model_difference(sph.summary, reference.summary):
+        if reference is None or model_difference(physical_model(sph.summary), physical_model(reference.summary)):
             row.update(C_ur=None, C_vr=None, verdict="no FEM of this model")
         else:
             c_ur = agreement(sph, reference, "p8.ur", window)["C"]

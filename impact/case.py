@@ -94,10 +94,11 @@ PARAMETERS: dict[str, Parameter] = {
                       _nonnegative, "a number >= 0"),
     "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β (scaled with α/av_alpha)",
                      _nonnegative, "a number >= 0"),
-    "sph.av_switch": P("choice", "none",
-                       "artificial viscosity: constant α (none), Morris–Monaghan α between av_alpha_min and "
-                       "av_alpha, Balsara's shear limiter on a constant α, or both",
-                       choices=("none", "morris_monaghan", "balsara", "morris_monaghan_balsara")),
+    "sph.av_switch": P("choice", "balsara",
+                       "artificial viscosity: Balsara's shear limiter on a constant α (the default, chosen by "
+                       "the README's dissipation study), constant α (none), Morris–Monaghan α between "
+                       "av_alpha_min and av_alpha, or Morris–Monaghan with the limiter",
+                       choices=("balsara", "none", "morris_monaghan", "morris_monaghan_balsara")),
     "sph.av_alpha_min": P("dimensionless", 0.05, "floor of the Morris–Monaghan α", _nonnegative, "a number >= 0"),
     "sph.av_decay": P("dimensionless", 0.2, "Morris–Monaghan decay: α relaxes over h/(av_decay·c)",
                       _positive, "a number > 0"),
