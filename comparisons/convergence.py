@@ -134,6 +134,13 @@ def main(argv=None) -> int:
         parser.error("give exactly three --run records, finest first")
     try:
         f1, f2, f3 = (value_at(d, args.column, args.t) for d in args.run)
+        # One physical model (SPEC §6): a grid study of two models measures nothing.
+        from .checks import model_difference, physical_model
+        models = [physical_model(read_summary(d)) for d in args.run]
+        for d, model in zip(args.run[1:], models[1:]):
+            diff = model_difference(model, models[0])
+            if diff:
+                raise RecordError(f"{d} solves a different physical model than {args.run[0]}: {diff}")
     except RecordError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
