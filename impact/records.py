@@ -41,14 +41,20 @@ class RecordError(ValueError):
 
 
 def code_version() -> str:
-    """`git describe` of the source tree, or "unknown" outside a git checkout."""
+    """`git describe` of the source tree, "-dirty" when a tracked file outside reports/
+    differs from it (the committed report is regenerated in place, and is not code), or
+    "unknown" outside a git checkout."""
     here = Path(__file__).resolve().parent.parent
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=here,
+        out = subprocess.run(["git", "describe", "--always", "--tags"], cwd=here,
                              capture_output=True, text=True, timeout=10)
+        if out.returncode != 0 or not out.stdout.strip():
+            return "unknown"
+        changed = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", ".", ":(exclude)reports"], cwd=here,
+                                 capture_output=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+    return out.stdout.strip() + ("-dirty" if changed.returncode == 1 else "")
 
 
 def _json_default(obj):

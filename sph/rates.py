@@ -85,6 +85,21 @@ def chunk_bounds(start, n_chunks):
 
 
 @njit(cache=True, parallel=True)
+def block_sums(buf):
+    """Σ_k buf[k] over the pair blocks, in block order (so the sums do not depend on thread
+    timing): (n_blocks, n, width) → (n, width)."""
+    n_blocks, n, width = buf.shape
+    out = np.zeros((n, width))
+    for i in prange(n):
+        for c in range(width):
+            total = 0.0
+            for k in range(n_blocks):
+                total += buf[k, i, c]
+            out[i, c] = total
+    return out
+
+
+@njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
                   n_chunks, wall_pulls):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (SPEC §2.2).
@@ -245,30 +260,12 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
             b[i, 0] += drho_i
             b[i, 1] += drho_wall
             b[i, 2] += heat_i
-    rho_dot = np.empty(n_real)
-    rho_dot_wall = np.empty(n_real)
-    heating = np.empty(n_real)
+    totals = block_sums(buf)
     curl = np.zeros(n_real)
-    for i in prange(n_real):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for k in range(n_chunks):
-            s0 += buf[k, i, 0]
-            s1 += buf[k, i, 1]
-            s2 += buf[k, i, 2]
-        rho_dot[i] = s0
-        rho_dot_wall[i] = s1
-        heating[i] = s2
-        if want_curl:
-            cx = 0.0
-            cy = 0.0
-            cz = 0.0
-            for k in range(n_chunks):
-                cx += buf[k, i, 3]
-                cy += buf[k, i, 4]
-                cz += buf[k, i, 5]
-            curl[i] = math.sqrt(cx * cx + cy * cy + cz * cz) / rho[i]
+    if want_curl:
+        for i in prange(n_real):
+            curl[i] = math.sqrt(totals[i, 3] ** 2 + totals[i, 4] ** 2 + totals[i, 5] ** 2) / rho[i]
+    rho_dot, rho_dot_wall, heating = totals[:, 0].copy(), totals[:, 1].copy(), totals[:, 2].copy()
     return rho_dot, rho_dot_wall, heating, curl
 
 
