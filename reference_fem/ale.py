@@ -1,0 +1,350 @@
+"""ALE mode of the FEM reference (SPEC §5): rezone the r–z mesh, then remap conservatively.
+
+The mesh is the scikit-fem tensor mesh of `mesh.build_mesh`, so it stays logically
+rectangular: node (i, j) is i·(nz+1) + j and element (i, j) is i·nz + j, i along r, j along z.
+
+Rezone (`smooth_mesh`): Winslow's equipotential smoothing of the interior nodes; axis nodes
+slide along r = 0 and nodes resting on the wall along z = 0 (each towards the mean of its two
+neighbours on that line); free-surface nodes stay where they are.
+
+Remap (`remap`): a swept-face flux remap (Margolin & Shashkov 2003; Benson 1992, §5), second
+order with a monotone limiter, in r-weighted (2πr) volumes:
+- element mass, with a limited linear density reconstruction;
+- internal energy, as mass flux × limited linear specific energy;
+- momentum, as element momenta (each element's corner masses times its nodes' velocities),
+  remapped as mass flux × limited linear velocity; each node then receives the change of
+  its elements' gathered masses and momenta (`remap`).
+Every interior face's flux leaves one element and enters the other, so mass and momentum are
+conserved to round-off; constant fields and linear density or specific energy are remapped
+exactly, and a uniform velocity stays uniform. The kinetic energy the momentum remap loses is put back as internal energy, in
+proportion to mass; a gain (which cannot be taken back from a cold element) is recorded as
+the remap's energy.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, inline="always")
+def _polygon_moments(r, z):
+    """2π∫r dA, 2π∫r·r dA, 2π∫r·z dA of a polygon (vertices in order; signed): its Pappus
+    volume and first moments, by Green's theorem, so any decomposition adds up exactly."""
+    n = len(r)
+    v = 0.0
+    mr = 0.0
+    mz = 0.0
+    for i in range(n):
+        j = (i + 1) % n
+        cross = r[i] * z[j] - r[j] * z[i]
+        v += (r[i] + r[j]) * cross
+        mr += (r[i] * r[i] + r[i] * r[j] + r[j] * r[j]) * cross
+        mz += (r[i] * z[j] + 2.0 * r[i] * z[i] + 2.0 * r[j] * z[j] + r[j] * z[i]) * cross
+    return TWO_PI * v / 6.0, TWO_PI * mr / 12.0, TWO_PI * mz / 24.0
+
+
+@njit(cache=True)
+def element_moments(x, nr, nz):
+    """Per element (i, j): volume and r-weighted centroid (E,), (E, 2), CCW corners
+    (i,j), (i+1,j), (i+1,j+1), (i,j+1)."""
+    n_el = nr * nz
+    vol = np.empty(n_el)
+    cen = np.empty((n_el, 2))
+    for i in range(nr):
+        for j in range(nz):
+            a, b, c, d = i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
+            v, mr, mz = _polygon_moments((x[a, 0], x[b, 0], x[c, 0], x[d, 0]), (x[a, 1], x[b, 1], x[c, 1], x[d, 1]))
+            e = i * nz + j
+            vol[e] = v
+            cen[e, 0] = mr / v
+            cen[e, 1] = mz / v
+    return vol, cen
+
+
+@njit(cache=True)
+def corner_volumes(x, nr, nz):
+    """∫_e N_a 2πr dA per element and corner (E, 4), corners in (i,j), (i+1,j), (i+1,j+1),
+    (i,j+1) order: 2×2 Gauss is exact for N_a·r·|J| (bilinear × bilinear × linear)."""
+    g = 1.0 / math.sqrt(3.0)
+    out = np.zeros((nr * nz, 4))
+    xi_c = (-1.0, 1.0, 1.0, -1.0)
+    eta_c = (-1.0, -1.0, 1.0, 1.0)
+    for i in range(nr):
+        for j in range(nz):
+            nodes = (i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1)
+            e = i * nz + j
+            for gp in range(4):
+                xi = g * xi_c[gp]
+                eta = g * eta_c[gp]
+                r = 0.0
+                dr_dxi = 0.0
+                dr_deta = 0.0
+                dz_dxi = 0.0
+                dz_deta = 0.0
+                for a in range(4):
+                    n_a = 0.25 * (1 + xi_c[a] * xi) * (1 + eta_c[a] * eta)
+                    r += n_a * x[nodes[a], 0]
+                    dr_dxi += 0.25 * xi_c[a] * (1 + eta_c[a] * eta) * x[nodes[a], 0]
+                    dr_deta += 0.25 * eta_c[a] * (1 + xi_c[a] * xi) * x[nodes[a], 0]
+                    dz_dxi += 0.25 * xi_c[a] * (1 + eta_c[a] * eta) * x[nodes[a], 1]
+                    dz_deta += 0.25 * eta_c[a] * (1 + xi_c[a] * xi) * x[nodes[a], 1]
+                jac = dr_dxi * dz_deta - dr_deta * dz_dxi
+                for a in range(4):
+                    n_a = 0.25 * (1 + xi_c[a] * xi) * (1 + eta_c[a] * eta)
+                    out[e, a] += TWO_PI * n_a * r * jac
+    return out
+
+
+def grid_order(nr, nz):
+    """(E, 4) node indices of each element in the (i,j), (i+1,j), (i+1,j+1), (i,j+1) order."""
+    i, j = np.meshgrid(np.arange(nr), np.arange(nz), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    return np.stack([i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1],
+                    axis=1).astype(np.int64)
+
+
+@njit(cache=True)
+def min_scaled_jacobian(x, nr, nz):
+    """The mesh quality the rezone watches: min over corners of J/(|e1||e2|) (1 for a
+    rectangle, 0 for a degenerate corner, < 0 inverted)."""
+    worst = math.inf
+    for i in range(nr):
+        for j in range(nz):
+            nodes = (i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1)
+            for a in range(4):
+                p, nx, pv = nodes[a], nodes[(a + 1) % 4], nodes[(a + 3) % 4]
+                e1r, e1z = x[nx, 0] - x[p, 0], x[nx, 1] - x[p, 1]
+                e2r, e2z = x[pv, 0] - x[p, 0], x[pv, 1] - x[p, 1]
+                den = math.hypot(e1r, e1z) * math.hypot(e2r, e2z)
+                worst = min(worst, (e1r * e2z - e1z * e2r) / den if den > 0.0 else -1.0)
+    return worst
+
+
+@njit(cache=True)
+def smooth_mesh(x, nr, nz, sweeps):
+    """Winslow (equipotential) smoothing of the interior nodes, `sweeps` Jacobi sweeps; axis
+    nodes slide along r = 0, wall nodes (z ≤ 0, with both wall neighbours on the wall too)
+    along z = 0; free-surface nodes and the corners stay."""
+    y = x.copy()
+    for _ in range(sweeps):
+        new = y.copy()
+        for i in range(nr + 1):
+            for j in range(nz + 1):
+                k = i * (nz + 1) + j
+                if 0 < i < nr and 0 < j < nz:
+                    e, w = (i + 1) * (nz + 1) + j, (i - 1) * (nz + 1) + j
+                    n, s = k + 1, k - 1
+                    ne, nw, se, sw = e + 1, w + 1, e - 1, w - 1
+                    xr = 0.5 * (y[e, 0] - y[w, 0])
+                    zr = 0.5 * (y[e, 1] - y[w, 1])
+                    xs = 0.5 * (y[n, 0] - y[s, 0])
+                    zs = 0.5 * (y[n, 1] - y[s, 1])
+                    alpha = xs * xs + zs * zs
+                    beta = xr * xs + zr * zs
+                    gamma = xr * xr + zr * zr
+                    den = 2.0 * (alpha + gamma)
+                    if den <= 0.0:
+                        continue
+                    for d in range(2):
+                        new[k, d] = (alpha * (y[e, d] + y[w, d]) + gamma * (y[n, d] + y[s, d])
+                                     - 0.5 * beta * (y[ne, d] - y[se, d] - y[nw, d] + y[sw, d])) / den
+                elif i == 0 and 0 < j < nz:
+                    new[k, 1] = 0.5 * (y[k - 1, 1] + y[k + 1, 1])
+                elif j == 0 and 0 < i < nr:
+                    w, e = (i - 1) * (nz + 1), (i + 1) * (nz + 1)
+                    if y[k, 1] <= 0.0 and y[w, 1] <= 0.0 and y[e, 1] <= 0.0:
+                        new[k, 0] = 0.5 * (y[w, 0] + y[e, 0])
+        y = new
+    return y
+
+
+@njit(cache=True)
+def _least_squares_gradients(q, cen, nr, nz):
+    """Gradient of an element field from its face neighbours (least squares on the
+    r-weighted centroids): exact for a linear field."""
+    g = np.zeros((nr * nz, 2))
+    for i in range(nr):
+        for j in range(nz):
+            e = i * nz + j
+            a11 = 0.0
+            a12 = 0.0
+            a22 = 0.0
+            b1 = 0.0
+            b2 = 0.0
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                ii, jj = i + di, j + dj
+                if 0 <= ii < nr and 0 <= jj < nz:
+                    f = ii * nz + jj
+                    dr = cen[f, 0] - cen[e, 0]
+                    dz = cen[f, 1] - cen[e, 1]
+                    dq = q[f] - q[e]
+                    a11 += dr * dr
+                    a12 += dr * dz
+                    a22 += dz * dz
+                    b1 += dr * dq
+                    b2 += dz * dq
+            det = a11 * a22 - a12 * a12
+            if det > 1e-30 * (a11 + a22) ** 2:
+                g[e, 0] = (a22 * b1 - a12 * b2) / det
+                g[e, 1] = (a11 * b2 - a12 * b1) / det
+    return g
+
+
+@njit(cache=True)
+def limited_gradients(q, cen, nr, nz):
+    """Least-squares gradients limited (Barth–Jespersen) so that the reconstruction halfway to
+    each face neighbour's centroid — near where the swept regions sit — stays within the 3×3
+    neighbourhood of means: no new extrema there, and a linear field (whose value halfway is
+    the mean of the two means) is left alone."""
+    g = _least_squares_gradients(q, cen, nr, nz)
+    for i in range(nr):
+        for j in range(nz):
+            e = i * nz + j
+            lo = q[e]
+            hi = q[e]
+            for ii in range(max(i - 1, 0), min(i + 2, nr)):
+                for jj in range(max(j - 1, 0), min(j + 2, nz)):
+                    lo = min(lo, q[ii * nz + jj])
+                    hi = max(hi, q[ii * nz + jj])
+            phi = 1.0
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                ii, jj = i + di, j + dj
+                if not (0 <= ii < nr and 0 <= jj < nz):
+                    continue
+                f = ii * nz + jj
+                d = 0.5 * (g[e, 0] * (cen[f, 0] - cen[e, 0]) + g[e, 1] * (cen[f, 1] - cen[e, 1]))
+                span = abs(hi - lo) + abs(q[e])
+                if d > 1e-14 * span:
+                    phi = min(phi, (hi - q[e]) / d)
+                elif d < -1e-14 * span:
+                    phi = min(phi, (lo - q[e]) / d)
+            g[e, 0] *= phi
+            g[e, 1] *= phi
+    return g
+
+
+@njit(cache=True)
+def _swept(x_old, x_new, p, q):
+    """Volume and first moments of the region face p→q sweeps, signed so that it is what the
+    element on the face's left (the face runs counter-clockwise around it) gains."""
+    return _polygon_moments((x_old[p, 0], x_new[p, 0], x_new[q, 0], x_old[q, 0]),
+                            (x_old[p, 1], x_new[p, 1], x_new[q, 1], x_old[q, 1]))
+
+
+@njit(cache=True)
+def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum):
+    """Swept-face remap of element mass, internal energy and momentum (E,), (E,), (E, 2)
+    from the old mesh to the new one; returns the new three arrays (module docstring)."""
+    vol, cen = element_moments(x_old, nr, nz)
+    rho = mass / vol
+    spec_e = energy / mass
+    vel_r = momentum[:, 0] / mass
+    vel_z = momentum[:, 1] / mass
+    g_rho = limited_gradients(rho, cen, nr, nz)
+    g_e = limited_gradients(spec_e, cen, nr, nz)
+    g_vr = limited_gradients(vel_r, cen, nr, nz)
+    g_vz = limited_gradients(vel_z, cen, nr, nz)
+    m_new = mass.copy()
+    u_new = energy.copy()
+    p_new = momentum.copy()
+    for i in range(nr):
+        for j in range(nz):
+            left = i * nz + j
+            for face in range(2):
+                if face == 0:      # radial face to (i+1, j): nodes (i+1, j) → (i+1, j+1)
+                    if i + 1 >= nr:
+                        continue
+                    right = (i + 1) * nz + j
+                    p, q = (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1
+                else:              # axial face to (i, j+1): nodes (i+1, j+1) → (i, j+1)
+                    if j + 1 >= nz:
+                        continue
+                    right = i * nz + j + 1
+                    p, q = (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
+                if (x_old[p, 0] == x_new[p, 0] and x_old[p, 1] == x_new[p, 1] and x_old[q, 0] == x_new[q, 0]
+                        and x_old[q, 1] == x_new[q, 1]):
+                    continue                        # a face that did not move sweeps nothing
+                dv, mr, mz = _swept(x_old, x_new, p, q)
+                u = right if dv > 0.0 else left     # the swept region lies in the element it leaves
+                # ∫ over the swept region of a linear field about u's centroid: value·dV + g·(M1 − dV·x̄).
+                off_r = mr - dv * cen[u, 0]
+                off_z = mz - dv * cen[u, 1]
+                fm = rho[u] * dv + g_rho[u, 0] * off_r + g_rho[u, 1] * off_z
+                shift = rho[u] * 1.0
+                fe = spec_e[u] * fm + shift * (g_e[u, 0] * off_r + g_e[u, 1] * off_z)
+                fpr = vel_r[u] * fm + shift * (g_vr[u, 0] * off_r + g_vr[u, 1] * off_z)
+                fpz = vel_z[u] * fm + shift * (g_vz[u, 0] * off_r + g_vz[u, 1] * off_z)
+                m_new[left] += fm
+                m_new[right] -= fm
+                u_new[left] += fe
+                u_new[right] -= fe
+                p_new[left, 0] += fpr
+                p_new[right, 0] -= fpr
+                p_new[left, 1] += fpz
+                p_new[right, 1] -= fpz
+    return m_new, u_new, p_new
+
+
+@njit(cache=True)
+def element_momenta(v, corner_mass, order):
+    """P_e = Σ_a cm_ea v_a: the momentum of each element's share of its nodes' mass."""
+    out = np.zeros((order.shape[0], 2))
+    for e in range(order.shape[0]):
+        for a in range(4):
+            n = order[e, a]
+            out[e, 0] += corner_mass[e, a] * v[n, 0]
+            out[e, 1] += corner_mass[e, a] * v[n, 1]
+    return out
+
+
+@njit(cache=True)
+def gather(p_el, m_el, corner_mass, order, n_nodes):
+    """Σ_e cm_ea and Σ_e (cm_ea/m_e) P_e per node: element masses and momenta back on nodes."""
+    mass = np.zeros(n_nodes)
+    mom = np.zeros((n_nodes, 2))
+    for e in range(order.shape[0]):
+        for a in range(4):
+            n = order[e, a]
+            mass[n] += corner_mass[e, a]
+            w = corner_mass[e, a] / m_el[e]
+            mom[n, 0] += w * p_el[e, 0]
+            mom[n, 1] += w * p_el[e, 1]
+    return mass, mom
+
+
+def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis):
+    """Remap the whole state from x_old to x_new (node positions, same topology).
+
+    m_el, internal: element mass and internal energy (grid element order); nodal_mass, v:
+    nodal lumped mass and velocity. The nodes receive the *change* of their elements'
+    gathered mass and momentum, M' = M + G(m')−G(m), M'v' = Mv + G(P')−G(P), so a mesh that
+    did not move keeps every velocity, a uniform velocity stays uniform, and Σ M v is
+    conserved. Returns (m_el, internal, nodal_mass, v, remap_energy): the kinetic energy the
+    momentum remap loses (v_r = 0 re-imposed on the axis included) is added to the internal
+    energy in proportion to element mass; `remap_energy` is what could not be balanced so
+    (a kinetic-energy gain), to be recorded as energy.remap."""
+    n_nodes = len(v)
+    kinetic_before = 0.5 * float((nodal_mass * (v * v).sum(axis=1)).sum())
+    cv_old = corner_volumes(x_old, nr, nz)
+    cm_old = (m_el / cv_old.sum(axis=1))[:, None] * cv_old
+    p_el = element_momenta(v, cm_old, order)
+    m_new, u_new, p_new = remap_element_fields(x_old, x_new, nr, nz, m_el, internal, p_el)
+    cv_new = corner_volumes(x_new, nr, nz)
+    cm_new = (m_new / cv_new.sum(axis=1))[:, None] * cv_new
+    mass_old_g, mom_old_g = gather(p_el, m_el, cm_old, order, n_nodes)
+    mass_new_g, mom_new_g = gather(p_new, m_new, cm_new, order, n_nodes)
+    mass_new = nodal_mass + (mass_new_g - mass_old_g)
+    v_new = (nodal_mass[:, None] * v + (mom_new_g - mom_old_g)) / mass_new[:, None]
+    v_new[on_axis, 0] = 0.0
+    kinetic_after = 0.5 * float((mass_new * (v_new * v_new).sum(axis=1)).sum())
+    lost = kinetic_before - kinetic_after
+    remap_energy = 0.0
+    if lost >= 0.0:
+        u_new = u_new + lost * m_new / m_new.sum()
+    else:
+        remap_energy = lost
+    return m_new, u_new, mass_new, v_new, remap_energy
