@@ -125,16 +125,37 @@ def min_scaled_jacobian(x, nr, nz):
 
 
 @njit(cache=True)
-def smooth_mesh(x, nr, nz, sweeps):
-    """Winslow (equipotential) smoothing of the interior nodes, `sweeps` Jacobi sweeps; axis
-    nodes slide along r = 0, wall nodes (z ≤ 0, with both wall neighbours on the wall too)
-    along z = 0; free-surface nodes and the corners stay."""
+def _node_quality(y, nr, nz, i, j):
+    """The smallest scaled corner Jacobian of the (up to 4) elements around node (i, j)."""
+    worst = math.inf
+    for ei in range(max(i - 1, 0), min(i + 1, nr)):
+        for ej in range(max(j - 1, 0), min(j + 1, nz)):
+            nodes = (ei * (nz + 1) + ej, (ei + 1) * (nz + 1) + ej, (ei + 1) * (nz + 1) + ej + 1,
+                     ei * (nz + 1) + ej + 1)
+            for a in range(4):
+                p, nx, pv = nodes[a], nodes[(a + 1) % 4], nodes[(a + 3) % 4]
+                e1r, e1z = y[nx, 0] - y[p, 0], y[nx, 1] - y[p, 1]
+                e2r, e2z = y[pv, 0] - y[p, 0], y[pv, 1] - y[p, 1]
+                den = math.hypot(e1r, e1z) * math.hypot(e2r, e2z)
+                worst = min(worst, (e1r * e2z - e1z * e2r) / den if den > 0.0 else -1.0)
+    return worst
+
+
+@njit(cache=True)
+def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0):
+    """Winslow (equipotential) smoothing, `sweeps` Gauss–Seidel sweeps: interior nodes move
+    to Winslow's average of their 3×3 stencil; axis nodes slide along r = 0, and wall nodes
+    (z ≤ wall_tol, with both wall neighbours on the wall too) along it, to the mean of their
+    two neighbours on that line; free-surface nodes and the corners stay. A move is kept
+    only if the worst scaled Jacobian of the node's elements stays ≥ min(before, floor), so
+    the smoothing never inverts or spoils an element (the ones on the free surface, whose
+    outer nodes do not move, included)."""
     y = x.copy()
     for _ in range(sweeps):
-        new = y.copy()
         for i in range(nr + 1):
             for j in range(nz + 1):
                 k = i * (nz + 1) + j
+                old_r, old_z = y[k, 0], y[k, 1]
                 if 0 < i < nr and 0 < j < nz:
                     e, w = (i + 1) * (nz + 1) + j, (i - 1) * (nz + 1) + j
                     n, s = k + 1, k - 1
@@ -149,16 +170,27 @@ def smooth_mesh(x, nr, nz, sweeps):
                     den = 2.0 * (alpha + gamma)
                     if den <= 0.0:
                         continue
-                    for d in range(2):
-                        new[k, d] = (alpha * (y[e, d] + y[w, d]) + gamma * (y[n, d] + y[s, d])
-                                     - 0.5 * beta * (y[ne, d] - y[se, d] - y[nw, d] + y[sw, d])) / den
+                    new_r = (alpha * (y[e, 0] + y[w, 0]) + gamma * (y[n, 0] + y[s, 0])
+                             - 0.5 * beta * (y[ne, 0] - y[se, 0] - y[nw, 0] + y[sw, 0])) / den
+                    new_z = (alpha * (y[e, 1] + y[w, 1]) + gamma * (y[n, 1] + y[s, 1])
+                             - 0.5 * beta * (y[ne, 1] - y[se, 1] - y[nw, 1] + y[sw, 1])) / den
                 elif i == 0 and 0 < j < nz:
-                    new[k, 1] = 0.5 * (y[k - 1, 1] + y[k + 1, 1])
+                    new_r, new_z = old_r, 0.5 * (y[k - 1, 1] + y[k + 1, 1])
                 elif j == 0 and 0 < i < nr:
                     w, e = (i - 1) * (nz + 1), (i + 1) * (nz + 1)
-                    if y[k, 1] <= 0.0 and y[w, 1] <= 0.0 and y[e, 1] <= 0.0:
-                        new[k, 0] = 0.5 * (y[w, 0] + y[e, 0])
-        y = new
+                    if not (y[k, 1] <= wall_tol and y[w, 1] <= wall_tol and y[e, 1] <= wall_tol):
+                        continue
+                    new_r, new_z = 0.5 * (y[w, 0] + y[e, 0]), old_z
+                else:
+                    continue
+                if new_r == old_r and new_z == old_z:
+                    continue
+                before = _node_quality(y, nr, nz, i, j)
+                y[k, 0] = new_r
+                y[k, 1] = new_z
+                if _node_quality(y, nr, nz, i, j) < min(before, floor):
+                    y[k, 0] = old_r
+                    y[k, 1] = old_z
     return y
 
 
@@ -348,3 +380,94 @@ def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis):
     else:
         remap_energy = lost
     return m_new, u_new, mass_new, v_new, remap_energy
+
+
+@njit(cache=True)
+def _inverse_bilinear(x, nodes, point):
+    """(ξ, η) of `point` in the quad of `nodes` (counter-clockwise, corners at (−1,−1), (1,−1),
+    (1,1), (−1,1)) by Newton's method; (nan, nan) when it does not converge."""
+    xi_c = (-1.0, 1.0, 1.0, -1.0)
+    eta_c = (-1.0, -1.0, 1.0, 1.0)
+    xi = 0.0
+    eta = 0.0
+    for _ in range(30):
+        r = -point[0]
+        z = -point[1]
+        a11 = a12 = a21 = a22 = 0.0
+        for a in range(4):
+            n_a = 0.25 * (1 + xi_c[a] * xi) * (1 + eta_c[a] * eta)
+            d_xi = 0.25 * xi_c[a] * (1 + eta_c[a] * eta)
+            d_eta = 0.25 * eta_c[a] * (1 + xi_c[a] * xi)
+            r += n_a * x[nodes[a], 0]
+            z += n_a * x[nodes[a], 1]
+            a11 += d_xi * x[nodes[a], 0]
+            a12 += d_eta * x[nodes[a], 0]
+            a21 += d_xi * x[nodes[a], 1]
+            a22 += d_eta * x[nodes[a], 1]
+        det = a11 * a22 - a12 * a21
+        if det == 0.0:
+            return math.nan, math.nan
+        dxi = (a22 * r - a12 * z) / det
+        deta = (a11 * z - a21 * r) / det
+        xi -= dxi
+        eta -= deta
+        if abs(dxi) + abs(deta) < 1e-14:
+            return xi, eta
+    return math.nan, math.nan
+
+
+@njit(cache=True)
+def locate(x, conn, point, guess, nr, nz):
+    """The element holding `point` and the bilinear weights of its nodes (conn order): the
+    probes of an ALE run are tracers, carried by the mesh between rezones and found again in
+    the new mesh after each. Searches outwards from element `guess`; (−1, weights 0) if the
+    point is in no element."""
+    gi, gj = guess // nz, guess % nz
+    weights = np.zeros(4)
+    best = -1
+    best_excess = math.inf
+    for ring in range(max(nr, nz) + 1):
+        for i in range(max(gi - ring, 0), min(gi + ring + 1, nr)):
+            for j in range(max(gj - ring, 0), min(gj + ring + 1, nz)):
+                if max(abs(i - gi), abs(j - gj)) != ring:
+                    continue
+                e = i * nz + j
+                xi, eta = _inverse_bilinear(x, conn[e], point)
+                if not (math.isfinite(xi) and math.isfinite(eta)):
+                    continue
+                excess = max(abs(xi), abs(eta)) - 1.0
+                if excess < best_excess:
+                    best_excess = excess
+                    best = e
+                    for a, (sx, sy) in enumerate(((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))):
+                        weights[a] = 0.25 * (1 + sx * xi) * (1 + sy * eta)
+        if best_excess <= 1e-9:
+            return best, weights
+    # Not inside any element (a point on the free surface, rounded just outside): nearest.
+    return best, weights
+
+
+@njit(cache=True)
+def max_swept_fraction(x_old, x_new, nr, nz):
+    """The largest |swept volume| of an interior face over the smaller of its two elements:
+    the remap's Courant number, which must stay well below 1 for the upwind fluxes to come
+    from the element they are taken from."""
+    vol, _ = element_moments(x_old, nr, nz)
+    worst = 0.0
+    for i in range(nr):
+        for j in range(nz):
+            left = i * nz + j
+            for face in range(2):
+                if face == 0:
+                    if i + 1 >= nr:
+                        continue
+                    right = (i + 1) * nz + j
+                    p, q = (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1
+                else:
+                    if j + 1 >= nz:
+                        continue
+                    right = i * nz + j + 1
+                    p, q = (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
+                dv, _, _ = _swept(x_old, x_new, p, q)
+                worst = max(worst, abs(dv) / min(vol[left], vol[right]))
+    return worst

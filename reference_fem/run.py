@@ -21,6 +21,7 @@ from impact.progress import advance, progress_bar
 from impact.records import RunRecordWriter
 from impact.schedule import OutputTimes
 
+from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
 from .contact import apply_constraints
 from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces, node_element_lists
 from .integrate import (constrained_acceleration, count_unsound, energy_update, kinetic_energy,
@@ -55,11 +56,54 @@ class ProbePoint:
             w.append(wr * wz)
         self.nodes, self.weights = nodes, np.array(w)
 
+    def position(self, x):
+        return self.weights @ x[self.nodes]
+
+    def move_to(self, element, weights, conn):
+        self.element, self.nodes, self.weights = element, conn[element], np.asarray(weights, dtype=float)
+
+    def follow(self, x_old, x_new, conn, nr, nz):
+        """A tracer (SPEC §5 ALE): the material point where the mesh carried it, found again
+        in the rezoned mesh."""
+        element, weights = locate(x_new, conn, self.position(x_old), self.element, nr, nz)
+        if element >= 0:
+            self.move_to(element, weights, conn)
+
+
+def _rezoned(x, nr, nz, sweeps, min_quality):
+    """The smoothed mesh, stepped back towards x (halving the step) until its worst scaled
+    Jacobian is at least min(now, min_quality/2): Winslow evens out sizes and may give up
+    some angle in the elements on the free surface, whose outer nodes it does not move;
+    None when even a small step fails."""
+    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality)
+    quality_now = min(min_scaled_jacobian(x, nr, nz), 0.5 * min_quality)
+    theta = 1.0
+    # The remap's Courant number: no face may sweep more than this fraction of an element.
+    swept = max_swept_fraction(x, target, nr, nz)
+    if swept > MAX_SWEPT_FRACTION:
+        theta = MAX_SWEPT_FRACTION / swept
+    for _ in range(6):
+        trial = x + theta * (target - x)
+        quality = min_scaled_jacobian(trial, nr, nz)
+        if quality > 0.0 and quality >= quality_now:
+            return trial
+        theta *= 0.5
+    return None
+
+
+MAX_SWEPT_FRACTION = 0.25
+REZONE_GAIN = 1.1   # a rezone must improve the thinnest element or the worst angle by 10 %
+
+
+# A node within this height of z = 0 rests on the wall (the contact lands nodes on it to round-off).
+WALL_TOLERANCE = 1e-12
+
 
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
-STATE_ARRAYS = ("x", "v_half", "acc", "E", "pending_snapshots")
-STATE_NUMBERS = ("t", "step", "dt_prev", "hourglass_energy", "contact_energy", "wall_force", "energy0",
-                 "kinetic", "internal")
+# (ALE changes element and nodal masses and moves the probes, so they are state too.)
+STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "M", "probe_elements", "probe_weights", "pending_snapshots")
+STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
+                 "wall_force", "energy0", "kinetic", "internal")
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -77,7 +121,11 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     conn = mesh.elements
     x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
     n_nodes, n_el = mesh.n_nodes, mesh.n_elements
-    M = mesh.lumped_mass
+    M = mesh.lumped_mass.copy()
+    nr, nz = mesh.shape
+    ale = case["fem.mode"] == "ale"
+    by_corners = case["fem.validity"] == "corners"
+    order = grid_order(nr, nz)
     eos = case.eos()
     rho0 = case.rho0
     q1, q2, qh = case["fem.bulk_q1"], case["fem.bulk_q2"], case["fem.hourglass_qh"]
@@ -105,26 +153,35 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     t, step, dt_prev = 0.0, 0, 0.0
     hourglass_energy = 0.0
     contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
+    remap_energy = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
+    rezones = 0
+    dt_reference = math.inf   # ALE: the stable Δt after the last rezone (or the first step)
     wall_force = 0.0
     energy0 = None
     kinetic = internal = math.nan
     max_energy_error = case["fem.max_energy_error"]
     if resume:
         st = writer.checkpoint_state
-        x, v_half, acc, E, pending = (st[k].copy() for k in STATE_ARRAYS)
+        x, v_half, acc, E, m_el, M, probe_elements, probe_weights, pending = (st[k].copy() for k in STATE_ARRAYS)
         times.pending = pending.tolist()
-        t, dt_prev, hourglass_energy, contact_energy, wall_force, energy0, kinetic, internal = (
-            float(st[k]) for k in ("t", "dt_prev", "hourglass_energy", "contact_energy", "wall_force", "energy0",
-                                   "kinetic", "internal"))
-        step = int(st["step"])
+        t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic, internal = (
+            float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy",
+                                   "wall_force", "energy0", "kinetic", "internal"))
+        step, rezones = int(st["step"]), int(st["rezones"])
+        V0 = m_el / rho0
+        for pp, k, w in zip(probes, probe_elements, probe_weights):
+            pp.move_to(int(k), w, conn)
         volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
 
     def state():
         """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        return dict(x=x, v_half=v_half, acc=acc, E=E, pending_snapshots=np.array(times.pending, dtype=float),
-                    t=t, step=step, dt_prev=dt_prev, hourglass_energy=hourglass_energy,
-                    contact_energy=contact_energy, wall_force=wall_force, energy0=energy0,
-                    kinetic=kinetic, internal=internal)
+        return dict(x=x, v_half=v_half, acc=acc, E=E, m_el=m_el, M=M,
+                    probe_elements=np.array([pp.element for pp in probes], dtype=np.int64),
+                    probe_weights=np.array([pp.weights for pp in probes]).reshape(len(probes), 4),
+                    pending_snapshots=np.array(times.pending, dtype=float),
+                    t=t, step=step, dt_prev=dt_prev, dt_reference=dt_reference, hourglass_energy=hourglass_energy,
+                    contact_energy=contact_energy, remap_energy=remap_energy, rezones=rezones,
+                    wall_force=wall_force, energy0=energy0, kinetic=kinetic, internal=internal)
 
     step0 = step
     with TimeLoop(writer, "reference_fem", checkpoint_every, t, step,
@@ -133,19 +190,46 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             # Stop requests and periodic checkpoints at the top of a step (state whole).
             if energy0 is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
                 break
+            if ale and step % case["fem.ale_check_every"] == 0 and step > 0 and (
+                    dt_prev < case["fem.ale_dt_ratio"] * dt_reference
+                    or min_scaled_jacobian(x, nr, nz) < case["fem.ale_min_quality"]):
+                # Rezone and remap (SPEC §5 ALE): the state moves to a smoother mesh.
+                x_new = _rezoned(x, nr, nz, case["fem.ale_sweeps"], case["fem.ale_min_quality"])
+                # A rezone is worth its remap's diffusion only if it makes the mesh better:
+                # a thicker thinnest element (the stable Δt) or a better worst angle.
+                if x_new is not None and not (
+                        element_geometry(x_new, conn)[5].min() > REZONE_GAIN * length.min()
+                        or min_scaled_jacobian(x_new, nr, nz) > REZONE_GAIN * min_scaled_jacobian(x, nr, nz)):
+                    x_new = None
+                    dt_reference = dt_prev   # nothing to gain now: wait for a further fall
+                if x_new is not None:
+                    U = E * V0
+                    m_el, U, M, v_half, lost = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis)
+                    remap_energy += lost
+                    for pp in probes:
+                        pp.follow(x, x_new, conn, nr, nz)
+                    x = x_new
+                    V0 = m_el / rho0
+                    E = U / V0
+                    volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
+                    rezones += 1
+                    dt_reference = math.inf   # the next step's Δt becomes the reference
             rho = m_el / np.abs(volume)
             # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
             pressure_and_sound_speed(rho, E / rho0, eos, p, c)
-            if min_jac.min() <= 0.0:
-                e_bad = int(np.argmin(min_jac))
+            invalid = min_jac if by_corners else volume
+            if invalid.min() <= 0.0:
+                e_bad = int(np.argmin(invalid))
                 loop.status = "element_inverted"
-                loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): corner Jacobian "
-                           f"{min_jac[e_bad]:.3g} cm^2, nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
+                what = (f"corner Jacobian {min_jac[e_bad]:.3g} cm^2" if by_corners
+                        else f"one-point volume {volume[e_bad]:.3g} cm^3")
+                loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): {what}, "
+                                f"nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
                 # The state at the inversion stays in the records (velocity v^{n−1/2}).
                 kinetic, internal = kinetic_energy(M, v_half), weighted_sum(E, V0)
                 energy0 = kinetic + internal if energy0 is None else energy0
                 writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
-                                                hourglass_energy, contact_energy, wall_force))
+                                                hourglass_energy, contact_energy, remap_energy, wall_force))
                 break
             # Rates, q and hourglass forces from v^n predicted with the last acceleration.
             v_pred = v_half + 0.5 * dt_prev * acc
@@ -164,23 +248,26 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
 
             kinetic, internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
             if energy0 is None:
-                energy0 = kinetic + internal + hourglass_energy + contact_energy
+                energy0 = kinetic + internal + hourglass_energy + contact_energy + remap_energy
             snap_now = times.snapshot_due(t)
             last = times.finished(t)
             if step % every == 0 or snap_now or last:
                 writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
-                                                hourglass_energy, contact_energy, wall_force))
+                                                hourglass_energy, contact_energy, remap_energy, wall_force))
             if snap_now:
                 _snapshot(writer, t, x, v_now, p, rho, conn, n_nodes)
                 times.snapshot_taken()
             if count_unsound(x, v_now, E, rho, p):
                 raise BlowUp(_diagnose(t, x, v_now, E, rho, p, conn))
-            check_energy_drift(kinetic + internal + hourglass_energy + contact_energy, energy0, max_energy_error,
+            check_energy_drift(kinetic + internal + hourglass_energy + contact_energy + remap_energy, energy0,
+                               max_energy_error,
                                "fem.max_energy_error", t, lambda: _largest_energy_element(E, rho, p, x, conn))
             if last:
                 break
 
             dt = dt_scale * case["fem.courant"] * stable_time_step(length, c, vol_rate, q1, q2)
+            if dt_reference == math.inf:
+                dt_reference = dt
             dt, t_next = times.step(t, dt)
             dt_mean = 0.5 * (dt_prev + dt)
             v_half += dt_mean * acc
@@ -202,7 +289,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             advance(loop.bar, t, step, dt)
     status, message = loop.status, loop.message
     wall_s = time.perf_counter() - wall_start
-    energy_now = kinetic + internal + hourglass_energy + contact_energy
+    energy_now = kinetic + internal + hourglass_energy + contact_energy + remap_energy
     if status == "complete":
         message = f"reached t_end = {t_end} us in {step} steps"
     extra = {
@@ -213,6 +300,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "energy_initial": energy0, "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
+        "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": rezones,
+        "remap_energy": remap_energy,
         "mass_total": float(M.sum()),
         "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
         "resolved_case": case.to_dict(),
@@ -249,7 +338,7 @@ def _diagnose(t, x, v, E, rho, p, conn):
     return None
 
 
-def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, wall_force):
+def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, remap_energy, wall_force):
     row = {"t": t}
     for pp in probes:
         w, nodes = pp.weights, pp.nodes
@@ -263,7 +352,8 @@ def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact,
     row["energy.internal"] = internal
     row["energy.hourglass"] = hourglass
     row["energy.contact"] = contact
-    row["energy.total"] = kinetic + internal + hourglass + contact
+    row["energy.remap"] = remap_energy
+    row["energy.total"] = kinetic + internal + hourglass + contact + remap_energy
     row["wall.force"] = wall_force
     row["shape.radius"] = float(x[:, 0].max())
     row["shape.height"] = float(x[:, 1].max())

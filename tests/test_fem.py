@@ -132,3 +132,26 @@ def test_oversized_time_step_is_caught(tmp_path):
     # inversion or a diagnosed failure, with a readable record, never as "complete".
     assert s["status"] in ("element_inverted", "failed")
     assert read_summary(tmp_path / "run")["status"] == s["status"]
+
+
+@pytest.mark.parametrize("validity", ["corners", "centroid"])
+def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
+    """SPEC §5 fem.validity: a dart-shaped element (one reflex corner, negative Jacobian
+    there, positive one-point volume) is invalid by its corners and valid by its centroid,
+    as in LS-DYNA's default one-point solid; the record says which rule was used."""
+    from reference_fem.operators import element_geometry
+
+    mesh = build_mesh(paper_case)
+    nz = mesh.shape[1]
+    x = mesh.nodes.copy()
+    x[6 * (nz + 1) + 6] -= 0.6 * mesh.element_size[0]      # past the diagonal of element (5, 5)
+    volume, *_, min_jac = element_geometry(x, mesh.elements)
+    assert min_jac.min() < 0.0 < volume.min()                # the premise of the test
+    case = load_case(PAPER, {"fem.t_end": 0.05, "fem.validity": validity})
+    s = run(case, tmp_path / "run", quiet=True, initial_nodes=x)
+    summary = read_summary(tmp_path / "run")
+    assert summary["validity"] == validity
+    if validity == "corners":
+        assert s["status"] == "element_inverted" and "corner Jacobian" in s["message"]
+    else:
+        assert s["status"] == "complete", s["message"]
