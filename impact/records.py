@@ -234,12 +234,24 @@ def _remove_stale_partials(out_dir: Path):
         pid_text = path.name.rsplit("-", 1)[-1]
         if not pid_text.isdigit() or int(pid_text) == os.getpid():
             continue
-        try:
-            os.kill(int(pid_text), 0)
-        except ProcessLookupError:
+        if not _process_alive(int(pid_text)):
             shutil.rmtree(path, ignore_errors=True)
-        except PermissionError:
-            pass
+
+
+def _process_alive(pid: int) -> bool:
+    """Whether `pid` is a running process: a zombie (killed, not yet reaped by its parent)
+    is not, though os.kill(pid, 0) still finds it."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True
+    return state != "Z"
 
 
 def read_checkpoint(run_dir) -> dict:

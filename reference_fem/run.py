@@ -101,7 +101,7 @@ WALL_TOLERANCE = 1e-12
 
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
 # (ALE changes element and nodal masses and moves the probes, so they are state too.)
-STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "M", "probe_elements", "probe_weights", "pending_snapshots")
+STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots")
 STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
                  "wall_force", "energy0", "kinetic", "internal")
 
@@ -162,20 +162,19 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     max_energy_error = case["fem.max_energy_error"]
     if resume:
         st = writer.checkpoint_state
-        x, v_half, acc, E, m_el, M, probe_elements, probe_weights, pending = (st[k].copy() for k in STATE_ARRAYS)
+        x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending = (st[k].copy() for k in STATE_ARRAYS)
         times.pending = pending.tolist()
         t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic, internal = (
             float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy",
                                    "wall_force", "energy0", "kinetic", "internal"))
         step, rezones = int(st["step"]), int(st["rezones"])
-        V0 = m_el / rho0
         for pp, k, w in zip(probes, probe_elements, probe_weights):
             pp.move_to(int(k), w, conn)
         volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
 
     def state():
         """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        return dict(x=x, v_half=v_half, acc=acc, E=E, m_el=m_el, M=M,
+        return dict(x=x, v_half=v_half, acc=acc, E=E, m_el=m_el, V0=V0, M=M,
                     probe_elements=np.array([pp.element for pp in probes], dtype=np.int64),
                     probe_weights=np.array([pp.weights for pp in probes]).reshape(len(probes), 4),
                     pending_snapshots=np.array(times.pending, dtype=float),
