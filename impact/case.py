@@ -128,15 +128,18 @@ PARAMETERS: dict[str, Parameter] = {
                       "when an element is invalid: a non-positive corner Jacobian, or a non-positive "
                       "one-point (centroid) volume as in LS-DYNA's default solid",
                       choices=("corners", "centroid")),
-    "fem.ale_min_quality": P("dimensionless", 0.5,
+    "fem.ale_min_quality": P("dimensionless", 0.9,
                              "ALE: rezone when the smallest scaled corner Jacobian falls below this",
                              lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.ale_dt_ratio": P("dimensionless", 0.7,
+    "fem.ale_dt_ratio": P("dimensionless", 0.9,
                           "ALE: also rezone when the stable time step falls below this fraction of its value "
                           "after the last rezone (thinning elements keep their corner angles)",
                           lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.ale_check_every": P("int", 5, "ALE: check the mesh quality every this many steps", _positive,
+    "fem.ale_check_every": P("int", 20, "ALE: check the mesh quality every this many steps", _positive,
                              "an integer >= 1"),
+    "fem.ale_surface": P("dimensionless", 0.5,
+                         "ALE: how far free-surface nodes move towards equal arc-length spacing along the "
+                         "surface at a rezone (0: they stay)", lambda x: 0 <= x <= 1, "a number in [0, 1]"),
     "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", _positive, "an integer >= 1"),
     "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
     "fem.max_energy_error": P("dimensionless", 0.05,

@@ -142,15 +142,57 @@ def _node_quality(y, nr, nz, i, j):
 
 
 @njit(cache=True)
-def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0):
+def _redistribute_surface(y, nodes, nr, nz, floor, weight):
+    """Move the inner nodes of a free-surface polyline (node indices in order, ends fixed)
+    towards equal arc-length spacing along the polyline itself, so the shape is unchanged;
+    each move kept only if the node's elements stay ≥ min(before, floor) in quality."""
+    n = nodes.shape[0]
+    s = np.zeros(n)
+    for k in range(1, n):
+        s[k] = s[k - 1] + math.hypot(y[nodes[k], 0] - y[nodes[k - 1], 0], y[nodes[k], 1] - y[nodes[k - 1], 1])
+    if s[n - 1] <= 0.0:
+        return
+    pts = np.empty((n, 2))
+    for k in range(n):
+        pts[k, 0] = y[nodes[k], 0]
+        pts[k, 1] = y[nodes[k], 1]
+    seg = 0
+    for k in range(1, n - 1):
+        target = (1.0 - weight) * s[k] + weight * s[n - 1] * k / (n - 1)
+        while seg < n - 2 and s[seg + 1] < target:
+            seg += 1
+        while seg > 0 and s[seg] > target:
+            seg -= 1
+        length = s[seg + 1] - s[seg]
+        f = (target - s[seg]) / length if length > 0.0 else 0.0
+        node = nodes[k]
+        i, j = node // (nz + 1), node % (nz + 1)
+        old_r, old_z = y[node, 0], y[node, 1]
+        before = _node_quality(y, nr, nz, i, j)
+        y[node, 0] = pts[seg, 0] + f * (pts[seg + 1, 0] - pts[seg, 0])
+        y[node, 1] = pts[seg, 1] + f * (pts[seg + 1, 1] - pts[seg, 1])
+        if _node_quality(y, nr, nz, i, j) < min(before, floor):
+            y[node, 0] = old_r
+            y[node, 1] = old_z
+
+
+@njit(cache=True)
+def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0):
     """Winslow (equipotential) smoothing, `sweeps` Gauss–Seidel sweeps: interior nodes move
     to Winslow's average of their 3×3 stencil; axis nodes slide along r = 0, and wall nodes
     (z ≤ wall_tol, with both wall neighbours on the wall too) along it, to the mean of their
     two neighbours on that line; free-surface nodes and the corners stay. A move is kept
     only if the worst scaled Jacobian of the node's elements stays ≥ min(before, floor), so
     the smoothing never inverts or spoils an element (the ones on the free surface, whose
-    outer nodes do not move, included)."""
+    outer nodes do not move, included). With `surface_weight` > 0 the free-surface nodes of
+    the outer side (i = nr) and the top (j = nz) first move that far towards equal arc-length
+    spacing along their own polylines (SPEC §5: the shape is unchanged)."""
     y = x.copy()
+    if surface_weight > 0.0:
+        outer = np.array([nr * (nz + 1) + j for j in range(nz + 1)], dtype=np.int64)
+        top = np.array([i * (nz + 1) + nz for i in range(nr + 1)], dtype=np.int64)
+        _redistribute_surface(y, outer, nr, nz, floor, surface_weight)
+        _redistribute_surface(y, top, nr, nz, floor, surface_weight)
     for _ in range(sweeps):
         for i in range(nr + 1):
             for j in range(nz + 1):
@@ -268,18 +310,9 @@ def _swept(x_old, x_new, p, q):
 
 
 @njit(cache=True)
-def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum):
-    """Swept-face remap of element mass, internal energy and momentum (E,), (E,), (E, 2)
-    from the old mesh to the new one; returns the new three arrays (module docstring)."""
-    vol, cen = element_moments(x_old, nr, nz)
-    rho = mass / vol
-    spec_e = energy / mass
-    vel_r = momentum[:, 0] / mass
-    vel_z = momentum[:, 1] / mass
-    g_rho = limited_gradients(rho, cen, nr, nz)
-    g_e = limited_gradients(spec_e, cen, nr, nz)
-    g_vr = limited_gradients(vel_r, cen, nr, nz)
-    g_vz = limited_gradients(vel_z, cen, nr, nz)
+def _flux_pass(x_old, x_new, nr, nz, cen, rho, spec_e, vel_r, vel_z, g_rho, g_e, g_vr, g_vz, mass, energy,
+               momentum):
+    """One remap pass: every interior face's fluxes applied to its two elements."""
     m_new = mass.copy()
     u_new = energy.copy()
     p_new = momentum.copy()
@@ -306,10 +339,9 @@ def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum):
                 off_r = mr - dv * cen[u, 0]
                 off_z = mz - dv * cen[u, 1]
                 fm = rho[u] * dv + g_rho[u, 0] * off_r + g_rho[u, 1] * off_z
-                shift = rho[u] * 1.0
-                fe = spec_e[u] * fm + shift * (g_e[u, 0] * off_r + g_e[u, 1] * off_z)
-                fpr = vel_r[u] * fm + shift * (g_vr[u, 0] * off_r + g_vr[u, 1] * off_z)
-                fpz = vel_z[u] * fm + shift * (g_vz[u, 0] * off_r + g_vz[u, 1] * off_z)
+                fe = spec_e[u] * fm + rho[u] * (g_e[u, 0] * off_r + g_e[u, 1] * off_z)
+                fpr = vel_r[u] * fm + rho[u] * (g_vr[u, 0] * off_r + g_vr[u, 1] * off_z)
+                fpz = vel_z[u] * fm + rho[u] * (g_vz[u, 0] * off_r + g_vz[u, 1] * off_z)
                 m_new[left] += fm
                 m_new[right] -= fm
                 u_new[left] += fe
@@ -318,6 +350,31 @@ def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum):
                 p_new[right, 0] -= fpr
                 p_new[left, 1] += fpz
                 p_new[right, 1] -= fpz
+    return m_new, u_new, p_new
+
+
+def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum):
+    """Swept-face remap of element mass, internal energy and momentum (E,), (E,), (E, 2)
+    from the old mesh to the new one; returns the new three arrays (module docstring).
+
+    Positivity: an element whose outflow, taken from its own limited reconstruction, would
+    leave it with less than a tenth of its mass or with negative internal energy (a nearly
+    empty, cavitated element next to dense ones) has its gradients zeroed and the pass is
+    repeated; first-order upwind fluxes keep every mass positive on a valid new mesh."""
+    vol, cen = element_moments(x_old, nr, nz)
+    rho = mass / vol
+    spec_e = energy / mass
+    vel_r = momentum[:, 0] / mass
+    vel_z = momentum[:, 1] / mass
+    grads = [limited_gradients(q, cen, nr, nz) for q in (rho, spec_e, vel_r, vel_z)]
+    for _ in range(4):
+        m_new, u_new, p_new = _flux_pass(x_old, x_new, nr, nz, cen, rho, spec_e, vel_r, vel_z, *grads,
+                                         mass, energy, momentum)
+        bad = (m_new < 0.1 * mass) | ((u_new < 0.0) & (energy >= 0.0))
+        if not bad.any():
+            break
+        for g in grads:
+            g[bad] = 0.0
     return m_new, u_new, p_new
 
 

@@ -70,12 +70,12 @@ class ProbePoint:
             self.move_to(element, weights, conn)
 
 
-def _rezoned(x, nr, nz, sweeps, min_quality):
+def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight):
     """The smoothed mesh, stepped back towards x (halving the step) until its worst scaled
     Jacobian is at least min(now, min_quality/2): Winslow evens out sizes and may give up
     some angle in the elements on the free surface, whose outer nodes it does not move;
     None when even a small step fails."""
-    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality)
+    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight)
     quality_now = min(min_scaled_jacobian(x, nr, nz), 0.5 * min_quality)
     theta = 1.0
     # The remap's Courant number: no face may sweep more than this fraction of an element.
@@ -92,7 +92,6 @@ def _rezoned(x, nr, nz, sweeps, min_quality):
 
 
 MAX_SWEPT_FRACTION = 0.25
-REZONE_GAIN = 1.1   # a rezone must improve the thinnest element or the worst angle by 10 %
 
 
 # A node within this height of z = 0 rests on the wall (the contact lands nodes on it to round-off).
@@ -193,14 +192,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     dt_prev < case["fem.ale_dt_ratio"] * dt_reference
                     or min_scaled_jacobian(x, nr, nz) < case["fem.ale_min_quality"]):
                 # Rezone and remap (SPEC §5 ALE): the state moves to a smoother mesh.
-                x_new = _rezoned(x, nr, nz, case["fem.ale_sweeps"], case["fem.ale_min_quality"])
-                # A rezone is worth its remap's diffusion only if it makes the mesh better:
-                # a thicker thinnest element (the stable Δt) or a better worst angle.
-                if x_new is not None and not (
-                        element_geometry(x_new, conn)[5].min() > REZONE_GAIN * length.min()
-                        or min_scaled_jacobian(x_new, nr, nz) > REZONE_GAIN * min_scaled_jacobian(x, nr, nz)):
-                    x_new = None
-                    dt_reference = dt_prev   # nothing to gain now: wait for a further fall
+                x_new = _rezoned(x, nr, nz, case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"])
                 if x_new is not None:
                     U = E * V0
                     m_el, U, M, v_half, lost = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis)

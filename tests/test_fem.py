@@ -155,3 +155,19 @@ def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
         assert s["status"] == "element_inverted" and "corner Jacobian" in s["message"]
     else:
         assert s["status"] == "complete", s["message"]
+
+
+def test_ale_carries_the_paper_mesh_past_its_lagrangian_inversion(tmp_path):
+    """fem.mode = ale on the paper mesh: where the Lagrangian mesh inverts (19.3 µs with
+    cavitation) the rezoned one goes on; the remap conserves mass (1e-12, SPEC §5: fluxes
+    between elements only) and the balance K + I + hourglass + contact + remap stays within
+    1 % (the FEM energy gate)."""
+    case = load_case(PAPER, {"fem.t_end": 22.0, "fem.mode": "ale"})
+    s = run(case, tmp_path / "run", quiet=True)
+    assert s["status"] == "complete", s["message"]
+    assert s["rezones"] > 0 and s["mode"] == "ale"
+    exact = case.rho0 * np.pi * case.radius**2 * case.height
+    assert s["mass_total"] == pytest.approx(exact, rel=1e-12)
+    h = read_history(tmp_path / "run")
+    e = h["energy.total"].to_numpy()
+    assert np.abs(e / e[0] - 1).max() < 0.01
