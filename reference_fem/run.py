@@ -348,6 +348,9 @@ def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact,
     row["wall.force"] = wall_force
     row["shape.radius"] = float(x[:, 0].max())
     row["shape.height"] = float(x[:, 1].max())
+    # The mesh is one connected body: its extent is the body's (SPEC §5 shape measures).
+    row["shape.radius_body"] = row["shape.radius"]
+    row["shape.height_body"] = row["shape.height"]
     return row
 
 

@@ -275,7 +275,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 # The wall's force: its images' push, plus the last step's stops (as the FEM's).
                 writer.add_history(_history_row(t, x, v_now, p, rho, probe_table, position_of,
                                                 kinetic, internal, contact_energy,
-                                                float((m * wall_az).sum()) + wall_stop_force))
+                                                float((m * wall_az).sum()) + wall_stop_force,
+                                                connected_body(x, h, m, start, index, SUPPORT)))
             if snap_now:
                 # Snapshots list particles in layout order, whatever the storage order.
                 k = position_of
@@ -393,6 +394,61 @@ def body_extent(x):
 
 
 @njit(cache=True)
+def _root(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]   # path halving
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def connected_body(x, h, m, start, index, support):
+    """The body still connected to the axis (SPEC §5 shape measures that spray does not
+    decide): particles joined when they are within each other's kernel support (r < support·h̄),
+    the component holding the particles near the axis (r < h). Returns (its largest r, its
+    largest z, the mass fraction outside it)."""
+    n = m.shape[0]
+    parent = np.arange(n)
+    for i in range(n):
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            if j >= n:
+                continue                      # wall images join nothing
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            reach = 0.5 * support * (h[i] + h[j])
+            if dx * dx + dy * dy + dz * dz < reach * reach:
+                a, b = _root(parent, i), _root(parent, j)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    axis = -1
+    for i in range(n):
+        if x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1] < h[i] * h[i]:
+            if axis < 0:
+                axis = _root(parent, i)
+            else:
+                a = _root(parent, i)
+                if a != axis:
+                    parent[max(a, axis)] = min(a, axis)
+                    axis = min(a, axis)
+    if axis < 0:
+        return 0.0, 0.0, 1.0
+    axis = _root(parent, axis)
+    r_max = 0.0
+    z_max = 0.0
+    inside = 0.0
+    total = 0.0
+    for i in range(n):
+        total += m[i]
+        if _root(parent, i) == axis:
+            inside += m[i]
+            r_max = max(r_max, math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1]))
+            z_max = max(z_max, x[i, 2])
+    return r_max, z_max, 1.0 - inside / total
+
+
+@njit(cache=True)
 def probe_values(x, v, p, rho, point, ring, weight, r0):
     """Per probe, the PROBE_QUANTITIES (p, ρ, u_r, v_r, v_z) of its particle, then their
     ring means: two (n_probes, 5) arrays. `point` and `ring` are storage positions."""
@@ -421,7 +477,7 @@ def probe_values(x, v, p, rho, point, ring, weight, r0):
     return at_point, ring_mean
 
 
-def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, contact, wall_force):
+def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, contact, wall_force, body):
     # The probes' particles in one compiled pass; the shape in another.
     point, ring_mean = probe_values(x, v, p, rho, position_of[table.index], position_of[table.ring],
                                     table.weight, table.r0)
@@ -437,4 +493,5 @@ def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, inter
     row["wall.force"] = wall_force
     row["shape.radius"] = radius
     row["shape.height"] = height
+    row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
     return row

@@ -391,3 +391,30 @@ def test_every_dissipation_option_runs_the_paper_case_to_90us(tmp_path, switch, 
     case = load_case(PAPER, {"sph.av_switch": switch, "sph.resolution": resolution})
     run(case, tmp_path / "run", quiet=True)
     _long_run_checks(case, tmp_path / "run")
+
+
+def test_connected_body_leaves_out_the_spray():
+    """shape.radius_body / height_body / detached_mass: a block around the axis and a droplet
+    flown off beyond the kernel support. The body is the block (its largest r and z exactly),
+    the droplet's share of the mass is detached, and joining them (moving the droplet within
+    reach) makes it all one body."""
+    from sph.run import connected_body
+
+    dx = 0.02
+    idx = np.arange(-3, 4) * dx
+    block = np.array(np.meshgrid(idx, idx, np.arange(4) * dx + dx / 2, indexing="ij")).reshape(3, -1).T
+    drop = np.array([[0.5, 0.0, 0.01], [0.5 + dx, 0.0, 0.01]])
+    x = np.vstack([block, drop])
+    n = len(x)
+    h = np.full(n, 1.3 * dx)
+    m = np.ones(n)
+    origin, dims, cs, order = build_cells(x, 2 * h.max())
+    start, index = neighbour_list(x, h, n, 2 * h.max(), origin, dims, cs, order)
+    r_body, z_body, detached = connected_body(x, h, m, start, index, 2.0)
+    assert r_body == pytest.approx(np.hypot(block[:, 0], block[:, 1]).max(), rel=1e-12)
+    assert z_body == pytest.approx(block[:, 2].max(), rel=1e-12)
+    assert detached == pytest.approx(2 / n, rel=1e-12)
+    x[-2:, 0] = block[:, 0].max() + np.array([1.5, 2.5]) * dx     # within 2h of the block
+    origin, dims, cs, order = build_cells(x, 2 * h.max())
+    start, index = neighbour_list(x, h, n, 2 * h.max(), origin, dims, cs, order)
+    assert connected_body(x, h, m, start, index, 2.0)[2] == 0.0
