@@ -105,6 +105,8 @@ PARAMETERS: dict[str, Parameter] = {
     "sph.av_eta2": P("dimensionless", 0.01, "η²/h² regulariser of the viscosity terms", _positive, "a number > 0"),
     "sph.neighbour_skin": P("dimensionless", 0.1, "Verlet skin of the neighbour list, in units of h0 (0: rebuild every step)",
                             _nonnegative, "a number >= 0"),
+    "sph.body_every": P("int", 20, "recompute the body connected to the axis (shape.*_body) every this many "
+                        "steps; rows between repeat the last value", _positive, "an integer >= 1"),
     "sph.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
     "sph.max_energy_error": P("dimensionless", 0.05,
                               "stop as failed when |total energy − initial| exceeds this fraction of the initial",

@@ -125,7 +125,8 @@ def _diagnose(x, v, rho, e, h, h0, t, particle_id):
 STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "position_of",
                 "x_build", "h_build", "src", "start", "index", "pending_snapshots")
 STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
-                 "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force")
+                 "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force", "body_radius",
+                 "body_height", "body_detached")
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -154,6 +155,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     t_end = case["sph.t_end"]
     courant = case["sph.courant"]
     every = case["sph.history_every"]
+    body_every = case["sph.body_every"]
+    body = None   # (radius, height, detached mass) of the body connected to the axis
     use_summation = case["sph.density"] == "summation"
 
     x = layout.position.copy()
@@ -200,6 +203,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         t, dt_prev, energy0, dt_min, dt_max, kinetic, internal, contact_energy, wall_stop_force = (
             float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
                                    "contact_energy", "wall_stop_force"))
+        body = tuple(float(st[k]) for k in ("body_radius", "body_height", "body_detached"))
         step, n_builds, expected_pairs, n_chunks = (int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks"))
 
     def state():
@@ -210,7 +214,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     index=index, pending_snapshots=np.array(times.pending, dtype=float), t=t, step=step,
                     dt_prev=dt_prev, n_builds=n_builds, expected_pairs=expected_pairs, energy0=energy0,
                     dt_min=dt_min, dt_max=dt_max, n_chunks=n_chunks, kinetic=kinetic, internal=internal,
-                    contact_energy=contact_energy, wall_stop_force=wall_stop_force)
+                    contact_energy=contact_energy, wall_stop_force=wall_stop_force,
+                    body_radius=body[0], body_height=body[1], body_detached=body[2])
 
     step0 = step
     loop_start = time.perf_counter()
@@ -272,11 +277,13 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             if energy0 is None:
                 energy0 = kinetic + internal
             if step % every == 0 or snap_now or last:
+                # The connected body is a union over every pair: refreshed every body_every steps.
+                if body is None or step % body_every == 0 or snap_now or last:
+                    body = connected_body(x, h, m, start, index, SUPPORT)
                 # The wall's force: its images' push, plus the last step's stops (as the FEM's).
                 writer.add_history(_history_row(t, x, v_now, p, rho, probe_table, position_of,
                                                 kinetic, internal, contact_energy,
-                                                float((m * wall_az).sum()) + wall_stop_force,
-                                                connected_body(x, h, m, start, index, SUPPORT)))
+                                                float((m * wall_az).sum()) + wall_stop_force, body))
             if snap_now:
                 # Snapshots list particles in layout order, whatever the storage order.
                 k = position_of
