@@ -14,7 +14,7 @@ from pathlib import Path
 from impact.records import code_version
 
 from . import figures
-from .checks import evaluate, failing_gates, fem_uncertainty, format_table, agreement, load_tolerances
+from .checks import evaluate, failing_gates, fem_uncertainty, format_table, load_tolerances
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from .phases import PAPER_BOUNDARIES, find_phases

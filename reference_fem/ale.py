@@ -107,37 +107,38 @@ def grid_order(nr, nz):
                     axis=1).astype(np.int64)
 
 
+@njit(cache=True, inline="always")
+def _element_quality(x, nz, i, j):
+    """Element (i, j)'s smallest scaled corner Jacobian J/(|e1||e2|): 1 for a rectangle, 0
+    for a degenerate corner, < 0 inverted."""
+    nodes = (i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1)
+    worst = math.inf
+    for a in range(4):
+        p, nx, pv = nodes[a], nodes[(a + 1) % 4], nodes[(a + 3) % 4]
+        e1r, e1z = x[nx, 0] - x[p, 0], x[nx, 1] - x[p, 1]
+        e2r, e2z = x[pv, 0] - x[p, 0], x[pv, 1] - x[p, 1]
+        den = math.hypot(e1r, e1z) * math.hypot(e2r, e2z)
+        worst = min(worst, (e1r * e2z - e1z * e2r) / den if den > 0.0 else -1.0)
+    return worst
+
+
 @njit(cache=True)
 def min_scaled_jacobian(x, nr, nz):
-    """The mesh quality the rezone watches: min over corners of J/(|e1||e2|) (1 for a
-    rectangle, 0 for a degenerate corner, < 0 inverted)."""
+    """The mesh quality the rezone watches: the worst element's `_element_quality`."""
     worst = math.inf
     for i in range(nr):
         for j in range(nz):
-            nodes = (i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1)
-            for a in range(4):
-                p, nx, pv = nodes[a], nodes[(a + 1) % 4], nodes[(a + 3) % 4]
-                e1r, e1z = x[nx, 0] - x[p, 0], x[nx, 1] - x[p, 1]
-                e2r, e2z = x[pv, 0] - x[p, 0], x[pv, 1] - x[p, 1]
-                den = math.hypot(e1r, e1z) * math.hypot(e2r, e2z)
-                worst = min(worst, (e1r * e2z - e1z * e2r) / den if den > 0.0 else -1.0)
+            worst = min(worst, _element_quality(x, nz, i, j))
     return worst
 
 
 @njit(cache=True)
 def _node_quality(y, nr, nz, i, j):
-    """The smallest scaled corner Jacobian of the (up to 4) elements around node (i, j)."""
+    """The worst `_element_quality` of the (up to 4) elements around node (i, j)."""
     worst = math.inf
     for ei in range(max(i - 1, 0), min(i + 1, nr)):
         for ej in range(max(j - 1, 0), min(j + 1, nz)):
-            nodes = (ei * (nz + 1) + ej, (ei + 1) * (nz + 1) + ej, (ei + 1) * (nz + 1) + ej + 1,
-                     ei * (nz + 1) + ej + 1)
-            for a in range(4):
-                p, nx, pv = nodes[a], nodes[(a + 1) % 4], nodes[(a + 3) % 4]
-                e1r, e1z = y[nx, 0] - y[p, 0], y[nx, 1] - y[p, 1]
-                e2r, e2z = y[pv, 0] - y[p, 0], y[pv, 1] - y[p, 1]
-                den = math.hypot(e1r, e1z) * math.hypot(e2r, e2z)
-                worst = min(worst, (e1r * e2z - e1z * e2r) / den if den > 0.0 else -1.0)
+            worst = min(worst, _element_quality(y, nz, ei, ej))
     return worst
 
 
