@@ -155,10 +155,12 @@ def _load_fem(fem_snapshots):
     return frames
 
 
-def _render_fem(fem_frames, out_dir, scalar, reach, top):
+def _render_fem(fem_frames, out_dir, scalar, reach, top, sph_frames=()):
     """The FEM r-z mesh at each time, mirrored to negative r (the body's section), with
     element edges drawn and elements filled by the node-mean of `scalar`; all frames on the
-    same axes limits (reach in r, top in z) and equal aspect."""
+    same axes limits (reach in r, top in z) and equal aspect. Where an SPH snapshot has the
+    same time, its particles' (r, z) are drawn over the right half, on the same scale, so
+    the two shapes compare by eye."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -181,12 +183,18 @@ def _render_fem(fem_frames, out_dir, scalar, reach, top):
             ax.add_collection(coll)
         ax.axhline(0.0, color="0.4", lw=1.5)
         ax.axvline(0.0, color="0.5", lw=0.5, ls=":")
+        sph_here = [pts for ts, pts, _ in sph_frames if abs(ts - t) <= 1e-6]
+        if sph_here:
+            pts = sph_here[0]
+            ax.scatter(np.hypot(pts[:, 0], pts[:, 1]), pts[:, 2], s=0.6, c="black", alpha=0.5, linewidths=0,
+                       label="SPH particles (r, z)")
+            ax.legend(loc="upper right", fontsize=7, markerscale=8)
         ax.set_xlim(-1.05 * reach, 1.05 * reach)
         ax.set_ylim(-0.03 * top, 1.05 * top)
         ax.set_aspect("equal")
         ax.set_xlabel("r (cm), mirrored")
         ax.set_ylabel("z (cm)")
-        ax.set_title(f"FEM t = {t:g} µs")
+        ax.set_title(f"FEM t = {t:g} µs" + (" with the SPH particles" if sph_here else ""))
         if nodal is not None:
             fig.colorbar(coll, ax=ax, shrink=0.8, label=label)
         path = Path(out_dir) / _fem_frame_name(t)
@@ -262,7 +270,7 @@ def render_deformation(snapshots, out_dir, fem_snapshots=None, renderer=None, sc
         for _, rz, _, _ in fem_frames:
             reach = max(reach, float(np.abs(rz[:, 0]).max()))
             top = max(top, float(rz[:, 1].max()))
-        fem_paths = _render_fem(fem_frames, out_dir, scalar, reach, top)
+        fem_paths = _render_fem(fem_frames, out_dir, scalar, reach, top, frames)
         fem_rows = []
         for t in times:
             match = [p for (tf, _, _, _), p in zip(fem_frames, fem_paths) if abs(tf - t) <= 1e-6]
