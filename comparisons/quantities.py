@@ -68,6 +68,20 @@ CONVERGENCE_QUANTITIES = {
 }
 
 
+def quantity_values(history, case) -> dict:
+    """Every CONVERGENCE_QUANTITIES value of a history in its report unit (None where the
+    run does not cover it), and the plateau's relative error against ρ0·Us·u."""
+    out = {}
+    for key, (_, scale, _, fn) in CONVERGENCE_QUANTITIES.items():
+        try:
+            out[key] = fn(history, case) * scale
+        except (KeyError, ValueError):
+            out[key] = None
+    out["plateau_error"] = (relative(out["plateau"] / 100.0, case.water_hammer_pressure())
+                            if out["plateau"] is not None else None)
+    return out
+
+
 def late_state(history, t=85.0):
     """Shape and kinetic energy at t (the last Fig. 6 frame): radius, height (cm), KE/KE0."""
     ke0 = float(history["energy.kinetic"].iloc[0])
@@ -98,12 +112,7 @@ def run_row(path, case) -> dict:
     row = {"record": str(path), "method": summary["method"], "status": summary["status"],
            "t_reached": summary["t_reached"], "steps": summary["steps"], "wall_s": summary["wall_s"],
            "energy_error": energy_error(history["t"], history["energy.total"])}
-    for key, (_, scale, _, fn) in CONVERGENCE_QUANTITIES.items():
-        try:
-            row[key] = fn(history, case) * scale
-        except ValueError:
-            row[key] = None
-    row["plateau_error"] = relative(row["plateau"] / 100.0, case.water_hammer_pressure()) if row["plateau"] else None
+    row.update(quantity_values(history, case))
     for suffix, t in (("_10", T_P8), ("", 85.0)):
         try:
             state = late_state(history, t)

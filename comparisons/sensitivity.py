@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .checks import agreement, load_run, model_difference, physical_model
-from .quantities import CONVERGENCE_QUANTITIES
+from .quantities import quantity_values
 
 # Keys that only say how long or how finely a run records, not what it solves.
 NOT_A_FACTOR = ("sph.t_end", "sph.snapshots", "fem.t_end", "fem.snapshots", "sph.history_every",
@@ -49,13 +49,7 @@ def evaluate_rows(case, default_sph, default_fem, rows, window, limits):
         reference = fem if fem is not None else default_fem
         row = {"name": name, "factor": "—" if sph is default_sph else
                ", ".join(f"{k} = {v[1]}" for k, v in changed_keys(sph, default_sph).items()) or "(none)"}
-        for key, (_, scale, _, fn) in CONVERGENCE_QUANTITIES.items():
-            try:
-                row[key] = fn(sph.history, case) * scale
-            except (KeyError, ValueError):
-                row[key] = None
-        row["plateau_error"] = (row["plateau"] / 100.0 / case.water_hammer_pressure() - 1.0
-                                if row["plateau"] is not None else None)
+        row.update(quantity_values(sph.history, case))
         row["status"] = sph.summary["status"]
         if reference is None or model_difference(physical_model(sph.summary), physical_model(reference.summary)):
             row.update(C_ur=None, C_vr=None, verdict="no FEM of this model")
