@@ -406,15 +406,19 @@ def gather(p_el, m_el, corner_mass, order, n_nodes):
     return mass, mom
 
 
-def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis):
+def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis, on_wall=None):
     """Remap the whole state from x_old to x_new (node positions, same topology).
 
     m_el, internal: element mass and internal energy (grid element order); nodal_mass, v:
     nodal lumped mass and velocity. The nodes receive the *change* of their elements'
     gathered mass and momentum, M' = M + G(m')−G(m), M'v' = Mv + G(P')−G(P), so a mesh that
     did not move keeps every velocity, a uniform velocity stays uniform, and Σ M v is
-    conserved. Returns (m_el, internal, nodal_mass, v, remap_energy): the kinetic energy the
-    momentum remap loses (v_r = 0 re-imposed on the axis included) is added to the internal
+    conserved. The boundary conditions hold after it as before: v_r = 0 on the axis, and a
+    node resting on the wall (`on_wall`) keeps its normal velocity, for the wall takes the
+    normal momentum (an averaged v_z there would lift the node off, and the next step's
+    pressure would slam it back, the contact counting the energy as lost). Returns
+    (m_el, internal, nodal_mass, v, remap_energy): the kinetic energy the momentum remap
+    loses (the boundary conditions' share included) is added to the internal
     energy in proportion to element mass; `remap_energy` is what could not be balanced so
     (a kinetic-energy gain), to be recorded as energy.remap."""
     n_nodes = len(v)
@@ -430,6 +434,8 @@ def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis):
     mass_new = nodal_mass + (mass_new_g - mass_old_g)
     v_new = (nodal_mass[:, None] * v + (mom_new_g - mom_old_g)) / mass_new[:, None]
     v_new[on_axis, 0] = 0.0
+    if on_wall is not None:
+        v_new[on_wall, 1] = v[on_wall, 1]
     kinetic_after = 0.5 * float((mass_new * (v_new * v_new).sum(axis=1)).sum())
     lost = kinetic_before - kinetic_after
     remap_energy = 0.0

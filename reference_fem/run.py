@@ -195,7 +195,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 x_new = _rezoned(x, nr, nz, case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"])
                 if x_new is not None:
                     U = E * V0
-                    m_el, U, M, v_half, lost = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis)
+                    m_el, U, M, v_half, lost = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
+                                                     x[:, 1] <= WALL_TOLERANCE)
                     remap_energy += lost
                     for pp in probes:
                         pp.follow(x, x_new, conn, nr, nz)

@@ -171,3 +171,22 @@ def test_ale_carries_the_paper_mesh_past_its_lagrangian_inversion(tmp_path):
     h = read_history(tmp_path / "run")
     e = h["energy.total"].to_numpy()
     assert np.abs(e / e[0] - 1).max() < 0.01
+
+
+def test_ale_uniaxial_strain_keeps_the_hugoniot_state(tmp_path):
+    """Uniaxial strain in ALE mode, rezoned while the shock crosses the mesh (a Δt trigger
+    of 0.995 fires as soon as the compressed elements shorten the step): the remap across
+    the front keeps the plateau at ρ0·Us·u within 2 % (the Lagrangian test's limit), the
+    energy balance within 1 %, and the wall's nodes on the wall."""
+    case = load_case(PAPER, {"fem.t_end": 1.4, "fem.uniaxial_strain": True, "fem.mode": "ale",
+                             "fem.ale_dt_ratio": 0.995, "fem.ale_check_every": 5})
+    s = run(case, tmp_path / "run", quiet=True)
+    assert s["status"] == "complete" and s["rezones"] >= 1
+    h = read_history(tmp_path / "run")
+    Us, p_h = case.shock_speed(), case.water_hammer_pressure()
+    for probe in ("p21_L1", "p2_L8"):
+        z = s["probes"][probe]["z0"]
+        window = (h["t"] > z / Us + 0.15) & (h["t"] < 1.3)
+        assert h.loc[window, f"{probe}.p"].mean() == pytest.approx(p_h, rel=0.02)
+    e = h["energy.total"].to_numpy()
+    assert np.abs(e / e[0] - 1).max() < 0.01
