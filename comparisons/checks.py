@@ -147,6 +147,11 @@ def one_physical_model(case, case_label, runs) -> str | None:
     return None
 
 
+def fem_levels(runs) -> list:
+    """The FEM runs, finest mesh first: the first is the reference the SPH is compared with."""
+    return sorted((r for r in runs if r.method == "fem"), key=lambda r: spacing_of(r.summary))
+
+
 def load_tolerances(path=TOLERANCES) -> dict:
     return tomllib.loads(Path(path).read_text())
 
@@ -255,7 +260,7 @@ def evaluate(case, runs, tolerances=None) -> list[Result]:
     tol = tolerances or load_tolerances()
     window = tuple(tol["window"]["compare"])
     unc = tol["uncertainty"]
-    fem_all = sorted((r for r in runs if r.method == "fem"), key=lambda r: spacing_of(r.summary))
+    fem_all = fem_levels(runs)
     fem = fem_all[0] if fem_all else None     # the finest mesh is the reference
     sph_all = [r for r in runs if r.method == "sph"]
     results = []

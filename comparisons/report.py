@@ -14,7 +14,7 @@ from pathlib import Path
 from impact.records import code_version
 
 from . import figures
-from .checks import evaluate, failing_gates, fem_uncertainty, format_table, load_tolerances
+from .checks import evaluate, failing_gates, fem_levels, fem_uncertainty, format_table, load_tolerances
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from .phases import PAPER_BOUNDARIES, find_phases
@@ -95,7 +95,7 @@ def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
     tol = load_tolerances()
     window = tuple(tol["window"]["compare"])
     sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
-    fem_runs = sorted([r for r in runs if r.method == "fem"], key=lambda r: spacing_of(r.summary))
+    fem_runs = fem_levels(runs)
     fem = fem_runs[0] if fem_runs else None                   # the finest mesh: the reference
     # Fig. 6 shows the mesh of the longest FEM run (the paper mesh runs to its inversion).
     fem_long = max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None
@@ -104,7 +104,7 @@ def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
                     default=None)
     main_sph = sph[0]   # the paper's own resolution when given
     h_fem = fem.history if fem else None
-    results = evaluate(case, runs)
+    results = evaluate(case, runs, tol)
     figs = []
     figs.append((figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
                  "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"))

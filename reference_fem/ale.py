@@ -311,46 +311,56 @@ def _swept(x_old, x_new, p, q):
 
 
 @njit(cache=True)
+def interior_faces(nr, nz):
+    """(F, 4) rows (left, right, p, q) of the interior faces, element by element: the radial
+    face of (i, j) to (i+1, j), nodes (i+1, j) → (i+1, j+1), then its axial face to (i, j+1),
+    nodes (i+1, j+1) → (i, j+1); p → q runs counter-clockwise around `left`."""
+    out = np.empty(((nr - 1) * nz + nr * (nz - 1), 4), dtype=np.int64)
+    k = 0
+    for i in range(nr):
+        for j in range(nz):
+            left = i * nz + j
+            if i + 1 < nr:
+                out[k, 0], out[k, 1] = left, (i + 1) * nz + j
+                out[k, 2], out[k, 3] = (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1
+                k += 1
+            if j + 1 < nz:
+                out[k, 0], out[k, 1] = left, i * nz + j + 1
+                out[k, 2], out[k, 3] = (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
+                k += 1
+    return out
+
+
+@njit(cache=True)
 def _flux_pass(x_old, x_new, nr, nz, cen, rho, spec_e, vel_r, vel_z, g_rho, g_e, g_vr, g_vz, mass, energy,
                momentum):
     """One remap pass: every interior face's fluxes applied to its two elements."""
     m_new = mass.copy()
     u_new = energy.copy()
     p_new = momentum.copy()
-    for i in range(nr):
-        for j in range(nz):
-            left = i * nz + j
-            for face in range(2):
-                if face == 0:      # radial face to (i+1, j): nodes (i+1, j) → (i+1, j+1)
-                    if i + 1 >= nr:
-                        continue
-                    right = (i + 1) * nz + j
-                    p, q = (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1
-                else:              # axial face to (i, j+1): nodes (i+1, j+1) → (i, j+1)
-                    if j + 1 >= nz:
-                        continue
-                    right = i * nz + j + 1
-                    p, q = (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
-                if (x_old[p, 0] == x_new[p, 0] and x_old[p, 1] == x_new[p, 1] and x_old[q, 0] == x_new[q, 0]
-                        and x_old[q, 1] == x_new[q, 1]):
-                    continue                        # a face that did not move sweeps nothing
-                dv, mr, mz = _swept(x_old, x_new, p, q)
-                u = right if dv > 0.0 else left     # the swept region lies in the element it leaves
-                # ∫ over the swept region of a linear field about u's centroid: value·dV + g·(M1 − dV·x̄).
-                off_r = mr - dv * cen[u, 0]
-                off_z = mz - dv * cen[u, 1]
-                fm = rho[u] * dv + g_rho[u, 0] * off_r + g_rho[u, 1] * off_z
-                fe = spec_e[u] * fm + rho[u] * (g_e[u, 0] * off_r + g_e[u, 1] * off_z)
-                fpr = vel_r[u] * fm + rho[u] * (g_vr[u, 0] * off_r + g_vr[u, 1] * off_z)
-                fpz = vel_z[u] * fm + rho[u] * (g_vz[u, 0] * off_r + g_vz[u, 1] * off_z)
-                m_new[left] += fm
-                m_new[right] -= fm
-                u_new[left] += fe
-                u_new[right] -= fe
-                p_new[left, 0] += fpr
-                p_new[right, 0] -= fpr
-                p_new[left, 1] += fpz
-                p_new[right, 1] -= fpz
+    faces = interior_faces(nr, nz)
+    for f in range(faces.shape[0]):
+        left, right, p, q = faces[f, 0], faces[f, 1], faces[f, 2], faces[f, 3]
+        if (x_old[p, 0] == x_new[p, 0] and x_old[p, 1] == x_new[p, 1] and x_old[q, 0] == x_new[q, 0]
+                and x_old[q, 1] == x_new[q, 1]):
+            continue                        # a face that did not move sweeps nothing
+        dv, mr, mz = _swept(x_old, x_new, p, q)
+        u = right if dv > 0.0 else left     # the swept region lies in the element it leaves
+        # ∫ over the swept region of a linear field about u's centroid: value·dV + g·(M1 − dV·x̄).
+        off_r = mr - dv * cen[u, 0]
+        off_z = mz - dv * cen[u, 1]
+        fm = rho[u] * dv + g_rho[u, 0] * off_r + g_rho[u, 1] * off_z
+        fe = spec_e[u] * fm + rho[u] * (g_e[u, 0] * off_r + g_e[u, 1] * off_z)
+        fpr = vel_r[u] * fm + rho[u] * (g_vr[u, 0] * off_r + g_vr[u, 1] * off_z)
+        fpz = vel_z[u] * fm + rho[u] * (g_vz[u, 0] * off_r + g_vz[u, 1] * off_z)
+        m_new[left] += fm
+        m_new[right] -= fm
+        u_new[left] += fe
+        u_new[right] -= fe
+        p_new[left, 0] += fpr
+        p_new[right, 0] -= fpr
+        p_new[left, 1] += fpz
+        p_new[right, 1] -= fpz
     return m_new, u_new, p_new
 
 
@@ -517,21 +527,10 @@ def max_swept_fraction(x_old, x_new, nr, nz):
     the remap's Courant number, which must stay well below 1 for the upwind fluxes to come
     from the element they are taken from."""
     vol, _ = element_moments(x_old, nr, nz)
+    faces = interior_faces(nr, nz)
     worst = 0.0
-    for i in range(nr):
-        for j in range(nz):
-            left = i * nz + j
-            for face in range(2):
-                if face == 0:
-                    if i + 1 >= nr:
-                        continue
-                    right = (i + 1) * nz + j
-                    p, q = (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1
-                else:
-                    if j + 1 >= nz:
-                        continue
-                    right = i * nz + j + 1
-                    p, q = (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
-                dv, _, _ = _swept(x_old, x_new, p, q)
-                worst = max(worst, abs(dv) / min(vol[left], vol[right]))
+    for f in range(faces.shape[0]):
+        left, right, p, q = faces[f, 0], faces[f, 1], faces[f, 2], faces[f, 3]
+        dv, _, _ = _swept(x_old, x_new, p, q)
+        worst = max(worst, abs(dv) / min(vol[left], vol[right]))
     return worst
