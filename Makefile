@@ -16,7 +16,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv test test-slow report check bench dissipation-study clean-runs
+.PHONY: all venv test test-slow report check bench dissipation-study ale-study clean-runs
 all: report
 
 $(STAMP): pyproject.toml
@@ -53,11 +53,13 @@ $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 
 # The convergence levels (SPEC §6) over the comparison window: SPH resolutions 2 and 4 (the
 # 90 µs run above is resolution 1), FEM meshes 0.02 and 0.005 cm (the paper mesh, 0.01 cm,
-# runs to 30 µs or its first inverted element below).
+# runs to its first inverted element below). Resolution 2 runs on to 60 µs, the end of the
+# paper's tangling window (comparisons/tangling.py).
+SPH_T_END_2 := 60
 $(RUNS)/sph_res%.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res$* --resolution $* --t-end 10.95 $(SPH_ARGS)
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res$* --resolution $* --t-end $(or $(SPH_T_END_$*),10.95) $(SPH_ARGS)
 	touch $@
 
 $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
@@ -71,6 +73,24 @@ $(RUNS)/fem_%.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	@rm -f $@
 	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_$* --set fem.element_size=$* --t-end 10.95 $(FEM_ARGS)
 	touch $@
+
+# The ALE mesh reference (SPEC §5 ALE) on the paper mesh, to 90 µs or its end; `make
+# ale-study` adds the 0.02 and 0.005 cm meshes (the report's ALE sections read them when
+# present; about 15 minutes on 2 cores).
+$(RUNS)/fem_ale.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_ale --set fem.mode=ale --quiet $(FEM_ARGS)
+	touch $@
+
+$(RUNS)/fem_ale_%.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_ale_$* --set fem.mode=ale --set fem.element_size=$* --quiet $(FEM_ARGS)
+	touch $@
+
+ALE_STUDY := $(RUNS)/fem_ale_0.02.done $(RUNS)/fem_ale_0.005.done
+ale-study: $(ALE_STUDY)
 
 # The sensitivity rows (SPEC §6): one factor changed from the default case at 1472
 # particles over the comparison window; rows that change the physical model get a FEM run
@@ -98,12 +118,13 @@ $(SENS)/%.done: $(CASE) $(SPH_SRC) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	touch $@
 
 RUN_STAMPS  := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/sph_res4.done \
-               $(RUNS)/fem.done $(RUNS)/fem_0.02.done $(RUNS)/fem_0.005.done
+               $(RUNS)/fem.done $(RUNS)/fem_0.02.done $(RUNS)/fem_0.005.done $(RUNS)/fem_ale.done
 SENS_STAMPS := $(SENS_ROWS:%=$(SENS)/%.done)
 COMPARE     := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --sph $(RUNS)/sph_res4 \
-               --fem $(RUNS)/fem_0.005 --fem $(RUNS)/fem --fem $(RUNS)/fem_0.02
+               --fem $(RUNS)/fem_0.005 --fem $(RUNS)/fem --fem $(RUNS)/fem_0.02 --ale $(RUNS)/fem_ale \
+               $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m)))
 
-$(REPORT)/report.md: $(RUN_STAMPS) $(SENS_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
+$(REPORT)/report.md: $(RUN_STAMPS) $(SENS_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) | $(STAMP)
 	$(PY) -m comparisons report $(COMPARE) --sensitivity $(SENS) --out $(REPORT)
 
 report: $(REPORT)/report.md

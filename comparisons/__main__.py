@@ -3,7 +3,8 @@
 `report` writes reports/<case>/ (report.md, index.html, figures); `check` prints every
 declared check with value, limit and PASS/FAIL and exits 1 when a gate fails. Both read
 run records only (SPEC §6, §8). Several SPH resolutions and several FEM meshes make the
-convergence study; the finest of each method is compared with the other. `report
+convergence study; the finest of each method is compared with the other. `--ale` adds ALE
+records (fem.mode = "ale"), the mesh reference after the Lagrangian phase. `report
 --sensitivity DIR` adds the sensitivity table from a folder of rows (comparisons/sensitivity.py).
 Records of different physical models are refused (exit 2).
 """
@@ -28,6 +29,9 @@ def main(argv=None) -> int:
                        help="SPH run record (repeat for several resolutions)")
         p.add_argument("--fem", action="append", default=[], metavar="DIR",
                        help="FEM run record (repeat for several meshes)")
+        p.add_argument("--ale", action="append", default=[], metavar="DIR",
+                       help="FEM run record in ALE mode (repeat for several meshes): the mesh reference after "
+                            "the Lagrangian phase")
         p.add_argument("--out", help="output directory (report: required)")
         if name == "report":
             p.add_argument("--sensitivity", metavar="DIR",
@@ -38,14 +42,21 @@ def main(argv=None) -> int:
     try:
         case = load_case(args.case)
         runs = [load_run(d, "sph") for d in args.sph] + [load_run(d, "fem") for d in args.fem]
+        ale_runs = [load_run(d, "fem") for d in args.ale]
     except (CaseError, RecordError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    for run in runs:
+    for flag, group, mode in (("--fem", runs, "lagrangian"), ("--ale", ale_runs, "ale")):
+        for run in group:
+            if run.method == "fem" and run.summary.get("mode", "lagrangian") != mode:
+                print(f"error: {run.path} is a FEM run in mode {run.summary.get('mode')!r}; {flag} takes {mode} "
+                      "records", file=sys.stderr)
+                return 2
+    for run in runs + ale_runs:
         if run.summary["case"] != case.name:
             print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
             return 2
-    problem = one_physical_model(case, args.case, runs)
+    problem = one_physical_model(case, args.case, runs + ale_runs)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -61,7 +72,7 @@ def main(argv=None) -> int:
             except (RecordError, OSError) as exc:
                 print(f"error: sensitivity: {exc}", file=sys.stderr)
                 return 2
-        md, results = build(case, runs, args.out, sensitivity_rows=rows)
+        md, results = build(case, runs, args.out, sensitivity_rows=rows, ale_runs=ale_runs)
         gates = failing_gates(results)
         print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
         return 0

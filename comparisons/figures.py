@@ -86,10 +86,11 @@ def fig3_radial_velocity_short(history_sph, out, history_fem=None):
                             "Fig. 3 — radial velocity, 0–3 µs", (0.0, 3.0))
 
 
-def fig7_radial_velocity_long(history_sph, out):
-    """Paper Fig. 7: radial velocity of the same six probes over the whole run (to 90 µs)."""
+def fig7_radial_velocity_long(history_sph, out, history_fem=None):
+    """Paper Fig. 7: radial velocity of the same six probes over the whole run (to 90 µs);
+    the ALE mesh reference (`history_fem`) dashed, as far as it reaches."""
     t_end = float(history_sph["t"].max())
-    return _radial_velocity([(history_sph, "-")], out,
+    return _radial_velocity([(history_sph, "-"), (history_fem, "--")], out,
                             f"Fig. 7 — radial velocity, 0–{t_end:g} µs", (0.0, t_end))
 
 

@@ -17,6 +17,7 @@ from . import figures
 from .checks import evaluate, failing_gates, fem_levels, fem_uncertainty, format_table, load_tolerances
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
+from . import mesh_reference
 from .phases import PAPER_BOUNDARIES, find_phases
 from .render import render_deformation
 
@@ -88,8 +89,10 @@ def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, windo
     return lines + table(evaluated, limits) + [""]
 
 
-def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
-    """Write every figure and the report; return (report.md path, check results)."""
+def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=()) -> tuple[Path, list]:
+    """Write every figure and the report; return (report.md path, check results).
+    `ale_runs`: ALE records (comparisons/mesh_reference.py), the mesh reference after the
+    Lagrangian phase."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
@@ -97,8 +100,12 @@ def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
     sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
     fem_runs = fem_levels(runs)
     fem = fem_runs[0] if fem_runs else None                   # the finest mesh: the reference
-    # Fig. 6 shows the mesh of the longest FEM run (the paper mesh runs to its inversion).
-    fem_long = max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None
+    ale_runs = sorted(ale_runs, key=lambda r: spacing_of(r.summary))     # finest first
+    # Fig. 6, 7 and the phases take the ALE run on the case's own mesh (else the finest),
+    # else the longest Lagrangian run (which stops at its first inverted element).
+    ale_main = min(ale_runs, key=lambda r: abs(spacing_of(r.summary) - case["fem.element_size"] / case["fem.refine"]),
+                   default=None)
+    fem_long = ale_main or (max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None)
     # The sensitivity rows' FEM runs are on the case's own mesh: their default-model twin.
     fem_paper = min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - case["fem.element_size"] / case["fem.refine"]),
                     default=None)
@@ -118,11 +125,14 @@ def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
     if paths:
         figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
                                 f"({renderer}), the FEM r–z mesh below while it lives"))
-    figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png"),
-                 "Fig. 7: radial velocity of the bottom probes over the whole SPH run"))
+    figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png",
+                                                   ale_main.history if ale_main else None),
+                 "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
+                 + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")))
     figs.append((figures.energy_balance({r.label: r.history for r in runs}, out / "energy_balance.png"),
                  "Energy balance of every run, relative to the initial total"))
     boundaries, centres, rate = find_phases(main_sph.history)
+    ale_boundaries = find_phases(ale_main.history)[0] if ale_main else (None, None, None)
     figs.append((figures.phases(main_sph.history, centres, rate, list(boundaries), list(PAPER_BOUNDARIES),
                                 out / "phases.png"),
                  "Flow phases: radial-velocity lines, their crossing rate, boundaries found (solid) and the paper's (dashed)"))
@@ -151,12 +161,16 @@ def build(case, runs, out_dir, sensitivity_rows=None) -> tuple[Path, list]:
                   "Sprague–Geers combined error of SPH against the FEM is "
                   + "; ".join(f"{r.value:.2f} ({r.id}, limit {r.limit:.2f})" for r in agree) + ".", ""]
     lines += ["## Flow phases", "",
-              "Read off the SPH radial-velocity lines of the bottom probes (definitions in `comparisons/phases.py`):", "",
-              "| boundary | found | paper |", "|---|---|---|",
-              f"| end of impact, steady flow begins | {fmt(boundaries[0])} | 0.7 µs |",
-              f"| neighbouring lines tangle | {fmt(boundaries[1])} | 10 µs |",
-              f"| new steady flow | {fmt(boundaries[2])} | 60 µs |", "",
+              "Read off the radial-velocity lines of the bottom probes, SPH and the ALE mesh reference "
+              "(definitions in `comparisons/phases.py`; the ALE column reads only as far as its run reaches):", "",
+              "| boundary | SPH | ALE mesh | paper |", "|---|---|---|---|",
+              f"| end of impact, steady flow begins | {fmt(boundaries[0])} | {fmt(ale_boundaries[0])} | 0.7 µs |",
+              f"| neighbouring lines tangle | {fmt(boundaries[1])} | {fmt(ale_boundaries[1])} | 10 µs |",
+              f"| new steady flow | {fmt(boundaries[2])} | {fmt(ale_boundaries[2])} | 60 µs |", "",
               ]
+    ale_lines, ale_figs = mesh_reference.section(case, sph, ale_runs, tol["convergence"], out)
+    lines += ale_lines
+    figs += ale_figs
     conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out)
     lines += conv_lines
     figs.append(conv_fig)

@@ -142,6 +142,16 @@ PARAMETERS: dict[str, Parameter] = {
     "fem.ale_surface": P("dimensionless", 0.5,
                          "ALE: how far free-surface nodes move towards equal arc-length spacing along the "
                          "surface at a rezone (0: they stay)", lambda x: 0 <= x <= 1, "a number in [0, 1]"),
+    "fem.ale_surface_height": P("dimensionless", 0.5,
+                                "ALE: blend of the outer free surface's node spacing from equal arc length (0) "
+                                "towards equal height (1): fewer layers along a sheet on the wall, so thicker "
+                                "elements in its neck", lambda x: 0 <= x < 1, "a number in [0, 1)"),
+    "fem.ale_remesh": P("bool", False,
+                        "ALE: move to a new grid (other element counts, same body) when the rezone cannot "
+                        "keep the old one valid or the time step has collapsed (reference_fem/remesh.py)"),
+    "fem.ale_remesh_dt_ratio": P("dimensionless", 0.1,
+                                 "ALE: remesh when the stable time step falls below this fraction of its value "
+                                 "after the last remesh", lambda x: 0 < x < 1, "a number in (0, 1)"),
     "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", _positive, "an integer >= 1"),
     "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
     "fem.max_energy_error": P("dimensionless", 0.05,

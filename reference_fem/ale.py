@@ -143,16 +143,26 @@ def _node_quality(y, nr, nz, i, j):
 
 
 @njit(cache=True)
-def _redistribute_surface(y, nodes, nr, nz, floor, weight):
+def _redistribute_surface(y, nodes, nr, nz, floor, weight, height_weight=0.0):
     """Move the inner nodes of a free-surface polyline (node indices in order, ends fixed)
-    towards equal arc-length spacing along the polyline itself, so the shape is unchanged;
-    each move kept only if the node's elements stay ≥ min(before, floor) in quality."""
+    towards equal spacing along the polyline itself, so the shape is unchanged; each move
+    kept only if the node's elements stay ≥ min(before, floor) in quality. The spacing is
+    equal in (1 − height_weight)·(arc length)/(total) + height_weight·(∫|dz|)/(total): by
+    height, the outer side lays fewer nodes along a sheet lying on the wall, so fewer layers
+    pass through the sheet's neck and its elements stay thicker."""
     n = nodes.shape[0]
-    s = np.zeros(n)
+    arc = np.zeros(n)
+    rise = np.zeros(n)
     for k in range(1, n):
-        s[k] = s[k - 1] + math.hypot(y[nodes[k], 0] - y[nodes[k - 1], 0], y[nodes[k], 1] - y[nodes[k - 1], 1])
-    if s[n - 1] <= 0.0:
+        arc[k] = arc[k - 1] + math.hypot(y[nodes[k], 0] - y[nodes[k - 1], 0], y[nodes[k], 1] - y[nodes[k - 1], 1])
+        rise[k] = rise[k - 1] + abs(y[nodes[k], 1] - y[nodes[k - 1], 1])
+    if arc[n - 1] <= 0.0:
         return
+    # s: the arc length itself where height_weight = 0; a monotone blend, ends 0 and arc[n−1].
+    s = np.empty(n)
+    for k in range(n):
+        s[k] = (1.0 - height_weight) * arc[k] + (height_weight * rise[k] / rise[n - 1] * arc[n - 1]
+                                                  if rise[n - 1] > 0.0 else height_weight * arc[k])
     pts = np.empty((n, 2))
     for k in range(n):
         pts[k, 0] = y[nodes[k], 0]
@@ -166,6 +176,7 @@ def _redistribute_surface(y, nodes, nr, nz, floor, weight):
             seg -= 1
         length = s[seg + 1] - s[seg]
         f = (target - s[seg]) / length if length > 0.0 else 0.0
+        f = min(max(f, 0.0), 1.0)
         node = nodes[k]
         i, j = node // (nz + 1), node % (nz + 1)
         old_r, old_z = y[node, 0], y[node, 1]
@@ -178,7 +189,7 @@ def _redistribute_surface(y, nodes, nr, nz, floor, weight):
 
 
 @njit(cache=True)
-def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0):
+def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0, height_weight=0.0):
     """Winslow (equipotential) smoothing, `sweeps` Gauss–Seidel sweeps: interior nodes move
     to Winslow's average of their 3×3 stencil; axis nodes slide along r = 0, and wall nodes
     (z ≤ wall_tol, with both wall neighbours on the wall too) along it, to the mean of their
@@ -187,12 +198,13 @@ def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0):
     the smoothing never inverts or spoils an element (the ones on the free surface, whose
     outer nodes do not move, included). With `surface_weight` > 0 the free-surface nodes of
     the outer side (i = nr) and the top (j = nz) first move that far towards equal arc-length
-    spacing along their own polylines (SPEC §5: the shape is unchanged)."""
+    spacing along their own polylines (SPEC §5: the shape is unchanged), the outer side's
+    spacing blended towards equal height by `height_weight` (`_redistribute_surface`)."""
     y = x.copy()
     if surface_weight > 0.0:
         outer = np.array([nr * (nz + 1) + j for j in range(nz + 1)], dtype=np.int64)
         top = np.array([i * (nz + 1) + nz for i in range(nr + 1)], dtype=np.int64)
-        _redistribute_surface(y, outer, nr, nz, floor, surface_weight)
+        _redistribute_surface(y, outer, nr, nz, floor, surface_weight, height_weight)
         _redistribute_surface(y, top, nr, nz, floor, surface_weight)
     for _ in range(sweeps):
         for i in range(nr + 1):

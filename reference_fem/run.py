@@ -22,6 +22,7 @@ from impact.records import RunRecordWriter
 from impact.schedule import OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
+from .remesh import interpolate_nodal, locate_any, overlap_remap, remeshed_nodes, remeshed_shape
 from .contact import apply_constraints
 from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces, node_element_lists
 from .integrate import (constrained_acceleration, count_unsound, energy_update, kinetic_energy,
@@ -70,12 +71,12 @@ class ProbePoint:
             self.move_to(element, weights, conn)
 
 
-def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight):
+def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight, height_weight):
     """The smoothed mesh, stepped back towards x (halving the step) until its worst scaled
     Jacobian is at least min(now, min_quality/2): Winslow evens out sizes and may give up
     some angle in the elements on the free surface, whose outer nodes it does not move;
     None when even a small step fails."""
-    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight)
+    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight, height_weight)
     quality_now = min(min_scaled_jacobian(x, nr, nz), 0.5 * min_quality)
     theta = 1.0
     # The remap's Courant number: no face may sweep more than this fraction of an element.
@@ -94,6 +95,16 @@ def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight):
 MAX_SWEPT_FRACTION = 0.25
 
 
+def _remeshed(x, nr, nz, sweeps, min_quality, surface_weight, height_weight):
+    """A new grid over the same body (reference_fem/remesh.py): counts that make the average
+    element square, nodes at uniform logical spacing of the old grid, then smoothed as a
+    rezone smooths. Returns (nodes, nr', nz')."""
+    nr_new, nz_new = remeshed_shape(x, nr, nz)
+    y = remeshed_nodes(x, nr, nz, nr_new, nz_new)
+    y = smooth_mesh(y, nr_new, nz_new, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight, height_weight)
+    return y, nr_new, nz_new
+
+
 # A node within this height of z = 0 rests on the wall (the contact lands nodes on it to round-off).
 WALL_TOLERANCE = 1e-12
 
@@ -102,7 +113,7 @@ WALL_TOLERANCE = 1e-12
 # (ALE changes element and nodal masses and moves the probes, so they are state too.)
 STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots")
 STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
-                 "wall_force", "energy0", "kinetic", "internal")
+                 "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference")
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -153,8 +164,9 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     hourglass_energy = 0.0
     contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
     remap_energy = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
-    rezones = 0
+    rezones = remeshes = 0
     dt_reference = math.inf   # ALE: the stable Δt after the last rezone (or the first step)
+    dt_remesh_reference = math.inf   # ALE: the stable Δt after the last remesh (or the first step)
     wall_force = 0.0
     energy0 = None
     kinetic = internal = math.nan
@@ -166,7 +178,15 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic, internal = (
             float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy",
                                    "wall_force", "energy0", "kinetic", "internal"))
-        step, rezones = int(st["step"]), int(st["rezones"])
+        step, rezones, remeshes = int(st["step"]), int(st["rezones"]), int(st["remeshes"])
+        dt_remesh_reference = float(st["dt_remesh_reference"])
+        if remeshes:
+            nr, nz = int(st["nr"]), int(st["nz"])
+            conn = order = grid_order(nr, nz)
+            n_nodes, n_el = len(x), nr * nz
+            on_axis = x[:, 0] <= 1e-12 * case.radius
+            node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
+            p, c = np.empty(n_el), np.empty(n_el)
         for pp, k, w in zip(probes, probe_elements, probe_weights):
             pp.move_to(int(k), w, conn)
         volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
@@ -179,6 +199,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     pending_snapshots=np.array(times.pending, dtype=float),
                     t=t, step=step, dt_prev=dt_prev, dt_reference=dt_reference, hourglass_energy=hourglass_energy,
                     contact_energy=contact_energy, remap_energy=remap_energy, rezones=rezones,
+                    nr=nr, nz=nz, remeshes=remeshes, dt_remesh_reference=dt_remesh_reference,
                     wall_force=wall_force, energy0=energy0, kinetic=kinetic, internal=internal)
 
     step0 = step
@@ -192,8 +213,34 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     dt_prev < case["fem.ale_dt_ratio"] * dt_reference
                     or min_scaled_jacobian(x, nr, nz) < case["fem.ale_min_quality"]):
                 # Rezone and remap (SPEC §5 ALE): the state moves to a smoother mesh.
-                x_new = _rezoned(x, nr, nz, case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"])
-                if x_new is not None:
+                smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
+                             case["fem.ale_surface_height"])
+                x_new = _rezoned(x, nr, nz, *smoothing)
+                if case["fem.ale_remesh"] and (x_new is None
+                                               or dt_prev < case["fem.ale_remesh_dt_ratio"] * dt_remesh_reference):
+                    # Remesh (reference_fem/remesh.py): a new grid when the rezone cannot keep
+                    # the old one, or the stable Δt has fallen far below its value at the last.
+                    y, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
+                    U = E * V0
+                    m_el, U, M, v_half, lost = overlap_remap(x, nr, nz, y, nr_new, nz_new, m_el, U, M, v_half,
+                                                             y[:, 0] <= 1e-12 * case.radius, y[:, 1] <= WALL_TOLERANCE)
+                    remap_energy += lost
+                    acc = interpolate_nodal(x, nr, nz, acc, y)
+                    conn = order = grid_order(nr_new, nz_new)
+                    for pp in probes:
+                        element, weights = locate_any(y, nr_new, nz_new, pp.position(x))
+                        pp.move_to(element, weights, conn)
+                    nr, nz, x = nr_new, nz_new, y
+                    n_nodes, n_el = len(x), nr * nz
+                    on_axis = x[:, 0] <= 1e-12 * case.radius
+                    node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
+                    V0 = m_el / rho0
+                    E = U / V0
+                    p, c = np.empty(n_el), np.empty(n_el)
+                    volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
+                    remeshes += 1
+                    dt_reference = dt_remesh_reference = math.inf
+                elif x_new is not None:
                     U = E * V0
                     m_el, U, M, v_half, lost = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
                                                      x[:, 1] <= WALL_TOLERANCE)
@@ -247,7 +294,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
                                                 hourglass_energy, contact_energy, remap_energy, wall_force))
             if snap_now:
-                _snapshot(writer, t, x, v_now, p, rho, conn, n_nodes)
+                _snapshot(writer, t, x, v_now, p, rho, conn, len(x))
                 times.snapshot_taken()
             if count_unsound(x, v_now, E, rho, p):
                 raise BlowUp(_diagnose(t, x, v_now, E, rho, p, conn))
@@ -260,6 +307,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             dt = dt_scale * case["fem.courant"] * stable_time_step(length, c, vol_rate, q1, q2)
             if dt_reference == math.inf:
                 dt_reference = dt
+            if dt_remesh_reference == math.inf:
+                dt_remesh_reference = dt
             dt, t_next = times.step(t, dt)
             dt_mean = 0.5 * (dt_prev + dt)
             v_half += dt_mean * acc
@@ -292,7 +341,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "energy_initial": energy0, "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
-        "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": rezones,
+        "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": rezones, "remeshes": remeshes,
+        "grid_final": [nr, nz],
         "remap_energy": remap_energy,
         "mass_total": float(M.sum()),
         "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},

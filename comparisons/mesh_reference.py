@@ -1,0 +1,149 @@
+"""The ALE mesh reference in the report (SPEC §5 ALE; reads run records only): its
+convergence over three meshes, the 0–30 µs particle-8 window (the span of the paper's FEA),
+and the paper's open question on the tangling of the radial-velocity lines.
+
+An ALE record is a FEM record with `mode = "ale"`; the Lagrangian levels stay the reference
+of the 0–10.95 µs checks (comparisons/checks.py), the ALE levels carry the later times.
+"""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from . import figures
+from .convergence import convergence
+from .metrics import on_common_times, sprague_geers
+from .quantities import spacing_of, value_at
+from .tangling import WINDOW, crossing_rate_over, verdict
+
+P8_WINDOW = (0.0, 30.0)          # µs: the span of the paper's LS-DYNA run
+P8_TIME = 30.0                   # µs: p8.ur's convergence time in the ALE study
+SHAPE_TIMES = (30.0, 50.0, 85.0)  # µs: the Fig. 6 frames the mesh should reach
+
+
+def is_ale(run) -> bool:
+    return run.method == "fem" and run.summary.get("mode") == "ale"
+
+
+def ale_quantities():
+    """(label, unit, scale, function of a history) of the ALE convergence study."""
+    out = [(f"p8.ur @ {P8_TIME:g} µs", "mm", 10.0, lambda h: value_at(h, "p8.ur", P8_TIME))]
+    for t in SHAPE_TIMES:
+        for col in ("shape.radius_body", "shape.height_body"):
+            out.append((f"{col} @ {t:g} µs", "cm", 1.0, lambda h, c=col, tt=t: value_at(h, c, tt)))
+    return out
+
+
+def convergence_lines(ale_runs, settings):
+    """Markdown rows: each quantity over the ALE meshes that reach its time."""
+    lines = ["| quantity | levels (element size cm: value) | observed order | extrapolate | GCI | note |",
+             "|---|---|---|---|---|---|"]
+    for label, unit, scale, fn in ale_quantities():
+        levels = []
+        for r in ale_runs:
+            try:
+                levels.append((spacing_of(r.summary), fn(r.history)))
+            except ValueError:
+                continue
+        if len(levels) < 2:
+            reached = ", ".join(f"{spacing_of(r.summary):g} cm to {r.summary['t_reached']:.3g} µs" for r in ale_runs)
+            lines.append(f"| {label} | {'; '.join(f'{h:g}: {v * scale:.4g}' for h, v in levels) or '—'} | — | — | — "
+                         f"| {len(levels)} mesh(es) reach this time ({reached}) |")
+            continue
+        conv = convergence([h for h, _ in levels], [v for _, v in levels], settings["assumed_order"],
+                           tuple(settings["order_bounds"]))
+        order = "—" if conv.order is None else f"{conv.order:.2f}"
+        shown = "; ".join(f"{h:g}: {v * scale:.4g}" for h, v in zip(conv.spacings, conv.values))
+        lines.append(f"| {label} ({unit}) | {shown} | {order} | {conv.extrapolate * scale:.4g} | "
+                     f"{100 * conv.gci:.2f} % | {conv.note} |")
+    return lines
+
+
+def p8_window_lines(sph, ale_ref):
+    """Sprague–Geers C of every SPH resolution's p8 against the finest ALE mesh, 0–30 µs
+    (over the part both cover)."""
+    lines = ["| SPH run | window covered | C, p8.ur | C, p8.vr |", "|---|---|---|---|"]
+    for r in sph:
+        cells = []
+        covered = None
+        for col in ("p8.ur", "p8.vr"):
+            try:
+                t, ref, other = on_common_times(ale_ref.history["t"], ale_ref.history[col], r.history["t"],
+                                                r.history[col], P8_WINDOW)
+                cells.append(f"{sprague_geers(t, ref, other)[2]:.3f}")
+                covered = f"{t[0]:.3g}–{t[-1]:.3g} µs"
+            except (ValueError, KeyError) as exc:
+                cells.append(f"— ({exc})")
+        lines.append(f"| {r.label} | {covered or '—'} | {cells[0]} | {cells[1]} |")
+    return lines
+
+
+def tangling_lines(sph, ale_runs):
+    """The crossing-rate table over 10–60 µs and the verdict (comparisons/tangling.py)."""
+    sph_rates = []
+    for r in sorted(sph, key=lambda r: -spacing_of(r.summary)):
+        rate, covered = crossing_rate_over(r.history)
+        sph_rates.append((r.label, rate, covered))
+    fem_rates = []
+    for r in sorted(ale_runs, key=lambda r: -spacing_of(r.summary)):
+        rate, covered = crossing_rate_over(r.history)
+        fem_rates.append((spacing_of(r.summary), rate, covered))
+    word, reason = verdict(sph_rates, fem_rates)
+    lines = ["| method | level | crossings per µs | µs of the window covered |", "|---|---|---|---|"]
+    for level, rate, covered in sph_rates:
+        lines.append(f"| SPH | {level} | {'—' if rate is None else f'{rate:.2f}'} | {covered:.3g} |")
+    for level, rate, covered in fem_rates:
+        lines.append(f"| ALE mesh | {level:g} cm | {'—' if rate is None else f'{rate:.2f}'} | {covered:.3g} |")
+    return lines, word, reason
+
+
+def p8_long_figure(sph, ale_runs, out_ur, out_vr):
+    """Particle 8 over 0–30 µs: SPH at each resolution (solid), every ALE mesh (dashed)."""
+    paths = []
+    for qty, scale, out, ylabel in (("ur", figures.CM_TO_MM, out_ur, "radial displacement (mm)"),
+                                    ("vr", figures.CM_PER_US_TO_M_PER_S, out_vr, "radial velocity (m/s)")):
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for r, colour in zip(sph, figures.SPH_COLOURS):
+            part = r.history[r.history["t"] <= P8_WINDOW[1]]
+            ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=colour, lw=1.3, label=r.label)
+        for r, grey in zip(ale_runs, ("black", "0.35", "0.6")):
+            part = r.history[r.history["t"] <= P8_WINDOW[1]]
+            ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=grey, ls="--", lw=1.3,
+                    label=f"ALE {spacing_of(r.summary):g} cm")
+        ax.set_title(f"particle 8, 0–{P8_WINDOW[1]:g} µs: SPH against the ALE mesh reference")
+        ax.set_xlabel("t (µs)")
+        ax.set_ylabel(ylabel)
+        ax.set_xlim(*P8_WINDOW)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        paths.append(figures._save(fig, out))
+    return paths
+
+
+def section(case, sph, ale_runs, settings, out):
+    """Markdown lines and figures of the ALE reference; ale_runs finest first."""
+    if not ale_runs:
+        return (["## The mesh reference after the Lagrangian phase (ALE)", "",
+                 "No ALE record was given (`--ale`), so there is no mesh reference after the Lagrangian mesh's "
+                 "first inverted element.", ""], [])
+    ref = ale_runs[0]
+    lines = ["## The mesh reference after the Lagrangian phase (ALE)", "",
+             "ALE runs (`fem.mode = \"ale\"`): " + "; ".join(
+                 f"{spacing_of(r.summary):g} cm: {r.summary['status']} at {r.summary['t_reached']:.4g} µs, "
+                 f"{r.summary.get('rezones', 0)} rezones, energy error {100 * r.summary['energy_relative_error']:+.2f} %"
+                 for r in ale_runs) + ".", "",
+             "### Convergence of the ALE reference", ""] + convergence_lines(ale_runs, settings) + [""]
+    lines += [f"### Particle 8 over {P8_WINDOW[0]:g}–{P8_WINDOW[1]:g} µs (the span of the paper's FEA)", "",
+              f"Sprague–Geers C against the finest ALE mesh ({spacing_of(ref.summary):g} cm):", ""]
+    lines += p8_window_lines(sph, ref) + [""]
+    table, word, reason = tangling_lines(sph, ale_runs)
+    lines += [f"### The paper's open question: tangling of the v_r lines over {WINDOW[0]:g}–{WINDOW[1]:g} µs", "",
+              "Crossings per µs of neighbouring bottom-probe radial-velocity lines (p2 … p63 by radius), and the "
+              "verdict by the rule declared in `comparisons/tangling.py`:", ""] + table + [
+              "", f"**Verdict: {word}.** {reason}.", ""]
+    ur, vr = p8_long_figure(sph, ale_runs, out / "p8_ur_0_30.png", out / "p8_vr_0_30.png")
+    figs = [(ur, "Particle 8's radial displacement, 0–30 µs: SPH (solid) against the ALE meshes (dashed)"),
+            (vr, "Particle 8's radial velocity, 0–30 µs: SPH (solid) against the ALE meshes (dashed)")]
+    return lines, figs
