@@ -9,9 +9,9 @@ the window is measured over the part it covers, and says so.
 The verdict rule, declared before the numbers (PRESENT_RATE is `phases.TANGLED_RATE`):
 - **physical** when the finest mesh shows the tangling (rate ≥ PRESENT_RATE) and it
   survives refinement (the finest mesh's rate ≥ SURVIVES × the coarsest's);
-- **numerical** when the finest mesh does not show it (rate < PRESENT_RATE) and the SPH rate
-  falls with resolution (the finest resolution's rate ≤ FADES × the coarsest's), or the SPH
-  shows it at every resolution while no mesh does;
+- **numerical** when the finest mesh does not show it (rate < PRESENT_RATE) and the SPH's
+  coarsest resolution does, with a rate that falls with resolution (the finest resolution's
+  ≤ FADES × the coarsest's), or the SPH shows it at every resolution while the mesh does not;
 - **undecided** otherwise, or when fewer than two levels of either method cover ≥ MIN_COVER
   of the window.
 """
@@ -60,7 +60,7 @@ def verdict(sph_rates, fem_rates, window=WINDOW):
         return "physical", (f"the finest mesh shows {fem_finest:.2f} crossings/µs (≥ {PRESENT_RATE:g}) and keeps "
                             f"{fem_finest / fem_coarsest:.0%} of the coarsest mesh's rate under refinement")
     if fem_finest < PRESENT_RATE:
-        if sph_finest <= FADES * sph_coarsest:
+        if sph_coarsest >= PRESENT_RATE and sph_finest <= FADES * sph_coarsest:
             return "numerical", (f"the finest mesh shows {fem_finest:.2f} crossings/µs (< {PRESENT_RATE:g}) and "
                                  f"the SPH rate falls from {sph_coarsest:.2f} to {sph_finest:.2f} with resolution")
         if all(r >= PRESENT_RATE for _, r in sph):
