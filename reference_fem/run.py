@@ -216,10 +216,12 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
                              case["fem.ale_surface_height"])
                 x_new = _rezoned(x, nr, nz, *smoothing)
+                remeshed = False
                 if case["fem.ale_remesh"] and (x_new is None
                                                or dt_prev < case["fem.ale_remesh_dt_ratio"] * dt_remesh_reference):
                     # Remesh (reference_fem/remesh.py): a new grid when the rezone cannot keep
                     # the old one, or the stable Δt has fallen far below its value at the last.
+                    remeshed = True
                     y, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
                     U = E * V0
                     m_el, U, M, v_half, lost = overlap_remap(x, nr, nz, y, nr_new, nz_new, m_el, U, M, v_half,
@@ -242,8 +244,19 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     dt_reference = dt_remesh_reference = math.inf
                 elif x_new is not None:
                     U = E * V0
-                    m_el, U, M, v_half, lost = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
-                                                     x[:, 1] <= WALL_TOLERANCE)
+                    # A nearly empty (cavitated) element can be emptied by the sum of its faces'
+                    # outflows even at first order: then the rezone moves half as far, and is
+                    # skipped this time if that does not help.
+                    for _ in range(4):
+                        remapped = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
+                                         x[:, 1] <= WALL_TOLERANCE)
+                        if (remapped[0] > 0.0).all() and (remapped[2] > 0.0).all():
+                            break
+                        x_new = x + 0.5 * (x_new - x)
+                    else:
+                        x_new = None
+                if x_new is not None and not remeshed:
+                    m_el, U, M, v_half, lost = remapped
                     remap_energy += lost
                     for pp in probes:
                         pp.follow(x, x_new, conn, nr, nz)
