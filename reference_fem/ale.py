@@ -458,14 +458,18 @@ def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis, o
     v_new[on_axis, 0] = 0.0
     if on_wall is not None:
         v_new[on_wall, 1] = v[on_wall, 1]
-    kinetic_after = 0.5 * float((mass_new * (v_new * v_new).sum(axis=1)).sum())
-    lost = kinetic_before - kinetic_after
-    remap_energy = 0.0
-    if lost >= 0.0:
-        u_new = u_new + lost * m_new / m_new.sum()
-    else:
-        remap_energy = lost
+    u_new, remap_energy = balance_kinetic_loss(kinetic_before, mass_new, v_new, m_new, u_new)
     return m_new, u_new, mass_new, v_new, remap_energy
+
+
+def balance_kinetic_loss(kinetic_before, nodal_mass, v, m_el, internal):
+    """The kinetic energy a remap lost, added to the internal energy in proportion to element
+    mass; a gain cannot be taken from cold elements and is returned as the remap's energy.
+    Returns (internal, remap_energy)."""
+    lost = kinetic_before - 0.5 * float((nodal_mass * (v * v).sum(axis=1)).sum())
+    if lost >= 0.0:
+        return internal + lost * m_el / m_el.sum(), 0.0
+    return internal, lost
 
 
 @njit(cache=True)

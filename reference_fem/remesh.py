@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .ale import (_inverse_bilinear, _polygon_moments, corner_volumes, element_moments, element_momenta, gather,
+from .ale import (_inverse_bilinear, _polygon_moments, balance_kinetic_loss, corner_volumes, element_moments, element_momenta, gather,
                   grid_order, limited_gradients)
 
 
@@ -349,11 +349,5 @@ def overlap_remap(x_old, nr, nz, x_new, nr_new, nz_new, m_el, internal, nodal_ma
     v_new = v_interp + correction / mass_new[:, None]
     v_new[on_axis_new, 0] = 0.0
     v_new[on_wall_new, 1] = v_interp[on_wall_new, 1]
-    kinetic_after = 0.5 * float((mass_new * (v_new * v_new).sum(axis=1)).sum())
-    lost = kinetic_before - kinetic_after
-    remap_energy = 0.0
-    if lost >= 0.0:
-        u_new = u_new + lost * m_new / m_new.sum()
-    else:
-        remap_energy = lost
+    u_new, remap_energy = balance_kinetic_loss(kinetic_before, mass_new, v_new, m_new, u_new)
     return m_new, u_new, mass_new, v_new, remap_energy
