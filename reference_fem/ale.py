@@ -510,9 +510,12 @@ def _inverse_bilinear(x, nodes, point):
 def locate(x, conn, point, guess, nr, nz):
     """The element holding `point` and the bilinear weights of its nodes (conn order): the
     probes of an ALE run are tracers, carried by the mesh between rezones and found again in
-    the new mesh after each. Searches outwards from element `guess`; (−1, weights 0) if the
-    point is in no element."""
-    gi, gj = guess // nz, guess % nz
+    the new mesh after each. Searches outwards from element `guess`, ring by ring, so every
+    element is tried; a point in none (on the free surface, rounded just outside) gets the
+    element whose (ξ, η) is least outside [−1, 1]²; (−1, weights 0) only if no Newton solve
+    converged."""
+    # A guess from another grid (a remesh) is clamped into this one.
+    gi, gj = min(max(guess // nz, 0), nr - 1), guess % nz
     weights = np.zeros(4)
     best = -1
     best_excess = math.inf
@@ -533,7 +536,6 @@ def locate(x, conn, point, guess, nr, nz):
                         weights[a] = 0.25 * (1 + sx * xi) * (1 + sy * eta)
         if best_excess <= 1e-9:
             return best, weights
-    # Not inside any element (a point on the free surface, rounded just outside): nearest.
     return best, weights
 
 

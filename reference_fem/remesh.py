@@ -32,8 +32,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .ale import (_inverse_bilinear, _polygon_moments, balance_kinetic_loss, corner_volumes, element_moments, element_momenta, gather,
-                  grid_order, limited_gradients)
+from .ale import (_polygon_moments, balance_kinetic_loss, corner_volumes, element_moments, element_momenta, gather,
+                  grid_order, limited_gradients, locate)
 
 
 def remeshed_shape(x, nr, nz, min_cells=4):
@@ -223,7 +223,7 @@ def _conserving(flux, pair_old, pair_new, total_old, mass_flux, mass_given, n_ne
     return out
 
 
-def overlap_remap_elements(x_old, nr, nz, x_new, nr_new, nz_new, mass, energy, momentum, second_order=True):
+def overlap_remap_elements(x_old, nr, nz, x_new, nr_new, nz_new, mass, energy, momentum):
     """Element mass, internal energy and momentum (E,), (E,), (E, 2) of the old grid onto the
     new one (module docstring). First order (no gradients) if the second-order fluxes would
     leave a new element with non-positive mass or negative energy."""
@@ -240,7 +240,7 @@ def overlap_remap_elements(x_old, nr, nz, x_new, nr_new, nz_new, mass, energy, m
     fields = (rho, energy / mass, momentum[:, 0] / mass, momentum[:, 1] / mass)
     off_r = m_r - dv * cen[pair_old, 0]
     off_z = m_z - dv * cen[pair_old, 1]
-    for order in ((2, 1) if second_order else (1,)):
+    for order in (2, 1):
         g = [limited_gradients(q, cen, nr, nz) if order == 2 else np.zeros((nr * nz, 2)) for q in fields]
         lin = [gq[pair_old, 0] * off_r + gq[pair_old, 1] * off_z for gq in g]
         fm = rho[pair_old] * dv + lin[0]
@@ -256,68 +256,23 @@ def overlap_remap_elements(x_old, nr, nz, x_new, nr_new, nz_new, mass, energy, m
         u_new = _conserving(fe, pair_old, pair_new, energy, fm, given, n_new, uncovered_target)
         p_new = np.column_stack([_conserving(fp, pair_old, pair_new, momentum[:, c], fm, given, n_new,
                                              uncovered_target) for c, fp in enumerate((fpr, fpz))])
-        if (m_new > 0.0).all() and ((u_new >= 0.0) | (energy < 0.0).any()).all():
+        if (m_new > 0.0).all() and ((u_new >= 0.0).all() or (energy < 0.0).any()):
             break
     return m_new, u_new, p_new
 
 
 @njit(cache=True)
-def _locate_pass(x, nr, nz, point, boxed):
-    best = -1
-    best_excess = math.inf
-    weights = np.zeros(4)
-    nodes = np.empty(4, dtype=np.int64)
-    for e in range(nr * nz):
-        i, j = e // nz, e % nz
-        nodes[0], nodes[1] = i * (nz + 1) + j, (i + 1) * (nz + 1) + j
-        nodes[2], nodes[3] = (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1
-        if boxed:
-            lo_r = min(x[nodes[0], 0], x[nodes[1], 0], x[nodes[2], 0], x[nodes[3], 0])
-            hi_r = max(x[nodes[0], 0], x[nodes[1], 0], x[nodes[2], 0], x[nodes[3], 0])
-            lo_z = min(x[nodes[0], 1], x[nodes[1], 1], x[nodes[2], 1], x[nodes[3], 1])
-            hi_z = max(x[nodes[0], 1], x[nodes[1], 1], x[nodes[2], 1], x[nodes[3], 1])
-            pad = 1e-9 * max(hi_r - lo_r, hi_z - lo_z)
-            if not (lo_r - pad <= point[0] <= hi_r + pad and lo_z - pad <= point[1] <= hi_z + pad):
-                continue
-        xi, eta = _inverse_bilinear(x, nodes, point)
-        if not (math.isfinite(xi) and math.isfinite(eta)):
-            continue
-        excess = max(abs(xi), abs(eta)) - 1.0
-        if excess < best_excess:
-            best_excess = excess
-            best = e
-            weights[0] = 0.25 * (1 - xi) * (1 - eta)
-            weights[1] = 0.25 * (1 + xi) * (1 - eta)
-            weights[2] = 0.25 * (1 + xi) * (1 + eta)
-            weights[3] = 0.25 * (1 - xi) * (1 + eta)
-            if excess <= 1e-9:
-                break
-    return best, best_excess, weights
-
-
-@njit(cache=True)
-def locate_any(x, nr, nz, point):
-    """The element of grid (nr, nz) holding `point` and its bilinear weights in grid corner
-    order: first among the elements whose bounding box holds it; failing that (a point just
-    outside the body, on a chord of its surface), the element of all whose (ξ, η) is least
-    outside [−1, 1]²."""
-    best, excess, weights = _locate_pass(x, nr, nz, point, True)
-    if excess > 1e-9:
-        best, excess, weights = _locate_pass(x, nr, nz, point, False)
-    return best, weights
-
-
-@njit(cache=True)
-def interpolate_nodal(x_old, nr, nz, field, points):
-    """A nodal field of the old grid (N, 2) at `points` by its bilinear interpolation."""
+def interpolate_nodal(x_old, conn_old, nr, nz, field, points):
+    """A nodal field of the old grid (N, C) at `points` by its bilinear interpolation; each
+    point is located (`ale.locate`) starting from the element of the one before, its
+    neighbour in the new grid's node order."""
     out = np.zeros((points.shape[0], field.shape[1]))
+    e = 0
     for k in range(points.shape[0]):
-        e, w = locate_any(x_old, nr, nz, points[k])
-        i, j = e // nz, e % nz
-        nodes = (i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1)
+        e, w = locate(x_old, conn_old, points[k], max(e, 0), nr, nz)
         for a in range(4):
             for c in range(field.shape[1]):
-                out[k, c] += w[a] * field[nodes[a], c]
+                out[k, c] += w[a] * field[conn_old[e, a], c]
     return out
 
 
@@ -343,7 +298,7 @@ def overlap_remap(x_old, nr, nz, x_new, nr_new, nz_new, m_el, internal, nodal_ma
     # by the gather of each new element's momentum deficit P'_e − Σ_a cm'_ea v_a, so that
     # Σ_a M'_a v'_a = Σ_e P'_e exactly (with M'_a = Σ_e cm'_ea); a grid remeshed onto itself
     # keeps its velocities, where gathering P'_e alone would average them.
-    v_interp = interpolate_nodal(x_old, nr, nz, v, x_new)
+    v_interp = interpolate_nodal(x_old, order_old, nr, nz, v, x_new)
     deficit = p_new - element_momenta(v_interp, cm_new, order_new)
     mass_new, correction = gather(deficit, m_new, cm_new, order_new, len(x_new))
     v_new = v_interp + correction / mass_new[:, None]

@@ -22,7 +22,7 @@ from impact.records import RunRecordWriter
 from impact.schedule import OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
-from .remesh import interpolate_nodal, locate_any, overlap_remap, remeshed_nodes, remeshed_shape
+from .remesh import interpolate_nodal, overlap_remap, remeshed_nodes, remeshed_shape
 from .contact import apply_constraints
 from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces, node_element_lists
 from .integrate import (constrained_acceleration, count_unsound, energy_update, kinetic_energy,
@@ -105,6 +105,13 @@ def _remeshed(x, nr, nz, sweeps, min_quality, surface_weight, height_weight):
     return y, nr_new, nz_new
 
 
+def _grid_topology(x, nr, nz, case):
+    """What a remeshed grid's connectivity gives the loop: conn (= grid order), order, the
+    axis nodes, and the node → element lists of the force gather."""
+    conn = grid_order(nr, nz)
+    return (conn, conn, x[:, 0] <= 1e-12 * case.radius) + node_element_lists(conn, len(x))
+
+
 # A node within this height of z = 0 rests on the wall (the contact lands nodes on it to round-off).
 WALL_TOLERANCE = 1e-12
 
@@ -182,10 +189,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         dt_remesh_reference = float(st["dt_remesh_reference"])
         if remeshes:
             nr, nz = int(st["nr"]), int(st["nz"])
-            conn = order = grid_order(nr, nz)
+            conn, order, on_axis, node_start, node_elements, node_corners = _grid_topology(x, nr, nz, case)
             n_nodes, n_el = len(x), nr * nz
-            on_axis = x[:, 0] <= 1e-12 * case.radius
-            node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
             p, c = np.empty(n_el), np.empty(n_el)
         for pp, k, w in zip(probes, probe_elements, probe_weights):
             pp.move_to(int(k), w, conn)
@@ -216,34 +221,23 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
                              case["fem.ale_surface_height"])
                 x_new = _rezoned(x, nr, nz, *smoothing)
-                remeshed = False
+                U = E * V0
                 if case["fem.ale_remesh"] and (x_new is None
                                                or dt_prev < case["fem.ale_remesh_dt_ratio"] * dt_remesh_reference):
                     # Remesh (reference_fem/remesh.py): a new grid when the rezone cannot keep
                     # the old one, or the stable Δt has fallen far below its value at the last.
-                    remeshed = True
-                    y, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
-                    U = E * V0
-                    m_el, U, M, v_half, lost = overlap_remap(x, nr, nz, y, nr_new, nz_new, m_el, U, M, v_half,
-                                                             y[:, 0] <= 1e-12 * case.radius, y[:, 1] <= WALL_TOLERANCE)
-                    remap_energy += lost
-                    acc = interpolate_nodal(x, nr, nz, acc, y)
-                    conn = order = grid_order(nr_new, nz_new)
-                    for pp in probes:
-                        element, weights = locate_any(y, nr_new, nz_new, pp.position(x))
-                        pp.move_to(element, weights, conn)
-                    nr, nz, x = nr_new, nz_new, y
-                    n_nodes, n_el = len(x), nr * nz
-                    on_axis = x[:, 0] <= 1e-12 * case.radius
-                    node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
-                    V0 = m_el / rho0
-                    E = U / V0
+                    x_new, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
+                    m_el, U, M, v_half, lost = overlap_remap(x, nr, nz, x_new, nr_new, nz_new, m_el, U, M, v_half,
+                                                             x_new[:, 0] <= 1e-12 * case.radius,
+                                                             x_new[:, 1] <= WALL_TOLERANCE)
+                    acc = interpolate_nodal(x, order, nr, nz, acc, x_new)
+                    nr, nz = nr_new, nz_new
+                    conn, order, on_axis, node_start, node_elements, node_corners = _grid_topology(x_new, nr, nz, case)
+                    n_nodes, n_el = len(x_new), nr * nz
                     p, c = np.empty(n_el), np.empty(n_el)
-                    volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
                     remeshes += 1
-                    dt_reference = dt_remesh_reference = math.inf
+                    dt_remesh_reference = math.inf
                 elif x_new is not None:
-                    U = E * V0
                     # A nearly empty (cavitated) element can be emptied by the sum of its faces'
                     # outflows even at first order: then the rezone moves half as far, and is
                     # skipped this time if that does not help.
@@ -251,12 +245,13 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                         remapped = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
                                          x[:, 1] <= WALL_TOLERANCE)
                         if (remapped[0] > 0.0).all() and (remapped[2] > 0.0).all():
+                            m_el, U, M, v_half, lost = remapped
+                            rezones += 1
                             break
                         x_new = x + 0.5 * (x_new - x)
                     else:
                         x_new = None
-                if x_new is not None and not remeshed:
-                    m_el, U, M, v_half, lost = remapped
+                if x_new is not None:
                     remap_energy += lost
                     for pp in probes:
                         pp.follow(x, x_new, conn, nr, nz)
@@ -264,7 +259,6 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     V0 = m_el / rho0
                     E = U / V0
                     volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
-                    rezones += 1
                     dt_reference = math.inf   # the next step's Δt becomes the reference
             rho = m_el / np.abs(volume)
             # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
