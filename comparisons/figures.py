@@ -110,7 +110,10 @@ def _save(fig, out):
     return out
 
 
-def _p8_figure(sph_histories, fem_history, qty, scale, out, title, ylabel, t_max):
+FEM_GREYS = ("black", "0.35", "0.6")
+
+
+def _p8_figure(sph_histories, fem_histories, qty, scale, out, title, ylabel, t_max, ring_means):
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for (label, frame), colour in zip(sph_histories.items(), SPH_COLOURS * 10):
         if frame is None:
@@ -119,13 +122,14 @@ def _p8_figure(sph_histories, fem_history, qty, scale, out, title, ylabel, t_max
         if f"p8.{qty}" in part:
             ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=colour, ls="-", lw=1.4,
                     label=label)
-        if f"p8.ring.{qty}" in part:
+        if ring_means and f"p8.ring.{qty}" in part:
             ax.plot(part["t"], part[f"p8.ring.{qty}"] * scale, color=colour, ls=":", lw=0.9,
                     label=f"{label} ring mean")
-    if fem_history is not None and f"p8.{qty}" in fem_history:
-        part = fem_history[fem_history["t"] <= t_max]
-        ax.plot(part["t"], part[f"p8.{qty}"] * scale, color="black", ls="--", lw=1.4,
-                label="FEM")
+    for (label, frame), grey in zip(fem_histories.items(), FEM_GREYS * 10):
+        if frame is not None and f"p8.{qty}" in frame:
+            part = frame[frame["t"] <= t_max]
+            ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=grey, ls="--", lw=1.4,
+                    label=label)
     ax.set_title(title)
     ax.set_xlabel("t (µs)")
     ax.set_ylabel(ylabel)
@@ -137,20 +141,25 @@ def _p8_figure(sph_histories, fem_history, qty, scale, out, title, ylabel, t_max
     return _save(fig, out)
 
 
-def fig45_p8(sph_histories, fem_history, out_ur, out_vr, t_max=10.95):
-    """Paper Figs. 4 and 5: radial displacement (mm) and radial velocity (m/s) of probe p8.
+def p8_figures(sph_histories, fem_histories, out_ur, out_vr, t_max, titles, ring_means=True):
+    """Radial displacement (mm) and radial velocity (m/s) of probe p8 to t_max.
 
-    `sph_histories` maps a label ("SPH 1472 particles", "SPH resolution 2", ...) to a
-    history; each is a solid line, its ring mean (`p8.ring.*`, where present) a thin dotted
-    line of the same colour. `fem_history` (or None) is dashed black. Returns both paths.
-    """
-    path_ur = _p8_figure(sph_histories, fem_history, "ur", CM_TO_MM, out_ur,
-                         "Fig. 4 — radial displacement of particle 8", "radial displacement (mm)",
-                         t_max)
-    path_vr = _p8_figure(sph_histories, fem_history, "vr", CM_PER_US_TO_M_PER_S, out_vr,
-                         "Fig. 5 — radial velocity of particle 8", "radial velocity (m/s)",
-                         t_max)
+    `sph_histories` maps a label to a history: each a solid line, its ring mean (`p8.ring.*`,
+    where present and `ring_means`) a thin dotted line of the same colour. `fem_histories`
+    maps a label to a mesh history: dashed, black then greys. `titles`: (ur, vr) titles.
+    Returns both paths."""
+    path_ur = _p8_figure(sph_histories, fem_histories, "ur", CM_TO_MM, out_ur, titles[0],
+                         "radial displacement (mm)", t_max, ring_means)
+    path_vr = _p8_figure(sph_histories, fem_histories, "vr", CM_PER_US_TO_M_PER_S, out_vr, titles[1],
+                         "radial velocity (m/s)", t_max, ring_means)
     return path_ur, path_vr
+
+
+def fig45_p8(sph_histories, fem_history, out_ur, out_vr, t_max=10.95):
+    """Paper Figs. 4 and 5: p8's radial displacement and velocity (`p8_figures`), SPH at
+    each resolution against the FEM (`fem_history`, or None), dashed black."""
+    return p8_figures(sph_histories, {"FEM": fem_history}, out_ur, out_vr, t_max,
+                      ("Fig. 4 — radial displacement of particle 8", "Fig. 5 — radial velocity of particle 8"))
 
 
 def energy_balance(histories, out):

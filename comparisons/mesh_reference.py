@@ -7,11 +7,6 @@ of the 0–10.95 µs checks (comparisons/checks.py), the ALE levels carry the la
 """
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
 from . import figures
 from .convergence import convergence
 from .metrics import on_common_times, sprague_geers
@@ -99,29 +94,6 @@ def tangling_lines(sph, ale_runs):
     return lines, word, reason
 
 
-def p8_long_figure(sph, ale_runs, out_ur, out_vr):
-    """Particle 8 over 0–30 µs: SPH at each resolution (solid), every ALE mesh (dashed)."""
-    paths = []
-    for qty, scale, out, ylabel in (("ur", figures.CM_TO_MM, out_ur, "radial displacement (mm)"),
-                                    ("vr", figures.CM_PER_US_TO_M_PER_S, out_vr, "radial velocity (m/s)")):
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        for r, colour in zip(sph, figures.SPH_COLOURS):
-            part = r.history[r.history["t"] <= P8_WINDOW[1]]
-            ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=colour, lw=1.3, label=r.label)
-        for r, grey in zip(ale_runs, ("black", "0.35", "0.6")):
-            part = r.history[r.history["t"] <= P8_WINDOW[1]]
-            ax.plot(part["t"], part[f"p8.{qty}"] * scale, color=grey, ls="--", lw=1.3,
-                    label=f"ALE {spacing_of(r.summary):g} cm")
-        ax.set_title(f"particle 8, 0–{P8_WINDOW[1]:g} µs: SPH against the ALE mesh reference")
-        ax.set_xlabel("t (µs)")
-        ax.set_ylabel(ylabel)
-        ax.set_xlim(*P8_WINDOW)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        paths.append(figures._save(fig, out))
-    return paths
-
-
 def section(case, sph, ale_runs, settings, out):
     """Markdown lines and figures of the ALE reference; ale_runs finest first."""
     if not ale_runs:
@@ -143,7 +115,11 @@ def section(case, sph, ale_runs, settings, out):
               "Crossings per µs of neighbouring bottom-probe radial-velocity lines (p2 … p63 by radius), and the "
               "verdict by the rule declared in `comparisons/tangling.py`:", ""] + table + [
               "", f"**Verdict: {word}.** {reason}.", ""]
-    ur, vr = p8_long_figure(sph, ale_runs, out / "p8_ur_0_30.png", out / "p8_vr_0_30.png")
+    title = f"particle 8, 0–{P8_WINDOW[1]:g} µs: SPH against the ALE mesh reference"
+    ur, vr = figures.p8_figures({r.label: r.history for r in sph},
+                                {f"ALE {spacing_of(r.summary):g} cm": r.history for r in ale_runs},
+                                out / "p8_ur_0_30.png", out / "p8_vr_0_30.png", P8_WINDOW[1], (title, title),
+                                ring_means=False)
     figs = [(ur, "Particle 8's radial displacement, 0–30 µs: SPH (solid) against the ALE meshes (dashed)"),
             (vr, "Particle 8's radial velocity, 0–30 µs: SPH (solid) against the ALE meshes (dashed)")]
     return lines, figs

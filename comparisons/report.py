@@ -89,6 +89,12 @@ def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, windo
     return lines + table(evaluated, limits) + [""]
 
 
+def _on_case_mesh(fem_runs, case):
+    """The FEM run whose element size is nearest the case's own mesh (None if none)."""
+    size = case["fem.element_size"] / case["fem.refine"]
+    return min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - size), default=None)
+
+
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=()) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
     `ale_runs`: ALE records (comparisons/mesh_reference.py), the mesh reference after the
@@ -100,15 +106,13 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=()) -> tuple[Path
     sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
     fem_runs = fem_levels(runs)
     fem = fem_runs[0] if fem_runs else None                   # the finest mesh: the reference
-    ale_runs = sorted(ale_runs, key=lambda r: spacing_of(r.summary))     # finest first
-    # Fig. 6, 7 and the phases take the ALE run on the case's own mesh (else the finest),
+    ale_runs = fem_levels(ale_runs)     # finest first
+    # Fig. 6, 7 and the phases take the ALE run nearest the case's own mesh,
     # else the longest Lagrangian run (which stops at its first inverted element).
-    ale_main = min(ale_runs, key=lambda r: abs(spacing_of(r.summary) - case["fem.element_size"] / case["fem.refine"]),
-                   default=None)
+    ale_main = _on_case_mesh(ale_runs, case)
     fem_long = ale_main or (max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None)
     # The sensitivity rows' FEM runs are on the case's own mesh: their default-model twin.
-    fem_paper = min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - case["fem.element_size"] / case["fem.refine"]),
-                    default=None)
+    fem_paper = _on_case_mesh(fem_runs, case)
     main_sph = sph[0]   # the paper's own resolution when given
     h_fem = fem.history if fem else None
     results = evaluate(case, runs, tol)
