@@ -59,6 +59,13 @@ class Convergence:
     def to_dict(self):
         return dataclasses.asdict(self)
 
+    def cells(self, scale=1.0):
+        """Its report-table cells: levels (spacing: value × scale), observed order,
+        extrapolate (× scale), GCI, note."""
+        levels = "; ".join(f"{h:.4g}: {v * scale:.4g}" for h, v in zip(self.spacings, self.values))
+        order = "—" if self.order is None else f"{self.order:.2f}"
+        return [levels, order, f"{self.extrapolate * scale:.4g}", f"{100 * self.gci:.2f} %", self.note]
+
 
 def convergence(spacings, values, assumed_order=1.0, order_bounds=(0.5, 2.0)) -> Convergence:
     """Order, Richardson extrapolate and GCI of a quantity on 2 or 3+ levels.

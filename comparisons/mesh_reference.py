@@ -44,15 +44,12 @@ def convergence_lines(ale_runs, settings):
                 continue
         if len(levels) < 2:
             reached = ", ".join(f"{spacing_of(r.summary):g} cm to {r.summary['t_reached']:.3g} µs" for r in ale_runs)
-            lines.append(f"| {label} | {'; '.join(f'{h:g}: {v * scale:.4g}' for h, v in levels) or '—'} | — | — | — "
+            lines.append(f"| {label} | {'; '.join(f'{h:.4g}: {v * scale:.4g}' for h, v in levels) or '—'} | — | — | — "
                          f"| {len(levels)} mesh(es) reach this time ({reached}) |")
             continue
         conv = convergence([h for h, _ in levels], [v for _, v in levels], settings["assumed_order"],
                            tuple(settings["order_bounds"]))
-        order = "—" if conv.order is None else f"{conv.order:.2f}"
-        shown = "; ".join(f"{h:g}: {v * scale:.4g}" for h, v in zip(conv.spacings, conv.values))
-        lines.append(f"| {label} ({unit}) | {shown} | {order} | {conv.extrapolate * scale:.4g} | "
-                     f"{100 * conv.gci:.2f} % | {conv.note} |")
+        lines.append(f"| {label} ({unit}) | " + " | ".join(conv.cells(scale)) + " |")
     return lines
 
 

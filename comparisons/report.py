@@ -52,10 +52,7 @@ def convergence_section(case, sph, fem_runs, tol, out):
                 studies[label][method] = None
                 continue
             studies[label][method] = conv
-            levels = "; ".join(f"{h:.4g}: {v * scale:.4g}" for h, v in zip(conv.spacings, conv.values))
-            order = "—" if conv.order is None else f"{conv.order:.2f}"
-            lines.append(f"| {label} ({unit}) | {method} | {levels} | {order} | {conv.extrapolate * scale:.4g} "
-                         f"| {100 * conv.gci:.2f} % | {conv.note} |")
+            lines.append(f"| {label} ({unit}) | {method} | " + " | ".join(conv.cells(scale)) + " |")
         s_, f_ = studies[label].get("SPH"), studies[label].get("FEM")
         if s_ and f_:
             diff = s_.extrapolate / f_.extrapolate - 1.0
