@@ -10,7 +10,7 @@ from __future__ import annotations
 from . import figures
 from .convergence import convergence
 from .metrics import on_common_times, sprague_geers
-from .quantities import spacing_of, value_at
+from .quantities import cell, spacing_of, value_at
 from .tangling import WINDOW, crossing_rate_over, verdict
 
 P8_WINDOW = (0.0, 30.0)          # µs: the span of the paper's LS-DYNA run
@@ -85,9 +85,9 @@ def tangling_lines(sph, ale_runs):
     word, reason = verdict(sph_rates, fem_rates)
     lines = ["| method | level | crossings per µs | µs of the window covered |", "|---|---|---|---|"]
     for level, rate, covered in sph_rates:
-        lines.append(f"| SPH | {level} | {'—' if rate is None else f'{rate:.2f}'} | {covered:.3g} |")
+        lines.append(f"| SPH | {level} | {cell(rate, '.2f')} | {covered:.3g} |")
     for level, rate, covered in fem_rates:
-        lines.append(f"| ALE mesh | {level:g} cm | {'—' if rate is None else f'{rate:.2f}'} | {covered:.3g} |")
+        lines.append(f"| ALE mesh | {level:g} cm | {cell(rate, '.2f')} | {covered:.3g} |")
     return lines, word, reason
 
 

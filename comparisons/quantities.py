@@ -99,6 +99,11 @@ def spacing_of(summary) -> float:
     return float(max(size))
 
 
+def cell(value, fmt):
+    """A table cell: the value formatted, or "—" where the run does not give it."""
+    return "—" if value is None else format(value, fmt)
+
+
 def relative(value, reference):
     return value / reference - 1.0 if reference else math.nan
 
@@ -141,9 +146,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
-    def f(v, fmt):
-        return "—" if v is None else format(v, fmt)
-
+    f = cell
     print("| record | status | reached (µs) | steps | energy error | p8 u_r 10.95 µs (cm) | p8 v_r 1–5 µs (m/s) "
           "| plateau (GPa) | plateau − ρ0Usu | R, H at 10.95 µs (cm) | KE/KE0 at 10.95 µs "
           "| R, H at 85 µs (cm) | KE/KE0 at 85 µs |")

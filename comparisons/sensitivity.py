@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .checks import agreement, load_run, model_difference, physical_model
-from .quantities import quantity_values
+from .quantities import cell, quantity_values
 
 # Keys that only say how long or how finely a run records, not what it solves.
 NOT_A_FACTOR = ("sph.t_end", "sph.snapshots", "fem.t_end", "fem.snapshots", "sph.history_every",
@@ -63,9 +63,7 @@ def evaluate_rows(case, default_sph, default_fem, rows, window, limits):
 
 
 def table(rows, limits) -> list[str]:
-    def f(v, fmt):
-        return "—" if v is None else format(v, fmt)
-
+    f = cell
     lines = [f"| row | factor changed | status | p8 u_r 10.95 µs (cm) | p8 v_r 1–5 µs (m/s) | plateau − ρ0Usu "
              f"| C(p8.ur) ≤ {limits['p8.ur']:.3f} | C(p8.vr) ≤ {limits['p8.vr']:.3f} | \"agree well\"? |",
              "|---|---|---|---|---|---|---|---|---|"]
