@@ -300,13 +300,7 @@ def summation_density(x, m, h, n_real, start, index, kernel_id, n_chunks):
                 if j < n_real:
                     b[j] += m[i] * w
             b[i] += acc
-    out = np.empty(n_real)
-    for i in prange(n_real):
-        total = 0.0
-        for k in range(n_chunks):
-            total += buf[k, i]
-        out[i] = total
-    return out
+    return block_sums(buf.reshape(n_chunks, n_real, 1))[:, 0].copy()
 
 
 @njit(cache=True)
