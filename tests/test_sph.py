@@ -171,18 +171,24 @@ def test_runs_are_deterministic(tmp_path):
             assert np.array_equal(ma.point_data[key], mb.point_data[key])
 
 
-def test_momentum_equation_reproduces_a_pressure_gradient():
-    """SPEC §2 correction 2: with the squares, v̇ = −∇p/ρ. A cubic lattice with a linear
-    pressure p = p0 + g·z must accelerate interior particles at −g/ρ (the paper's eq. 7
-    without squares would give −g, wrong by the factor ρ = 2.5)."""
-    dx, rho0, p0, g = 0.05, 2.5, 0.01, 0.02
-    n = 12
+def _lattice(n=12, dx=0.05, rho0=2.5):
+    """A cubic lattice of n³ particles, spacing dx, h = 1.3dx: (x, h, m, ρ, the interior
+    particles whose kernel support is full)."""
     idx = np.arange(n) * dx
     x = np.array(np.meshgrid(idx, idx, idx, indexing="ij")).reshape(3, -1).T.copy()
     N = len(x)
     h = np.full(N, 1.3 * dx)
-    m = np.full(N, rho0 * dx**3)
-    rho = np.full(N, rho0)
+    interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
+    return x, h, np.full(N, rho0 * dx**3), np.full(N, rho0), interior
+
+
+def test_momentum_equation_reproduces_a_pressure_gradient():
+    """SPEC §2 correction 2: with the squares, v̇ = −∇p/ρ. A cubic lattice with a linear
+    pressure p = p0 + g·z must accelerate interior particles at −g/ρ (the paper's eq. 7
+    without squares would give −g, wrong by the factor ρ = 2.5)."""
+    rho0, p0, g = 2.5, 0.01, 0.02
+    x, h, m, rho, interior = _lattice(rho0=rho0)
+    N = len(x)
     p = p0 + g * x[:, 2]
     c = np.full(N, 0.5)
     v = np.zeros((N, 3))
@@ -190,7 +196,6 @@ def test_momentum_equation_reproduces_a_pressure_gradient():
     start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
     acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0, 2,
                               False)
-    interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
     # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
     # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
     assert acc[interior, 2] == pytest.approx(-g / rho0, rel=0.05)
@@ -288,15 +293,6 @@ def test_profile_times_passes_the_loop_really_calls():
     from sph.profile import PASSES
 
     assert [name for name in PASSES if not callable(getattr(sph.run, name, None))] == []
-
-
-def _lattice(n=12, dx=0.05, rho0=2.5):
-    idx = np.arange(n) * dx
-    x = np.array(np.meshgrid(idx, idx, idx, indexing="ij")).reshape(3, -1).T.copy()
-    N = len(x)
-    h = np.full(N, 1.3 * dx)
-    interior = np.all((x > 3 * dx - 1e-12) & (x < (n - 4) * dx + 1e-12), axis=1)
-    return x, h, np.full(N, rho0 * dx**3), np.full(N, rho0), interior
 
 
 def test_balsara_limiter_tells_compression_from_rotation():
