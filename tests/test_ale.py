@@ -13,6 +13,16 @@ def _grid(nr=NR, nz=NZ, radius=0.24, height=0.3):
     return np.column_stack([r.ravel(), z.ravel()])
 
 
+def _lumped(x, nr, nz, m_el):
+    """Nodal masses Σ_e m_e·(corner volume)/(element volume): the lumped mass of piecewise
+    constant densities, as the remap's corner masses gather them."""
+    order = grid_order(nr, nz)
+    cv = corner_volumes(x, nr, nz)
+    nodal = np.zeros(len(x))
+    np.add.at(nodal, order.ravel(), ((m_el / cv.sum(axis=1))[:, None] * cv).ravel())
+    return nodal
+
+
 def _interior(nr=NR, nz=NZ):
     i, j = np.meshgrid(np.arange(nr + 1), np.arange(nz + 1), indexing="ij")
     return ((i > 0) & (i < nr) & (j > 0) & (j < nz)).ravel()
@@ -76,9 +86,7 @@ def test_remap_conserves_mass_axial_momentum_and_energy(meshes):
     vol, _ = element_moments(old, NR, NZ)
     m_el = vol * rng.uniform(2.0, 3.0, NR * NZ)
     internal = m_el * rng.uniform(0.0, 1e-3, NR * NZ)
-    cv = corner_volumes(old, NR, NZ)
-    nodal = np.zeros(len(old))
-    np.add.at(nodal, order.ravel(), ((m_el / cv.sum(axis=1))[:, None] * cv).ravel())
+    nodal = _lumped(old, NR, NZ, m_el)
     v = rng.normal(0.0, 0.01, (len(old), 2))
     on_axis = old[:, 0] == 0.0
     v[on_axis, 0] = 0.0
@@ -96,9 +104,7 @@ def test_rezoning_a_mesh_onto_itself_changes_nothing(meshes):
     order = grid_order(NR, NZ)
     vol, _ = element_moments(old, NR, NZ)
     m_el = 2.5 * vol * (1 + old[order].mean(axis=1)[:, 0])
-    cv = corner_volumes(old, NR, NZ)
-    nodal = np.zeros(len(old))
-    np.add.at(nodal, order.ravel(), ((m_el / cv.sum(axis=1))[:, None] * cv).ravel())
+    nodal = _lumped(old, NR, NZ, m_el)
     v = np.column_stack([np.zeros(len(old)), -0.01 + 0.001 * old[:, 1]])
     m2, u2, nodal2, v2, e_remap = remap(old, old.copy(), NR, NZ, order, m_el, 1e-4 * m_el, nodal, v,
                                         old[:, 0] == 0.0)
@@ -119,9 +125,7 @@ def test_a_uniform_translation_stays_uniform(meshes):
     order = grid_order(NR, NZ)
     vol, _ = element_moments(old, NR, NZ)
     m_el = 2.5 * vol
-    cv = corner_volumes(old, NR, NZ)
-    nodal = np.zeros(len(old))
-    np.add.at(nodal, order.ravel(), ((m_el / cv.sum(axis=1))[:, None] * cv).ravel())
+    nodal = _lumped(old, NR, NZ, m_el)
     v = np.tile([0.0, -0.01], (len(old), 1))
     _, _, _, v2, e_remap = remap(old, new, NR, NZ, order, m_el, np.zeros_like(m_el), nodal, v, old[:, 0] == 0.0)
     assert np.allclose(v2, v, rtol=0, atol=1e-16) and abs(e_remap) < 1e-20

@@ -3,15 +3,12 @@ remap onto it, on small meshes whose exact integrals are known."""
 import numpy as np
 import pytest
 
-from reference_fem.ale import corner_volumes, element_moments, grid_order, min_scaled_jacobian
+from reference_fem.ale import element_moments, min_scaled_jacobian
 from reference_fem.remesh import (overlap_remap, overlap_remap_elements, remeshed_nodes, remeshed_shape)
 
+from .test_ale import _grid, _lumped
+
 NR, NZ = 8, 12
-
-
-def _grid(nr, nz, radius=0.24, height=0.3):
-    r, z = np.meshgrid(np.linspace(0, radius, nr + 1), np.linspace(0, height, nz + 1), indexing="ij")
-    return np.column_stack([r.ravel(), z.ravel()])
 
 
 def _curved(nr, nz):
@@ -20,14 +17,6 @@ def _curved(nr, nz):
     x = _grid(nr, nz)
     r, z = x[:, 0], x[:, 1]
     return np.column_stack([r * (1.0 + 0.8 * z), z * (1.0 - 0.9 * r)])
-
-
-def _lumped(x, nr, nz, m_el):
-    order = grid_order(nr, nz)
-    cv = corner_volumes(x, nr, nz)
-    nodal = np.zeros(len(x))
-    np.add.at(nodal, order.ravel(), ((m_el / cv.sum(axis=1))[:, None] * cv).ravel())
-    return nodal
 
 
 @pytest.fixture(scope="module")
