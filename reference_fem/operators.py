@@ -61,10 +61,13 @@ def element_geometry(x, conn):
         b[e, 2, 1] = (r[1] - r[3]) * inv
         b[e, 3, 1] = (r[2] - r[0]) * inv
         r_c[e] = 0.25 * (r[0] + r[1] + r[2] + r[3])
-        d1 = math.hypot(r[2] - r[0], z[2] - z[0])
-        d2 = math.hypot(r[3] - r[1], z[3] - z[1])
-        # √2·A/max diagonal: the side of a square, the thickness of a flattened element.
-        length[e] = math.sqrt(2.0) * ar / max(d1, d2)
+        longest = 0.0
+        for a in range(4):
+            longest = max(longest, math.hypot(r[(a + 1) % 4] - r[a], z[(a + 1) % 4] - z[a]))
+        # A/longest side (LS-DYNA's shell length): the side of a square, and the thickness of
+        # a flattened a×b element (√2·A/max diagonal gave √2·b there: a step 1.4× too long
+        # for the through-thickness mode of a thin element that the wall does not hold).
+        length[e] = ar / longest
         jmin = math.inf
         for a in range(4):
             nxt = (a + 1) % 4
