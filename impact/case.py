@@ -152,6 +152,16 @@ PARAMETERS: dict[str, Parameter] = {
     "fem.ale_remesh_dt_ratio": P("dimensionless", 0.1,
                                  "ALE: remesh when the stable time step falls below this fraction of its value "
                                  "after the last remesh", lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "fem.ale_erosion_dt_ratio": P("dimensionless", 0.02,
+                                  "ALE: erode an element (no more stress, its internal energy recorded as "
+                                  "energy.eroded, its mass kept on its nodes) when its stable time step falls "
+                                  "below this fraction of the first step's, or when it folds between rezones; "
+                                  "0: never (the run stops at the first folded element). Relative to the "
+                                  "first step, so the eroded thickness scales with the element size",
+                                  lambda x: 0 <= x < 1, "a number in [0, 1)"),
+    "fem.ale_max_eroded_mass": P("dimensionless", 0.5,
+                                 "ALE: stop as failed when the eroded mass exceeds this fraction of the total",
+                                 lambda x: 0 < x <= 1, "a number in (0, 1]"),
     "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", _positive, "an integer >= 1"),
     "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
     "fem.max_energy_error": P("dimensionless", 0.05,

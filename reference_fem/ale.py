@@ -60,8 +60,12 @@ def element_moments(x, nr, nz):
             v, mr, mz = _polygon_moments((x[a, 0], x[b, 0], x[c, 0], x[d, 0]), (x[a, 1], x[b, 1], x[c, 1], x[d, 1]))
             e = i * nz + j
             vol[e] = v
-            cen[e, 0] = mr / v
-            cen[e, 1] = mz / v
+            if v != 0.0:
+                cen[e, 0] = mr / v
+                cen[e, 1] = mz / v
+            else:   # a flattened (eroded) element: the mean of its corners
+                cen[e, 0] = 0.25 * (x[a, 0] + x[b, 0] + x[c, 0] + x[d, 0])
+                cen[e, 1] = 0.25 * (x[a, 1] + x[b, 1] + x[c, 1] + x[d, 1])
     return vol, cen
 
 
@@ -123,33 +127,40 @@ def _element_quality(x, nz, i, j):
 
 
 @njit(cache=True)
-def min_scaled_jacobian(x, nr, nz):
-    """The mesh quality the rezone watches: the worst element's `_element_quality`."""
+def _min_scaled_jacobian(x, nr, nz, alive):
     worst = math.inf
     for i in range(nr):
         for j in range(nz):
-            worst = min(worst, _element_quality(x, nz, i, j))
+            if alive[i * nz + j]:
+                worst = min(worst, _element_quality(x, nz, i, j))
     return worst
 
 
+def min_scaled_jacobian(x, nr, nz, alive=None):
+    """The mesh quality the rezone watches: the worst `_element_quality` of the elements
+    still in the body (`alive`, default all; eroded ones carry no stress and may fold)."""
+    return _min_scaled_jacobian(x, nr, nz, np.ones(nr * nz, dtype=np.bool_) if alive is None else alive)
+
+
 @njit(cache=True)
-def _node_quality(y, nr, nz, i, j):
-    """The worst `_element_quality` of the (up to 4) elements around node (i, j)."""
+def _node_quality(y, nr, nz, i, j, alive):
+    """The worst `_element_quality` of the (up to 4) live elements around node (i, j)."""
     worst = math.inf
     for ei in range(max(i - 1, 0), min(i + 1, nr)):
         for ej in range(max(j - 1, 0), min(j + 1, nz)):
-            worst = min(worst, _element_quality(y, nz, ei, ej))
+            if alive[ei * nz + ej]:
+                worst = min(worst, _element_quality(y, nz, ei, ej))
     return worst
 
 
 @njit(cache=True)
-def _redistribute_surface(y, nodes, nr, nz, floor, weight, height_weight=0.0):
+def _redistribute_surface(y, nodes, nr, nz, floor, weight, height_weight, fixed, alive):
     """Move the inner nodes of a free-surface polyline (node indices in order, ends fixed)
     towards equal spacing along the polyline itself, so the shape is unchanged; each move
     kept only if the node's elements stay ≥ min(before, floor) in quality. The spacing is
     equal in (1 − height_weight)·(arc length)/(total) + height_weight·(∫|dz|)/(total): by
     height, the outer side lays fewer nodes along a sheet lying on the wall, so fewer layers
-    pass through the sheet's neck and its elements stay thicker."""
+    pass through the sheet's neck and its elements stay thicker. `fixed` nodes stay."""
     n = nodes.shape[0]
     arc = np.zeros(n)
     rise = np.zeros(n)
@@ -178,18 +189,20 @@ def _redistribute_surface(y, nodes, nr, nz, floor, weight, height_weight=0.0):
         f = (target - s[seg]) / length if length > 0.0 else 0.0
         f = min(max(f, 0.0), 1.0)
         node = nodes[k]
+        if fixed[node]:
+            continue
         i, j = node // (nz + 1), node % (nz + 1)
         old_r, old_z = y[node, 0], y[node, 1]
-        before = _node_quality(y, nr, nz, i, j)
+        before = _node_quality(y, nr, nz, i, j, alive)
         y[node, 0] = pts[seg, 0] + f * (pts[seg + 1, 0] - pts[seg, 0])
         y[node, 1] = pts[seg, 1] + f * (pts[seg + 1, 1] - pts[seg, 1])
-        if _node_quality(y, nr, nz, i, j) < min(before, floor):
+        if _node_quality(y, nr, nz, i, j, alive) < min(before, floor):
             y[node, 0] = old_r
             y[node, 1] = old_z
 
 
-@njit(cache=True)
-def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0, height_weight=0.0):
+def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0, height_weight=0.0,
+                fixed=None, alive=None):
     """Winslow (equipotential) smoothing, `sweeps` Gauss–Seidel sweeps: interior nodes move
     to Winslow's average of their 3×3 stencil; axis nodes slide along r = 0, and wall nodes
     (z ≤ wall_tol, with both wall neighbours on the wall too) along it, to the mean of their
@@ -199,17 +212,30 @@ def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0, 
     outer nodes do not move, included). With `surface_weight` > 0 the free-surface nodes of
     the outer side (i = nr) and the top (j = nz) first move that far towards equal arc-length
     spacing along their own polylines (SPEC §5: the shape is unchanged), the outer side's
-    spacing blended towards equal height by `height_weight` (`_redistribute_surface`)."""
+    spacing blended towards equal height by `height_weight` (`_redistribute_surface`).
+
+    With erosion (run.py), the nodes of eroded elements are `fixed`, so no face of an eroded
+    element sweeps anything and the remap leaves it alone, and only the `alive` elements'
+    quality counts."""
+    fixed = np.zeros(len(x), dtype=np.bool_) if fixed is None else fixed
+    alive = np.ones(nr * nz, dtype=np.bool_) if alive is None else alive
+    return _smooth_mesh(x, nr, nz, sweeps, wall_tol, floor, surface_weight, height_weight, fixed, alive)
+
+
+@njit(cache=True)
+def _smooth_mesh(x, nr, nz, sweeps, wall_tol, floor, surface_weight, height_weight, fixed, alive):
     y = x.copy()
     if surface_weight > 0.0:
         outer = np.array([nr * (nz + 1) + j for j in range(nz + 1)], dtype=np.int64)
         top = np.array([i * (nz + 1) + nz for i in range(nr + 1)], dtype=np.int64)
-        _redistribute_surface(y, outer, nr, nz, floor, surface_weight, height_weight)
-        _redistribute_surface(y, top, nr, nz, floor, surface_weight)
+        _redistribute_surface(y, outer, nr, nz, floor, surface_weight, height_weight, fixed, alive)
+        _redistribute_surface(y, top, nr, nz, floor, surface_weight, 0.0, fixed, alive)
     for _ in range(sweeps):
         for i in range(nr + 1):
             for j in range(nz + 1):
                 k = i * (nz + 1) + j
+                if fixed[k]:
+                    continue
                 old_r, old_z = y[k, 0], y[k, 1]
                 if 0 < i < nr and 0 < j < nz:
                     e, w = (i + 1) * (nz + 1) + j, (i - 1) * (nz + 1) + j
@@ -240,10 +266,10 @@ def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0, 
                     continue
                 if new_r == old_r and new_z == old_z:
                     continue
-                before = _node_quality(y, nr, nz, i, j)
+                before = _node_quality(y, nr, nz, i, j, alive)
                 y[k, 0] = new_r
                 y[k, 1] = new_z
-                if _node_quality(y, nr, nz, i, j) < min(before, floor):
+                if _node_quality(y, nr, nz, i, j, alive) < min(before, floor):
                     y[k, 0] = old_r
                     y[k, 1] = old_z
     return y
@@ -376,20 +402,41 @@ def _flux_pass(x_old, x_new, nr, nz, cen, rho, spec_e, vel_r, vel_z, g_rho, g_e,
     return m_new, u_new, p_new
 
 
-def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum):
+def _near_eroded(alive, nr, nz):
+    """Elements with an eroded element (or themselves eroded) in their 3×3 neighbourhood: the
+    ones whose gradient or limiter would read an eroded element's meaningless fields."""
+    dead = ~alive.reshape(nr, nz)
+    near = dead.copy()
+    near[1:, :] |= dead[:-1, :]
+    near[:-1, :] |= dead[1:, :]
+    grown = near.copy()
+    grown[:, 1:] |= near[:, :-1]
+    grown[:, :-1] |= near[:, 1:]
+    return grown.ravel()
+
+
+def remap_element_fields(x_old, x_new, nr, nz, mass, energy, momentum, alive=None):
     """Swept-face remap of element mass, internal energy and momentum (E,), (E,), (E, 2)
     from the old mesh to the new one; returns the new three arrays (module docstring).
+    Eroded elements (not `alive`) have fixed nodes, so no flux touches them; their
+    neighbours remap at first order, for their stencils would read eroded fields.
 
     Positivity: an element whose outflow, taken from its own limited reconstruction, would
     leave it with less than a tenth of its mass or with negative internal energy (a nearly
     empty, cavitated element next to dense ones) has its gradients zeroed and the pass is
     repeated; first-order upwind fluxes keep every mass positive on a valid new mesh."""
     vol, cen = element_moments(x_old, nr, nz)
+    if alive is not None:
+        vol = np.where(alive, vol, 1.0)   # an eroded element may have folded (volume ≤ 0)
     rho = mass / vol
     spec_e = energy / mass
     vel_r = momentum[:, 0] / mass
     vel_z = momentum[:, 1] / mass
     grads = [limited_gradients(q, cen, nr, nz) for q in (rho, spec_e, vel_r, vel_z)]
+    if alive is not None and not alive.all():
+        near = _near_eroded(alive, nr, nz)
+        for g in grads:
+            g[near] = 0.0
     for _ in range(4):
         m_new, u_new, p_new = _flux_pass(x_old, x_new, nr, nz, cen, rho, spec_e, vel_r, vel_z, *grads,
                                          mass, energy, momentum)
@@ -428,14 +475,25 @@ def gather(p_el, m_el, corner_mass, order, n_nodes):
     return mass, mom
 
 
-def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis, on_wall=None):
+def _corner_masses(x, nr, nz, m_el, alive):
+    """Each element's mass shared over its corners by corner volume (a quarter each for an
+    eroded element, whose volume may be ≤ 0: it is the same before and after a remap)."""
+    cv = corner_volumes(x, nr, nz)
+    if alive is None or alive.all():
+        return (m_el / cv.sum(axis=1))[:, None] * cv
+    cv = np.where(alive[:, None], cv, 1.0)
+    return (m_el / cv.sum(axis=1))[:, None] * cv
+
+
+def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis, on_wall=None, alive=None):
     """Remap the whole state from x_old to x_new (node positions, same topology).
 
     m_el, internal: element mass and internal energy (grid element order); nodal_mass, v:
     nodal lumped mass and velocity. The nodes receive the *change* of their elements'
-    gathered mass and momentum, M' = M + G(m')−G(m), M'v' = Mv + G(P')−G(P), so a mesh that
-    did not move keeps every velocity, a uniform velocity stays uniform, and Σ M v is
-    conserved. The boundary conditions hold after it as before: v_r = 0 on the axis, and a
+    gathered momentum, M'v' = Mv + G(P')−G(P), and take the new mesh's lumped masses,
+    M' = G(m'), so Σ M v and Σ M = Σ m are conserved, and where M = G(m) (the lumped mass of
+    the old mesh) a mesh that did not move keeps every velocity and a uniform velocity stays
+    uniform. The boundary conditions hold after it as before: v_r = 0 on the axis, and a
     node resting on the wall (`on_wall`) keeps its normal velocity, for the wall takes the
     normal momentum (an averaged v_z there would lift the node off, and the next step's
     pressure would slam it back, the contact counting the energy as lost). Returns
@@ -445,30 +503,32 @@ def remap(x_old, x_new, nr, nz, order, m_el, internal, nodal_mass, v, on_axis, o
     (a kinetic-energy gain), to be recorded as energy.remap."""
     n_nodes = len(v)
     kinetic_before = 0.5 * float((nodal_mass * (v * v).sum(axis=1)).sum())
-    cv_old = corner_volumes(x_old, nr, nz)
-    cm_old = (m_el / cv_old.sum(axis=1))[:, None] * cv_old
+    cm_old = _corner_masses(x_old, nr, nz, m_el, alive)
     p_el = element_momenta(v, cm_old, order)
-    m_new, u_new, p_new = remap_element_fields(x_old, x_new, nr, nz, m_el, internal, p_el)
-    cv_new = corner_volumes(x_new, nr, nz)
-    cm_new = (m_new / cv_new.sum(axis=1))[:, None] * cv_new
+    m_new, u_new, p_new = remap_element_fields(x_old, x_new, nr, nz, m_el, internal, p_el, alive)
+    cm_new = _corner_masses(x_new, nr, nz, m_new, alive)
     mass_old_g, mom_old_g = gather(p_el, m_el, cm_old, order, n_nodes)
     mass_new_g, mom_new_g = gather(p_new, m_new, cm_new, order, n_nodes)
-    mass_new = nodal_mass + (mass_new_g - mass_old_g)
+    # The nodal masses become the new mesh's lumped masses G(m'): the increment M + G(m') − G(m)
+    # alone drifts from them as the mesh deforms between rezones, and an axis node in
+    # cavitated foam was left with 1/300 of its elements' share (its next steps unstable).
+    mass_new = mass_new_g
     v_new = (nodal_mass[:, None] * v + (mom_new_g - mom_old_g)) / mass_new[:, None]
     v_new[on_axis, 0] = 0.0
     if on_wall is not None:
         v_new[on_wall, 1] = v[on_wall, 1]
-    u_new, remap_energy = balance_kinetic_loss(kinetic_before, mass_new, v_new, m_new, u_new)
+    u_new, remap_energy = balance_kinetic_loss(kinetic_before, mass_new, v_new, m_new, u_new, alive)
     return m_new, u_new, mass_new, v_new, remap_energy
 
 
-def balance_kinetic_loss(kinetic_before, nodal_mass, v, m_el, internal):
+def balance_kinetic_loss(kinetic_before, nodal_mass, v, m_el, internal, alive=None):
     """The kinetic energy a remap lost, added to the internal energy in proportion to element
-    mass; a gain cannot be taken from cold elements and is returned as the remap's energy.
-    Returns (internal, remap_energy)."""
+    mass (of the `alive` elements: an eroded one holds none); a gain cannot be taken from
+    cold elements and is returned as the remap's energy. Returns (internal, remap_energy)."""
     lost = kinetic_before - 0.5 * float((nodal_mass * (v * v).sum(axis=1)).sum())
     if lost >= 0.0:
-        return internal + lost * m_el / m_el.sum(), 0.0
+        share = m_el if alive is None else np.where(alive, m_el, 0.0)
+        return internal + lost * share / share.sum(), 0.0
     return internal, lost
 
 
@@ -550,5 +610,7 @@ def max_swept_fraction(x_old, x_new, nr, nz):
     for f in range(faces.shape[0]):
         left, right, p, q = faces[f, 0], faces[f, 1], faces[f, 2], faces[f, 3]
         dv, _, _ = _swept(x_old, x_new, p, q)
-        worst = max(worst, abs(dv) / min(vol[left], vol[right]))
+        smaller = min(vol[left], vol[right])
+        if dv != 0.0 and smaller > 0.0:   # an eroded element's faces do not move
+            worst = max(worst, abs(dv) / smaller)
     return worst

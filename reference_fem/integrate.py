@@ -28,6 +28,17 @@ def stable_time_step(length, c, vol_rate, q1, q2):
 
 
 @njit(cache=True, parallel=True)
+def element_transit_times(length, c, vol_rate, q1, q2):
+    """Each element's term of `stable_time_step` (E,): what ALE erosion compares."""
+    out = np.empty(length.shape[0])
+    for e in prange(length.shape[0]):
+        signal = q2 * c[e] + q1 * q1 * length[e] * abs(min(vol_rate[e], 0.0))
+        speed = signal + math.sqrt(signal * signal + c[e] * c[e])
+        out[e] = length[e] / speed if speed > 0.0 else math.inf
+    return out
+
+
+@njit(cache=True, parallel=True)
 def constrained_acceleration(force, mass, x, on_axis, radial_fixed, wall_pulls):
     """a = f/M with the constraints applied to it: a_r = 0 on the axis (or everywhere in the
     uniaxial mode), and a node resting on the wall (z ≤ 0) is not pulled into it (nor, with

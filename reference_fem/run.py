@@ -6,6 +6,8 @@ One step, from t^n (x^n, v^{n−1/2}, E^n per element):
   3. nodal forces, a = f/M; history/snapshot at t^n; Δt = 0.9·min l/(Q + √(Q² + c²));
   4. v^{n+1/2} by the central difference, axis and wall constraints, x^{n+1};
   5. energy per element in closed form, dU = −(½(p^n + p^{n+1}) + q) dV + viscous work.
+ALE mode rezones and remaps at the top of a step when the mesh degrades (ale.py), and may
+erode an element the rezone cannot save (`_erode`).
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import math
 import time
 
 import numpy as np
+from scipy import ndimage
 
 from impact.case import Case, check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
@@ -26,7 +29,8 @@ from .remesh import interpolate_nodal, overlap_remap, remeshed_nodes, remeshed_s
 from .contact import apply_constraints
 from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces, node_element_lists
 from .integrate import (constrained_acceleration, count_unsound, energy_update, kinetic_energy,
-                        kinetic_energy_removed, resting_reaction, stable_time_step, viscous_work, weighted_sum)
+                        element_transit_times, kinetic_energy_removed, resting_reaction, stable_time_step,
+                        viscous_work, weighted_sum)
 from .mesh import AxisymmetricMesh, build_mesh
 from .operators import element_geometry, strain_rates, volume_rate
 
@@ -71,13 +75,15 @@ class ProbePoint:
             self.move_to(element, weights, conn)
 
 
-def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight, height_weight):
+def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight, height_weight, fixed=None, alive=None):
     """The smoothed mesh, stepped back towards x (halving the step) until its worst scaled
     Jacobian is at least min(now, min_quality/2): Winslow evens out sizes and may give up
     some angle in the elements on the free surface, whose outer nodes it does not move;
-    None when even a small step fails."""
-    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight, height_weight)
-    quality_now = min(min_scaled_jacobian(x, nr, nz), 0.5 * min_quality)
+    None when even a small step fails. `fixed` nodes stay, and only `alive` elements count
+    (erosion)."""
+    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight, height_weight,
+                         fixed, alive)
+    quality_now = min(min_scaled_jacobian(x, nr, nz, alive), 0.5 * min_quality)
     theta = 1.0
     # The remap's Courant number: no face may sweep more than this fraction of an element.
     swept = max_swept_fraction(x, target, nr, nz)
@@ -85,7 +91,7 @@ def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight, height_weight):
         theta = MAX_SWEPT_FRACTION / swept
     for _ in range(6):
         trial = x + theta * (target - x)
-        quality = min_scaled_jacobian(trial, nr, nz)
+        quality = min_scaled_jacobian(trial, nr, nz, alive)
         if quality > 0.0 and quality >= quality_now:
             return trial
         theta *= 0.5
@@ -118,9 +124,11 @@ WALL_TOLERANCE = 1e-12
 
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
 # (ALE changes element and nodal masses and moves the probes, so they are state too.)
-STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots")
+STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots",
+                "alive")
 STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
-                 "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference")
+                 "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference",
+                 "eroded_energy", "eroded_mass", "transit0")
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -168,6 +176,15 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume)
     times = OutputTimes(t_end, case["fem.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
+    # ALE erosion (fem.ale_erosion_dt_ratio): an element whose transit time falls below that
+    # fraction of the first step's (transit0), or that folds between rezones, leaves the
+    # body: no more stress, its nodes fixed in the rezone, its internal energy recorded as
+    # energy.eroded; its mass stays on its nodes, so mass, momentum and kinetic energy do not jump.
+    erosion_ratio = case["fem.ale_erosion_dt_ratio"] if ale else 0.0
+    alive = np.ones(n_el, dtype=np.bool_)
+    eroded_energy = eroded_mass = 0.0
+    transit0 = math.inf
+    E_before = E      # E before the last energy update (erosion of a folded element)
     hourglass_energy = 0.0
     contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
     remap_energy = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
@@ -180,11 +197,14 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     max_energy_error = case["fem.max_energy_error"]
     if resume:
         st = writer.checkpoint_state
-        x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending = (st[k].copy() for k in STATE_ARRAYS)
+        x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending, alive = (
+            st[k].copy() for k in STATE_ARRAYS)
         times.pending = pending.tolist()
-        t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic, internal = (
+        (t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic,
+         internal, eroded_energy, eroded_mass, transit0) = (
             float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy",
-                                   "wall_force", "energy0", "kinetic", "internal"))
+                                   "wall_force", "energy0", "kinetic", "internal", "eroded_energy", "eroded_mass",
+                                   "transit0"))
         step, rezones, remeshes = int(st["step"]), int(st["rezones"]), int(st["remeshes"])
         dt_remesh_reference = float(st["dt_remesh_reference"])
         if remeshes:
@@ -194,6 +214,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             p, c = np.empty(n_el), np.empty(n_el)
         for pp, k, w in zip(probes, probe_elements, probe_weights):
             pp.move_to(int(k), w, conn)
+        E_before = E
         volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
 
     def state():
@@ -201,7 +222,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         return dict(x=x, v_half=v_half, acc=acc, E=E, m_el=m_el, V0=V0, M=M,
                     probe_elements=np.array([pp.element for pp in probes], dtype=np.int64),
                     probe_weights=np.array([pp.weights for pp in probes]).reshape(len(probes), 4),
-                    pending_snapshots=np.array(times.pending, dtype=float),
+                    pending_snapshots=np.array(times.pending, dtype=float), alive=alive,
+                    eroded_energy=eroded_energy, eroded_mass=eroded_mass, transit0=transit0,
                     t=t, step=step, dt_prev=dt_prev, dt_reference=dt_reference, hourglass_energy=hourglass_energy,
                     contact_energy=contact_energy, remap_energy=remap_energy, rezones=rezones,
                     nr=nr, nz=nz, remeshes=remeshes, dt_remesh_reference=dt_remesh_reference,
@@ -216,13 +238,17 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 break
             if ale and step % case["fem.ale_check_every"] == 0 and step > 0 and (
                     dt_prev < case["fem.ale_dt_ratio"] * dt_reference
-                    or min_scaled_jacobian(x, nr, nz) < case["fem.ale_min_quality"]):
+                    or min_scaled_jacobian(x, nr, nz, alive) < case["fem.ale_min_quality"]):
                 # Rezone and remap (SPEC §5 ALE): the state moves to a smoother mesh.
                 smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
                              case["fem.ale_surface_height"])
-                x_new = _rezoned(x, nr, nz, *smoothing)
+                eroded = not alive.all()
+                fixed = np.zeros(len(x), dtype=np.bool_)
+                fixed[conn[~alive].ravel()] = True
+                x_new = _rezoned(x, nr, nz, *smoothing, fixed, alive)
                 U = E * V0
-                if case["fem.ale_remesh"] and (x_new is None
+                # (A remesh would carry eroded elements into new ones: not with erosion.)
+                if case["fem.ale_remesh"] and not eroded and (x_new is None
                                                or dt_prev < case["fem.ale_remesh_dt_ratio"] * dt_remesh_reference):
                     # Remesh (reference_fem/remesh.py): a new grid when the rezone cannot keep
                     # the old one, or the stable Δt has fallen far below its value at the last.
@@ -235,6 +261,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     conn, order, on_axis, node_start, node_elements, node_corners = _grid_topology(x_new, nr, nz, case)
                     n_nodes, n_el = len(x_new), nr * nz
                     p, c = np.empty(n_el), np.empty(n_el)
+                    alive = np.ones(n_el, dtype=np.bool_)
                     remeshes += 1
                     dt_remesh_reference = math.inf
                 elif x_new is not None:
@@ -243,7 +270,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     # skipped this time if that does not help.
                     for _ in range(4):
                         remapped = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
-                                         x[:, 1] <= WALL_TOLERANCE)
+                                         x[:, 1] <= WALL_TOLERANCE, alive)
                         if (remapped[0] > 0.0).all() and (remapped[2] > 0.0).all():
                             m_el, U, M, v_half, lost = remapped
                             rezones += 1
@@ -257,13 +284,28 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                         pp.follow(x, x_new, conn, nr, nz)
                     x = x_new
                     V0 = m_el / rho0
-                    E = U / V0
+                    E = E_before = U / V0
                     volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
                     dt_reference = math.inf   # the next step's Δt becomes the reference
-            rho = m_el / np.abs(volume)
+            invalid = min_jac if by_corners else volume
+            if erosion_ratio > 0.0:
+                folded = alive & (invalid <= 0.0)
+                if folded.any():
+                    eroded_energy, eroded_mass = _erode(folded, alive, E, E_before, V0, m_el, eroded_energy,
+                                                        eroded_mass)
+            dead = None if alive.all() else ~alive
+            if dead is None:
+                rho = m_el / np.abs(volume)
+            else:
+                # An eroded element's volume may be ≤ 0: the EOS sees it at rest (ρ0, E = 0).
+                rho = np.where(dead, rho0, m_el / np.where(dead, 1.0, np.abs(volume)))
+                invalid = np.where(dead, math.inf, invalid)
             # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
             pressure_and_sound_speed(rho, E / rho0, eos, p, c)
-            invalid = min_jac if by_corners else volume
+            if dead is not None:
+                p[dead], c[dead] = 0.0, 0.0
+                rho[dead] = 0.0      # in the records: no material of the body there any more
+                b[dead], dvdx[dead] = 0.0, 0.0   # a flattened element's gradients are not finite
             if invalid.min() <= 0.0:
                 e_bad = int(np.argmin(invalid))
                 loop.status = "element_inverted"
@@ -275,14 +317,25 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 kinetic, internal = kinetic_energy(M, v_half), weighted_sum(E, V0)
                 energy0 = kinetic + internal if energy0 is None else energy0
                 writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
-                                                hourglass_energy, contact_energy, remap_energy, wall_force))
+                                                hourglass_energy, contact_energy, remap_energy, wall_force,
+                                                eroded_energy, _body(x, alive, nr, nz, conn, m_el)))
                 break
             # Rates, q and hourglass forces from v^n predicted with the last acceleration.
             v_pred = v_half + 0.5 * dt_prev * acc
             rates = strain_rates(v_pred, conn, b, r_c)
-            vol_rate = volume_rate(v_pred, conn, dvdx) / volume
+            vol_rate = volume_rate(v_pred, conn, dvdx) / (volume if dead is None else np.where(dead, 1.0, volume))
+            if erosion_ratio > 0.0 and energy0 is not None:
+                thin = alive & (element_transit_times(length, c, vol_rate, q1, q2) < erosion_ratio * transit0)
+                if thin.any():
+                    eroded_energy, eroded_mass = _erode(thin, alive, E, E_before, V0, m_el, eroded_energy,
+                                                        eroded_mass)
+                    dead = ~alive
+            if dead is not None:
+                p[dead], c[dead], vol_rate[dead], rates[dead] = 0.0, 0.0, 0.0, 0.0
             q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
             hg_coef = hourglass_coefficient(qh, rho, c, r_c, area)
+            if dead is not None:
+                hg_coef[dead] = 0.0
             force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates,
                                            viscosity, hg_coef, node_start, node_elements, node_corners)
             # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
@@ -295,17 +348,26 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             kinetic, internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
             if energy0 is None:
                 energy0 = kinetic + internal + hourglass_energy + contact_energy + remap_energy
+                transit0 = stable_time_step(length, c, vol_rate, q1, q2)
             snap_now = times.snapshot_due(t)
             last = times.finished(t)
             if step % every == 0 or snap_now or last:
                 writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
-                                                hourglass_energy, contact_energy, remap_energy, wall_force))
+                                                hourglass_energy, contact_energy, remap_energy, wall_force,
+                                                eroded_energy, _body(x, alive, nr, nz, conn, m_el)))
             if snap_now:
-                _snapshot(writer, t, x, v_now, p, rho, conn, len(x))
+                _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
                 times.snapshot_taken()
-            if count_unsound(x, v_now, E, rho, p):
-                raise BlowUp(_diagnose(t, x, v_now, E, rho, p, conn))
-            check_energy_drift(kinetic + internal + hourglass_energy + contact_energy + remap_energy, energy0,
+            if (count_unsound(x, v_now, E, rho, p) if dead is None
+                    else count_unsound(x, v_now, E[alive], rho[alive], p[alive])):
+                raise BlowUp(_diagnose(t, x, v_now, E, np.where(alive, rho, 1.0), p, conn))
+            if eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
+                loop.status = "failed"
+                loop.message = (f"eroded mass {eroded_mass / M.sum():.3%} of the total at t = {t:.6g} us (step {step}) "
+                                f"exceeds fem.ale_max_eroded_mass = {case['fem.ale_max_eroded_mass']}")
+                break
+            check_energy_drift(kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy,
+                               energy0,
                                max_energy_error,
                                "fem.max_energy_error", t, lambda: _largest_energy_element(E, rho, p, x, conn))
             if last:
@@ -330,14 +392,18 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             x += dt * v_half
             volume_old = volume
             volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
-            E = energy_update(E, V0, volume_old, volume, p, q, m_el / volume, work, eos)
+            E_before = E
+            E = energy_update(E, V0, volume_old, volume, p, q,
+                              m_el / (volume if dead is None else np.where(dead, 1.0, volume)), work, eos)
+            if dead is not None:
+                E[dead] = 0.0
             t = t_next
             step += 1
             dt_prev = dt
             advance(loop.bar, t, step, dt)
     status, message = loop.status, loop.message
     wall_s = time.perf_counter() - wall_start
-    energy_now = kinetic + internal + hourglass_energy + contact_energy + remap_energy
+    energy_now = kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy
     if status == "complete":
         message = f"reached t_end = {t_end} us in {step} steps"
     extra = {
@@ -351,6 +417,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": rezones, "remeshes": remeshes,
         "grid_final": [nr, nz],
         "remap_energy": remap_energy,
+        "eroded_elements": int((~alive).sum()), "eroded_energy": eroded_energy,
+        "eroded_mass_fraction": eroded_mass / float(M.sum()),
         "mass_total": float(M.sum()),
         "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
         "resolved_case": case.to_dict(),
@@ -387,7 +455,40 @@ def _diagnose(t, x, v, E, rho, p, conn):
     return None
 
 
-def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, remap_energy, wall_force):
+def _erode(which, alive, E, E_before, V0, m_el, eroded_energy, eroded_mass):
+    """Take `which` elements out of the body (in place: alive, E); returns the running
+    eroded internal energy and mass. LS-DYNA erodes a solid whose time step falls below
+    TSMIN the same way (*CONTROL_TERMINATION DTMIN with *CONTROL_TIMESTEP ERODE = 1).
+
+    An element leaves with the energy it had before the last step's update (E_before): the
+    step that flattened or folded it took its volume to (or through) zero, where the
+    closed-form update of a nearly empty volume means nothing (one gave 2 % of the total)."""
+    E[which] = E_before[which]
+    alive[which] = False
+    eroded_energy += float((E[which] * V0[which]).sum())
+    eroded_mass += float(m_el[which].sum())
+    E[which] = 0.0
+    return eroded_energy, eroded_mass
+
+
+def _body(x, alive, nr, nz, conn, m_el):
+    """(largest r, largest z, detached mass fraction) of the body still connected to the
+    axis (SPEC §5 shape measures): the live elements face-connected to an axis element.
+    Eroded elements count as detached; their mass stays on their nodes."""
+    if alive.all():
+        return float(x[:, 0].max()), float(x[:, 1].max()), 0.0
+    labels, _ = ndimage.label(alive.reshape(nr, nz))
+    on_axis = np.unique(labels[0][labels[0] > 0])
+    body = np.isin(labels.ravel(), on_axis)
+    if not body.any():
+        return math.nan, math.nan, 1.0
+    nodes = np.unique(conn[body].ravel())
+    return (float(x[nodes, 0].max()), float(x[nodes, 1].max()),
+            1.0 - float(m_el[body].sum()) / float(m_el.sum()))
+
+
+def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, remap_energy, wall_force,
+                 eroded_energy, body):
     row = {"t": t}
     for pp in probes:
         w, nodes = pp.weights, pp.nodes
@@ -402,17 +503,17 @@ def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact,
     row["energy.hourglass"] = hourglass
     row["energy.contact"] = contact
     row["energy.remap"] = remap_energy
-    row["energy.total"] = kinetic + internal + hourglass + contact + remap_energy
+    row["energy.eroded"] = eroded_energy
+    row["energy.total"] = kinetic + internal + hourglass + contact + remap_energy + eroded_energy
     row["wall.force"] = wall_force
     row["shape.radius"] = float(x[:, 0].max())
     row["shape.height"] = float(x[:, 1].max())
-    # The mesh is one connected body: its extent is the body's (SPEC §5 shape measures).
-    row["shape.radius_body"] = row["shape.radius"]
-    row["shape.height_body"] = row["shape.height"]
+    # Without erosion the mesh is one connected body, and its extent is the body's.
+    row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
     return row
 
 
-def _snapshot(writer, t, x, v, p, rho, conn, n_nodes):
+def _snapshot(writer, t, x, v, p, rho, conn, n_nodes, alive):
     # Element values to nodes by plain averaging, for the point data the contract asks for.
     count = np.bincount(conn.ravel(), minlength=n_nodes).astype(float)
     p_node = np.bincount(conn.ravel(), weights=np.repeat(p, 4), minlength=n_nodes) / count
@@ -420,4 +521,5 @@ def _snapshot(writer, t, x, v, p, rho, conn, n_nodes):
     points = np.column_stack([x, np.zeros(len(x))])
     velocity = np.column_stack([v, np.zeros(len(v))])
     writer.add_snapshot(t, points, {"pressure": p_node, "density": rho_node, "velocity": velocity},
-                        cells=[("quad", conn)], cell_data={"pressure": [p], "density": [rho]})
+                        cells=[("quad", conn)],
+                        cell_data={"pressure": [p], "density": [rho], "eroded": [(~alive).astype(float)]})
