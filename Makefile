@@ -53,9 +53,11 @@ $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 
 # The convergence levels (SPEC §6) over the comparison window: SPH resolutions 2 and 4 (the
 # 90 µs run above is resolution 1), FEM meshes 0.02 and 0.005 cm (the paper mesh, 0.01 cm,
-# runs to its first inverted element below). Resolution 2 runs on to 60 µs, the end of the
-# paper's tangling window (comparisons/tangling.py).
+# runs to its first inverted element below). Resolutions 2 and 4 run on to 60 µs, the end
+# of the paper's tangling window (comparisons/tangling.py; resolution 4 takes about 20
+# minutes on 2 cores).
 SPH_T_END_2 := 60
+SPH_T_END_4 := 60
 $(RUNS)/sph_res%.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
@@ -74,9 +76,9 @@ $(RUNS)/fem_%.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_$* --set fem.element_size=$* --t-end 10.95 $(FEM_ARGS)
 	touch $@
 
-# The ALE mesh reference (SPEC §5 ALE) on the paper mesh, to 90 µs or its end; `make
-# ale-study` adds the 0.02 and 0.005 cm meshes (the report's ALE sections read them when
-# present; about 15 minutes on 2 cores).
+# The ALE mesh reference (SPEC §5 ALE) on the paper mesh, to 90 µs (about 4 minutes on 2
+# cores); `make ale-study` adds the 0.02 and 0.005 cm meshes (the report's ALE sections
+# read them when present; the 0.005 cm mesh takes about 35 minutes).
 $(RUNS)/fem_ale.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@

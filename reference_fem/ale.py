@@ -19,6 +19,11 @@ conserved to round-off; constant fields and linear density or specific energy ar
 exactly, and a uniform velocity stays uniform. The kinetic energy the momentum remap loses is put back as internal energy, in
 proportion to mass; a gain (which cannot be taken back from a cold element) is recorded as
 the remap's energy.
+
+Erosion (run.py `_erode`): an element that the rezone cannot keep thick enough leaves the
+body. Its nodes are then held fixed by the rezone (`smooth_mesh(fixed=...)`), so none of its
+faces sweeps anything and the remap never moves mass into or out of it; its neighbours
+remap at first order, and only the live elements' quality counts.
 """
 from __future__ import annotations
 
