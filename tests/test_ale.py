@@ -143,3 +143,62 @@ def test_smoothing_untangles_interior_and_keeps_the_boundary(meshes):
     assert np.all(smoothed[i == 0, 0] == 0.0) and np.all(smoothed[j == 0, 1] == 0.0)
     surface = (i == NR) | (j == NZ)
     assert np.array_equal(smoothed[surface], distorted[surface])
+
+
+def _eroded_setup():
+    """A distorted grid with a 2×2 block of eroded elements inside it, the fixed nodes the
+    run derives from them (every node of an eroded element), and a state on it."""
+    old = _perturbed(_grid(), 0.5, 0.4)
+    order = grid_order(NR, NZ)
+    alive = np.ones(NR * NZ, dtype=bool)
+    for i, j in ((3, 4), (3, 5), (4, 4), (4, 5)):
+        alive[i * NZ + j] = False
+    fixed = np.zeros(len(old), dtype=bool)
+    fixed[order[~alive].ravel()] = True
+    vol, cen = element_moments(old, NR, NZ)
+    m_el = vol * (2.5 + 3 * cen[:, 0] + 2 * cen[:, 1])
+    v = np.column_stack([0.01 * old[:, 1], -0.01 + 0.02 * old[:, 0]])
+    v[old[:, 0] == 0.0, 0] = 0.0
+    return old, order, alive, fixed, m_el, v
+
+
+def test_eroded_elements_are_left_alone_by_the_rezone_and_the_remap():
+    """Erosion (reference_fem/run.py `_erode`): the smoothing holds the eroded elements'
+    nodes, so none of their faces sweeps anything, and the remap gives them back their
+    mass, energy and momentum unchanged, bit for bit (no flux touches them), while the
+    live elements are remapped conservatively: total mass and axial momentum to 1e-12
+    relative (fluxes between elements only), and K + U − energy.remap to 1e-12."""
+    old, order, alive, fixed, m_el, v = _eroded_setup()
+    new = smooth_mesh(old, NR, NZ, 30, fixed=fixed, alive=alive)
+    assert np.array_equal(new[fixed], old[fixed])
+    assert np.abs(new[~fixed] - old[~fixed]).max() > 1e-3      # the rest did move
+    internal = 1e-3 * m_el
+    internal[~alive] = 0.0                                      # an eroded element holds none
+    nodal = _lumped(old, NR, NZ, m_el)
+    m2, u2, nodal2, v2, e_remap = remap(old, new, NR, NZ, order, m_el, internal, nodal, v,
+                                        old[:, 0] == 0.0, None, alive)
+    assert np.array_equal(m2[~alive], m_el[~alive]) and np.array_equal(u2[~alive], internal[~alive])
+    assert m2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
+    assert nodal2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
+    assert (nodal2 * v2[:, 1]).sum() == pytest.approx((nodal * v[:, 1]).sum(), rel=1e-12)
+    before = 0.5 * (nodal * (v * v).sum(axis=1)).sum() + internal.sum()
+    after = 0.5 * (nodal2 * (v2 * v2).sum(axis=1)).sum() + u2.sum() - e_remap
+    assert after == pytest.approx(before, rel=1e-12)
+
+
+def test_a_folded_eroded_element_does_not_spoil_the_rezone_or_the_remap():
+    """An eroded element may fold (its nodes move with no stress to stop them): the quality
+    the rezone watches counts live elements only, and the remap stays finite and
+    conservative around it (mass to 1e-12)."""
+    old, order, alive, fixed, m_el, v = _eroded_setup()
+    folded = old.copy()
+    k = order[3 * NZ + 4, 2]               # the node shared by the four eroded elements
+    folded[k] = old[order[3 * NZ + 4, 0]] - 0.01   # pulled across its element's far corner
+    assert min_scaled_jacobian(folded, NR, NZ) < 0.0
+    assert min_scaled_jacobian(folded, NR, NZ, alive) > 0.0
+    new = smooth_mesh(folded, NR, NZ, 30, fixed=fixed, alive=alive)
+    m2, u2, nodal2, v2, _ = remap(folded, new, NR, NZ, order, m_el, 1e-3 * m_el * alive, _lumped(old, NR, NZ, m_el),
+                                  v, folded[:, 0] == 0.0, None, alive)
+    assert np.isfinite(v2).all() and np.isfinite(u2).all()
+    assert m2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
+    assert (m2[alive] > 0).all()

@@ -190,3 +190,49 @@ def test_ale_uniaxial_strain_keeps_the_hugoniot_state(tmp_path):
         assert h.loc[window, f"{probe}.p"].mean() == pytest.approx(p_h, rel=0.02)
     e = h["energy.total"].to_numpy()
     assert np.abs(e / e[0] - 1).max() < 0.01
+
+
+def _ale_to_90us(tmp_path, element_size):
+    case = load_case(PAPER, {"fem.mode": "ale", "fem.element_size": element_size})
+    s = run(case, tmp_path / "run", quiet=True)
+    return case, s, read_history(tmp_path / "run")
+
+
+def _check_ale_record_to_90us(case, s, h, run_dir):
+    """What issue-level contract an ALE run to 90 µs must keep: status complete at t_end;
+    energy.total the sum of its parts (the record contract, to round-off) and within 2 % of
+    its start at every row (the ALE acceptance limit); the mass exact to 1e-12 (erosion keeps
+    an eroded element's mass on its nodes, the remap moves mass between elements only); the
+    eroded mass within fem.ale_max_eroded_mass and reported as detached; and an eroded
+    element carries no pressure in the snapshots."""
+    assert s["status"] == "complete", s["message"]
+    assert s["t_reached"] == pytest.approx(case["fem.t_end"], abs=1e-9)
+    parts = sum(h[f"energy.{k}"] for k in ("kinetic", "internal", "hourglass", "contact", "remap", "eroded"))
+    assert np.allclose(h["energy.total"], parts, rtol=1e-12, atol=0)
+    e = h["energy.total"].to_numpy()
+    assert np.abs(e / e[0] - 1).max() < 0.02
+    exact = case.rho0 * np.pi * case.radius**2 * case.height
+    assert s["mass_total"] == pytest.approx(exact, rel=1e-12)
+    assert 0.0 <= s["eroded_mass_fraction"] <= case["fem.ale_max_eroded_mass"]
+    assert h["shape.detached_mass"].iloc[-1] >= s["eroded_mass_fraction"] - 1e-12
+    assert (h["shape.radius_body"] <= h["shape.radius"] + 1e-12).all()
+    import meshio
+    last = meshio.read(sorted((run_dir / "snapshots").glob("*.vtu"))[-1])
+    eroded = last.cell_data["eroded"][0] > 0
+    assert (last.cell_data["pressure"][0][eroded] == 0.0).all()
+
+
+def test_ale_carries_a_coarse_paper_case_to_90us(tmp_path):
+    """The CI form of the ALE acceptance test: the 0.04 cm mesh (114 elements, about 20 s),
+    which erodes part of its sheet, to 90 µs."""
+    case, s, h = _ale_to_90us(tmp_path, 0.04)
+    _check_ale_record_to_90us(case, s, h, tmp_path / "run")
+    assert s["eroded_elements"] > 0       # this mesh does erode: the bookkeeping is exercised
+
+
+@pytest.mark.slow
+def test_ale_carries_the_paper_mesh_to_90us(tmp_path):
+    """Issue acceptance: the paper case on its own mesh (0.01 cm), ALE, to 90 µs with the
+    energy balance within 2 % (about 4 minutes on 2 cores)."""
+    case, s, h = _ale_to_90us(tmp_path, 0.01)
+    _check_ale_record_to_90us(case, s, h, tmp_path / "run")
