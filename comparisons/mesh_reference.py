@@ -26,8 +26,11 @@ def ale_quantities():
     """(label, unit, scale, function of a history) of the ALE convergence study."""
     out = [(f"p8.ur @ {P8_TIME:g} µs", "mm", 10.0, lambda h: value_at(h, "p8.ur", P8_TIME))]
     for t in SHAPE_TIMES:
-        for col in ("shape.radius_body", "shape.height_body"):
+        for col in ("shape.radius_body", "shape.height_body", "shape.radius"):
             out.append((f"{col} @ {t:g} µs", "cm", 1.0, lambda h, c=col, tt=t: value_at(h, c, tt)))
+        # Erosion's share (fem.ale_erosion_dt_ratio): what the body measures leave out.
+        out.append((f"shape.detached_mass @ {t:g} µs", "%", 100.0,
+                    lambda h, tt=t: value_at(h, "shape.detached_mass", tt)))
     return out
 
 
@@ -101,8 +104,17 @@ def section(case, sph, ale_runs, settings, out):
     lines = ["## The mesh reference after the Lagrangian phase (ALE)", "",
              "ALE runs (`fem.mode = \"ale\"`): " + "; ".join(
                  f"{spacing_of(r.summary):g} cm: {r.summary['status']} at {r.summary['t_reached']:.4g} µs, "
-                 f"{r.summary.get('rezones', 0)} rezones, energy error {100 * r.summary['energy_relative_error']:+.2f} %"
+                 f"{r.summary.get('rezones', 0)} rezones, energy error {100 * r.summary['energy_relative_error']:+.2f} %, "
+                 f"{r.summary.get('eroded_elements', 0)} elements eroded "
+                 f"({100 * r.summary.get('eroded_mass_fraction', 0.0):.1f} % of the mass)"
                  for r in ale_runs) + ".", "",
+             "An element whose stable time step falls below `fem.ale_erosion_dt_ratio` "
+             f"(= {case['fem.ale_erosion_dt_ratio']:g}) of the first step's, or that folds between rezones, is "
+             "eroded: it carries no more stress, its mass stays on its nodes and its internal energy is recorded as "
+             "`energy.eroded`. The body measures (`shape.radius_body`, `shape.height_body`) follow the live "
+             "elements still connected to the axis; `shape.detached_mass` is the rest, eroded or cut off. "
+             "Where it is large the mesh reference describes the body, not the spray, and a body measure that "
+             "moves with the erosion ratio is a finding of this numerical choice, not of the model.", "",
              "### Convergence of the ALE reference", ""] + convergence_lines(ale_runs, settings) + [""]
     lines += [f"### Particle 8 over {P8_WINDOW[0]:g}–{P8_WINDOW[1]:g} µs (the span of the paper's FEA)", "",
               f"Sprague–Geers C against the finest ALE mesh ({spacing_of(ref.summary):g} cm):", ""]

@@ -151,7 +151,12 @@ def _load_fem(fem_snapshots):
         mesh = meshio.read(path)
         quads = np.concatenate([np.asarray(b.data) for b in mesh.cells if b.type == "quad"]
                                or [np.zeros((0, 4), dtype=int)])
-        frames.append((float(t), np.asarray(mesh.points)[:, :2], quads, mesh.point_data))
+        eroded = mesh.cell_data.get("eroded")
+        data = dict(mesh.point_data)
+        # Eroded elements (ALE erosion) by quad, drawn apart from the body.
+        data["_eroded"] = (np.concatenate([np.asarray(a) for a in eroded]) > 0 if eroded
+                           else np.zeros(len(quads), dtype=bool))
+        frames.append((float(t), np.asarray(mesh.points)[:, :2], quads, data))
     return frames
 
 
@@ -172,15 +177,21 @@ def _render_fem(fem_frames, out_dir, scalar, reach, top, sph_frames=()):
     for t, rz, quads, data in fem_frames:
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
         nodal = value(data) if all(k in data for k in ("velocity", "pressure")) else None
+        eroded = data["_eroded"]
+        live = quads[~eroded]
         for sign in (1.0, -1.0):
-            polys = rz[quads] * np.array([sign, 1.0])
+            polys = rz[live] * np.array([sign, 1.0])
             coll = PolyCollection(polys, edgecolors="black", linewidths=0.15, cmap="jet")
             if nodal is not None:
-                coll.set_array(nodal[quads].mean(axis=1))
+                coll.set_array(nodal[live].mean(axis=1))
                 coll.set_clim(*clim)
             else:
                 coll.set_facecolor("lightsteelblue")
             ax.add_collection(coll)
+            if eroded.any():
+                ax.add_collection(PolyCollection(rz[quads[eroded]] * np.array([sign, 1.0]), facecolors="0.8",
+                                                 edgecolors="0.6", linewidths=0.15,
+                                                 label="eroded elements" if sign > 0 else None))
         ax.axhline(0.0, color="0.4", lw=1.5)
         ax.axvline(0.0, color="0.5", lw=0.5, ls=":")
         sph_here = [pts for ts, pts, _ in sph_frames if abs(ts - t) <= 1e-6]
@@ -188,6 +199,7 @@ def _render_fem(fem_frames, out_dir, scalar, reach, top, sph_frames=()):
             pts = sph_here[0]
             ax.scatter(np.hypot(pts[:, 0], pts[:, 1]), pts[:, 2], s=0.6, c="black", alpha=0.5, linewidths=0,
                        label="SPH particles (r, z)")
+        if sph_here or eroded.any():
             ax.legend(loc="upper right", fontsize=7, markerscale=8)
         ax.set_xlim(-1.05 * reach, 1.05 * reach)
         ax.set_ylim(-0.03 * top, 1.05 * top)
