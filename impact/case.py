@@ -159,7 +159,7 @@ PARAMETERS: dict[str, Parameter] = {
                                   "0: never (the run stops at the first folded element). Relative to the "
                                   "first step, so the eroded thickness scales with the element size",
                                   lambda x: 0 <= x < 1, "a number in [0, 1)"),
-    "fem.ale_max_eroded_mass": P("dimensionless", 0.5,
+    "fem.ale_max_eroded_mass": P("dimensionless", 0.75,
                                  "ALE: stop as failed when the eroded mass exceeds this fraction of the total",
                                  lambda x: 0 < x <= 1, "a number in (0, 1]"),
     "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", _positive, "an integer >= 1"),

@@ -533,7 +533,8 @@ def balance_kinetic_loss(kinetic_before, nodal_mass, v, m_el, internal, alive=No
     lost = kinetic_before - 0.5 * float((nodal_mass * (v * v).sum(axis=1)).sum())
     if lost >= 0.0:
         share = m_el if alive is None else np.where(alive, m_el, 0.0)
-        return internal + lost * share / share.sum(), 0.0
+        if share.sum() > 0.0:
+            return internal + lost * share / share.sum(), 0.0
     return internal, lost
 
 

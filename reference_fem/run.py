@@ -125,7 +125,7 @@ WALL_TOLERANCE = 1e-12
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
 # (ALE changes element and nodal masses and moves the probes, so they are state too.)
 STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots",
-                "alive")
+                "alive", "E_before")
 STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
                  "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference",
                  "eroded_energy", "eroded_mass", "transit0")
@@ -197,7 +197,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     max_energy_error = case["fem.max_energy_error"]
     if resume:
         st = writer.checkpoint_state
-        x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending, alive = (
+        x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending, alive, E_before = (
             st[k].copy() for k in STATE_ARRAYS)
         times.pending = pending.tolist()
         (t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic,
@@ -214,7 +214,6 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             p, c = np.empty(n_el), np.empty(n_el)
         for pp, k, w in zip(probes, probe_elements, probe_weights):
             pp.move_to(int(k), w, conn)
-        E_before = E
         volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
 
     def state():
@@ -222,7 +221,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         return dict(x=x, v_half=v_half, acc=acc, E=E, m_el=m_el, V0=V0, M=M,
                     probe_elements=np.array([pp.element for pp in probes], dtype=np.int64),
                     probe_weights=np.array([pp.weights for pp in probes]).reshape(len(probes), 4),
-                    pending_snapshots=np.array(times.pending, dtype=float), alive=alive,
+                    pending_snapshots=np.array(times.pending, dtype=float), alive=alive, E_before=E_before,
                     eroded_energy=eroded_energy, eroded_mass=eroded_mass, transit0=transit0,
                     t=t, step=step, dt_prev=dt_prev, dt_reference=dt_reference, hourglass_energy=hourglass_energy,
                     contact_energy=contact_energy, remap_energy=remap_energy, rezones=rezones,
@@ -236,6 +235,12 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             # Stop requests and periodic checkpoints at the top of a step (state whole).
             if energy0 is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
                 break
+            if erosion_ratio > 0.0:
+                # Before a rezone, which must not carry a folded element as a live one.
+                folded = alive & ((min_jac if by_corners else volume) <= 0.0)
+                if folded.any():
+                    eroded_energy, eroded_mass = _erode(folded, alive, E, E_before, V0, m_el, eroded_energy,
+                                                        eroded_mass)
             if ale and step % case["fem.ale_check_every"] == 0 and step > 0 and (
                     dt_prev < case["fem.ale_dt_ratio"] * dt_reference
                     or min_scaled_jacobian(x, nr, nz, alive) < case["fem.ale_min_quality"]):
@@ -288,11 +293,6 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
                     dt_reference = math.inf   # the next step's Δt becomes the reference
             invalid = min_jac if by_corners else volume
-            if erosion_ratio > 0.0:
-                folded = alive & (invalid <= 0.0)
-                if folded.any():
-                    eroded_energy, eroded_mass = _erode(folded, alive, E, E_before, V0, m_el, eroded_energy,
-                                                        eroded_mass)
             dead = None if alive.all() else ~alive
             if dead is None:
                 rho = m_el / np.abs(volume)
@@ -330,6 +330,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                     eroded_energy, eroded_mass = _erode(thin, alive, E, E_before, V0, m_el, eroded_energy,
                                                         eroded_mass)
                     dead = ~alive
+                    rho[dead] = 0.0
             if dead is not None:
                 p[dead], c[dead], vol_rate[dead], rates[dead] = 0.0, 0.0, 0.0, 0.0
             q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
@@ -347,7 +348,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
 
             kinetic, internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
             if energy0 is None:
-                energy0 = kinetic + internal + hourglass_energy + contact_energy + remap_energy
+                energy0 = kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy
                 transit0 = stable_time_step(length, c, vol_rate, q1, q2)
             snap_now = times.snapshot_due(t)
             last = times.finished(t)
@@ -394,7 +395,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
             volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
             E_before = E
             E = energy_update(E, V0, volume_old, volume, p, q,
-                              m_el / (volume if dead is None else np.where(dead, 1.0, volume)), work, eos)
+                              m_el / volume if dead is None else np.where(dead, rho0, m_el / np.where(dead, 1.0, volume)),
+                              work, eos)
             if dead is not None:
                 E[dead] = 0.0
             t = t_next
@@ -493,8 +495,11 @@ def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact,
     for pp in probes:
         w, nodes = pp.weights, pp.nodes
         r_now = float((w * x[nodes, 0]).sum())
-        row[f"{pp.name}.p"] = p[pp.element]
-        row[f"{pp.name}.rho"] = rho[pp.element]
+        # An eroded element carries no pressure and holds no body: its probe's p and ρ are
+        # undefined (its motion, from the nodes, goes on).
+        gone = rho[pp.element] == 0.0
+        row[f"{pp.name}.p"] = math.nan if gone else p[pp.element]
+        row[f"{pp.name}.rho"] = math.nan if gone else rho[pp.element]
         row[f"{pp.name}.ur"] = r_now - pp.r0
         row[f"{pp.name}.vr"] = float((w * v[nodes, 0]).sum())
         row[f"{pp.name}.vz"] = float((w * v[nodes, 1]).sum())

@@ -166,8 +166,18 @@ def _same_records(a: Path, b: Path):
         assert filecmp.cmp(a / "snapshots" / name, b / "snapshots" / name, shallow=False), name
 
 
-@pytest.mark.parametrize("solver, signum", [("sph", signal.SIGINT), ("fem", signal.SIGTERM)])
-def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatch, solver, signum):
+# The ALE case erodes from step 449 (a transit-time ratio of 0.3 on the 0.04 cm mesh), so the
+# resumed run carries eroded elements, their fixed nodes and E_before across the checkpoint.
+ALE_ERODING = {"fem.mode": "ale", "fem.element_size": 0.04, "fem.ale_erosion_dt_ratio": 0.3, "fem.t_end": 40.0,
+               "fem.snapshots": [0.0, 15.0, 30.0]}
+
+
+@pytest.mark.parametrize("solver, signum, overrides, step_cut", [
+    ("sph", signal.SIGINT, {"sph.t_end": 2.0, "sph.snapshots": [0.0, 0.7, 1.5]}, 57),
+    ("fem", signal.SIGTERM, {"fem.t_end": 2.0, "fem.snapshots": [0.0, 0.7, 1.5]}, 57),
+    ("fem", signal.SIGTERM, ALE_ERODING, 600)], ids=["sph", "fem", "fem-ale-eroding"])
+def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatch, solver, signum, overrides,
+                                                            step_cut):
     """SPEC §10: a signal ends the run "interrupted" with a checkpoint; `--resume` continues
     it, and history.csv and every snapshot equal those of a run never interrupted, byte for
     byte (same machine and threads: the state, the neighbour list and the order of every
@@ -176,19 +186,23 @@ def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatc
         import sph.run as module
     else:
         import reference_fem.run as module
-    case = load_case(PAPER, {f"{solver}.t_end": 2.0, f"{solver}.snapshots": [0.0, 0.7, 1.5]})
-    module.run(case, tmp_path / "straight", quiet=True)
+    case = load_case(PAPER, overrides)
+    straight = module.run(case, tmp_path / "straight", quiet=True)
+    if overrides is ALE_ERODING:
+        assert straight["eroded_elements"] > 0
 
-    _signal_at_step(monkeypatch, module, 57, signum)
+    _signal_at_step(monkeypatch, module, step_cut, signum)
     s = module.run(case, tmp_path / "cut", quiet=True, checkpoint_every=20)
     assert s["status"] == "interrupted" and s["signal"] == signal.Signals(signum).name
     assert read_summary(tmp_path / "cut")["checkpoint"] == "checkpoint.npz"
     # `advance` reports the step just begun; the request is served at its top.
-    assert int(read_checkpoint(tmp_path / "cut")["step"]) == 57
+    assert int(read_checkpoint(tmp_path / "cut")["step"]) == step_cut
+    if overrides is ALE_ERODING:
+        assert not read_checkpoint(tmp_path / "cut")["alive"].all()    # erosion is part of the state
     monkeypatch.undo()
 
     resumed = module.run(case, tmp_path / "cut", quiet=True, resume=True)
-    assert resumed["status"] == "complete" and resumed["resumed_from_step"] == 57
+    assert resumed["status"] == "complete" and resumed["resumed_from_step"] == step_cut
     assert not (tmp_path / "cut" / "checkpoint.npz").exists()
     _same_records(tmp_path / "straight", tmp_path / "cut")
 
