@@ -1,0 +1,247 @@
+"""The report's "mesh versus particle" section from a study (studies/; reads its study.csv,
+the table of its run records, and study.json): each method's convergence of the first
+metric, what it costs to reach it within 5 % and 1 % of the extrapolates, where each method
+fails, and how its cost grows with resolution; three figures.
+
+Errors are measured against a Richardson extrapolate (comparisons/convergence.py) of the
+method's own levels and of the other method's, over the study's default group: the runs
+whose non-resolution factors are at their first level.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .convergence import convergence
+
+RESOLUTION_KEYS = ("sph.resolution", "sph.spacing", "fem.element_size", "fem.refine")
+METHOD = {"sph": "SPH", "fem": "FEM"}
+TOLERANCES = (0.05, 0.01)
+USABLE = ("complete", "element_inverted")
+
+
+def load(study_dir):
+    study_dir = Path(study_dir)
+    meta = json.loads((study_dir / "study.json").read_text())
+    df = pd.read_csv(study_dir / "study.csv", dtype={k: str for k in meta["factors"]}, keep_default_na=False,
+                     na_values={c: ["", "nan"] for c in ("spacing_cm", "cpu_s", "wall_s", *meta["metrics"])})
+    return df, meta
+
+
+def default_group(df, meta):
+    """Rows whose non-resolution factors sit at their first level (or do not apply)."""
+    mask = np.ones(len(df), dtype=bool)
+    for key, levels in meta["factors"].items():
+        if key in RESOLUTION_KEYS:
+            continue
+        col = df[key].astype(str)
+        mask &= (col == str(levels[0])) | (col == "")
+    return df[mask]
+
+
+def method_levels(group, solver, metric):
+    """(spacings, values, cpu seconds) of a method's usable runs with the metric, coarse to fine."""
+    g = group[(group["solver"] == solver) & group["status"].isin(USABLE)]
+    g = g[np.isfinite(g[metric].astype(float)) & np.isfinite(g["spacing_cm"].astype(float))]
+    g = g.sort_values("spacing_cm", ascending=False)
+    return g["spacing_cm"].astype(float).to_numpy(), g[metric].astype(float).to_numpy(), g["cpu_s"].astype(float).to_numpy()
+
+
+def conv_of(group, solver, metric, settings):
+    h, v, _ = method_levels(group, solver, metric)
+    if len(set(h)) < 2:
+        return None
+    return convergence(list(h), list(v), settings["assumed_order"], tuple(settings["order_bounds"]))
+
+
+def cost_exponent(h, cpu):
+    """k in cpu ∝ h^−k, least squares in log–log over distinct spacings (None below two)."""
+    ok = np.isfinite(cpu) & (cpu > 0)
+    if len(set(h[ok])) < 2:
+        return None
+    return float(np.polyfit(np.log(1.0 / h[ok]), np.log(cpu[ok]), 1)[0])
+
+
+def cost_to(h, v, cpu, reference, tol, order, k):
+    """CPU seconds of the cheapest run within tol of `reference`, or a prediction from the
+    finest run by error ∝ h^order and cost ∝ h^−k; (seconds, how)."""
+    if not np.isfinite(reference) or reference == 0.0:
+        return math.nan, "no reference"
+    err = np.abs(v / reference - 1.0)
+    within = err <= tol
+    if within.any():
+        i = int(np.argmin(np.where(within, cpu, np.inf)))
+        return float(cpu[i]), f"run at {h[i]:.4g} cm (error {100 * err[i]:.2f} %)"
+    f = int(np.argmin(h))
+    if order is None or k is None or k <= 0 or not np.isfinite(cpu[f]) or err[f] == 0:
+        return math.nan, f"not reached (best {100 * err.min():.2f} %)"
+    h_need = h[f] * (tol / err[f]) ** (1.0 / order)
+    return float(cpu[f] * (h[f] / h_need) ** k), (f"predicted at {h_need:.3g} cm (finest run {h[f]:.4g} cm is "
+                                                   f"{100 * err[f]:.2f} % off; error ∝ h^{order:.2f}, cost ∝ h^−{k:.2f})")
+
+
+def _figures(df, group, meta, convs, out):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    metrics = meta["metrics"]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 4), squeeze=False)
+    for ax, metric in zip(axes[0], metrics):
+        for solver in meta["solvers"]:
+            conv = convs.get((solver, metric))
+            if conv is None:
+                continue
+            h = np.array(conv.spacings)
+            err = np.abs(np.array(conv.values) - conv.extrapolate)
+            order = "—" if conv.order is None else f"{conv.order:.2f}"
+            ax.loglog(h, np.maximum(err, 1e-300), "o-", label=f"{METHOD[solver]} (observed order {order})")
+        ax.set_xlabel("spacing (cm)")
+        ax.set_ylabel(f"|{metric} − extrapolate|")
+        ax.set_title(f"convergence of {metric}")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append((out / "study_convergence.png", "Study: each metric's distance from its method's Richardson "
+                  "extrapolate against spacing (log–log), with the observed order"))
+    fig.savefig(paths[-1][0], dpi=120)
+    plt.close(fig)
+
+    metric = metrics[0]
+    labels, values = [], []
+    for key, levels in meta["factors"].items():
+        if key in RESOLUTION_KEYS or len(levels) < 2:
+            continue
+        for solver in meta["solvers"]:
+            if key.split(".")[0] in ("sph", "fem") and key.split(".")[0] != solver:
+                continue
+            rows = df[(df["solver"] == solver) & df["status"].isin(USABLE)]
+            for other, lv in meta["factors"].items():
+                if other != key and other not in RESOLUTION_KEYS:
+                    rows = rows[(rows[other].astype(str) == str(lv[0])) | (rows[other].astype(str) == "")]
+            if rows.empty:
+                continue
+            finest = rows["spacing_cm"].astype(float).min()
+            rows = rows[rows["spacing_cm"].astype(float) == finest]
+            first = rows[rows[key].astype(str) == str(levels[0])][metric].astype(float)
+            last = rows[rows[key].astype(str) == str(levels[-1])][metric].astype(float)
+            if first.empty or last.empty or first.iloc[0] == 0:
+                continue
+            labels.append(f"{METHOD[solver]}: {key}\n{levels[0]} → {levels[-1]}")
+            values.append(100.0 * (last.iloc[0] / first.iloc[0] - 1.0))
+    fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(labels) + 2), 4))
+    ax.bar(range(len(values)), values, color="tab:blue")
+    ax.set_xticks(range(len(values)), labels, fontsize=7)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_ylabel(f"change of {metric} (%)")
+    ax.set_title("sensitivity: each factor from its first to its last level (finest spacing)")
+    fig.tight_layout()
+    paths.append((out / "study_sensitivity.png", f"Study: the change of {metric} from each factor's first to its "
+                  "last level, the others at their first, at each method's finest spacing"))
+    fig.savefig(paths[-1][0], dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), squeeze=False)
+    for ax, against in zip(axes[0], ("own", "other")):
+        points = []
+        for solver in meta["solvers"]:
+            ref_solver = solver if against == "own" else next((s for s in meta["solvers"] if s != solver), None)
+            conv = convs.get((ref_solver, metric)) if ref_solver else None
+            h, v, cpu = method_levels(group, solver, metric)
+            if conv is None or len(v) == 0:
+                continue
+            err = np.abs(v / conv.extrapolate - 1.0)
+            ax.loglog(cpu, np.maximum(err, 1e-6), "o", label=METHOD[solver])
+            points += list(zip(cpu, err))
+        points = sorted(p for p in points if np.isfinite(p[0]))
+        front, best = [], math.inf
+        for c, e in points:
+            if e < best:
+                front.append((c, e))
+                best = e
+        if front:
+            ax.step(*zip(*front), where="post", color="k", lw=0.8, label="Pareto front")
+        for tol in TOLERANCES:
+            ax.axhline(tol, color="0.6", lw=0.5, ls=":")
+        ax.set_xlabel("CPU seconds")
+        ax.set_ylabel(f"relative error of {metric}")
+        ax.set_title("against each method's own extrapolate" if against == "own"
+                     else "against the other method's extrapolate")
+        if points:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append((out / "study_tradeoff.png", "Study: the trade-off, each run's error against its CPU seconds, "
+                  "with the Pareto front"))
+    fig.savefig(paths[-1][0], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def section(study_dir, settings, out):
+    """Markdown lines and [(figure, caption)] of the study's mesh-versus-particle section."""
+    df, meta = load(study_dir)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    group = default_group(df, meta)
+    metric = meta["metrics"][0]
+    t_metric = (f"{meta['metric_time_us']:g} µs" if meta.get("metric_time_us") is not None
+                else (meta.get("t_end") or "each run's end"))
+    convs = {(s, m): conv_of(group, s, m, settings) for s in meta["solvers"] for m in meta["metrics"]}
+    counts = df["status"].value_counts().to_dict()
+    lines = [f"## Mesh versus particle (study `{meta['name']}`)", "",
+             f"{len(df)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())}); every run is a row of "
+             f"`{Path(study_dir) / 'study.csv'}`. Metrics at {t_metric}; the default group has the "
+             "non-resolution factors at their first levels: "
+             + (", ".join(f"{k} = {v[0]}" for k, v in meta["factors"].items() if k not in RESOLUTION_KEYS) or "all runs")
+             + ".", "",
+             f"### Convergence of {metric}", "",
+             "| method | levels (spacing cm: value) | observed order | extrapolate | GCI | note |", "|---|---|---|---|---|---|"]
+    for solver in meta["solvers"]:
+        conv = convs[(solver, metric)]
+        lines.append(f"| {METHOD[solver]} | " + (" | ".join(conv.cells()) if conv else
+                                                 "fewer than two usable spacings | — | — | — | —") + " |")
+    lines += ["", f"### Cost to reach {metric} within 5 % and 1 %", "",
+              "CPU seconds of the cheapest run within the tolerance of the extrapolate, or the prediction of the "
+              "method's fits where no run is (error ∝ h^order from the convergence, cost ∝ h^−k from the runs).", "",
+              "| method | against | 5 % | 1 % |", "|---|---|---|---|"]
+    exponents = {}
+    for solver in meta["solvers"]:
+        h, v, cpu = method_levels(group, solver, metric)
+        exponents[solver] = cost_exponent(h, cpu)
+        conv_own = convs[(solver, metric)]
+        for against in meta["solvers"]:
+            conv = convs[(against, metric)]
+            if conv is None or len(v) == 0:
+                lines.append(f"| {METHOD[solver]} | {METHOD[against]} extrapolate | — | — |")
+                continue
+            order = conv_own.order_used if conv_own else None
+            cells = []
+            for tol in TOLERANCES:
+                sec, how = cost_to(h, v, cpu, conv.extrapolate, tol, order if against == solver else None,
+                                   exponents[solver])
+                cells.append(f"{sec:.3g} s: {how}" if np.isfinite(sec) else how)
+            lines.append(f"| {METHOD[solver]} | {METHOD[against]} extrapolate ({conv.extrapolate:.4g}) | "
+                         + " | ".join(cells) + " |")
+    lines += ["", "### How cost grows with resolution", "", "| method | fitted k in CPU s ∝ spacing^−k | runs |",
+              "|---|---|---|"]
+    for solver in meta["solvers"]:
+        h, _, cpu = method_levels(group, solver, metric)
+        k = exponents[solver]
+        lines.append(f"| {METHOD[solver]} | {'—' if k is None else f'{k:.2f}'} | "
+                     + "; ".join(f"{a:.4g} cm: {b:.3g} s" for a, b in zip(h, cpu)) + " |")
+    lines += ["", "### Where each method fails", "", "| method | run | spacing (cm) | status | at (µs) | message |",
+              "|---|---|---|---|---|---|"]
+    failures = df[~df["status"].isin(["complete"])]
+    for _, r in failures.iterrows():
+        msg = str(r.get("message", ""))[:160].replace("|", "/")
+        lines.append(f"| {METHOD.get(r['solver'], r['solver'])} | `{r['record']}` | {r.get('spacing_cm', '')} | "
+                     f"{r['status']} | {r.get('t_reached_us', '')} | {msg} |")
+    if failures.empty:
+        lines.append("| — | every run completed | | | | |")
+    lines.append("")
+    return lines, _figures(df, group, meta, convs, out)

@@ -1,0 +1,61 @@
+"""`python -m studies run STUDY.toml --out DIR [--scheduler ADDRESS] [--workers N]` (SPEC §8).
+
+Without --scheduler a LocalCluster of worker processes, one per core (or --workers), runs
+the study on this machine; with it, an existing Dask scheduler does (`dask scheduler`,
+`dask worker`, or dask-jobqueue on a batch system). Writes DIR/runs/<solver>/<run>/ (the
+records), DIR/study.csv, DIR/study.json, DIR/tasks.json, DIR/study.md and its figures.
+
+Exit status: 0 when every run came back (whatever its status), 1 when a run was lost,
+2 for a bad study file.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="run a study and write its table, figures and section")
+    p.add_argument("study", help="study file (TOML)")
+    p.add_argument("--out", required=True, help="study directory (records, study.csv, figures)")
+    p.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    from .spec import StudyError, load_study
+
+    if args.workers is not None and args.workers < 1:
+        print(f"error: --workers has value {args.workers}; allowed: an integer >= 1", file=sys.stderr)
+        return 2
+    try:
+        study = load_study(args.study)
+    except StudyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from . import table
+    from .execute import execute
+
+    out = Path(args.out)
+    start = time.perf_counter()
+    result = execute(study, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet)
+    table.write(study, out, result["tasks"])
+    from comparisons.checks import load_tolerances
+    from comparisons.study_section import section
+
+    lines, figs = section(out, load_tolerances()["convergence"], out / "figures")
+    lines += [f"![{caption}](figures/{path.name})" for path, caption in figs]
+    (out / "study.md").write_text("\n".join(lines) + "\n")
+    lost = [k for k, t in result["tasks"].items() if t.get("outcome") == "lost"]
+    print(f"study {study.name}: {result['ran']} ran, {result['reused']} reused, {len(lost)} lost, "
+          f"{time.perf_counter() - start:.1f} s; wrote {out / 'study.csv'} and {out / 'study.md'}")
+    for k in lost:
+        print(f"  lost: {k}: {result['tasks'][k]['error']}", file=sys.stderr)
+    return 1 if lost else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

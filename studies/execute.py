@@ -1,0 +1,135 @@
+"""Run a study on Dask distributed (SPEC §8): plan what is stale, submit one task per run,
+write each record under OUT/runs/<solver>/<run id>/ as it comes back, then the table.
+
+Caching: a record with the same case hash and code version is reused when it ended
+(complete, failed, element_inverted) and resumed when it was interrupted; anything else runs
+again. A task whose worker dies is retried by Dask; a run that still does not come back is
+marked "lost" in the table, and the others go on.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from impact.records import RecordError, code_version, read_summary
+
+from .spec import Study
+from .worker import pack, run_solver, unpack
+
+ENDED = {"complete", "failed", "element_inverted"}
+
+
+def record_dir(out: Path, spec) -> Path:
+    return out / "runs" / spec.solver / spec.run_id
+
+
+def plan(study: Study, out: Path):
+    """[(spec, action, reason)] with action in run | resume | reuse."""
+    version = code_version()
+    out_plan = []
+    for spec in study.runs():
+        rec = record_dir(out, spec)
+        want = study.case_of(spec).hash(spec.solver)
+        try:
+            s = read_summary(rec)
+        except (RecordError, OSError, ValueError):
+            out_plan.append((spec, "run", "no record"))
+            continue
+        if s.get("case_hash") != want:
+            out_plan.append((spec, "run", "case changed"))
+        elif s.get("code_version") != version or version == "unknown":
+            # (A "-dirty" version is compared as a string: edit the code between two runs of a
+            # study in a dirty tree and its records are reused; commit, and they are not.)
+            out_plan.append((spec, "run", f"code {s.get('code_version')} → {version}"))
+        elif s.get("status") in ENDED:
+            out_plan.append((spec, "reuse", s["status"]))
+        elif s.get("status") == "interrupted" and (rec / "checkpoint.npz").exists():
+            out_plan.append((spec, "resume", "interrupted"))
+        else:
+            out_plan.append((spec, "run", f"status {s.get('status')}"))
+    return out_plan
+
+
+def _cluster(scheduler, workers):
+    """A client on the given scheduler, or on a LocalCluster of worker processes (one thread
+    each) sized to the machine's cores."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = workers or cores
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                           silence_logs=40)
+    return Client(cluster), cluster
+
+
+def _write_record(blob: bytes, rec: Path):
+    """Replace rec by the record in blob: unpacked beside it, then renamed over it."""
+    tmp = rec.with_name(rec.name + ".incoming")
+    shutil.rmtree(tmp, ignore_errors=True)
+    unpack(blob, tmp)
+    old = rec.with_name(rec.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if rec.exists():
+        rec.rename(old)
+    tmp.rename(rec)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dict:
+    """Run what the plan says; returns {run_id: task outcome} and writes OUT/tasks.json."""
+    from distributed import as_completed
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    steps = plan(study, out)
+    tasks_path = out / "tasks.json"
+    tasks = json.loads(tasks_path.read_text()) if tasks_path.exists() else {}
+    todo = [(spec, action) for spec, action, _ in steps if action != "reuse"]
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr))
+    say(f"study {study.name}: {len(steps)} runs, {len(steps) - len(todo)} reused, "
+        f"{sum(a == 'resume' for _, a in todo)} to resume, {sum(a == 'run' for _, a in todo)} to run")
+    start = time.perf_counter()
+    if todo:
+        client, cluster = _cluster(scheduler, workers)
+        try:
+            say(f"dashboard: {client.dashboard_link}")
+            futures = {}
+            for spec, action in todo:
+                rec = record_dir(out, spec)
+                blob = pack(rec) if action == "resume" else None
+                fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
+                                    key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False, retries=1)
+                futures[fut] = spec
+            bar = None
+            if not quiet:
+                from tqdm import tqdm
+                bar = tqdm(total=len(futures), desc="runs", unit="run", file=sys.stderr)
+            for fut in as_completed(futures):
+                spec = futures[fut]
+                key = f"{spec.solver}/{spec.run_id}"
+                try:
+                    res = fut.result()
+                except Exception as exc:   # KilledWorker after the retries, a lost connection…
+                    tasks[key] = {"outcome": "lost", "error": f"{type(exc).__name__}: {exc}"}
+                else:
+                    blob = res.pop("record")
+                    if blob is not None:
+                        _write_record(blob, record_dir(out, spec))
+                    tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
+                if bar is not None:
+                    bar.update(1)
+            if bar is not None:
+                bar.close()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    wall = time.perf_counter() - start
+    tasks_path.write_text(json.dumps(tasks, indent=1) + "\n")
+    return {"wall_s": wall, "ran": len(todo), "reused": len(steps) - len(todo), "tasks": tasks}

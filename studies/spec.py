@@ -1,0 +1,178 @@
+"""The study file (TOML) and its expansion into runs.
+
+    base = "../cases/paper.toml"     # relative to the study file
+    solvers = ["sph", "fem"]
+    t_end = "1 us"                   # optional: both solvers' end time
+    metrics = ["p8.ur", "p8.vr"]     # optional: history columns read at metric_time
+    metric_time = "1 us"             # optional: default t_end (or the run's end)
+    [factors]                        # any dotted case key, with its levels
+    "sph.resolution" = [1, 2]
+    "fem.element_size" = ["0.02 cm", "0.01 cm"]
+    "material.pressure_cutoff" = ["0 Mbar", "-1 Mbar"]
+
+Each solver gets the full factorial of the factors that apply to it: `sph.*` keys to the
+SPH, `fem.*` keys to the FEM, all others (the physical model) to both.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import re
+import tomllib
+from pathlib import Path
+
+from impact.case import CaseError, PARAMETERS, load_case, parse_override
+from impact.units import UnitError, to_internal
+
+SOLVERS = ("sph", "fem")
+STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "name"}
+DEFAULT_METRICS = ("p8.ur", "p8.vr")
+
+
+class StudyError(ValueError):
+    """A study file that cannot be run: names the key, the value and what is allowed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of a study: a solver, its factor levels and the case options they make."""
+    solver: str
+    levels: tuple            # ((key, value), ...) in the study's factor order, this solver's factors
+    overrides: tuple         # ((key, value), ...) as `--set` gives them, t_end included
+
+    @property
+    def run_id(self) -> str:
+        """A readable, filesystem-safe directory name, unique within the study."""
+        parts = [f"{k.split('.')[-1]}={v}" for k, v in self.levels]
+        text = "_".join(parts) or "base"
+        safe = re.sub(r"[^A-Za-z0-9=.+-]+", "-", text.replace(" ", ""))[:80]
+        digest = hashlib.sha1(json.dumps(self.levels, default=str).encode()).hexdigest()[:8]
+        return f"{safe}-{digest}"
+
+    def set_args(self):
+        """The solver command's `--set KEY=VALUE` arguments."""
+        out = []
+        for key, value in self.overrides:
+            out += ["--set", f"{key}={toml_literal(value)}"]
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Study:
+    path: Path
+    name: str
+    base: Path
+    base_text: str           # the base case file's text: workers need no shared file system
+    solvers: tuple
+    t_end: str | None
+    metrics: tuple
+    metric_time: float | None
+    factors: tuple           # ((key, (levels...)), ...)
+
+    def runs(self) -> list[RunSpec]:
+        """The full factorial per solver of the factors that apply to it (module docstring)."""
+        out = []
+        for solver in self.solvers:
+            mine = [(k, levels) for k, levels in self.factors if applies(k, solver)]
+            for combo in itertools.product(*[levels for _, levels in mine]):
+                levels = tuple((k, v) for (k, _), v in zip(mine, combo))
+                overrides = levels + (((f"{solver}.t_end", self.t_end),) if self.t_end is not None else ())
+                out.append(RunSpec(solver, levels, overrides))
+        return out
+
+    def case_of(self, spec: RunSpec):
+        """The resolved case a run solves, exactly as its solver's command builds it."""
+        overrides = dict(parse_override(f"{k}={toml_literal(v)}") for k, v in spec.overrides)
+        return load_case(self.base, overrides)
+
+
+def applies(key: str, solver: str) -> bool:
+    section = key.split(".", 1)[0]
+    return section == solver or section not in SOLVERS
+
+
+def toml_literal(value) -> str:
+    """A TOML value's text, so `parse_override` gives the value back."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value) if value == value and value not in (float("inf"), float("-inf")) else (
+            "nan" if value != value else ("inf" if value > 0 else "-inf"))
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
+    raise StudyError(f"value {value!r} cannot be passed to a solver; allowed: a number, string, boolean or list")
+
+
+def load_study(path) -> Study:
+    """Read and check a study file: every run's case is resolved here, so a bad level fails
+    before anything runs (StudyError names the key, the value and what is allowed)."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        raise StudyError(f"study file {str(path)!r} does not exist") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise StudyError(f"study file {str(path)!r} cannot be read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{path}: not valid TOML ({exc})") from None
+    for key in raw:
+        if key not in STUDY_KEYS:
+            raise StudyError(f"{path}: unknown key {key!r}; allowed: {', '.join(sorted(STUDY_KEYS))}")
+    if not isinstance(raw.get("base"), str):
+        raise StudyError(f"{path}: key 'base' has value {raw.get('base')!r}; allowed: a case file path "
+                         "(relative to the study file)")
+    base = (path.parent / raw["base"]).resolve()
+    try:
+        base_text = base.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{path}: key 'base' has value {raw['base']!r}, which cannot be read ({exc})") from None
+    solvers = raw.get("solvers", list(SOLVERS))
+    if not isinstance(solvers, list) or not solvers or any(s not in SOLVERS for s in solvers) \
+            or len(set(solvers)) != len(solvers):
+        raise StudyError(f"{path}: key 'solvers' has value {solvers!r}; allowed: a list of distinct "
+                         f"{' and '.join(map(repr, SOLVERS))}")
+    t_end = raw.get("t_end")
+    if t_end is not None and not isinstance(t_end, (str, int, float)):
+        raise StudyError(f"{path}: key 't_end' has value {t_end!r}; allowed: a time such as \"1 us\"")
+    metrics = raw.get("metrics", list(DEFAULT_METRICS))
+    if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
+        raise StudyError(f"{path}: key 'metrics' has value {metrics!r}; allowed: a list of history columns "
+                         "such as \"p8.ur\"")
+    metric_time = raw.get("metric_time")
+    if metric_time is not None:
+        try:
+            metric_time = to_internal(metric_time, "time")
+        except UnitError as exc:
+            raise StudyError(f"{path}: key 'metric_time' has value {metric_time!r}; {exc}; "
+                             "allowed: a time such as \"1 us\"") from None
+    factors_raw = raw.get("factors", {})
+    if not isinstance(factors_raw, dict):
+        raise StudyError(f"{path}: key 'factors' has value {factors_raw!r}; allowed: a table of dotted case keys")
+    factors = []
+    for key, levels in factors_raw.items():
+        if isinstance(levels, dict):   # a dotted key written unquoted: [factors] sph.resolution = [...]
+            raise StudyError(f"{path}: factor {key!r} is a table; write dotted case keys quoted, "
+                             f"e.g. \"{key}.<name>\" = [levels]")
+        if key not in PARAMETERS:
+            raise StudyError(f"{path}: factor {key!r} is not a case key; allowed: any key of "
+                             "impact/case.py PARAMETERS, e.g. \"sph.resolution\"")
+        if key.endswith(".t_end"):
+            raise StudyError(f"{path}: factor {key!r}: the end time is the study's key 't_end'")
+        if not isinstance(levels, list) or not levels:
+            raise StudyError(f"{path}: factor {key!r} has value {levels!r}; allowed: a non-empty list of levels")
+        factors.append((key, tuple(levels)))
+    if not any(applies(k, s) for k, _ in factors for s in solvers) and factors:
+        raise StudyError(f"{path}: no factor applies to the solvers {solvers!r}")
+    study = Study(path=path, name=str(raw.get("name", path.stem)), base=base, base_text=base_text,
+                  solvers=tuple(solvers), t_end=t_end, metrics=tuple(metrics), metric_time=metric_time,
+                  factors=tuple(factors))
+    for spec in study.runs():
+        try:
+            study.case_of(spec)
+        except CaseError as exc:
+            raise StudyError(f"{path}: the {spec.solver} run with {dict(spec.levels)}: {exc}") from None
+    return study

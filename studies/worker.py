@@ -1,0 +1,76 @@
+"""The task a Dask worker runs: one solver process on a case sent as text, its record sent
+back as bytes, so workers need no shared file system (and no checkout: `jetbench` installed)."""
+from __future__ import annotations
+
+import io
+import os
+import socket
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+MODULES = {"sph": "sph", "fem": "reference_fem"}
+
+
+def pack(directory: Path) -> bytes:
+    """A record directory as gzipped tar bytes (paths relative to it)."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:gz") as tar:
+        tar.add(directory, arcname=".")
+    return buf.getvalue()
+
+
+def unpack(blob: bytes, directory: Path):
+    directory.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(fileobj=io.BytesIO(blob), mode="r:gz") as tar:
+        tar.extractall(directory, filter="data")
+
+
+def core_share() -> int:
+    """This task's share of the host's cores: the cores over the worker threads the
+    scheduler knows on this host (so a host is never oversubscribed), at least 1;
+    JETBENCH_THREADS_PER_RUN overrides it."""
+    if os.environ.get("JETBENCH_THREADS_PER_RUN"):
+        return max(1, int(os.environ["JETBENCH_THREADS_PER_RUN"]))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+        host = worker.address.rsplit(":", 1)[0]
+        info = worker.client.scheduler_info()["workers"] if worker.client else {}
+        threads = sum(w["nthreads"] for addr, w in info.items() if addr.rsplit(":", 1)[0] == host) or worker.state.nthreads
+    except (ImportError, ValueError, AttributeError, KeyError, OSError):
+        threads = 1
+    return max(1, cores // max(1, threads))
+
+
+def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resume_blob: bytes | None = None,
+               threads: int | None = None) -> dict:
+    """Run `python -m <solver> run CASE --out REC ...` in a scratch directory; return its exit
+    code, the end of its stderr, wall and CPU seconds, peak resident memory (MB), the host,
+    and the record as bytes (None if the solver wrote none, e.g. a case error)."""
+    threads = threads or core_share()
+    with tempfile.TemporaryDirectory(prefix="jetbench-task-") as tmp:
+        tmp = Path(tmp)
+        case = tmp / f"{case_name}.toml"
+        case.write_text(case_text, encoding="utf-8")
+        record = tmp / "record"
+        cmd = [sys.executable, "-m", MODULES[solver], "run", str(case), "--out", str(record), "--quiet", *set_args]
+        if resume_blob is not None:
+            unpack(resume_blob, record)
+            cmd.append("--resume")
+        env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
+        start = time.perf_counter()
+        with open(tmp / "stderr", "wb") as err:
+            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=tmp)
+            _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        stderr = (tmp / "stderr").read_bytes().decode(errors="replace")[-2000:]
+        blob = pack(record) if (record / "summary.json").exists() else None
+    return {"returncode": os.waitstatus_to_exitcode(status), "stderr": stderr, "wall_s": wall,
+            "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024.0,
+            "host": socket.gethostname(), "threads": threads, "record": blob}
