@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import sys
-from importlib import resources
 from pathlib import Path
 
 USAGE = ("usage: jetbench run sph|fem CASE --out DIR [options]\n"
@@ -16,9 +15,13 @@ USAGE = ("usage: jetbench run sph|fem CASE --out DIR [options]\n"
 
 
 def bundled_cases() -> dict:
-    """{name: path} of the case files shipped with the package (the checkout's cases/)."""
-    root = resources.files("jetbench.cases")
-    return {p.name[:-5]: Path(str(p)) for p in root.iterdir() if p.name.endswith(".toml")}
+    """{name: path} of the case files shipped with the package: jetbench/cases/ in an
+    installed wheel, the checkout's cases/ in an editable install."""
+    here = Path(__file__).resolve().parent
+    for folder in (here / "cases", here.parent / "cases"):
+        if folder.is_dir():
+            return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+    return {}
 
 
 def resolve_case(text: str) -> str:

@@ -1,0 +1,172 @@
+"""Studies on Dask distributed (studies/, SPEC §8): a declared study runs as real solver
+processes on worker processes, is cached, survives a failing run, and runs through a
+scheduler started apart from it."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from impact.case import load_case
+from impact.records import read_summary
+from studies.spec import StudyError, load_study
+
+from .conftest import PAPER, ROOT
+
+BIN = Path(sys.executable).parent
+
+
+def _study(tmp_path, body, name="study.toml"):
+    path = tmp_path / name
+    path.write_text(f'base = "{PAPER}"\n' + body)
+    return path
+
+
+def _run_study(path, out, *extra):
+    return subprocess.run([sys.executable, "-m", "studies", "run", str(path), "--out", str(out), "--quiet", *extra],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+
+def _table(out):
+    with open(out / "study.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+TWO_BY_TWO = '''solvers = ["sph"]
+t_end = "0.05 us"
+[factors]
+"sph.h_factor" = [1.2, 1.3]
+"material.pressure_cutoff" = ["0 Mbar", "-1 Mbar"]
+'''
+
+
+def test_a_2x2_study_runs_on_a_local_cluster_and_a_second_invocation_runs_nothing(tmp_path):
+    """The full factorial (2 × 2 = 4 SPH runs) on a LocalCluster of two worker processes:
+    one row per run with its factor levels, status and metrics, each record the solver's
+    own for exactly that case (its case hash is the one the case loader gives for those
+    options: the record contract); then the same command again reuses every record
+    (same case hash, same code version) and rewrites none."""
+    study = _study(tmp_path, TWO_BY_TWO)
+    out = tmp_path / "out"
+    first = _run_study(study, out, "--workers", "2")
+    assert first.returncode == 0, first.stderr
+    assert "4 ran, 0 reused, 0 lost" in first.stdout
+    rows = _table(out)
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"complete"}
+    levels = {(r["sph.h_factor"], r["material.pressure_cutoff"]) for r in rows}
+    assert levels == {(h, p) for h in ("1.2", "1.3") for p in ("0 Mbar", "-1 Mbar")}
+    for r in rows:
+        s = read_summary(out / r["record"])
+        case = load_case(PAPER, {"sph.h_factor": float(r["sph.h_factor"]),
+                                 "material.pressure_cutoff": r["material.pressure_cutoff"], "sph.t_end": "0.05 us"})
+        assert s["case_hash"] == case.hash("sph") and s["t_reached"] == pytest.approx(0.05)
+        assert float(r["cpu_s"]) > 0 and float(r["peak_rss_mb"]) > 0
+        assert r["p8.ur"] != "" and r["p8.vr"] != ""
+    assert (out / "study.md").read_text().startswith("## Mesh versus particle")
+    for name in ("study_convergence.png", "study_sensitivity.png", "study_tradeoff.png"):
+        assert (out / "figures" / name).stat().st_size > 0
+    stamps = {r["record"]: (out / r["record"] / "history.csv").stat().st_mtime_ns for r in rows}
+
+    second = _run_study(study, out)
+    assert second.returncode == 0, second.stderr
+    assert "0 ran, 4 reused, 0 lost" in second.stdout
+    assert stamps == {r["record"]: (out / r["record"] / "history.csv").stat().st_mtime_ns for r in _table(out)}
+
+
+def test_a_failing_run_is_recorded_and_the_others_complete(tmp_path):
+    """One level makes the FEM fail (an energy limit no run can keep): its row says
+    "failed" with the solver's diagnosis, and the other run of the study completes."""
+    study = _study(tmp_path, '''solvers = ["fem"]
+t_end = "0.3 us"
+[factors]
+"fem.max_energy_error" = [1e-15, 0.05]
+''')
+    out = tmp_path / "out"
+    res = _run_study(study, out, "--workers", "2")
+    assert res.returncode == 0, res.stderr
+    rows = {r["fem.max_energy_error"]: r for r in _table(out)}
+    assert rows["1e-15"]["status"] == "failed" and "fem.max_energy_error" in rows["1e-15"]["message"]
+    assert rows["0.05"]["status"] == "complete"
+    assert "failed" in (out / "study.md").read_text()      # the "where each method fails" table
+
+
+def test_a_study_runs_through_a_scheduler_and_two_workers_over_tcp(tmp_path):
+    """A Dask scheduler and two workers started as separate processes (`dask scheduler`,
+    `dask worker`), reached with --scheduler tcp://…: the study's runs go to those workers
+    (their records come back to the client; the workers write nothing under --out)."""
+    sched_file = tmp_path / "scheduler.json"
+    env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
+    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sched_file)],
+                              cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for _ in range(300):
+            if sched_file.exists() and sched_file.stat().st_size > 0:
+                break
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://")
+        for k in range(2):
+            work = tmp_path / f"worker{k}"
+            work.mkdir()
+            procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1",
+                                           "--no-dashboard", "--local-directory", str(work)],
+                                          cwd=work, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        study = _study(tmp_path, '''solvers = ["sph", "fem"]
+t_end = "0.05 us"
+[factors]
+"material.pressure_cutoff" = ["0 Mbar", "-1 Mbar"]
+''')
+        out = tmp_path / "out"
+        res = _run_study(study, out, "--scheduler", address)
+        print(res.stdout, res.stderr)
+        assert res.returncode == 0, res.stderr
+        rows = _table(out)
+        assert len(rows) == 4 and {r["status"] for r in rows} == {"complete"}
+        tasks = json.loads((out / "tasks.json").read_text())
+        assert {t["outcome"] for t in tasks.values()} == {"recorded"}
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.mark.parametrize("body, words", [
+    ('solvers = ["sph"]\n[factors]\n"sph.resolutoin" = [1, 2]\n', "'sph.resolutoin' is not a case key"),
+    ('solvers = ["sph", "lbm"]\n', "key 'solvers' has value"),
+    ('solvers = ["sph"]\n[factors]\n"sph.resolution" = [1, -2]\n', "sph.resolution"),
+    ('solvers = ["sph"]\ncolour = "red"\n', "unknown key 'colour'"),
+    ('solvers = ["fem"]\n[factors]\n"fem.t_end" = ["1 us"]\n', "the study's key 't_end'")])
+def test_a_bad_study_file_is_refused_before_anything_runs(tmp_path, body, words):
+    """SPEC §10 for studies: every run's case is resolved before the first is submitted, and
+    an error names the key, the value and what is allowed (exit 2, nothing written)."""
+    path = _study(tmp_path, body)
+    with pytest.raises(StudyError, match=words.replace("(", r"\(")):
+        load_study(path)
+    res = _run_study(path, tmp_path / "out")
+    assert res.returncode == 2 and words.split("'")[0] in res.stderr and not (tmp_path / "out").exists()
+
+
+def test_the_installed_command_runs_a_bundled_case_from_any_directory(tmp_path):
+    """`jetbench run sph paper --out D` outside the checkout: the case is the bundled copy of
+    cases/paper.toml (same case hash as the checkout's file)."""
+    res = subprocess.run([str(BIN / "jetbench"), "run", "sph", "paper", "--out", "D", "--t-end", "0.05", "--quiet"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    s = read_summary(tmp_path / "D")
+    assert s["status"] == "complete"
+    assert s["case_hash"] == load_case(PAPER, {"sph.t_end": 0.05}).hash("sph")
