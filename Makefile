@@ -16,7 +16,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv test test-slow report check bench dissipation-study ale-study clean-runs
+.PHONY: all venv test test-slow report check bench dissipation-study ale-study study clean-runs
 all: report
 
 $(STAMP): pyproject.toml
@@ -126,8 +126,18 @@ COMPARE     := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --sph $(R
                --fem $(RUNS)/fem_0.005 --fem $(RUNS)/fem --fem $(RUNS)/fem_0.02 --ale $(RUNS)/fem_ale \
                $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m)))
 
-$(REPORT)/report.md: $(RUN_STAMPS) $(SENS_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) | $(STAMP)
-	$(PY) -m comparisons report $(COMPARE) --sensitivity $(SENS) --out $(REPORT)
+# The paper study (studies/paper.toml) on Dask distributed: a LocalCluster of one worker per
+# core, or a cluster with STUDY_ARGS="--scheduler tcp://HOST:8786" (README "Studies"). A
+# second `make study` reruns only what changed; the report's mesh-versus-particle section
+# reads its study.csv when it is there.
+PAPER_STUDY := runs/study_paper
+study: $(STAMP)
+	$(PY) -m studies run studies/paper.toml --out $(PAPER_STUDY) $(STUDY_ARGS)
+
+$(REPORT)/report.md: $(RUN_STAMPS) $(SENS_STAMPS) $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) \
+                     $(wildcard $(PAPER_STUDY)/study.csv) | $(STAMP)
+	$(PY) -m comparisons report $(COMPARE) --sensitivity $(SENS) \
+	    $(if $(wildcard $(PAPER_STUDY)/study.csv),--study $(PAPER_STUDY)) --out $(REPORT)
 
 report: $(REPORT)/report.md
 

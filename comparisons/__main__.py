@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from impact.case import CaseError, load_case
 from impact.records import RecordError
@@ -36,6 +37,8 @@ def main(argv=None) -> int:
         if name == "report":
             p.add_argument("--sensitivity", metavar="DIR",
                            help="folder of sensitivity rows, each ROW/sph (and ROW/fem where the model changes)")
+            p.add_argument("--study", metavar="DIR",
+                           help="a study's directory (python -m studies run): adds the mesh-versus-particle section")
     args = parser.parse_args(argv)
     if not args.sph:
         parser.error("at least one --sph record is needed")
@@ -72,7 +75,11 @@ def main(argv=None) -> int:
             except (RecordError, OSError) as exc:
                 print(f"error: sensitivity: {exc}", file=sys.stderr)
                 return 2
-        md, results = build(case, runs, args.out, sensitivity_rows=rows, ale_runs=ale_runs)
+        if args.study and not (Path(args.study) / "study.csv").exists():
+            print(f"error: --study {args.study}: no study.csv there (run `python -m studies run` first)",
+                  file=sys.stderr)
+            return 2
+        md, results = build(case, runs, args.out, sensitivity_rows=rows, ale_runs=ale_runs, study_dir=args.study)
         gates = failing_gates(results)
         print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
         return 0

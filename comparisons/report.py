@@ -92,10 +92,11 @@ def _on_case_mesh(fem_runs, case):
     return min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - size), default=None)
 
 
-def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=()) -> tuple[Path, list]:
+def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
     `ale_runs`: ALE records (comparisons/mesh_reference.py), the mesh reference after the
-    Lagrangian phase."""
+    Lagrangian phase; `study_dir`: a study's directory (studies/), whose study.csv gives the
+    "mesh versus particle" section (comparisons/study_section.py)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
@@ -177,6 +178,12 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=()) -> tuple[Path
     figs.append(conv_fig)
     if sensitivity_rows is not None:
         lines += sensitivity_section(case, main_sph, fem_paper, fem_runs, sensitivity_rows, results, tol, window)
+    if study_dir is not None:
+        from .study_section import section as study_section
+
+        study_lines, study_figs = study_section(study_dir, tol["convergence"], out)
+        lines += study_lines
+        figs += study_figs
     lines += ["## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + ["", "## Figures", ""]
     for path, caption in figs:
         lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]

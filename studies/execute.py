@@ -68,6 +68,14 @@ def _cluster(scheduler, workers):
     return Client(cluster), cluster
 
 
+def _cost_rank(case, solver) -> int:
+    """A priority that starts the most expensive runs first (a shorter makespan): work grows
+    about as resolution⁴ (SPH: particles × steps) and as (1/element size)³ (FEM)."""
+    if solver == "sph":
+        return int(case["sph.resolution"] ** 4)
+    return int((0.01 * case["fem.refine"] / case["fem.element_size"]) ** 3 * 16)
+
+
 def _write_record(blob: bytes, rec: Path):
     """Replace rec by the record in blob: unpacked beside it, then renamed over it."""
     tmp = rec.with_name(rec.name + ".incoming")
@@ -104,7 +112,8 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dic
                 rec = record_dir(out, spec)
                 blob = pack(rec) if action == "resume" else None
                 fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
-                                    key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False, retries=1)
+                                    key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False, retries=1,
+                                    priority=_cost_rank(study.case_of(spec), spec.solver))
                 futures[fut] = spec
             bar = None
             if not quiet:
