@@ -53,11 +53,11 @@ $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 
 # The convergence levels (SPEC §6) over the comparison window: SPH resolutions 2 and 4 (the
 # 90 µs run above is resolution 1), FEM meshes 0.02 and 0.005 cm (the paper mesh, 0.01 cm,
-# runs to its first inverted element below). Resolutions 2 and 4 run on to 60 µs, the end
-# of the paper's tangling window (comparisons/tangling.py; resolution 4 takes about 20
-# minutes on 2 cores).
+# runs to its first inverted element below). Resolution 2 runs on to 60 µs, the end of the
+# paper's tangling window (comparisons/tangling.py); `make SPH_T_END_4=60 report` takes
+# resolution 4 there too (20 to 50 minutes on 2 cores).
 SPH_T_END_2 := 60
-SPH_T_END_4 := 60
+
 $(RUNS)/sph_res%.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@

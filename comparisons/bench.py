@@ -25,9 +25,11 @@ SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
             ("sph res 2", ["--resolution", "2", "--t-end", "2"]),
             ("sph res 4", ["--resolution", "4", "--t-end", "0.5"]),
             ("sph paper 90us", ["--resolution", "1"])]
-# The FEM runs go to fem.t_end (30 µs) or, as they do, to their first inverted element.
+# The Lagrangian FEM runs go to fem.t_end or, as they do, to their first inverted element;
+# the ALE run to 90 µs.
 FEM_RUNS = [("fem 0.01 cm", []),
-            ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025"])]
+            ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025"]),
+            ("fem ale 0.01 cm 90us", ["--set", "fem.mode=ale"])]
 
 
 def _run(module, args, out, cache_dir):
@@ -107,6 +109,10 @@ def _targets(rows, per_particle):
         out.append(("SPH particle-steps/s at >= 90k particles", rate, 1e6, rate >= 1e6))
     if per_particle is not None:
         out.append(("SPH bytes per particle", per_particle, 1024.0, per_particle <= 1024.0))
+    if "fem ale 0.01 cm 90us" in by:   # SPEC §9: the ALE paper mesh to 90 µs in a minute
+        r = by["fem ale 0.01 cm 90us"]
+        out.append((f"ALE paper mesh to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 60.0,
+                    r["wall_s"] <= 60.0 and r["t_reached_us"] >= 90.0 - 1e-9))
     for run, limit in (("fem 0.01 cm", 20.0), ("fem 0.0025 cm", 120.0)):
         if run in by:
             r = by[run]
