@@ -50,8 +50,12 @@ def main(argv=None) -> int:
     lines += [f"![{caption}](figures/{path.name})" for path, caption in figs]
     (out / "study.md").write_text("\n".join(lines) + "\n")
     lost = [k for k, t in result["tasks"].items() if t.get("outcome") == "lost"]
+    retried = [k for k, t in result["tasks"].items() if t.get("worker_deaths", 0) > 0 and t.get("outcome") != "lost"]
     print(f"study {study.name}: {result['ran']} ran, {result['reused']} reused, {len(lost)} lost, "
-          f"{time.perf_counter() - start:.1f} s; wrote {out / 'study.csv'} and {out / 'study.md'}")
+          f"{len(retried)} retried after a worker died, {time.perf_counter() - start:.1f} s; "
+          f"wrote {out / 'study.csv'} and {out / 'study.md'}")
+    for k in retried:
+        print(f"  retried: {k} ({result['tasks'][k]['worker_deaths']} worker(s) died under it)", file=sys.stderr)
     for k in lost:
         print(f"  lost: {k}: {result['tasks'][k]['error']}", file=sys.stderr)
     return 1 if lost else 0

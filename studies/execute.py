@@ -68,6 +68,11 @@ def _cluster(scheduler, workers):
     return Client(cluster), cluster
 
 
+def _worker_deaths(keys, dask_scheduler=None):
+    """On the scheduler: {key: workers that died while running it} for the keys it holds."""
+    return {k: int(dask_scheduler.tasks[k].suspicious) for k in keys if k in dask_scheduler.tasks}
+
+
 def _cost_rank(case, solver) -> int:
     """A priority that starts the most expensive runs first (a shorter makespan): work grows
     about as resolution⁴ (SPH: particles × steps) and as (1/element size)³ (FEM)."""
@@ -135,6 +140,16 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dic
                     bar.update(1)
             if bar is not None:
                 bar.close()
+            # How many workers died under each task (the scheduler's count): 1 or more means
+            # Dask ran it again elsewhere.
+            keys = {f.key: f"{spec.solver}/{spec.run_id}" for f, spec in futures.items()}
+            try:
+                deaths = client.run_on_scheduler(_worker_deaths, list(keys))
+            except Exception:   # an older scheduler without the count: say nothing
+                deaths = {}
+            for k, n in deaths.items():
+                if keys[k] in tasks:
+                    tasks[keys[k]]["worker_deaths"] = n
         finally:
             client.close()
             if cluster is not None:

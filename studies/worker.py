@@ -48,6 +48,18 @@ def core_share() -> int:
     return max(1, cores // max(1, threads))
 
 
+def _die_with_parent():
+    """In the solver process (Linux): be killed when the worker that started it dies, so a
+    killed worker leaves no orphan run behind on the host."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resume_blob: bytes | None = None,
                threads: int | None = None) -> dict:
     """Run `python -m <solver> run CASE --out REC ...` in a scratch directory; return its exit
@@ -66,7 +78,8 @@ def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resu
         env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
         start = time.perf_counter()
         with open(tmp / "stderr", "wb") as err:
-            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=tmp)
+            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=tmp,
+                                    preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
             _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - start
         stderr = (tmp / "stderr").read_bytes().decode(errors="replace")[-2000:]

@@ -3,6 +3,7 @@ processes on worker processes, is cached, survives a failing run, and runs throu
 scheduler started apart from it."""
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -56,7 +57,7 @@ def test_a_2x2_study_runs_on_a_local_cluster_and_a_second_invocation_runs_nothin
     out = tmp_path / "out"
     first = _run_study(study, out, "--workers", "2")
     assert first.returncode == 0, first.stderr
-    assert "4 ran, 0 reused, 0 lost" in first.stdout
+    assert "4 ran, 0 reused, 0 lost, 0 retried" in first.stdout
     rows = _table(out)
     assert len(rows) == 4 and {r["status"] for r in rows} == {"complete"}
     levels = {(r["sph.h_factor"], r["material.pressure_cutoff"]) for r in rows}
@@ -75,7 +76,7 @@ def test_a_2x2_study_runs_on_a_local_cluster_and_a_second_invocation_runs_nothin
 
     second = _run_study(study, out)
     assert second.returncode == 0, second.stderr
-    assert "0 ran, 4 reused, 0 lost" in second.stdout
+    assert "0 ran, 4 reused, 0 lost, 0 retried" in second.stdout
     assert stamps == {r["record"]: (out / r["record"] / "history.csv").stat().st_mtime_ns for r in _table(out)}
 
 
@@ -96,15 +97,15 @@ t_end = "0.3 us"
     assert "failed" in (out / "study.md").read_text()      # the "where each method fails" table
 
 
-def test_a_study_runs_through_a_scheduler_and_two_workers_over_tcp(tmp_path):
-    """A Dask scheduler and two workers started as separate processes (`dask scheduler`,
-    `dask worker`), reached with --scheduler tcp://…: the study's runs go to those workers
-    (their records come back to the client; the workers write nothing under --out)."""
+@contextlib.contextmanager
+def _scheduler_and_two_workers(tmp_path, nanny=True):
+    """A Dask scheduler and two one-thread workers, each its own process over TCP
+    (`dask scheduler`, `dask worker`); yields (address, worker processes)."""
     sched_file = tmp_path / "scheduler.json"
-    env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
     procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
                                "--no-dashboard", "--scheduler-file", str(sched_file)],
-                              cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+                              cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    workers = []
     try:
         for _ in range(300):
             if sched_file.exists() and sched_file.stat().st_size > 0:
@@ -115,13 +116,31 @@ def test_a_study_runs_through_a_scheduler_and_two_workers_over_tcp(tmp_path):
         for k in range(2):
             work = tmp_path / f"worker{k}"
             work.mkdir()
-            procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1",
-                                           "--no-dashboard", "--local-directory", str(work)],
-                                          cwd=work, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            workers.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1",
+                                             "--no-dashboard", "--local-directory", str(work),
+                                             *([] if nanny else ["--no-nanny"])],
+                                            cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs += workers
         from distributed import Client
 
         with Client(address, timeout=30) as client:
             client.wait_for_workers(2, timeout=60)
+        yield address, workers
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_a_study_runs_through_a_scheduler_and_two_workers_over_tcp(tmp_path):
+    """A scheduler and two workers started apart from the study, reached with
+    --scheduler tcp://…: the runs go to those workers and their records come back to the
+    client (the workers write nothing under --out)."""
+    with _scheduler_and_two_workers(tmp_path) as (address, _):
         study = _study(tmp_path, '''solvers = ["sph", "fem"]
 t_end = "0.05 us"
 [factors]
@@ -135,14 +154,40 @@ t_end = "0.05 us"
         assert len(rows) == 4 and {r["status"] for r in rows} == {"complete"}
         tasks = json.loads((out / "tasks.json").read_text())
         assert {t["outcome"] for t in tasks.values()} == {"recorded"}
-    finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+
+
+def test_a_worker_killed_mid_run_loses_only_its_task(tmp_path):
+    """Two FEM runs of a few seconds, one on each of two workers; one worker is killed (SIGKILL)
+    while both run. Dask runs the lost task again on the other worker, so both rows end
+    complete, and the study says which run was retried (tasks.json: worker_deaths)."""
+    from distributed import Client
+
+    with _scheduler_and_two_workers(tmp_path, nanny=False) as (address, workers):
+        study = _study(tmp_path, '''solvers = ["fem"]
+t_end = "4 us"
+[factors]
+"fem.element_size" = ["0.005 cm", "0.0052 cm"]
+''')
+        out = tmp_path / "out"
+        proc = subprocess.Popen([sys.executable, "-m", "studies", "run", str(study), "--out", str(out), "--quiet",
+                                 "--scheduler", address], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        with Client(address, timeout=30) as client:
+            for _ in range(600):   # until each worker runs one task
+                busy = [w for w, keys in client.processing().items() if keys]
+                if len(busy) == 2:
+                    break
+                time.sleep(0.05)
+            assert len(busy) == 2
+        time.sleep(1.0)
+        workers[0].kill()
+        stdout, stderr = proc.communicate(timeout=300)
+        assert proc.returncode == 0, stderr
+        rows = _table(out)
+        assert {r["status"] for r in rows} == {"complete"}
+        tasks = json.loads((out / "tasks.json").read_text())
+        assert sorted(t.get("worker_deaths", 0) for t in tasks.values()) == [0, 1]
+        assert "1 retried after a worker died" in stdout
 
 
 @pytest.mark.parametrize("body, words", [
