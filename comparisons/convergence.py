@@ -96,7 +96,11 @@ def convergence(spacings, values, assumed_order=1.0, order_bounds=(0.5, 2.0)) ->
             note = f"observed order {order:.3g} bounded to {used:g}"
     r = h[1] / h[0]
     extrapolate = f[0] + (f[0] - f[1]) / (r**used - 1.0)
-    gci = safety * abs((f[1] - f[0]) / f[0]) / (r**used - 1.0)
+    if f[0] != 0.0:
+        gci = safety * abs((f[1] - f[0]) / f[0]) / (r**used - 1.0)
+    else:   # a relative uncertainty of zero (a quantity that vanishes on the finest level)
+        gci = 0.0 if f[1] == f[0] else math.inf
+        note = (note + "; " if note else "") + "finest value 0: relative GCI undefined"
     return Convergence(h, f, order, used, extrapolate, gci, note)
 
 
