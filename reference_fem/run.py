@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -131,6 +132,19 @@ STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "co
                  "eroded_energy", "eroded_mass", "transit0")
 
 
+# Below this many elements the kernels run on one thread (`threads_for`). On 2 cores, to
+# 4 µs (element-steps/s, 1 thread : 2 threads): 1800 elements 2.63e6 : 2.46e6, 7200 elements
+# 7.75e6 : 6.36e6, 28,800 elements 8.76e6 : 9.89e6; the records are the same bit for bit.
+FEM_SERIAL_BELOW = 15000
+
+
+def threads_for(n_elements: int) -> int:
+    """The run's Numba threads: one below FEM_SERIAL_BELOW elements, where a parallel region's
+    start and join cost more than its work, else all the process may use (NUMBA_NUM_THREADS).
+    Fixed for the whole run and recorded (`threads`); the results do not depend on it."""
+    return 1 if n_elements < FEM_SERIAL_BELOW else numba.config.NUMBA_NUM_THREADS
+
+
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
         initial_nodes=None, dt_scale: float = 1.0) -> dict:
     """Run the FEM reference on `case`, write the record to `out_dir`; return the summary.
@@ -140,12 +154,21 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     `initial_nodes` replaces the mesh's initial node positions and `dt_scale` multiplies the
     stable time step: both exist to force failures in tests, not for production runs.
     """
+    before = numba.get_num_threads()
+    try:
+        return _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale)
+    finally:
+        numba.set_num_threads(before)
+
+
+def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale):
     wall_start = time.perf_counter()
     check_memory(case, "fem")
     mesh = build_mesh(case)
     conn = mesh.elements
     x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
     n_nodes, n_el = mesh.n_nodes, mesh.n_elements
+    numba.set_num_threads(threads_for(n_el))
     M = mesh.lumped_mass.copy()
     nr, nz = mesh.shape
     ale = case["fem.mode"] == "ale"
@@ -416,6 +439,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         "energy_initial": energy0, "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
+        "threads": numba.get_num_threads(),
         "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": rezones, "remeshes": remeshes,
         "grid_final": [nr, nz],
         "remap_energy": remap_energy,
