@@ -105,7 +105,8 @@ def _figures(df, group, meta, convs, out):
         ax.set_xlabel("spacing (cm)")
         ax.set_ylabel(f"|{metric} − extrapolate|")
         ax.set_title(f"convergence of {metric}")
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append((out / "study_convergence.png", "Study: each metric's distance from its method's Richardson "
                   "extrapolate against spacing (log–log), with the observed order"))
