@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import os
 import subprocess
 import sys
 import time
@@ -214,3 +215,41 @@ def test_the_installed_command_runs_a_bundled_case_from_any_directory(tmp_path):
     s = read_summary(tmp_path / "D")
     assert s["status"] == "complete"
     assert s["case_hash"] == load_case(PAPER, {"sph.t_end": 0.05}).hash("sph")
+
+
+def test_an_interrupted_record_is_resumed_by_the_study(tmp_path, monkeypatch):
+    """A study finds one of its records interrupted (SIGINT at step 30, with its checkpoint)
+    and resumes it instead of starting again: the record travels to the worker, which runs
+    `--resume`, and comes back complete, resumed from that step."""
+    import signal
+
+    import sph.run as module
+
+    from studies.execute import record_dir
+
+    study_path = _study(tmp_path, '''solvers = ["sph"]
+t_end = "0.6 us"
+[factors]
+"material.pressure_cutoff" = ["0 Mbar"]
+''')
+    study = load_study(study_path)
+    (spec,) = study.runs()
+    out = tmp_path / "out"
+    rec = record_dir(out, spec)
+    original = module.advance
+
+    def advance(bar, t, step, dt):
+        if step == 30:
+            os.kill(os.getpid(), signal.SIGINT)
+        original(bar, t, step, dt)
+
+    monkeypatch.setattr(module, "advance", advance)
+    cut = module.run(study.case_of(spec), rec, quiet=True)
+    monkeypatch.undo()
+    assert cut["status"] == "interrupted" and (rec / "checkpoint.npz").exists()
+
+    res = _run_study(study_path, out, "--workers", "1")
+    assert res.returncode == 0, res.stderr
+    s = read_summary(rec)
+    assert s["status"] == "complete" and s["resumed_from_step"] == 30
+    assert [r["status"] for r in _table(out)] == ["complete"]
