@@ -91,6 +91,13 @@ def test_remap_conserves_mass_axial_momentum_and_energy(meshes):
     on_axis = old[:, 0] == 0.0
     v[on_axis, 0] = 0.0
     m2, u2, nodal2, v2, remap_energy = remap(old, new, NR, NZ, order, m_el, internal, nodal, v, on_axis)
+    _assert_conserved(m_el, internal, nodal, v, (m2, u2, nodal2, v2, remap_energy))
+
+
+def _assert_conserved(m_el, internal, nodal, v, remapped):
+    """A remap's totals against the state before it, to 1e-12 relative (fluxes between
+    elements only): element and nodal mass, axial momentum, and K + U − energy.remap."""
+    m2, u2, nodal2, v2, remap_energy = remapped
     assert m2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
     assert nodal2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
     assert (nodal2 * v2[:, 1]).sum() == pytest.approx((nodal * v[:, 1]).sum(), rel=1e-12)
@@ -175,15 +182,10 @@ def test_eroded_elements_are_left_alone_by_the_rezone_and_the_remap():
     internal = 1e-3 * m_el
     internal[~alive] = 0.0                                      # an eroded element holds none
     nodal = _lumped(old, NR, NZ, m_el)
-    m2, u2, nodal2, v2, e_remap = remap(old, new, NR, NZ, order, m_el, internal, nodal, v,
-                                        old[:, 0] == 0.0, None, alive)
+    remapped = remap(old, new, NR, NZ, order, m_el, internal, nodal, v, old[:, 0] == 0.0, None, alive)
+    m2, u2 = remapped[:2]
     assert np.array_equal(m2[~alive], m_el[~alive]) and np.array_equal(u2[~alive], internal[~alive])
-    assert m2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
-    assert nodal2.sum() == pytest.approx(m_el.sum(), rel=1e-12)
-    assert (nodal2 * v2[:, 1]).sum() == pytest.approx((nodal * v[:, 1]).sum(), rel=1e-12)
-    before = 0.5 * (nodal * (v * v).sum(axis=1)).sum() + internal.sum()
-    after = 0.5 * (nodal2 * (v2 * v2).sum(axis=1)).sum() + u2.sum() - e_remap
-    assert after == pytest.approx(before, rel=1e-12)
+    _assert_conserved(m_el, internal, nodal, v, remapped)
 
 
 def test_a_folded_eroded_element_does_not_spoil_the_rezone_or_the_remap():
