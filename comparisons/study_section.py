@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from .convergence import convergence
+from .figures import _save
 
 RESOLUTION_KEYS = ("sph.resolution", "sph.spacing", "fem.element_size", "fem.refine")
 METHOD = {"sph": "SPH", "fem": "FEM"}
@@ -107,11 +108,8 @@ def _figures(df, group, meta, convs, out):
         ax.set_title(f"convergence of {metric}")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append((out / "study_convergence.png", "Study: each metric's distance from its method's Richardson "
-                  "extrapolate against spacing (log–log), with the observed order"))
-    fig.savefig(paths[-1][0], dpi=120)
-    plt.close(fig)
+    paths.append((_save(fig, out / "study_convergence.png"), "Study: each metric's distance from its method's "
+                  "Richardson extrapolate against spacing (log–log), with the observed order"))
 
     metric = metrics[0]
     labels, values = [], []
@@ -141,11 +139,8 @@ def _figures(df, group, meta, convs, out):
     ax.axhline(0, color="k", lw=0.5)
     ax.set_ylabel(f"change of {metric} (%)")
     ax.set_title("sensitivity: each factor from its first to its last level (finest spacing)")
-    fig.tight_layout()
-    paths.append((out / "study_sensitivity.png", f"Study: the change of {metric} from each factor's first to its "
-                  "last level, the others at their first, at each method's finest spacing"))
-    fig.savefig(paths[-1][0], dpi=120)
-    plt.close(fig)
+    paths.append((_save(fig, out / "study_sensitivity.png"), f"Study: the change of {metric} from each factor's "
+                  "first to its last level, the others at their first, at each method's finest spacing"))
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), squeeze=False)
     for ax, against in zip(axes[0], ("own", "other")):
@@ -175,11 +170,8 @@ def _figures(df, group, meta, convs, out):
                      else "against the other method's extrapolate")
         if points:
             ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append((out / "study_tradeoff.png", "Study: the trade-off, each run's error against its CPU seconds, "
-                  "with the Pareto front"))
-    fig.savefig(paths[-1][0], dpi=120)
-    plt.close(fig)
+    paths.append((_save(fig, out / "study_tradeoff.png"), "Study: the trade-off, each run's error against its "
+                  "CPU seconds, with the Pareto front"))
     return paths
 
 
