@@ -15,26 +15,30 @@ from numba import njit, prange
 from impact.eos import gruneisen_linear_form, P_CUT
 
 
+@njit(cache=True, inline="always")
+def _transit_time(length, c, vol_rate, q1, q2):
+    """l/(Q + √(Q² + c²)), Q = Q2·c + Q1²·l·|min(ε̇v, 0)|: one element's transit time with
+    bulk viscosity (SPEC §5); inf when it carries no signal."""
+    signal = q2 * c + q1 * q1 * length * abs(min(vol_rate, 0.0))
+    speed = signal + math.sqrt(signal * signal + c * c)
+    return length / speed if speed > 0.0 else math.inf
+
+
 @njit(cache=True, parallel=True)
 def stable_time_step(length, c, vol_rate, q1, q2):
-    """min_e l/(Q + √(Q² + c²)), Q = Q2·c + Q1²·l·|min(ε̇v, 0)|: the element transit time
-    with bulk viscosity (SPEC §5); inf when no element carries a signal."""
+    """min_e of `_transit_time`: the stable Δt before the Courant factor."""
     dt = math.inf
     for e in prange(length.shape[0]):   # min is exact: parallel equals serial
-        signal = q2 * c[e] + q1 * q1 * length[e] * abs(min(vol_rate[e], 0.0))
-        speed = signal + math.sqrt(signal * signal + c[e] * c[e])
-        dt = min(dt, length[e] / speed if speed > 0.0 else math.inf)
+        dt = min(dt, _transit_time(length[e], c[e], vol_rate[e], q1, q2))
     return dt
 
 
 @njit(cache=True, parallel=True)
 def element_transit_times(length, c, vol_rate, q1, q2):
-    """Each element's term of `stable_time_step` (E,): what ALE erosion compares."""
+    """Each element's `_transit_time` (E,): what ALE erosion compares."""
     out = np.empty(length.shape[0])
     for e in prange(length.shape[0]):
-        signal = q2 * c[e] + q1 * q1 * length[e] * abs(min(vol_rate[e], 0.0))
-        speed = signal + math.sqrt(signal * signal + c[e] * c[e])
-        out[e] = length[e] / speed if speed > 0.0 else math.inf
+        out[e] = _transit_time(length[e], c[e], vol_rate[e], q1, q2)
     return out
 
 
