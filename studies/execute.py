@@ -28,29 +28,30 @@ def record_dir(out: Path, spec) -> Path:
 
 
 def plan(study: Study, out: Path):
-    """[(spec, action, reason)] with action in run | resume | reuse."""
+    """[(spec, action, reason, case)] with action in run | resume | reuse, and the resolved case."""
     version = code_version()
     out_plan = []
     for spec in study.runs():
         rec = record_dir(out, spec)
-        want = study.case_of(spec).hash(spec.solver)
+        case = study.case_of(spec)
+        want = case.hash(spec.solver)
         try:
             s = read_summary(rec)
         except (RecordError, OSError, ValueError):
-            out_plan.append((spec, "run", "no record"))
+            out_plan.append((spec, "run", "no record", case))
             continue
         if s.get("case_hash") != want:
-            out_plan.append((spec, "run", "case changed"))
+            out_plan.append((spec, "run", "case changed", case))
         elif s.get("code_version") != version or version == "unknown":
             # (A "-dirty" version is compared as a string: edit the code between two runs of a
             # study in a dirty tree and its records are reused; commit, and they are not.)
-            out_plan.append((spec, "run", f"code {s.get('code_version')} → {version}"))
+            out_plan.append((spec, "run", f"code {s.get('code_version')} → {version}", case))
         elif s.get("status") in ENDED:
-            out_plan.append((spec, "reuse", s["status"]))
+            out_plan.append((spec, "reuse", s["status"], case))
         elif s.get("status") == "interrupted" and (rec / "checkpoint.npz").exists():
-            out_plan.append((spec, "resume", "interrupted"))
+            out_plan.append((spec, "resume", "interrupted", case))
         else:
-            out_plan.append((spec, "run", f"status {s.get('status')}"))
+            out_plan.append((spec, "run", f"status {s.get('status')}", case))
     return out_plan
 
 
@@ -103,22 +104,22 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dic
     steps = plan(study, out)
     tasks_path = out / "tasks.json"
     tasks = json.loads(tasks_path.read_text()) if tasks_path.exists() else {}
-    todo = [(spec, action) for spec, action, _ in steps if action != "reuse"]
+    todo = [(spec, action, case) for spec, action, _, case in steps if action != "reuse"]
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr))
     say(f"study {study.name}: {len(steps)} runs, {len(steps) - len(todo)} reused, "
-        f"{sum(a == 'resume' for _, a in todo)} to resume, {sum(a == 'run' for _, a in todo)} to run")
+        f"{sum(a == 'resume' for _, a, _ in todo)} to resume, {sum(a == 'run' for _, a, _ in todo)} to run")
     start = time.perf_counter()
     if todo:
         client, cluster = _cluster(scheduler, workers)
         try:
             say(f"dashboard: {client.dashboard_link}")
             futures = {}
-            for spec, action in todo:
+            for spec, action, case in todo:
                 rec = record_dir(out, spec)
                 blob = pack(rec) if action == "resume" else None
                 fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
                                     key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False, retries=1,
-                                    priority=_cost_rank(study.case_of(spec), spec.solver))
+                                    priority=_cost_rank(case, spec.solver))
                 futures[fut] = spec
             bar = None
             if not quiet:
