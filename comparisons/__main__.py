@@ -4,9 +4,14 @@
 declared check with value, limit and PASS/FAIL and exits 1 when a gate fails. Both read
 run records only (SPEC §6, §8). Several SPH resolutions and several FEM meshes make the
 convergence study; the finest of each method is compared with the other. `--ale` adds ALE
-records (fem.mode = "ale"), the mesh reference after the Lagrangian phase. `report
---sensitivity DIR` adds the sensitivity table from a folder of rows (comparisons/sensitivity.py).
-Records of different physical models are refused (exit 2).
+records (fem.mode = "ale"), the mesh reference after the Lagrangian phase.
+
+`--study DIR` (a study's directory, `python -m studies run`): the convergence levels, the
+runs the checks judge and the sensitivity rows are then the study's records, read through
+its study.csv (comparisons/study_section.py: records), and `--sph`/`--fem` give the long
+runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, the phases and the ALE
+section). Without it, the `--sph`/`--fem` runs are the levels too. Records of different
+physical models are refused (exit 2).
 """
 from __future__ import annotations
 
@@ -34,11 +39,10 @@ def main(argv=None) -> int:
                        help="FEM run record in ALE mode (repeat for several meshes): the mesh reference after "
                             "the Lagrangian phase")
         p.add_argument("--out", help="output directory (report: required)")
-        if name == "report":
-            p.add_argument("--sensitivity", metavar="DIR",
-                           help="folder of sensitivity rows, each ROW/sph (and ROW/fem where the model changes)")
-            p.add_argument("--study", metavar="DIR",
-                           help="a study's directory (python -m studies run): adds the mesh-versus-particle section")
+        p.add_argument("--study", metavar="DIR",
+                       help="a study's directory (python -m studies run): its records are the convergence levels, "
+                            "the checked runs and the sensitivity rows; the report adds its mesh-versus-particle "
+                            "section")
     args = parser.parse_args(argv)
     if not args.sph:
         parser.error("at least one --sph record is needed")
@@ -49,17 +53,33 @@ def main(argv=None) -> int:
     except (CaseError, RecordError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    levels, rows = None, None
+    if args.study:
+        if not (Path(args.study) / "study.csv").exists():
+            print(f"error: --study {args.study}: no study.csv there (run `python -m studies run` first)",
+                  file=sys.stderr)
+            return 2
+        from .study_section import records
+        try:
+            levels, rows = records(args.study, case)
+        except (RecordError, ValueError, OSError, KeyError) as exc:
+            print(f"error: --study {args.study}: {exc}", file=sys.stderr)
+            return 2
+        if not levels:
+            print(f"error: --study {args.study}: no finished run of the case's physical model in its factorial",
+                  file=sys.stderr)
+            return 2
     for flag, group, mode in (("--fem", runs, "lagrangian"), ("--ale", ale_runs, "ale")):
         for run in group:
             if run.method == "fem" and run.summary.get("mode", "lagrangian") != mode:
                 print(f"error: {run.path} is a FEM run in mode {run.summary.get('mode')!r}; {flag} takes {mode} "
                       "records", file=sys.stderr)
                 return 2
-    for run in runs + ale_runs:
+    for run in runs + ale_runs + (levels or []):
         if run.summary["case"] != case.name:
             print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
             return 2
-    problem = one_physical_model(case, args.case, runs + ale_runs)
+    problem = one_physical_model(case, args.case, runs + ale_runs + (levels or []))
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -67,23 +87,12 @@ def main(argv=None) -> int:
         if not args.out:
             parser.error("report needs --out")
         from .report import build
-        rows = None
-        if args.sensitivity:
-            from .sensitivity import load_rows
-            try:
-                rows = load_rows(args.sensitivity)
-            except (RecordError, OSError) as exc:
-                print(f"error: sensitivity: {exc}", file=sys.stderr)
-                return 2
-        if args.study and not (Path(args.study) / "study.csv").exists():
-            print(f"error: --study {args.study}: no study.csv there (run `python -m studies run` first)",
-                  file=sys.stderr)
-            return 2
-        md, results = build(case, runs, args.out, sensitivity_rows=rows, ale_runs=ale_runs, study_dir=args.study)
+        md, results = build(case, runs, args.out, ale_runs=ale_runs, study_dir=args.study, levels=levels,
+                            sensitivity_rows=rows)
         gates = failing_gates(results)
         print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
         return 0
-    results = evaluate(case, runs)
+    results = evaluate(case, levels if levels is not None else runs)
     print(format_table(results))
     gates = failing_gates(results)
     for r in gates:

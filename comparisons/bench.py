@@ -28,6 +28,7 @@ SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
 # The Lagrangian FEM runs go to fem.t_end or, as they do, to their first inverted element;
 # the ALE run to 90 µs.
 FEM_RUNS = [("fem 0.01 cm", []),
+            ("fem 0.005 cm", ["--set", "fem.element_size=0.005"]),
             ("fem 0.0025 cm", ["--set", "fem.element_size=0.0025"]),
             ("fem ale 0.01 cm 90us", ["--set", "fem.mode=ale"])]
 
@@ -97,27 +98,31 @@ def main():
 
 
 def _targets(rows, per_particle):
-    """SPEC §9 targets that these runs measure: (name, value, limit, met)."""
+    """The SPEC §9 targets that these runs measure: (name, value, limit, met)."""
     by = {r["run"]: r for r in rows}
     out = []
     if "sph paper 90us" in by:
         wall = by["sph paper 90us"]["wall_s"]
-        out.append(("SPH paper case to 90 us, wall s", wall, 10.0, wall <= 10.0))
+        out.append(("SPH paper case to 90 us, wall s", wall, 3.0, wall <= 3.0))
     big = [r for r in rows if r.get("particles", 0) >= 90_000]
     if big:
         rate = big[0]["particle_steps_per_s"]
-        out.append(("SPH particle-steps/s at >= 90k particles", rate, 1e6, rate >= 1e6))
+        out.append(("SPH particle-steps/s at >= 90k particles", rate, 2.5e6, rate >= 2.5e6))
+    first_sph = next((r for r in rows if "particles" in r and r["cold_process_s"]), None)
+    if first_sph:
+        cold = first_sph["cold_process_s"]
+        out.append((f"cold start of the first SPH run ({first_sph['run']}, empty JIT cache), process s", cold, 15.0,
+                    cold <= 15.0))
     if per_particle is not None:
         out.append(("SPH bytes per particle", per_particle, 1024.0, per_particle <= 1024.0))
+    for r in rows:   # SPEC §9: at 7k–29k elements
+        if 7_000 <= r.get("elements", 0) <= 29_000 and "ale" not in r["run"]:
+            rate = r["element_steps_per_s"]
+            out.append((f"{r['run']} ({r['elements']} elements) element-steps/s", rate, 1e7, rate >= 1e7))
     if "fem ale 0.01 cm 90us" in by:   # SPEC §9: the ALE paper mesh to 90 µs in a minute
         r = by["fem ale 0.01 cm 90us"]
         out.append((f"ALE paper mesh to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 60.0,
                     r["wall_s"] <= 60.0 and r["t_reached_us"] >= 90.0 - 1e-9))
-    for run, limit in (("fem 0.01 cm", 20.0), ("fem 0.0025 cm", 120.0)):
-        if run in by:
-            r = by[run]
-            out.append((f"{run} to 30 us or its inversion (reached {r['t_reached_us']:.4g} us), wall s",
-                        r["wall_s"], limit, r["wall_s"] <= limit))
     return out
 
 

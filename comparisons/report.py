@@ -64,7 +64,7 @@ def convergence_section(case, sph, fem_runs, tol, out):
     return lines, (path, "Convergence: each quantity's change against spacing, log–log, SPH and FEM")
 
 
-def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, window):
+def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, window, study_dir):
     """Markdown lines of the sensitivity table. A row's verdict is the test of the default's
     resolution-1 agreement checks, with their derived limits (FEM uncertainty + the default
     SPH's change with resolution + the allowance); without them, FEM uncertainty + allowance."""
@@ -74,11 +74,16 @@ def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, windo
     limits = {}
     for column in ("p8.ur", "p8.vr"):
         derived = next((r.limit for r in results if r.id == f"agreement.{column}.paper" and r.limit is not None), None)
-        limits[column] = derived if derived is not None else (
-            fem_uncertainty(fem_runs, column, window, unc["fem"])[0] + unc["methods_allowance"])
+        if derived is None:
+            try:
+                derived = fem_uncertainty(fem_runs, column, window, unc["fem"])[0] + unc["methods_allowance"]
+            except (KeyError, ValueError):   # meshes too short to compare: the declared value
+                derived = unc["fem"] + unc["methods_allowance"]
+        limits[column] = derived
     evaluated = evaluate_rows(case, main_sph, fem, rows, window, limits)
     lines = ["## Sensitivity at the paper's 1472 particles", "",
-             "One factor changed per row from the default case. Each row is compared with a FEM run of its own "
+             f"The one-at-a-time rows of the study `{study_dir}`: one factor changed per row from the default case, "
+             f"over the study's end time. Each row is compared with a FEM run of its own "
              "physical model on the paper mesh (rows that change only a numerical SPH setting share the default's). "
              "\"Agree well\" asks that the Sprague–Geers C of p8's displacement and velocity over "
              f"{window[0]:g}–{window[1]:g} µs are both within the limits of the default's resolution-1 agreement "
@@ -92,17 +97,25 @@ def _on_case_mesh(fem_runs, case):
     return min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - size), default=None)
 
 
-def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None) -> tuple[Path, list]:
+def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
-    `ale_runs`: ALE records (comparisons/mesh_reference.py), the mesh reference after the
-    Lagrangian phase; `study_dir`: a study's directory (studies/), whose study.csv gives the
-    "mesh versus particle" section (comparisons/study_section.py)."""
+
+    `runs`: the long runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, phases,
+    the ALE section); `levels`: the convergence levels, which the checks, Figs. 4 and 5 and
+    the convergence table read (a study's records, comparisons/study_section.py: records;
+    by default `runs`); `sensitivity_rows`: [(name, SPH run, FEM run or None)], the study's
+    one-at-a-time rows; `ale_runs`: ALE records (comparisons/mesh_reference.py), the mesh
+    reference after the Lagrangian phase; `study_dir`: the study's directory, whose
+    study.csv gives the "mesh versus particle" section."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
     window = tuple(tol["window"]["compare"])
-    sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
-    fem_runs = fem_levels(runs)
+    if levels is None:
+        levels = runs
+    long_sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
+    sph = sorted([r for r in levels if r.method == "sph"], key=lambda r: r.resolution)
+    fem_runs = fem_levels(levels)
     fem = fem_runs[0] if fem_runs else None                   # the finest mesh: the reference
     ale_runs = fem_levels(ale_runs)     # finest first
     # Fig. 6, 7 and the phases take the ALE run nearest the case's own mesh,
@@ -111,9 +124,9 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     fem_long = ale_main or (max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None)
     # The sensitivity rows' FEM runs are on the case's own mesh: their default-model twin.
     fem_paper = _on_case_mesh(fem_runs, case)
-    main_sph = sph[0]   # the paper's own resolution when given
+    main_sph = long_sph[0]   # the paper's own resolution when given, over the whole flow
     h_fem = fem.history if fem else None
-    results = evaluate(case, runs, tol)
+    results = evaluate(case, levels, tol)
     figs = []
     figs.append((figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
                  "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"))
@@ -131,7 +144,8 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
                                                    ale_main.history if ale_main else None),
                  "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
                  + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")))
-    figs.append((figures.energy_balance({r.label: r.history for r in runs}, out / "energy_balance.png"),
+    shown = runs + [r for r in levels if all(r is not x for x in runs)]
+    figs.append((figures.energy_balance({r.label: r.history for r in shown}, out / "energy_balance.png"),
                  "Energy balance of every run, relative to the initial total"))
     boundaries, centres, rate = find_phases(main_sph.history)
     ale_boundaries = find_phases(ale_main.history)[0] if ale_main else (None, None, None)
@@ -146,10 +160,15 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
              f"Code version `{code_version()}`. Case `{case.source}`: R = {case.radius} cm, H = {case.height} cm, "
              f"u = {case.velocity * 1e4:g} m/s, ρ0 = {case.rho0} g/cm³; ρ0·Us·u = {case.water_hammer_pressure():.5g} Mbar, "
              f"Us = {case.shock_speed():.5g} cm/µs.", "",
-             "## Runs", "", "| run | record | status | reached | steps | wall |", "|---|---|---|---|---|---|"]
-    for r in runs:
+             "## Runs", "",
+             "The long runs behind the figures of the whole flow"
+             + (f", then the convergence levels of the study `{study_dir}` (read through its study.csv), which the "
+                "checks, Figs. 4 and 5 and the convergence table use" if levels is not runs else "") + ".", "",
+             "| run | record | status | reached | steps | wall | energy error |", "|---|---|---|---|---|---|---|"]
+    for r in shown:
         s = r.summary
-        lines.append(f"| {r.label} | `{r.path}` | {s['status']} | {s['t_reached']:.4g} µs | {s['steps']} | {s['wall_s']:.1f} s |")
+        lines.append(f"| {r.label} | `{r.path}` | {s['status']} | {s['t_reached']:.4g} µs | {s['steps']} | "
+                     f"{s['wall_s']:.1f} s | {100 * s.get('energy_relative_error', float('nan')):+.2f} % |")
         if s["status"] != "complete":
             lines.append(f"|  | {s['message']} | | | | |")
     gates = failing_gates(results)
@@ -170,14 +189,16 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
               f"| neighbouring lines tangle | {fmt(boundaries[1])} | {fmt(ale_boundaries[1])} | 10 µs |",
               f"| new steady flow | {fmt(boundaries[2])} | {fmt(ale_boundaries[2])} | 60 µs |", "",
               ]
-    ale_lines, ale_figs = mesh_reference.section(case, sph, ale_runs, tol["convergence"], out)
+    ale_lines, ale_figs = mesh_reference.section(case, long_sph, ale_runs, tol["convergence"], out)
     lines += ale_lines
     figs += ale_figs
     conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out)
     lines += conv_lines
     figs.append(conv_fig)
-    if sensitivity_rows is not None:
-        lines += sensitivity_section(case, main_sph, fem_paper, fem_runs, sensitivity_rows, results, tol, window)
+    if sensitivity_rows:
+        default_sph = next((r for r in sph if r.resolution == case["sph.resolution"]), sph[0])
+        lines += sensitivity_section(case, default_sph, fem_paper, fem_runs, sensitivity_rows, results, tol, window,
+                                     study_dir)
     if study_dir is not None:
         from .study_section import section as study_section
 

@@ -2,16 +2,15 @@
 default case at the paper's 1472 particles, its effect on p8 and the plateau, and the verdict
 on the paper's "SPH and FEA agree well".
 
-Rows are read from a folder of records, one sub-folder per row holding `sph/` and, where the
-row changes the physical model, `fem/` (a FEM run of that model). A row whose model is the
-default's is compared with the default FEM. The factor a row changes is read off the records:
-the keys whose resolved values differ from the default SPH run's.
+The rows are a study's one-at-a-time rows (studies/, `[one_at_a_time]`; read by
+comparisons/study_section.py: records): each an SPH run and, where the row changes the
+physical model, a FEM run of that model. A row whose model is the default's is compared with
+the default FEM. The factor a row changes is read off the records: the keys whose resolved
+values differ from the default SPH run's.
 """
 from __future__ import annotations
 
-from pathlib import Path
-
-from .checks import agreement, load_run, model_difference, physical_model
+from .checks import agreement, model_difference, physical_model
 from .quantities import cell, quantity_values
 
 # Keys that only say how long or how finely a run records, not what it solves.
@@ -26,17 +25,6 @@ def changed_keys(run, default) -> dict:
     prefix = run.method + "."
     keys = [k for k in b if (not k.startswith(("sph.", "fem.")) or k.startswith(prefix)) and k not in NOT_A_FACTOR]
     return {k: (a.get(k), b[k]) for k in keys if a.get(k) != b[k]}
-
-
-def load_rows(folder):
-    """[(row name, SPH run, FEM run or None)] from the sensitivity folder, sorted by name."""
-    rows = []
-    for sub in sorted(Path(folder).iterdir()):
-        if not (sub / "sph").is_dir():
-            continue
-        fem = load_run(sub / "fem", "fem") if (sub / "fem").is_dir() else None
-        rows.append((sub.name, load_run(sub / "sph", "sph"), fem))
-    return rows
 
 
 def evaluate_rows(case, default_sph, default_fem, rows, window, limits):
@@ -54,8 +42,13 @@ def evaluate_rows(case, default_sph, default_fem, rows, window, limits):
         if reference is None or model_difference(physical_model(sph.summary), physical_model(reference.summary)):
             row.update(C_ur=None, C_vr=None, verdict="no FEM of this model")
         else:
-            c_ur = agreement(sph, reference, "p8.ur", window)["C"]
-            c_vr = agreement(sph, reference, "p8.vr", window)["C"]
+            try:
+                c_ur = agreement(sph, reference, "p8.ur", window)["C"]
+                c_vr = agreement(sph, reference, "p8.vr", window)["C"]
+            except (KeyError, ValueError) as exc:
+                row.update(C_ur=None, C_vr=None, verdict=f"cannot evaluate: {exc}")
+                out.append(row)
+                continue
             agree = c_ur <= limits["p8.ur"] and c_vr <= limits["p8.vr"]
             row.update(C_ur=c_ur, C_vr=c_vr, verdict="agree" if agree else "do not agree")
         out.append(row)

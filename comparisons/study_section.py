@@ -9,6 +9,7 @@ whose non-resolution factors are at their first level.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -26,16 +27,56 @@ USABLE = ("complete", "element_inverted")
 
 
 def load(study_dir):
+    """(study.csv as a frame, study.json). Key columns are read as text, as the study wrote
+    them; a table from before one-at-a-time rows gets an empty `row` column."""
     study_dir = Path(study_dir)
     meta = json.loads((study_dir / "study.json").read_text())
-    df = pd.read_csv(study_dir / "study.csv", dtype={k: str for k in meta["factors"]}, keep_default_na=False,
+    meta.setdefault("one_at_a_time", {})
+    keys = list(meta["factors"]) + [k for changes in meta["one_at_a_time"].values() for k in changes]
+    df = pd.read_csv(study_dir / "study.csv", dtype={k: str for k in keys + ["row"]}, keep_default_na=False,
                      na_values={c: ["", "nan"] for c in ("spacing_cm", "cpu_s", "wall_s", *meta["metrics"])})
+    if "row" not in df:
+        df["row"] = ""
     return df, meta
 
 
+def records(study_dir, case):
+    """The study's records that the report's tables read (SPEC §6): (levels, rows).
+
+    levels: the factorial's finished runs of the case's physical model (its default group
+    when the study varies a model key), one per method and spacing: the convergence levels
+    and the runs the checks judge. rows: [(row name, SPH run, FEM run or None)], the
+    one-at-a-time rows (the sensitivity table). Raises ValueError naming what is missing."""
+    from .checks import load_run, model_difference, physical_model
+
+    df, meta = load(study_dir)
+    model = physical_model({"resolved_case": case.to_dict()})
+    levels, seen = [], {}
+    for _, r in df[(df["row"] == "") & df["status"].isin(USABLE)].iterrows():
+        run = load_run(Path(study_dir) / r["record"], r["solver"])
+        if model_difference(physical_model(run.summary), model):
+            continue
+        key = (run.method, round(float(r["spacing_cm"]), 12))
+        if key in seen:
+            raise ValueError(f"study {study_dir}: {seen[key]} and {r['record']} are both {METHOD[run.method]} runs "
+                             f"at spacing {r['spacing_cm']} cm of the case's model; the convergence levels need one "
+                             "per spacing (vary numerical settings in [one_at_a_time] rows instead)")
+        seen[key] = r["record"]
+        levels.append(dataclasses.replace(run, label=f"{run.label}, study"))   # apart from a long run
+    by_row = {}
+    for _, r in df[df["row"] != ""].iterrows():
+        if r["status"] not in USABLE:
+            raise ValueError(f"study {study_dir}: one-at-a-time row {r['row']!r} ({r['solver']}) has status "
+                             f"{r['status']!r}: {str(r.get('message', ''))[:200]}")
+        by_row.setdefault(r["row"], {})[r["solver"]] = load_run(Path(study_dir) / r["record"], r["solver"])
+    rows = [(name, runs["sph"], runs.get("fem")) for name, runs in by_row.items() if "sph" in runs]
+    return levels, rows
+
+
 def default_group(df, meta):
-    """Rows whose non-resolution factors sit at their first level (or do not apply)."""
-    mask = np.ones(len(df), dtype=bool)
+    """Runs of the factorial whose non-resolution factors sit at their first level (or do
+    not apply)."""
+    mask = (df["row"] == "").to_numpy(copy=True)
     for key, levels in meta["factors"].items():
         if key in RESOLUTION_KEYS:
             continue
@@ -119,7 +160,7 @@ def _figures(df, group, meta, convs, out):
         for solver in meta["solvers"]:
             if key.split(".")[0] in ("sph", "fem") and key.split(".")[0] != solver:
                 continue
-            rows = df[(df["solver"] == solver) & df["status"].isin(USABLE)]
+            rows = df[(df["solver"] == solver) & df["status"].isin(USABLE) & (df["row"] == "")]
             for other, lv in meta["factors"].items():
                 if other != key and other not in RESOLUTION_KEYS:
                     rows = rows[(rows[other].astype(str) == str(lv[0])) | (rows[other].astype(str) == "")]
@@ -133,14 +174,23 @@ def _figures(df, group, meta, convs, out):
                 continue
             labels.append(f"{METHOD[solver]}: {key}\n{levels[0]} → {levels[-1]}")
             values.append(100.0 * (last.iloc[0] / first.iloc[0] - 1.0))
+    # The one-at-a-time rows: each against the default group's run of its method at its spacing.
+    for _, r in df[(df["row"] != "") & df["status"].isin(USABLE)].iterrows():
+        twin = group[(group["solver"] == r["solver"]) & group["status"].isin(USABLE)
+                     & np.isclose(group["spacing_cm"].astype(float), float(r["spacing_cm"]))]
+        if twin.empty or not np.isfinite(float(r[metric])) or float(twin[metric].iloc[0]) == 0.0:
+            continue
+        labels.append(f"{METHOD[r['solver']]}: {r['row']}")
+        values.append(100.0 * (float(r[metric]) / float(twin[metric].iloc[0]) - 1.0))
     fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(labels) + 2), 4))
     ax.bar(range(len(values)), values, color="tab:blue")
     ax.set_xticks(range(len(values)), labels, fontsize=7)
     ax.axhline(0, color="k", lw=0.5)
     ax.set_ylabel(f"change of {metric} (%)")
-    ax.set_title("sensitivity: each factor from its first to its last level (finest spacing)")
+    ax.set_title("sensitivity: each factor from its first to its last level (finest spacing); each row")
     paths.append((_save(fig, out / "study_sensitivity.png"), f"Study: the change of {metric} from each factor's "
-                  "first to its last level, the others at their first, at each method's finest spacing"))
+                  "first to its last level, the others at their first, at each method's finest spacing; and of each "
+                  "one-at-a-time row against the default run at its spacing"))
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), squeeze=False)
     for ax, against in zip(axes[0], ("own", "other")):
@@ -186,8 +236,10 @@ def section(study_dir, settings, out):
                 else (meta.get("t_end") or "each run's end"))
     convs = {(s, m): conv_of(group, s, m, settings) for s in meta["solvers"] for m in meta["metrics"]}
     counts = df["status"].value_counts().to_dict()
+    n_rows = int((df["row"] != "").sum())
     lines = [f"## Mesh versus particle (study `{meta['name']}`)", "",
-             f"{len(df)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())}); every run is a row of "
+             f"{len(df)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())}"
+             + (f"; {n_rows} of them one-at-a-time rows" if n_rows else "") + "); every run is a row of "
              f"`{Path(study_dir) / 'study.csv'}`. Metrics at {t_metric}; the default group has the "
              "non-resolution factors at their first levels: "
              + (", ".join(f"{k} = {v[0]}" for k, v in meta["factors"].items() if k not in RESOLUTION_KEYS) or "all runs")

@@ -1,9 +1,10 @@
 """Run a study on Dask distributed (SPEC §8): plan what is stale, submit one task per run,
 write each record under OUT/runs/<solver>/<run id>/ as it comes back, then the table.
 
-Caching: a record with the same case hash and code version is reused when it ended
-(complete, failed, element_inverted) and resumed when it was interrupted; anything else runs
-again. A task whose worker dies is retried by Dask; a run that still does not come back is
+Caching: a record with the same case hash and the same code (the fingerprint of its
+solver's sources and libraries, studies/worker.py: source_fingerprint, kept beside the record
+in STAMP) is reused when it ended (complete, failed, element_inverted) and resumed when it
+was interrupted; anything else runs again. A task whose worker dies is retried by Dask; a run that still does not come back is
 marked "lost" in the table, and the others go on.
 """
 from __future__ import annotations
@@ -15,12 +16,13 @@ import sys
 import time
 from pathlib import Path
 
-from impact.records import RecordError, code_version, read_summary
+from impact.records import RecordError, read_summary
 
 from .spec import Study
-from .worker import pack, run_solver, unpack
+from .worker import pack, run_solver, source_fingerprint, unpack
 
 ENDED = {"complete", "failed", "element_inverted"}
+STAMP = "study_run.json"     # beside a record: the fingerprint of the code that made it
 
 
 def record_dir(out: Path, spec) -> Path:
@@ -29,7 +31,7 @@ def record_dir(out: Path, spec) -> Path:
 
 def plan(study: Study, out: Path):
     """[(spec, action, reason, case)] with action in run | resume | reuse, and the resolved case."""
-    version = code_version()
+    source = {solver: source_fingerprint(solver) for solver in study.solvers}
     out_plan = []
     for spec in study.runs():
         rec = record_dir(out, spec)
@@ -37,15 +39,14 @@ def plan(study: Study, out: Path):
         want = case.hash(spec.solver)
         try:
             s = read_summary(rec)
+            made_by = json.loads((rec / STAMP).read_text()).get("source")
         except (RecordError, OSError, ValueError):
             out_plan.append((spec, "run", "no record", case))
             continue
         if s.get("case_hash") != want:
             out_plan.append((spec, "run", "case changed", case))
-        elif s.get("code_version") != version or version == "unknown":
-            # (A "-dirty" version is compared as a string: edit the code between two runs of a
-            # study in a dirty tree and its records are reused; commit, and they are not.)
-            out_plan.append((spec, "run", f"code {s.get('code_version')} → {version}", case))
+        elif made_by != source[spec.solver]:
+            out_plan.append((spec, "run", f"code {made_by} → {source[spec.solver]}", case))
         elif s.get("status") in ENDED:
             out_plan.append((spec, "reuse", s["status"], case))
         elif s.get("status") == "interrupted" and (rec / "checkpoint.npz").exists():
@@ -82,11 +83,13 @@ def _cost_rank(case, solver) -> int:
     return int((0.01 * case["fem.refine"] / case["fem.element_size"]) ** 3 * 16)
 
 
-def _write_record(blob: bytes, rec: Path):
-    """Replace rec by the record in blob: unpacked beside it, then renamed over it."""
+def _write_record(blob: bytes, rec: Path, source: str):
+    """Replace rec by the record in blob (and its STAMP): unpacked beside it, then renamed
+    over it."""
     tmp = rec.with_name(rec.name + ".incoming")
     shutil.rmtree(tmp, ignore_errors=True)
     unpack(blob, tmp)
+    (tmp / STAMP).write_text(json.dumps({"source": source}) + "\n")
     old = rec.with_name(rec.name + ".old")
     shutil.rmtree(old, ignore_errors=True)
     if rec.exists():
@@ -135,7 +138,7 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dic
                 else:
                     blob = res.pop("record")
                     if blob is not None:
-                        _write_record(blob, record_dir(out, spec))
+                        _write_record(blob, record_dir(out, spec), res["source"])
                     tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
                 if bar is not None:
                     bar.update(1)

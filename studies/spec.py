@@ -9,9 +9,15 @@
     "sph.resolution" = [1, 2]
     "fem.element_size" = ["0.02 cm", "0.01 cm"]
     "material.pressure_cutoff" = ["0 Mbar", "-1 Mbar"]
+    [one_at_a_time]                  # optional: named rows, each a change from the base case
+    tension = { "material.pressure_cutoff" = -inf }
+    kernel_cubic = { "sph.kernel" = "cubic_spline" }
 
 Each solver gets the full factorial of the factors that apply to it: `sph.*` keys to the
-SPH, `fem.*` keys to the FEM, all others (the physical model) to both.
+SPH, `fem.*` keys to the FEM, all others (the physical model) to both. A one-at-a-time row
+changes only its own keys from the base case (the sensitivity design of SPEC §6) and runs
+for each solver every one of its keys applies to: a row of `sph.*` keys for the SPH alone,
+a row of model keys for both (so each has a FEM run of its own model).
 """
 from __future__ import annotations
 
@@ -27,7 +33,7 @@ from impact.case import CaseError, PARAMETERS, load_case, parse_override
 from impact.units import UnitError, to_internal
 
 SOLVERS = ("sph", "fem")
-STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "name"}
+STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "name"}
 DEFAULT_METRICS = ("p8.ur", "p8.vr")
 
 
@@ -41,14 +47,16 @@ class RunSpec:
     solver: str
     levels: tuple            # ((key, value), ...) in the study's factor order, this solver's factors
     overrides: tuple         # ((key, value), ...) as `--set` gives them, t_end included
+    row: str = ""            # the one-at-a-time row's name; "" for a run of the factorial
 
     @property
     def run_id(self) -> str:
         """A readable, filesystem-safe directory name, unique within the study."""
         parts = [f"{k.split('.')[-1]}={v}" for k, v in self.levels]
-        text = "_".join(parts) or "base"
+        text = ("row=" + self.row + ("_" if parts else "") if self.row else "") + ("_".join(parts) or "base")
         safe = re.sub(r"[^A-Za-z0-9=.+-]+", "-", text.replace(" ", ""))[:80]
-        digest = hashlib.sha1(json.dumps(self.levels, default=str).encode()).hexdigest()[:8]
+        digest = hashlib.sha1(json.dumps([self.row, self.levels] if self.row else self.levels,
+                                         default=str).encode()).hexdigest()[:8]
         return f"{safe}-{digest}"
 
     def set_args(self):
@@ -70,16 +78,21 @@ class Study:
     metrics: tuple
     metric_time: float | None
     factors: tuple           # ((key, (levels...)), ...)
+    one_at_a_time: tuple = ()    # ((row name, ((key, value), ...)), ...)
 
     def runs(self) -> list[RunSpec]:
-        """The full factorial per solver of the factors that apply to it (module docstring)."""
+        """The full factorial per solver of the factors that apply to it, then the
+        one-at-a-time rows (module docstring)."""
         out = []
         for solver in self.solvers:
+            end = ((f"{solver}.t_end", self.t_end),) if self.t_end is not None else ()
             mine = [(k, levels) for k, levels in self.factors if applies(k, solver)]
             for combo in itertools.product(*[levels for _, levels in mine]):
                 levels = tuple((k, v) for (k, _), v in zip(mine, combo))
-                overrides = levels + (((f"{solver}.t_end", self.t_end),) if self.t_end is not None else ())
-                out.append(RunSpec(solver, levels, overrides))
+                out.append(RunSpec(solver, levels, levels + end))
+            for name, changes in self.one_at_a_time:
+                if all(applies(k, solver) for k, _ in changes):
+                    out.append(RunSpec(solver, changes, changes + end, row=name))
         return out
 
     def case_of(self, spec: RunSpec):
@@ -157,22 +170,52 @@ def load_study(path) -> Study:
         if isinstance(levels, dict):   # a dotted key written unquoted: [factors] sph.resolution = [...]
             raise StudyError(f"{path}: factor {key!r} is a table; write dotted case keys quoted, "
                              f"e.g. \"{key}.<name>\" = [levels]")
-        if key not in PARAMETERS:
-            raise StudyError(f"{path}: factor {key!r} is not a case key; allowed: any key of "
-                             "impact/case.py PARAMETERS, e.g. \"sph.resolution\"")
-        if key.endswith(".t_end"):
-            raise StudyError(f"{path}: factor {key!r}: the end time is the study's key 't_end'")
+        _check_factor_key(path, key, "factor")
         if not isinstance(levels, list) or not levels:
             raise StudyError(f"{path}: factor {key!r} has value {levels!r}; allowed: a non-empty list of levels")
         factors.append((key, tuple(levels)))
     if not any(applies(k, s) for k, _ in factors for s in solvers) and factors:
         raise StudyError(f"{path}: no factor applies to the solvers {solvers!r}")
+    rows = _one_at_a_time(path, raw.get("one_at_a_time", {}), solvers)
     study = Study(path=path, name=str(raw.get("name", path.stem)), base=base, base_text=base_text,
                   solvers=tuple(solvers), t_end=t_end, metrics=tuple(metrics), metric_time=metric_time,
-                  factors=tuple(factors))
+                  factors=tuple(factors), one_at_a_time=rows)
     for spec in study.runs():
         try:
             study.case_of(spec)
         except CaseError as exc:
-            raise StudyError(f"{path}: the {spec.solver} run with {dict(spec.levels)}: {exc}") from None
+            where = f"row {spec.row!r}" if spec.row else f"run with {dict(spec.levels)}"
+            raise StudyError(f"{path}: the {spec.solver} {where}: {exc}") from None
     return study
+
+
+def _check_factor_key(path, key, what):
+    if key not in PARAMETERS:
+        raise StudyError(f"{path}: {what} {key!r} is not a case key; allowed: any key of "
+                         "impact/case.py PARAMETERS, e.g. \"sph.resolution\"")
+    if key.endswith(".t_end"):
+        raise StudyError(f"{path}: {what} {key!r}: the end time is the study's key 't_end'")
+
+
+def _one_at_a_time(path, raw, solvers) -> tuple:
+    """The [one_at_a_time] table: {row name: {dotted case key: value}}, checked."""
+    if not isinstance(raw, dict):
+        raise StudyError(f"{path}: key 'one_at_a_time' has value {raw!r}; allowed: a table of named rows, "
+                         "e.g. tension = { \"material.pressure_cutoff\" = -inf }")
+    rows = []
+    for name, changes in raw.items():
+        if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
+            raise StudyError(f"{path}: one_at_a_time row {name!r}: allowed names are letters, digits and _ . + -")
+        if not isinstance(changes, dict) or not changes:
+            raise StudyError(f"{path}: one_at_a_time row {name!r} has value {changes!r}; allowed: a non-empty "
+                             "inline table of dotted case keys, e.g. { \"sph.kernel\" = \"cubic_spline\" }")
+        for key, value in changes.items():
+            if isinstance(value, dict):
+                raise StudyError(f"{path}: one_at_a_time row {name!r}: key {key!r} is a table; a dotted "
+                                 "name written unquoted makes one: quote row names and case keys that hold a dot")
+            _check_factor_key(path, key, f"one_at_a_time row {name!r}: key")
+        if not any(all(applies(k, s) for k in changes) for s in solvers):
+            raise StudyError(f"{path}: one_at_a_time row {name!r} changes {sorted(changes)}, which together "
+                             f"apply to none of the solvers {solvers!r}")
+        rows.append((name, tuple(changes.items())))
+    return tuple(rows)

@@ -13,6 +13,33 @@ import time
 from pathlib import Path
 
 MODULES = {"sph": "sph", "fem": "reference_fem"}
+# What a solver's results depend on besides its case: its package, the shared impact/, and
+# the numerical libraries under them.
+LIBRARIES = {"sph": ("numpy", "numba", "scipy"), "fem": ("numpy", "numba", "scipy", "scikit-fem")}
+
+
+def source_fingerprint(solver: str) -> str:
+    """A hash of the code a solver's record depends on: the Python files of impact/ and of
+    the solver's package, and the versions of Python and of its numerical libraries. A study
+    reuses a record only under the same fingerprint, so a change to the report, the studies
+    or another solver reruns nothing, and a change to this solver's code reruns its runs."""
+    import hashlib
+    import importlib.metadata
+    import importlib.util
+    import platform
+
+    digest = hashlib.sha256(platform.python_version().encode())
+    for package in ("impact", MODULES[solver]):
+        folder = Path(importlib.util.find_spec(package).origin).parent
+        for path in sorted(folder.glob("*.py")):
+            digest.update(f"{package}/{path.name}\0".encode())
+            digest.update(path.read_bytes())
+    for lib in LIBRARIES[solver]:
+        try:
+            digest.update(f"{lib}=={importlib.metadata.version(lib)}\0".encode())
+        except importlib.metadata.PackageNotFoundError:
+            digest.update(f"{lib} absent\0".encode())
+    return digest.hexdigest()[:16]
 
 
 def pack(directory: Path) -> bytes:
@@ -64,7 +91,8 @@ def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resu
                threads: int | None = None) -> dict:
     """Run `python -m <solver> run CASE --out REC ...` in a scratch directory; return its exit
     code, the end of its stderr, wall and CPU seconds, peak resident memory (MB), the host,
-    and the record as bytes (None if the solver wrote none, e.g. a case error)."""
+    the fingerprint of the code that ran (source_fingerprint) and the record as bytes (None
+    if the solver wrote none, e.g. a case error)."""
     threads = threads or core_share()
     with tempfile.TemporaryDirectory(prefix="jetbench-task-") as tmp:
         tmp = Path(tmp)
@@ -86,4 +114,4 @@ def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resu
         blob = pack(record) if (record / "summary.json").exists() else None
     return {"returncode": os.waitstatus_to_exitcode(status), "stderr": stderr, "wall_s": wall,
             "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024.0,
-            "host": socket.gethostname(), "threads": threads, "record": blob}
+            "host": socket.gethostname(), "threads": threads, "source": source_fingerprint(solver), "record": blob}

@@ -52,7 +52,7 @@ def test_a_2x2_study_runs_on_a_local_cluster_and_a_second_invocation_runs_nothin
     one row per run with its factor levels, status and metrics, each record the solver's
     own for exactly that case (its case hash is the one the case loader gives for those
     options: the record contract); then the same command again reuses every record
-    (same case hash, same code version) and rewrites none."""
+    (same case hash, same solver code) and rewrites none."""
     study = _study(tmp_path, TWO_BY_TWO)
     out = tmp_path / "out"
     first = _run_study(study, out, "--workers", "2")
@@ -206,6 +206,105 @@ def test_a_bad_study_file_is_refused_before_anything_runs(tmp_path, body, words)
     assert res.returncode == 2 and words.split("'")[0] in res.stderr and not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("body, words", [
+    ('[one_at_a_time]\nrow = { "sph.kernal" = "cubic_spline" }\n', "'sph.kernal' is not a case key"),
+    ('[one_at_a_time]\nrow = { "sph.kernel" = "quartic" }\n', "sph.kernel"),
+    ('[one_at_a_time]\nrow = 3\n', "row 'row' has value 3"),
+    ('[one_at_a_time]\nh_1.5 = { "sph.h_factor" = 1.5 }\n', "quote row names"),
+    ('solvers = ["fem"]\n[one_at_a_time]\nrow = { "sph.kernel" = "cubic_spline" }\n', "apply to none")])
+def test_a_bad_one_at_a_time_row_is_refused_before_anything_runs(tmp_path, body, words):
+    """SPEC §10 for the sensitivity design: a row's keys and values are checked as factors
+    are, with the row named (exit 2)."""
+    path = _study(tmp_path, body)
+    with pytest.raises(StudyError, match=words):
+        load_study(path)
+    res = _run_study(path, tmp_path / "out")
+    assert res.returncode == 2 and "row" in res.stderr
+
+
+def test_one_at_a_time_rows_change_only_their_keys_and_run_where_they_apply():
+    """The paper study's design (studies/paper.toml): the 3 × 2 factorial per method, then each
+    sensitivity row, whose resolved case differs from the base case in exactly the row's keys
+    (and the study's end time); a row of model keys runs for both methods, a row of `sph.*`
+    keys for the SPH only (the applies-to rule of the study file)."""
+    study = load_study(ROOT / "studies" / "paper.toml")
+    specs = study.runs()
+    factorial = [s for s in specs if not s.row]
+    assert sorted(s.solver for s in factorial) == ["fem"] * 6 + ["sph"] * 6
+    base = load_case(PAPER).to_dict()["values"]
+    for spec in (s for s in specs if s.row):
+        values = study.case_of(spec).to_dict()["values"]
+        # The end time resolves the snapshot list too (the times past it are dropped).
+        changed = {k for k, v in values.items() if v != base[k]} - {f"{spec.solver}.snapshots"}
+        assert changed == {k for k, _ in spec.levels} | {f"{spec.solver}.t_end"}, spec.row
+    rows = {(s.row, s.solver) for s in specs if s.row}
+    assert {("tension", "fem"), ("bilateral_wall", "fem"), ("tension", "sph")} <= rows
+    assert not any(solver == "fem" and row.startswith(("av_", "kernel_")) for row, solver in rows)
+
+
+def test_a_record_is_rerun_when_the_code_of_its_solver_changed(tmp_path):
+    """The cache key is the case hash and the fingerprint of the solver's code (its package,
+    impact/ and its libraries): a record made by other code runs again, the others are
+    reused; the SPH's and the FEM's fingerprints differ, as their packages do."""
+    from studies.execute import STAMP
+    from studies.worker import source_fingerprint
+
+    assert source_fingerprint("sph") != source_fingerprint("fem")
+    study = _study(tmp_path, 'solvers = ["sph", "fem"]\nt_end = "0.05 us"\n[factors]\n'
+                             '"fem.element_size" = ["0.04 cm"]\n')
+    out = tmp_path / "out"
+    assert _run_study(study, out, "--workers", "1").returncode == 0
+    rows = _table(out)
+    for r in rows:
+        assert json.loads((out / r["record"] / STAMP).read_text())["source"] == source_fingerprint(r["solver"])
+    fem = next(r for r in rows if r["solver"] == "fem")
+    (out / fem["record"] / STAMP).write_text(json.dumps({"source": "other code"}))
+    again = _run_study(study, out, "--workers", "1")
+    assert again.returncode == 0 and "1 ran, 1 reused" in again.stdout, again.stdout + again.stderr
+
+
+def test_the_report_reads_its_levels_and_sensitivity_rows_from_the_study(tmp_path):
+    """One path from runs to tables: with --study, the runs table, the checks and the
+    sensitivity table are built from the study's records as its study.csv lists them
+    (the factorial's runs of the case's model; the one-at-a-time rows), and a study with two
+    runs of the case's model at one spacing is refused (exit 2), as its levels would be
+    ambiguous."""
+    study = _study(tmp_path, 'solvers = ["sph", "fem"]\nt_end = "0.1 us"\n[factors]\n'
+                             '"fem.element_size" = ["0.04 cm", "0.02 cm"]\n'
+                             '"material.pressure_cutoff" = ["0 Mbar", -inf]\n'
+                             '[one_at_a_time]\nkernel_cubic = { "sph.kernel" = "cubic_spline" }\n')
+    out = tmp_path / "study"
+    assert _run_study(study, out, "--workers", "2").returncode == 0
+    rows = _table(out)
+    default_model = [r for r in rows if not r["row"] and r["material.pressure_cutoff"] != "-inf"]
+    long_sph = out / next(r["record"] for r in default_model if r["solver"] == "sph")
+    report = tmp_path / "report"
+    res = subprocess.run([sys.executable, "-m", "comparisons", "report", "--case", str(PAPER), "--sph", str(long_sph),
+                          "--study", str(out), "--out", str(report)], cwd=ROOT, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    md = (report / "report.md").read_text()
+    runs_table = md.split("## Runs")[1].split("## Checks")[0]
+    for r in default_model:                       # every level of the case's model, by its record
+        assert f"`{out / r['record']}`" in runs_table
+    for r in rows:                                # and no run of the tension model among them
+        if r["material.pressure_cutoff"] == "-inf" and not r["row"]:
+            assert r["record"] not in runs_table
+    sens = md.split("## Sensitivity")[1].split("## ")[0]
+    assert "| kernel_cubic | sph.kernel = cubic_spline | complete |" in sens
+    check = subprocess.run([sys.executable, "-m", "comparisons", "check", "--case", str(PAPER), "--sph", str(long_sph),
+                            "--study", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert "FEM (114 elements), study" in check.stdout and "FEM (456 elements), study" in check.stdout
+
+    twice = _study(tmp_path, 'solvers = ["sph"]\nt_end = "0.05 us"\n[factors]\n"sph.h_factor" = [1.2, 1.3]\n',
+                   name="twice.toml")
+    assert _run_study(twice, tmp_path / "twice", "--workers", "2").returncode == 0
+    res = subprocess.run([sys.executable, "-m", "comparisons", "report", "--case", str(PAPER), "--sph", str(long_sph),
+                          "--study", str(tmp_path / "twice"), "--out", str(tmp_path / "r2")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "one per spacing" in res.stderr
+
+
 def test_the_installed_command_runs_a_bundled_case_from_any_directory(tmp_path):
     """`jetbench run sph paper --out D` outside the checkout: the case is the bundled copy of
     cases/paper.toml (same case hash as the checkout's file)."""
@@ -225,7 +324,8 @@ def test_an_interrupted_record_is_resumed_by_the_study(tmp_path, monkeypatch):
 
     import sph.run as module
 
-    from studies.execute import record_dir
+    from studies.execute import STAMP, record_dir
+    from studies.worker import source_fingerprint
 
     study_path = _study(tmp_path, '''solvers = ["sph"]
 t_end = "0.6 us"
@@ -247,6 +347,8 @@ t_end = "0.6 us"
     cut = module.run(study.case_of(spec), rec, quiet=True)
     monkeypatch.undo()
     assert cut["status"] == "interrupted" and (rec / "checkpoint.npz").exists()
+    # As the client leaves a record that comes back: with the fingerprint of the code that made it.
+    (rec / STAMP).write_text(json.dumps({"source": source_fingerprint("sph")}))
 
     res = _run_study(study_path, out, "--workers", "1")
     assert res.returncode == 0, res.stderr
