@@ -120,6 +120,45 @@ def _diagnose(x, v, rho, e, h, h0, t, particle_id):
             f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
 
 
+@dataclasses.dataclass
+class Settings:
+    """What the loop reads from the case, resolved once: the model and the numerical choices."""
+    kernel_id: int
+    alpha_max: float
+    alpha_min: float
+    beta_max: float
+    eta2: float
+    av_decay: float
+    switch: bool            # Morris–Monaghan evolves α per particle
+    limiter: bool           # Balsara multiplies α and β by the shear limiter f
+    wall_pulls: bool        # impact.wall = "bilateral"
+    viscosity: float
+    variable_h: bool
+    use_summation: bool
+    eos: object
+    courant: float
+    history_every: int
+    body_every: int
+    h0: float
+    skin: float
+    max_energy_error: float
+    dt_scale: float
+
+    @classmethod
+    def of(cls, case: Case, h0: float, dt_scale: float) -> "Settings":
+        alpha_max = case["sph.av_alpha"]
+        return cls(kernel_id=KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
+                   alpha_min=min(case["sph.av_alpha_min"], alpha_max), beta_max=case["sph.av_beta"],
+                   eta2=case["sph.av_eta2"], av_decay=case["sph.av_decay"],
+                   switch=case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara"),
+                   limiter=case["sph.av_switch"] in ("balsara", "morris_monaghan_balsara"),
+                   wall_pulls=case["impact.wall"] == "bilateral", viscosity=case["material.viscosity"],
+                   variable_h=case["sph.variable_h"], use_summation=case["sph.density"] == "summation",
+                   eos=case.eos(), courant=case["sph.courant"], history_every=case["sph.history_every"],
+                   body_every=case["sph.body_every"], h0=h0, skin=case["sph.neighbour_skin"] * h0,
+                   max_energy_error=case["sph.max_energy_error"], dt_scale=dt_scale)
+
+
 # The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
 # bit (the Verlet list and the pair-block count included, as they fix the order of sums).
 STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "position_of",
@@ -127,6 +166,197 @@ STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", 
 STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
                  "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force", "body_radius",
                  "body_height", "body_detached")
+
+
+@dataclasses.dataclass
+class State:
+    """Everything the loop carries from one step to the next, at the top of a step (t^n):
+    the particles (stored in cell order; `particle_id` maps storage to layout order and
+    `position_of` back), the Verlet list and its reference state, the clock and the energy
+    bookkeeping. A checkpoint is this object's fields (STATE_ARRAYS + STATE_NUMBERS)."""
+    x: np.ndarray
+    v_half: np.ndarray       # v^{n−1/2}
+    m: np.ndarray
+    rho: np.ndarray
+    e: np.ndarray            # specific internal energy
+    h: np.ndarray
+    alpha: np.ndarray
+    balsara: np.ndarray
+    acc: np.ndarray          # a^{n−1}, for the predicted v^n
+    particle_id: np.ndarray
+    position_of: np.ndarray
+    x_build: np.ndarray | None = None
+    h_build: np.ndarray | None = None
+    src: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    index: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    t: float = 0.0
+    step: int = 0
+    dt_prev: float = 0.0
+    n_builds: int = 0
+    expected_pairs: int = 0  # the last list's length: room for the next one-pass search
+    energy0: float | None = None
+    dt_min: float = math.inf
+    dt_max: float = 0.0
+    # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
+    # thread timing), so a run is bitwise reproducible on the same machine and threads.
+    n_chunks: int = 1
+    kinetic: float = math.nan
+    internal: float = math.nan
+    contact_energy: float = 0.0   # kinetic energy the wall removes when it stops a particle (SPEC §4)
+    wall_stop_force: float = 0.0  # Σ m Δv_z/Δt of the last step's stops, part of wall.force
+    body: tuple | None = None     # (radius, height, detached mass) of the body connected to the axis
+
+    @classmethod
+    def initial(cls, case: Case, layout: Layout, h0: float) -> "State":
+        n = layout.n
+        v_half = np.zeros((n, 3))
+        v_half[:, 2] = -case.velocity
+        rho0 = case.rho0
+        return cls(x=layout.position.copy(), v_half=v_half, m=layout.mass, rho=np.full(n, rho0),
+                   e=np.full(n, case["material.eos.E0"] / rho0), h=np.full(n, h0),
+                   # With the switch, α starts at its maximum: the impact is a shock along the whole wall.
+                   alpha=np.full(n, case["sph.av_alpha"]),
+                   balsara=np.ones(n),   # f = 1 at the start: the impact compresses the whole bottom face
+                   acc=np.zeros((n, 3)), particle_id=np.arange(n, dtype=np.int64),
+                   position_of=np.arange(n, dtype=np.int64), n_chunks=default_chunks())
+
+    @classmethod
+    def from_checkpoint(cls, st) -> "State":
+        arrays = {k: st[k] for k in STATE_ARRAYS if k != "pending_snapshots"}
+        numbers = {k: float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
+                                             "contact_energy", "wall_stop_force")}
+        counts = {k: int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks")}
+        body = tuple(float(st[k]) for k in ("body_radius", "body_height", "body_detached"))
+        return cls(**arrays, **numbers, **counts, body=body)
+
+    def checkpoint(self, times: OutputTimes) -> dict:
+        """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
+        out = {k: getattr(self, k) for k in STATE_ARRAYS + STATE_NUMBERS
+               if k not in ("pending_snapshots", "body_radius", "body_height", "body_detached")}
+        out["pending_snapshots"] = np.array(times.pending, dtype=float)
+        out["body_radius"], out["body_height"], out["body_detached"] = self.body
+        return out
+
+
+def rebuild_neighbours_if_due(s: State, cfg: Settings):
+    """Verlet list: pairs within h_I + h_J + skin at the last build stay complete while
+    2(largest displacement + largest growth of h) < skin; else re-sort the particles in cell
+    order (neighbours close in memory) and note that the list must be rebuilt. Returns
+    (rebuild, reach)."""
+    rebuild = s.x_build is None or 2.0 * verlet_drift(s.x, s.x_build, s.h, s.h_build) >= cfg.skin
+    if not rebuild:
+        return False, None
+    reach = SUPPORT * float(s.h.max()) + cfg.skin
+    # The cells are those of the list (particles and their wall images), which lets the
+    # neighbour search skip every earlier cell's particles.
+    images = s.x[mirror_sources(s.x, reach)] * np.array([1.0, 1.0, -1.0])
+    order = build_cells(np.concatenate((s.x, images)), reach)[3]
+    perm = order[order < s.x.shape[0]]
+    for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id"):
+        setattr(s, name, getattr(s, name)[perm])
+    s.position_of[s.particle_id] = np.arange(s.x.shape[0])
+    s.src = mirror_sources(s.x, reach)
+    s.x_build, s.h_build = s.x.copy(), s.h.copy()
+    s.n_builds += 1
+    return True, reach
+
+
+def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table) -> bool:
+    """One step of the module docstring from t^n to t^{n+1}; the records of t^n are written
+    on the way. Returns True, without advancing, when t^n is the last time."""
+    n = s.x.shape[0]
+    # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
+    # Numba kernels need.)
+    rebuild, reach = rebuild_neighbours_if_due(s, cfg)
+    pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
+    # Velocities at t^n for the forces, predicted with the previous acceleration.
+    v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
+    xg, vg, mg, rhog, pg, cg, hg = with_ghosts(s.src, s.x, v_pred, s.m, s.rho, p, c, s.h)
+    if rebuild:
+        s.start = s.index = None   # free the old list before the new one is built
+        origin, dims, cell_start, order = build_cells(xg, reach)
+        s.start, s.index = neighbour_list(xg, hg + 0.5 * cfg.skin, n, reach, origin, dims, cell_start, order,
+                                          s.expected_pairs)
+        s.expected_pairs = len(s.index)
+    if cfg.use_summation:
+        s.rho = summation_density(xg, mg, hg, n, s.start, s.index, cfg.kernel_id, s.n_chunks)
+        pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
+        xg, vg, mg, rhog, pg, cg, hg = with_ghosts(s.src, s.x, v_pred, s.m, s.rho, p, c, s.h)
+    # β scales with α so that the pair keeps the ratio av_beta/av_alpha; the limiter scales both.
+    beta = s.alpha * (cfg.beta_max / cfg.alpha_max) if cfg.alpha_max > 0 else np.full(n, cfg.beta_max)
+    alpha_used = s.alpha * s.balsara if cfg.limiter else s.alpha
+    beta_used = beta * s.balsara if cfg.limiter else beta
+    alpha_g = np.concatenate((alpha_used, alpha_used[s.src]))
+    beta_g = np.concatenate((beta_used, beta_used[s.src]))
+    s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, s.start, s.index, cfg.kernel_id,
+                                           alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks, cfg.wall_pulls)
+    v_now = s.v_half + 0.5 * s.dt_prev * s.acc
+
+    t = s.t
+    snap_now = times.snapshot_due(t)
+    last = times.finished(t)
+    s.kinetic, s.internal = kinetic_and_internal_energy(s.m, v_now, s.e)
+    if s.energy0 is None:
+        s.energy0 = s.kinetic + s.internal
+    if s.step % cfg.history_every == 0 or snap_now or last:
+        # The connected body is a union over every pair: refreshed every body_every steps.
+        if s.body is None or s.step % cfg.body_every == 0 or snap_now or last:
+            s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
+        # The wall's force: its images' push, plus the last step's stops (as the FEM's).
+        writer.add_history(_history_row(t, s.x, v_now, p, s.rho, probe_table, s.position_of, s.kinetic,
+                                        s.internal, s.contact_energy,
+                                        float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
+    if snap_now:
+        # Snapshots list particles in layout order, whatever the storage order.
+        k = s.position_of
+        writer.add_snapshot(t, s.x[k], {"pressure": p[k], "density": s.rho[k], "velocity": v_now[k],
+                                        "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k],
+                                        "av_alpha": alpha_used[k], "particle_id": s.particle_id[k]})
+        times.snapshot_taken()
+    bad = _diagnose(s.x, v_now, s.rho, s.e, s.h, cfg.h0, t, s.particle_id)
+    if bad:
+        raise BlowUp(bad)
+    check_energy_drift(s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error,
+                       "sph.max_energy_error", t,
+                       lambda: _largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
+    if last:
+        return True
+
+    dt = cfg.dt_scale * cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {s.step}")
+    dt, t_next = times.step(t, dt)
+    s.v_half += 0.5 * (s.dt_prev + dt) * s.acc
+    removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
+    s.contact_energy += removed
+    s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))
+    vg = mirrored_velocity(s.src, s.v_half, vg)
+    rho_dot, rho_dot_wall, heating, curl = continuity_and_heating_rates(
+        xg, vg, mg, rhog, cg, hg, n, s.start, s.index, cfg.kernel_id, alpha_g, beta_g, cfg.eta2, cfg.viscosity,
+        s.n_chunks, cfg.limiter)
+    # The wall only pushes (SPEC §4): a particle in tension is not held by it, so its images
+    # change neither its density nor (energy_update) its energy.
+    if not cfg.wall_pulls:
+        rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
+    if cfg.limiter:
+        s.balsara = balsara_factor(s.rho, rho_dot, curl, c, s.h)
+    if cfg.switch:
+        s.alpha += dt * viscosity_switch_rate(s.alpha, cfg.alpha_min, cfg.alpha_max, cfg.av_decay, s.h, c, s.rho,
+                                              rho_dot)
+        np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
+    if cfg.variable_h:
+        s.h += dt * smoothing_length_rate(s.h, s.rho, rho_dot)
+    drift(s.x, s.v_half, dt)
+    rho_new = s.rho + dt * rho_dot
+    s.e = energy_update(s.e, s.rho, rho_new, p, rho_dot, heating, dt, cfg.eos)
+    if not cfg.use_summation:
+        s.rho = rho_new
+    s.t = t_next
+    s.step += 1
+    s.dt_prev = dt
+    s.dt_min, s.dt_max = min(s.dt_min, dt), max(s.dt_max, dt)
+    return False
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -141,235 +371,75 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     check_memory(case, "sph")
     layout = build_layout(case)
     n = layout.n
-    kid = KERNEL_IDS[case["sph.kernel"]]
-    alpha_max, beta_max, eta2 = case["sph.av_alpha"], case["sph.av_beta"], case["sph.av_eta2"]
-    # The dissipation option (sph.av_switch): Morris–Monaghan evolves α per particle;
-    # Balsara multiplies α and β by the shear limiter f (from the last continuity pass).
-    switch = case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara")
-    limiter = case["sph.av_switch"] in ("balsara", "morris_monaghan_balsara")
-    wall_pulls = case["impact.wall"] == "bilateral"
-    alpha_min = min(case["sph.av_alpha_min"], alpha_max)
-    viscosity = case["material.viscosity"]
-    eos = case.eos()
-    rho0 = case.rho0
-    t_end = case["sph.t_end"]
-    courant = case["sph.courant"]
-    every = case["sph.history_every"]
-    body_every = case["sph.body_every"]
-    body = None   # (radius, height, detached mass) of the body connected to the axis
-    use_summation = case["sph.density"] == "summation"
-
-    x = layout.position.copy()
-    v_half = np.zeros((n, 3))
-    v_half[:, 2] = -case.velocity
-    m = layout.mass
-    rho = np.full(n, rho0)
-    e = np.full(n, case["material.eos.E0"] / rho0)
     h0 = case["sph.h_factor"] * layout.spacing
-    h = np.full(n, h0)
-    # With the switch, α starts at its maximum: the impact is a shock along the whole wall.
-    alpha = np.full(n, alpha_max)
-    balsara = np.ones(n)   # f = 1 at the start: the impact compresses the whole bottom face
+    cfg = Settings.of(case, h0, dt_scale)
+    t_end = case["sph.t_end"]
     p = np.empty(n)
     c = np.empty(n)
     probes = resolve_probes(case, layout)
     probe_table = ProbeTable(probes)
-
-    max_energy_error = case["sph.max_energy_error"]
     writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume)
     times = OutputTimes(t_end, case["sph.snapshots"])
-    t, step, dt_prev = 0.0, 0, 0.0
-    skin = case["sph.neighbour_skin"] * h0
-    x_build = h_build = None
-    n_builds = 0
-    expected_pairs = 0   # the last list's length: room for the next one-pass search
-    acc = np.zeros((n, 3))
-    particle_id = np.arange(n, dtype=np.int64)   # the layout's index of each stored particle
-    position_of = np.arange(n, dtype=np.int64)   # where each layout particle is stored now
-    energy0 = None
-    dt_min, dt_max = math.inf, 0.0
-    # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
-    # thread timing), so a run is bitwise reproducible on the same machine and threads.
-    n_chunks = default_chunks()
-    kinetic = internal = math.nan
-    contact_energy = 0.0   # kinetic energy the wall removes when it stops a particle (SPEC §4)
-    wall_stop_force = 0.0  # Σ m Δv_z/Δt of the last step's wall stops, part of wall.force
-    src = start = index = np.zeros(0, dtype=np.int64)
     if resume:
         st = writer.checkpoint_state
-        (x, v_half, m, rho, e, h, alpha, balsara, acc, particle_id, position_of, x_build, h_build, src, start,
-         index, pending) = (st[k] for k in STATE_ARRAYS)
-        times.pending = pending.tolist()
-        t, dt_prev, energy0, dt_min, dt_max, kinetic, internal, contact_energy, wall_stop_force = (
-            float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
-                                   "contact_energy", "wall_stop_force"))
-        body = tuple(float(st[k]) for k in ("body_radius", "body_height", "body_detached"))
-        step, n_builds, expected_pairs, n_chunks = (int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks"))
+        s = State.from_checkpoint(st)
+        times.pending = st["pending_snapshots"].tolist()
+    else:
+        s = State.initial(case, layout, h0)
 
-    def state():
-        """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        return dict(x=x, v_half=v_half, m=m, rho=rho, e=e, h=h, alpha=alpha, balsara=balsara, acc=acc,
-                    particle_id=particle_id,
-                    position_of=position_of, x_build=x_build, h_build=h_build, src=src, start=start,
-                    index=index, pending_snapshots=np.array(times.pending, dtype=float), t=t, step=step,
-                    dt_prev=dt_prev, n_builds=n_builds, expected_pairs=expected_pairs, energy0=energy0,
-                    dt_min=dt_min, dt_max=dt_max, n_chunks=n_chunks, kinetic=kinetic, internal=internal,
-                    contact_energy=contact_energy, wall_stop_force=wall_stop_force,
-                    body_radius=body[0], body_height=body[1], body_detached=body[2])
-
-    step0 = step
+    step0 = s.step
     loop_start = time.perf_counter()
-    with TimeLoop(writer, "sph", checkpoint_every, t, step, None if quiet else progress_bar(t_end, "sph")) as loop:
-        while True:
-            # Stop requests and periodic checkpoints are served at the top of a step, where
-            # the state is whole (none before the first neighbour list).
-            if x_build is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
+    with TimeLoop(writer, "sph", checkpoint_every, s.t, s.step, None if quiet else progress_bar(t_end, "sph")) as loop:
+        # Stop requests and periodic checkpoints are served at the top of a step, where the
+        # state is whole (none before the first neighbour list).
+        while not (s.x_build is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
+                                                               lambda: s.checkpoint(times))):
+            if step(s, cfg, p, c, times, writer, probe_table):
                 break
-            # (No BLAS in this loop: OpenBLAS threads spin after each call and take the
-            # cores the Numba kernels need.)
-            # Verlet list: pairs within h_I + h_J + skin at the last build stay complete
-            # while 2(largest displacement + largest growth of h) < skin; then rebuild.
-            rebuild = x_build is None or 2.0 * verlet_drift(x, x_build, h, h_build) >= skin
-            if rebuild:
-                h_max = float(h.max())
-                reach = SUPPORT * h_max + skin
-                # Store particles in cell order, so that neighbours sit close in memory; the
-                # cells are those of the list below (particles and their wall images), which
-                # lets the neighbour search skip every earlier cell's particles.
-                images = x[mirror_sources(x, reach)] * np.array([1.0, 1.0, -1.0])
-                order = build_cells(np.concatenate((x, images)), reach)[3]
-                perm = order[order < n]
-                x, v_half, m, rho, e, h, alpha, balsara, acc = (a[perm] for a in
-                                                                (x, v_half, m, rho, e, h, alpha, balsara, acc))
-                particle_id = particle_id[perm]
-                position_of[particle_id] = np.arange(n)
-                src = mirror_sources(x, reach)
-                x_build, h_build = x.copy(), h.copy()
-                n_builds += 1
-            pressure_and_sound_speed(rho, e, eos, p, c)
-            # Velocities at t^n for the forces, predicted with the previous acceleration.
-            v_pred = v_half + 0.5 * dt_prev * acc
-            xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
-            if rebuild:
-                start = index = None   # free the old list before the new one is built
-                origin, dims, cell_start, order = build_cells(xg, reach)
-                start, index = neighbour_list(xg, hg + 0.5 * skin, n, reach, origin, dims, cell_start, order,
-                                              expected_pairs)
-                expected_pairs = len(index)
-            if use_summation:
-                rho = summation_density(xg, mg, hg, n, start, index, kid, n_chunks)
-                pressure_and_sound_speed(rho, e, eos, p, c)
-                xg, vg, mg, rhog, pg, cg, hg = with_ghosts(src, x, v_pred, m, rho, p, c, h)
-            # β scales with α so that the pair keeps the ratio av_beta/av_alpha; the limiter
-            # scales both.
-            beta = alpha * (beta_max / alpha_max) if alpha_max > 0 else np.full(n, beta_max)
-            alpha_used = alpha * balsara if limiter else alpha
-            beta_used = beta * balsara if limiter else beta
-            alpha_g = np.concatenate((alpha_used, alpha_used[src]))
-            beta_g = np.concatenate((beta_used, beta_used[src]))
-            acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, start, index,
-                                                 kid, alpha_g, beta_g, eta2, viscosity, n_chunks, wall_pulls)
-            v_now = v_half + 0.5 * dt_prev * acc
-
-            snap_now = times.snapshot_due(t)
-            last = times.finished(t)
-            kinetic, internal = kinetic_and_internal_energy(m, v_now, e)
-            if energy0 is None:
-                energy0 = kinetic + internal
-            if step % every == 0 or snap_now or last:
-                # The connected body is a union over every pair: refreshed every body_every steps.
-                if body is None or step % body_every == 0 or snap_now or last:
-                    body = connected_body(x, h, m, start, index, SUPPORT)
-                # The wall's force: its images' push, plus the last step's stops (as the FEM's).
-                writer.add_history(_history_row(t, x, v_now, p, rho, probe_table, position_of,
-                                                kinetic, internal, contact_energy,
-                                                float((m * wall_az).sum()) + wall_stop_force, body))
-            if snap_now:
-                # Snapshots list particles in layout order, whatever the storage order.
-                k = position_of
-                writer.add_snapshot(t, x[k], {"pressure": p[k], "density": rho[k], "velocity": v_now[k],
-                                              "h": h[k], "mass": m[k], "internal_energy": e[k],
-                                              "av_alpha": alpha_used[k], "particle_id": particle_id[k]})
-                times.snapshot_taken()
-            bad = _diagnose(x, v_now, rho, e, h, h0, t, particle_id)
-            if bad:
-                raise BlowUp(bad)
-            check_energy_drift(kinetic + internal + contact_energy, energy0, max_energy_error, "sph.max_energy_error", t,
-                               lambda: _largest_energy_particle(x, v_now, rho, e, h, particle_id))
-            if last:
-                break
-
-            dt = dt_scale * cfl_time_step(h, c, mu_max, acc, courant, alpha_used, beta_used)
-            if not (dt > 0.0 and math.isfinite(dt)):
-                raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {step}")
-            dt, t_next = times.step(t, dt)
-            v_half += 0.5 * (dt_prev + dt) * acc
-            removed, impulse = stop_at_wall(x, v_half, m, dt)
-            contact_energy += removed
-            wall_stop_force = impulse / (0.5 * (dt_prev + dt))
-            vg = mirrored_velocity(src, v_half, vg)
-            rho_dot, rho_dot_wall, heating, curl = continuity_and_heating_rates(
-                xg, vg, mg, rhog, cg, hg, n, start, index, kid, alpha_g, beta_g, eta2, viscosity, n_chunks,
-                limiter)
-            # The wall only pushes (SPEC §4): a particle in tension is not held by it, so
-            # its images change neither its density nor (energy_update) its energy.
-            if not wall_pulls:
-                rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
-            if limiter:
-                balsara = balsara_factor(rho, rho_dot, curl, c, h)
-            if switch:
-                alpha += dt * viscosity_switch_rate(alpha, alpha_min, alpha_max, case["sph.av_decay"],
-                                                    h, c, rho, rho_dot)
-                np.clip(alpha, alpha_min, alpha_max, out=alpha)
-            if case["sph.variable_h"]:
-                h += dt * smoothing_length_rate(h, rho, rho_dot)
-            drift(x, v_half, dt)
-            rho_new = rho + dt * rho_dot
-            e = energy_update(e, rho, rho_new, p, rho_dot, heating, dt, eos)
-            if not use_summation:
-                rho = rho_new
-            t = t_next
-            step += 1
-            dt_prev = dt
-            dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
-            advance(loop.bar, t, step, dt)
+            advance(loop.bar, s.t, s.step, s.dt_prev)
     status, message = loop.status, loop.message
+    return finish(case, s, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume)
 
+
+def finish(case, s: State, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume):
+    """Close the record with its summary (the figure of merit included) and return it."""
+    n = layout.n
     wall_s = time.perf_counter() - wall_start
     loop_s = time.perf_counter() - loop_start
     # The half list holds each real pair once and each real–ghost pair once.
-    ghost_pairs = int(np.count_nonzero(index >= n))
-    energy_now = kinetic + internal + contact_energy
+    ghost_pairs = int(np.count_nonzero(s.index >= n))
+    energy_now = s.kinetic + s.internal + s.contact_energy
+    energy0 = s.energy0
     summary_extra = {
         "n_particles": n,
         "layout": layout.description,
         "spacing": layout.spacing,
-        "h0": h0,
+        "h0": case["sph.h_factor"] * layout.spacing,
         # Throughput of the time loop (set-up, e.g. the Voronoi masses, excluded).
         "loop_s": loop_s,
-        "particle_steps_per_s": n * (step - step0) / loop_s if loop_s > 0 else 0.0,
-        "pairs_per_step": int(len(index)),
-        "dt_min": dt_min if step else 0.0,
-        "dt_max": dt_max,
-        "mean_neighbours": float(2 * len(index) - ghost_pairs) / n,
-        "n_chunks": n_chunks,
+        "particle_steps_per_s": n * (s.step - step0) / loop_s if loop_s > 0 else 0.0,
+        "pairs_per_step": int(len(s.index)),
+        "dt_min": s.dt_min if s.step else 0.0,
+        "dt_max": s.dt_max,
+        "mean_neighbours": float(2 * len(s.index) - ghost_pairs) / n,
+        "n_chunks": s.n_chunks,
         "resumed_from_step": step0 if resume else None,
         "signal": loop.signal_name or None,
-        "neighbour_builds": n_builds,
-        "contact_energy": contact_energy,
+        "neighbour_builds": s.n_builds,
+        "contact_energy": s.contact_energy,
         "energy_initial": energy0,
         "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
-        "mass_total": float(m.sum()),
+        "mass_total": float(s.m.sum()),
         "probes": {pp.name: {"index": pp.index, "r0": pp.r0, "z0": pp.z0, "ring_size": int(len(pp.ring))}
                    for pp in probes},
         "resolved_case": case.to_dict(),
     }
+    t_end = case["sph.t_end"]
     if status == "complete":
-        message = f"reached t_end = {t_end} us in {step} steps"
-    writer.finish(status, message, t, step, wall_s, checkpoint_state=loop.checkpoint, **summary_extra)
-    summary = dict(summary_extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
-    return summary
+        message = f"reached t_end = {t_end} us in {s.step} steps"
+    writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=loop.checkpoint, **summary_extra)
+    return dict(summary_extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
 
 
 class ProbeTable:
