@@ -233,8 +233,13 @@ class Case:
                 if not (k.startswith("sph.") or k.startswith("fem.")) or k.startswith(solver + ".")}
 
     def hash(self, solver: str) -> str:
-        """Hash of the resolved case and the solver's settings (SPEC §3 `case_hash`)."""
-        payload = {"solver": solver, "values": _jsonable(self.section(solver)),
+        """Hash of the resolved case and the solver's settings (SPEC §3 `case_hash`), without
+        the end time and the snapshot times (the record keeps them as its own fields): they
+        say how far a run goes and what it saves, not what it solves, so a record extended to
+        a later end (`--resume --t-end LATER`) is still a record of its case."""
+        values = {k: v for k, v in self.section(solver).items()
+                  if k not in (f"{solver}.t_end", f"{solver}.snapshots")}
+        payload = {"solver": solver, "values": _jsonable(values),
                    "probes": [dataclasses.asdict(p) for p in self.probes]}
         text = json.dumps(payload, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -296,14 +301,23 @@ def _resolve(key: str, raw, where: str):
         if not isinstance(raw, (list, tuple)):
             raise CaseError(f"{bad}; allowed: a list of times, e.g. [\"0 us\", \"9 us\"]")
         try:
-            return tuple(sorted(to_internal(t, "time") for t in raw))
+            times = tuple(sorted(to_internal(t, "time") for t in raw))
         except UnitError as exc:
             raise CaseError(f"{bad}; {exc}; allowed: times such as \"9 us\"") from None
+        except (TypeError, ValueError, OverflowError, ArithmeticError) as exc:
+            raise CaseError(f"{bad}; not a list of times ({exc.__class__.__name__}); allowed: times such as "
+                            "\"9 us\"") from None
+        if not all(math.isfinite(t) for t in times):
+            raise CaseError(f"{bad}; allowed: finite times")
+        return times
     else:
         try:
             value = to_internal(raw, kind)
         except UnitError as exc:
             raise CaseError(f"{bad}; {exc}; allowed: {par.allowed or 'a ' + kind}") from None
+        except (TypeError, ValueError, OverflowError, ArithmeticError) as exc:   # text pint reads oddly
+            raise CaseError(f"{bad}; not a quantity ({exc.__class__.__name__}); "
+                            f"allowed: {par.allowed or 'a ' + kind}") from None
         if not math.isfinite(value) and not (key == "material.pressure_cutoff" and value == -math.inf):
             raise CaseError(f"{bad}; allowed: a finite number")
     if par.check is not None and not par.check(value):
@@ -327,12 +341,26 @@ def parse_override(text: str) -> tuple[str, Any]:
 def load_case(path, overrides: dict | None = None) -> Case:
     """Read, complete with defaults and validate a case file."""
     path = Path(path)
+    name = repr(str(path))
     try:
-        raw = tomllib.loads(path.read_text())
+        data = path.read_bytes()
     except FileNotFoundError:
-        raise CaseError(f"case file {str(path)!r} does not exist") from None
+        raise CaseError(f"case file {name} does not exist") from None
+    except IsADirectoryError:
+        raise CaseError(f"case file {name} is a directory; allowed: a TOML file such as cases/paper.toml") from None
+    except OSError as exc:   # permissions, a device, a broken link…
+        raise CaseError(f"case file {name} cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"case file {name} is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
+                        "allowed: a TOML file") from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: not valid TOML ({exc})") from None
+    if not raw:   # nothing, or only blanks and comments
+        raise CaseError(f"case file {name} is empty; allowed: a TOML case such as cases/paper.toml")
     return case_from_dict(raw, overrides, where=str(path))
 
 
