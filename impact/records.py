@@ -22,6 +22,8 @@ import math
 import os
 import shutil
 import subprocess
+import sys
+import time
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -78,15 +80,99 @@ def _clean_json(obj):
     return obj
 
 
-class RunRecordWriter:
-    """Collects a run's history and snapshots; `finish` makes the record appear atomically."""
+class RecordLocked(RecordError):
+    """Another live process is writing the record."""
 
-    def __init__(self, out_dir, method: str, case_name: str, case_hash: str, resume: bool = False):
-        """A new record at `out_dir`; with `resume`, one that goes on from the interrupted
-        record there (its history rows and snapshots are kept; `checkpoint_state` has the
-        state to continue from)."""
+
+class RecordLock:
+    """One writer per record: an exclusive lock on `.DIR.lock` beside the record DIR, held by
+    the writing process for its whole run and naming it (pid, host, start time).
+
+    The lock is an OS file lock (fcntl.flock), so it goes with its process however the
+    process ends. A run that ends removes the file; one killed outright leaves it, with the
+    name of its process, and the next run takes it over and says whose it was.
+    """
+
+    def __init__(self, out_dir: Path):
+        import fcntl
+        import socket
+
+        self.path = out_dir.with_name(f".{out_dir.name}.lock")
+        self.took_over = None
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = _lock_holder(fd)
+                os.close(fd)
+                raise RecordLocked(f"{out_dir} is being written by another run ({holder}); wait for it to end "
+                                   "or choose another --out") from None
+            # The file may have been removed by a run that ended between our open and lock:
+            # then this lock is on a file nobody else will see; take the lock again.
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        previous = _lock_holder(fd, default=None)
+        if previous is not None:
+            self.took_over = f"took over the lock of {out_dir} left by a run that is gone ({previous})"
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                  "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode(), 0)
+        os.fsync(fd)
+        self.fd = fd
+
+    def release(self):
+        """Remove the lock file and drop the lock (at the end of the run)."""
+        if self.fd is None:
+            return
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
+        os.close(self.fd)     # closing the descriptor drops the flock
+        self.fd = None
+
+
+def _lock_holder(fd, default="holder unknown"):
+    """'pid N on host H since T' from a lock file's text, or `default` when it names nobody."""
+    try:
+        text = os.pread(fd, 4096, 0).decode()
+        holder = json.loads(text)
+        return f"pid {holder['pid']} on host {holder['host']} since {holder['since']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return default
+
+
+class RunRecordWriter:
+    """Collects a run's history and snapshots; `finish` makes the record appear atomically.
+    It holds the record's RecordLock from its creation to `finish` or `abandon`."""
+
+    def __init__(self, out_dir, method: str, case_name: str, case_hash: str, resume: bool = False,
+                 t_end: float | None = None):
+        """A new record at `out_dir`; with `resume`, one that goes on from the record there:
+        an interrupted one, or a complete one extended to a later `t_end` (its history rows and
+        snapshots up to its checkpoint are kept; `checkpoint_state` has the state to continue
+        from, and `extending` says which)."""
+        self.t_end = t_end
+        self.extending = False
         self.out_dir = Path(out_dir).resolve()
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
+        # Before anything is written: a second run into the same record stops here (exit 2).
+        self.lock = RecordLock(self.out_dir)
+        if self.lock.took_over:
+            print(f"note: {self.lock.took_over}", file=sys.stderr)
+        try:
+            self._open(method, case_name, case_hash, resume)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _open(self, method, case_name, case_hash, resume):
         self.method, self.case_name, self.case_hash = method, case_name, case_hash
         self.columns: list[str] | None = None
         self.rows: list[list[float]] = []
@@ -112,18 +198,37 @@ class RunRecordWriter:
         where = str(self.out_dir)
         if summary["method"] != self.method:
             raise RecordError(f"{where}: a {summary['method']!r} record; cannot resume it with the {self.method!r} solver")
-        if summary["status"] != "interrupted":
-            raise RecordError(f"{where}: status {summary['status']!r}; only an 'interrupted' record can be resumed")
+        reached = float(summary.get("t_reached", 0.0))
+        if summary["status"] == "complete":
+            if self.t_end is None or self.t_end <= reached + 1e-9:
+                raise RecordError(f"{where}: status 'complete' at t = {reached:g} us; nothing is left to run. "
+                                  f"--resume --t-end LATER (> {reached:g} us) extends it")
+            if not (self.out_dir / CHECKPOINT).is_file():
+                raise RecordError(f"{where}: a complete record without the checkpoint an extension starts from "
+                                  "(written by an older version); run the case again to the later end time")
+            self.extending = True
+        elif summary["status"] != "interrupted":
+            raise RecordError(f"{where}: status {summary['status']!r}; only an 'interrupted' record can be resumed, "
+                              "or a 'complete' one extended (--resume --t-end LATER)")
         if summary["case_hash"] != self.case_hash:
             raise RecordError(f"{where}: made from another case or other settings (case_hash "
                               f"{summary['case_hash']} there, {self.case_hash} now); resume with the same case "
-                              f"file and options")
+                              f"file and options (the end time may differ)")
         self.checkpoint_state = read_checkpoint(self.out_dir)
         self.previous_wall_s = float(summary.get("wall_s", 0.0))
         history = read_history_rows(self.out_dir)
         self.columns, self.rows = history if history is not None else (None, [])
         self.snapshots = [(t, path.name) for t, path in read_snapshots(self.out_dir)]
         shutil.copytree(self.out_dir, self.tmp_dir, ignore=shutil.ignore_patterns(CHECKPOINT))
+        # The rows and snapshots written after the checkpoint's step top (an extension's
+        # checkpoint is a few steps before the end) are written again by the resumed run.
+        st = self.checkpoint_state
+        if "history_rows" in st:
+            del self.rows[int(st["history_rows"]):]
+        if "snapshot_count" in st:
+            for _, name in self.snapshots[int(st["snapshot_count"]):]:
+                (self.tmp_dir / "snapshots" / name).unlink(missing_ok=True)
+            del self.snapshots[int(st["snapshot_count"]):]
 
     def add_history(self, row: dict):
         if self.columns is None:
@@ -206,9 +311,12 @@ class RunRecordWriter:
         """Publish the record; an "interrupted" one may carry the state to resume from."""
         if status not in STATUSES:
             raise ValueError(f"status {status!r} not in {STATUSES}")
-        self._publish(self.tmp_dir, status, message, t_reached, steps, wall_s, checkpoint_state, extra)
-        if self.aside is not None:
-            shutil.rmtree(self.aside, ignore_errors=True)
+        try:
+            self._publish(self.tmp_dir, status, message, t_reached, steps, wall_s, checkpoint_state, extra)
+            if self.aside is not None:
+                shutil.rmtree(self.aside, ignore_errors=True)
+        finally:
+            self.lock.release()
         return self.out_dir
 
     def abandon(self):
@@ -217,6 +325,7 @@ class RunRecordWriter:
         shutil.rmtree(self.tmp_dir, ignore_errors=True)
         if self.aside is not None and not self.out_dir.exists():
             os.replace(self.aside, self.out_dir)
+        self.lock.release()
 
 
 def _save_checkpoint(directory: Path, state: dict):

@@ -13,6 +13,16 @@ class OutputTimes:
         self.t_end = t_end
         self.pending = sorted(snapshots)
         self.targets = sorted(set(self.pending) | {t_end})
+        # Whether the last `step` was shaped by the end time (shortened, halved or snapped to
+        # it): from that step on, a run to a later end takes other steps. A record keeps the
+        # state at the top of the first such step, so it can be extended (SPEC §3).
+        self.shaped_by_end = False
+
+    def pending_after(self, snapshots, taken):
+        """The snapshot times still to take when a record with the snapshots `taken` goes on
+        under the snapshot list `snapshots` (a run extended to a later end time)."""
+        last = max(taken, default=-float("inf"))
+        return [t for t in sorted(snapshots) if t > last + TIME_EPS]
 
     def snapshot_due(self, t: float) -> bool:
         return bool(self.pending) and abs(self.pending[0] - t) < TIME_EPS
@@ -28,9 +38,11 @@ class OutputTimes:
         split in two rather than leaving a sliver of a step."""
         target = next(tt for tt in self.targets if tt > t + TIME_EPS)
         remaining = target - t
+        dt_free = dt
         if dt >= remaining:
             dt = remaining
         elif 2.0 * dt > remaining:
             dt = 0.5 * remaining
         t_next = target if abs(target - (t + dt)) < TIME_EPS else t + dt
+        self.shaped_by_end = abs(target - self.t_end) < TIME_EPS and (dt != dt_free or t_next != t + dt)
         return dt, t_next

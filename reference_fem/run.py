@@ -196,7 +196,7 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
     c = np.empty(n_el)
     probes = [ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes]
 
-    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume)
+    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume, t_end=t_end)
     times = OutputTimes(t_end, case["fem.snapshots"])
     t, step, dt_prev = 0.0, 0, 0.0
     # ALE erosion (fem.ale_erosion_dt_ratio): an element whose transit time falls below that
@@ -222,7 +222,8 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
         st = writer.checkpoint_state
         x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending, alive, E_before = (
             st[k].copy() for k in STATE_ARRAYS)
-        times.pending = pending.tolist()
+        times.pending = (times.pending_after(case["fem.snapshots"], [ts for ts, _ in writer.snapshots])
+                         if writer.extending else pending.tolist())
         (t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic,
          internal, eroded_energy, eroded_mass, transit0) = (
             float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy",
@@ -252,12 +253,21 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
                     wall_force=wall_force, energy0=energy0, kinetic=kinetic, internal=internal)
 
     step0 = step
+    # The record's final checkpoint (SPEC §3, extending a run): the state at the top of the
+    # first step the end time shapes. Its arrays are kept by reference at each top (those the
+    # step changes in place before its Δt is known, copied), and copied when that step is known.
+    final = {}
     with TimeLoop(writer, "reference_fem", checkpoint_every, t, step,
                   None if quiet else progress_bar(t_end, "fem")) as loop:
         while True:
             # Stop requests and periodic checkpoints at the top of a step (state whole).
             if energy0 is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
                 break
+            top = None
+            # (Only near the end: a stable step does not grow eightfold from one step to the next.)
+            if energy0 is not None and "state" not in final and t + 8.0 * dt_prev >= t_end:
+                top = dict(state(), alive=alive.copy(), E=E.copy(), E_before=E_before.copy(),
+                           history_rows=len(writer.rows), snapshot_count=len(writer.snapshots))
             if erosion_ratio > 0.0:
                 # Before a rezone, which must not carry a folded element as a live one.
                 folded = alive & ((min_jac if by_corners else volume) <= 0.0)
@@ -403,6 +413,8 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
             if dt_remesh_reference == math.inf:
                 dt_remesh_reference = dt
             dt, t_next = times.step(t, dt)
+            if times.shaped_by_end and top is not None:
+                final["state"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in top.items()}
             dt_mean = 0.5 * (dt_prev + dt)
             v_half += dt_mean * acc
             v_free = v_half.copy()
@@ -429,8 +441,10 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
     status, message = loop.status, loop.message
     wall_s = time.perf_counter() - wall_start
     energy_now = kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy
+    checkpoint = loop.checkpoint
     if status == "complete":
         message = f"reached t_end = {t_end} us in {step} steps"
+        checkpoint = final.get("state")   # a complete record can be extended from it
     extra = {
         "n_elements": n_el, "n_nodes": n_nodes, "element_size": list(mesh.element_size),
         "element_steps_per_s": n_el * (step - step0) / wall_s if wall_s > 0 else 0.0,
@@ -448,8 +462,9 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
         "mass_total": float(M.sum()),
         "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
         "resolved_case": case.to_dict(),
+        "t_end": t_end,
     }
-    writer.finish(status, message, t, step, wall_s, checkpoint_state=loop.checkpoint, **extra)
+    writer.finish(status, message, t, step, wall_s, checkpoint_state=checkpoint, **extra)
     return dict(extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
 
 

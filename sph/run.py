@@ -255,6 +255,9 @@ def rebuild_neighbours_if_due(s: State, cfg: Settings):
     perm = order[order < s.x.shape[0]]
     for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id"):
         setattr(s, name, getattr(s, name)[perm])
+    # A new array, not one written in place: a step's top state, kept by reference for the
+    # record's final checkpoint, must not change under it.
+    s.position_of = np.empty_like(s.position_of)
     s.position_of[s.particle_id] = np.arange(s.x.shape[0])
     s.src = mirror_sources(s.x, reach)
     s.x_build, s.h_build = s.x.copy(), s.h.copy()
@@ -262,9 +265,11 @@ def rebuild_neighbours_if_due(s: State, cfg: Settings):
     return True, reach
 
 
-def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table) -> bool:
+def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:
     """One step of the module docstring from t^n to t^{n+1}; the records of t^n are written
-    on the way. Returns True, without advancing, when t^n is the last time."""
+    on the way. Returns True, without advancing, when t^n is the last time. `shaped_by_end()`
+    is called when the end time shortens this step's Δt, before any array of the step's top
+    state is changed in place (x, v, h and α are, below)."""
     n = s.x.shape[0]
     # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
     # Numba kernels need.)
@@ -327,6 +332,8 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table)
     if not (dt > 0.0 and math.isfinite(dt)):
         raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {s.step}")
     dt, t_next = times.step(t, dt)
+    if times.shaped_by_end and shaped_by_end is not None:
+        shaped_by_end()
     s.v_half += 0.5 * (s.dt_prev + dt) * s.acc
     removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
     s.contact_energy += removed
@@ -378,14 +385,23 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     c = np.empty(n)
     probes = resolve_probes(case, layout)
     probe_table = ProbeTable(probes)
-    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume)
+    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume, t_end=t_end)
     times = OutputTimes(t_end, case["sph.snapshots"])
     if resume:
         st = writer.checkpoint_state
         s = State.from_checkpoint(st)
-        times.pending = st["pending_snapshots"].tolist()
+        times.pending = (times.pending_after(case["sph.snapshots"], [t for t, _ in writer.snapshots])
+                         if writer.extending else st["pending_snapshots"].tolist())
     else:
         s = State.initial(case, layout, h0)
+    # The record's final checkpoint (SPEC §3, extending a run): the state at the top of the
+    # first step the end time shapes. Arrays are kept by reference at each top, and copied
+    # when that step is known, before it changes any of them in place.
+    final = {}
+
+    def keep_final():
+        if "state" not in final and top is not None and top["x_build"] is not None:
+            final["state"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in top.items()}
 
     step0 = s.step
     loop_start = time.perf_counter()
@@ -394,15 +410,21 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         # state is whole (none before the first neighbour list).
         while not (s.x_build is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
                                                                lambda: s.checkpoint(times))):
-            if step(s, cfg, p, c, times, writer, probe_table):
+            # (Only near the end: a CFL step does not grow eightfold from one step to the next.)
+            top = (dict(s.checkpoint(times), history_rows=len(writer.rows), snapshot_count=len(writer.snapshots))
+                   if s.t + 8.0 * s.dt_prev >= t_end else None)
+            if step(s, cfg, p, c, times, writer, probe_table, keep_final):
                 break
             advance(loop.bar, s.t, s.step, s.dt_prev)
     status, message = loop.status, loop.message
-    return finish(case, s, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume)
+    return finish(case, s, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume,
+                  final.get("state"))
 
 
-def finish(case, s: State, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume):
-    """Close the record with its summary (the figure of merit included) and return it."""
+def finish(case, s: State, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume,
+           final_state=None):
+    """Close the record with its summary (the figure of merit included) and return it. A
+    complete record keeps `final_state` as its checkpoint, so it can be extended."""
     n = layout.n
     wall_s = time.perf_counter() - wall_start
     loop_s = time.perf_counter() - loop_start
@@ -434,11 +456,14 @@ def finish(case, s: State, layout, probes, writer, loop, status, message, wall_s
         "probes": {pp.name: {"index": pp.index, "r0": pp.r0, "z0": pp.z0, "ring_size": int(len(pp.ring))}
                    for pp in probes},
         "resolved_case": case.to_dict(),
+        "t_end": case["sph.t_end"],
     }
     t_end = case["sph.t_end"]
+    checkpoint = loop.checkpoint
     if status == "complete":
         message = f"reached t_end = {t_end} us in {s.step} steps"
-    writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=loop.checkpoint, **summary_extra)
+        checkpoint = final_state
+    writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **summary_extra)
     return dict(summary_extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
 
 

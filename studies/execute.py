@@ -43,10 +43,18 @@ def plan(study: Study, out: Path):
         except (RecordError, OSError, ValueError):
             out_plan.append((spec, "run", "no record", case))
             continue
+        t_end = case[f"{spec.solver}.t_end"]
+        # The case hash leaves out the end time (a record can be extended): compare it apart.
+        ends_at = s.get("t_end", s.get("t_reached"))
         if s.get("case_hash") != want:
             out_plan.append((spec, "run", "case changed", case))
         elif made_by != source[spec.solver]:
             out_plan.append((spec, "run", f"code {made_by} → {source[spec.solver]}", case))
+        elif s.get("status") == "complete" and ends_at is not None and ends_at < t_end - 1e-9 \
+                and (rec / "checkpoint.npz").exists():
+            out_plan.append((spec, "resume", f"extend {ends_at:g} → {t_end:g} us", case))
+        elif ends_at is not None and abs(ends_at - t_end) > 1e-9 and s.get("status") == "complete":
+            out_plan.append((spec, "run", f"end time {ends_at:g} → {t_end:g} us", case))
         elif s.get("status") in ENDED:
             out_plan.append((spec, "reuse", s["status"], case))
         elif s.get("status") == "interrupted" and (rec / "checkpoint.npz").exists():

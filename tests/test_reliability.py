@@ -203,7 +203,6 @@ def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatc
 
     resumed = module.run(case, tmp_path / "cut", quiet=True, resume=True)
     assert resumed["status"] == "complete" and resumed["resumed_from_step"] == step_cut
-    assert not (tmp_path / "cut" / "checkpoint.npz").exists()
     _same_records(tmp_path / "straight", tmp_path / "cut")
 
 
@@ -213,7 +212,7 @@ def test_resume_refuses_a_complete_record_and_another_case(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", str(PAPER), "--out", str(out), "--quiet", "--t-end", "0.3"]) == 0
     assert main(["run", str(PAPER), "--out", str(out), "--quiet", "--t-end", "0.3", "--resume"]) == 2
-    assert "status 'complete'; only an 'interrupted' record can be resumed" in capsys.readouterr().err
+    assert "status 'complete' at t = 0.3 us; nothing is left to run" in capsys.readouterr().err
     assert read_summary(out)["status"] == "complete"            # left as it was
     assert main(["run", str(PAPER), "--out", str(tmp_path / "none"), "--resume", "--t-end", "0.3"]) == 2
     assert "not a run record" in capsys.readouterr().err
