@@ -11,6 +11,7 @@ erode an element the rezone cannot save (`_erode`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -161,311 +162,412 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         numba.set_num_threads(before)
 
 
+@dataclasses.dataclass
+class Settings:
+    """What the loop reads from the case, resolved once: the model and the numerical choices."""
+    ale: bool
+    by_corners: bool          # fem.validity = "corners": inversion by corner Jacobians
+    eos: object
+    rho0: float
+    q1: float
+    q2: float
+    qh: float
+    viscosity: float
+    history_every: int
+    radial_fixed: bool        # fem.uniaxial_strain
+    wall_pulls: bool          # impact.wall = "bilateral"
+    erosion_ratio: float      # ALE erosion (fem.ale_erosion_dt_ratio); 0 in the Lagrangian mode
+    max_energy_error: float
+    courant: float
+    dt_scale: float
+
+    @classmethod
+    def of(cls, case: Case, dt_scale: float) -> "Settings":
+        ale = case["fem.mode"] == "ale"
+        return cls(ale=ale, by_corners=case["fem.validity"] == "corners", eos=case.eos(), rho0=case.rho0,
+                   q1=case["fem.bulk_q1"], q2=case["fem.bulk_q2"], qh=case["fem.hourglass_qh"],
+                   viscosity=case["material.viscosity"], history_every=case["fem.history_every"],
+                   radial_fixed=case["fem.uniaxial_strain"], wall_pulls=case["impact.wall"] == "bilateral",
+                   erosion_ratio=case["fem.ale_erosion_dt_ratio"] if ale else 0.0,
+                   max_energy_error=case["fem.max_energy_error"], courant=case["fem.courant"], dt_scale=dt_scale)
+
+
+@dataclasses.dataclass
+class State:
+    """Everything the loop carries from one step to the next, at the top of a step (t^n):
+    the nodes and elements, the grid (a remesh replaces it), the geometry at x (derived, not
+    checkpointed), the probes, the clock and the energy bookkeeping. A checkpoint is the
+    fields of STATE_ARRAYS + STATE_NUMBERS."""
+    x: np.ndarray
+    v_half: np.ndarray          # v^{n−1/2}
+    acc: np.ndarray
+    E: np.ndarray               # internal energy per initial volume
+    E_before: np.ndarray        # E before the last energy update (erosion of a folded element)
+    m_el: np.ndarray
+    V0: np.ndarray
+    M: np.ndarray               # lumped nodal masses
+    alive: np.ndarray           # not eroded
+    nr: int
+    nz: int
+    conn: np.ndarray
+    order: np.ndarray
+    on_axis: np.ndarray
+    node_start: np.ndarray
+    node_elements: np.ndarray
+    node_corners: np.ndarray
+    probes: list
+    t: float = 0.0
+    step: int = 0
+    dt_prev: float = 0.0
+    dt_reference: float = math.inf         # ALE: the stable Δt after the last rezone (or the first step)
+    dt_remesh_reference: float = math.inf  # ALE: the stable Δt after the last remesh (or the first step)
+    hourglass_energy: float = 0.0
+    contact_energy: float = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
+    remap_energy: float = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
+    rezones: int = 0
+    remeshes: int = 0
+    wall_force: float = 0.0
+    energy0: float | None = None
+    kinetic: float = math.nan
+    internal: float = math.nan
+    eroded_energy: float = 0.0
+    eroded_mass: float = 0.0
+    transit0: float = math.inf
+    geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
+
+    @property
+    def n_elements(self) -> int:
+        return self.nr * self.nz
+
+    def update_geometry(self):
+        self.geometry = element_geometry(self.x, self.conn)
+
+    def checkpoint(self, times: OutputTimes) -> dict:
+        """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
+        out = {k: getattr(self, k) for k in STATE_ARRAYS + STATE_NUMBERS
+               if k not in ("probe_elements", "probe_weights", "pending_snapshots")}
+        out["probe_elements"] = np.array([pp.element for pp in self.probes], dtype=np.int64)
+        out["probe_weights"] = np.array([pp.weights for pp in self.probes]).reshape(len(self.probes), 4)
+        out["pending_snapshots"] = np.array(times.pending, dtype=float)
+        return out
+
+    def set_grid(self, nr, nz, case):
+        """A new grid of nr × nz elements over the current nodes (after a remesh or on resume)."""
+        self.nr, self.nz = nr, nz
+        (self.conn, self.order, self.on_axis, self.node_start, self.node_elements,
+         self.node_corners) = _grid_topology(self.x, nr, nz, case)
+
+
+def _initial_state(case, mesh, initial_nodes, rho0) -> State:
+    x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
+    conn = mesh.elements
+    nr, nz = mesh.shape
+    n_nodes, n_el = mesh.n_nodes, mesh.n_elements
+    geometry = element_geometry(x, conn)
+    V0 = geometry[0].copy()
+    v_half = np.zeros((n_nodes, 2))
+    v_half[:, 1] = -case.velocity
+    E = np.full(n_el, case["material.eos.E0"])
+    return State(x=x, v_half=v_half, acc=np.zeros((n_nodes, 2)), E=E, E_before=E, m_el=rho0 * V0, V0=V0,
+                 M=mesh.lumped_mass.copy(), alive=np.ones(n_el, dtype=np.bool_), nr=nr, nz=nz, conn=conn,
+                 order=grid_order(nr, nz), on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
+                 **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, n_nodes))),
+                 probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes], geometry=geometry)
+
+
+def _resumed_state(case, mesh, st) -> State:
+    """The state of a checkpoint (arrays copied: the loop changes some in place)."""
+    arrays = {k: st[k].copy() for k in ("x", "v_half", "acc", "E", "m_el", "V0", "M", "alive", "E_before")}
+    numbers = {k: float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy",
+                                         "remap_energy", "wall_force", "energy0", "kinetic", "internal",
+                                         "eroded_energy", "eroded_mass", "transit0", "dt_remesh_reference")}
+    counts = {k: int(st[k]) for k in ("step", "rezones", "remeshes")}
+    nr, nz = mesh.shape
+    conn = mesh.elements
+    s = State(**arrays, **numbers, **counts, nr=nr, nz=nz, conn=conn, order=grid_order(nr, nz),
+              on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
+              **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, mesh.n_nodes))),
+              probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes])
+    if s.remeshes:
+        s.set_grid(int(st["nr"]), int(st["nz"]), case)
+    for pp, k, w in zip(s.probes, st["probe_elements"], st["probe_weights"]):
+        pp.move_to(int(k), w, s.conn)
+    s.update_geometry()
+    return s
+
+
+def rezone_if_due(s: State, case: Case, cfg: Settings):
+    """ALE (SPEC §5): erode what folded since the last step, then rezone and remap when the
+    mesh degrades (the stable Δt fell below fem.ale_dt_ratio of its reference, or a corner's
+    scaled Jacobian below fem.ale_min_quality), or remesh (reference_fem/remesh.py)."""
+    volume, min_jac = s.geometry[0], s.geometry[6]
+    if cfg.erosion_ratio > 0.0:
+        # Before a rezone, which must not carry a folded element as a live one.
+        folded = s.alive & ((min_jac if cfg.by_corners else volume) <= 0.0)
+        if folded.any():
+            s.eroded_energy, s.eroded_mass = _erode(folded, s.alive, s.E, s.E_before, s.V0, s.m_el, s.eroded_energy,
+                                                    s.eroded_mass)
+    if not (cfg.ale and s.step % case["fem.ale_check_every"] == 0 and s.step > 0 and (
+            s.dt_prev < case["fem.ale_dt_ratio"] * s.dt_reference
+            or min_scaled_jacobian(s.x, s.nr, s.nz, s.alive) < case["fem.ale_min_quality"])):
+        return
+    x, nr, nz = s.x, s.nr, s.nz
+    smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
+                 case["fem.ale_surface_height"])
+    eroded = not s.alive.all()
+    fixed = np.zeros(len(x), dtype=np.bool_)
+    fixed[s.conn[~s.alive].ravel()] = True
+    x_new = _rezoned(x, nr, nz, *smoothing, fixed, s.alive)
+    U = s.E * s.V0
+    # (A remesh would carry eroded elements into new ones: not with erosion.)
+    if case["fem.ale_remesh"] and not eroded and (x_new is None
+                                                  or s.dt_prev < case["fem.ale_remesh_dt_ratio"] * s.dt_remesh_reference):
+        # Remesh: a new grid when the rezone cannot keep the old one, or the stable Δt has
+        # fallen far below its value at the last.
+        x_new, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
+        s.m_el, U, s.M, s.v_half, lost = overlap_remap(x, nr, nz, x_new, nr_new, nz_new, s.m_el, U, s.M, s.v_half,
+                                                       x_new[:, 0] <= 1e-12 * case.radius,
+                                                       x_new[:, 1] <= WALL_TOLERANCE)
+        s.acc = interpolate_nodal(x, s.order, nr, nz, s.acc, x_new)
+        s.nr, s.nz = nr_new, nz_new
+        (s.conn, s.order, s.on_axis, s.node_start, s.node_elements,
+         s.node_corners) = _grid_topology(x_new, nr_new, nz_new, case)
+        s.alive = np.ones(s.n_elements, dtype=np.bool_)
+        s.remeshes += 1
+        s.dt_remesh_reference = math.inf
+    elif x_new is not None:
+        # A nearly empty (cavitated) element can be emptied by the sum of its faces'
+        # outflows even at first order: then the rezone moves half as far, and is skipped
+        # this time if that does not help.
+        for _ in range(4):
+            remapped = remap(x, x_new, nr, nz, s.order, s.m_el, U, s.M, s.v_half, s.on_axis,
+                             x[:, 1] <= WALL_TOLERANCE, s.alive)
+            if (remapped[0] > 0.0).all() and (remapped[2] > 0.0).all():
+                s.m_el, U, s.M, s.v_half, lost = remapped
+                s.rezones += 1
+                break
+            x_new = x + 0.5 * (x_new - x)
+        else:
+            x_new = None
+    if x_new is not None:
+        s.remap_energy += lost
+        for pp in s.probes:
+            pp.follow(x, x_new, s.conn, s.nr, s.nz)
+        s.x = x_new
+        s.V0 = s.m_el / cfg.rho0
+        s.E = s.E_before = U / s.V0
+        s.update_geometry()
+        s.dt_reference = math.inf   # the next step's Δt becomes the reference
+
+
+def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, shaped_by_end=None) -> bool:
+    """One step of the module docstring from t^n to t^{n+1}; the records of t^n are written
+    on the way. Returns True, without advancing, when the run ends at t^n: its last time, or
+    an inverted element or too much eroded mass (loop.status and loop.message say which).
+    `shaped_by_end()` is called when the end time shortens this step's Δt, before the step
+    changes any array of its top state in place."""
+    rezone_if_due(s, case, cfg)
+    rho0, t = cfg.rho0, s.t
+    x, conn, alive, E, V0, m_el, M = s.x, s.conn, s.alive, s.E, s.V0, s.m_el, s.M
+    volume, dvdx, b, area, r_c, length, min_jac = s.geometry
+    n_el = s.n_elements
+    p, c = np.empty(n_el), np.empty(n_el)
+    invalid = min_jac if cfg.by_corners else volume
+    dead = None if alive.all() else ~alive
+    if dead is None:
+        rho = m_el / np.abs(volume)
+    else:
+        # An eroded element's volume may be ≤ 0: the EOS sees it at rest (ρ0, E = 0).
+        rho = np.where(dead, rho0, m_el / np.where(dead, 1.0, np.abs(volume)))
+        invalid = np.where(dead, math.inf, invalid)
+    # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
+    pressure_and_sound_speed(rho, E / rho0, cfg.eos, p, c)
+    if dead is not None:
+        p[dead], c[dead] = 0.0, 0.0
+        rho[dead] = 0.0      # in the records: no material of the body there any more
+        b[dead], dvdx[dead] = 0.0, 0.0   # a flattened element's gradients are not finite
+    if invalid.min() <= 0.0:
+        e_bad = int(np.argmin(invalid))
+        loop.status = "element_inverted"
+        what = (f"corner Jacobian {min_jac[e_bad]:.3g} cm^2" if cfg.by_corners
+                else f"one-point volume {volume[e_bad]:.3g} cm^3")
+        loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {s.step}): {what}, "
+                        f"nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
+        # The state at the inversion stays in the records (velocity v^{n−1/2}).
+        s.kinetic, s.internal = kinetic_energy(M, s.v_half), weighted_sum(E, V0)
+        s.energy0 = s.kinetic + s.internal if s.energy0 is None else s.energy0
+        writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes, s.kinetic, s.internal,
+                                        s.hourglass_energy, s.contact_energy, s.remap_energy, s.wall_force,
+                                        s.eroded_energy, _body(x, alive, s.nr, s.nz, conn, m_el)))
+        return True
+    # Rates, q and hourglass forces from v^n predicted with the last acceleration.
+    v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
+    rates = strain_rates(v_pred, conn, b, r_c)
+    vol_rate = volume_rate(v_pred, conn, dvdx) / (volume if dead is None else np.where(dead, 1.0, volume))
+    if cfg.erosion_ratio > 0.0 and s.energy0 is not None:
+        thin = alive & (element_transit_times(length, c, vol_rate, cfg.q1, cfg.q2) < cfg.erosion_ratio * s.transit0)
+        if thin.any():
+            s.eroded_energy, s.eroded_mass = _erode(thin, alive, E, s.E_before, V0, m_el, s.eroded_energy,
+                                                    s.eroded_mass)
+            dead = ~alive
+            rho[dead] = 0.0
+    if dead is not None:
+        p[dead], c[dead], vol_rate[dead], rates[dead] = 0.0, 0.0, 0.0, 0.0
+    q = bulk_viscosity(rho, length, c, vol_rate, cfg.q1, cfg.q2)
+    hg_coef = hourglass_coefficient(cfg.qh, rho, c, r_c, area)
+    if dead is not None:
+        hg_coef[dead] = 0.0
+    force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates, cfg.viscosity, hg_coef,
+                                   s.node_start, s.node_elements, s.node_corners)
+    # Constraints act on the acceleration too, so v^n (records, kinetic energy) and the free
+    # velocity below respect them: v_r = 0 on the axis (or everywhere in the uniaxial mode),
+    # and a node resting on the wall is not pulled into it.
+    s.acc, held = constrained_acceleration(force, M, x, s.on_axis, cfg.radial_fixed, cfg.wall_pulls)
+    reaction = resting_reaction(force, M, held)
+    v_now = s.v_half + 0.5 * s.dt_prev * s.acc   # v^n for the records (paper eq. 8)
+
+    s.kinetic, s.internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
+    if s.energy0 is None:
+        s.energy0 = (s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy
+                     + s.eroded_energy)
+        s.transit0 = stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
+    snap_now = times.snapshot_due(t)
+    last = times.finished(t)
+    if s.step % cfg.history_every == 0 or snap_now or last:
+        writer.add_history(_history_row(t, x, v_now, p, rho, s.probes, s.kinetic, s.internal, s.hourglass_energy,
+                                        s.contact_energy, s.remap_energy, s.wall_force, s.eroded_energy,
+                                        _body(x, alive, s.nr, s.nz, conn, m_el)))
+    if snap_now:
+        _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
+        times.snapshot_taken()
+    if (count_unsound(x, v_now, E, rho, p) if dead is None
+            else count_unsound(x, v_now, E[alive], rho[alive], p[alive])):
+        raise BlowUp(_diagnose(t, x, v_now, E, np.where(alive, rho, 1.0), p, conn))
+    if s.eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
+        loop.status = "failed"
+        loop.message = (f"eroded mass {s.eroded_mass / M.sum():.3%} of the total at t = {t:.6g} us (step {s.step}) "
+                        f"exceeds fem.ale_max_eroded_mass = {case['fem.ale_max_eroded_mass']}")
+        return True
+    check_energy_drift(s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy
+                       + s.eroded_energy, s.energy0, cfg.max_energy_error, "fem.max_energy_error", t,
+                       lambda: _largest_energy_element(E, rho, p, x, conn))
+    if last:
+        return True
+
+    dt = cfg.dt_scale * cfg.courant * stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
+    if s.dt_reference == math.inf:
+        s.dt_reference = dt
+    if s.dt_remesh_reference == math.inf:
+        s.dt_remesh_reference = dt
+    dt, t_next = times.step(t, dt)
+    if times.shaped_by_end and shaped_by_end is not None:
+        shaped_by_end()
+    dt_mean = 0.5 * (s.dt_prev + dt)
+    s.v_half += dt_mean * s.acc
+    v_free = s.v_half.copy()
+    wall_dv = apply_constraints(x, s.v_half, dt, s.on_axis, cfg.radial_fixed, cfg.wall_pulls)
+    s.wall_force = reaction + weighted_sum(M, wall_dv) / dt_mean
+    # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
+    # constrained nodes, so the balance K + I + hourglass + contact is closed.
+    s.contact_energy += kinetic_energy_removed(M, v_free, s.v_half)
+    s.hourglass_energy += dt * float(hg_power.sum())
+    work = viscous_work(rates, volume, cfg.viscosity, dt)
+    x += dt * s.v_half
+    volume_old = volume
+    s.update_geometry()
+    volume = s.geometry[0]
+    s.E_before = E
+    s.E = energy_update(E, V0, volume_old, volume, p, q,
+                        m_el / volume if dead is None else np.where(dead, rho0, m_el / np.where(dead, 1.0, volume)),
+                        work, cfg.eos)
+    if dead is not None:
+        s.E[dead] = 0.0
+    s.t = t_next
+    s.step += 1
+    s.dt_prev = dt
+    return False
+
+
 def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale):
     wall_start = time.perf_counter()
     check_memory(case, "fem")
     mesh = build_mesh(case)
-    conn = mesh.elements
-    x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
-    n_nodes, n_el = mesh.n_nodes, mesh.n_elements
-    numba.set_num_threads(threads_for(n_el))
-    M = mesh.lumped_mass.copy()
-    nr, nz = mesh.shape
-    ale = case["fem.mode"] == "ale"
-    by_corners = case["fem.validity"] == "corners"
-    order = grid_order(nr, nz)
-    eos = case.eos()
-    rho0 = case.rho0
-    q1, q2, qh = case["fem.bulk_q1"], case["fem.bulk_q2"], case["fem.hourglass_qh"]
-    viscosity = case["material.viscosity"]
+    numba.set_num_threads(threads_for(mesh.n_elements))
+    cfg = Settings.of(case, dt_scale)
     t_end = case["fem.t_end"]
-    every = case["fem.history_every"]
-    radial_fixed = case["fem.uniaxial_strain"]
-    wall_pulls = case["impact.wall"] == "bilateral"
-    on_axis = mesh.nodes[:, 0] <= 1e-12 * case.radius
-    node_start, node_elements, node_corners = node_element_lists(conn, n_nodes)
-
-    volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
-    V0 = volume.copy()
-    m_el = rho0 * V0
-    E = np.full(n_el, case["material.eos.E0"])
-    v_half = np.zeros((n_nodes, 2))
-    v_half[:, 1] = -case.velocity
-    acc = np.zeros((n_nodes, 2))
-    p = np.empty(n_el)
-    c = np.empty(n_el)
-    probes = [ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes]
-
     writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume, t_end=t_end)
     times = OutputTimes(t_end, case["fem.snapshots"])
-    t, step, dt_prev = 0.0, 0, 0.0
-    # ALE erosion (fem.ale_erosion_dt_ratio): an element whose transit time falls below that
-    # fraction of the first step's (transit0), or that folds between rezones, leaves the
-    # body: no more stress, its nodes fixed in the rezone, its internal energy recorded as
-    # energy.eroded; its mass stays on its nodes, so mass, momentum and kinetic energy do not jump.
-    erosion_ratio = case["fem.ale_erosion_dt_ratio"] if ale else 0.0
-    alive = np.ones(n_el, dtype=np.bool_)
-    eroded_energy = eroded_mass = 0.0
-    transit0 = math.inf
-    E_before = E      # E before the last energy update (erosion of a folded element)
-    hourglass_energy = 0.0
-    contact_energy = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
-    remap_energy = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
-    rezones = remeshes = 0
-    dt_reference = math.inf   # ALE: the stable Δt after the last rezone (or the first step)
-    dt_remesh_reference = math.inf   # ALE: the stable Δt after the last remesh (or the first step)
-    wall_force = 0.0
-    energy0 = None
-    kinetic = internal = math.nan
-    max_energy_error = case["fem.max_energy_error"]
     if resume:
         st = writer.checkpoint_state
-        x, v_half, acc, E, m_el, V0, M, probe_elements, probe_weights, pending, alive, E_before = (
-            st[k].copy() for k in STATE_ARRAYS)
+        s = _resumed_state(case, mesh, st)
         times.pending = (times.pending_after(case["fem.snapshots"], [ts for ts, _ in writer.snapshots])
-                         if writer.extending else pending.tolist())
-        (t, dt_prev, dt_reference, hourglass_energy, contact_energy, remap_energy, wall_force, energy0, kinetic,
-         internal, eroded_energy, eroded_mass, transit0) = (
-            float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy",
-                                   "wall_force", "energy0", "kinetic", "internal", "eroded_energy", "eroded_mass",
-                                   "transit0"))
-        step, rezones, remeshes = int(st["step"]), int(st["rezones"]), int(st["remeshes"])
-        dt_remesh_reference = float(st["dt_remesh_reference"])
-        if remeshes:
-            nr, nz = int(st["nr"]), int(st["nz"])
-            conn, order, on_axis, node_start, node_elements, node_corners = _grid_topology(x, nr, nz, case)
-            n_nodes, n_el = len(x), nr * nz
-            p, c = np.empty(n_el), np.empty(n_el)
-        for pp, k, w in zip(probes, probe_elements, probe_weights):
-            pp.move_to(int(k), w, conn)
-        volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
+                         if writer.extending else st["pending_snapshots"].tolist())
+    else:
+        s = _initial_state(case, mesh, initial_nodes, cfg.rho0)
 
-    def state():
-        """The loop's state now, keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        return dict(x=x, v_half=v_half, acc=acc, E=E, m_el=m_el, V0=V0, M=M,
-                    probe_elements=np.array([pp.element for pp in probes], dtype=np.int64),
-                    probe_weights=np.array([pp.weights for pp in probes]).reshape(len(probes), 4),
-                    pending_snapshots=np.array(times.pending, dtype=float), alive=alive, E_before=E_before,
-                    eroded_energy=eroded_energy, eroded_mass=eroded_mass, transit0=transit0,
-                    t=t, step=step, dt_prev=dt_prev, dt_reference=dt_reference, hourglass_energy=hourglass_energy,
-                    contact_energy=contact_energy, remap_energy=remap_energy, rezones=rezones,
-                    nr=nr, nz=nz, remeshes=remeshes, dt_remesh_reference=dt_remesh_reference,
-                    wall_force=wall_force, energy0=energy0, kinetic=kinetic, internal=internal)
-
-    step0 = step
+    step0 = s.step
     # The record's final checkpoint (SPEC §3, extending a run): the state at the top of the
     # first step the end time shapes. Its arrays are kept by reference at each top (those the
     # step changes in place before its Δt is known, copied), and copied when that step is known.
     final = {}
-    with TimeLoop(writer, "reference_fem", checkpoint_every, t, step,
+    top = None
+
+    def keep_final():
+        if top is not None and "state" not in final:
+            final["state"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in top.items()}
+
+    with TimeLoop(writer, "reference_fem", checkpoint_every, s.t, s.step,
                   None if quiet else progress_bar(t_end, "fem")) as loop:
         while True:
             # Stop requests and periodic checkpoints at the top of a step (state whole).
-            if energy0 is not None and loop.at_step_top(t, step, time.perf_counter() - wall_start, state):
+            if s.energy0 is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
+                                                          lambda: s.checkpoint(times)):
                 break
             top = None
             # (Only near the end: a stable step does not grow eightfold from one step to the next.)
-            if energy0 is not None and "state" not in final and t + 8.0 * dt_prev >= t_end:
-                top = dict(state(), alive=alive.copy(), E=E.copy(), E_before=E_before.copy(),
+            if s.energy0 is not None and "state" not in final and s.t + 8.0 * s.dt_prev >= t_end:
+                top = dict(s.checkpoint(times), alive=s.alive.copy(), E=s.E.copy(), E_before=s.E_before.copy(),
                            history_rows=len(writer.rows), snapshot_count=len(writer.snapshots))
-            if erosion_ratio > 0.0:
-                # Before a rezone, which must not carry a folded element as a live one.
-                folded = alive & ((min_jac if by_corners else volume) <= 0.0)
-                if folded.any():
-                    eroded_energy, eroded_mass = _erode(folded, alive, E, E_before, V0, m_el, eroded_energy,
-                                                        eroded_mass)
-            if ale and step % case["fem.ale_check_every"] == 0 and step > 0 and (
-                    dt_prev < case["fem.ale_dt_ratio"] * dt_reference
-                    or min_scaled_jacobian(x, nr, nz, alive) < case["fem.ale_min_quality"]):
-                # Rezone and remap (SPEC §5 ALE): the state moves to a smoother mesh.
-                smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
-                             case["fem.ale_surface_height"])
-                eroded = not alive.all()
-                fixed = np.zeros(len(x), dtype=np.bool_)
-                fixed[conn[~alive].ravel()] = True
-                x_new = _rezoned(x, nr, nz, *smoothing, fixed, alive)
-                U = E * V0
-                # (A remesh would carry eroded elements into new ones: not with erosion.)
-                if case["fem.ale_remesh"] and not eroded and (x_new is None
-                                               or dt_prev < case["fem.ale_remesh_dt_ratio"] * dt_remesh_reference):
-                    # Remesh (reference_fem/remesh.py): a new grid when the rezone cannot keep
-                    # the old one, or the stable Δt has fallen far below its value at the last.
-                    x_new, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
-                    m_el, U, M, v_half, lost = overlap_remap(x, nr, nz, x_new, nr_new, nz_new, m_el, U, M, v_half,
-                                                             x_new[:, 0] <= 1e-12 * case.radius,
-                                                             x_new[:, 1] <= WALL_TOLERANCE)
-                    acc = interpolate_nodal(x, order, nr, nz, acc, x_new)
-                    nr, nz = nr_new, nz_new
-                    conn, order, on_axis, node_start, node_elements, node_corners = _grid_topology(x_new, nr, nz, case)
-                    n_nodes, n_el = len(x_new), nr * nz
-                    p, c = np.empty(n_el), np.empty(n_el)
-                    alive = np.ones(n_el, dtype=np.bool_)
-                    remeshes += 1
-                    dt_remesh_reference = math.inf
-                elif x_new is not None:
-                    # A nearly empty (cavitated) element can be emptied by the sum of its faces'
-                    # outflows even at first order: then the rezone moves half as far, and is
-                    # skipped this time if that does not help.
-                    for _ in range(4):
-                        remapped = remap(x, x_new, nr, nz, order, m_el, U, M, v_half, on_axis,
-                                         x[:, 1] <= WALL_TOLERANCE, alive)
-                        if (remapped[0] > 0.0).all() and (remapped[2] > 0.0).all():
-                            m_el, U, M, v_half, lost = remapped
-                            rezones += 1
-                            break
-                        x_new = x + 0.5 * (x_new - x)
-                    else:
-                        x_new = None
-                if x_new is not None:
-                    remap_energy += lost
-                    for pp in probes:
-                        pp.follow(x, x_new, conn, nr, nz)
-                    x = x_new
-                    V0 = m_el / rho0
-                    E = E_before = U / V0
-                    volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
-                    dt_reference = math.inf   # the next step's Δt becomes the reference
-            invalid = min_jac if by_corners else volume
-            dead = None if alive.all() else ~alive
-            if dead is None:
-                rho = m_el / np.abs(volume)
-            else:
-                # An eroded element's volume may be ≤ 0: the EOS sees it at rest (ρ0, E = 0).
-                rho = np.where(dead, rho0, m_el / np.where(dead, 1.0, np.abs(volume)))
-                invalid = np.where(dead, math.inf, invalid)
-            # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
-            pressure_and_sound_speed(rho, E / rho0, eos, p, c)
-            if dead is not None:
-                p[dead], c[dead] = 0.0, 0.0
-                rho[dead] = 0.0      # in the records: no material of the body there any more
-                b[dead], dvdx[dead] = 0.0, 0.0   # a flattened element's gradients are not finite
-            if invalid.min() <= 0.0:
-                e_bad = int(np.argmin(invalid))
-                loop.status = "element_inverted"
-                what = (f"corner Jacobian {min_jac[e_bad]:.3g} cm^2" if by_corners
-                        else f"one-point volume {volume[e_bad]:.3g} cm^3")
-                loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {step}): {what}, "
-                                f"nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
-                # The state at the inversion stays in the records (velocity v^{n−1/2}).
-                kinetic, internal = kinetic_energy(M, v_half), weighted_sum(E, V0)
-                energy0 = kinetic + internal if energy0 is None else energy0
-                writer.add_history(_history_row(t, x, v_half, p, rho, probes, kinetic, internal,
-                                                hourglass_energy, contact_energy, remap_energy, wall_force,
-                                                eroded_energy, _body(x, alive, nr, nz, conn, m_el)))
+            if step(s, case, cfg, times, writer, loop, keep_final):
                 break
-            # Rates, q and hourglass forces from v^n predicted with the last acceleration.
-            v_pred = v_half + 0.5 * dt_prev * acc
-            rates = strain_rates(v_pred, conn, b, r_c)
-            vol_rate = volume_rate(v_pred, conn, dvdx) / (volume if dead is None else np.where(dead, 1.0, volume))
-            if erosion_ratio > 0.0 and energy0 is not None:
-                thin = alive & (element_transit_times(length, c, vol_rate, q1, q2) < erosion_ratio * transit0)
-                if thin.any():
-                    eroded_energy, eroded_mass = _erode(thin, alive, E, E_before, V0, m_el, eroded_energy,
-                                                        eroded_mass)
-                    dead = ~alive
-                    rho[dead] = 0.0
-            if dead is not None:
-                p[dead], c[dead], vol_rate[dead], rates[dead] = 0.0, 0.0, 0.0, 0.0
-            q = bulk_viscosity(rho, length, c, vol_rate, q1, q2)
-            hg_coef = hourglass_coefficient(qh, rho, c, r_c, area)
-            if dead is not None:
-                hg_coef[dead] = 0.0
-            force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates,
-                                           viscosity, hg_coef, node_start, node_elements, node_corners)
-            # Constraints act on the acceleration too, so v^n (records, kinetic energy) and
-            # the free velocity below respect them: v_r = 0 on the axis (or everywhere in
-            # the uniaxial mode), and a node resting on the wall is not pulled into it.
-            acc, held = constrained_acceleration(force, M, x, on_axis, radial_fixed, wall_pulls)
-            reaction = resting_reaction(force, M, held)
-            v_now = v_half + 0.5 * dt_prev * acc   # v^n for the records (paper eq. 8)
+            advance(loop.bar, s.t, s.step, s.dt_prev)
+    return _finish(case, s, mesh, writer, loop, wall_start, step0, resume, final.get("state"))
 
-            kinetic, internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
-            if energy0 is None:
-                energy0 = kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy
-                transit0 = stable_time_step(length, c, vol_rate, q1, q2)
-            snap_now = times.snapshot_due(t)
-            last = times.finished(t)
-            if step % every == 0 or snap_now or last:
-                writer.add_history(_history_row(t, x, v_now, p, rho, probes, kinetic, internal,
-                                                hourglass_energy, contact_energy, remap_energy, wall_force,
-                                                eroded_energy, _body(x, alive, nr, nz, conn, m_el)))
-            if snap_now:
-                _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
-                times.snapshot_taken()
-            if (count_unsound(x, v_now, E, rho, p) if dead is None
-                    else count_unsound(x, v_now, E[alive], rho[alive], p[alive])):
-                raise BlowUp(_diagnose(t, x, v_now, E, np.where(alive, rho, 1.0), p, conn))
-            if eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
-                loop.status = "failed"
-                loop.message = (f"eroded mass {eroded_mass / M.sum():.3%} of the total at t = {t:.6g} us (step {step}) "
-                                f"exceeds fem.ale_max_eroded_mass = {case['fem.ale_max_eroded_mass']}")
-                break
-            check_energy_drift(kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy,
-                               energy0,
-                               max_energy_error,
-                               "fem.max_energy_error", t, lambda: _largest_energy_element(E, rho, p, x, conn))
-            if last:
-                break
 
-            dt = dt_scale * case["fem.courant"] * stable_time_step(length, c, vol_rate, q1, q2)
-            if dt_reference == math.inf:
-                dt_reference = dt
-            if dt_remesh_reference == math.inf:
-                dt_remesh_reference = dt
-            dt, t_next = times.step(t, dt)
-            if times.shaped_by_end and top is not None:
-                final["state"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in top.items()}
-            dt_mean = 0.5 * (dt_prev + dt)
-            v_half += dt_mean * acc
-            v_free = v_half.copy()
-            wall_dv = apply_constraints(x, v_half, dt, on_axis, radial_fixed, wall_pulls)
-            wall_force = reaction + weighted_sum(M, wall_dv) / dt_mean
-            # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
-            # constrained nodes, so the balance K + I + hourglass + contact is closed.
-            contact_energy += kinetic_energy_removed(M, v_free, v_half)
-            hourglass_energy += dt * float(hg_power.sum())
-            work = viscous_work(rates, volume, viscosity, dt)
-            x += dt * v_half
-            volume_old = volume
-            volume, dvdx, b, area, r_c, length, min_jac = element_geometry(x, conn)
-            E_before = E
-            E = energy_update(E, V0, volume_old, volume, p, q,
-                              m_el / volume if dead is None else np.where(dead, rho0, m_el / np.where(dead, 1.0, volume)),
-                              work, eos)
-            if dead is not None:
-                E[dead] = 0.0
-            t = t_next
-            step += 1
-            dt_prev = dt
-            advance(loop.bar, t, step, dt)
+def _finish(case, s: State, mesh, writer, loop, wall_start, step0, resume, final_state):
+    """Close the record with its summary (the figure of merit included) and return it. A
+    complete record keeps `final_state` as its checkpoint, so it can be extended."""
     status, message = loop.status, loop.message
     wall_s = time.perf_counter() - wall_start
-    energy_now = kinetic + internal + hourglass_energy + contact_energy + remap_energy + eroded_energy
+    energy_now = s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy + s.eroded_energy
+    t_end = case["fem.t_end"]
     checkpoint = loop.checkpoint
     if status == "complete":
-        message = f"reached t_end = {t_end} us in {step} steps"
-        checkpoint = final.get("state")   # a complete record can be extended from it
+        message = f"reached t_end = {t_end} us in {s.step} steps"
+        checkpoint = final_state
+    n_el = s.n_elements
+    energy0 = s.energy0
     extra = {
-        "n_elements": n_el, "n_nodes": n_nodes, "element_size": list(mesh.element_size),
-        "element_steps_per_s": n_el * (step - step0) / wall_s if wall_s > 0 else 0.0,
+        "n_elements": n_el, "n_nodes": len(s.x), "element_size": list(mesh.element_size),
+        "element_steps_per_s": n_el * (s.step - step0) / wall_s if wall_s > 0 else 0.0,
         "resumed_from_step": step0 if resume else None,
         "signal": loop.signal_name or None,
         "energy_initial": energy0, "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
-        "hourglass_energy": hourglass_energy, "contact_energy": contact_energy,
+        "hourglass_energy": s.hourglass_energy, "contact_energy": s.contact_energy,
         "threads": numba.get_num_threads(),
-        "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": rezones, "remeshes": remeshes,
-        "grid_final": [nr, nz],
-        "remap_energy": remap_energy,
-        "eroded_elements": int((~alive).sum()), "eroded_energy": eroded_energy,
-        "eroded_mass_fraction": eroded_mass / float(M.sum()),
-        "mass_total": float(M.sum()),
-        "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in probes},
+        "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": s.rezones, "remeshes": s.remeshes,
+        "grid_final": [s.nr, s.nz],
+        "remap_energy": s.remap_energy,
+        "eroded_elements": int((~s.alive).sum()), "eroded_energy": s.eroded_energy,
+        "eroded_mass_fraction": s.eroded_mass / float(s.M.sum()),
+        "mass_total": float(s.M.sum()),
+        "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in s.probes},
         "resolved_case": case.to_dict(),
         "t_end": t_end,
     }
-    writer.finish(status, message, t, step, wall_s, checkpoint_state=checkpoint, **extra)
-    return dict(extra, status=status, message=message, t_reached=t, steps=step, wall_s=wall_s)
+    writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **extra)
+    return dict(extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
 
 
 def _largest_energy_element(E, rho, p, x, conn):
