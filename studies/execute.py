@@ -3,9 +3,10 @@ write each record under OUT/runs/<solver>/<run id>/ as it comes back, then the t
 
 Caching: a record with the same case hash and the same code (the fingerprint of its
 solver's sources and libraries, studies/worker.py: source_fingerprint, kept beside the record
-in STAMP) is reused when it ended (complete, failed, element_inverted) and resumed when it
-was interrupted; anything else runs again. A task whose worker dies is retried by Dask; a run that still does not come back is
-marked "lost" in the table, and the others go on.
+in STAMP) is reused when it ended (complete, failed, element_inverted) at the study's end
+time, extended when it is complete at an earlier one, and resumed when it was interrupted;
+anything else runs again. A task whose worker dies is retried by Dask; a run that still does
+not come back is marked "lost" in the table, and the others go on.
 """
 from __future__ import annotations
 
