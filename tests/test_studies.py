@@ -355,3 +355,21 @@ t_end = "0.6 us"
     s = read_summary(rec)
     assert s["status"] == "complete" and s["resumed_from_step"] == 30
     assert [r["status"] for r in _table(out)] == ["complete"]
+
+
+def test_a_study_whose_end_time_grows_extends_its_records(tmp_path):
+    """The case hash leaves out the end time: a second invocation with a later t_end extends
+    each complete record (plan action "resume") instead of running it again, and the
+    extended history equals that of a study run to the later end from the start."""
+    body = 'solvers = ["sph"]\nt_end = "{}"\n[factors]\n"material.pressure_cutoff" = ["0 Mbar"]\n'
+    out, fresh = tmp_path / "out", tmp_path / "fresh"
+    assert _run_study(_study(tmp_path, body.format("0.05 us")), out, "--workers", "1").returncode == 0
+    later = _study(tmp_path, body.format("0.1 us"), name="later.toml")
+    res = _run_study(later, out, "--workers", "1")
+    assert res.returncode == 0 and "1 ran, 0 reused" in res.stdout, res.stdout + res.stderr
+    (row,) = _table(out)
+    s = read_summary(out / row["record"])
+    assert s["status"] == "complete" and s["t_end"] == pytest.approx(0.1) and s["resumed_from_step"] > 0
+    assert _run_study(later, fresh, "--workers", "1").returncode == 0
+    (row_fresh,) = _table(fresh)
+    assert (out / row["record"] / "history.csv").read_bytes() == (fresh / row_fresh["record"] / "history.csv").read_bytes()
