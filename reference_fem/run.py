@@ -251,28 +251,34 @@ class State:
         out["pending_snapshots"] = np.array(times.pending, dtype=float)
         return out
 
-    def set_grid(self, nr, nz, case):
-        """A new grid of nr × nz elements over the current nodes (after a remesh or on resume)."""
+    def set_grid(self, x, nr, nz, case):
+        """A new grid of nr × nz elements over the nodes x (after a remesh, or on resume)."""
         self.nr, self.nz = nr, nz
         (self.conn, self.order, self.on_axis, self.node_start, self.node_elements,
-         self.node_corners) = _grid_topology(self.x, nr, nz, case)
+         self.node_corners) = _grid_topology(x, nr, nz, case)
+
+
+def _mesh_fields(case, mesh) -> dict:
+    """The State fields of the case's own grid: connectivity, axis nodes, node → element
+    lists and the probes."""
+    nr, nz = mesh.shape
+    conn = mesh.elements
+    return dict(nr=nr, nz=nz, conn=conn, order=grid_order(nr, nz), on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
+                **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, mesh.n_nodes))),
+                probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes])
 
 
 def _initial_state(case, mesh, initial_nodes, rho0) -> State:
     x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
-    conn = mesh.elements
-    nr, nz = mesh.shape
     n_nodes, n_el = mesh.n_nodes, mesh.n_elements
-    geometry = element_geometry(x, conn)
+    geometry = element_geometry(x, mesh.elements)
     V0 = geometry[0].copy()
     v_half = np.zeros((n_nodes, 2))
     v_half[:, 1] = -case.velocity
     E = np.full(n_el, case["material.eos.E0"])
     return State(x=x, v_half=v_half, acc=np.zeros((n_nodes, 2)), E=E, E_before=E, m_el=rho0 * V0, V0=V0,
-                 M=mesh.lumped_mass.copy(), alive=np.ones(n_el, dtype=np.bool_), nr=nr, nz=nz, conn=conn,
-                 order=grid_order(nr, nz), on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
-                 **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, n_nodes))),
-                 probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes], geometry=geometry)
+                 M=mesh.lumped_mass.copy(), alive=np.ones(n_el, dtype=np.bool_), geometry=geometry,
+                 **_mesh_fields(case, mesh))
 
 
 def _resumed_state(case, mesh, st) -> State:
@@ -282,14 +288,9 @@ def _resumed_state(case, mesh, st) -> State:
                                          "remap_energy", "wall_force", "energy0", "kinetic", "internal",
                                          "eroded_energy", "eroded_mass", "transit0", "dt_remesh_reference")}
     counts = {k: int(st[k]) for k in ("step", "rezones", "remeshes")}
-    nr, nz = mesh.shape
-    conn = mesh.elements
-    s = State(**arrays, **numbers, **counts, nr=nr, nz=nz, conn=conn, order=grid_order(nr, nz),
-              on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
-              **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, mesh.n_nodes))),
-              probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes])
+    s = State(**arrays, **numbers, **counts, **_mesh_fields(case, mesh))
     if s.remeshes:
-        s.set_grid(int(st["nr"]), int(st["nz"]), case)
+        s.set_grid(s.x, int(st["nr"]), int(st["nz"]), case)
     for pp, k, w in zip(s.probes, st["probe_elements"], st["probe_weights"]):
         pp.move_to(int(k), w, s.conn)
     s.update_geometry()
@@ -329,9 +330,7 @@ def rezone_if_due(s: State, case: Case, cfg: Settings):
                                                        x_new[:, 0] <= 1e-12 * case.radius,
                                                        x_new[:, 1] <= WALL_TOLERANCE)
         s.acc = interpolate_nodal(x, s.order, nr, nz, s.acc, x_new)
-        s.nr, s.nz = nr_new, nz_new
-        (s.conn, s.order, s.on_axis, s.node_start, s.node_elements,
-         s.node_corners) = _grid_topology(x_new, nr_new, nz_new, case)
+        s.set_grid(x_new, nr_new, nz_new, case)
         s.alive = np.ones(s.n_elements, dtype=np.bool_)
         s.remeshes += 1
         s.dt_remesh_reference = math.inf
