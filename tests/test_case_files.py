@@ -11,10 +11,10 @@ import sys
 import tomllib
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from impact.case import CaseError, case_from_dict, load_case, parse_override
+from impact.case import CaseError, case_from_dict, estimated_size, load_case
 
 from .conftest import PAPER, ROOT
 
@@ -178,7 +178,8 @@ def test_a_set_override_raises_only_case_errors(path, value):
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                 HealthCheck.function_scoped_fixture])
+                                                                 HealthCheck.function_scoped_fixture,
+                                                                 HealthCheck.filter_too_much])
 @given(mutated_cases())
 def test_the_command_exits_0_or_2_and_writes_a_record_only_for_a_run(tmp_path_factory, raw):
     """The command on a mutated case file: exit 0 (a complete record) or 2 (a one-line case
@@ -186,6 +187,13 @@ def test_the_command_exits_0_or_2_and_writes_a_record_only_for_a_run(tmp_path_fa
     tmp = tmp_path_factory.mktemp("mutated")
     path = tmp / "case.toml"
     path.write_text(toml_text(raw), encoding="utf-8", errors="surrogatepass")
+    # A valid case of many more particles (a larger radius, a finer resolution) is the
+    # ordinary path, tested elsewhere; here it would only cost CI minutes in its layout.
+    try:
+        valid = load_case(path, {"sph.t_end": 0.002})
+    except CaseError:
+        valid = None
+    assume(valid is None or estimated_size(valid, "sph") <= 20_000)
     res = _run(path, tmp / "out", timeout=300)
     assert "Traceback" not in res.stderr, res.stderr
     assert res.returncode in (0, 2), res.stderr
