@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from impact.records import RecordError, read_summary
+from impact.schedule import TIME_EPS
 
 from .spec import Study
 from .worker import pack, run_solver, source_fingerprint, unpack
@@ -51,11 +52,11 @@ def plan(study: Study, out: Path):
             out_plan.append((spec, "run", "case changed", case))
         elif made_by != source[spec.solver]:
             out_plan.append((spec, "run", f"code {made_by} → {source[spec.solver]}", case))
-        elif s.get("status") == "complete" and ends_at is not None and ends_at < t_end - 1e-9 \
-                and (rec / "checkpoint.npz").exists():
-            out_plan.append((spec, "resume", f"extend {ends_at:g} → {t_end:g} us", case))
-        elif ends_at is not None and abs(ends_at - t_end) > 1e-9 and s.get("status") == "complete":
-            out_plan.append((spec, "run", f"end time {ends_at:g} → {t_end:g} us", case))
+        elif s.get("status") == "complete" and ends_at is not None and abs(ends_at - t_end) > TIME_EPS:
+            if ends_at < t_end and (rec / "checkpoint.npz").exists():
+                out_plan.append((spec, "resume", f"extend {ends_at:g} → {t_end:g} us", case))
+            else:
+                out_plan.append((spec, "run", f"end time {ends_at:g} → {t_end:g} us", case))
         elif s.get("status") in ENDED:
             out_plan.append((spec, "reuse", s["status"], case))
         elif s.get("status") == "interrupted" and (rec / "checkpoint.npz").exists():
