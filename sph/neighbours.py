@@ -158,3 +158,50 @@ def _search(position, h, n_query, cell_size, origin, dims, cell_start, order, ro
         for s in range(count[bounds[blk + 1]] - dst):
             index[dst + s] = index[src + s]
     return count, index[:count[n_query]], True
+
+
+# Storage order. Rows of the half list gather their partners' fields, so the partners of
+# nearby particles should lie close together in memory. The cell order above keeps only
+# one axis local (a partner can be a whole layer of cells away in storage); a Z-order
+# (Morton) curve over a grid finer than the cells keeps all three. At 93k particles the
+# momentum pass took 45-48 ms on this order against 55 ms on the cell order (one process,
+# calls interleaved, 2 threads); grids of 4, 8 or 16 cells per reach did not differ. The
+# search then tests every partner cell in full (its skip needs the cell order): a build
+# costs about 1.5x more, and builds come every ten steps or so.
+MORTON_CELLS_PER_REACH = 4
+
+
+@njit(cache=True, inline="always")
+def _spread_bits(b):
+    """The low 21 bits of b, two zero bits between each (one axis of a 3D Morton code)."""
+    b &= 0x1FFFFF
+    b = (b | (b << 32)) & 0x1F00000000FFFF
+    b = (b | (b << 16)) & 0x1F0000FF0000FF
+    b = (b | (b << 8)) & 0x100F00F00F00F00F
+    b = (b | (b << 4)) & 0x10C30C30C30C30C3
+    b = (b | (b << 2)) & 0x1249249249249249
+    return b
+
+
+@njit(cache=True)
+def morton_codes(position, cell_size):
+    """The Z-order code of each point's cell on a grid of `cell_size` (21 bits an axis)."""
+    n = position.shape[0]
+    codes = np.empty(n, dtype=np.int64)
+    lo = np.empty(3)
+    for d in range(3):
+        lo[d] = position[:, d].min()
+    for i in range(n):
+        ix = np.int64((position[i, 0] - lo[0]) / cell_size)
+        iy = np.int64((position[i, 1] - lo[1]) / cell_size)
+        iz = np.int64((position[i, 2] - lo[2]) / cell_size)
+        codes[i] = (_spread_bits(ix) << 2) | (_spread_bits(iy) << 1) | _spread_bits(iz)
+    return codes
+
+
+def storage_order(position, reach):
+    """The permutation that stores the particles along the Z-order curve (ties keep their
+    present order, so the order is deterministic)."""
+    extent = float((position.max(axis=0) - position.min(axis=0)).max())
+    cell = max(reach / MORTON_CELLS_PER_REACH, extent / (2 ** 21 - 1))   # the code's 21 bits
+    return np.argsort(morton_codes(position, cell), kind="stable")

@@ -99,6 +99,15 @@ def block_sums(buf):
     return out
 
 
+@njit(cache=True)
+def longest_row(start):
+    """The most partners any I has in the list: the length of a block's row scratch."""
+    longest = 0
+    for i in range(start.shape[0] - 1):
+        longest = max(longest, start[i + 1] - start[i])
+    return longest
+
+
 @njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
                   n_chunks, wall_pulls):
@@ -110,64 +119,79 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     `alpha`, `beta` are per-particle viscosity coefficients; a pair uses their means.
     Returns (acceleration, wall part of a_z, max |μ_IJ| per particle for the time step).
     """
-    # Per block: a_x, a_y, a_z, wall a_z, max|μ|.
+    # Per block: a_x, a_y, a_z, wall a_z, max|μ|. (Indexed buf[k, i, ·], never through a
+    # view buf[k]: a view is an alias, and with none Numba tells LLVM that no two arrays of
+    # the block's loop overlap, which is what lets it vectorise the row loop below.)
     buf = np.zeros((n_chunks, n_real, 5))
     p_term, p_term_wall = pressure_terms(p, rho)
     bounds = chunk_bounds(start, n_chunks)
+    width = longest_row(start)
+    # One row's pair terms per block: the force per unit partner mass f and |μ|.
+    f_x = np.empty((n_chunks, width))
+    f_y = np.empty((n_chunks, width))
+    f_z = np.empty((n_chunks, width))
+    mu_abs = np.empty((n_chunks, width))
+    inside = np.empty((n_chunks, width))   # 1.0 or 0.0 (a bool array stops the vectoriser)
+    viscous = viscosity > 0.0
     for k in prange(n_chunks):
-        b = buf[k]
         for i in range(bounds[k], bounds[k + 1]):
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
-            waz = 0.0
-            mmax = b[i, 4]
-            for s in range(start[i], start[i + 1]):
-                j = index[s]
+            s0 = start[i]
+            row = start[i + 1] - s0
+            # 1. The row's pair terms. No branch and no write outside the row scratch, so
+            # LLVM vectorises this loop (the partners' fields are gathered).
+            for t in range(row):
+                j = index[s0 + t]
                 dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-                if dwdr == 0.0 or r == 0.0:
-                    continue
                 grad = dwdr / r                      # ∇_I W = grad·(x_I − x_J) = −∇_J W
                 dvx = v[i, 0] - v[j, 0]
                 dvy = v[i, 1] - v[j, 1]
                 dvz = v[i, 2] - v[j, 2]
                 vdotx = dvx * dx + dvy * dy + dvz * dz
-                ghost = j >= n_real
-                if ghost and not wall_pulls:
-                    term = p_term_wall[i] + p_term_wall[j]
-                else:
-                    term = p_term[i] + p_term[j]
+                pushing = p_term_wall[i] + p_term_wall[j]
+                full = p_term[i] + p_term[j]
+                term = pushing if j >= n_real and not wall_pulls else full
                 inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
                 visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
                                                 0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
                                                 0.5 * (beta[i] + beta[j]))
-                abs_mu = abs(mu)
-                mmax = max(mmax, abs_mu)
-                # The pair force per unit mass of each partner: a_I += m_J f, a_J −= m_I f.
                 coef = -(term + visc) * grad
-                fx = coef * dx
-                fy = coef * dy
-                fz = coef * dz
-                if viscosity > 0.0:
-                    kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
-                    fx += kv * dvx
-                    fy += kv * dvy
-                    fz += kv * dvz
+                kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                f_x[k, t] = coef * dx + kv * dvx if viscous else coef * dx
+                f_y[k, t] = coef * dy + kv * dvy if viscous else coef * dy
+                f_z[k, t] = coef * dz + kv * dvz if viscous else coef * dz
+                mu_abs[k, t] = abs(mu)
+                # In the support, and not a coincident pair:
+                inside[k, t] = 1.0 if (dwdr != 0.0) & (r != 0.0) else 0.0
+            # 2. The sums, in list order: a_I += m_J f, a_J −= m_I f.
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            waz = 0.0
+            mmax = buf[k, i, 4]
+            for t in range(row):
+                if inside[k, t] == 0.0:
+                    continue
+                j = index[s0 + t]
+                fx = f_x[k, t]
+                fy = f_y[k, t]
+                fz = f_z[k, t]
+                abs_mu = mu_abs[k, t]
+                mmax = max(mmax, abs_mu)
                 ax += m[j] * fx
                 ay += m[j] * fy
                 az += m[j] * fz
-                if ghost:
+                if j >= n_real:
                     waz += m[j] * fz
                 else:
-                    b[j, 0] -= m[i] * fx
-                    b[j, 1] -= m[i] * fy
-                    b[j, 2] -= m[i] * fz
-                    b[j, 4] = max(b[j, 4], abs_mu)
-            b[i, 0] += ax
-            b[i, 1] += ay
-            b[i, 2] += az
-            b[i, 3] += waz
-            b[i, 4] = mmax
+                    buf[k, j, 0] -= m[i] * fx
+                    buf[k, j, 1] -= m[i] * fy
+                    buf[k, j, 2] -= m[i] * fz
+                    buf[k, j, 4] = max(buf[k, j, 4], abs_mu)
+            buf[k, i, 0] += ax
+            buf[k, i, 1] += ay
+            buf[k, i, 2] += az
+            buf[k, i, 3] += waz
+            buf[k, i, 4] = mmax
     acc = np.empty((n_real, 3))
     wall_az = np.empty(n_real)
     mu_max = np.empty(n_real)
@@ -211,55 +235,74 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
     """
     # Per block: ρ̇, ρ̇ from the wall, heating, and Σ m_J v_IJ × x_IJ·grad (curl, 3).
     # v_IJ·∇_I W_IJ = v_JI·∇_J W_JI and v_IJ × ∇_I W_IJ = v_JI × ∇_J W_JI, so each term of J
-    # is that of I with m_I in place of m_J.
+    # is that of I with m_I in place of m_J. (buf is indexed, never viewed: see momentum_rate.)
     buf = np.zeros((n_chunks, n_real, 6 if want_curl else 3))
     bounds = chunk_bounds(start, n_chunks)
+    width = longest_row(start)
+    compression_of = np.empty((n_chunks, width))
+    heat_of = np.empty((n_chunks, width))
+    w_x = np.empty((n_chunks, width))
+    w_y = np.empty((n_chunks, width))
+    w_z = np.empty((n_chunks, width))
+    inside = np.empty((n_chunks, width))   # 1.0 or 0.0 (a bool array stops the vectoriser)
+    viscous = viscosity > 0.0
     for k in prange(n_chunks):
-        b = buf[k]
         for i in range(bounds[k], bounds[k + 1]):
-            drho_i = 0.0
-            drho_wall = 0.0
-            heat_i = 0.0
-            for s in range(start[i], start[i + 1]):
-                j = index[s]
+            s0 = start[i]
+            row = start[i + 1] - s0
+            # 1. The row's pair terms, vectorised (see momentum_rate).
+            for t in range(row):
+                j = index[s0 + t]
                 dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-                if dwdr == 0.0 or r == 0.0:
-                    continue
                 dvx = v[i, 0] - v[j, 0]
                 dvy = v[i, 1] - v[j, 1]
                 dvz = v[i, 2] - v[j, 2]
                 vdotx = dvx * dx + dvy * dy + dvz * dz
-                compression = vdotx * (dwdr / r)
+                g = dwdr / r
+                compression = vdotx * g
                 inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
                 visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
                                                0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
                                                0.5 * (beta[i] + beta[j]))
                 heat = 0.5 * visc * compression
-                if viscosity > 0.0:
-                    kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
-                    heat -= 0.5 * kv * (dvx * dvx + dvy * dvy + dvz * dvz)
+                kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                compression_of[k, t] = compression
+                heat_of[k, t] = heat - 0.5 * kv * (dvx * dvx + dvy * dvy + dvz * dvz) if viscous else heat
+                w_x[k, t] = (dvy * dz - dvz * dy) * g
+                w_y[k, t] = (dvz * dx - dvx * dz) * g
+                w_z[k, t] = (dvx * dy - dvy * dx) * g
+                inside[k, t] = 1.0 if (dwdr != 0.0) & (r != 0.0) else 0.0
+            # 2. The sums, in list order.
+            drho_i = 0.0
+            drho_wall = 0.0
+            heat_i = 0.0
+            for t in range(row):
+                if inside[k, t] == 0.0:
+                    continue
+                j = index[s0 + t]
+                compression = compression_of[k, t]
+                heat = heat_of[k, t]
                 drho_i += m[j] * compression
                 heat_i += m[j] * heat
                 if j >= n_real:
                     drho_wall += m[j] * compression
                 else:
-                    b[j, 0] += m[i] * compression
-                    b[j, 2] += m[i] * heat
+                    buf[k, j, 0] += m[i] * compression
+                    buf[k, j, 2] += m[i] * heat
                 if want_curl:
-                    g = dwdr / r
-                    wx = (dvy * dz - dvz * dy) * g
-                    wy = (dvz * dx - dvx * dz) * g
-                    wz = (dvx * dy - dvy * dx) * g
-                    b[i, 3] += m[j] * wx
-                    b[i, 4] += m[j] * wy
-                    b[i, 5] += m[j] * wz
+                    wx = w_x[k, t]
+                    wy = w_y[k, t]
+                    wz = w_z[k, t]
+                    buf[k, i, 3] += m[j] * wx
+                    buf[k, i, 4] += m[j] * wy
+                    buf[k, i, 5] += m[j] * wz
                     if j < n_real:
-                        b[j, 3] += m[i] * wx
-                        b[j, 4] += m[i] * wy
-                        b[j, 5] += m[i] * wz
-            b[i, 0] += drho_i
-            b[i, 1] += drho_wall
-            b[i, 2] += heat_i
+                        buf[k, j, 3] += m[i] * wx
+                        buf[k, j, 4] += m[i] * wy
+                        buf[k, j, 5] += m[i] * wz
+            buf[k, i, 0] += drho_i
+            buf[k, i, 1] += drho_wall
+            buf[k, i, 2] += heat_i
     totals = block_sums(buf)
     curl = np.zeros(n_real)
     if want_curl:
