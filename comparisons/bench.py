@@ -1,12 +1,15 @@
-"""`python -m comparisons.bench` (make bench): the speed table of SPEC §9.
+"""`python -m comparisons.bench [--only sph|reference_fem]` (make bench): the speed table of SPEC §9.
 
 Each measurement runs a solver's command in a fresh process and reads its run record, so
 the bench sees exactly what a user runs; peak memory is the child's maximum resident set.
 "Cold" runs with an empty Numba cache (JIT compilation included), "warm" with the cache
-the cold run filled. The table is printed and written to reports/bench/bench.json.
+the cold run filled. The table is printed and written to reports/bench/bench.json (with
+`--only`, one solver's runs, to bench-SOLVER.json). For the SPH, it also prints what the
+compiler made of the pair loops (`sph.simd`: packed or scalar arithmetic).
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -45,13 +48,30 @@ def _run(module, args, out, cache_dir):
     return wall, usage.ru_maxrss * 1024, read_summary(out)
 
 
-def main():
+def _simd_report(cache_dir):
+    """`python -m sph.simd` in a fresh process with an empty cache (the generated code is
+    only available for functions compiled in the process)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    proc = subprocess.run([sys.executable, "-m", "sph.simd"], cwd=ROOT, env=env, capture_output=True, text=True)
+    return proc.stdout.strip() if proc.returncode == 0 else f"sph.simd failed: {proc.stderr.strip()[-300:]}"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m comparisons.bench")
+    parser.add_argument("--only", choices=("sph", "reference_fem"), help="one solver's runs")
+    args = parser.parse_args(argv)
     rows = []
+    simd = None
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for module, runs in (("sph", SPH_RUNS), ("reference_fem", FEM_RUNS)):
+            if args.only and module != args.only:
+                continue
             cache = tmp / f"cache-{module}"
             cache.mkdir()
+            if module == "sph":
+                (tmp / "cache-simd").mkdir()
+                simd = _simd_report(tmp / "cache-simd")
             for k, (label, args) in enumerate(runs):
                 cold = None
                 if k == 0:  # the first run of each solver compiles into the empty cache
@@ -84,6 +104,8 @@ def main():
         pairs = f"{r['pairs_per_s']:.3g}" if "pairs_per_s" in r else "-"
         cold = f"{r['cold_process_s']:.1f}" if r["cold_process_s"] else "-"
         print(f"{r['run']:<15}{size:>9}{r['steps']:>7}{nb:>6}{rate:>10.3g}{pairs:>10}{r['wall_s']:>8.2f}{cold:>8}{r['peak_rss_mb']:>8.0f}")
+    if simd:
+        print(simd)
     if per_particle is not None:
         print(f"memory per particle (RSS growth {sph[0]['run']} → {sph[-1]['run']}): {per_particle:.0f} bytes")
     targets = _targets(rows, per_particle)
@@ -91,7 +113,8 @@ def main():
         print(f"target {name}: {value:.3g} (limit {limit:g}) {'met' if met else 'NOT met'}")
     out = ROOT / "reports" / "bench"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench.json").write_text(json.dumps({"machine": machine, "runs": rows,
+    name = f"bench-{args.only}.json" if args.only else "bench.json"
+    (out / name).write_text(json.dumps({"machine": machine, "runs": rows, "simd": simd,
                                                 "bytes_per_particle": per_particle,
                                                 "targets": [dict(zip(("target", "value", "limit", "met"), t))
                                                             for t in targets]}, indent=1) + "\n")

@@ -52,7 +52,10 @@ def _clip_halfplane(poly, point, normal):
         da = (a[0] - point[0]) * normal[0] + (a[1] - point[1]) * normal[1]
         db = (b[0] - point[0]) * normal[0] + (b[1] - point[1]) * normal[1]
         if da <= 0.0:
-            out[k] = a
+            # (Element by element: a row assignment compiles numpy's broadcasting and its
+            # error messages, seconds of the cold start.)
+            out[k, 0] = a[0]
+            out[k, 1] = a[1]
             k += 1
         if (da < 0.0 < db) or (db < 0.0 < da):
             s = da / (da - db)

@@ -1,0 +1,52 @@
+"""`python -m sph.simd`: what the compiler made of the two pair loops (SPEC §9, `make bench`).
+
+It compiles `rates.momentum_rate` and `rates.continuity_and_heating_rates` on a small list
+and counts, in the machine code Numba generated, the packed double-precision instructions
+(several pairs at once: gathers, divisions, square roots, arithmetic on xmm/ymm/zmm registers)
+against the scalar ones (one pair at a time). A pair loop that the vectoriser left scalar
+shows no packed division or square root. Run it with an empty NUMBA_CACHE_DIR: a function
+loaded from the cache has no machine code to inspect.
+"""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from . import rates
+from .neighbours import build_cells, neighbour_list
+
+PACKED = ("vgatherqpd", "vgatherdpd", "vdivpd", "vsqrtpd", "vmulpd", "vaddpd", "vsubpd", "divpd", "sqrtpd")
+SCALAR = ("vdivsd", "vsqrtsd", "vmulsd", "vaddsd", "vsubsd", "divsd", "sqrtsd", "mulsd")
+
+
+def instruction_counts(asm: str) -> tuple[dict, int, str]:
+    """Counts of the PACKED and SCALAR mnemonics, and the widest register seen."""
+    counts = {op: len(re.findall(rf"^\s+{op}\s", asm, flags=re.M)) for op in PACKED + SCALAR}
+    widest = "zmm" if "%zmm" in asm else "ymm" if "%ymm" in asm else "xmm"
+    return counts, widest
+
+
+def main():
+    rng = np.random.default_rng(0)
+    n = 64
+    x = rng.random((n, 3))
+    v = rng.random((n, 3))
+    ones = np.ones(n)
+    h = np.full(n, 0.3)
+    origin, dims, cell_start, order = build_cells(x, 0.6)
+    start, index = neighbour_list(x, h, n, 0.6, origin, dims, cell_start, order)
+    rates.momentum_rate(x, v, ones, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, False)
+    rates.continuity_and_heating_rates(x, v, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, True)
+    for kernel in (rates.momentum_rate, rates.continuity_and_heating_rates):
+        asm = "\n".join(kernel.inspect_asm().values())
+        counts, widest = instruction_counts(asm)
+        packed = {op: k for op, k in counts.items() if op in PACKED and k}
+        scalar = sum(k for op, k in counts.items() if op in SCALAR)
+        vectorised = any(counts[op] for op in ("vdivpd", "vsqrtpd", "divpd", "sqrtpd"))
+        print(f"simd {kernel.__name__}: pair loop {'vectorised' if vectorised else 'SCALAR'} "
+              f"(widest register {widest}); packed {packed}; scalar arithmetic {scalar}")
+
+
+if __name__ == "__main__":
+    main()
