@@ -59,13 +59,13 @@ def _simd_report(cache_dir):
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m comparisons.bench")
     parser.add_argument("--only", choices=("sph", "reference_fem"), help="one solver's runs")
-    args = parser.parse_args(argv)
+    options = parser.parse_args(argv)
     rows = []
     simd = None
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for module, runs in (("sph", SPH_RUNS), ("reference_fem", FEM_RUNS)):
-            if args.only and module != args.only:
+            if options.only and module != options.only:
                 continue
             cache = tmp / f"cache-{module}"
             cache.mkdir()
@@ -113,7 +113,7 @@ def main(argv=None):
         print(f"target {name}: {value:.3g} (limit {limit:g}) {'met' if met else 'NOT met'}")
     out = ROOT / "reports" / "bench"
     out.mkdir(parents=True, exist_ok=True)
-    name = f"bench-{args.only}.json" if args.only else "bench.json"
+    name = f"bench-{options.only}.json" if options.only else "bench.json"
     (out / name).write_text(json.dumps({"machine": machine, "runs": rows, "simd": simd,
                                                 "bytes_per_particle": per_particle,
                                                 "targets": [dict(zip(("target", "value", "limit", "met"), t))
