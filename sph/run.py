@@ -26,7 +26,7 @@ from impact.schedule import OutputTimes
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
 from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
-from .neighbours import build_cells, neighbour_list, storage_order
+from .neighbours import build_cells, neighbour_list
 from .rates import (balsara_factor, continuity_and_heating_rates, default_chunks, momentum_rate,
                     smoothing_length_rate, summation_density, viscosity_switch_rate)
 from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
@@ -241,14 +241,20 @@ class State:
 
 def rebuild_neighbours_if_due(s: State, cfg: Settings):
     """Verlet list: pairs within h_I + h_J + skin at the last build stay complete while
-    2(largest displacement + largest growth of h) < skin; else re-sort the particles along a
-    Z-order curve (neighbours close in memory) and note that the list must be rebuilt. Returns
+    2(largest displacement + largest growth of h) < skin; else re-sort the particles in cell
+    order (neighbours close in memory) and note that the list must be rebuilt. Returns
     (rebuild, reach)."""
     rebuild = s.x_build is None or 2.0 * verlet_drift(s.x, s.x_build, s.h, s.h_build) >= cfg.skin
     if not rebuild:
         return False, None
     reach = SUPPORT * float(s.h.max()) + cfg.skin
-    perm = storage_order(s.x, reach)
+    # The cells are those of the list (particles and their wall images), which lets the
+    # neighbour search skip every earlier cell's particles. (A Z-order curve over finer
+    # cells made the momentum pass 1.2x faster on its own data, but the whole time loop
+    # 10-14 % slower, at 1472 and 93k particles; the search cannot skip on that order.)
+    images = s.x[mirror_sources(s.x, reach)] * np.array([1.0, 1.0, -1.0])
+    order = build_cells(np.concatenate((s.x, images)), reach)[3]
+    perm = order[order < s.x.shape[0]]
     for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id"):
         setattr(s, name, getattr(s, name)[perm])
     # A new array, not one written in place: a step's top state, kept by reference for the

@@ -2,10 +2,12 @@
 
 It compiles `rates.momentum_rate` and `rates.continuity_and_heating_rates` on a small list
 and counts, in the machine code Numba generated, the packed double-precision instructions
-(several pairs at once: gathers, divisions, square roots, arithmetic on xmm/ymm/zmm registers)
-against the scalar ones (one pair at a time). A pair loop that the vectoriser left scalar
-shows no packed division or square root. Run it with an empty NUMBA_CACHE_DIR: a function
-loaded from the cache has no machine code to inspect.
+(several values at once, on xmm/ymm/zmm registers) against the scalar ones. The pair terms
+hold over 20 multiplications per pair, the kernels' other loops under 10 between them (the
+scalar pair loop of an earlier version compiled to 9 and 3 packed multiplies, the vectorised
+one to 45-63): so a pass whose code holds fewer than PAIR_MULTIPLIES packed multiplies has a
+scalar pair loop. Run it with an empty NUMBA_CACHE_DIR: a function loaded from the cache has
+no machine code to inspect.
 """
 from __future__ import annotations
 
@@ -16,11 +18,12 @@ import numpy as np
 from . import rates
 from .neighbours import build_cells, neighbour_list
 
-PACKED = ("vgatherqpd", "vgatherdpd", "vdivpd", "vsqrtpd", "vmulpd", "vaddpd", "vsubpd", "divpd", "sqrtpd")
+PACKED = ("vgatherqpd", "vgatherdpd", "vdivpd", "vsqrtpd", "vmulpd", "vaddpd", "vsubpd", "divpd", "sqrtpd", "mulpd")
+PAIR_MULTIPLIES = 20
 SCALAR = ("vdivsd", "vsqrtsd", "vmulsd", "vaddsd", "vsubsd", "divsd", "sqrtsd", "mulsd")
 
 
-def instruction_counts(asm: str) -> tuple[dict, int, str]:
+def instruction_counts(asm: str) -> tuple[dict, str]:
     """Counts of the PACKED and SCALAR mnemonics, and the widest register seen."""
     counts = {op: len(re.findall(rf"^\s+{op}\s", asm, flags=re.M)) for op in PACKED + SCALAR}
     widest = "zmm" if "%zmm" in asm else "ymm" if "%ymm" in asm else "xmm"
@@ -43,7 +46,7 @@ def main():
         counts, widest = instruction_counts(asm)
         packed = {op: k for op, k in counts.items() if op in PACKED and k}
         scalar = sum(k for op, k in counts.items() if op in SCALAR)
-        vectorised = any(counts[op] for op in ("vdivpd", "vsqrtpd", "divpd", "sqrtpd"))
+        vectorised = counts["vmulpd"] + counts["mulpd"] >= PAIR_MULTIPLIES
         print(f"simd {kernel.__name__}: pair loop {'vectorised' if vectorised else 'SCALAR'} "
               f"(widest register {widest}); packed {packed}; scalar arithmetic {scalar}")
 
