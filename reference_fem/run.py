@@ -17,13 +17,14 @@ import time
 
 import numba
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from impact.case import Case, check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import RunRecordWriter
+from impact.records import PROBE_QUANTITIES, RunRecordWriter
 from impact.schedule import OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
@@ -629,20 +630,42 @@ def _body(x, alive, nr, nz, conn, m_el):
             1.0 - float(m_el[body].sum()) / float(m_el.sum()))
 
 
+@njit(cache=True)
+def probe_values(x, v, p, rho, element, nodes, weights, r0):
+    """Per probe (its element, its 4 nodes and their weights): p, ρ, u_r, v_r, v_z, the
+    history's probe columns in PROBE_QUANTITIES order. Each nodal mean is summed from 0.0 in
+    node order, as numpy sums 4 terms, so the records do not depend on which computes them.
+    An eroded element carries no pressure and holds no body: its probe's p and ρ are NaN
+    (its motion, from the nodes, goes on)."""
+    out = np.empty((element.shape[0], 5))
+    for k in range(element.shape[0]):
+        gone = rho[element[k]] == 0.0
+        out[k, 0] = math.nan if gone else p[element[k]]
+        out[k, 1] = math.nan if gone else rho[element[k]]
+        r_now = 0.0
+        vr = 0.0
+        vz = 0.0
+        for a in range(4):
+            r_now += weights[k, a] * x[nodes[k, a], 0]
+            vr += weights[k, a] * v[nodes[k, a], 0]
+            vz += weights[k, a] * v[nodes[k, a], 1]
+        out[k, 2] = r_now - r0[k]
+        out[k, 3] = vr
+        out[k, 4] = vz
+    return out
+
+
 def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, remap_energy, wall_force,
                  eroded_energy, body):
+    # The probes in one compiled pass (they move in ALE, so their arrays are read each row).
+    values = probe_values(x, v, p, rho, np.array([pp.element for pp in probes], dtype=np.int64),
+                          np.array([pp.nodes for pp in probes], dtype=np.int64).reshape(len(probes), 4),
+                          np.array([pp.weights for pp in probes], dtype=float).reshape(len(probes), 4),
+                          np.array([pp.r0 for pp in probes], dtype=float))
     row = {"t": t}
-    for pp in probes:
-        w, nodes = pp.weights, pp.nodes
-        r_now = float((w * x[nodes, 0]).sum())
-        # An eroded element carries no pressure and holds no body: its probe's p and ρ are
-        # undefined (its motion, from the nodes, goes on).
-        gone = rho[pp.element] == 0.0
-        row[f"{pp.name}.p"] = math.nan if gone else p[pp.element]
-        row[f"{pp.name}.rho"] = math.nan if gone else rho[pp.element]
-        row[f"{pp.name}.ur"] = r_now - pp.r0
-        row[f"{pp.name}.vr"] = float((w * v[nodes, 0]).sum())
-        row[f"{pp.name}.vz"] = float((w * v[nodes, 1]).sum())
+    for pp, vals in zip(probes, values.tolist()):
+        for q, value in zip(PROBE_QUANTITIES, vals):
+            row[f"{pp.name}.{q}"] = value
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
     row["energy.hourglass"] = hourglass
