@@ -48,11 +48,9 @@ def _run(module, args, out, cache_dir):
     return wall, usage.ru_maxrss * 1024, read_summary(out)
 
 
-def _simd_report(cache_dir):
-    """`python -m sph.simd` in a fresh process with an empty cache (the generated code is
-    only available for functions compiled in the process)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
-    proc = subprocess.run([sys.executable, "-m", "sph.simd"], cwd=ROOT, env=env, capture_output=True, text=True)
+def _simd_report():
+    """What `python -m sph.simd` says of the pair loops (it compiles them afresh)."""
+    proc = subprocess.run([sys.executable, "-m", "sph.simd"], cwd=ROOT, capture_output=True, text=True)
     return proc.stdout.strip() if proc.returncode == 0 else f"sph.simd failed: {proc.stderr.strip()[-300:]}"
 
 
@@ -70,8 +68,7 @@ def main(argv=None):
             cache = tmp / f"cache-{module}"
             cache.mkdir()
             if module == "sph":
-                (tmp / "cache-simd").mkdir()
-                simd = _simd_report(tmp / "cache-simd")
+                simd = _simd_report()
             for k, (label, args) in enumerate(runs):
                 cold = None
                 if k == 0:  # the first run of each solver compiles into the empty cache

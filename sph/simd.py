@@ -6,12 +6,16 @@ and counts, in the machine code Numba generated, the packed double-precision ins
 hold over 20 multiplications per pair, the kernels' other loops under 10 between them (the
 scalar pair loop of an earlier version compiled to 9 and 3 packed multiplies, the vectorised
 one to 45-63): so a pass whose code holds fewer than PAIR_MULTIPLIES packed multiplies has a
-scalar pair loop. Run it with an empty NUMBA_CACHE_DIR: a function loaded from the cache has
-no machine code to inspect.
+scalar pair loop. A function loaded from Numba's cache has no machine code to inspect, so
+the counting runs in a child process with an empty cache of its own.
 """
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
+import tempfile
 
 import numpy as np
 
@@ -30,7 +34,14 @@ def instruction_counts(asm: str) -> tuple[dict, str]:
     return counts, widest
 
 
+FRESH_CACHE = "SPH_SIMD_FRESH_CACHE"   # set in the child that compiles into an empty cache
+
+
 def main():
+    if os.environ.get(FRESH_CACHE) != "1":
+        with tempfile.TemporaryDirectory() as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache, **{FRESH_CACHE: "1"})
+            sys.exit(subprocess.run([sys.executable, "-m", "sph.simd"], env=env).returncode)
     rng = np.random.default_rng(0)
     n = 64
     x = rng.random((n, 3))

@@ -1,6 +1,5 @@
 """The SPH solver against conservation laws and the analytic anchors of SPEC §7."""
 import math
-import os
 import platform
 import subprocess
 import sys
@@ -422,15 +421,15 @@ def test_connected_body_leaves_out_the_spray():
 
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="counts x86-64 mnemonics")
-def test_pair_loops_compile_to_packed_arithmetic(tmp_path):
+def test_pair_loops_compile_to_packed_arithmetic():
     """The pair passes are written so that the compiler vectorises their row loop (SPEC §9):
     a branch or a bool store in it turns it back into one pair at a time with no error and
     no change in the results, only in speed. So check the generated code: each pass must hold
     at least sph.simd.PAIR_MULTIPLIES packed double-precision multiplies (mulpd, any SIMD
     width, which every x86-64 CPU has): the pair terms hold over 20 multiplications, the other
     loops under 10 (the scalar version of these kernels: 9 and 3)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))   # the code of a fresh compile
-    out = subprocess.run([sys.executable, "-m", "sph.simd"], env=env, capture_output=True, text=True, check=True,
+    # (sph.simd compiles the passes afresh, in a child with an empty cache.)
+    out = subprocess.run([sys.executable, "-m", "sph.simd"], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parent.parent).stdout
     lines = [line for line in out.splitlines() if line.startswith("simd ")]
     assert [line.split(":")[0] for line in lines] == ["simd momentum_rate", "simd continuity_and_heating_rates"]
