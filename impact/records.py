@@ -7,7 +7,9 @@ so a directory named like the run always holds a finished record (of any status)
                    n_particles or n_elements/n_nodes, code_version, units, probes, ...
     history.csv    t, then <probe>.<qty>, globals energy.*, wall.force, shape.*
     snapshots/     one VTU per snapshot time and snapshots.pvd
-    checkpoint.npz only in an "interrupted" record: the solver state to `--resume` from
+    checkpoint.npz the solver state to go on from: in an "interrupted" record, to `--resume`;
+                   in a "complete" one, the top of the first step its end time shaped, to
+                   extend it (`--resume --t-end LATER`, `FinalCheckpoint`)
 
 While a run is going, no directory is named like it: a record of an earlier run there is moved
 aside when the new run starts (and deleted when it ends), so a run killed outright leaves no
@@ -29,6 +31,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .schedule import TIME_EPS
 from .units import RECORD_UNITS
 
 STATUSES = ("complete", "element_inverted", "failed", "interrupted")
@@ -200,7 +203,7 @@ class RunRecordWriter:
             raise RecordError(f"{where}: a {summary['method']!r} record; cannot resume it with the {self.method!r} solver")
         reached = float(summary.get("t_reached", 0.0))
         if summary["status"] == "complete":
-            if self.t_end is None or self.t_end <= reached + 1e-9:
+            if self.t_end is None or self.t_end <= reached + TIME_EPS:
                 raise RecordError(f"{where}: status 'complete' at t = {reached:g} us; nothing is left to run. "
                                   f"--resume --t-end LATER (> {reached:g} us) extends it")
             if not (self.out_dir / CHECKPOINT).is_file():
@@ -287,12 +290,17 @@ class RunRecordWriter:
             shutil.rmtree(old, ignore_errors=True)
 
     def _publish(self, directory: Path, status, message, t_reached, steps, wall_s, state, extra):
-        """Complete `directory` as a record (with the checkpoint `state` unless None) and
-        rename it to the record's name."""
+        """Complete `directory` as a record (with the checkpoint `state` unless None: a dict
+        of arrays, or the path of one already saved in it) and rename it to the record's name."""
         self._write_history(directory)
         self._write_pvd(directory)
+        if isinstance(state, Path):
+            os.replace(state, directory / CHECKPOINT)
+        elif state is not None:
+            _save_checkpoint(directory / CHECKPOINT, state)
+        for left in directory.glob(FinalCheckpoint.PREFIX + "*"):
+            left.unlink()
         if state is not None:
-            _save_checkpoint(directory, state)
             extra = dict(extra, checkpoint=CHECKPOINT)
         self._write_summary(directory, status, message, t_reached, steps, wall_s, extra)
         self._replace_record(directory)
@@ -303,7 +311,7 @@ class RunRecordWriter:
         stage = self.out_dir.with_name(f".{self.out_dir.name}.checkpoint-{os.getpid()}")
         if stage.exists():
             shutil.rmtree(stage)
-        shutil.copytree(self.tmp_dir, stage)
+        shutil.copytree(self.tmp_dir, stage, ignore=shutil.ignore_patterns(FinalCheckpoint.PREFIX + "*"))
         self._publish(stage, "interrupted", message, t_reached, steps, wall_s, state, extra)
 
     def finish(self, status: str, message: str, t_reached: float, steps: int, wall_s: float,
@@ -328,13 +336,58 @@ class RunRecordWriter:
         self.lock.release()
 
 
-def _save_checkpoint(directory: Path, state: dict):
+def _save_checkpoint(path: Path, state: dict):
     arrays = {k: np.asarray(v) for k, v in state.items()}
     odd = [k for k, a in arrays.items() if a.dtype == object]
     if odd:
         raise TypeError(f"checkpoint state {odd} is not plain numbers or arrays")
-    with open(directory / CHECKPOINT, "wb") as fh:
+    with open(path, "wb") as fh:
         np.savez(fh, **arrays)
+
+
+class FinalCheckpoint:
+    """The checkpoint a complete record keeps, so that it can be extended (SPEC §3): the
+    state at the top of the first step the end time shapes (`OutputTimes.shaped_by_end`).
+
+    Which step that is becomes known only inside the step, once its Δt is, and by then the
+    step has replaced some arrays of its top state. So near the end each step top is saved
+    into the record's work directory (`at_step_top`), and the step the end shapes keeps the
+    last one saved (`keep`, before it changes any array of its top state in place). Saved
+    at once, the state is neither copied nor held by the loop: the arrays a step replaces
+    (a rebuilt neighbour list above all) are freed as they would be without it."""
+
+    PREFIX = ".final-"          # work-directory files, never part of a published record
+    # A stable step does not grow eightfold from one step to the next, so a step top more
+    # than 8 previous Δt before the end is not the one.
+    STEPS_AHEAD = 8.0
+
+    def __init__(self, writer: "RunRecordWriter", t_end: float):
+        self.t_end = t_end
+        self.top = writer.tmp_dir / (self.PREFIX + "top.npz")
+        self.kept_path = writer.tmp_dir / (self.PREFIX + "kept.npz")
+        self.saved = False      # `top` holds the state at the top of the step now running
+        self.kept = False
+
+    def at_step_top(self, t: float, dt_prev: float, state):
+        """Called at the top of every step; `state()` gives the state there as a dict of
+        arrays and numbers, or None where the state is not yet whole."""
+        self.saved = False
+        if self.kept or t + self.STEPS_AHEAD * dt_prev < self.t_end:
+            return
+        st = state()
+        if st is not None:
+            _save_checkpoint(self.top, st)
+            self.saved = True
+
+    def keep(self):
+        """The step now running is shaped by the end time: its top is the checkpoint."""
+        if self.saved and not self.kept:
+            os.replace(self.top, self.kept_path)
+            self.kept = True
+
+    def state(self) -> Path | None:
+        """The kept checkpoint, for `RunRecordWriter.finish(checkpoint_state=...)`."""
+        return self.kept_path if self.kept else None
 
 
 def _remove_stale_partials(out_dir: Path):

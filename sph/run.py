@@ -20,7 +20,7 @@ from impact.case import Case, check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import PROBE_QUANTITIES, RunRecordWriter
+from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter
 from impact.schedule import OutputTimes
 
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
@@ -257,8 +257,6 @@ def rebuild_neighbours_if_due(s: State, cfg: Settings):
     perm = order[order < s.x.shape[0]]
     for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id"):
         setattr(s, name, getattr(s, name)[perm])
-    # A new array, not one written in place: a step's top state, kept by reference for the
-    # record's final checkpoint, must not change under it.
     s.position_of = np.empty_like(s.position_of)
     s.position_of[s.particle_id] = np.arange(s.x.shape[0])
     s.src = mirror_sources(s.x, reach)
@@ -396,15 +394,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                          if writer.extending else st["pending_snapshots"].tolist())
     else:
         s = State.initial(case, layout, h0)
-    # The record's final checkpoint (SPEC §3, extending a run): the state at the top of the
-    # first step the end time shapes. Arrays are kept by reference at each top, and copied
-    # when that step is known, before it changes any of them in place.
-    final = {}
-
-    def keep_final():
-        if "state" not in final and top is not None and top["x_build"] is not None:
-            final["state"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in top.items()}
-
+    final = FinalCheckpoint(writer, t_end)
     step0 = s.step
     loop_start = time.perf_counter()
     with TimeLoop(writer, "sph", checkpoint_every, s.t, s.step, None if quiet else progress_bar(t_end, "sph")) as loop:
@@ -412,15 +402,14 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         # state is whole (none before the first neighbour list).
         while not (s.x_build is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
                                                                lambda: s.checkpoint(times))):
-            # (Only near the end: a CFL step does not grow eightfold from one step to the next.)
-            top = (dict(s.checkpoint(times), history_rows=len(writer.rows), snapshot_count=len(writer.snapshots))
-                   if s.t + 8.0 * s.dt_prev >= t_end else None)
-            if step(s, cfg, p, c, times, writer, probe_table, keep_final):
+            final.at_step_top(s.t, s.dt_prev, lambda: None if s.x_build is None else dict(
+                s.checkpoint(times), history_rows=len(writer.rows), snapshot_count=len(writer.snapshots)))
+            if step(s, cfg, p, c, times, writer, probe_table, final.keep):
                 break
             advance(loop.bar, s.t, s.step, s.dt_prev)
     status, message = loop.status, loop.message
     return finish(case, s, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume,
-                  final.get("state"))
+                  final.state())
 
 
 def finish(case, s: State, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume,

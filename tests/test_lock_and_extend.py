@@ -93,6 +93,11 @@ def test_a_complete_run_extended_to_a_later_end_equals_one_run_to_it(tmp_path, s
     assert a["status"] == b["status"] == "complete" and a["t_end"] == b["t_end"] == later_end
     assert a["resumed_from_step"] > 0 and a["steps"] == b["steps"]
     assert a["case_hash"] == b["case_hash"] == load_case(PAPER, {f"{solver}.t_end": first_end}).hash(solver)
+    # The record holds the contract's files and nothing of the run's work (SPEC §3): the
+    # checkpoint an extension starts from, saved near the end, and no candidate beside it.
+    for record in (extended, single):
+        assert sorted(p.name for p in record.iterdir()) == ["checkpoint.npz", "history.csv", "snapshots",
+                                                              "summary.json"]
     assert (extended / "history.csv").read_bytes() == (single / "history.csv").read_bytes()
     names = sorted(p.name for p in (single / "snapshots").iterdir())
     assert names == sorted(p.name for p in (extended / "snapshots").iterdir()) and len(names) == 5
