@@ -268,9 +268,10 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                 kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
                 compression_of[k, t] = compression
                 heat_of[k, t] = heat - 0.5 * kv * (dvx * dvx + dvy * dvy + dvz * dvz) if viscous else heat
-                w_x[k, t] = (dvy * dz - dvz * dy) * g
-                w_y[k, t] = (dvz * dx - dvx * dz) * g
-                w_z[k, t] = (dvx * dy - dvy * dx) * g
+                if want_curl:   # (loop-invariant: LLVM unswitches it, and both loops vectorise)
+                    w_x[k, t] = (dvy * dz - dvz * dy) * g
+                    w_y[k, t] = (dvz * dx - dvx * dz) * g
+                    w_z[k, t] = (dvx * dy - dvy * dx) * g
                 inside[k, t] = 1.0 if (dwdr != 0.0) & (r != 0.0) else 0.0
             # 2. The sums, in list order.
             drho_i = 0.0
