@@ -24,7 +24,7 @@ from impact.case import Case, check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import PROBE_QUANTITIES, RunRecordWriter
+from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter
 from impact.schedule import OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
@@ -235,6 +235,7 @@ class State:
     eroded_mass: float = 0.0
     transit0: float = math.inf
     geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
+    probe_table: object = None    # ProbeTable of `probes` (derived; None after they move)
 
     @property
     def n_elements(self) -> int:
@@ -242,6 +243,11 @@ class State:
 
     def update_geometry(self):
         self.geometry = element_geometry(self.x, self.conn)
+
+    def probes_now(self) -> "ProbeTable":
+        if self.probe_table is None:
+            self.probe_table = ProbeTable(self.probes)
+        return self.probe_table
 
     def checkpoint(self, times: OutputTimes) -> dict:
         """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
@@ -294,6 +300,7 @@ def _resumed_state(case, mesh, st) -> State:
         s.set_grid(s.x, int(st["nr"]), int(st["nz"]), case)
     for pp, k, w in zip(s.probes, st["probe_elements"], st["probe_weights"]):
         pp.move_to(int(k), w, s.conn)
+    s.probe_table = None
     s.update_geometry()
     return s
 
@@ -353,6 +360,7 @@ def rezone_if_due(s: State, case: Case, cfg: Settings):
         s.remap_energy += lost
         for pp in s.probes:
             pp.follow(x, x_new, s.conn, s.nr, s.nz)
+        s.probe_table = None
         s.x = x_new
         s.V0 = s.m_el / cfg.rho0
         s.E = s.E_before = U / s.V0
@@ -396,7 +404,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
         # The state at the inversion stays in the records (velocity v^{n−1/2}).
         s.kinetic, s.internal = kinetic_energy(M, s.v_half), weighted_sum(E, V0)
         s.energy0 = s.kinetic + s.internal if s.energy0 is None else s.energy0
-        writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes, s.kinetic, s.internal,
+        writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes_now(), s.kinetic, s.internal,
                                         s.hourglass_energy, s.contact_energy, s.remap_energy, s.wall_force,
                                         s.eroded_energy, _body(x, alive, s.nr, s.nz, conn, m_el)))
         return True
@@ -434,7 +442,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     snap_now = times.snapshot_due(t)
     last = times.finished(t)
     if s.step % cfg.history_every == 0 or snap_now or last:
-        writer.add_history(_history_row(t, x, v_now, p, rho, s.probes, s.kinetic, s.internal, s.hourglass_energy,
+        writer.add_history(_history_row(t, x, v_now, p, rho, s.probes_now(), s.kinetic, s.internal, s.hourglass_energy,
                                         s.contact_energy, s.remap_energy, s.wall_force, s.eroded_energy,
                                         _body(x, alive, s.nr, s.nz, conn, m_el)))
     if snap_now:
@@ -506,16 +514,7 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
         s = _initial_state(case, mesh, initial_nodes, cfg.rho0)
 
     step0 = s.step
-    # The record's final checkpoint (SPEC §3, extending a run): the state at the top of the
-    # first step the end time shapes. Its arrays are kept by reference at each top (those the
-    # step changes in place before its Δt is known, copied), and copied when that step is known.
-    final = {}
-    top = None
-
-    def keep_final():
-        if top is not None and "state" not in final:
-            final["state"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in top.items()}
-
+    final = FinalCheckpoint(writer, t_end)
     with TimeLoop(writer, "reference_fem", checkpoint_every, s.t, s.step,
                   None if quiet else progress_bar(t_end, "fem")) as loop:
         while True:
@@ -523,15 +522,12 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
             if s.energy0 is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
                                                           lambda: s.checkpoint(times)):
                 break
-            top = None
-            # (Only near the end: a stable step does not grow eightfold from one step to the next.)
-            if s.energy0 is not None and "state" not in final and s.t + 8.0 * s.dt_prev >= t_end:
-                top = dict(s.checkpoint(times), alive=s.alive.copy(), E=s.E.copy(), E_before=s.E_before.copy(),
-                           history_rows=len(writer.rows), snapshot_count=len(writer.snapshots))
-            if step(s, case, cfg, times, writer, loop, keep_final):
+            final.at_step_top(s.t, s.dt_prev, lambda: None if s.energy0 is None else dict(
+                s.checkpoint(times), history_rows=len(writer.rows), snapshot_count=len(writer.snapshots)))
+            if step(s, case, cfg, times, writer, loop, final.keep):
                 break
             advance(loop.bar, s.t, s.step, s.dt_prev)
-    return _finish(case, s, mesh, writer, loop, wall_start, step0, resume, final.get("state"))
+    return _finish(case, s, mesh, writer, loop, wall_start, step0, resume, final.state())
 
 
 def _finish(case, s: State, mesh, writer, loop, wall_start, step0, resume, final_state):
@@ -655,17 +651,25 @@ def probe_values(x, v, p, rho, element, nodes, weights, r0):
     return out
 
 
-def _history_row(t, x, v, p, rho, probes, kinetic, internal, hourglass, contact, remap_energy, wall_force,
-                 eroded_energy, body):
-    # The probes in one compiled pass (they move in ALE, so their arrays are read each row).
-    values = probe_values(x, v, p, rho, np.array([pp.element for pp in probes], dtype=np.int64),
-                          np.array([pp.nodes for pp in probes], dtype=np.int64).reshape(len(probes), 4),
-                          np.array([pp.weights for pp in probes], dtype=float).reshape(len(probes), 4),
-                          np.array([pp.r0 for pp in probes], dtype=float))
+class ProbeTable:
+    """The probes' elements, nodes, weights and r0 as arrays, and their history columns, for
+    `probe_values`. ALE moves the probes (`ProbePoint.move_to`), and whoever moves them
+    drops the table (`State.probe_table = None`), so it is rebuilt at the next row."""
+
+    def __init__(self, probes):
+        n = len(probes)
+        self.element = np.array([pp.element for pp in probes], dtype=np.int64)
+        self.nodes = np.array([pp.nodes for pp in probes], dtype=np.int64).reshape(n, 4)
+        self.weights = np.array([pp.weights for pp in probes], dtype=float).reshape(n, 4)
+        self.r0 = np.array([pp.r0 for pp in probes], dtype=float)
+        self.columns = [f"{pp.name}.{q}" for pp in probes for q in PROBE_QUANTITIES]
+
+
+def _history_row(t, x, v, p, rho, table: ProbeTable, kinetic, internal, hourglass, contact, remap_energy,
+                 wall_force, eroded_energy, body):
+    values = probe_values(x, v, p, rho, table.element, table.nodes, table.weights, table.r0)
     row = {"t": t}
-    for pp, vals in zip(probes, values.tolist()):
-        for q, value in zip(PROBE_QUANTITIES, vals):
-            row[f"{pp.name}.{q}"] = value
+    row.update(zip(table.columns, values.ravel().tolist()))
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
     row["energy.hourglass"] = hourglass
