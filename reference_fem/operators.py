@@ -61,9 +61,24 @@ def element_geometry(x, conn):
         b[e, 2, 1] = (r[1] - r[3]) * inv
         b[e, 3, 1] = (r[2] - r[0]) * inv
         r_c[e] = 0.25 * (r[0] + r[1] + r[2] + r[3])
+        # The longest side, as the largest of the four math.hypot, but calling it only for
+        # the sides whose squared length is within 1e-12 of the largest: any other is shorter
+        # by far more than the few ulp by which hypot and the squares can be off, so the value
+        # is the same to the bit, at one or two hypot calls instead of four. (sqrt of the
+        # largest square would be cheaper still, but differs from hypot in the last bit, and
+        # the ALE runs amplify that: p8.ur at 90 us moved by 15 % on the paper mesh.)
+        dr0, dz0 = r[1] - r[0], z[1] - z[0]
+        dr1, dz1 = r[2] - r[1], z[2] - z[1]
+        dr2, dz2 = r[3] - r[2], z[3] - z[2]
+        dr3, dz3 = r[0] - r[3], z[0] - z[3]
+        side2 = (dr0 * dr0 + dz0 * dz0, dr1 * dr1 + dz1 * dz1, dr2 * dr2 + dz2 * dz2, dr3 * dr3 + dz3 * dz3)
+        total = side2[0] + side2[1] + side2[2] + side2[3]
+        cut = max(max(side2[0], side2[1]), max(side2[2], side2[3])) * (1.0 - 1e-12)
         longest = 0.0
         for a in range(4):
-            longest = max(longest, math.hypot(r[(a + 1) % 4] - r[a], z[(a + 1) % 4] - z[a]))
+            # (A NaN coordinate makes the total NaN: then every side, as before.)
+            if total != total or not side2[a] < cut:
+                longest = max(longest, math.hypot(r[(a + 1) % 4] - r[a], z[(a + 1) % 4] - z[a]))
         # A/longest side (LS-DYNA's shell length): the side of a square, and the thickness of
         # a flattened a×b element (√2·A/max diagonal gave √2·b there: a step 1.4× too long
         # for the through-thickness mode of a thin element that the wall does not hold).

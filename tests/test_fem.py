@@ -65,6 +65,22 @@ def test_volume_and_its_gradient(paper_case):
     assert dvdx[e, a, k] == pytest.approx(fd, rel=1e-8)
 
 
+def test_time_step_length_is_area_over_the_longest_side(paper_case):
+    """l = A / max_a |side_a| (LS-DYNA's shell length), equal to the bit to the four-hypot
+    formula: the kernel calls hypot only for sides that can be the longest, and a bit's
+    difference here is amplified by the ALE runs (see element_geometry). Checked on the
+    squares and rectangles of the initial mesh (two or four sides tie) and on a distorted one."""
+    mesh, distorted = _distorted_mesh(paper_case)
+    conn = mesh.elements
+    for x in (mesh.nodes, distorted):
+        _, _, _, area, _, length, _ = element_geometry(x, conn)
+        r, z = x[conn, 0], x[conn, 1]
+        # np.hypot is the C library's hypot, which the compiled math.hypot calls too
+        # (CPython's math.hypot has an algorithm of its own, and may differ in the last bit).
+        sides = np.hypot(np.roll(r, -1, axis=1) - r, np.roll(z, -1, axis=1) - z)
+        assert np.array_equal(length, area / sides.max(axis=1))
+
+
 def test_uniaxial_strain_shock_matches_rankine_hugoniot(tmp_path, paper_case):
     """v_r held at 0: a 1D shock. Its pressure is ρ0·Us·u and its speed Us (SPEC §7)."""
     case = load_case(PAPER, {"fem.t_end": 1.4, "fem.uniaxial_strain": True})
