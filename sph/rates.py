@@ -268,7 +268,7 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                 kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
                 compression_of[k, t] = compression
                 heat_of[k, t] = heat - 0.5 * kv * (dvx * dvx + dvy * dvy + dvz * dvz) if viscous else heat
-                if want_curl:   # (loop-invariant: LLVM unswitches it, and both loops vectorise)
+                if want_curl:   # (loop-invariant: the loop stays vectorised, `python -m sph.simd`)
                     w_x[k, t] = (dvy * dz - dvz * dy) * g
                     w_y[k, t] = (dvz * dx - dvx * dz) * g
                     w_z[k, t] = (dvx * dy - dvy * dx) * g
