@@ -236,6 +236,7 @@ class State:
     transit0: float = math.inf
     geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
     probe_table: object = None    # ProbeTable of `probes` (derived; None after they move)
+    body_table: "BodyTable" = dataclasses.field(default_factory=lambda: BodyTable())
 
     @property
     def n_elements(self) -> int:
@@ -406,7 +407,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
         s.energy0 = s.kinetic + s.internal if s.energy0 is None else s.energy0
         writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes_now(), s.kinetic, s.internal,
                                         s.hourglass_energy, s.contact_energy, s.remap_energy, s.wall_force,
-                                        s.eroded_energy, _body(x, alive, s.nr, s.nz, conn, m_el)))
+                                        s.eroded_energy, _body(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
         return True
     # Rates, q and hourglass forces from v^n predicted with the last acceleration.
     v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
@@ -444,7 +445,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     if s.step % cfg.history_every == 0 or snap_now or last:
         writer.add_history(_history_row(t, x, v_now, p, rho, s.probes_now(), s.kinetic, s.internal, s.hourglass_energy,
                                         s.contact_energy, s.remap_energy, s.wall_force, s.eroded_energy,
-                                        _body(x, alive, s.nr, s.nz, conn, m_el)))
+                                        _body(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
     if snap_now:
         _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
         times.snapshot_taken()
@@ -610,18 +611,40 @@ def _erode(which, alive, E, E_before, V0, m_el, eroded_energy, eroded_mass):
     return eroded_energy, eroded_mass
 
 
-def _body(x, alive, nr, nz, conn, m_el):
+class BodyTable:
+    """The live elements face-connected to an axis element, and their nodes, for `_body`.
+    They change only when an element is eroded (`alive` changes, in place) or the grid is
+    remeshed (a new `conn`), so they are labelled again only then: labelling every row was a
+    fifth of an ALE run once elements erode."""
+
+    def __init__(self):
+        self.conn = None
+        self.alive = None
+
+    def of(self, alive, nr, nz, conn, n_nodes):
+        """(body element mask, body node mask), or None when no live element touches the axis."""
+        if self.conn is not conn or not np.array_equal(self.alive, alive):
+            self.conn, self.alive = conn, alive.copy()
+            labels, _ = ndimage.label(alive.reshape(nr, nz))
+            on_axis = np.unique(labels[0][labels[0] > 0])
+            body = np.isin(labels.ravel(), on_axis)
+            nodes = np.zeros(n_nodes, dtype=np.bool_)
+            nodes[conn[body].ravel()] = True
+            self.masks = (body, nodes) if body.any() else None
+        return self.masks
+
+
+def _body(x, alive, nr, nz, conn, m_el, table: BodyTable):
     """(largest r, largest z, detached mass fraction) of the body still connected to the
     axis (SPEC §5 shape measures): the live elements face-connected to an axis element.
     Eroded elements count as detached; their mass stays on their nodes."""
     if alive.all():
         return float(x[:, 0].max()), float(x[:, 1].max()), 0.0
-    labels, _ = ndimage.label(alive.reshape(nr, nz))
-    on_axis = np.unique(labels[0][labels[0] > 0])
-    body = np.isin(labels.ravel(), on_axis)
-    if not body.any():
+    masks = table.of(alive, nr, nz, conn, x.shape[0])
+    if masks is None:
         return math.nan, math.nan, 1.0
-    nodes = np.unique(conn[body].ravel())
+    body, nodes = masks
+    # (A max does not depend on the order of its terms: the nodes as a mask give the same.)
     return (float(x[nodes, 0].max()), float(x[nodes, 1].max()),
             1.0 - float(m_el[body].sum()) / float(m_el.sum()))
 

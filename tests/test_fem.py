@@ -81,6 +81,27 @@ def test_time_step_length_is_area_over_the_longest_side(paper_case):
         assert np.array_equal(length, area / sides.max(axis=1))
 
 
+def test_body_measures_follow_erosion_as_it_happens():
+    """shape.radius_body / detached_mass (SPEC §5): the live elements face-connected to the
+    axis. The connected set is labelled again only when `alive` changes (it changes in place,
+    as erosion does): a stale set would keep the first answer below."""
+    from reference_fem.run import BodyTable, _body
+    nr, nz = 4, 3                                  # element (i, j) = i·nz + j, i = 0 on the axis
+    x = np.array([(i, j) for i in range(nr + 1) for j in range(nz + 1)], dtype=float)
+    conn = np.array([[i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1]
+                     for i in range(nr) for j in range(nz)])
+    m_el = np.ones(nr * nz)
+    alive = np.ones(nr * nz, dtype=np.bool_)
+    table = BodyTable()
+    alive[2 * nz:3 * nz] = False                   # column 2 eroded: column 3 is cut off
+    assert _body(x, alive, nr, nz, conn, m_el, table) == (2.0, 3.0, 0.5)
+    alive[1 * nz:2 * nz] = False                   # then column 1: the body is column 0 alone
+    assert _body(x, alive, nr, nz, conn, m_el, table) == (1.0, 3.0, 0.75)
+    alive[:nz] = False                             # nothing live touches the axis
+    r, z, detached = _body(x, alive, nr, nz, conn, m_el, table)
+    assert math.isnan(r) and math.isnan(z) and detached == 1.0
+
+
 def test_uniaxial_strain_shock_matches_rankine_hugoniot(tmp_path, paper_case):
     """v_r held at 0: a 1D shock. Its pressure is ρ0·Us·u and its speed Us (SPEC §7)."""
     case = load_case(PAPER, {"fem.t_end": 1.4, "fem.uniaxial_strain": True})
