@@ -235,7 +235,7 @@ class State:
     eroded_mass: float = 0.0
     transit0: float = math.inf
     geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
-    probe_table: object = None    # ProbeTable of `probes` (derived; None after they move)
+    probe_table: "ProbeTable | None" = None   # of `probes` (derived; None after they move)
     body_table: "BodyTable" = dataclasses.field(default_factory=lambda: BodyTable())
 
     @property
@@ -618,8 +618,9 @@ class BodyTable:
     fifth of an ALE run once elements erode."""
 
     def __init__(self):
-        self.conn = None
+        self.conn = None     # the grid and the `alive` pattern the masks were labelled on
         self.alive = None
+        self.masks = None
 
     def of(self, alive, nr, nz, conn, n_nodes):
         """(body element mask, body node mask), or None when no live element touches the axis."""
