@@ -49,7 +49,7 @@ test-slow: $(STAMP)
 $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m sph run $(CASE) --out $(RUNS)/sph $(SPH_ARGS)
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph --overwrite $(SPH_ARGS)
 	touch $@
 
 # The long runs behind the figures of the whole flow: resolution 1 to 90 µs (above) and
@@ -59,13 +59,13 @@ $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 $(RUNS)/sph_res2.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res2 --resolution 2 --t-end 60 $(SPH_ARGS)
+	$(PY) -m sph run $(CASE) --out $(RUNS)/sph_res2 --overwrite --resolution 2 --t-end 60 $(SPH_ARGS)
 	touch $@
 
 $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem $(FEM_ARGS)
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem --overwrite $(FEM_ARGS)
 	touch $@
 
 # The ALE mesh reference (SPEC §5 ALE) on the paper mesh, to 90 µs (about 4 minutes on 2
@@ -74,13 +74,13 @@ $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 $(RUNS)/fem_ale.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_ale --set fem.mode=ale --quiet $(FEM_ARGS)
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_ale --overwrite --set fem.mode=ale --quiet $(FEM_ARGS)
 	touch $@
 
 $(RUNS)/fem_ale_%.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RUNS)
 	@rm -f $@
-	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_ale_$* --set fem.mode=ale --set fem.element_size=$* --quiet $(FEM_ARGS)
+	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem_ale_$* --overwrite --set fem.mode=ale --set fem.element_size=$* --quiet $(FEM_ARGS)
 	touch $@
 
 ALE_STUDY := $(RUNS)/fem_ale_0.02.done $(RUNS)/fem_ale_0.005.done

@@ -87,8 +87,16 @@ def main(argv=None) -> int:
         if not args.out:
             parser.error("report needs --out")
         from .report import build
-        md, results = build(case, runs, args.out, ale_runs=ale_runs, study_dir=args.study, levels=levels,
-                            sensitivity_rows=rows)
+        try:
+            md, results = build(case, runs, args.out, ale_runs=ale_runs, study_dir=args.study, levels=levels,
+                                sensitivity_rows=rows)
+        except RecordError as exc:      # a record read only while the report is written (snapshots)
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:          # an unwritable --out, a file where it goes, a full disk
+            where = f" ({exc.filename})" if exc.filename else ""
+            print(f"error: cannot write the report at {args.out}: {exc.strerror or exc}{where}", file=sys.stderr)
+            return 2
         gates = failing_gates(results)
         print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
         return 0

@@ -12,7 +12,7 @@ from pathlib import Path
 
 
 from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
-from impact.records import RecordError, read_history, read_snapshots, read_summary
+from impact.records import FINISHED_STATUSES, RecordError, check_snapshots, read_history, read_snapshots, read_summary
 
 from .quantities import spacing_of
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
@@ -31,10 +31,7 @@ class Run:
 
     @property
     def snapshots(self):
-        try:
-            return read_snapshots(self.path)
-        except RecordError:
-            return []
+        return read_snapshots(self.path)     # every listed file exists (load_run checked)
 
 
 @dataclasses.dataclass
@@ -56,7 +53,7 @@ class Result:
 
 
 # The ends of a run that comparisons accept: its end time, or the FEM's first inverted element.
-FINISHED = ("complete", "element_inverted")
+FINISHED = FINISHED_STATUSES
 
 
 def load_run(path, expected_method=None) -> Run:
@@ -67,7 +64,9 @@ def load_run(path, expected_method=None) -> Run:
     if summary["status"] not in FINISHED:
         raise RecordError(f"{path}: status {summary['status']!r} ({summary['message']}); a comparison needs a "
                           f"finished run ({' or '.join(FINISHED)}): resume it (--resume) or run it again")
-    history = read_history(path)
+    # Validated: a gate is never computed on part of a run, nor a figure drawn without a line.
+    history = read_history(path, summary)
+    check_snapshots(path)
     resolution = None
     if summary["method"] == "sph":
         resolution = int(summary.get("resolved_case", {}).get("values", {}).get("sph.resolution", 1))

@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from impact.records import RecordError, read_history, read_summary
+from impact.records import FINISHED_STATUSES, RecordError, read_history, read_summary
 
 SAFETY_FACTOR = 1.25  # Roache's Fs for a three-grid study
 
@@ -125,11 +125,11 @@ def convergence_of(runs, case, key, settings) -> Convergence:
 
 
 def value_at(run_dir, column, t):
-    h = read_history(run_dir)
+    s = read_summary(run_dir)
+    h = read_history(run_dir, s if s["status"] in FINISHED_STATUSES else None)
     if column not in h.columns:
         raise RecordError(f"{run_dir}: no column {column!r}")
     if not (h["t"].iloc[0] <= t <= h["t"].iloc[-1]):
-        s = read_summary(run_dir)
         raise RecordError(f"{run_dir}: t = {t} us is outside the run (status {s['status']}, reached {s['t_reached']:.4g} us)")
     return float(np.interp(t, h["t"], h[column]))
 

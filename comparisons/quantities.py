@@ -110,10 +110,11 @@ def relative(value, reference):
 
 def run_row(path, case) -> dict:
     """The quantities of one record as a table row (missing ones as None, e.g. a short run)."""
-    from impact.records import read_history, read_summary
+    from impact.records import FINISHED_STATUSES, read_history, read_summary
     from .metrics import energy_error
 
-    summary, history = read_summary(path), read_history(path)
+    summary = read_summary(path)
+    history = read_history(path, summary if summary["status"] in FINISHED_STATUSES else None)
     row = {"record": str(path), "method": summary["method"], "status": summary["status"],
            "t_reached": summary["t_reached"], "steps": summary["steps"], "wall_s": summary["wall_s"],
            "energy_error": energy_error(history["t"], history["energy.total"])}

@@ -48,6 +48,19 @@ def _nonnegative(x):
     return x >= 0
 
 
+# Below this a Courant number only makes a run crawl: 1e-3 is 300x below the SPH default.
+MIN_COURANT = 1e-3
+# The time-step collapse rule (impact.interrupt.check_time_step), the same for both solvers.
+MIN_DT_RATIO = 1e-4
+MIN_DT_MEANING = ("stop as failed when the time step falls below this fraction of the first step's (a "
+                  "collapsed step: the run would never end)")
+MAX_STEPS = 100_000_000
+MAX_STEPS_MEANING = ("stop as failed when the time step is so small that reaching t_end would take more than "
+                     "this many steps")
+# No count a case may give is larger (a resolution, an interval): a bigger integer is refused
+# before any size is computed from it.
+MAX_INTEGER = 1_000_000_000
+
 P = Parameter
 PARAMETERS: dict[str, Parameter] = {
     "name": P("str", REQUIRED, "case name, used in record summaries and report paths"),
@@ -89,7 +102,7 @@ PARAMETERS: dict[str, Parameter] = {
     "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
                      choices=("continuity", "summation")),
     "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",
-                     lambda x: 0 < x <= 1, "a number in (0, 1]"),
+                     lambda x: MIN_COURANT <= x <= 1, f"a number in [{MIN_COURANT:g}, 1]"),
     "sph.av_alpha": P("dimensionless", 1.0, "Monaghan artificial viscosity α (the maximum, with the switch)",
                       _nonnegative, "a number >= 0"),
     "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β (scaled with α/av_alpha)",
@@ -111,13 +124,15 @@ PARAMETERS: dict[str, Parameter] = {
     "sph.max_energy_error": P("dimensionless", 0.05,
                               "stop as failed when |total energy − initial| exceeds this fraction of the initial",
                               _positive, "a number > 0"),
+    "sph.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "sph.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, _positive, "an integer >= 1"),
     # --- FEM reference settings (reference_fem/) ---
     "fem.element_size": P("length", 0.01, "element size of the r–z mesh", _positive, "a length > 0"),
     "fem.refine": P("int", 1, "element size divided by this factor", _positive, "an integer >= 1"),
     "fem.t_end": P("time", REQUIRED, "end time of the FEM run (or first inverted element)", _positive, "a time > 0"),
     "fem.snapshots": P("times", (), "times of the mesh snapshots"),
     "fem.courant": P("dimensionless", 0.9, "safety factor of the stable time step",
-                     lambda x: 0 < x <= 1, "a number in (0, 1]"),
+                     lambda x: MIN_COURANT <= x <= 1, f"a number in [{MIN_COURANT:g}, 1]"),
     "fem.bulk_q1": P("dimensionless", 1.5, "quadratic bulk viscosity coefficient Q1", _nonnegative, "a number >= 0"),
     "fem.bulk_q2": P("dimensionless", 0.06, "linear bulk viscosity coefficient Q2", _nonnegative, "a number >= 0"),
     "fem.hourglass_qh": P("dimensionless", 0.1, "Flanagan–Belytschko viscous hourglass coefficient",
@@ -167,6 +182,8 @@ PARAMETERS: dict[str, Parameter] = {
     "fem.max_energy_error": P("dimensionless", 0.05,
                               "stop as failed when |total energy − initial| exceeds this fraction of the initial",
                               _positive, "a number > 0"),
+    "fem.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "fem.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, _positive, "an integer >= 1"),
 }
 SECTIONS = {"geometry", "impact", "material", "material.eos", "sph", "fem"}
 PROBE_KEYS = {"name": "str", "r": "length", "z": "length"}
@@ -296,6 +313,10 @@ def _resolve(key: str, raw, where: str):
     if kind == "int":
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise CaseError(f"{bad}; allowed: {par.allowed or 'an integer'}")
+        if abs(raw) > MAX_INTEGER:
+            shown = repr(raw) if raw.bit_length() < 200 else f"an integer of {_digits(raw)} digits"
+            raise CaseError(f"{where}: key {key!r} has value {shown}; allowed: {par.allowed or 'an integer'}, "
+                            f"at most {MAX_INTEGER:.0e}")
         value = raw
     elif kind == "times":
         if not isinstance(raw, (list, tuple)):
@@ -325,6 +346,14 @@ def _resolve(key: str, raw, where: str):
     return value
 
 
+def _digits(value: int) -> str:
+    """How many decimal digits `value` has (str() of one beyond 4300 digits is an error)."""
+    try:
+        return str(len(str(abs(value))))
+    except ValueError:
+        return f"about {math.floor(math.log10(abs(value))) + 1}"
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """`KEY=VALUE` from the command line; VALUE is read as TOML, else taken as a string."""
     if "=" not in text:
@@ -333,7 +362,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, value = key.strip(), value.strip()
     try:
         parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, ValueError):    # ValueError: an integer beyond 4300 digits
         parsed = value
     return key, parsed
 

@@ -7,6 +7,7 @@ whole, saves a checkpoint and ends with status "interrupted". A second Ctrl-C st
 """
 from __future__ import annotations
 
+import math
 import signal
 import threading
 
@@ -40,10 +41,19 @@ class StopRequest:
         return self
 
     def __exit__(self, *exc):
+        self.restore()
+        return False
+
+    def hold(self):
+        """From now on a signal is ignored (the record is being published, which a signal must
+        not cut short); `restore` ends that."""
+        for s in self._previous:
+            signal.signal(s, signal.SIG_IGN)
+
+    def restore(self):
         for s, handler in self._previous.items():
             signal.signal(s, handler)
         self._previous.clear()
-        return False
 
 
 class BlowUp(RuntimeError):
@@ -65,7 +75,9 @@ class TimeLoop:
     Inside it SIGINT/SIGTERM are stop requests, served by `at_step_top`; a BlowUp ends the run
     "failed" and a second Ctrl-C "interrupted" (no checkpoint), both with their message; any
     other exception drops the run's work directory and propagates. Afterwards `status`,
-    `message` and `checkpoint` (the state of an interrupted run, or None) say how it ended.
+    `message` and `checkpoint` (the state of an interrupted run, or None) say how it ended,
+    and signals are ignored until `release`, which the solver calls once its record is
+    published.
     """
 
     def __init__(self, writer, module: str, checkpoint_every: int, t: float, step: int, bar=None):
@@ -84,7 +96,9 @@ class TimeLoop:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.stop.__exit__()
+        # Until `release` (after the record is published), a signal cannot cut the
+        # publishing short: a study's worker may send SIGTERM after its run was interrupted.
+        self.stop.hold()
         if self.bar is not None:
             self.bar.close()
         if exc_type is None:
@@ -97,7 +111,13 @@ class TimeLoop:
             self.message = f"aborted by a second Ctrl-C at t = {self.t:.6g} us, step {self.step}; no checkpoint"
             return True
         self.writer.abandon()
+        self.release()
         return False
+
+    def release(self):
+        """Give the signals back their handlers of before the loop (call once the record is
+        published)."""
+        self.stop.restore()
 
     def at_step_top(self, t: float, step: int, elapsed_s: float, state) -> bool:
         """Call at the top of a step, where the solver's state is whole (`state()` gives it).
@@ -110,10 +130,27 @@ class TimeLoop:
             self.status = "interrupted"
             self.message = (f"{self.stop.signal_name} at t = {t:.6g} us, step {step}; "
                             f"continue with: python -m {self.module} run CASE --out DIR --resume")
-            self.checkpoint = state()
+            self.checkpoint = dict(state(), **self.writer.resume_marks())
             return True
         every = self.checkpoint_every
         if every > 0 and step > self.first_step and step % every == 0:
             self.writer.checkpoint(f"checkpoint at t = {t:.6g} us, step {step}; the run was going on",
-                                   t, step, elapsed_s, state())
+                                   t, step, elapsed_s, dict(state(), **self.writer.resume_marks()))
         return False
+
+
+def check_time_step(dt: float, dt_first: float, t: float, t_end: float, step: int, min_ratio: float,
+                    max_steps: int, solver: str, culprit):
+    """BlowUp when the time step has collapsed (README "When a run goes wrong"): not a positive
+    finite number, below `min_ratio` (SOLVER.min_dt_ratio) of the first step's, or so small
+    that t_end is more than `max_steps` (SOLVER.max_steps) such steps away. A run that would
+    crawl for days towards its end time ends "failed" at once; `culprit()` names, only then,
+    the particle or element that sets the step."""
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {step}; {culprit()}")
+    if dt < min_ratio * dt_first:
+        raise BlowUp(f"time step collapsed: {dt:.4g} us at t = {t:.6g} us (step {step}) is below {solver}.min_dt_ratio "
+                     f"= {min_ratio:g} of the first step's {dt_first:.4g} us; {culprit()}")
+    if (t_end - t) / dt > max_steps:
+        raise BlowUp(f"time step collapsed: {dt:.4g} us at t = {t:.6g} us (step {step}) would take more than "
+                     f"{solver}.max_steps = {max_steps} steps to reach t_end = {t_end:g} us; {culprit()}")

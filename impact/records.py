@@ -1,8 +1,9 @@
 """Run records, the contract between the solvers and the comparisons (SPEC §3).
 
 A run writes one directory atomically: everything goes into a hidden sibling
-`.<name>.partial-<pid>` and is renamed to `<name>` only when `summary.json` is written,
-so a directory named like the run always holds a finished record (of any status).
+`.<name>.jetbench-partial-<pid>` and is renamed to `<name>` only when `summary.json` is
+written, so a directory named like the run always holds a record (of any status), and its
+summary carries the marker `format` = RECORD_FORMAT that says this program wrote it.
     summary.json   method, case, case_hash, status, message, t_reached, steps, wall_s,
                    n_particles or n_elements/n_nodes, code_version, units, probes, ...
     history.csv    t, then <probe>.<qty>, globals energy.*, wall.force, shape.*
@@ -11,17 +12,26 @@ so a directory named like the run always holds a finished record (of any status)
                    in a "complete" one, the top of the first step its end time shaped, to
                    extend it (`--resume --t-end LATER`, `FinalCheckpoint`)
 
-While a run is going, no directory is named like it: a record of an earlier run there is moved
-aside when the new run starts (and deleted when it ends), so a run killed outright leaves no
-record that claims to be complete. A run may publish an "interrupted" record with a checkpoint
+What `--out` may name (`inspect_out`): nothing yet, an empty directory, or a record with the
+marker. Anything else (a user's directory, a file, a link) is refused before anything is
+moved or removed, and an existing record is replaced only on request (`overwrite`) or
+continued (`resume`). The record already there stays in place, untouched, until the new one
+is published over it (`_replace_record`), so it survives every way a run can end: an error,
+a signal, SIGKILL, a full disk. A run may publish an "interrupted" record with a checkpoint
 as it goes (`--checkpoint-every`); the final record replaces it.
+
+The temporaries beside a record are named `.<name>.jetbench-<kind>-<pid>` (TEMPORARY), and
+only names of exactly that form, of a process that is gone, are ever removed (or, for the
+record being swapped out at the moment a run died, put back).
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -35,9 +45,36 @@ from .schedule import TIME_EPS
 from .units import RECORD_UNITS
 
 STATUSES = ("complete", "element_inverted", "failed", "interrupted")
+# The ends of a run that comparisons accept: its end time, or the FEM's first inverted element.
+FINISHED_STATUSES = ("complete", "element_inverted")
 CHECKPOINT = "checkpoint.npz"
-SUMMARY_KEYS = ("method", "case", "case_hash", "status", "message", "t_reached", "steps",
+# The marker of a record this program wrote: only such a directory is ever replaced.
+RECORD_FORMAT = "jetbench-run-record/1"
+SUMMARY_KEYS = ("format", "method", "case", "case_hash", "status", "message", "t_reached", "steps",
                 "wall_s", "code_version", "units")
+# Temporaries beside a record DIR: `.DIR.jetbench-KIND-PID`; nothing else there is ours.
+TEMPORARY_KINDS = ("partial", "checkpoint", "previous")
+
+
+def temporary_name(out_dir: Path, kind: str, pid: int | None = None) -> Path:
+    """The sibling of `out_dir` that a run of process `pid` (this one) uses as `kind`."""
+    assert kind in TEMPORARY_KINDS
+    return out_dir.with_name(f".{out_dir.name}.jetbench-{kind}-{os.getpid() if pid is None else pid}")
+
+
+def _temporaries(out_dir: Path):
+    """(path, kind, pid) of every sibling named exactly as `temporary_name` names them."""
+    pattern = re.compile(rf"\.{re.escape(out_dir.name)}\.jetbench-({'|'.join(TEMPORARY_KINDS)})-([0-9]{{1,10}})")
+    try:
+        entries = list(out_dir.parent.iterdir())
+    except FileNotFoundError:
+        return []
+    found = []
+    for path in entries:
+        m = pattern.fullmatch(path.name)
+        if m:
+            found.append((path, m.group(1), int(m.group(2))))
+    return found
 PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
 
 
@@ -87,8 +124,55 @@ class RecordLocked(RecordError):
     """Another live process is writing the record."""
 
 
+class RecordExists(RecordError):
+    """--out holds a record, and the run was asked neither to replace it nor to continue it."""
+
+
+def environment_error(exc: OSError, out) -> str:
+    """One line for a file-system failure while writing the record at `out`."""
+    what = exc.strerror or exc.__class__.__name__
+    where = f" ({exc.filename})" if exc.filename else ""
+    return (f"cannot write the record at {out}: {what}{where}; the record that was there, if any, is as it was")
+
+
+def describe_record(summary: dict) -> str:
+    """'a complete sph record of case paper at t = 0.3 us', for messages."""
+    return (f"a {summary.get('status')} {summary.get('method')} record of case {summary.get('case')!r} "
+            f"at t = {float(summary.get('t_reached', 0.0)):g} us")
+
+
+def inspect_out(out_dir: Path) -> dict | None:
+    """What a run's `--out` names, before anything there is touched: None when it is absent or
+    an empty directory (a new record goes there), the summary when it is a record this program
+    wrote (RECORD_FORMAT); anything else is a RecordError naming what is there."""
+    out_dir = Path(out_dir)
+    allowed = "allowed: a new path, an empty directory, or a run record this program wrote"
+    if out_dir.is_symlink():
+        raise RecordError(f"--out {out_dir} is a symbolic link (to {os.readlink(out_dir)}); nothing was written; "
+                          f"{allowed} (name the target itself)")
+    if not out_dir.exists():
+        return None
+    if not out_dir.is_dir():
+        raise RecordError(f"--out {out_dir} is a file, not a run record; nothing was written; {allowed}")
+    entries = sorted(p.name for p in out_dir.iterdir())
+    if not entries:
+        return None
+    summary_path = out_dir / "summary.json"
+    summary = None
+    if summary_path.is_file():
+        try:
+            summary = json.loads(summary_path.read_text())
+        except (OSError, ValueError):
+            summary = None
+    if isinstance(summary, dict) and summary.get("format") == RECORD_FORMAT:
+        return read_summary(out_dir)
+    shown = ", ".join(entries[:5]) + (f" and {len(entries) - 5} more" if len(entries) > 5 else "")
+    raise RecordError(f"--out {out_dir} is a directory that is not a run record (it holds {shown}); nothing "
+                      f"was written or removed; {allowed}")
+
+
 class RecordLock:
-    """One writer per record: an exclusive lock on `.DIR.lock` beside the record DIR, held by
+    """One writer per record: an exclusive lock on `.DIR.jetbench-lock` beside the record DIR, held by
     the writing process for its whole run and naming it (pid, host, start time).
 
     The lock is an OS file lock (fcntl.flock), so it goes with its process however the
@@ -100,7 +184,7 @@ class RecordLock:
         import fcntl
         import socket
 
-        self.path = out_dir.with_name(f".{out_dir.name}.lock")
+        self.path = out_dir.with_name(f".{out_dir.name}.jetbench-lock")
         self.took_over = None
         while True:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -156,45 +240,50 @@ class RunRecordWriter:
     It holds the record's RecordLock from its creation to `finish` or `abandon`."""
 
     def __init__(self, out_dir, method: str, case_name: str, case_hash: str, resume: bool = False,
-                 t_end: float | None = None):
+                 t_end: float | None = None, overwrite: bool = False, check_checkpoint=None):
         """A new record at `out_dir`; with `resume`, one that goes on from the record there:
         an interrupted one, or a complete one extended to a later `t_end` (its history rows and
         snapshots up to its checkpoint are kept; `checkpoint_state` has the state to continue
-        from, and `extending` says which)."""
+        from, and `extending` says which). A record already at `out_dir` is replaced only with
+        `overwrite` (RecordExists otherwise); it stays in place until the new one is published.
+        `check_checkpoint(checkpoint, path)` raises RecordError unless the checkpoint to resume
+        from is one of this run (`check_state`)."""
         self.t_end = t_end
+        self.check_checkpoint = check_checkpoint
         self.extending = False
-        self.out_dir = Path(out_dir).resolve()
+        self.out_dir = Path(out_dir).absolute()
+        inspect_out(self.out_dir)          # refuse a user's directory before creating anything
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
         # Before anything is written: a second run into the same record stops here (exit 2).
         self.lock = RecordLock(self.out_dir)
         if self.lock.took_over:
             print(f"note: {self.lock.took_over}", file=sys.stderr)
         try:
-            self._open(method, case_name, case_hash, resume)
+            self._open(method, case_name, case_hash, resume, overwrite)
         except BaseException:
             self.lock.release()
             raise
 
-    def _open(self, method, case_name, case_hash, resume):
+    def _open(self, method, case_name, case_hash, resume, overwrite):
         self.method, self.case_name, self.case_hash = method, case_name, case_hash
         self.columns: list[str] | None = None
         self.rows: list[list[float]] = []
         self.snapshots: list[tuple[float, str]] = []
         self.checkpoint_state: dict | None = None
         self.previous_wall_s = 0.0
-        _remove_stale_partials(self.out_dir)
-        self.tmp_dir = self.out_dir.with_name(f".{self.out_dir.name}.partial-{os.getpid()}")
-        if self.tmp_dir.exists():
-            shutil.rmtree(self.tmp_dir)
+        recovered = recover_temporaries(self.out_dir)
+        if recovered:
+            print(f"note: {recovered}", file=sys.stderr)
+        existing = inspect_out(self.out_dir)     # again, under the lock
+        if existing is not None and not resume and not overwrite:
+            raise RecordExists(f"--out {self.out_dir} holds {describe_record(existing)}; nothing was changed; "
+                               "--overwrite replaces it, --resume continues it (an interrupted record) or extends "
+                               "it (--t-end LATER), or choose another --out")
+        self.tmp_dir = temporary_name(self.out_dir, "partial")
         if resume:
             self._take_over_interrupted()
         else:
             (self.tmp_dir / "snapshots").mkdir(parents=True)
-        # No directory named like the run while it runs (see the module docstring).
-        self.aside = None
-        if self.out_dir.exists():
-            self.aside = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
-            os.replace(self.out_dir, self.aside)
 
     def _take_over_interrupted(self):
         summary = read_summary(self.out_dir)
@@ -217,21 +306,26 @@ class RunRecordWriter:
             raise RecordError(f"{where}: made from another case or other settings (case_hash "
                               f"{summary['case_hash']} there, {self.case_hash} now); resume with the same case "
                               f"file and options (the end time may differ)")
-        self.checkpoint_state = read_checkpoint(self.out_dir)
+        st = self.checkpoint_state = read_checkpoint(self.out_dir)
+        if self.check_checkpoint is not None:
+            self.check_checkpoint(st, self.out_dir / CHECKPOINT)
         self.previous_wall_s = float(summary.get("wall_s", 0.0))
         history = read_history_rows(self.out_dir)
         self.columns, self.rows = history if history is not None else (None, [])
         self.snapshots = [(t, path.name) for t, path in read_snapshots(self.out_dir)]
+        _check_resume_marks(self.out_dir, st, self.rows, self.snapshots)
         shutil.copytree(self.out_dir, self.tmp_dir, ignore=shutil.ignore_patterns(CHECKPOINT))
         # The rows and snapshots written after the checkpoint's step top (an extension's
         # checkpoint is a few steps before the end) are written again by the resumed run.
-        st = self.checkpoint_state
-        if "history_rows" in st:
-            del self.rows[int(st["history_rows"]):]
-        if "snapshot_count" in st:
-            for _, name in self.snapshots[int(st["snapshot_count"]):]:
-                (self.tmp_dir / "snapshots" / name).unlink(missing_ok=True)
-            del self.snapshots[int(st["snapshot_count"]):]
+        del self.rows[int(st["history_rows"]):]
+        for _, name in self.snapshots[int(st["snapshot_count"]):]:
+            (self.tmp_dir / "snapshots" / name).unlink(missing_ok=True)
+        del self.snapshots[int(st["snapshot_count"]):]
+
+    def resume_marks(self) -> dict:
+        """What a checkpoint taken now adds to the solver's state: how many history rows and
+        snapshots the record holds at this step top (checked, and trimmed to, on resume)."""
+        return {"history_rows": len(self.rows), "snapshot_count": len(self.snapshots)}
 
     def add_history(self, row: dict):
         if self.columns is None:
@@ -270,22 +364,34 @@ class RunRecordWriter:
                 writer.writerow([repr(float(v)) for v in row])
 
     def _write_summary(self, directory: Path, status, message, t_reached, steps, wall_s, extra):
-        summary = {"method": self.method, "case": self.case_name, "case_hash": self.case_hash,
+        summary = {"format": RECORD_FORMAT, "method": self.method, "case": self.case_name,
+                   "case_hash": self.case_hash,
                    "status": status, "message": message, "t_reached": float(t_reached),
                    "steps": int(steps), "wall_s": float(self.previous_wall_s + wall_s),
                    "code_version": code_version(), "units": RECORD_UNITS,
                    "snapshot_times": [t for t, _ in self.snapshots]}
         summary.update(extra)
         text = json.dumps(_clean_json(summary), indent=2, default=_json_default)
-        (directory / "summary.json").write_text(text + "\n")
+        with open(directory / "summary.json", "w") as fh:
+            fh.write(text + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())    # a full disk shows here, before the rename publishes it
 
     def _replace_record(self, directory: Path):
-        """Rename `directory` to the record's name, over whatever is there."""
+        """Rename `directory` to the record's name, over the record there (if any). That
+        record is renamed to this process's "previous" temporary first and removed only once
+        the new one has its name; a run killed between the two renames leaves it there, and
+        the next run into this record puts it back (`recover_temporaries`)."""
         old = None
         if self.out_dir.exists():
-            old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}-swap")
+            old = temporary_name(self.out_dir, "previous")
             os.replace(self.out_dir, old)
-        os.replace(directory, self.out_dir)
+        try:
+            os.replace(directory, self.out_dir)
+        except BaseException:
+            if old is not None:
+                os.replace(old, self.out_dir)
+            raise
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
 
@@ -308,32 +414,54 @@ class RunRecordWriter:
     def checkpoint(self, message: str, t_reached: float, steps: int, wall_s: float, state: dict, **extra):
         """Publish an "interrupted" record of the run so far, with `state` (arrays and numbers,
         saved without pickling) to resume from; the run itself goes on."""
-        stage = self.out_dir.with_name(f".{self.out_dir.name}.checkpoint-{os.getpid()}")
+        stage = temporary_name(self.out_dir, "checkpoint")
         if stage.exists():
             shutil.rmtree(stage)
-        shutil.copytree(self.tmp_dir, stage, ignore=shutil.ignore_patterns(FinalCheckpoint.PREFIX + "*"))
-        self._publish(stage, "interrupted", message, t_reached, steps, wall_s, state, extra)
+        try:
+            shutil.copytree(self.tmp_dir, stage, ignore=shutil.ignore_patterns(FinalCheckpoint.PREFIX + "*"))
+            self._publish(stage, "interrupted", message, t_reached, steps, wall_s, state, extra)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)    # gone when published; else a half-written stage
 
     def finish(self, status: str, message: str, t_reached: float, steps: int, wall_s: float,
                checkpoint_state: dict | None = None, **extra) -> Path:
-        """Publish the record; an "interrupted" one may carry the state to resume from."""
+        """Publish the record; an "interrupted" one may carry the state to resume from. If
+        publishing fails (a full disk), the work directory is dropped, the record that was
+        there stays as it was, and the OSError propagates."""
         if status not in STATUSES:
             raise ValueError(f"status {status!r} not in {STATUSES}")
         try:
             self._publish(self.tmp_dir, status, message, t_reached, steps, wall_s, checkpoint_state, extra)
-            if self.aside is not None:
-                shutil.rmtree(self.aside, ignore_errors=True)
         finally:
+            shutil.rmtree(self.tmp_dir, ignore_errors=True)    # gone when published
             self.lock.release()
         return self.out_dir
 
     def abandon(self):
         """Drop the work directory (a run ended by an unexpected error, with no record to
-        publish) and put back any earlier record that was moved aside."""
+        publish); the record at `out_dir`, if any, was never touched."""
         shutil.rmtree(self.tmp_dir, ignore_errors=True)
-        if self.aside is not None and not self.out_dir.exists():
-            os.replace(self.aside, self.out_dir)
         self.lock.release()
+
+
+def _check_resume_marks(out_dir, st, rows, snapshots):
+    """A checkpoint's history_rows and snapshot_count against what the record holds: a record
+    that lost history rows or snapshots cannot be resumed without a gap."""
+    where = Path(out_dir)
+    for key in ("history_rows", "snapshot_count"):
+        if key not in st or st[key].shape != () or st[key].dtype.kind not in "iu" or int(st[key]) < 0:
+            raise RecordError(f"{where / CHECKPOINT}: damaged or foreign checkpoint (no count {key!r}; written by "
+                              "an older version?); run the case again")
+    if len(rows) < int(st["history_rows"]):
+        raise RecordError(f"{where / 'history.csv'}: {len(rows)} rows, but the checkpoint at step {int(st['step'])} "
+                          f"was taken after {int(st['history_rows'])}; the history lost rows, and resuming would "
+                          "leave a gap; run the case again")
+    if len(snapshots) < int(st["snapshot_count"]):
+        raise RecordError(f"{where / 'snapshots'}: {len(snapshots)} snapshots listed, but the checkpoint was taken "
+                          f"after {int(st['snapshot_count'])}; run the case again")
+    for t, name in snapshots[:int(st["snapshot_count"])]:
+        if not (where / "snapshots" / name).is_file():
+            raise RecordError(f"{where / 'snapshots' / name}: the snapshot at t = {t:g} us is missing; run the case again")
 
 
 def _save_checkpoint(path: Path, state: dict):
@@ -390,14 +518,21 @@ class FinalCheckpoint:
         return self.kept_path if self.kept else None
 
 
-def _remove_stale_partials(out_dir: Path):
-    """Work directories of runs into `out_dir` whose process is gone (killed outright)."""
-    for path in out_dir.parent.glob(f".{out_dir.name}.*-*"):
-        pid_text = path.name.rsplit("-", 1)[-1]
-        if not pid_text.isdigit() or int(pid_text) == os.getpid():
+def recover_temporaries(out_dir: Path) -> str:
+    """Before a run into `out_dir` (under its lock): the temporaries of runs into it whose
+    process is gone. A "previous" record (renamed aside the moment before the new one took its
+    name) is put back when nothing has the name; every other temporary of exactly our pattern
+    is removed. Returns a sentence of what was put back, or ""."""
+    said = ""
+    for path, kind, pid in _temporaries(out_dir):
+        if pid == os.getpid() or _process_alive(pid):
             continue
-        if not _process_alive(int(pid_text)):
+        if kind == "previous" and not out_dir.exists():
+            os.replace(path, out_dir)
+            said = f"put back the record at {out_dir}, left aside by run {pid} that ended before it published its own"
+        else:
             shutil.rmtree(path, ignore_errors=True)
+    return said
 
 
 def _process_alive(pid: int) -> bool:
@@ -417,15 +552,56 @@ def _process_alive(pid: int) -> bool:
 
 
 def read_checkpoint(run_dir) -> dict:
-    """The state saved in an interrupted record (NumPy arrays; nothing is unpickled)."""
+    """The state saved in a record (NumPy arrays; nothing is unpickled). A file that is not
+    a whole, readable .npz (truncated, bit-flipped, foreign) is a RecordError naming it."""
     path = Path(run_dir) / CHECKPOINT
     if not path.is_file():
         raise RecordError(f"{run_dir}: no {CHECKPOINT}; this interrupted record cannot be resumed")
     try:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
-    except (ValueError, OSError, EOFError, KeyError) as exc:
-        raise RecordError(f"{path}: damaged or foreign checkpoint ({exc.__class__.__name__}: {exc})") from None
+    except Exception as exc:   # zipfile.BadZipFile (CRC), ValueError, OSError, EOFError, MemoryError…
+        raise RecordError(f"{path}: damaged or foreign checkpoint ({exc.__class__.__name__}: {exc}); "
+                          "the record was left as it is") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class StateField:
+    """What one checkpoint entry must be: its dtype kinds ("f" float, "i" integer, "b" bool),
+    its shape (None for a length that is not fixed), and for integers the half-open range
+    [low, high) of its values (indices into other arrays: a wrong one would be read out of
+    bounds by a compiled kernel). Float arrays must be finite."""
+    kinds: str
+    shape: tuple = ()
+    low: int | None = None
+    high: int | None = None
+
+
+_KIND_WORDS = {"f": "float", "i": "integer", "b": "bool"}
+
+
+def check_state(st: dict, fields: dict, where) -> None:
+    """RecordError naming the first entry of the checkpoint `st` that is missing, of another
+    dtype or shape, not finite or out of its range (`fields`: name → StateField)."""
+    missing = [k for k in fields if k not in st]
+    if missing:
+        raise RecordError(f"{where}: damaged or foreign checkpoint: no {', '.join(map(repr, missing))}; "
+                          "the record was left as it is")
+    for key, f in fields.items():
+        a = st[key]
+        bad = None
+        kind = "i" if a.dtype.kind == "u" else a.dtype.kind
+        if kind not in f.kinds:
+            bad = f"dtype {a.dtype}, expected {' or '.join(_KIND_WORDS[k] for k in f.kinds)}"
+        elif a.ndim != len(f.shape) or any(w is not None and w != n for w, n in zip(f.shape, a.shape)):
+            want = "(" + ", ".join("any" if w is None else str(w) for w in f.shape) + ("," if len(f.shape) == 1 else "") + ")"
+            bad = f"shape {a.shape}, expected {want}"
+        elif kind == "f" and not np.isfinite(a).all():
+            bad = "values that are not finite"
+        elif kind == "i" and a.size and ((f.low is not None and a.min() < f.low) or (f.high is not None and a.max() >= f.high)):
+            bad = f"values in [{a.min()}, {a.max()}], expected [{f.low}, {f.high})"
+        if bad:
+            raise RecordError(f"{where}: damaged or foreign checkpoint: {key!r} has {bad}; the record was left as it is")
 
 
 def read_history_rows(run_dir):
@@ -464,8 +640,34 @@ def read_summary(run_dir) -> dict:
     return summary
 
 
-def read_history(run_dir):
-    """history.csv as a pandas DataFrame (all columns float)."""
+# The history columns every record has (README "Run records"), besides `t` and the probes'
+# `<probe>.<q>` for q in PROBE_QUANTITIES (and, in an SPH record, `<probe>.ring.<q>`).
+HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energy.total", "wall.force",
+                   "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass")
+METHOD_COLUMNS = {"sph": (), "fem": ("energy.hourglass", "energy.remap", "energy.eroded")}
+# The only cells that may be NaN (never ±inf): an eroded FEM element's pressure and density
+# at a probe, and the body measures once no body is connected to the axis.
+UNDEFINED_ALLOWED = re.compile(r"[A-Za-z][A-Za-z0-9_]*(\.ring)?\.(p|rho)|shape\.(radius|height)_body")
+
+
+def required_columns(summary: dict) -> list[str]:
+    """The history columns a comparison may read from the record of `summary`."""
+    columns = ["t", *HISTORY_COLUMNS, *METHOD_COLUMNS.get(summary.get("method"), ())]
+    rings = summary.get("method") == "sph"
+    for name in summary.get("probes", {}) or {}:
+        columns += [f"{name}.{q}" for q in PROBE_QUANTITIES]
+        if rings:
+            columns += [f"{name}.ring.{q}" for q in PROBE_QUANTITIES]
+    return columns
+
+
+def read_history(run_dir, summary: dict | None = None):
+    """history.csv as a pandas DataFrame (all columns float).
+
+    With `summary` (the record's own), the history is validated as the comparisons need it,
+    and any violation is a RecordError naming the record and the row: it ends with a whole
+    line, has rows, every column `required_columns` names, finite values (NaN only where
+    UNDEFINED_ALLOWED says), strictly increasing times, and reaches the summary's t_reached."""
     import pandas as pd
 
     path = Path(run_dir) / "history.csv"
@@ -477,7 +679,46 @@ def read_history(run_dir):
         raise RecordError(f"{path}: damaged history ({exc.__class__.__name__}: {exc})") from None
     if len(frame.columns) == 0 or frame.columns[0] != "t":
         raise RecordError(f"{path}: first column must be 't'")
+    if summary is not None:
+        _check_history(path, frame, summary)
     return frame
+
+
+def _check_history(path: Path, frame, summary: dict):
+    def row_of(i):
+        return f"data row {i + 1} (line {i + 2}, t = {frame['t'].iloc[i]!r})"
+
+    with open(path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() > 0:
+            fh.seek(-1, os.SEEK_END)
+            if fh.read(1) != b"\n":
+                raise RecordError(f"{path}: damaged history: its last line is cut off (no line end)")
+    if len(frame) == 0:
+        raise RecordError(f"{path}: damaged history: a header and no rows")
+    missing = [c for c in required_columns(summary) if c not in frame.columns]
+    if missing:
+        raise RecordError(f"{path}: history lacks the column(s) {', '.join(missing)} that the record contract "
+                          "requires and the comparisons read")
+    values = frame.to_numpy()
+    bad = ~np.isfinite(values)
+    if bad.any():
+        may_be_nan = np.array([bool(UNDEFINED_ALLOWED.fullmatch(c)) for c in frame.columns])
+        bad &= ~(np.isnan(values) & may_be_nan[None, :])
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise RecordError(f"{path}: damaged history: {frame.columns[j]} is {values[i, j]!r} (empty, cut or not "
+                          f"finite) at {row_of(i)}")
+    t = frame["t"].to_numpy()
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        i = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise RecordError(f"{path}: damaged history: time does not increase at {row_of(i)} (previous row "
+                          f"t = {t[i - 1]!r})")
+    reached = float(summary.get("t_reached", 0.0))
+    if t[-1] < reached - TIME_EPS * max(1.0, abs(reached)):
+        raise RecordError(f"{path}: damaged history: it ends at t = {t[-1]!r} us, before the t_reached = "
+                          f"{reached!r} us of its summary (rows lost); a comparison would judge part of the run")
 
 
 def read_snapshots(run_dir) -> list[tuple[float, Path]]:
@@ -491,4 +732,16 @@ def read_snapshots(run_dir) -> list[tuple[float, Path]]:
         root = ET.parse(pvd).getroot()
     except ET.ParseError as exc:
         raise RecordError(f"{pvd}: damaged collection ({exc})") from None
-    return [(float(ds.get("timestep")), pvd.parent / ds.get("file")) for ds in root.iter("DataSet")]
+    try:
+        return [(float(ds.get("timestep")), pvd.parent / ds.get("file")) for ds in root.iter("DataSet")]
+    except (TypeError, ValueError) as exc:
+        raise RecordError(f"{pvd}: damaged collection (a DataSet without a time or a file: {exc})") from None
+
+
+def check_snapshots(run_dir) -> list[tuple[float, Path]]:
+    """read_snapshots, and RecordError naming the first listed file that is missing."""
+    snapshots = read_snapshots(run_dir)
+    for t, path in snapshots:
+        if not path.is_file():
+            raise RecordError(f"{path}: the snapshot at t = {t:g} us listed in snapshots.pvd is missing")
+    return snapshots

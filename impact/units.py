@@ -7,6 +7,7 @@ pressure Mbar (= 1e12 dyn/cm² = 100 GPa), energy 1e5 J, viscosity g/(cm·µs)
 from __future__ import annotations
 
 import functools
+import re
 
 import pint
 
@@ -46,6 +47,34 @@ class UnitError(ValueError):
     """A value whose unit is missing, unparseable or of the wrong kind."""
 
 
+# Bounds on the text pint evaluates: its powers are exact (integer) arithmetic, so a chain
+# such as "10**10**10 cm" would run until memory is gone. No physical value needs more.
+MAX_QUANTITY_CHARS = 200
+MAX_EXPONENT = 100
+MAX_POWERS = 2
+_POWER = re.compile(r"\*\*|\^")
+_LITERAL = re.compile(r"[+-]?\s*(\d+(\.\d*)?|\.\d+)")
+
+
+def _check_bounded(text: str):
+    """UnitError unless every power in `text` is a plain number of at most MAX_EXPONENT, not
+    itself raised to a power, with at most MAX_POWERS of them, in at most MAX_QUANTITY_CHARS."""
+    if len(text) > MAX_QUANTITY_CHARS:
+        raise UnitError(f"a quantity of {len(text)} characters; at most {MAX_QUANTITY_CHARS} are read")
+    powers = list(_POWER.finditer(text))
+    if len(powers) > MAX_POWERS:
+        raise UnitError(f"{text!r} has {len(powers)} powers; at most {MAX_POWERS} are read")
+    for m in powers:
+        rest = text[m.end():].lstrip()
+        lit = _LITERAL.match(rest)
+        if lit is None:
+            raise UnitError(f"{text!r}: the exponent after {m.group()!r} must be a plain number")
+        if abs(float(lit.group().replace(" ", ""))) > MAX_EXPONENT:
+            raise UnitError(f"{text!r}: exponent {lit.group()} is beyond {MAX_EXPONENT}")
+        if _POWER.match(rest[lit.end():].lstrip()):
+            raise UnitError(f"{text!r}: a power of a power ({m.group()} {lit.group()} {m.group()} ...) is not read")
+
+
 def to_internal(value, kind: str) -> float:
     """Convert a case value to internal units.
 
@@ -60,6 +89,7 @@ def to_internal(value, kind: str) -> float:
         return float(value)
     if not isinstance(value, str):
         raise UnitError(f"expected a number or a string with units of {kind}, got {type(value).__name__}")
+    _check_bounded(value)
     ureg = registry()
     try:
         q = ureg.Quantity(value.strip())

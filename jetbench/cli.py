@@ -61,7 +61,7 @@ def main(argv=None) -> int:
         from comparisons.__main__ import main as comparisons_main
         return comparisons_main([command, *rest])
     if command == "study":
-        from studies.__main__ import main as study_main
+        from studies.__main__ import _main as study_main
         return study_main(["run", *rest])
     print(f"jetbench: unknown command {command!r}\n{USAGE}", file=sys.stderr)
     return 2

@@ -21,10 +21,10 @@ from numba import njit
 from scipy import ndimage
 
 from impact.case import Case, check_memory
-from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
+from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter
+from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter, StateField, check_state
 from impact.schedule import OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
@@ -132,6 +132,28 @@ STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", 
 STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
                  "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference",
                  "eroded_energy", "eroded_mass", "transit0")
+# The largest grid a checkpoint may name (elements a side): beyond any machine's memory.
+MAX_GRID_SIDE = 1 << 16
+
+
+def check_checkpoint(n_probes: int, st: dict, where):
+    """RecordError unless `st` is a checkpoint of a run with `n_probes` probes
+    (impact.records.check_state): its grid (nr × nz elements, (nr+1)(nz+1) nodes, a remesh
+    may have changed it) sizes every array, and the probes' elements lie in it."""
+    check_state(st, {"nr": StateField("i", (), 1, MAX_GRID_SIDE), "nz": StateField("i", (), 1, MAX_GRID_SIDE)},
+                where)
+    nr, nz = int(st["nr"]), int(st["nz"])
+    n_el, n_nodes = nr * nz, (nr + 1) * (nz + 1)
+    nodal, element = StateField("f", (n_nodes, 2)), StateField("f", (n_el,))
+    fields = {"x": nodal, "v_half": nodal, "acc": nodal, "E": element, "E_before": element, "m_el": element,
+              "V0": element, "M": StateField("f", (n_nodes,)), "alive": StateField("b", (n_el,)),
+              "probe_elements": StateField("i", (n_probes,), 0, n_el), "probe_weights": StateField("f", (n_probes, 4)),
+              "pending_snapshots": StateField("f", (None,)), "step": StateField("i", (), 1, None),
+              "rezones": StateField("i", (), 0, None), "remeshes": StateField("i", (), 0, None)}
+    # The references are +inf until their first step; every other number is finite.
+    fields.update({k: StateField("f") for k in STATE_NUMBERS
+                   if k not in fields and k not in ("nr", "nz", "dt_reference", "dt_remesh_reference", "transit0")})
+    check_state(st, fields, where)
 
 
 # Below this many elements the kernels run on one thread (`threads_for`). On 2 cores, to
@@ -148,17 +170,18 @@ def threads_for(n_elements: int) -> int:
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
-        initial_nodes=None, dt_scale: float = 1.0) -> dict:
+        initial_nodes=None, dt_scale: float = 1.0, overwrite: bool = False) -> dict:
     """Run the FEM reference on `case`, write the record to `out_dir`; return the summary.
 
     `resume` continues the interrupted record in `out_dir` from its checkpoint;
-    `checkpoint_every` > 0 publishes a resumable record every that many steps.
+    `checkpoint_every` > 0 publishes a resumable record every that many steps; `overwrite`
+    replaces a record there (without it, a record there is an error).
     `initial_nodes` replaces the mesh's initial node positions and `dt_scale` multiplies the
     stable time step: both exist to force failures in tests, not for production runs.
     """
     before = numba.get_num_threads()
     try:
-        return _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale)
+        return _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale, overwrite)
     finally:
         numba.set_num_threads(before)
 
@@ -180,6 +203,8 @@ class Settings:
     erosion_ratio: float      # ALE erosion (fem.ale_erosion_dt_ratio); 0 in the Lagrangian mode
     max_energy_error: float
     courant: float
+    min_dt_ratio: float
+    max_steps: int
     dt_scale: float
 
     @classmethod
@@ -190,7 +215,8 @@ class Settings:
                    viscosity=case["material.viscosity"], history_every=case["fem.history_every"],
                    radial_fixed=case["fem.uniaxial_strain"], wall_pulls=case["impact.wall"] == "bilateral",
                    erosion_ratio=case["fem.ale_erosion_dt_ratio"] if ale else 0.0,
-                   max_energy_error=case["fem.max_energy_error"], courant=case["fem.courant"], dt_scale=dt_scale)
+                   max_energy_error=case["fem.max_energy_error"], courant=case["fem.courant"],
+                   min_dt_ratio=case["fem.min_dt_ratio"], max_steps=case["fem.max_steps"], dt_scale=dt_scale)
 
 
 @dataclasses.dataclass
@@ -464,6 +490,8 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
         return True
 
     dt = cfg.dt_scale * cfg.courant * stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
+    check_time_step(dt, cfg.dt_scale * cfg.courant * s.transit0, t, times.t_end, s.step, cfg.min_dt_ratio,
+                    cfg.max_steps, "fem", lambda: _step_setter(length, c, vol_rate, cfg, x, conn))
     if s.dt_reference == math.inf:
         s.dt_reference = dt
     if s.dt_remesh_reference == math.inf:
@@ -497,14 +525,16 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     return False
 
 
-def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale):
+def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale, overwrite):
     wall_start = time.perf_counter()
     check_memory(case, "fem")
     mesh = build_mesh(case)
     numba.set_num_threads(threads_for(mesh.n_elements))
     cfg = Settings.of(case, dt_scale)
     t_end = case["fem.t_end"]
-    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume, t_end=t_end)
+    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume, t_end=t_end,
+                             overwrite=overwrite,
+                             check_checkpoint=lambda st, where: check_checkpoint(len(case.probes), st, where))
     times = OutputTimes(t_end, case["fem.snapshots"])
     if resume:
         st = writer.checkpoint_state
@@ -524,7 +554,7 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
                                                           lambda: s.checkpoint(times)):
                 break
             final.at_step_top(s.t, s.dt_prev, lambda: None if s.energy0 is None else dict(
-                s.checkpoint(times), history_rows=len(writer.rows), snapshot_count=len(writer.snapshots)))
+                s.checkpoint(times), **writer.resume_marks()))
             if step(s, case, cfg, times, writer, loop, final.keep):
                 break
             advance(loop.bar, s.t, s.step, s.dt_prev)
@@ -563,8 +593,19 @@ def _finish(case, s: State, mesh, writer, loop, wall_start, step0, resume, final
         "resolved_case": case.to_dict(),
         "t_end": t_end,
     }
-    writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **extra)
+    try:
+        writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **extra)
+    finally:
+        loop.release()
     return dict(extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
+
+
+def _step_setter(length, c, vol_rate, cfg, x, conn):
+    """The element whose transit time sets the step, as words (the collapse check's culprit)."""
+    transit = element_transit_times(length, c, vol_rate, cfg.q1, cfg.q2)
+    e = int(np.nanargmin(np.where(np.isnan(transit), -np.inf, transit)))
+    return (f"the step is set by element {e}: length {length[e]:.4g} cm, c = {c[e]:.4g} cm/us, volume rate "
+            f"{vol_rate[e]:.4g} /us, nodes {conn[e].tolist()} at {x[conn[e]].round(5).tolist()}")
 
 
 def _largest_energy_element(E, rho, p, x, conn):

@@ -17,10 +17,10 @@ import numpy as np
 from numba import njit, prange
 
 from impact.case import Case, check_memory
-from impact.interrupt import BlowUp, TimeLoop, check_energy_drift
+from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter
+from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RecordError, RunRecordWriter, StateField, check_state
 from impact.schedule import OutputTimes
 
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
@@ -63,6 +63,21 @@ def verlet_drift(x, x_build, h, h_build):
         moved = max(moved, d)
         grown = max(grown, h[i] - h_build[i])
     return math.sqrt(moved) + grown
+
+
+def _step_setter(h, c, mu_max, acc, alpha, beta, x, particle_id):
+    """The particle whose CFL or force condition (sph.integrate.cfl_time_step) sets the step,
+    as words: the time-step collapse check's culprit."""
+    signal = c + 1.2 * (alpha * c + beta * mu_max)
+    a = np.sqrt((acc * acc).sum(axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt_cfl = np.where(signal > 0, h / signal, np.inf)
+        dt_force = np.where(a > 0, np.sqrt(h / np.where(a > 0, a, 1.0)), np.inf)
+    per = np.minimum(dt_cfl, dt_force)
+    i = int(np.nanargmin(np.where(np.isnan(per), -np.inf, per)))
+    which = "CFL (h / signal speed)" if dt_cfl[i] <= dt_force[i] else "force (sqrt(h/|a|))"
+    return (f"the step is set by particle {particle_id[i]} ({which} condition): x = {x[i].tolist()}, h = {h[i]:.6g}, "
+            f"c = {c[i]:.6g}, max |mu| = {mu_max[i]:.6g}, |a| = {a[i]:.6g}")
 
 
 def _largest_energy_particle(x, v, rho, e, h, particle_id):
@@ -142,6 +157,8 @@ class Settings:
     h0: float
     skin: float
     max_energy_error: float
+    min_dt_ratio: float
+    max_steps: int
     dt_scale: float
 
     @classmethod
@@ -156,7 +173,8 @@ class Settings:
                    variable_h=case["sph.variable_h"], use_summation=case["sph.density"] == "summation",
                    eos=case.eos(), courant=case["sph.courant"], history_every=case["sph.history_every"],
                    body_every=case["sph.body_every"], h0=h0, skin=case["sph.neighbour_skin"] * h0,
-                   max_energy_error=case["sph.max_energy_error"], dt_scale=dt_scale)
+                   max_energy_error=case["sph.max_energy_error"], min_dt_ratio=case["sph.min_dt_ratio"],
+                   max_steps=case["sph.max_steps"], dt_scale=dt_scale)
 
 
 # The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
@@ -165,7 +183,34 @@ STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", 
                 "x_build", "h_build", "src", "start", "index", "pending_snapshots")
 STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
                  "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force", "body_radius",
-                 "body_height", "body_detached")
+                 "body_height", "body_detached", "dt_first")
+
+
+def state_fields(n: int, st: dict) -> dict:
+    """What a checkpoint of a run of `n` particles must hold (impact.records.check_state):
+    every array of STATE_ARRAYS with its shape, the indices within the arrays they index."""
+    n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
+    vec, scalar = StateField("f", (n, 3)), StateField("f", (n,))
+    fields = {"x": vec, "v_half": vec, "acc": vec, "x_build": vec, "m": scalar, "rho": scalar, "e": scalar,
+              "h": scalar, "alpha": scalar, "balsara": scalar, "h_build": scalar,
+              "particle_id": StateField("i", (n,), 0, n), "position_of": StateField("i", (n,), 0, n),
+              "src": StateField("i", (None,), 0, n), "start": StateField("i", (n + 1,), 0, None),
+              "index": StateField("i", (None,), 0, n + n_src), "pending_snapshots": StateField("f", (None,)),
+              "step": StateField("i", (), 1, None), "n_chunks": StateField("i", (), 1, 1 << 16),
+              "n_builds": StateField("i", (), 1, None), "expected_pairs": StateField("i", (), 0, None)}
+    fields.update({k: StateField("f") for k in STATE_NUMBERS if k not in fields})
+    return fields
+
+
+def check_checkpoint(n: int, st: dict, where):
+    """RecordError unless `st` is a checkpoint of a run of `n` particles: `state_fields`, and
+    a neighbour list whose `start` rises from 0 to at most the length of `index` (what a
+    kernel reads of it)."""
+    check_state(st, state_fields(n, st), where)
+    start, index = st["start"], st["index"]
+    if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
+        raise RecordError(f"{where}: damaged or foreign checkpoint: 'start' is not a neighbour list over 'index'; "
+                          "the record was left as it is")
 
 
 @dataclasses.dataclass
@@ -198,6 +243,7 @@ class State:
     energy0: float | None = None
     dt_min: float = math.inf
     dt_max: float = 0.0
+    dt_first: float = 0.0    # the first step's Δt: the time-step collapse check's reference
     # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
     # thread timing), so a run is bitwise reproducible on the same machine and threads.
     n_chunks: int = 1
@@ -225,7 +271,7 @@ class State:
     def from_checkpoint(cls, st) -> "State":
         arrays = {k: st[k] for k in STATE_ARRAYS if k != "pending_snapshots"}
         numbers = {k: float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
-                                             "contact_energy", "wall_stop_force")}
+                                             "contact_energy", "wall_stop_force", "dt_first")}
         counts = {k: int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks")}
         body = tuple(float(st[k]) for k in ("body_radius", "body_height", "body_detached"))
         return cls(**arrays, **numbers, **counts, body=body)
@@ -329,8 +375,10 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
         return True
 
     dt = cfg.dt_scale * cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
-    if not (dt > 0.0 and math.isfinite(dt)):
-        raise BlowUp(f"time step {dt!r} at t = {t:.6g} us, step {s.step}")
+    if s.step == 0:
+        s.dt_first = dt
+    check_time_step(dt, s.dt_first, t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
+                    lambda: _step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
     dt, t_next = times.step(t, dt)
     if times.shaped_by_end and shaped_by_end is not None:
         shaped_by_end()
@@ -367,10 +415,11 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
-        dt_scale: float = 1.0) -> dict:
+        dt_scale: float = 1.0, overwrite: bool = False) -> dict:
     """Run the SPH method on `case` and write the run record to `out_dir`. Returns the summary.
 
-    `resume` continues the interrupted record in `out_dir` from its checkpoint;
+    `resume` continues the interrupted record in `out_dir` from its checkpoint; `overwrite`
+    replaces a record there (without it, a record there is an error);
     `checkpoint_every` > 0 publishes a resumable record every that many steps. `dt_scale`
     multiplies the CFL time step: it exists to force blow-ups in tests, not for production.
     """
@@ -385,7 +434,8 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     c = np.empty(n)
     probes = resolve_probes(case, layout)
     probe_table = ProbeTable(probes)
-    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume, t_end=t_end)
+    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume, t_end=t_end,
+                             overwrite=overwrite, check_checkpoint=lambda st, where: check_checkpoint(n, st, where))
     times = OutputTimes(t_end, case["sph.snapshots"])
     if resume:
         st = writer.checkpoint_state
@@ -403,7 +453,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
         while not (s.x_build is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
                                                                lambda: s.checkpoint(times))):
             final.at_step_top(s.t, s.dt_prev, lambda: None if s.x_build is None else dict(
-                s.checkpoint(times), history_rows=len(writer.rows), snapshot_count=len(writer.snapshots)))
+                s.checkpoint(times), **writer.resume_marks()))
             if step(s, cfg, p, c, times, writer, probe_table, final.keep):
                 break
             advance(loop.bar, s.t, s.step, s.dt_prev)
@@ -454,7 +504,10 @@ def finish(case, s: State, layout, probes, writer, loop, status, message, wall_s
     if status == "complete":
         message = f"reached t_end = {t_end} us in {s.step} steps"
         checkpoint = final_state
-    writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **summary_extra)
+    try:
+        writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **summary_extra)
+    finally:
+        loop.release()
     return dict(summary_extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
 
 

@@ -6,14 +6,22 @@ the study on this machine; with it, an existing Dask scheduler does (`dask sched
 records), DIR/study.csv, DIR/study.json, DIR/tasks.json, DIR/study.md and its figures.
 
 Exit status: 0 when every run came back (whatever its status), 1 when a run was lost,
-2 for a bad study file.
+2 for a bad study file, an --out that no study wrote, an --out another study is writing, an
+unreachable scheduler or a file-system failure (one line on stderr), 128 + the signal's
+number when SIGINT (Ctrl-C) or SIGTERM stopped it: the runs in flight keep their
+checkpoints, and the same command again resumes them.
 """
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
+
+
+# More local worker processes than this is a typo, not a machine.
+MAX_WORKERS = 1024
 
 
 def main(argv=None) -> int:
@@ -22,14 +30,20 @@ def main(argv=None) -> int:
     p = sub.add_parser("run", help="run a study and write its table, figures and section")
     p.add_argument("study", help="study file (TOML)")
     p.add_argument("--out", required=True, help="study directory (records, study.csv, figures)")
-    p.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tls://10.0.0.5:8786")
+    p.add_argument("--tls-ca-file", metavar="PEM", help="TLS: the certificate authority the scheduler's "
+                   "certificate is checked against")
+    p.add_argument("--tls-cert", metavar="PEM", help="TLS: this client's certificate")
+    p.add_argument("--tls-key", metavar="PEM", help="TLS: this client's private key")
+    p.add_argument("--security", metavar="YAML", help="a Dask configuration file holding distributed.comm.tls.* "
+                   "(the settings of distributed.Security)")
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from .spec import StudyError, load_study
 
-    if args.workers is not None and args.workers < 1:
-        print(f"error: --workers has value {args.workers}; allowed: an integer >= 1", file=sys.stderr)
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        print(f"error: --workers has value {args.workers}; allowed: an integer in [1, {MAX_WORKERS}]", file=sys.stderr)
         return 2
     try:
         study = load_study(args.study)
@@ -37,12 +51,29 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from . import table
-    from .execute import execute
+    from .execute import execute, security_of
 
     out = Path(args.out)
     start = time.perf_counter()
-    result = execute(study, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet)
-    table.write(study, out, result["tasks"])
+    try:
+        security = security_of(args.tls_ca_file, args.tls_cert, args.tls_key, args.security)
+        result = execute(study, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
+                         security=security)
+        if result["signal"]:
+            stopped = [k for k, t in result["tasks"].items() if t.get("outcome") == "recorded"
+                       and t.get("returncode") in (130, 143)]
+            print(f"study {study.name}: stopped by {result['signal']}; {len(stopped)} run(s) interrupted with "
+                  f"their checkpoints in {out / 'runs'}; the table was not rewritten; the same command again "
+                  "resumes them", file=sys.stderr)
+            return 128 + int(getattr(signal, result["signal"]))
+        table.write(study, out, result["tasks"])
+    except StudyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"error: cannot write the study at {out}: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
     from comparisons.checks import load_tolerances
     from comparisons.study_section import section
 
@@ -61,5 +92,14 @@ def main(argv=None) -> int:
     return 1 if lost else 0
 
 
+def _main(argv=None) -> int:
+    """main, with a Ctrl-C outside the runs (planning, writing the table) as one line."""
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        print("study: interrupted before or after its runs; nothing of them was lost", file=sys.stderr)
+        return 130
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_main())

@@ -13,14 +13,16 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-from impact.records import RecordError, read_summary
+from impact.records import RecordError, RecordLock, inspect_out, read_summary, recover_temporaries, temporary_name
 from impact.schedule import TIME_EPS
 
-from .spec import Study
+from .spec import Study, StudyError
 from .worker import pack, run_solver, source_fingerprint, unpack
 
 ENDED = {"complete", "failed", "element_inverted"}
@@ -66,17 +68,101 @@ def plan(study: Study, out: Path):
     return out_plan
 
 
-def _cluster(scheduler, workers):
+# An --out a study may use: new, empty, or one a study wrote (its marker, or the files of an
+# older version's study).
+STUDY_MARKER = ".jetbench-study"
+STUDY_FILES = (STUDY_MARKER, "tasks.json", "study.json")
+
+
+def claim_out(out: Path, name: str):
+    """Make `out` this study's directory, or StudyError when it is a directory (or file) that
+    no study wrote: nothing of a user's is written over."""
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise StudyError(f"--out {out} is {'a symbolic link' if out.is_symlink() else 'a file'}; allowed: a new "
+                         "path, an empty directory or a study's directory")
+    if out.is_dir() and any(out.iterdir()) and not any((out / f).exists() for f in STUDY_FILES):
+        shown = ", ".join(sorted(p.name for p in out.iterdir())[:5])
+        raise StudyError(f"--out {out} is a directory that no study wrote (it holds {shown}); nothing was written; "
+                         "allowed: a new path, an empty directory or a study's directory")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / STUDY_MARKER).write_text(json.dumps({"study": name}) + "\n")
+
+
+LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
+
+
+def scheduler_warning(address: str) -> str | None:
+    """A warning for a plain-TCP scheduler outside the loopback range: its traffic is neither
+    encrypted nor authenticated, so whoever reaches it can run code on its workers, and on
+    this client through the pickled results it sends back."""
+    import ipaddress
+
+    from distributed.comm import parse_address, parse_host_port
+
+    protocol, location = parse_address(address)
+    if protocol == "tls":
+        return None
+    host = parse_host_port(location)[0].strip("[]")
+    try:
+        loopback = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = host.lower() in LOOPBACK_NAMES
+    if loopback:
+        return None
+    return (f"warning: {address} is a plain {protocol}:// scheduler, unencrypted and unauthenticated: anyone who "
+            "can reach it can run code on its workers, and on this machine through the results it sends back; "
+            "use a tls:// address with --tls-ca-file/--tls-cert/--tls-key or --security FILE (README \"Studies "
+            "on Dask\")")
+
+
+def security_of(tls_ca_file=None, tls_cert=None, tls_key=None, config_file=None):
+    """distributed.Security from TLS files, or from a Dask configuration file (YAML holding
+    distributed.comm.tls.*), or None for neither."""
+    from distributed import Security
+
+    if config_file:
+        import dask.config
+        import yaml
+
+        try:
+            loaded = yaml.safe_load(Path(config_file).read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise StudyError(f"--security {config_file}: cannot be read as YAML ({exc.__class__.__name__}: {exc})") from None
+        if not isinstance(loaded, dict):
+            raise StudyError(f"--security {config_file}: not a Dask configuration (a YAML mapping)")
+        dask.config.update(dask.config.config, loaded, priority="new")
+        return Security()
+    if tls_ca_file or tls_cert or tls_key:
+        missing = [f for f, v in (("--tls-ca-file", tls_ca_file), ("--tls-cert", tls_cert), ("--tls-key", tls_key))
+                   if not v]
+        if missing:
+            raise StudyError(f"TLS needs --tls-ca-file, --tls-cert and --tls-key together; missing {', '.join(missing)}")
+        for flag, path in (("--tls-ca-file", tls_ca_file), ("--tls-cert", tls_cert), ("--tls-key", tls_key)):
+            if not Path(path).is_file():
+                raise StudyError(f"{flag} {path}: no such file")
+        return Security(tls_ca_file=tls_ca_file, tls_client_cert=tls_cert, tls_client_key=tls_key,
+                        require_encryption=True)
+    return None
+
+
+def _cluster(scheduler, workers, security=None):
     """A client on the given scheduler, or on a LocalCluster of worker processes (one thread
-    each) sized to the machine's cores."""
+    each) sized to the machine's cores, listening on the loopback interface only."""
     from distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler), None
+        warning = scheduler_warning(scheduler)
+        if warning and security is None:
+            print(warning, file=sys.stderr)
+        try:
+            return Client(scheduler, timeout="15s", security=security), None
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     n = workers or cores
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=40)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0", silence_logs=40)
     return Client(cluster), cluster
 
 
@@ -94,26 +180,88 @@ def _cost_rank(case, solver) -> int:
 
 
 def _write_record(blob: bytes, rec: Path, source: str):
-    """Replace rec by the record in blob (and its STAMP): unpacked beside it, then renamed
-    over it."""
-    tmp = rec.with_name(rec.name + ".incoming")
+    """Replace rec by the record in blob (and its STAMP): unpacked into this process's own
+    temporary beside it, then renamed over it (the record there, if any, renamed aside first
+    and removed last; impact.records names and recovers the temporaries)."""
+    recover_temporaries(rec)
+    inspect_out(rec)      # a study replaces only a record (or nothing)
+    tmp = temporary_name(rec, "partial")
     shutil.rmtree(tmp, ignore_errors=True)
-    unpack(blob, tmp)
-    (tmp / STAMP).write_text(json.dumps({"source": source}) + "\n")
-    old = rec.with_name(rec.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if rec.exists():
-        rec.rename(old)
-    tmp.rename(rec)
-    shutil.rmtree(old, ignore_errors=True)
+    old = None
+    try:
+        unpack(blob, tmp)
+        (tmp / STAMP).write_text(json.dumps({"source": source}) + "\n")
+        if rec.exists():
+            old = temporary_name(rec, "previous")
+            os.replace(rec, old)
+        os.replace(tmp, rec)
+    except BaseException:
+        if old is not None and not rec.exists():
+            os.replace(old, rec)
+        raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
-def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dict:
-    """Run what the plan says; returns {run_id: task outcome} and writes OUT/tasks.json."""
-    from distributed import as_completed
+class StopRequests:
+    """While active (main thread only): SIGINT and SIGTERM ask the study to stop. The runs in
+    flight are interrupted as runs are (a checkpoint in their record), the ones not started
+    do not start; a second Ctrl-C abandons the runs in flight (KeyboardInterrupt)."""
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    def __init__(self):
+        self.signum = None
+        self._previous = {}
+
+    def _handle(self, signum, frame):
+        if self.signum is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        return False
+
+
+def _ignoring_sigint(start):
+    """`start()` with SIGINT ignored: the worker processes it starts inherit that, so a Ctrl-C
+    at the terminal reaches this client (and the solvers, which take it as a stop request)
+    and not the Dask workers, which would die with a traceback each."""
+    if threading.current_thread() is not threading.main_thread():
+        return start()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return start()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def execute(study: Study, out, scheduler=None, workers=None, quiet=False, security=None) -> dict:
+    """Run what the plan says; returns {run_id: task outcome} and writes OUT/tasks.json. One
+    study at a time writes OUT (a RecordLock on it). A SIGINT or SIGTERM stops the study: the
+    result's `signal` names it, and the records of the interrupted runs keep their
+    checkpoints, so running the study again resumes them."""
+    out = Path(out).absolute()
+    claim_out(out, study.name)
+    try:
+        lock = RecordLock(out)
+    except RecordError as exc:
+        raise StudyError(str(exc).replace("by another run", "by another study")) from None
+    try:
+        return _execute(study, out, scheduler, workers, quiet, security)
+    finally:
+        lock.release()
+
+
+def _execute(study, out, scheduler, workers, quiet, security):
     steps = plan(study, out)
     tasks_path = out / "tasks.json"
     tasks = json.loads(tasks_path.read_text()) if tasks_path.exists() else {}
@@ -122,52 +270,84 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False) -> dic
     say(f"study {study.name}: {len(steps)} runs, {len(steps) - len(todo)} reused, "
         f"{sum(a == 'resume' for _, a, _ in todo)} to resume, {sum(a == 'run' for _, a, _ in todo)} to run")
     start = time.perf_counter()
+    stop = StopRequests()
     if todo:
-        client, cluster = _cluster(scheduler, workers)
+        client, cluster = _ignoring_sigint(lambda: _cluster(scheduler, workers, security))
         try:
-            say(f"dashboard: {client.dashboard_link}")
-            futures = {}
-            for spec, action, case in todo:
-                rec = record_dir(out, spec)
-                blob = pack(rec) if action == "resume" else None
-                fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
-                                    key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False, retries=1,
-                                    priority=_cost_rank(case, spec.solver))
-                futures[fut] = spec
-            bar = None
-            if not quiet:
-                from tqdm import tqdm
-                bar = tqdm(total=len(futures), desc="runs", unit="run", file=sys.stderr)
-            for fut in as_completed(futures):
-                spec = futures[fut]
-                key = f"{spec.solver}/{spec.run_id}"
-                try:
-                    res = fut.result()
-                except Exception as exc:   # KilledWorker after the retries, a lost connection…
-                    tasks[key] = {"outcome": "lost", "error": f"{type(exc).__name__}: {exc}"}
-                else:
-                    blob = res.pop("record")
-                    if blob is not None:
-                        _write_record(blob, record_dir(out, spec), res["source"])
-                    tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
-                if bar is not None:
-                    bar.update(1)
-            if bar is not None:
-                bar.close()
-            # How many workers died under each task (the scheduler's count): 1 or more means
-            # Dask ran it again elsewhere.
-            keys = {f.key: f"{spec.solver}/{spec.run_id}" for f, spec in futures.items()}
-            try:
-                deaths = client.run_on_scheduler(_worker_deaths, list(keys))
-            except Exception:   # an older scheduler without the count: say nothing
-                deaths = {}
-            for k, n in deaths.items():
-                if keys[k] in tasks:
-                    tasks[keys[k]]["worker_deaths"] = n
+            with stop:
+                _run_tasks(client, study, out, todo, tasks, stop, quiet, say)
+        except KeyboardInterrupt:
+            stop.signum = signal.SIGINT
+            say("study: a second Ctrl-C; the runs in flight are abandoned (their records on disk are as they were)")
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     wall = time.perf_counter() - start
     tasks_path.write_text(json.dumps(tasks, indent=1) + "\n")
-    return {"wall_s": wall, "ran": len(todo), "reused": len(steps) - len(todo), "tasks": tasks}
+    return {"wall_s": wall, "ran": len(todo), "reused": len(steps) - len(todo), "tasks": tasks,
+            "signal": signal.Signals(stop.signum).name if stop.signum else None}
+
+
+def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
+    """Submit the runs, write each record as it comes back; on a stop request, tell the
+    workers (a Dask Event the tasks poll) and collect what the interrupted runs send back."""
+    from distributed import Event
+
+    stop_name = f"jetbench-stop-{os.getpid()}-{time.time_ns()}"
+    stop_event = Event(stop_name, client=client)
+    say(f"dashboard: {client.dashboard_link}")
+    futures = {}
+    for spec, action, case in todo:
+        rec = record_dir(out, spec)
+        blob = pack(rec) if action == "resume" else None
+        fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
+                            stop_event=stop_name, key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False,
+                            retries=1, priority=_cost_rank(case, spec.solver))
+        futures[fut] = spec
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+        bar = tqdm(total=len(futures), desc="runs", unit="run", file=sys.stderr)
+    pending = set(futures)
+    told = False
+    while pending:
+        if stop.signum is not None and not told:
+            stop_event.set()
+            told = True
+            say(f"study: {signal.Signals(stop.signum).name}; interrupting the runs in flight (their checkpoints are "
+                "kept), starting no more")
+        done = [f for f in pending if f.done()]
+        if not done:
+            time.sleep(0.2)
+            continue
+        for fut in done:
+            pending.discard(fut)
+            spec = futures[fut]
+            key = f"{spec.solver}/{spec.run_id}"
+            try:
+                res = fut.result()
+            except Exception as exc:   # KilledWorker after the retries, a lost connection…
+                tasks[key] = {"outcome": "lost", "error": f"{type(exc).__name__}: {exc}"}
+            else:
+                blob = res.pop("record")
+                if res.get("not_started"):
+                    tasks[key] = dict(res, outcome="not started")
+                else:
+                    if blob is not None:
+                        _write_record(blob, record_dir(out, spec), res["source"])
+                    tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    # How many workers died under each task (the scheduler's count): 1 or more means
+    # Dask ran it again elsewhere.
+    keys = {f.key: f"{spec.solver}/{spec.run_id}" for f, spec in futures.items()}
+    try:
+        deaths = client.run_on_scheduler(_worker_deaths, list(keys))
+    except Exception:   # an older scheduler without the count: say nothing
+        deaths = {}
+    for k, n in deaths.items():
+        if keys[k] in tasks:
+            tasks[keys[k]]["worker_deaths"] = n

@@ -38,7 +38,8 @@ DEFAULT_METRICS = ("p8.ur", "p8.vr")
 
 
 class StudyError(ValueError):
-    """A study file that cannot be run: names the key, the value and what is allowed."""
+    """A study that cannot be run: a study file (naming the key, the value and what is
+    allowed), or its --out or scheduler (studies/execute.py)."""
 
 
 @dataclasses.dataclass(frozen=True)

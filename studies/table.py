@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from comparisons.quantities import spacing_of, value_at
-from impact.records import RecordError, read_history, read_summary
+from impact.records import FINISHED_STATUSES, RecordError, read_history, read_summary
 
 from .execute import record_dir
 
@@ -27,7 +27,7 @@ def rows(study, out: Path, tasks: dict) -> list[dict]:
         row.update({k: levels.get(k, "") for k in factor_keys})
         try:
             s = read_summary(rec)
-            h = read_history(rec)
+            h = read_history(rec, s if s["status"] in FINISHED_STATUSES else None)
         except (RecordError, OSError, ValueError):
             s, h = None, None
         if s is None:

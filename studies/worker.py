@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -87,12 +88,30 @@ def _die_with_parent():
         pass
 
 
+def _stop_requested(event) -> bool:
+    try:
+        return event is not None and event.is_set()
+    except Exception:      # the scheduler is gone: the client is gone too, nobody to tell
+        return False
+
+
 def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resume_blob: bytes | None = None,
-               threads: int | None = None) -> dict:
+               threads: int | None = None, stop_event: str | None = None) -> dict:
     """Run `python -m <solver> run CASE --out REC ...` in a scratch directory; return its exit
     code, the end of its stderr, wall and CPU seconds, peak resident memory (MB), the host,
     the fingerprint of the code that ran (source_fingerprint) and the record as bytes (None
-    if the solver wrote none, e.g. a case error)."""
+    if the solver wrote none, e.g. a case error).
+
+    `stop_event` names a Dask Event the client sets to stop the study: a task that sees it
+    before its run starts returns at once (`not_started`), and a run in flight gets SIGTERM,
+    which it serves as an interrupt (a checkpoint in its record), as it does at the terminal."""
+    event = None
+    if stop_event:
+        from distributed import Event
+
+        event = Event(stop_event)
+        if _stop_requested(event):
+            return {"not_started": True, "record": None, "source": source_fingerprint(solver)}
     threads = threads or core_share()
     with tempfile.TemporaryDirectory(prefix="jetbench-task-") as tmp:
         tmp = Path(tmp)
@@ -108,7 +127,16 @@ def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resu
         with open(tmp / "stderr", "wb") as err:
             proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=tmp,
                                     preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
-            _, status, usage = os.wait4(proc.pid, 0)
+            told = False
+            while True:
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG if event is not None else 0)
+                if pid:
+                    break
+                if not told and _stop_requested(event):
+                    proc.send_signal(signal.SIGTERM)
+                    told = True
+                time.sleep(0.5)
+            proc.returncode = os.waitstatus_to_exitcode(status)    # reaped here: Popen must not wait again
         wall = time.perf_counter() - start
         stderr = (tmp / "stderr").read_bytes().decode(errors="replace")[-2000:]
         blob = pack(record) if (record / "summary.json").exists() else None

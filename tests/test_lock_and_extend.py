@@ -42,7 +42,7 @@ def test_a_second_run_into_a_record_being_written_is_refused_and_a_dead_runs_loc
     outright (SIGKILL: no chance to clean up), a new run takes the lock over, says whose it
     was, and completes."""
     out = tmp_path / "D"
-    lock = tmp_path / ".D.lock"
+    lock = tmp_path / ".D.jetbench-lock"
     first = subprocess.Popen(_command("sph", out, "--resolution", "2", "--t-end", "60"), cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
     try:

@@ -48,9 +48,9 @@ BAD_INPUTS = [
     ("missing EOS parameter", _mutated('gamma0 = 1.97\n', ''), [],
      r"missing key 'material.eos.gamma0' \(Grüneisen gamma γ0\); allowed: a number >= 0"),
     ("Courant number 0", None, ["--set", "sph.courant=0"],
-     r"'sph.courant' has value 0; allowed: a number in \(0, 1\]"),
+     r"'sph.courant' has value 0; allowed: a number in \[0.001, 1\]"),
     ("Courant number above 1", None, ["--set", "sph.courant=1.5"],
-     r"'sph.courant' has value 1.5; allowed: a number in \(0, 1\]"),
+     r"'sph.courant' has value 1.5; allowed: a number in \[0.001, 1\]"),
     ("end time not positive", None, ["--t-end", "0"],
      r"'sph.t_end' has value 0; allowed: a time > 0"),
     ("snapshot outside the run", None, ["--set", 'sph.snapshots=["0 us", "120 us"]'],
@@ -67,6 +67,17 @@ BAD_INPUTS = [
      r"--set 'sph.courant': expected KEY=VALUE"),
     ("negative checkpoint interval", None, ["--checkpoint-every", "-5"],
      r"--checkpoint-every has value -5; allowed: a number of steps >= 0"),
+    # Bounded parsing: each of these hung the loader or ran a solver for ever before.
+    ("Courant number below the floor", None, ["--set", "sph.courant=1e-4"],
+     r"'sph.courant' has value 0.0001; allowed: a number in \[0.001, 1\]"),
+    ("a power of a power", None, ["--set", 'geometry.radius="10**10**10 cm"'],
+     r"'geometry.radius' has value '10\*\*10\*\*10 cm'.*a power of a power.*allowed: a length > 0"),
+    ("an exponent beyond 100", None, ["--set", 'geometry.radius="10**1000 cm"'],
+     r"'geometry.radius' has value '10\*\*1000 cm'.*exponent 1000 is beyond 100"),
+    ("a 400-digit resolution", None, ["--resolution", "9" * 400],
+     r"'sph.resolution' has value an integer of 400 digits; allowed: an integer >= 1, at most 1e\+09"),
+    ("a 5000-digit integer", None, ["--set", "sph.history_every=" + "9" * 5000],
+     r"'sph.history_every' has value '9{20}.*allowed: an integer >= 1"),
 ]
 
 

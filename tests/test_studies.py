@@ -324,7 +324,7 @@ def test_an_interrupted_record_is_resumed_by_the_study(tmp_path, monkeypatch):
 
     import sph.run as module
 
-    from studies.execute import STAMP, record_dir
+    from studies.execute import STAMP, STUDY_MARKER, record_dir
     from studies.worker import source_fingerprint
 
     study_path = _study(tmp_path, '''solvers = ["sph"]
@@ -347,8 +347,10 @@ t_end = "0.6 us"
     cut = module.run(study.case_of(spec), rec, quiet=True)
     monkeypatch.undo()
     assert cut["status"] == "interrupted" and (rec / "checkpoint.npz").exists()
-    # As the client leaves a record that comes back: with the fingerprint of the code that made it.
+    # As the client leaves a record that comes back: with the fingerprint of the code that made it,
+    # in a directory it has claimed as its study's.
     (rec / STAMP).write_text(json.dumps({"source": source_fingerprint("sph")}))
+    (out / STUDY_MARKER).write_text(json.dumps({"study": study.name}))
 
     res = _run_study(study_path, out, "--workers", "1")
     assert res.returncode == 0, res.stderr
