@@ -686,7 +686,7 @@ def read_history(run_dir, summary: dict | None = None):
 
 def _check_history(path: Path, frame, summary: dict):
     def row_of(i):
-        return f"data row {i + 1} (line {i + 2}, t = {frame['t'].iloc[i]!r})"
+        return f"data row {i + 1} (line {i + 2}, t = {float(frame['t'].iloc[i])!r})"
 
     with open(path, "rb") as fh:
         fh.seek(0, os.SEEK_END)
@@ -707,17 +707,17 @@ def _check_history(path: Path, frame, summary: dict):
         bad &= ~(np.isnan(values) & may_be_nan[None, :])
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise RecordError(f"{path}: damaged history: {frame.columns[j]} is {values[i, j]!r} (empty, cut or not "
+        raise RecordError(f"{path}: damaged history: {frame.columns[j]} is {float(values[i, j])!r} (empty, cut or not "
                           f"finite) at {row_of(i)}")
     t = frame["t"].to_numpy()
     steps = np.diff(t)
     if (steps <= 0).any():
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise RecordError(f"{path}: damaged history: time does not increase at {row_of(i)} (previous row "
-                          f"t = {t[i - 1]!r})")
+                          f"t = {float(t[i - 1])!r})")
     reached = float(summary.get("t_reached", 0.0))
     if t[-1] < reached - TIME_EPS * max(1.0, abs(reached)):
-        raise RecordError(f"{path}: damaged history: it ends at t = {t[-1]!r} us, before the t_reached = "
+        raise RecordError(f"{path}: damaged history: it ends at t = {float(t[-1])!r} us, before the t_reached = "
                           f"{reached!r} us of its summary (rows lost); a comparison would judge part of the run")
 
 

@@ -89,6 +89,7 @@ def claim_out(out: Path, name: str):
 
 
 LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
+PLAIN_PROTOCOLS = ("tcp", "ws", "ucx")
 
 
 def scheduler_warning(address: str) -> str | None:
@@ -100,8 +101,8 @@ def scheduler_warning(address: str) -> str | None:
     from distributed.comm import parse_address, parse_host_port
 
     protocol, location = parse_address(address)
-    if protocol == "tls":
-        return None
+    if protocol not in PLAIN_PROTOCOLS:
+        return None       # tls://, or a scheme Dask will refuse on its own
     host = parse_host_port(location)[0].strip("[]")
     try:
         loopback = ipaddress.ip_address(host).is_loopback
@@ -113,6 +114,18 @@ def scheduler_warning(address: str) -> str | None:
             "can reach it can run code on its workers, and on this machine through the results it sends back; "
             "use a tls:// address with --tls-ca-file/--tls-cert/--tls-key or --security FILE (README \"Studies "
             "on Dask\")")
+
+
+def _dotted(tree: dict, prefix: str = "") -> dict:
+    """{"a": {"b": 1}} → {"a.b": 1}: the form dask.config.set takes without replacing
+    whole sections."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def security_of(tls_ca_file=None, tls_cert=None, tls_key=None, config_file=None):
@@ -130,8 +143,9 @@ def security_of(tls_ca_file=None, tls_cert=None, tls_key=None, config_file=None)
             raise StudyError(f"--security {config_file}: cannot be read as YAML ({exc.__class__.__name__}: {exc})") from None
         if not isinstance(loaded, dict):
             raise StudyError(f"--security {config_file}: not a Dask configuration (a YAML mapping)")
-        dask.config.update(dask.config.config, loaded, priority="new")
-        return Security()
+        # Security() reads the configuration when it is made: set the file's keys only for that.
+        with dask.config.set(_dotted(loaded)):
+            return Security()
     if tls_ca_file or tls_cert or tls_key:
         missing = [f for f, v in (("--tls-ca-file", tls_ca_file), ("--tls-cert", tls_cert), ("--tls-key", tls_key))
                    if not v]

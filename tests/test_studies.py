@@ -7,6 +7,7 @@ import contextlib
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -375,3 +376,122 @@ def test_a_study_whose_end_time_grows_extends_its_records(tmp_path):
     assert _run_study(later, fresh, "--workers", "1").returncode == 0
     (row_fresh,) = _table(fresh)
     assert (out / row["record"] / "history.csv").read_bytes() == (fresh / row_fresh["record"] / "history.csv").read_bytes()
+
+
+# --- one study per --out, Ctrl-C, and the cluster path's safety ---------------------------------
+
+def test_two_studies_into_one_out_the_second_is_refused(tmp_path):
+    """Two real `studies run` processes into one --out: while the first holds the directory's
+    lock, the second exits 2 naming the first's pid, and runs nothing; the first completes."""
+    study = _study(tmp_path, TWO_BY_TWO)
+    out = tmp_path / "out"
+    first = subprocess.Popen([sys.executable, "-m", "studies", "run", str(study), "--out", str(out), "--quiet",
+                              "--workers", "1"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lock = tmp_path / ".out.jetbench-lock"
+    deadline = time.time() + 120
+    while not lock.exists():
+        assert first.poll() is None and time.time() < deadline, first.communicate()
+        time.sleep(0.05)
+    second = _run_study(study, out, "--workers", "1")
+    print(second.stderr)
+    assert second.returncode == 2 and f"is being written by another study (pid {first.pid} on host" in second.stderr
+    assert "Traceback" not in second.stderr and second.stderr.count("\n") == 1
+    stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr
+    assert "4 ran, 0 reused" in stdout and len(_table(out)) == 4
+
+
+def test_a_study_out_that_no_study_wrote_is_refused(tmp_path):
+    """A user's directory as --out: exit 2 naming what is there, and nothing written into it."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    res = _run_study(_study(tmp_path, TWO_BY_TWO), out)
+    assert res.returncode == 2 and "is a directory that no study wrote (it holds notes.txt)" in res.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_ctrl_c_stops_a_study_cleanly_and_a_rerun_resumes_its_runs(tmp_path):
+    """SIGINT to the study's process group, as a terminal's Ctrl-C sends it, while its first
+    run is in its time loop (one worker, two runs at resolution 2 of several seconds each): exit 130, no traceback from any process,
+    the run in flight ends "interrupted" with its checkpoint in DIR, the other is not
+    started; the same command again resumes the first (from its step) and runs the second."""
+    study = _study(tmp_path, '''solvers = ["sph"]
+t_end = "5 us"
+[factors]
+"sph.resolution" = [2]
+"sph.h_factor" = [1.2, 1.3]
+''')
+    out, scratch = tmp_path / "out", tmp_path / "scratch"
+    scratch.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "studies", "run", str(study), "--out", str(out), "--quiet",
+                             "--workers", "1"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, TMPDIR=str(scratch)), start_new_session=True)
+    deadline = time.time() + 180
+    # The run's t = 0 snapshot is written in its first step: it is in its time loop.
+    while not list(scratch.glob("jetbench-task-*/.record.jetbench-partial-*/snapshots/snapshot_000.vtu")):
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    print(stderr)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "stopped by SIGINT; 1 run(s) interrupted" in stderr
+    tasks = json.loads((out / "tasks.json").read_text())
+    assert sorted(t["outcome"] for t in tasks.values()) == ["not started", "recorded"]
+    (rec,) = [out / "runs" / k for k, t in tasks.items() if t["outcome"] == "recorded"]
+    s = read_summary(rec)
+    assert s["status"] == "interrupted" and (rec / "checkpoint.npz").exists()
+    again = _run_study(study, out, "--workers", "1")
+    assert again.returncode == 0, again.stderr
+    assert "1 to resume, 1 to run" in again.stderr or "2 ran" in again.stdout
+    assert read_summary(rec)["resumed_from_step"] == s["steps"]
+    assert {r["status"] for r in _table(out)} == {"complete"}
+
+
+@pytest.mark.parametrize("address, words", [
+    ("tcp://127.0.0.1:9", "--scheduler tcp://127.0.0.1:9: cannot connect"),
+    ("nonsense://x:1", "--scheduler nonsense://x:1: cannot connect")])
+def test_an_unreachable_or_malformed_scheduler_is_one_line_and_exit_2(tmp_path, address, words):
+    res = _run_study(_study(tmp_path, TWO_BY_TWO), tmp_path / "out", "--scheduler", address)
+    assert res.returncode == 2 and words in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and res.stderr.strip().count("\n") == 0, res.stderr
+
+
+def test_the_cluster_path_warns_of_plain_tcp_and_takes_tls_settings(tmp_path):
+    """A plain tcp:// scheduler off the loopback range draws the warning (loopback, and tls://,
+    do not); TLS files go into distributed.Security, all three or none; a Dask configuration
+    file sets the same."""
+    from studies.execute import scheduler_warning, security_of
+
+    assert "unencrypted and unauthenticated" in scheduler_warning("tcp://10.0.0.5:8786")
+    assert "unencrypted" in scheduler_warning("192.168.1.7:8786")          # Dask's default protocol is tcp
+    for quiet in ("tcp://127.0.0.1:8786", "tcp://localhost:8786", "tcp://[::1]:8786", "tls://10.0.0.5:8786"):
+        assert scheduler_warning(quiet) is None, quiet
+    pems = {name: tmp_path / f"{name}.pem" for name in ("ca", "cert", "key")}
+    for p in pems.values():
+        p.write_text("-----BEGIN CERTIFICATE-----\n")
+    sec = security_of(str(pems["ca"]), str(pems["cert"]), str(pems["key"]))
+    assert sec.tls_ca_file == str(pems["ca"]) and sec.tls_client_cert == str(pems["cert"])
+    assert sec.require_encryption
+    with pytest.raises(StudyError, match="missing --tls-key"):
+        security_of(str(pems["ca"]), str(pems["cert"]), None)
+    config = tmp_path / "security.yaml"
+    config.write_text(f"distributed:\n  comm:\n    require-encryption: true\n    tls:\n      ca-file: {pems['ca']}\n")
+    sec = security_of(config_file=str(config))
+    assert sec.require_encryption and sec.tls_ca_file == str(pems["ca"])
+
+
+def test_the_local_cluster_listens_on_loopback_only():
+    """The LocalCluster's scheduler and dashboard bind 127.0.0.1, not every interface."""
+    from studies.execute import _cluster
+
+    client, cluster = _cluster(None, 1)
+    try:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert client.dashboard_link.startswith("http://127.0.0.1:")
+        assert all(addr.startswith("tcp://127.0.0.1:") for addr in client.scheduler_info()["workers"])
+    finally:
+        client.close()
+        cluster.close()
