@@ -169,7 +169,7 @@ def _cluster(scheduler, workers, security=None):
         if warning and security is None:
             print(warning, file=sys.stderr)
         try:
-            return Client(scheduler, timeout="15s", security=security), None
+            return Client(scheduler, timeout="10s", security=security), None
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__}: "
                              f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None

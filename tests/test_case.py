@@ -54,7 +54,7 @@ def test_missing_eos_parameter():
 
 
 def test_courant_outside_unit_interval():
-    _error(lambda d: d["sph"].update(courant=1.5), r"sph.courant.*1.5.*\(0, 1\]")
+    _error(lambda d: d["sph"].update(courant=1.5), r"sph.courant.*1.5.*\[0.001, 1\]")
 
 
 def test_end_time_not_positive():
