@@ -19,6 +19,7 @@ import threading
 import time
 from pathlib import Path
 
+from impact.interrupt import StopRequest
 from impact.records import RecordError, RecordLock, inspect_out, read_summary, recover_temporaries, temporary_name
 from impact.schedule import TIME_EPS
 
@@ -219,32 +220,6 @@ def _write_record(blob: bytes, rec: Path, source: str):
         shutil.rmtree(old, ignore_errors=True)
 
 
-class StopRequests:
-    """While active (main thread only): SIGINT and SIGTERM ask the study to stop. The runs in
-    flight are interrupted as runs are (a checkpoint in their record), the ones not started
-    do not start; a second Ctrl-C abandons the runs in flight (KeyboardInterrupt)."""
-
-    def __init__(self):
-        self.signum = None
-        self._previous = {}
-
-    def _handle(self, signum, frame):
-        if self.signum is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.signum = signum
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                self._previous[s] = signal.signal(s, self._handle)
-        return self
-
-    def __exit__(self, *exc):
-        for s, handler in self._previous.items():
-            signal.signal(s, handler)
-        return False
-
-
 def _ignoring_sigint(start):
     """`start()` with SIGINT ignored: the worker processes it starts inherit that, so a Ctrl-C
     at the terminal reaches this client (and the solvers, which take it as a stop request)
@@ -284,7 +259,9 @@ def _execute(study, out, scheduler, workers, quiet, security):
     say(f"study {study.name}: {len(steps)} runs, {len(steps) - len(todo)} reused, "
         f"{sum(a == 'resume' for _, a, _ in todo)} to resume, {sum(a == 'run' for _, a, _ in todo)} to run")
     start = time.perf_counter()
-    stop = StopRequests()
+    # SIGINT/SIGTERM ask the study to stop (served by _run_tasks); a second Ctrl-C abandons
+    # the runs in flight (KeyboardInterrupt), as it aborts a run.
+    stop = StopRequest()
     if todo:
         client, cluster = _ignoring_sigint(lambda: _cluster(scheduler, workers, security))
         try:

@@ -1,6 +1,7 @@
 """Shared fixtures: short SPH runs made once per test session (they are the expensive part)."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -60,3 +61,16 @@ def fem_paper_run(tmp_path_factory):
 def fem_coarse_run(tmp_path_factory):
     """The FEM on the 0.02 cm mesh: the second level of the CI's convergence study."""
     return _fem_run(tmp_path_factory, "fem_coarse", **{"fem.element_size": 0.02})
+
+
+def signal_at_step(monkeypatch, module, step_to_signal, signum):
+    """Send a real signal to this process when the solver `module`'s loop reports
+    `step_to_signal` (it is served at the top of that step, as a terminal's would be)."""
+    original = module.advance
+
+    def advance(bar, t, step, dt):
+        if step == step_to_signal:
+            os.kill(os.getpid(), signum)
+        original(bar, t, step, dt)
+
+    monkeypatch.setattr(module, "advance", advance)

@@ -23,7 +23,7 @@ import pytest
 
 from impact.records import RecordError, read_checkpoint, read_summary
 
-from .conftest import PAPER, ROOT
+from .conftest import PAPER, ROOT, signal_at_step
 
 
 def _sph(*args):
@@ -49,14 +49,7 @@ def _interrupted_record(out: Path, monkeypatch, t_end="1", step=20):
     """An SPH record interrupted at `step` (a SIGINT served at that step top), resumable."""
     import sph.run as module
 
-    original = module.advance
-
-    def advance(bar, t, s, dt):
-        if s == step:
-            os.kill(os.getpid(), signal.SIGINT)
-        original(bar, t, s, dt)
-
-    monkeypatch.setattr(module, "advance", advance)
+    signal_at_step(monkeypatch, module, step, signal.SIGINT)
     assert _sph("--out", out, "--t-end", t_end) == 130
     monkeypatch.undo()
     assert read_summary(out)["status"] == "interrupted"
@@ -267,14 +260,7 @@ def test_a_damaged_fem_checkpoint_is_refused(tmp_path, monkeypatch, capsys):
     from impact.case import load_case
     from reference_fem.__main__ import main
 
-    original = module.advance
-
-    def advance(bar, t, s, dt):
-        if s == 20:
-            os.kill(os.getpid(), signal.SIGTERM)
-        original(bar, t, s, dt)
-
-    monkeypatch.setattr(module, "advance", advance)
+    signal_at_step(monkeypatch, module, 20, signal.SIGTERM)
     out = tmp_path / "run"
     module.run(load_case(PAPER, {"fem.t_end": 1.0}), out, quiet=True)
     monkeypatch.undo()

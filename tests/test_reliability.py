@@ -18,7 +18,7 @@ import pytest
 from impact.case import load_case
 from impact.records import RecordError, read_checkpoint, read_history, read_summary
 
-from .conftest import PAPER, ROOT
+from .conftest import PAPER, ROOT, signal_at_step
 
 PAPER_TEXT = PAPER.read_text()
 
@@ -157,18 +157,6 @@ def test_fem_diagnosis_names_the_first_bad_node_and_element():
 
 # --- interruption and resume ---------------------------------------------------------------
 
-def _signal_at_step(monkeypatch, module, step_to_signal, signum):
-    """Send a real signal to this process when the loop reports `step_to_signal`."""
-    original = module.advance
-
-    def advance(bar, t, step, dt):
-        if step == step_to_signal:
-            os.kill(os.getpid(), signum)
-        original(bar, t, step, dt)
-
-    monkeypatch.setattr(module, "advance", advance)
-
-
 def _same_records(a: Path, b: Path):
     assert filecmp.cmp(a / "history.csv", b / "history.csv", shallow=False)
     names = sorted(p.name for p in (a / "snapshots").iterdir())
@@ -202,7 +190,7 @@ def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatc
     if overrides is ALE_ERODING:
         assert straight["eroded_elements"] > 0
 
-    _signal_at_step(monkeypatch, module, step_cut, signum)
+    signal_at_step(monkeypatch, module, step_cut, signum)
     s = module.run(case, tmp_path / "cut", quiet=True, checkpoint_every=20)
     assert s["status"] == "interrupted" and s["signal"] == signal.Signals(signum).name
     assert read_summary(tmp_path / "cut")["checkpoint"] == "checkpoint.npz"
@@ -233,7 +221,7 @@ def test_resume_refuses_another_case(tmp_path, monkeypatch, capsys):
     import sph.run as module
     from sph.__main__ import main
 
-    _signal_at_step(monkeypatch, module, 5, signal.SIGINT)
+    signal_at_step(monkeypatch, module, 5, signal.SIGINT)
     out = tmp_path / "run"
     assert main(["run", str(PAPER), "--out", str(out), "--quiet", "--t-end", "1"]) == 130
     monkeypatch.undo()
@@ -250,7 +238,7 @@ def test_comparisons_refuse_an_interrupted_record(tmp_path, monkeypatch, capsys)
     import sph.run as module
     from comparisons.__main__ import main as compare
 
-    _signal_at_step(monkeypatch, module, 5, signal.SIGINT)
+    signal_at_step(monkeypatch, module, 5, signal.SIGINT)
     module.run(load_case(PAPER, {"sph.t_end": 1.0}), tmp_path / "sph", quiet=True)
     monkeypatch.undo()
     assert compare(["check", "--case", str(PAPER), "--sph", str(tmp_path / "sph"), "--fem", str(tmp_path / "sph")]) == 2

@@ -19,7 +19,7 @@ from impact.case import load_case
 from impact.records import read_summary
 from studies.spec import StudyError, load_study
 
-from .conftest import PAPER, ROOT
+from .conftest import PAPER, ROOT, signal_at_step
 
 BIN = Path(sys.executable).parent
 
@@ -321,8 +321,6 @@ def test_an_interrupted_record_is_resumed_by_the_study(tmp_path, monkeypatch):
     """A study finds one of its records interrupted (SIGINT at step 30, with its checkpoint)
     and resumes it instead of starting again: the record travels to the worker, which runs
     `--resume`, and comes back complete, resumed from that step."""
-    import signal
-
     import sph.run as module
 
     from studies.execute import STAMP, STUDY_MARKER, record_dir
@@ -337,14 +335,7 @@ t_end = "0.6 us"
     (spec,) = study.runs()
     out = tmp_path / "out"
     rec = record_dir(out, spec)
-    original = module.advance
-
-    def advance(bar, t, step, dt):
-        if step == 30:
-            os.kill(os.getpid(), signal.SIGINT)
-        original(bar, t, step, dt)
-
-    monkeypatch.setattr(module, "advance", advance)
+    signal_at_step(monkeypatch, module, 30, signal.SIGINT)
     cut = module.run(study.case_of(spec), rec, quiet=True)
     monkeypatch.undo()
     assert cut["status"] == "interrupted" and (rec / "checkpoint.npz").exists()
