@@ -4,7 +4,7 @@ A run writes one directory atomically: everything goes into a hidden sibling
 `.<name>.jetbench-partial-<pid>` and is renamed to `<name>` only when `summary.json` is
 written, so a directory named like the run always holds a record (of any status), and its
 summary carries the marker `format` = RECORD_FORMAT that says this program wrote it.
-    summary.json   method, case, case_hash, status, message, t_reached, steps, wall_s,
+    summary.json   format, method, case, case_hash, status, message, t_reached, steps, wall_s,
                    n_particles or n_elements/n_nodes, code_version, units, probes, ...
     history.csv    t, then <probe>.<qty>, globals energy.*, wall.force, shape.*
     snapshots/     one VTU per snapshot time and snapshots.pvd
@@ -20,7 +20,7 @@ is published over it (`_replace_record`), so it survives every way a run can end
 a signal, SIGKILL, a full disk. A run may publish an "interrupted" record with a checkpoint
 as it goes (`--checkpoint-every`); the final record replaces it.
 
-The temporaries beside a record are named `.<name>.jetbench-<kind>-<pid>` (TEMPORARY), and
+The temporaries beside a record are named `.<name>.jetbench-<kind>-<pid>` (`temporary_name`), and
 only names of exactly that form, of a process that is gone, are ever removed (or, for the
 record being swapped out at the moment a run died, put back).
 """
@@ -52,6 +52,7 @@ CHECKPOINT = "checkpoint.npz"
 RECORD_FORMAT = "jetbench-run-record/1"
 SUMMARY_KEYS = ("format", "method", "case", "case_hash", "status", "message", "t_reached", "steps",
                 "wall_s", "code_version", "units")
+PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
 # Temporaries beside a record DIR: `.DIR.jetbench-KIND-PID`; nothing else there is ours.
 TEMPORARY_KINDS = ("partial", "checkpoint", "previous")
 
@@ -75,7 +76,6 @@ def _temporaries(out_dir: Path):
         if m:
             found.append((path, m.group(1), int(m.group(2))))
     return found
-PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
 
 
 class RecordError(ValueError):

@@ -101,10 +101,13 @@ def scheduler_warning(address: str) -> str | None:
 
     from distributed.comm import parse_address, parse_host_port
 
-    protocol, location = parse_address(address)
+    try:
+        protocol, location = parse_address(address)
+        host = parse_host_port(location)[0].strip("[]")
+    except (ValueError, TypeError):
+        return None       # not an address: Dask refuses it, and the study says so
     if protocol not in PLAIN_PROTOCOLS:
         return None       # tls://, or a scheme Dask will refuse on its own
-    host = parse_host_port(location)[0].strip("[]")
     try:
         loopback = ipaddress.ip_address(host).is_loopback
     except ValueError:
