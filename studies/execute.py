@@ -103,7 +103,7 @@ def scheduler_warning(address: str) -> str | None:
 
     try:
         protocol, location = parse_address(address)
-        host = parse_host_port(location)[0].strip("[]")
+        host = parse_host_port(location, default_port=8786)[0].strip("[]")
     except (ValueError, TypeError):
         return None       # not an address: Dask refuses it, and the study says so
     if protocol not in PLAIN_PROTOCOLS:
