@@ -185,16 +185,6 @@ def _run_measure(measure, run, case):
     raise KeyError(f"unknown measure {measure!r}")
 
 
-def _pick_sph(runs, resolution):
-    sph = [r for r in runs if r.method == "sph"]
-    if not sph:
-        return None
-    if resolution == "finest":
-        return max(sph, key=lambda r: r.resolution)
-    matches = [r for r in sph if r.resolution == int(resolution)]
-    return matches[0] if matches else None
-
-
 def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
     """The SPH arrival check (SPEC §7): |τ|, the lag of best correlation of the SPH probe's
     pressure with the FEM's over [0, 2z/Us], against limit = "kernel", the kernel support's
@@ -255,10 +245,12 @@ def agreement(sph_run, fem_run, column, window):
             "peak_time": peak_time_difference(t, m, c), "window": (float(t[0]), float(t[-1]))}
 
 
-def evaluate(case, runs, tolerances=None) -> list[Result]:
+def evaluate(case, runs, tolerances=None, min_levels=None) -> list[Result]:
+    """Every check of tolerances.toml on `runs` (the SPH and FEM levels). A validation gate
+    needs each method's `min_levels` levels (default: the entry's own `levels`); with fewer it
+    is NOT RUN (CI's short runs), which fails nothing."""
     tol = tolerances or load_tolerances()
     window = tuple(tol["window"]["compare"])
-    unc = tol["uncertainty"]
     fem_all = fem_levels(runs)
     fem = fem_all[0] if fem_all else None     # the finest mesh is the reference
     sph_all = [r for r in runs if r.method == "sph"]
@@ -294,80 +286,63 @@ def evaluate(case, runs, tolerances=None) -> list[Result]:
             continue
         # SPH against FEM.
         kind_of, column = measure.split(":", 1)
-        if kind_of == "extrapolates":
-            results.append(_extrapolates_result(entry, base, sph_all, fem_all, case, tol["convergence"]))
+        if kind_of in ("validation", "verification"):
+            results.append(_validation_result(entry, base, sph_all, fem_all, case, tol["convergence"], min_levels))
             continue
-        resolutions = sorted({r.resolution for r in sph_all})
-        if fem is None or not sph_all:
-            results.append(Result(run="—", value=None, limit=None, status="NOT EVALUATED",
-                                  detail="needs an SPH and a FEM run", **base))
+        if kind_of == "approach":
+            results.append(_approach_result(entry, base, sph_all, fem, column, window))
             continue
-        if len(resolutions) < 2:
-            results.append(Result(run="—", value=None, limit=None, status="NOT EVALUATED",
-                                  detail="needs SPH runs at two resolutions (only "
-                                         f"{resolutions} given)", **base))
-            continue
-        coarse, finest = _pick_sph(runs, 1) or _pick_sph(runs, resolutions[0]), _pick_sph(runs, "finest")
-        try:
-            if kind_of == "convergence":
-                a_f = agreement(finest, fem, column, window)
-                a_c = agreement(coarse, fem, column, window)
-                value = a_f["C"] / a_c["C"]
-                results.append(Result(run=f"{finest.label} vs {coarse.label}", value=value, limit=entry["limit"],
-                                      status="PASS" if value < entry["limit"] else "FAIL",
-                                      detail=f"C = {a_f['C']:.3f} (finest) against {a_c['C']:.3f} (resolution {coarse.resolution})",
-                                      **base))
-                continue
-            sph_run = _pick_sph(runs, entry.get("resolution", "finest"))
-            if sph_run is None:
-                results.append(Result(run="—", value=None, limit=None, status="NOT EVALUATED",
-                                      detail=f"no SPH run at resolution {entry.get('resolution')}", **base))
-                continue
-            a = agreement(sph_run, fem, column, window)
-            # The SPH's own numerical uncertainty: how much it moves between resolutions; the
-            # FEM's likewise between its two finest meshes when two are given.
-            sph_change = agreement(finest, coarse, column, window)["C"]
-            fem_unc, fem_from = fem_uncertainty(fem_all, column, window, unc["fem"])
-            limit = fem_unc + sph_change + unc["methods_allowance"]
-            results.append(Result(run=f"{sph_run.label} vs {fem.label}", value=a["C"], limit=limit,
-                                  status="PASS" if a["C"] <= limit else "FAIL",
-                                  detail=(f"M {a['M']:+.3f}, P {a['P']:.3f}; peak {100 * a['peak']:+.1f} %, "
-                                          f"peak time {a['peak_time']:+.3f} µs over {a['window'][0]:.3g}–{a['window'][1]:.4g} µs; "
-                                          f"limit = {fem_unc:.3f} (FEM, {fem_from}) + {sph_change:.3f} (SPH res {coarse.resolution}→{finest.resolution}) "
-                                          f"+ {unc['methods_allowance']} (methods)"), **base))
-        except (KeyError, ValueError) as exc:
-            results.append(Result(run="—", value=None, limit=None, status="NOT EVALUATED",
-                                  detail=f"cannot evaluate: {exc}", **base))
+        raise KeyError(f"{entry['id']}: unknown measure {measure!r}")
     return results
 
 
-def fem_uncertainty(fem_runs, column, window, declared):
-    """(uncertainty, where it comes from): the Sprague–Geers C of the finest FEM mesh against
-    the next one when two or more are given, else the declared value."""
-    if len(fem_runs) < 2:
-        return declared, "declared"
-    c = agreement(fem_runs[0], fem_runs[1], column, window)["C"]
-    return c, f"{fem_runs[1].label} → {fem_runs[0].label}"
+def _validation_result(entry, base, sph_runs, fem_runs, case, settings, min_levels=None) -> Result:
+    """A V&V 20 gate (comparisons/validation.py): `validation:KEY`, the finest SPH against the
+    finest FEM, or `verification:KEY`, the finest SPH against the exact value (the plateau
+    against ρ0·Us·u), each method's uncertainty from its levels."""
+    from .convergence import convergence_of
+    from .quantities import CONVERGENCE_QUANTITIES
+    from .validation import validate
 
-
-def _extrapolates_result(entry, base, sph_runs, fem_runs, case, settings) -> Result:
-    """SPEC §6 gate: the two methods' Richardson extrapolates of a quantity agree within
-    their combined GCI + the entry's allowance."""
-    from .convergence import convergence_of, extrapolates_agree
-
-    key = entry["measure"].split(":", 1)[1]
+    kind_of, key = entry["measure"].split(":", 1)
+    label, scale, unit, _ = CONVERGENCE_QUANTITIES[key]
+    need = int(entry.get("levels", 3) if min_levels is None else min_levels)
+    groups = [("SPH", sph_runs)] + ([("FEM", fem_runs)] if kind_of == "validation" else [])
+    short = [f"{name} has {len(g)}" for name, g in groups if len(g) < need]
+    if short:
+        return Result(run="—", value=None, limit=None, status="NOT RUN",
+                      detail=f"needs {need} levels per method ({'; '.join(short)})", **base)
     try:
-        conv_s = convergence_of(sph_runs, case, key, settings)
-        conv_f = convergence_of(fem_runs, case, key, settings)
-    except ValueError as exc:
+        S = convergence_of(sph_runs, case, key, settings, "sph")
+        D = convergence_of(fem_runs, case, key, settings, "fem") if kind_of == "validation" else None
+    except (KeyError, ValueError) as exc:
         return Result(run="—", value=None, limit=None, status="NOT EVALUATED", detail=f"cannot evaluate: {exc}", **base)
-    diff, limit = extrapolates_agree(conv_s, conv_f, entry["allowance"])
-    detail = (f"SPH {conv_s.extrapolate:.5g} (GCI {100 * conv_s.gci:.2f} %, {len(conv_s.values)} levels"
-              f"{'; ' + conv_s.note if conv_s.note else ''}), FEM {conv_f.extrapolate:.5g} (GCI {100 * conv_f.gci:.2f} %, "
-              f"{len(conv_f.values)} levels{'; ' + conv_f.note if conv_f.note else ''}); limit = GCI_SPH + GCI_FEM + "
-              f"{entry['allowance']}")
-    return Result(run=f"SPH {len(conv_s.values)} levels vs FEM {len(conv_f.values)} levels", value=diff, limit=limit,
-                  status="PASS" if diff <= limit else "FAIL", detail=detail, **base)
+    exact = case.water_hammer_pressure() if kind_of == "verification" else None
+    v = validate(S, D, float(entry["u_max"]), exact=exact, scale=scale, unit=unit)
+    run = f"SPH {len(S.values)} levels vs " + (f"FEM {len(D.values)} levels" if D else "exact")
+    return Result(run=run, value=None if v.E is None else abs(v.E), limit=v.U_val, status=v.verdict,
+                  detail=v.detail, **base)
+
+
+def _approach_result(entry, base, sph_runs, fem, column, window) -> Result:
+    """The approach is monotone: the Sprague–Geers C of each SPH level against the finest FEM
+    does not grow from one level to the next finer one."""
+    if fem is None or len(sph_runs) < 2:
+        return Result(run="—", value=None, limit=None, status="NOT EVALUATED",
+                      detail="needs a FEM run and two SPH levels", **base)
+    from .quantities import spacing_of
+
+    levels = sorted(sph_runs, key=lambda r: -spacing_of(r.summary))     # coarse to fine
+    try:
+        cs = [agreement(r, fem, column, window)["C"] for r in levels]
+    except (KeyError, ValueError) as exc:
+        return Result(run="—", value=None, limit=None, status="NOT EVALUATED", detail=f"cannot evaluate: {exc}", **base)
+    growth = max(b / a for a, b in zip(cs, cs[1:]))
+    path = " → ".join(f"{spacing_of(r.summary):.4g} cm: {c:.3f}" for r, c in zip(levels, cs))
+    return Result(run=f"SPH {len(levels)} levels vs {fem.label}", value=growth, limit=1.0,
+                  status="PASS" if growth <= 1.0 else "FAIL",
+                  detail=f"C of {column} against the finest FEM, coarse to fine: {path}; largest ratio of "
+                         f"successive C {growth:.3f}", **base)
 
 
 def failing_gates(results):

@@ -226,10 +226,19 @@ def phases(history_sph, centres, rate, boundaries, paper_boundaries, out):
     return _save(fig, out)
 
 
+def successive_changes(conv):
+    """(spacing of the finer level, |f_i − f_{i+1}| / |f_finest|) of each pair of successive
+    levels, finest first: what a convergence plot shows without trusting an extrapolate."""
+    ref = abs(conv.values[0]) or 1.0
+    return [(h, abs(b - a) / ref) for h, a, b in zip(conv.spacings, conv.values, conv.values[1:])]
+
+
 def convergence(studies, out):
-    """Log–log change against spacing: one panel per quantity, |f(h) − f_extrapolate| /
-    |f_extrapolate| of each method's levels (SPH circles, FEM squares), with the observed
-    order in the legend. `studies` maps quantity label -> {method: Convergence}."""
+    """Log–log change between successive levels against spacing: one panel per quantity, the
+    relative change |f_i − f_{i+1}| / |f_finest| at the finer level's spacing (SPH circles,
+    FEM squares), with each method's class and observed order in the legend; a change that
+    grows to the left is divergence, one that flips sign is oscillation (the class says
+    which). `studies` maps quantity label -> {method: Convergence}."""
     from matplotlib.ticker import NullFormatter
 
     n = max(len(studies), 1)
@@ -242,18 +251,18 @@ def convergence(studies, out):
         for method, conv in by_method.items():
             if conv is None:
                 continue
-            err = [abs(v / conv.extrapolate - 1.0) for v in conv.values]
-            h = [s for s, e in zip(conv.spacings, err) if e > 0]
-            err = [e for e in err if e > 0]
-            order = "not observed" if conv.order is None else f"{conv.order:.2f}"
-            ax.loglog(h, err, marker="o" if method == "SPH" else "s", lw=1.2,
-                      label=f"{method} (order {order})")
+            pts = [(h, d) for h, d in successive_changes(conv) if d > 0]
+            if not pts:
+                continue
+            order = "" if conv.order is None else f", order {conv.order:.2f}"
+            ax.loglog(*zip(*pts), marker="o" if method == "SPH" else "s", lw=1.2,
+                      label=f"{method} ({conv.klass}{order})")
         ax.set_title(label, fontsize=10)
-        ax.set_xlabel("spacing (cm)")
+        ax.set_xlabel("spacing of the finer level (cm)")
         ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.set_ylabel("|f − extrapolate| / |extrapolate|")
+        ax.set_ylabel("|f_i − f_i+1| / |f_finest|")
         ax.grid(alpha=0.3, which="both")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.suptitle("Convergence: change against spacing (each method against its own extrapolate)")
+    fig.suptitle("Convergence: the change between successive levels against spacing")
     return _save(fig, out)

@@ -8,7 +8,7 @@ of the 0–10.95 µs checks (comparisons/checks.py), the ALE levels carry the la
 from __future__ import annotations
 
 from . import figures
-from .convergence import convergence
+from .convergence import CELL_HEADER, convergence, formal_order
 from .metrics import on_common_times, sprague_geers
 from .quantities import cell, spacing_of, value_at
 from .tangling import WINDOW, crossing_rate_over, verdict
@@ -36,8 +36,7 @@ def ale_quantities():
 
 def convergence_lines(ale_runs, settings):
     """Markdown rows: each quantity over the ALE meshes that reach its time."""
-    lines = ["| quantity | levels (element size cm: value) | observed order | extrapolate | GCI | note |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| quantity " + CELL_HEADER.replace("spacing cm", "element size cm"), "|---|---|---|---|---|---|"]
     for label, unit, scale, fn in ale_quantities():
         levels = []
         for r in ale_runs:
@@ -50,8 +49,7 @@ def convergence_lines(ale_runs, settings):
             lines.append(f"| {label} | {'; '.join(f'{h:.4g}: {v * scale:.4g}' for h, v in levels) or '—'} | — | — | — "
                          f"| {len(levels)} mesh(es) reach this time ({reached}) |")
             continue
-        conv = convergence([h for h, _ in levels], [v for _, v in levels], settings["assumed_order"],
-                           tuple(settings["order_bounds"]))
+        conv = convergence([h for h, _ in levels], [v for _, v in levels], formal_order(settings, "fem"))
         lines.append(f"| {label} ({unit}) | " + " | ".join(conv.cells(scale)) + " |")
     return lines
 

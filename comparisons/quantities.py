@@ -53,6 +53,12 @@ def p8_mean_radial_velocity(history, case):
     return window_mean(history, "p8.vr", *VR_WINDOW)
 
 
+def kinetic_energy_ratio(history, case):
+    """KE/KE0 at 10.95 µs: how much of the impact's kinetic energy the method still carries
+    (the dissipation the two methods are compared on)."""
+    return value_at(history, "energy.kinetic", T_P8) / float(history["energy.kinetic"].iloc[0])
+
+
 def plateau(history, case):
     """The bottom-centre plateau pressure (Mbar, SPEC §7)."""
     probe = bottom_centre_probe(case.probes)
@@ -64,6 +70,7 @@ CONVERGENCE_QUANTITIES = {
     "p8.ur": ("p8 u_r at 10.95 µs", 1.0, "cm", p8_displacement),
     "p8.vr_1_5": ("p8 mean v_r over 1–5 µs", 1e4, "m/s", p8_mean_radial_velocity),
     "p8.ring.ur": ("p8 ring-mean u_r at 10.95 µs", 1.0, "cm", p8_ring_displacement),
+    "ke.ratio": ("KE/KE0 at 10.95 µs", 1.0, "", kinetic_energy_ratio),
     "plateau": ("bottom-centre plateau", 100.0, "GPa", plateau),
 }
 

@@ -8,13 +8,14 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 import re
 from pathlib import Path
 
 from impact.records import code_version
 
 from . import figures
-from .checks import evaluate, failing_gates, fem_levels, fem_uncertainty, format_table, load_tolerances
+from .checks import evaluate, failing_gates, fem_levels, format_table, load_tolerances
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
@@ -30,65 +31,71 @@ DEVIATIONS = [
 
 
 def convergence_section(case, sph, fem_runs, tol, out):
-    """Markdown lines and the figure of the two methods' convergence (SPEC §6)."""
+    """Markdown lines and the figure of the two methods' convergence, and the V&V 20
+    comparison of each quantity (comparisons/convergence.py, comparisons/validation.py)."""
+    from .convergence import CELL_HEADER, formal_order
+    from .validation import validate
+
     settings = tol["convergence"]
+    u_max = {c["measure"].split(":", 1)[1]: c["u_max"] for c in tol["check"] if "u_max" in c}
     lines = ["## Convergence", "",
-             "Each quantity at every level, the observed order (Celik's fixed point for near-constant ratios), "
-             "the Richardson extrapolate and its GCI; orders are bounded to "
-             f"{settings['order_bounds']} for the extrapolate, and with two levels order {settings['assumed_order']} "
-             "is assumed with Fs = 3. The last column is the difference of the two methods' extrapolates against "
-             "their combined GCI.", "",
-             "| quantity | method | levels (spacing cm: value) | observed order | extrapolate | GCI | note |",
-             "|---|---|---|---|---|---|---|"]
+             "Each quantity at every level, classified by R = ε21/ε32 of the finest three: monotone convergent "
+             "(0 < R < 1: Celik's observed order, Roache's Fs = 1.25 only where it is within 10 % of the formal "
+             f"order, {settings['formal_order']}, else Fs = 3 with p = min(max(0.5, p_obs), p_f)), oscillatory "
+             "(R < 0: the fine value ± half the range, no extrapolate) or divergent (R ≥ 1: not verified). "
+             "The second table compares the methods as ASME V&V 20 does: E = finest SPH − finest FEM, "
+             "U_val = √(U_SPH² + U_FEM²), and the verdict against the U_max declared in tolerances.toml.", "",
+             "| quantity | method " + CELL_HEADER, "|---|---|---|---|---|---|---|"]
     studies = {}
     summary = []
     for key, (label, scale, unit, _) in CONVERGENCE_QUANTITIES.items():
         studies[label] = {}
         for method, group in (("SPH", sph), ("FEM", fem_runs)):
             try:
-                conv = convergence_of(group, case, key, settings)
+                conv = convergence_of(group, case, key, settings, method.lower())
             except (ValueError, KeyError) as exc:
                 lines.append(f"| {label} | {method} | — | — | — | — | {exc} |")
                 studies[label][method] = None
                 continue
             studies[label][method] = conv
-            lines.append(f"| {label} ({unit}) | {method} | " + " | ".join(conv.cells(scale)) + " |")
+            lines.append(f"| {label}{f' ({unit})' if unit else ''} | {method} | " + " | ".join(conv.cells(scale)) + " |")
         s_, f_ = studies[label].get("SPH"), studies[label].get("FEM")
-        if s_ and f_:
-            diff = s_.extrapolate / f_.extrapolate - 1.0
-            summary.append(f"| {label} | {s_.extrapolate * scale:.4g} {unit} | {f_.extrapolate * scale:.4g} {unit} "
-                           f"| {100 * diff:+.2f} % | ± {100 * (s_.gci + f_.gci):.2f} % |")
-    lines += ["", "| quantity | SPH extrapolate | FEM extrapolate | SPH − FEM | combined GCI |", "|---|---|---|---|---|"]
+        if s_ is None:
+            continue
+        exact = case.water_hammer_pressure() if key == "plateau" else None
+        if f_ is None and exact is None:
+            continue
+        v = validate(s_, None if exact is not None else f_, u_max.get(key, math.nan), exact=exact, scale=scale,
+                     unit=unit)
+        against = "exact ρ0·Us·u" if exact is not None else "FEM"
+        e = "—" if v.E is None else f"{100 * v.E:+.2f} %"
+        u = "—" if v.U_val is None else f"{100 * v.U_val:.2f} %"
+        summary.append(f"| {label} | {against} | {e} | {u} | {100 * v.U_max:.3g} % | **{v.verdict}** |")
+    lines += ["", "| quantity | against | E | U_val | U_max | verdict |", "|---|---|---|---|---|---|"]
     lines += summary + [""]
     path = figures.convergence(studies, out / "convergence.png")
-    return lines, (path, "Convergence: each quantity's change against spacing, log–log, SPH and FEM")
+    return lines, (path, "Convergence: the change between successive levels against spacing, log–log, SPH and FEM")
 
 
-def sensitivity_section(case, main_sph, fem, fem_runs, rows, results, tol, window, study_dir):
-    """Markdown lines of the sensitivity table. A row's verdict is the test of the default's
-    resolution-1 agreement checks, with their derived limits (FEM uncertainty + the default
-    SPH's change with resolution + the allowance); without them, FEM uncertainty + allowance."""
+def sensitivity_section(case, main_sph, fem, sph_levels, rows, tol, window, study_dir):
+    """Markdown lines of the sensitivity table: each row's effect against the SPH's own
+    numerical uncertainty (the convergence procedure on the SPH levels)."""
     from .sensitivity import evaluate_rows, table
 
-    unc = tol["uncertainty"]
-    limits = {}
-    for column in ("p8.ur", "p8.vr"):
-        derived = next((r.limit for r in results if r.id == f"agreement.{column}.paper" and r.limit is not None), None)
-        if derived is None:
-            try:
-                derived = fem_uncertainty(fem_runs, column, window, unc["fem"])[0] + unc["methods_allowance"]
-            except (KeyError, ValueError):   # meshes too short to compare: the declared value
-                derived = unc["fem"] + unc["methods_allowance"]
-        limits[column] = derived
-    evaluated = evaluate_rows(case, main_sph, fem, rows, window, limits)
+    uncertainty = {}
+    for key in ("p8.ur", "p8.vr_1_5"):
+        try:
+            uncertainty[key] = convergence_of(sph_levels, case, key, tol["convergence"], "sph").relative_uncertainty
+        except (KeyError, ValueError):
+            uncertainty[key] = None
+    evaluated = evaluate_rows(case, main_sph, fem, rows, window, uncertainty)
     lines = ["## Sensitivity at the paper's 1472 particles", "",
              f"The one-at-a-time rows of the study `{study_dir}`: one factor changed per row from the default case, "
-             f"over the study's end time. Each row is compared with a FEM run of its own "
-             "physical model on the paper mesh (rows that change only a numerical SPH setting share the default's). "
-             "\"Agree well\" asks that the Sprague–Geers C of p8's displacement and velocity over "
-             f"{window[0]:g}–{window[1]:g} µs are both within the limits of the default's resolution-1 agreement "
-             "checks.", ""]
-    return lines + table(evaluated, limits) + [""]
+             "over the study's end time. Each row's p8 u_r and v_r are compared with the default row's: an effect "
+             "larger than the SPH's own numerical uncertainty U_SPH (the convergence procedure on the SPH levels) "
+             "is one that resolution cannot explain. C is the Sprague–Geers error of p8 against a FEM run of the "
+             f"row's own physical model on the paper mesh, over {window[0]:g}–{window[1]:g} µs.", ""]
+    return lines + table(evaluated, uncertainty) + [""]
 
 
 def _on_case_mesh(fem_runs, case):
@@ -176,11 +183,14 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     lines += ["", "## Checks", "",
               f"Gates failing: **{len(gates)}**; findings not met: **{n_find}** (a finding never fails the build). "
               "Limits and their reasons are declared in `comparisons/tolerances.toml`.", "", format_table(results), ""]
-    agree = [r for r in results if r.id.startswith("agreement.") and r.value is not None]
-    if agree:
-        lines += ["What this workbench finds: the paper says SPH and FEA \"agree well\" for particle 8. Here the "
-                  "Sprague–Geers combined error of SPH against the FEM is "
-                  + "; ".join(f"{r.value:.2f} ({r.id}, limit {r.limit:.2f})" for r in agree) + ".", ""]
+    judged = [r for r in results if r.id.startswith("validation.")]
+    if judged:
+        def said(r):
+            word = {"PASS": "agree", "FAIL": "differ", "INCONCLUSIVE": "cannot decide"}.get(r.status, r.status.lower())
+            return f"{r.id}: **{word}** ({r.detail.split('; ', 1)[-1]})"
+        lines += ["What this workbench finds: the paper says SPH and FEA \"agree well\" for particle 8. In the "
+                  "form of ASME V&V 20, " + "; ".join(said(r) for r in judged) + ". \"Agree\" is said only where "
+                  "|E| ≤ U_val ≤ U_max.", ""]
     lines += ["## Flow phases", "",
               "Read off the radial-velocity lines of the bottom probes, SPH and the ALE mesh reference "
               "(definitions in `comparisons/phases.py`; the ALE column reads only as far as its run reaches):", "",
@@ -197,8 +207,7 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     figs.append(conv_fig)
     if sensitivity_rows:
         default_sph = next((r for r in sph if r.resolution == case["sph.resolution"]), sph[0])
-        lines += sensitivity_section(case, default_sph, fem_paper, fem_runs, sensitivity_rows, results, tol, window,
-                                     study_dir)
+        lines += sensitivity_section(case, default_sph, fem_paper, sph, sensitivity_rows, tol, window, study_dir)
     if study_dir is not None:
         from .study_section import section as study_section
 

@@ -1,11 +1,12 @@
 """The report's "mesh versus particle" section from a study (studies/; reads its study.csv,
 the table of its run records, and study.json): each method's convergence of the first
-metric, what it costs to reach it within 5 % and 1 % of the extrapolates, where each method
+metric, what it costs to reach it within 5 % and 1 % of the estimates, where each method
 fails, and how its cost grows with resolution; three figures.
 
-Errors are measured against a Richardson extrapolate (comparisons/convergence.py) of the
-method's own levels and of the other method's, over the study's default group: the runs
-whose non-resolution factors are at their first level.
+Errors are measured against the estimate of the one convergence procedure
+(comparisons/convergence.py) of the method's own levels and of the other method's, over the
+study's default group (the runs whose non-resolution factors are at their first level), and
+only where that estimate is verified: a divergent method's levels say "not verified".
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .convergence import convergence
+from .convergence import CELL_HEADER, convergence, formal_order
 from .figures import _save
 
 RESOLUTION_KEYS = ("sph.resolution", "sph.spacing", "fem.element_size", "fem.refine")
@@ -97,7 +98,7 @@ def conv_of(group, solver, metric, settings):
     h, v, _ = method_levels(group, solver, metric)
     if len(set(h)) < 2:
         return None
-    return convergence(list(h), list(v), settings["assumed_order"], tuple(settings["order_bounds"]))
+    return convergence(list(h), list(v), formal_order(settings, solver))
 
 
 def cost_exponent(h, cpu):
@@ -140,17 +141,17 @@ def _figures(df, group, meta, convs, out):
             conv = convs.get((solver, metric))
             if conv is None:
                 continue
-            h = np.array(conv.spacings)
-            err = np.abs(np.array(conv.values) - conv.extrapolate)
-            order = "—" if conv.order is None else f"{conv.order:.2f}"
-            ax.loglog(h, np.maximum(err, 1e-300), "o-", label=f"{METHOD[solver]} (observed order {order})")
-        ax.set_xlabel("spacing (cm)")
-        ax.set_ylabel(f"|{metric} − extrapolate|")
+            h = np.array(conv.spacings[:-1])
+            change = np.abs(np.diff(np.array(conv.values)))
+            order = "" if conv.order is None else f", order {conv.order:.2f}"
+            ax.loglog(h, np.maximum(change, 1e-300), "o-", label=f"{METHOD[solver]} ({conv.klass}{order})")
+        ax.set_xlabel("spacing of the finer level (cm)")
+        ax.set_ylabel(f"|change of {metric}| between successive levels")
         ax.set_title(f"convergence of {metric}")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    paths.append((_save(fig, out / "study_convergence.png"), "Study: each metric's distance from its method's "
-                  "Richardson extrapolate against spacing (log–log), with the observed order"))
+    paths.append((_save(fig, out / "study_convergence.png"), "Study: each metric's change between successive "
+                  "levels against spacing (log–log), with each method's class and observed order"))
 
     metric = metrics[0]
     labels, values = [], []
@@ -199,9 +200,9 @@ def _figures(df, group, meta, convs, out):
             ref_solver = solver if against == "own" else next((s for s in meta["solvers"] if s != solver), None)
             conv = convs.get((ref_solver, metric)) if ref_solver else None
             h, v, cpu = method_levels(group, solver, metric)
-            if conv is None or len(v) == 0:
-                continue
-            err = np.abs(v / conv.extrapolate - 1.0)
+            if conv is None or not conv.verified or len(v) == 0:
+                continue      # only verified estimates are references
+            err = np.abs(v / conv.estimate - 1.0)
             ax.loglog(cpu, np.maximum(err, 1e-6), "o", label=METHOD[solver])
             points += list(zip(cpu, err))
         points = sorted(p for p in points if np.isfinite(p[0]))
@@ -216,12 +217,12 @@ def _figures(df, group, meta, convs, out):
             ax.axhline(tol, color="0.6", lw=0.5, ls=":")
         ax.set_xlabel("CPU seconds")
         ax.set_ylabel(f"relative error of {metric}")
-        ax.set_title("against each method's own extrapolate" if against == "own"
-                     else "against the other method's extrapolate")
+        ax.set_title("against each method's own estimate" if against == "own"
+                     else "against the other method's estimate")
         if points:
             ax.legend(fontsize=8)
     paths.append((_save(fig, out / "study_tradeoff.png"), "Study: the trade-off, each run's error against its "
-                  "CPU seconds, with the Pareto front"))
+                  "CPU seconds, with the Pareto front (against verified estimates only)"))
     return paths
 
 
@@ -245,14 +246,15 @@ def section(study_dir, settings, out):
              + (", ".join(f"{k} = {v[0]}" for k, v in meta["factors"].items() if k not in RESOLUTION_KEYS) or "all runs")
              + ".", "",
              f"### Convergence of {metric}", "",
-             "| method | levels (spacing cm: value) | observed order | extrapolate | GCI | note |", "|---|---|---|---|---|---|"]
+             "| method " + CELL_HEADER, "|---|---|---|---|---|---|"]
     for solver in meta["solvers"]:
         conv = convs[(solver, metric)]
         lines.append(f"| {METHOD[solver]} | " + (" | ".join(conv.cells()) if conv else
                                                  "fewer than two usable spacings | — | — | — | —") + " |")
     lines += ["", f"### Cost to reach {metric} within 5 % and 1 %", "",
-              "CPU seconds of the cheapest run within the tolerance of the extrapolate, or the prediction of the "
-              "method's fits where no run is (error ∝ h^order from the convergence, cost ∝ h^−k from the runs).", "",
+              "CPU seconds of the cheapest run within the tolerance of a method's verified estimate, or the "
+              "prediction of the method's fits where no run is (error ∝ h^order from the convergence, cost ∝ h^−k "
+              "from the runs); \"not verified\" where the reference method's levels give no estimate.", "",
               "| method | against | 5 % | 1 % |", "|---|---|---|---|"]
     exponents = {}
     for solver in meta["solvers"]:
@@ -262,15 +264,18 @@ def section(study_dir, settings, out):
         for against in meta["solvers"]:
             conv = convs[(against, metric)]
             if conv is None or len(v) == 0:
-                lines.append(f"| {METHOD[solver]} | {METHOD[against]} extrapolate | — | — |")
+                lines.append(f"| {METHOD[solver]} | {METHOD[against]} estimate | — | — |")
                 continue
-            order = conv_own.order_used if conv_own else None
+            if not conv.verified:
+                lines.append(f"| {METHOD[solver]} | {METHOD[against]} ({conv.klass}) | not verified | not verified |")
+                continue
+            order = conv_own.order_used if conv_own and conv_own.verified else None
             cells = []
             for tol in TOLERANCES:
-                sec, how = cost_to(h, v, cpu, conv.extrapolate, tol, order if against == solver else None,
+                sec, how = cost_to(h, v, cpu, conv.estimate, tol, order if against == solver else None,
                                    exponents[solver])
                 cells.append(f"{sec:.3g} s: {how}" if np.isfinite(sec) else how)
-            lines.append(f"| {METHOD[solver]} | {METHOD[against]} extrapolate ({conv.extrapolate:.4g}) | "
+            lines.append(f"| {METHOD[solver]} | {METHOD[against]} estimate ({conv.estimate:.4g}) | "
                          + " | ".join(cells) + " |")
     lines += ["", "### How cost grows with resolution", "", "| method | fitted k in CPU s ∝ spacing^−k | runs |",
               "|---|---|---|"]

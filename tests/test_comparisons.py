@@ -47,27 +47,31 @@ def test_phases_of_synthetic_lines():
 
 def test_gates_pass_on_the_ci_runs(paper_run_res1, paper_run_res2, fem_paper_run, fem_coarse_run, capsys):
     """The CI form of `make check`: the declared gates on SPH resolutions 1 and 2 and FEM
-    meshes 0.02 and 0.01 cm to 10.95 µs, through the same command a user runs; the limits
-    that are derived come from these runs (two levels each: order 1 assumed, Fs = 3)."""
+    meshes 0.02 and 0.01 cm to 10.95 µs, through the same command a user runs. The V&V 20
+    gates need the finest three levels of each method, which CI does not run: they are
+    listed NOT RUN (they fail nothing here, and `make check`, which has them, evaluates them);
+    every other gate is evaluated."""
     code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
                              "--sph", str(paper_run_res2[1]), "--fem", str(fem_paper_run[1]),
                              "--fem", str(fem_coarse_run[1])])
     out = capsys.readouterr()
     assert code == 0, out.out + out.err
     gate_rows = [l for l in out.out.splitlines() if "| gate |" in l]
-    assert "NOT EVALUATED" not in "".join(gate_rows)
-    # The particle-8 gates are evaluated here, not skipped: agreement of the finest SPH with
-    # the finest FEM, and the two extrapolates.
-    for gate in ("agreement.p8.ur.finest", "agreement.p8.vr.finest", "extrapolates.p8.ur"):
+    assert "NOT EVALUATED" not in "".join(gate_rows) and "INCONCLUSIVE" not in "".join(gate_rows)
+    for gate in ("validation.p8.ur", "validation.ke.ratio", "verification.plateau"):
+        assert any(l.startswith(f"| {gate} |") and "**NOT RUN**" in l and "needs 3 levels per method" in l
+                   for l in gate_rows), gate
+    for gate in ("approach.p8.ur", "approach.p8.vr"):
         assert any(l.startswith(f"| {gate} |") and "**PASS**" in l for l in gate_rows), gate
 
 
-def test_a_two_resolution_gate_is_not_silently_passed(paper_run_res1, fem_paper_run, capsys):
+def test_a_gate_that_cannot_be_evaluated_says_so_and_fails(paper_run_res1, fem_paper_run, capsys):
+    """One SPH level: the approach gates cannot be evaluated, and say so; that fails the check."""
     code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
                              "--fem", str(fem_paper_run[1])])
     out = capsys.readouterr().out
     assert code == 1
-    assert "needs SPH runs at two resolutions" in out
+    assert "needs a FEM run and two SPH levels" in out
 
 
 def test_foreign_record_is_a_clear_error(tmp_path, capsys):
