@@ -105,10 +105,25 @@ def main(argv=None) -> int:
     gates = failing_gates(results)
     for r in gates:
         print(f"GATE {r.status}: {r.id} ({r.run}): {r.detail}", file=sys.stderr)
+    from .checks import control_name, controls_caught, negative_controls
+
+    controls = {}
+    for name, run, _ in rows or []:
+        if control_name(name):
+            controls.setdefault(control_name(name), []).append(run)
+    uncaught = []
+    if controls:
+        fem_all = [r for r in (levels if levels is not None else runs) if r.method == "fem"]
+        from .checks import fem_levels
+
+        caught = controls_caught(negative_controls(case, controls, fem_levels(fem_all), min_levels=2))
+        uncaught = [name for name, ok in caught.items() if not ok]
+        print(f"negative controls: {len(caught) - len(uncaught)} of {len(caught)} fail a validation gate"
+              + (f"; not caught: {', '.join(uncaught)}" if uncaught else ""))
     n_gates = sum(1 for r in results if r.kind == "gate")
     unmet = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
     print(f"gates: {n_gates - len(gates)} of {n_gates} pass; findings: {unmet} not met (they never fail the build)")
-    return 1 if gates else 0
+    return 1 if gates or uncaught else 0
 
 
 if __name__ == "__main__":

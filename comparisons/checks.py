@@ -345,6 +345,34 @@ def _approach_result(entry, base, sph_runs, fem, column, window) -> Result:
                          f"successive C {growth:.3f}", **base)
 
 
+CONTROL_PREFIX = "control_"
+
+
+def control_name(row: str) -> str | None:
+    """A study row `control_NAME_resK` belongs to the negative control NAME (None: not one)."""
+    if not row.startswith(CONTROL_PREFIX):
+        return None
+    return row[len(CONTROL_PREFIX):].rsplit("_res", 1)[0]
+
+
+def negative_controls(case, controls: dict, fem_runs, tolerances=None, min_levels=None) -> dict:
+    """{control: [Result]}: the validation gates (validation.* and verification.*) of each
+    degraded SPH variant's levels against the FEM levels, as the gates judge the SPH. A gate
+    that can tell a wrong solution fails at least one of them for every control."""
+    tol = tolerances or load_tolerances()
+    entries = [e for e in tol["check"] if e["measure"].split(":", 1)[0] in ("validation", "verification")]
+    out = {}
+    for name, runs in controls.items():
+        out[name] = [_validation_result(e, dict(id=e["id"], kind=e["kind"], rationale=e["rationale"]), runs, fem_runs,
+                                        case, tol["convergence"], min_levels) for e in entries]
+    return out
+
+
+def controls_caught(results: dict) -> dict:
+    """{control: whether some gate FAILs it}: what a negative control must do."""
+    return {name: any(r.status == "FAIL" for r in rs) for name, rs in results.items()}
+
+
 def failing_gates(results):
     return [r for r in results if r.fails_check]
 

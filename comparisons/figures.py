@@ -113,8 +113,25 @@ def _save(fig, out):
 FEM_GREYS = ("black", "0.35", "0.6")
 
 
+def _fem_band(fem_histories, column, t_max):
+    """(t, low, high): the finest FEM history ± its change from the next mesh, where two are
+    given (the mesh's numerical uncertainty, drawn as a band); None otherwise."""
+    frames = [f for f in fem_histories.values() if f is not None and column in f]
+    if len(frames) < 2:
+        return None
+    fine, next_ = frames[0], frames[1]
+    part = fine[fine["t"] <= t_max]
+    t = part["t"].to_numpy()
+    change = np.abs(part[column].to_numpy() - np.interp(t, next_["t"], next_[column]))
+    return t, part[column].to_numpy() - change, part[column].to_numpy() + change
+
+
 def _p8_figure(sph_histories, fem_histories, qty, scale, out, title, ylabel, t_max, ring_means):
     fig, ax = plt.subplots(figsize=(7, 4.5))
+    band = _fem_band(fem_histories, f"p8.{qty}", t_max)
+    if band is not None:
+        ax.fill_between(band[0], band[1] * scale, band[2] * scale, color="0.85", lw=0,
+                        label=f"{next(iter(fem_histories))}: ± its change from the next mesh")
     for (label, frame), colour in zip(sph_histories.items(), SPH_COLOURS * 10):
         if frame is None:
             continue
@@ -155,10 +172,11 @@ def p8_figures(sph_histories, fem_histories, out_ur, out_vr, t_max, titles, ring
     return path_ur, path_vr
 
 
-def fig45_p8(sph_histories, fem_history, out_ur, out_vr, t_max=10.95):
+def fig45_p8(sph_histories, fem_histories, out_ur, out_vr, t_max=10.95):
     """Paper Figs. 4 and 5: p8's radial displacement and velocity (`p8_figures`), SPH at
-    each resolution against the FEM (`fem_history`, or None), dashed black."""
-    return p8_figures(sph_histories, {"FEM": fem_history}, out_ur, out_vr, t_max,
+    each resolution against the FEM meshes (`fem_histories`, finest first, each labelled by
+    its mesh), the finest dashed black with the band of its change from the next mesh."""
+    return p8_figures(sph_histories, fem_histories, out_ur, out_vr, t_max,
                       ("Fig. 4 — radial displacement of particle 8", "Fig. 5 — radial velocity of particle 8"))
 
 

@@ -15,7 +15,8 @@ from pathlib import Path
 from impact.records import code_version
 
 from . import figures
-from .checks import evaluate, failing_gates, fem_levels, format_table, load_tolerances
+from .checks import (control_name, controls_caught, evaluate, failing_gates, fem_levels, format_table,
+                     load_tolerances, negative_controls)
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
@@ -30,7 +31,7 @@ DEVIATIONS = [
 ]
 
 
-def convergence_section(case, sph, fem_runs, tol, out):
+def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     """Markdown lines and the figure of the two methods' convergence, and the V&V 20
     comparison of each quantity (comparisons/convergence.py, comparisons/validation.py)."""
     from .convergence import CELL_HEADER, formal_order
@@ -59,6 +60,13 @@ def convergence_section(case, sph, fem_runs, tol, out):
                 continue
             studies[label][method] = conv
             lines.append(f"| {label}{f' ({unit})' if unit else ''} | {method} | " + " | ".join(conv.cells(scale)) + " |")
+        if paper_point is not None and all(paper_point is not r for r in sph):
+            try:
+                value = CONVERGENCE_QUANTITIES[key][3](paper_point.history, case) * scale
+                lines.append(f"| {label} | SPH, the paper's layout (not a level) | {spacing_of(paper_point.summary):.4g}: "
+                             f"{value:.4g} | — | — | — | the paper's own point, beside the family |")
+            except (KeyError, ValueError):
+                pass
         s_, f_ = studies[label].get("SPH"), studies[label].get("FEM")
         if s_ is None:
             continue
@@ -75,6 +83,25 @@ def convergence_section(case, sph, fem_runs, tol, out):
     lines += summary + [""]
     path = figures.convergence(studies, out / "convergence.png")
     return lines, (path, "Convergence: the change between successive levels against spacing, log–log, SPH and FEM")
+
+
+def negative_controls_section(case, controls, fem_runs, tol):
+    """Markdown lines: which validation gates each negative control (a degraded SPH variant
+    on the family's levels) fails; every control must fail at least one."""
+    results = negative_controls(case, controls, fem_runs, tol, min_levels=2)
+    caught = controls_caught(results)
+    ids = [r.id for r in next(iter(results.values()))]
+    lines = ["## Negative controls", "",
+             "Degraded SPH variants on the family's levels (study rows `control_*`), judged by the same validation "
+             "gates as the SPH (with as many levels as each has): a gate is worth only what could have made it fail. "
+             f"Every control must FAIL at least one gate; {sum(caught.values())} of {len(caught)} do.", "",
+             "| control | levels | " + " | ".join(ids) + " | caught |", "|---|---|" + "---|" * len(ids) + "---|"]
+    for name, rs in results.items():
+        n = len(controls[name])
+        cells = [f"{r.status}" + ("" if r.value is None or r.limit is None else f" ({100 * r.value:.1f} % vs "
+                                                                                f"{100 * r.limit:.1f} %)") for r in rs]
+        lines.append(f"| {name} | {n} | " + " | ".join(cells) + f" | {'yes' if caught[name] else '**no**'} |")
+    return lines + ["", "Each cell: the verdict (|E| against U_val).", ""]
 
 
 def sensitivity_section(case, main_sph, fem, sph_levels, rows, tol, window, study_dir):
@@ -132,6 +159,8 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     # The sensitivity rows' FEM runs are on the case's own mesh: their default-model twin.
     fem_paper = _on_case_mesh(fem_runs, case)
     main_sph = long_sph[0]   # the paper's own resolution when given, over the whole flow
+    # The paper's own point: its 1472-particle layout (not one of the family's levels).
+    paper_point = next((r for r in long_sph + sph if str(r.summary.get("layout", "")).startswith("paper:")), None)
     h_fem = fem.history if fem else None
     results = evaluate(case, levels, tol)
     figs = []
@@ -139,10 +168,16 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
                  "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"))
     figs.append((figures.fig3_radial_velocity_short(main_sph.history, out / "fig3_radial_velocity.png", h_fem),
                  "Fig. 3: radial velocity of the bottom probes p1 … p63, 0–3 µs"))
-    ur, vr = figures.fig45_p8({r.label: r.history for r in sph}, h_fem,
-                              out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
-    figs.append((ur, "Fig. 4: radial displacement of p8, SPH (each resolution) against FEM, 0–10.95 µs"))
-    figs.append((vr, "Fig. 5: radial velocity of p8, SPH against FEM, 0–10.95 µs"))
+    p8_sph = {r.label: r.history for r in sph}
+    if paper_point is not None and all(paper_point is not r for r in sph):
+        p8_sph[f"{paper_point.label}, the paper's layout (not a level)"] = paper_point.history
+    fem_meshes = {f"FEM {spacing_of(r.summary):g} cm mesh ({r.summary['n_elements']} elements)": r.history
+                  for r in fem_runs[:2]}
+    ur, vr = figures.fig45_p8(p8_sph, fem_meshes, out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
+    meshes = " and ".join(fem_meshes) or "no FEM"
+    figs.append((ur, f"Fig. 4: radial displacement of p8 at its material point, SPH (each level, and the paper's "
+                     f"layout) against {meshes}, the band the finest mesh's change from the next, 0–10.95 µs"))
+    figs.append((vr, f"Fig. 5: radial velocity of p8, SPH against {meshes}, 0–10.95 µs"))
     paths, renderer = render_deformation(main_sph.snapshots, out, fem_snapshots=fem_long.snapshots if fem_long else None)
     if paths:
         figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
@@ -202,11 +237,18 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     ale_lines, ale_figs = mesh_reference.section(case, long_sph, ale_runs, tol["convergence"], out)
     lines += ale_lines
     figs += ale_figs
-    conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out)
+    conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out, paper_point)
     lines += conv_lines
     figs.append(conv_fig)
+    controls = {}
+    for name, run, _ in sensitivity_rows or []:
+        if control_name(name):
+            controls.setdefault(control_name(name), []).append(run)
+    sensitivity_rows = [row for row in sensitivity_rows or [] if not control_name(row[0])]
+    if controls:
+        lines += negative_controls_section(case, controls, fem_runs, tol)
     if sensitivity_rows:
-        default_sph = next((r for r in sph if r.resolution == case["sph.resolution"]), sph[0])
+        default_sph = paper_point or next((r for r in sph if r.resolution == case["sph.resolution"]), sph[0])
         lines += sensitivity_section(case, default_sph, fem_paper, sph, sensitivity_rows, tol, window, study_dir)
     if study_dir is not None:
         from .study_section import section as study_section

@@ -29,29 +29,8 @@ from .layout import Layout, build_layout
 from .neighbours import build_cells, neighbour_list
 from .rates import (balsara_factor, continuity_and_heating_rates, default_chunks, momentum_rate,
                     smoothing_length_rate, summation_density, viscosity_switch_rate)
+from .tracers import RING_TRACERS, advance_tracers, initial_tracers, interpolate_at_tracers, probe_values, tracer_candidates
 from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
-
-@dataclasses.dataclass
-class ProbeParticles:
-    name: str
-    index: int           # the particle that starts nearest the probe point
-    ring: np.ndarray     # every particle of that particle's ring and layer
-    r0: float
-    z0: float
-
-
-def resolve_probes(case: Case, layout: Layout) -> list[ProbeParticles]:
-    """Each probe → the particle starting nearest its (r, z), ties to the lowest index."""
-    x0 = layout.position
-    r0 = np.hypot(x0[:, 0], x0[:, 1])
-    out = []
-    for probe in case.probes:
-        d2 = (r0 - probe.r) ** 2 + (x0[:, 2] - probe.z) ** 2
-        i = int(np.argmin(d2))
-        out.append(ProbeParticles(probe.name, i, np.flatnonzero(layout.ring == layout.ring[i]),
-                                  float(r0[i]), float(x0[i, 2])))
-    return out
-
 
 @njit(cache=True, parallel=True)
 def verlet_drift(x, x_build, h, h_build):
@@ -180,15 +159,17 @@ class Settings:
 # The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
 # bit (the Verlet list and the pair-block count included, as they fix the order of sums).
 STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "position_of",
-                "x_build", "h_build", "src", "start", "index", "pending_snapshots")
+                "x_build", "h_build", "src", "start", "index", "pending_snapshots", "tracer_x", "tracer_start",
+                "tracer_index")
 STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
                  "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force", "body_radius",
                  "body_height", "body_detached", "dt_first")
 
 
-def state_fields(n: int, st: dict) -> dict:
-    """What a checkpoint of a run of `n` particles must hold (impact.records.check_state):
-    every array of STATE_ARRAYS with its shape, the indices within the arrays they index."""
+def state_fields(n: int, n_tracers: int, st: dict) -> dict:
+    """What a checkpoint of a run of `n` particles and `n_tracers` tracers must hold
+    (impact.records.check_state): every array of STATE_ARRAYS with its shape, the indices
+    within the arrays they index."""
     n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
     vec, scalar = StateField("f", (n, 3)), StateField("f", (n,))
     fields = {"x": vec, "v_half": vec, "acc": vec, "x_build": vec, "m": scalar, "rho": scalar, "e": scalar,
@@ -196,21 +177,24 @@ def state_fields(n: int, st: dict) -> dict:
               "particle_id": StateField("i", (n,), 0, n), "position_of": StateField("i", (n,), 0, n),
               "src": StateField("i", (None,), 0, n), "start": StateField("i", (n + 1,), 0, None),
               "index": StateField("i", (None,), 0, n + n_src), "pending_snapshots": StateField("f", (None,)),
+              "tracer_x": StateField("f", (n_tracers, 3)), "tracer_start": StateField("i", (n_tracers + 1,), 0, None),
+              "tracer_index": StateField("i", (None,), 0, n + n_src),
               "step": StateField("i", (), 1, None), "n_chunks": StateField("i", (), 1, 1 << 16),
               "n_builds": StateField("i", (), 1, None), "expected_pairs": StateField("i", (), 0, None)}
     fields.update({k: StateField("f") for k in STATE_NUMBERS if k not in fields})
     return fields
 
 
-def check_checkpoint(n: int, st: dict, where):
-    """RecordError unless `st` is a checkpoint of a run of `n` particles: `state_fields`, and
-    a neighbour list whose `start` rises from 0 to at most the length of `index` (what a
-    kernel reads of it)."""
-    check_state(st, state_fields(n, st), where)
-    start, index = st["start"], st["index"]
-    if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
-        raise RecordError(f"{where}: damaged or foreign checkpoint: 'start' is not a neighbour list over 'index'; "
-                          "the record was left as it is")
+def check_checkpoint(n: int, n_tracers: int, st: dict, where):
+    """RecordError unless `st` is a checkpoint of a run of `n` particles and `n_tracers`
+    tracers: `state_fields`, and neighbour lists whose `start` rises from 0 to at most the
+    length of their `index` (what a kernel reads of it)."""
+    check_state(st, state_fields(n, n_tracers, st), where)
+    for start_key, index_key in (("start", "index"), ("tracer_start", "tracer_index")):
+        start, index = st[start_key], st[index_key]
+        if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
+            raise RecordError(f"{where}: damaged or foreign checkpoint: {start_key!r} is not a neighbour list over "
+                              f"{index_key!r}; the record was left as it is")
 
 
 @dataclasses.dataclass
@@ -230,11 +214,14 @@ class State:
     acc: np.ndarray          # a^{n−1}, for the predicted v^n
     particle_id: np.ndarray
     position_of: np.ndarray
+    tracer_x: np.ndarray     # the probes' tracers (sph/tracers.py), moved with the flow
     x_build: np.ndarray | None = None
     h_build: np.ndarray | None = None
     src: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     index: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    tracer_start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(1, dtype=np.int64))
+    tracer_index: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     t: float = 0.0
     step: int = 0
     dt_prev: float = 0.0
@@ -265,11 +252,12 @@ class State:
                    alpha=np.full(n, case["sph.av_alpha"]),
                    balsara=np.ones(n),   # f = 1 at the start: the impact compresses the whole bottom face
                    acc=np.zeros((n, 3)), particle_id=np.arange(n, dtype=np.int64),
-                   position_of=np.arange(n, dtype=np.int64), n_chunks=default_chunks())
+                   position_of=np.arange(n, dtype=np.int64), tracer_x=initial_tracers(case.probes)[0],
+                   n_chunks=default_chunks())
 
     @classmethod
     def from_checkpoint(cls, st) -> "State":
-        arrays = {k: st[k] for k in STATE_ARRAYS if k != "pending_snapshots"}
+        arrays = {k: st[k].copy() if k == "tracer_x" else st[k] for k in STATE_ARRAYS if k != "pending_snapshots"}
         numbers = {k: float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
                                              "contact_energy", "wall_stop_force", "dt_first")}
         counts = {k: int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks")}
@@ -330,6 +318,7 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
         s.start, s.index = neighbour_list(xg, hg + 0.5 * cfg.skin, n, reach, origin, dims, cell_start, order,
                                           s.expected_pairs)
         s.expected_pairs = len(s.index)
+        s.tracer_start, s.tracer_index = tracer_candidates(s.tracer_x, xg, reach)
     if cfg.use_summation:
         s.rho = summation_density(xg, mg, hg, n, s.start, s.index, cfg.kernel_id, s.n_chunks)
         pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
@@ -354,8 +343,12 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
         # The connected body is a union over every pair: refreshed every body_every steps.
         if s.body is None or s.step % cfg.body_every == 0 or snap_now or last:
             s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
+        # The probes at their tracers, from the state at t^n (v^n, its wall images mirrored).
+        at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
+                                            mirrored_velocity(s.src, v_now, np.empty_like(vg)), mg, rhog, pg, hg,
+                                            cfg.kernel_id)
         # The wall's force: its images' push, plus the last step's stops (as the FEM's).
-        writer.add_history(_history_row(t, s.x, v_now, p, s.rho, probe_table, s.position_of, s.kinetic,
+        writer.add_history(_history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic,
                                         s.internal, s.contact_energy,
                                         float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
     if snap_now:
@@ -387,6 +380,9 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     s.contact_energy += removed
     s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))
     vg = mirrored_velocity(s.src, s.v_half, vg)
+    # The tracers move with v^{n+1/2} interpolated at x^n, as the particles drift.
+    tracer_v = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg, vg, mg, rhog, pg, hg,
+                                      cfg.kernel_id)
     rho_dot, rho_dot_wall, heating, curl = continuity_and_heating_rates(
         xg, vg, mg, rhog, cg, hg, n, s.start, s.index, cfg.kernel_id, alpha_g, beta_g, cfg.eta2, cfg.viscosity,
         s.n_chunks, cfg.limiter)
@@ -403,6 +399,7 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     if cfg.variable_h:
         s.h += dt * smoothing_length_rate(s.h, s.rho, rho_dot)
     drift(s.x, s.v_half, dt)
+    advance_tracers(s.tracer_x, tracer_v, dt)
     rho_new = s.rho + dt * rho_dot
     s.e = energy_update(s.e, s.rho, rho_new, p, rho_dot, heating, dt, cfg.eos)
     if not cfg.use_summation:
@@ -432,10 +429,11 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     t_end = case["sph.t_end"]
     p = np.empty(n)
     c = np.empty(n)
-    probes = resolve_probes(case, layout)
-    probe_table = ProbeTable(probes)
+    probe_table = ProbeTable(case.probes)
+    n_tracers = int(probe_table.first[-1])
     writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume, t_end=t_end,
-                             overwrite=overwrite, check_checkpoint=lambda st, where: check_checkpoint(n, st, where))
+                             overwrite=overwrite,
+                             check_checkpoint=lambda st, where: check_checkpoint(n, n_tracers, st, where))
     times = OutputTimes(t_end, case["sph.snapshots"])
     if resume:
         st = writer.checkpoint_state
@@ -458,11 +456,11 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
                 break
             advance(loop.bar, s.t, s.step, s.dt_prev)
     status, message = loop.status, loop.message
-    return finish(case, s, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume,
+    return finish(case, s, layout, probe_table, writer, loop, status, message, wall_start, loop_start, step0, resume,
                   final.state())
 
 
-def finish(case, s: State, layout, probes, writer, loop, status, message, wall_start, loop_start, step0, resume,
+def finish(case, s: State, layout, probe_table, writer, loop, status, message, wall_start, loop_start, step0, resume,
            final_state=None):
     """Close the record with its summary (the figure of merit included) and return it. A
     complete record keeps `final_state` as its checkpoint, so it can be extended."""
@@ -494,8 +492,7 @@ def finish(case, s: State, layout, probes, writer, loop, status, message, wall_s
         "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "mass_total": float(s.m.sum()),
-        "probes": {pp.name: {"index": pp.index, "r0": pp.r0, "z0": pp.z0, "ring_size": int(len(pp.ring))}
-                   for pp in probes},
+        "probes": probe_table.summary(),
         "resolved_case": case.to_dict(),
         "t_end": case["sph.t_end"],
     }
@@ -512,20 +509,27 @@ def finish(case, s: State, layout, probes, writer, loop, status, message, wall_s
 
 
 class ProbeTable:
-    """The probes' particles as arrays, so a history row is a few gathers, not a loop."""
+    """The case's probes as tracers (sph/tracers.py): their first tracer of each, their
+    initial radii, and their history columns."""
+
+    MEASURED_BY = (f"a passive tracer at the case's material point (r0, z0), moved with the Shepard-normalised kernel "
+                   f"interpolate of the particles' velocity; p, rho and v interpolated the same way; the ring mean over "
+                   f"{RING_TRACERS} tracers at (r0, z0) around the axis (sph/tracers.py)")
 
     def __init__(self, probes):
-        self.names = [pp.name for pp in probes]
-        self.index = np.array([pp.index for pp in probes], dtype=np.int64)
-        self.r0 = np.array([pp.r0 for pp in probes])
-        width = max((len(pp.ring) for pp in probes), default=1)
-        self.ring = np.zeros((len(probes), width), dtype=np.int64)
-        self.weight = np.zeros((len(probes), width))
-        for k, pp in enumerate(probes):
-            self.ring[k, :len(pp.ring)] = pp.ring
-            self.weight[k, :len(pp.ring)] = 1.0 / len(pp.ring)
+        self.names = [pr.name for pr in probes]
+        x0, self.first = initial_tracers(probes)
+        self.r0 = np.array([pr.r for pr in probes], dtype=float)
+        self.z0 = np.array([pr.z for pr in probes], dtype=float)
+        # The initial (r, z) of each probe's first tracer, as measured from its position.
+        self.measured = [(float(np.hypot(*x0[k, :2])), float(x0[k, 2])) for k in self.first[:-1]]
         self.columns = [f"{name}.{q}" for name in self.names for q in PROBE_QUANTITIES]
         self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
+
+    def summary(self) -> dict:
+        return {name: {"r0": r, "z0": z, "measured_by": self.MEASURED_BY,
+                       "ring_tracers": int(self.first[k + 1] - self.first[k])}
+                for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
 
 
 @njit(cache=True)
@@ -594,39 +598,9 @@ def connected_body(x, h, m, start, index, support):
     return r_max, z_max, 1.0 - inside / total
 
 
-@njit(cache=True)
-def probe_values(x, v, p, rho, point, ring, weight, r0):
-    """Per probe, the PROBE_QUANTITIES (p, ρ, u_r, v_r, v_z) of its particle, then their
-    ring means: two (n_probes, 5) arrays. `point` and `ring` are storage positions."""
-    n_probes = point.shape[0]
-    at_point = np.empty((n_probes, 5))
-    ring_mean = np.zeros((n_probes, 5))
-    for k in range(n_probes):
-        for s in range(-1, ring.shape[1]):
-            i = point[k] if s < 0 else ring[k, s]
-            r = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
-            vr = (x[i, 0] * v[i, 0] + x[i, 1] * v[i, 1]) / r if r > 0.0 else 0.0
-            if s < 0:
-                at_point[k, 0] = p[i]
-                at_point[k, 1] = rho[i]
-                at_point[k, 2] = r - r0[k]
-                at_point[k, 3] = vr
-                at_point[k, 4] = v[i, 2]
-            else:
-                w = weight[k, s]
-                ring_mean[k, 0] += w * p[i]
-                ring_mean[k, 1] += w * rho[i]
-                ring_mean[k, 2] += w * r
-                ring_mean[k, 3] += w * vr
-                ring_mean[k, 4] += w * v[i, 2]
-        ring_mean[k, 2] -= r0[k]
-    return at_point, ring_mean
-
-
-def _history_row(t, x, v, p, rho, table: ProbeTable, position_of, kinetic, internal, contact, wall_force, body):
-    # The probes' particles in one compiled pass; the shape in another.
-    point, ring_mean = probe_values(x, v, p, rho, position_of[table.index], position_of[table.ring],
-                                    table.weight, table.r0)
+def _history_row(t, x, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):
+    # The probes from their tracers in one compiled pass; the shape in another.
+    point, ring_mean = probe_values(tracer_x, at_tracers, table.first, table.r0)
     point, ring_mean = point.ravel(), ring_mean.ravel()
     radius, height = body_extent(x)
     row = {"t": t}

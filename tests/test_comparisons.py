@@ -5,6 +5,7 @@ import pytest
 from comparisons.__main__ import main as comparisons_main
 from comparisons.metrics import line_crossings, sprague_geers
 from comparisons.phases import find_phases
+from impact.case import load_case
 
 from .conftest import PAPER
 
@@ -134,3 +135,38 @@ def test_records_of_different_physical_models_are_refused(paper_run_res1, fem_pa
                          lambda s: s["resolved_case"]["values"].__setitem__("sph.courant", 0.2))
     code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(other), "--fem", str(fem)])
     assert code != 2 and "different physical model" not in capsys.readouterr().err
+
+
+CONTROLS = {"alpha4": {"sph.av_alpha": 4.0}, "h15": {"sph.h_factor": 1.5}, "summation": {"sph.density": "summation"}}
+
+
+@pytest.fixture(scope="session")
+def control_runs(tmp_path_factory):
+    """The report's three negative controls on CI's two SPH levels (resolutions 1 and 2) over
+    the comparison window."""
+    from comparisons.checks import load_run
+    from sph.run import run
+
+    out = {}
+    for name, change in CONTROLS.items():
+        out[name] = []
+        for k in (1, 2):
+            case = load_case(PAPER, dict(change, **{"sph.t_end": 10.95, "sph.resolution": k, "sph.snapshots": [0.0]}))
+            rec = tmp_path_factory.mktemp(f"control_{name}_{k}") / "run"
+            run(case, rec, quiet=True)
+            out[name].append(load_run(rec, "sph"))
+    return out
+
+
+def test_no_negative_control_passes_every_validation_gate(control_runs, fem_paper_run, fem_coarse_run, paper_case):
+    """α × 4, h = 1.5 spacings and summation density, each on two levels, judged by the V&V 20
+    gates against the two FEM meshes (two levels each, so Fs = 3 on the change between them):
+    no control may pass every gate (with two levels a control may be INCONCLUSIVE rather than
+    FAIL; the report's three levels must FAIL each, `make check`)."""
+    from comparisons.checks import fem_levels, load_run, negative_controls
+
+    fem = fem_levels([load_run(fem_paper_run[1], "fem"), load_run(fem_coarse_run[1], "fem")])
+    results = negative_controls(paper_case, control_runs, fem, min_levels=2)
+    for name, rs in results.items():
+        assert len(rs) == 5 and all(r.status in ("PASS", "FAIL", "INCONCLUSIVE") for r in rs), [r.status for r in rs]
+        assert any(r.status != "PASS" for r in rs), f"control {name} passes every gate"

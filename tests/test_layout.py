@@ -6,7 +6,6 @@ import pytest
 
 from impact.case import CaseError, load_case
 from sph.layout import build_layout, voronoi_areas
-from sph.run import resolve_probes
 
 from .conftest import PAPER
 
@@ -50,17 +49,25 @@ def test_voronoi_cells_of_a_regular_ring_are_equal_sectors():
     assert np.allclose(a[1:], (math.pi * R**2 - centre) / n, rtol=1e-6)
 
 
-def test_paper_probes_resolve_to_the_paper_particles(paper_case):
+def test_paper_probes_start_on_the_paper_particles(paper_case):
+    """The probes are the case's material points (sph/tracers.py); at the paper's layout
+    each starts exactly on a particle: paper particles 1, 2, 8, 21, 39, 63 are the bottom
+    layer's rings 0..5 at φ = 0, and the layer-8 and layer-12 probes sit on their layers."""
+    from sph.tracers import RING_TRACERS, initial_tracers
+
     lay = build_layout(paper_case)
-    probes = {p.name: p for p in resolve_probes(paper_case, lay)}
-    # Paper numbering: particles 1, 2, 8, 21, 39, 63 are the bottom layer's rings 0..5.
+    x0, first = initial_tracers(paper_case.probes)
+    names = [p.name for p in paper_case.probes]
     for name, r in [("p1", 0.0), ("p2", 0.05), ("p8", 0.095), ("p21", 0.14), ("p39", 0.185), ("p63", 0.23)]:
-        assert probes[name].r0 == pytest.approx(r, abs=1e-12)
-        assert probes[name].z0 == pytest.approx(0.0234375, abs=1e-12)
-    assert len(probes["p8"].ring) == 12 and len(probes["p63"].ring) == 31
-    assert probes["p2_L8"].z0 == pytest.approx(7.5 * 0.046875, abs=1e-12)
-    assert probes["p21_L12"].z0 == pytest.approx(11.5 * 0.046875, abs=1e-12)
-    assert probes["p21_L12"].r0 == pytest.approx(0.14, abs=1e-12)
+        t = x0[first[names.index(name)]]
+        assert np.hypot(t[0], t[1]) == pytest.approx(r, abs=1e-15) and t[2] == pytest.approx(0.0234375, abs=1e-15)
+        assert np.min(np.linalg.norm(lay.position - t, axis=1)) < 1e-12       # a particle is there
+    k = names.index("p8")
+    assert first[k + 1] - first[k] == RING_TRACERS and first[1] - first[0] == 1      # p1 is on the axis
+    for name, layer in (("p2_L8", 7.5), ("p21_L12", 11.5)):
+        t = x0[first[names.index(name)]]
+        assert t[2] == pytest.approx(layer * 0.046875, abs=1e-12)
+        assert np.min(np.linalg.norm(lay.position - t, axis=1)) < 1e-12
 
 
 def test_paper_layout_needs_the_paper_geometry():
