@@ -41,7 +41,7 @@ def _plot_probes(ax, histories, columns, colours, scale, t_max=None):
     return drawn
 
 
-def _finish(fig, ax, out, title, ylabel, with_fem, t_range):
+def _finish(fig, ax, out, title, ylabel, with_fem, t_range, names=("SPH", "FEM"), outside=False):
     ax.set_title(title)
     ax.set_xlabel("t (µs)")
     ax.set_ylabel(ylabel)
@@ -51,8 +51,10 @@ def _finish(fig, ax, out, title, ylabel, with_fem, t_range):
     handles, labels = ax.get_legend_handles_labels()
     if with_fem:
         handles += [Line2D([], [], color="0.3", ls="-"), Line2D([], [], color="0.3", ls="--")]
-        labels += ["SPH", "FEM"]
-    if handles:
+        labels += list(names)
+    if handles and outside:       # beside the axes: the long lines cross everywhere inside
+        ax.legend(handles, labels, fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    elif handles:
         ax.legend(handles, labels, fontsize=8, ncol=2 if len(handles) > 6 else 1)
     return _save(fig, out)
 
@@ -86,12 +88,17 @@ def fig3_radial_velocity_short(history_sph, out, history_fem=None):
                             "Fig. 3 — radial velocity, 0–3 µs", (0.0, 3.0))
 
 
-def fig7_radial_velocity_long(history_sph, out, history_fem=None):
+def fig7_radial_velocity_long(history_sph, out, history_fem=None, sph_name="SPH", fem_name="FEM"):
     """Paper Fig. 7: radial velocity of the same six probes over the whole run (to 90 µs);
-    the ALE mesh reference (`history_fem`) dashed, as far as it reaches."""
+    the ALE mesh reference (`history_fem`) dashed, as far as it reaches; the legend, naming
+    the SPH resolution and the mesh, outside the curves."""
     t_end = float(history_sph["t"].max())
-    return _radial_velocity([(history_sph, "-"), (history_fem, "--")], out,
-                            f"Fig. 7 — radial velocity, 0–{t_end:g} µs", (0.0, t_end))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    _plot_probes(ax, [(history_sph, "-"), (history_fem, "--")], [(p, f"{p}.vr") for p in VR_PROBES], VR_COLOURS,
+                 CM_PER_US_TO_M_PER_S, t_max=t_end)
+    return _finish(fig, ax, out, f"Fig. 7 — radial velocity, 0–{t_end:g} µs: {sph_name}"
+                   + (f" against {fem_name}" if history_fem is not None else ""), "radial velocity (m/s)",
+                   history_fem is not None, (0.0, t_end), names=(sph_name, fem_name), outside=True)
 
 
 CM_TO_MM = 10.0

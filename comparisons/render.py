@@ -20,7 +20,8 @@ import numpy as np
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 SCALARS = {  # name -> (label, function of meshio point_data, colour limits)
-    "speed": ("|v| (m/s)", lambda d: np.linalg.norm(d["velocity"], axis=1) * 1e4, (0.0, 100.0)),
+    # 0–200 m/s: the spray leaves the sheet's edge at about twice the impact speed.
+    "speed": ("|v| (m/s)", lambda d: np.linalg.norm(d["velocity"], axis=1) * 1e4, (0.0, 200.0)),
     "pressure": ("p (GPa)", lambda d: d["pressure"] * 100.0, (-1.0, 1.5)),
 }
 _PROBE = """
@@ -101,6 +102,10 @@ def _render_pyvista(frames, out_dir, scalar):
         plotter.add_mesh(glyphs, scalars=label, cmap="jet", clim=clim, smooth_shading=True,
                          scalar_bar_args={"title": label, "color": "black", "vertical": True})
         plotter.add_text(f"t = {t:g} µs", color="black", font_size=12)
+        # A length scale: a ruler along the wall's front edge, in cm, the same in every frame.
+        edge = -1.1 * reach
+        plotter.add_ruler([-reach, edge, 0.0], [reach, edge, 0.0], title="cm", number_labels=5, label_color="black",
+                          tick_color="black", font_size_factor=0.5)
         plotter.camera_position = camera
         path = Path(out_dir) / _frame_name(t)
         plotter.screenshot(str(path))
@@ -206,7 +211,8 @@ def _render_fem(fem_frames, out_dir, scalar, reach, top, sph_frames=()):
         ax.set_aspect("equal")
         ax.set_xlabel("r (cm), mirrored")
         ax.set_ylabel("z (cm)")
-        ax.set_title(f"FEM t = {t:g} µs" + (" with the SPH particles" if sph_here else ""))
+        ax.set_title(f"FEM{' (ALE, eroding)' if eroded.any() else ''} t = {t:g} µs"
+                     + (" with the SPH particles" if sph_here else ""))
         if nodal is not None:
             fig.colorbar(coll, ax=ax, shrink=0.8, label=label)
         path = Path(out_dir) / _fem_frame_name(t)

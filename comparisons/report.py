@@ -182,8 +182,14 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     if paths:
         figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
                                 f"({renderer}), the FEM r–z mesh below while it lives"))
+    ale_name = None
+    if ale_main:
+        eroding = ale_main.summary.get("eroded_elements", 0) > 0
+        ale_name = (f"FEM {spacing_of(ale_main.summary):g} cm mesh, ALE" + (", eroding" if eroding else ""))
     figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png",
-                                                   ale_main.history if ale_main else None),
+                                                   ale_main.history if ale_main else None,
+                                                   sph_name=main_sph.label,
+                                                   fem_name=ale_name or "FEM"),
                  "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
                  + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")))
     shown = runs + [r for r in levels if all(r is not x for x in runs)]
