@@ -34,7 +34,7 @@ DEVIATIONS = [
 def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     """Markdown lines and the figure of the two methods' convergence, and the V&V 20
     comparison of each quantity (comparisons/convergence.py, comparisons/validation.py)."""
-    from .convergence import CELL_HEADER, formal_order
+    from .convergence import CELL_HEADER
     from .validation import validate
 
     settings = tol["convergence"]

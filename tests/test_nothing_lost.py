@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import errno
 import filecmp
-import json
 import os
 import shutil
 import signal
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from impact.records import RecordError, read_checkpoint, read_summary
+from impact.records import read_checkpoint, read_summary
 
 from .conftest import PAPER, ROOT, signal_at_step
 
