@@ -105,18 +105,14 @@ def main(argv=None) -> int:
     gates = failing_gates(results)
     for r in gates:
         print(f"GATE {r.status}: {r.id} ({r.run}): {r.detail}", file=sys.stderr)
-    from .checks import control_name, controls_caught, negative_controls
+    from .checks import controls_caught, fem_levels, group_controls, negative_controls
 
-    controls = {}
-    for name, run, _ in rows or []:
-        if control_name(name):
-            controls.setdefault(control_name(name), []).append(run)
+    controls, failed_controls = group_controls(rows)
     uncaught = []
     if controls:
         fem_all = [r for r in (levels if levels is not None else runs) if r.method == "fem"]
-        from .checks import fem_levels
-
-        caught = controls_caught(negative_controls(case, controls, fem_levels(fem_all), min_levels=2))
+        caught = controls_caught(negative_controls(case, controls, fem_levels(fem_all), min_levels=2),
+                                 failed_controls)
         uncaught = [name for name, ok in caught.items() if not ok]
         print(f"negative controls: {len(caught) - len(uncaught)} of {len(caught)} fail a validation gate"
               + (f"; not caught: {', '.join(uncaught)}" if uncaught else ""))

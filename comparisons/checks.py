@@ -355,6 +355,22 @@ def control_name(row: str) -> str | None:
     return row[len(CONTROL_PREFIX):].rsplit("_res", 1)[0]
 
 
+def group_controls(rows):
+    """({control: [its SPH runs]}, {control: [why a level has no run]}) of a study's rows
+    (comparisons/study_section.py: records); a level whose run failed has no run."""
+    controls, failed = {}, {}
+    for name, run, other in rows or []:
+        control = control_name(name)
+        if control is None:
+            continue
+        if run is None:
+            failed.setdefault(control, []).append(f"{name}: {other}")
+            controls.setdefault(control, [])
+        else:
+            controls.setdefault(control, []).append(run)
+    return controls, failed
+
+
 def negative_controls(case, controls: dict, fem_runs, tolerances=None, min_levels=None) -> dict:
     """{control: [Result]}: the validation gates (validation.* and verification.*) of each
     degraded SPH variant's levels against the FEM levels, as the gates judge the SPH. A gate
@@ -368,9 +384,11 @@ def negative_controls(case, controls: dict, fem_runs, tolerances=None, min_level
     return out
 
 
-def controls_caught(results: dict) -> dict:
-    """{control: whether some gate FAILs it}: what a negative control must do."""
-    return {name: any(r.status == "FAIL" for r in rs) for name, rs in results.items()}
+def controls_caught(results: dict, failed: dict | None = None) -> dict:
+    """{control: whether some gate FAILs it, or a level of it failed outright (its run's own
+    checks stopped it)}: what a negative control must do."""
+    failed = failed or {}
+    return {name: any(r.status == "FAIL" for r in rs) or bool(failed.get(name)) for name, rs in results.items()}
 
 
 def failing_gates(results):

@@ -16,7 +16,7 @@ from impact.records import code_version
 
 from . import figures
 from .checks import (control_name, controls_caught, evaluate, failing_gates, fem_levels, format_table,
-                     load_tolerances, negative_controls)
+                     group_controls, load_tolerances, negative_controls)
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
@@ -85,11 +85,11 @@ def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     return lines, (path, "Convergence: the change between successive levels against spacing, log–log, SPH and FEM")
 
 
-def negative_controls_section(case, controls, fem_runs, tol):
+def negative_controls_section(case, controls, failed, fem_runs, tol):
     """Markdown lines: which validation gates each negative control (a degraded SPH variant
-    on the family's levels) fails; every control must fail at least one."""
+    on the family's levels) fails; every control must fail at least one (or fail outright)."""
     results = negative_controls(case, controls, fem_runs, tol, min_levels=2)
-    caught = controls_caught(results)
+    caught = controls_caught(results, failed)
     ids = [r.id for r in next(iter(results.values()))]
     lines = ["## Negative controls", "",
              "Degraded SPH variants on the family's levels (study rows `control_*`), judged by the same validation "
@@ -101,7 +101,10 @@ def negative_controls_section(case, controls, fem_runs, tol):
         cells = [f"{r.status}" + ("" if r.value is None or r.limit is None else f" ({100 * r.value:.1f} % vs "
                                                                                 f"{100 * r.limit:.1f} %)") for r in rs]
         lines.append(f"| {name} | {n} | " + " | ".join(cells) + f" | {'yes' if caught[name] else '**no**'} |")
-    return lines + ["", "Each cell: the verdict (|E| against U_val).", ""]
+    lines += ["", "Each cell: the verdict (|E| against U_val) on the levels that finished."]
+    for name, why in failed.items():
+        lines.append(f"- {name}: a level failed outright, caught by the run's own checks ({'; '.join(why)}).")
+    return lines + [""]
 
 
 def sensitivity_section(case, main_sph, fem, sph_levels, rows, tol, window, study_dir):
@@ -246,13 +249,10 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out, paper_point)
     lines += conv_lines
     figs.append(conv_fig)
-    controls = {}
-    for name, run, _ in sensitivity_rows or []:
-        if control_name(name):
-            controls.setdefault(control_name(name), []).append(run)
+    controls, failed_controls = group_controls(sensitivity_rows)
     sensitivity_rows = [row for row in sensitivity_rows or [] if not control_name(row[0])]
     if controls:
-        lines += negative_controls_section(case, controls, fem_runs, tol)
+        lines += negative_controls_section(case, controls, failed_controls, fem_runs, tol)
     if sensitivity_rows:
         default_sph = paper_point or next((r for r in sph if r.resolution == case["sph.resolution"]), sph[0])
         lines += sensitivity_section(case, default_sph, fem_paper, sph, sensitivity_rows, tol, window, study_dir)

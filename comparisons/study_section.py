@@ -47,7 +47,8 @@ def records(study_dir, case):
     levels: the factorial's finished runs of the case's physical model (its default group
     when the study varies a model key), one per method and spacing: the convergence levels
     and the runs the checks judge. rows: [(row name, SPH run, FEM run or None)], the
-    one-at-a-time rows (the sensitivity table). Raises ValueError naming what is missing."""
+    one-at-a-time rows (the sensitivity table), and for a negative control whose run failed,
+    (row name, None, "status: message"). Raises ValueError naming what is missing."""
     from .checks import load_run, model_difference, physical_model
 
     df, meta = load(study_dir)
@@ -65,13 +66,19 @@ def records(study_dir, case):
         seen[key] = r["record"]
         levels.append(dataclasses.replace(run, label=f"{run.label}, study"))   # apart from a long run
     by_row = {}
+    failed_controls = []
     for _, r in df[df["row"] != ""].iterrows():
         if r["status"] not in USABLE:
+            # A negative control may fail outright (its run's own checks caught it): a row
+            # with no run; any other row must have finished.
+            if str(r["row"]).startswith("control_") and r["solver"] == "sph":
+                failed_controls.append((r["row"], None, f"{r['status']}: {str(r.get('message', ''))[:160]}"))
+                continue
             raise ValueError(f"study {study_dir}: one-at-a-time row {r['row']!r} ({r['solver']}) has status "
                              f"{r['status']!r}: {str(r.get('message', ''))[:200]}")
         by_row.setdefault(r["row"], {})[r["solver"]] = load_run(Path(study_dir) / r["record"], r["solver"])
     rows = [(name, runs["sph"], runs.get("fem")) for name, runs in by_row.items() if "sph" in runs]
-    return levels, rows
+    return levels, rows + failed_controls
 
 
 def default_group(df, meta):
