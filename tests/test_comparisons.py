@@ -170,3 +170,17 @@ def test_no_negative_control_passes_every_validation_gate(control_runs, fem_pape
     for name, rs in results.items():
         assert len(rs) == 5 and all(r.status in ("PASS", "FAIL", "INCONCLUSIVE") for r in rs), [r.status for r in rs]
         assert any(r.status != "PASS" for r in rs), f"control {name} passes every gate"
+
+
+def test_a_control_whose_level_fails_outright_is_caught_and_the_others_are_grouped():
+    """A study row `control_NAME_resK` whose run failed (its energy check stopped it) has no
+    run: its control counts as caught, by the run's own checks; sensitivity rows are not
+    controls."""
+    from comparisons.checks import controls_caught, group_controls
+
+    rows = [("control_summation_res1", None, "failed: total energy changed by -5.09 %"),
+            ("control_summation_res2", "run2", None), ("control_alpha4_res1", "a1", None), ("tension", "t", "f")]
+    controls, failed = group_controls(rows)
+    assert controls == {"summation": ["run2"], "alpha4": ["a1"]}
+    assert failed == {"summation": ["control_summation_res1: failed: total energy changed by -5.09 %"]}
+    assert controls_caught({"summation": [], "alpha4": []}, failed) == {"summation": True, "alpha4": False}
