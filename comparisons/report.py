@@ -42,7 +42,9 @@ def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     lines = ["## Convergence", "",
              "Each quantity at every level, classified by R = ε21/ε32 of the finest three: monotone convergent "
              "(0 < R < 1: Celik's observed order, Roache's Fs = 1.25 only where it is within 10 % of the formal "
-             f"order, {settings['formal_order']}, else Fs = 3 with p = min(max(0.5, p_obs), p_f)), oscillatory "
+             "order p_f ("
+             + ", ".join(f"{m.upper()} {p:g}" for m, p in settings["formal_order"].items())
+             + "), else Fs = 3 with p = min(max(0.5, p_obs), p_f)), oscillatory "
              "(R < 0: the fine value ± half the range, no extrapolate) or divergent (R ≥ 1: not verified). "
              "The second table compares the methods as ASME V&V 20 does: E = finest SPH − finest FEM, "
              "U_val = √(U_SPH² + U_FEM²), and the verdict against the U_max declared in tolerances.toml.", "",
