@@ -16,7 +16,7 @@ What `--out` may name (`inspect_out`): nothing yet, an empty directory, or a rec
 marker. Anything else (a user's directory, a file, a link) is refused before anything is
 moved or removed, and an existing record is replaced only on request (`overwrite`) or
 continued (`resume`). The record already there stays in place, untouched, until the new one
-is published over it (`_replace_record`), so it survives every way a run can end: an error,
+is published over it (`replace_directory`), so it survives every way a run can end: an error,
 a signal, SIGKILL, a full disk. A run may publish an "interrupted" record with a checkpoint
 as it goes (`--checkpoint-every`); the final record replaces it.
 
@@ -377,24 +377,6 @@ class RunRecordWriter:
             fh.flush()
             os.fsync(fh.fileno())    # a full disk shows here, before the rename publishes it
 
-    def _replace_record(self, directory: Path):
-        """Rename `directory` to the record's name, over the record there (if any). That
-        record is renamed to this process's "previous" temporary first and removed only once
-        the new one has its name; a run killed between the two renames leaves it there, and
-        the next run into this record puts it back (`recover_temporaries`)."""
-        old = None
-        if self.out_dir.exists():
-            old = temporary_name(self.out_dir, "previous")
-            os.replace(self.out_dir, old)
-        try:
-            os.replace(directory, self.out_dir)
-        except BaseException:
-            if old is not None:
-                os.replace(old, self.out_dir)
-            raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-
     def _publish(self, directory: Path, status, message, t_reached, steps, wall_s, state, extra):
         """Complete `directory` as a record (with the checkpoint `state` unless None: a dict
         of arrays, or the path of one already saved in it) and rename it to the record's name."""
@@ -409,7 +391,7 @@ class RunRecordWriter:
         if state is not None:
             extra = dict(extra, checkpoint=CHECKPOINT)
         self._write_summary(directory, status, message, t_reached, steps, wall_s, extra)
-        self._replace_record(directory)
+        replace_directory(directory, self.out_dir)
 
     def checkpoint(self, message: str, t_reached: float, steps: int, wall_s: float, state: dict, **extra):
         """Publish an "interrupted" record of the run so far, with `state` (arrays and numbers,
@@ -442,6 +424,25 @@ class RunRecordWriter:
         publish); the record at `out_dir`, if any, was never touched."""
         shutil.rmtree(self.tmp_dir, ignore_errors=True)
         self.lock.release()
+
+
+def replace_directory(directory: Path, out_dir: Path):
+    """Rename `directory` to `out_dir`, over the record there (if any). That record is renamed
+    to this process's "previous" temporary first and removed only once the new one has its
+    name; a process killed between the two renames leaves it there, and the next run into
+    `out_dir` puts it back (`recover_temporaries`)."""
+    old = None
+    if out_dir.exists():
+        old = temporary_name(out_dir, "previous")
+        os.replace(out_dir, old)
+    try:
+        os.replace(directory, out_dir)
+    except BaseException:
+        if old is not None:
+            os.replace(old, out_dir)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _check_resume_marks(out_dir, st, rows, snapshots):

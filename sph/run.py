@@ -520,7 +520,6 @@ class ProbeTable:
         self.names = [pr.name for pr in probes]
         x0, self.first = initial_tracers(probes)
         self.r0 = np.array([pr.r for pr in probes], dtype=float)
-        self.z0 = np.array([pr.z for pr in probes], dtype=float)
         # The initial (r, z) of each probe's first tracer, as measured from its position.
         self.measured = [(float(np.hypot(*x0[k, :2])), float(x0[k, 2])) for k in self.first[:-1]]
         self.columns = [f"{name}.{q}" for name in self.names for q in PROBE_QUANTITIES]

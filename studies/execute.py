@@ -20,7 +20,8 @@ import time
 from pathlib import Path
 
 from impact.interrupt import StopRequest
-from impact.records import RecordError, RecordLock, inspect_out, read_summary, recover_temporaries, temporary_name
+from impact.records import (RecordError, RecordLock, inspect_out, read_summary, recover_temporaries,
+                            replace_directory, temporary_name)
 from impact.schedule import TIME_EPS
 
 from .spec import Study, StudyError
@@ -199,28 +200,18 @@ def _cost_rank(case, solver) -> int:
 
 def _write_record(blob: bytes, rec: Path, source: str):
     """Replace rec by the record in blob (and its STAMP): unpacked into this process's own
-    temporary beside it, then renamed over it (the record there, if any, renamed aside first
-    and removed last; impact.records names and recovers the temporaries)."""
+    temporary beside it, then published over it as a run publishes its record
+    (impact.records: replace_directory, which names and recovers the temporaries)."""
     recover_temporaries(rec)
     inspect_out(rec)      # a study replaces only a record (or nothing)
     tmp = temporary_name(rec, "partial")
     shutil.rmtree(tmp, ignore_errors=True)
-    old = None
     try:
         unpack(blob, tmp)
         (tmp / STAMP).write_text(json.dumps({"source": source}) + "\n")
-        if rec.exists():
-            old = temporary_name(rec, "previous")
-            os.replace(rec, old)
-        os.replace(tmp, rec)
-    except BaseException:
-        if old is not None and not rec.exists():
-            os.replace(old, rec)
-        raise
+        replace_directory(tmp, rec)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def _ignoring_sigint(start):
