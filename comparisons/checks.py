@@ -189,7 +189,8 @@ def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
     """The SPH arrival check (SPEC §7): |τ|, the lag of best correlation of the SPH probe's
     pressure with the FEM's over [0, 2z/Us], against limit = "kernel", the kernel support's
     travel time 2h0/Us. A front the correlation does not resolve (peak correlation below the
-    entry's min_correlation, or no pressure rise in the window) is a finding, judged the same."""
+    entry's min_correlation, or no pressure rise in the window) cannot be evaluated: the gate
+    is NOT EVALUATED, which fails like a FAIL."""
     probe = entry["measure"].split(":", 1)[1]
     if not targets:
         return [Result(run="—", value=None, limit=None, status="NOT EVALUATED", detail="no sph run", **base)]
@@ -228,11 +229,15 @@ def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
             reasons.append(f"peak correlation {corr:.3f} < {min_corr:g}")
         if not rise > 0.0:
             reasons.append(f"the SPH pressure does not rise over 0–{width:.4g} µs (max {rise:.3g} Mbar)")
-        kind = base["kind"]
         if reasons:
-            kind, detail = "finding", f"front not resolved: {'; '.join(reasons)}. {detail}"
+            # A lag read off a front the correlation does not resolve measures nothing: the
+            # gate says it cannot evaluate (and so fails make check), never PASS on noise.
+            results.append(Result(run=run.label, value=value, limit=limit, status="NOT EVALUATED",
+                                  detail=f"cannot evaluate: front not resolved: {'; '.join(reasons)}. {detail}",
+                                  **base))
+            continue
         results.append(Result(run=run.label, value=value, limit=limit, status="PASS" if value <= limit else "FAIL",
-                              detail=detail, **dict(base, kind=kind)))
+                              detail=detail, **base))
     return results
 
 

@@ -150,15 +150,15 @@ def test_arrival_check_judges_the_lag_against_the_kernel_travel_time(paper_case)
         assert f"{limit:.4g} µs" in r.detail
 
 
-def test_an_unresolved_front_is_a_finding_whatever_the_entry_says(paper_case):
+def test_an_unresolved_front_is_a_gate_that_cannot_be_evaluated(paper_case):
+    # A flat SPH history has no front: its "lag" is noise, and the gate must say it cannot
+    # evaluate (failing make check) rather than pass or turn into a finding.
     fem = _fake_run("fem", T_REF, reference_pressure(T_REF))
     flat = _fake_run("sph", T_SPH, np.zeros_like(T_SPH))
     (r,) = _evaluate_arrival([flat, fem], paper_case)
-    assert _arrival_entry("sph.arrival.p2_L8")["kind"] == "gate"
-    assert r.kind == "finding" and not r.fails_check
-    assert r.detail.startswith("front not resolved: ")
+    assert r.kind == "gate" and r.status == "NOT EVALUATED" and r.fails_check
+    assert r.detail.startswith("cannot evaluate: front not resolved: ")
     assert "does not rise" in r.detail and "correlation 0.000 <" in r.detail
-    assert r.status in ("PASS", "FAIL") and r.value is not None
 
 
 def test_arrival_check_needs_a_fem_run(paper_case):
