@@ -17,23 +17,41 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv test test-slow report check bench dissipation-study ale-study study clean-runs
+.PHONY: all venv constraints test test-slow report check bench dissipation-study ale-study study clean-runs
 all: report
 
-$(STAMP): pyproject.toml
+# The library versions the tests and the tolerances were obtained with (`make constraints`
+# refreshes them); `pip install .` without them may change the bytes, never the verdicts.
+CONSTRAINTS := constraints.txt
+# Debian packages: Mesa's EGL for offscreen rendering (pyvista/VTK), and Chromium for the
+# report page's browser test (tests/test_report_page.py).
+DEBIAN_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 chromium
+
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON3) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
-	@# Offscreen rendering (pyvista/VTK through EGL) needs Mesa's EGL; best effort, as
-	@# figures fall back to matplotlib (and the report says so) when it is missing.
-	@-if ! dpkg -s libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 >/dev/null 2>&1 \
+	$(PY) -m pip install -q -c $(CONSTRAINTS) -e '.[test]'
+	@# Best effort where this is not root: figures fall back to matplotlib (and the report
+	@# says so) without EGL, and the browser test says chromium is missing.
+	@-if ! dpkg -s $(DEBIAN_PACKAGES) >/dev/null 2>&1 \
 	   && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	     (apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1) >/dev/null 2>&1 \
-	     || echo "note: EGL libraries not installed; Fig. 6 will be drawn with matplotlib"; \
+	     (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(DEBIAN_PACKAGES)) >/dev/null 2>&1 \
+	     || echo "note: not installed: some of $(DEBIAN_PACKAGES)"; \
 	 fi
 	touch $@
 
 venv: $(STAMP)
+
+# A fresh venv without the constraints, its versions written to constraints.txt; then run
+# `make test` (and `make check`) on them before committing the file.
+constraints:
+	rm -rf .venv-constraints
+	$(PYTHON3) -m venv .venv-constraints
+	.venv-constraints/bin/python -m pip install -q --upgrade pip
+	.venv-constraints/bin/python -m pip install -q -e '.[test]'
+	{ echo "# The versions make venv installs and CI tests (make constraints writes this file)."; \
+	  .venv-constraints/bin/python -m pip freeze --exclude-editable; } > $(CONSTRAINTS)
+	rm -rf .venv-constraints
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -19,35 +19,49 @@ import argparse
 import sys
 from pathlib import Path
 
-from impact.case import CaseError, load_case
+from impact.case import CaseError, load_case, resolve_case
 from impact.records import RecordError
 
 from .checks import evaluate, failing_gates, format_table, load_run, one_physical_model
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m comparisons", description="Compare run records.")
+def add_arguments(p: argparse.ArgumentParser):
+    """The options of `report` and `check` (the same for both)."""
+    p.add_argument("--case", required=True, help="case file (TOML), or the name of a bundled case")
+    p.add_argument("--sph", action="append", default=[], metavar="DIR",
+                   help="SPH run record (repeat for several resolutions)")
+    p.add_argument("--fem", action="append", default=[], metavar="DIR",
+                   help="FEM run record (repeat for several meshes)")
+    p.add_argument("--ale", action="append", default=[], metavar="DIR",
+                   help="FEM run record in ALE mode (repeat for several meshes): the mesh reference after "
+                        "the Lagrangian phase")
+    p.add_argument("--out", help="output directory (report: required)")
+    p.add_argument("--study", metavar="DIR",
+                   help="a study's directory (jetbench study): its records are the convergence levels, "
+                        "the checked runs and the sensitivity rows; the report adds its mesh-versus-particle "
+                        "section")
+
+
+COMMANDS = {"report": "write the report and its figures", "check": "evaluate the declared checks"}
+
+
+def main(argv=None, prog="python -m comparisons") -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="Compare run records.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, text in (("report", "write the report and its figures"), ("check", "evaluate the declared checks")):
-        p = sub.add_parser(name, help=text)
-        p.add_argument("--case", required=True, help="case file (TOML)")
-        p.add_argument("--sph", action="append", default=[], metavar="DIR",
-                       help="SPH run record (repeat for several resolutions)")
-        p.add_argument("--fem", action="append", default=[], metavar="DIR",
-                       help="FEM run record (repeat for several meshes)")
-        p.add_argument("--ale", action="append", default=[], metavar="DIR",
-                       help="FEM run record in ALE mode (repeat for several meshes): the mesh reference after "
-                            "the Lagrangian phase")
-        p.add_argument("--out", help="output directory (report: required)")
-        p.add_argument("--study", metavar="DIR",
-                       help="a study's directory (python -m studies run): its records are the convergence levels, "
-                            "the checked runs and the sensitivity rows; the report adds its mesh-versus-particle "
-                            "section")
+    for name, text in COMMANDS.items():
+        add_arguments(sub.add_parser(name, help=text, description=text))
     args = parser.parse_args(argv)
+    return execute(args, parser)
+
+
+def execute(args, parser) -> int:
+    """Run `report` or `check` (args.command) on the parsed arguments; `parser.error` reports
+    a usage error (exit 2)."""
     if not args.sph:
         parser.error("at least one --sph record is needed")
     try:
-        case = load_case(args.case)
+        case_path = resolve_case(args.case)
+        case = load_case(case_path)
         runs = [load_run(d, "sph") for d in args.sph] + [load_run(d, "fem") for d in args.fem]
         ale_runs = [load_run(d, "fem") for d in args.ale]
     except (CaseError, RecordError) as exc:
@@ -56,7 +70,7 @@ def main(argv=None) -> int:
     levels, rows = None, None
     if args.study:
         if not (Path(args.study) / "study.csv").exists():
-            print(f"error: --study {args.study}: no study.csv there (run `python -m studies run` first)",
+            print(f"error: --study {args.study}: no study.csv there (run the study first: jetbench study)",
                   file=sys.stderr)
             return 2
         from .study_section import records
@@ -79,7 +93,7 @@ def main(argv=None) -> int:
         if run.summary["case"] != case.name:
             print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
             return 2
-    problem = one_physical_model(case, args.case, runs + ale_runs + (levels or []))
+    problem = one_physical_model(case, case_path, runs + ale_runs + (levels or []))
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2

@@ -249,8 +249,8 @@ def _level(text):
         raise argparse.ArgumentTypeError(f"{text!r}: expected SPACING:VALUE, e.g. 0.01:0.0621") from None
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m comparisons.convergence", description=__doc__.split("\n")[0])
+def main(argv=None, prog="python -m comparisons.convergence") -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     parser.add_argument("--level", action="append", type=_level, default=[], metavar="SPACING:VALUE",
                         help="one level: its spacing and the quantity's value (repeat; any order)")
     parser.add_argument("--run", action="append", default=[], help="run record (repeat), instead of --level")

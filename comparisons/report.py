@@ -5,14 +5,11 @@ the output directory, from run records only.
 """
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
-import re
 from pathlib import Path
 
-from impact.records import code_version
+from impact.records import code_version, library_versions
 
 from . import figures
 from .checks import (control_name, controls_caught, evaluate, failing_gates, fem_levels, format_table,
@@ -21,6 +18,7 @@ from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
 from .phases import PAPER_BOUNDARIES, find_phases
+from .markdown import cell, table_safe, to_html
 from .render import render_deformation
 
 DEVIATIONS = [
@@ -136,6 +134,29 @@ def _on_case_mesh(fem_runs, case):
     return min(fem_runs, key=lambda r: abs(spacing_of(r.summary) - size), default=None)
 
 
+def _versions_text(versions: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in versions.items())
+
+
+def provenance(runs) -> str:
+    """One line: the versions of Python and the numerical libraries the records were made with
+    (their summaries' `versions`), stated once, and every record made with other versions, or
+    written before records kept them, named."""
+    now = library_versions()
+    other = [r for r in runs if r.summary.get("versions") not in (None, now)]
+    missing = [r for r in runs if r.summary.get("versions") is None]
+    text = f"Records made with {_versions_text(now)}" if len(other) + len(missing) < len(runs) else \
+        f"This report was written with {_versions_text(now)}"
+    text += "" if other or missing else " (every record)."
+    if other:
+        text += "; **other versions**: " + "; ".join(f"{r.label}: {_versions_text(r.summary['versions'])}"
+                                                     for r in other)
+    if missing:
+        text += (f"; **versions not recorded** (records written before records kept them) by {len(missing)} of "
+                 f"{len(runs)} records: " + ", ".join(r.label for r in missing))
+    return text + ("." if other or missing else "")
+
+
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
 
@@ -213,6 +234,7 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
              f"Code version `{code_version()}`. Case `{case.source}`: R = {case.radius} cm, H = {case.height} cm, "
              f"u = {case.velocity * 1e4:g} m/s, ρ0 = {case.rho0} g/cm³; ρ0·Us·u = {case.water_hammer_pressure():.5g} Mbar, "
              f"Us = {case.shock_speed():.5g} cm/µs.", "",
+             provenance(shown + [r for r in ale_runs if all(r is not x for x in shown)]), "",
              "## Runs", "",
              "The long runs behind the figures of the whole flow"
              + (f", then the convergence levels of the study `{study_dir}` (read through its study.csv), which the "
@@ -223,7 +245,7 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
         lines.append(f"| {r.label} | `{r.path}` | {s['status']} | {s['t_reached']:.4g} µs | {s['steps']} | "
                      f"{s['wall_s']:.1f} s | {100 * s.get('energy_relative_error', float('nan')):+.2f} % |")
         if s["status"] != "complete":
-            lines.append(f"|  | {s['message']} | | | | |")
+            lines.append(f"|  | {cell(s['message'])} | | | | | |")
     gates = failing_gates(results)
     n_find = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
     lines += ["", "## Checks", "",
@@ -268,48 +290,7 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     for path, caption in figs:
         lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]
     md = out / "report.md"
-    md.write_text("\n".join(lines) + "\n")
-    (out / "index.html").write_text(_html(lines, out))
+    md.write_text("\n".join(table_safe(lines)) + "\n")
+    (out / "index.html").write_text(to_html(lines, out, title=f"{case.name}: SPH against FEM"))
     (out / "checks.json").write_text(json.dumps([r.__dict__ for r in results], indent=1, default=str) + "\n")
     return md, results
-
-
-def _html(md_lines, out) -> str:
-    """A small Markdown-to-HTML for this report's own lines; images become data URIs."""
-    body, table = [], []
-
-    def inline(text):
-        text = html.escape(text)
-        text = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", text)
-        text = re.sub(r"`(.+?)`", r"<code>\1</code>", text)
-        return re.sub(r"(?<![\w*])\*(.+?)\*(?!\w)", r"<i>\1</i>", text)
-
-    def flush():
-        if table:
-            rows = [r for r in table if not set(r.replace("|", "").strip()) <= {"-"}]
-            cells = [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows]
-            head = "".join(f"<th>{inline(c)}</th>" for c in cells[0])
-            rest = "".join("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in row) + "</tr>" for row in cells[1:])
-            body.append(f"<table><tr>{head}</tr>{rest}</table>")
-            table.clear()
-
-    for line in md_lines:
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush()
-        m = re.match(r"!\[(.*)\]\((.*)\)", line)
-        if m:
-            data = base64.b64encode((out / m.group(2)).read_bytes()).decode()
-            body.append(f'<figure><img alt="{html.escape(m.group(1))}" src="data:image/png;base64,{data}"></figure>')
-        elif line.startswith("## "):
-            body.append(f"<h2>{inline(line[3:])}</h2>")
-        elif line.startswith("# "):
-            body.append(f"<h1>{inline(line[2:])}</h1>")
-        elif line.strip():
-            body.append(f"<p>{inline(line)}</p>")
-    flush()
-    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-             "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:3px 5px;vertical-align:top}"
-             "img{max-width:100%}code{background:#f3f3f3}")
-    return f"<!doctype html><html><head><meta charset='utf-8'><title>jetbench report</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n"

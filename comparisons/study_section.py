@@ -20,6 +20,7 @@ import pandas as pd
 
 from .convergence import CELL_HEADER, convergence, formal_order
 from .figures import _save
+from .markdown import cell
 
 RESOLUTION_KEYS = ("sph.resolution", "sph.spacing", "fem.element_size", "fem.refine")
 METHOD = {"sph": "SPH", "fem": "FEM"}
@@ -295,7 +296,7 @@ def section(study_dir, settings, out):
               "|---|---|---|---|---|---|"]
     failures = df[~df["status"].isin(["complete"])]
     for _, r in failures.iterrows():
-        msg = str(r.get("message", ""))[:160].replace("|", "/")
+        msg = cell(str(r.get("message", ""))[:160])     # a message is text, never a cell break
         lines.append(f"| {METHOD.get(r['solver'], r['solver'])} | `{r['record']}` | {r.get('spacing_cm', '')} | "
                      f"{r['status']} | {r.get('t_reached_us', '')} | {msg} |")
     if failures.empty:

@@ -367,6 +367,57 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, parsed
 
 
+def parameter_rows(section: str | None = None) -> list[tuple[str, str, str, str]]:
+    """(key, default, unit, meaning) of every case key (of one solver's section, "sph" or
+    "fem", when given), from PARAMETERS: what `jetbench keys` prints."""
+    from .units import INTERNAL_UNITS
+
+    rows = []
+    for key, par in PARAMETERS.items():
+        if section is not None and not key.startswith(section + "."):
+            continue
+        if par.default is REQUIRED:
+            default = "required"
+        elif isinstance(par.default, bool):
+            default = str(par.default).lower()
+        elif isinstance(par.default, tuple):
+            default = "[" + ", ".join(f"{v:g}" for v in par.default) + "]"
+        elif isinstance(par.default, float):
+            default = f"{par.default:g}"
+        else:
+            default = str(par.default)
+        if par.kind in INTERNAL_UNITS:
+            unit = INTERNAL_UNITS[par.kind] or "1"
+        elif par.kind == "times":
+            unit = INTERNAL_UNITS["time"]
+        else:
+            unit = par.kind
+        meaning = par.meaning + (f" (one of: {', '.join(par.choices)})" if par.kind == "choice" else "")
+        rows.append((key, default, unit, meaning))
+    return rows
+
+
+def bundled_cases() -> dict:
+    """{name: path} of the case files shipped with the package: jetbench/cases/ in an
+    installed wheel, the checkout's cases/ in a checkout or an editable install."""
+    root = Path(__file__).resolve().parent.parent
+    for folder in (root / "jetbench" / "cases", root / "cases"):
+        if folder.is_dir():
+            return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+    return {}
+
+
+def resolve_case(text) -> str:
+    """A case argument: a path that exists is itself; otherwise a bundled case's name (with
+    or without .toml). Anything else is returned as given, and loading it names the missing file."""
+    text = str(text)
+    if Path(text).exists():
+        return text
+    name = text[:-5] if text.endswith(".toml") else text
+    cases = bundled_cases()
+    return str(cases[name]) if name in cases and "/" not in name else text
+
+
 def load_case(path, overrides: dict | None = None) -> Case:
     """Read, complete with defaults and validate a case file."""
     path = Path(path)
@@ -374,7 +425,9 @@ def load_case(path, overrides: dict | None = None) -> Case:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise CaseError(f"case file {name} does not exist") from None
+        names = ", ".join(bundled_cases()) or "none"
+        raise CaseError(f"case file {name} does not exist; allowed: a case file, or a bundled case's name "
+                        f"({names})") from None
     except IsADirectoryError:
         raise CaseError(f"case file {name} is a directory; allowed: a TOML file such as cases/paper.toml") from None
     except OSError as exc:   # permissions, a device, a broken link…

@@ -1,5 +1,6 @@
 """The `run` command both solvers share (SPEC §8):
-`python -m SOLVER run CASE.toml --out DIR [--t-end US] [--<factor> K] [--set KEY=VALUE ...]`.
+`python -m SOLVER run CASE.toml --out DIR [--t-end US] [--<factor> K] [--set KEY=VALUE ...]`,
+also reached as `jetbench run SOLVER CASE ...`.
 
 Exit status: 0 when the run ends normally, 1 when it fails (a blow-up), 2 for a bad case,
 an `--out` that is not ours to write (a user's directory, a record without `--overwrite`), an
@@ -10,60 +11,85 @@ signal interrupted it (130 for Ctrl-C, 143 for SIGTERM; the record has a checkpo
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import shlex
 import signal
 import sys
+from typing import Callable
 
-from .case import CaseError, load_case, parse_override
+from .case import CaseError, load_case, parse_override, resolve_case
 from .records import RecordError, environment_error
 
 
-def run_command(argv, *, prog, solver, description, factor, factor_key, factor_help, load_runner,
-                figure_of_merit, ok_statuses=("complete",)) -> int:
-    """Parse the command line, validate the case, call the solver, print its figure of merit.
+@dataclasses.dataclass(frozen=True)
+class RunCommand:
+    """One solver's `run` command. `solver` is the case section ("sph" or "fem"); `factor`
+    the name of the resolution option and `factor_key` the case key it sets; `load_runner()`
+    imports and returns the solver's run(case, out_dir, ...) only after the case is valid, so
+    a bad case fails fast; `figure_of_merit(case, summary)` is the run's last line."""
+    solver: str
+    description: str
+    factor: str
+    factor_key: str
+    factor_help: str
+    load_runner: Callable
+    figure_of_merit: Callable
+    ok_statuses: tuple = ("complete",)
 
-    `solver` is the case section ("sph" or "fem"); `factor` the name of the resolution option
-    and `factor_key` the case key it sets; `load_runner()` imports and returns the solver's
-    run(case, out_dir, quiet) only after the case is valid, so a bad case fails fast.
-    """
-    parser = argparse.ArgumentParser(prog=prog, description=description)
-    sub = parser.add_subparsers(dest="command", required=True)
-    run_p = sub.add_parser("run", help="run a case and write its run record")
-    run_p.add_argument("case", help="case file (TOML)")
-    run_p.add_argument("--out", required=True, help="run record directory")
-    run_p.add_argument("--t-end", type=str, help=f"end time (µs, or with units) instead of {solver}.t_end")
-    run_p.add_argument(f"--{factor}", type=int, help=factor_help)
-    run_p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help=f"override a dotted case key, e.g. {solver}.courant=0.2")
-    run_p.add_argument("--quiet", action="store_true", help="no progress bar")
-    again = run_p.add_mutually_exclusive_group()
-    again.add_argument("--resume", action="store_true",
-                       help="continue the interrupted run in --out from its checkpoint (same case and options), "
-                            "or extend a complete one to a later --t-end")
-    again.add_argument("--overwrite", action="store_true",
-                       help="replace the record in --out (without it, a record there is an error)")
-    run_p.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
+    def add_arguments(self, p: argparse.ArgumentParser):
+        p.add_argument("case", help="case file (TOML), or the name of a bundled case (jetbench cases)")
+        p.add_argument("--out", required=True, help="run record directory")
+        p.add_argument("--t-end", type=str, help=f"end time (µs, or with units) instead of {self.solver}.t_end")
+        p.add_argument(f"--{self.factor}", type=int, help=self.factor_help)
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help=f"override a dotted case key, e.g. {self.solver}.courant=0.2 (jetbench keys lists them)")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        again = p.add_mutually_exclusive_group()
+        again.add_argument("--resume", action="store_true",
+                           help="continue the interrupted run in --out from its checkpoint (same case and options), "
+                                "or extend a complete one to a later --t-end")
+        again.add_argument("--overwrite", action="store_true",
+                           help="replace the record in --out (without it, a record there is an error)")
+        p.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
                        help="publish a resumable record every STEPS steps (default: only when interrupted)")
+
+    def execute(self, args, command: str) -> int:
+        """Run the parsed `args`; `command` is the command as the user typed it
+        (`python -m sph run` or `jetbench run sph`), quoted in the resume hint."""
+        try:
+            overrides = dict(parse_override(s) for s in args.set)
+            if args.t_end is not None:
+                overrides[f"{self.solver}.t_end"] = parse_override(f"v={args.t_end}")[1]
+            if getattr(args, self.factor) is not None:
+                overrides[self.factor_key] = getattr(args, self.factor)
+            if args.checkpoint_every < 0:
+                raise CaseError(f"--checkpoint-every has value {args.checkpoint_every}; allowed: a number of "
+                                "steps >= 0")
+            case = load_case(resolve_case(args.case), overrides)
+            summary = self.load_runner()(case, args.out, quiet=args.quiet, resume=args.resume,
+                                         checkpoint_every=args.checkpoint_every, overwrite=args.overwrite)
+        except (CaseError, RecordError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:     # the file system: permissions, a file where a directory goes, a full disk
+            print(f"error: {environment_error(exc, args.out)}", file=sys.stderr)
+            return 2
+        print(self.figure_of_merit(case, summary))
+        if summary["status"] != "complete":
+            print(f"  {summary['message']}", file=sys.stderr)
+        if summary["status"] == "interrupted":
+            print(f"  continue with: {command} {shlex.quote(args.case)} --out {shlex.quote(args.out)} --resume",
+                  file=sys.stderr)
+            if summary.get("signal"):
+                return 128 + int(signal.Signals[summary["signal"]])
+        return 0 if summary["status"] in self.ok_statuses else 1
+
+
+def run_command(argv, command: RunCommand, prog: str) -> int:
+    """`python -m SOLVER run ...`: the module form of the command."""
+    parser = argparse.ArgumentParser(prog=prog, description=command.description)
+    sub = parser.add_subparsers(dest="command", required=True)
+    command.add_arguments(sub.add_parser("run", help="run a case and write its run record",
+                                         description=command.description))
     args = parser.parse_args(argv)
-    try:
-        overrides = dict(parse_override(s) for s in args.set)
-        if args.t_end is not None:
-            overrides[f"{solver}.t_end"] = parse_override(f"v={args.t_end}")[1]
-        if getattr(args, factor) is not None:
-            overrides[factor_key] = getattr(args, factor)
-        if args.checkpoint_every < 0:
-            raise CaseError(f"--checkpoint-every has value {args.checkpoint_every}; allowed: a number of steps >= 0")
-        case = load_case(args.case, overrides)
-        summary = load_runner()(case, args.out, quiet=args.quiet, resume=args.resume,
-                                checkpoint_every=args.checkpoint_every, overwrite=args.overwrite)
-    except (CaseError, RecordError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:     # the file system: permissions, a file where a directory goes, a full disk
-        print(f"error: {environment_error(exc, args.out)}", file=sys.stderr)
-        return 2
-    print(figure_of_merit(case, summary))
-    if summary["status"] != "complete":
-        print(f"  {summary['message']}", file=sys.stderr)
-    if summary["status"] == "interrupted" and summary.get("signal"):
-        return 128 + int(signal.Signals[summary["signal"]])
-    return 0 if summary["status"] in ok_statuses else 1
+    return command.execute(args, f"{prog} run")

@@ -80,8 +80,8 @@ class TimeLoop:
     published.
     """
 
-    def __init__(self, writer, module: str, checkpoint_every: int, t: float, step: int, bar=None):
-        self.writer, self.module, self.checkpoint_every, self.bar = writer, module, checkpoint_every, bar
+    def __init__(self, writer, checkpoint_every: int, t: float, step: int, bar=None):
+        self.writer, self.checkpoint_every, self.bar = writer, checkpoint_every, bar
         self.first_step = step
         self.t, self.step = t, step
         self.stop = StopRequest()
@@ -129,7 +129,7 @@ class TimeLoop:
         if self.stop.requested:
             self.status = "interrupted"
             self.message = (f"{self.stop.signal_name} at t = {t:.6g} us, step {step}; "
-                            f"continue with: python -m {self.module} run CASE --out DIR --resume")
+                            "the record holds a checkpoint: the same command with --resume continues it")
             self.checkpoint = dict(state(), **self.writer.resume_marks())
             return True
         every = self.checkpoint_every

@@ -5,7 +5,8 @@ A run writes one directory atomically: everything goes into a hidden sibling
 written, so a directory named like the run always holds a record (of any status), and its
 summary carries the marker `format` = RECORD_FORMAT that says this program wrote it.
     summary.json   format, method, case, case_hash, status, message, t_reached, steps, wall_s,
-                   n_particles or n_elements/n_nodes, code_version, units, probes, ...
+                   n_particles or n_elements/n_nodes, code_version, versions (Python and the
+                   numerical libraries, library_versions), units, probes, ...
     history.csv    t, then <probe>.<qty>, globals energy.*, wall.force, shape.*
     snapshots/     one VTU per snapshot time and snapshots.pvd
     checkpoint.npz the solver state to go on from: in an "interrupted" record, to `--resume`;
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -82,21 +84,73 @@ class RecordError(ValueError):
     """A directory that is not a readable run record."""
 
 
-def code_version() -> str:
-    """`git describe` of the source tree, "-dirty" when a tracked file outside reports/
-    differs from it (the committed report is regenerated in place, and is not code), or
-    "unknown" outside a git checkout."""
-    here = Path(__file__).resolve().parent.parent
+# The libraries a record's numbers depend on, kept in every summary ("versions").
+RECORDED_LIBRARIES = ("numpy", "numba", "scipy", "scikit-fem", "pint")
+
+
+def library_versions() -> dict:
+    """{"python": ..., "numpy": ..., ...}: the interpreter and the numerical libraries that
+    produce a record, as installed ("absent" for one that is not)."""
+    import importlib.metadata
+    import platform
+
+    versions = {"python": platform.python_version()}
+    for lib in RECORDED_LIBRARIES:
+        try:
+            versions[lib] = importlib.metadata.version(lib)
+        except importlib.metadata.PackageNotFoundError:
+            versions[lib] = "absent"
+    return versions
+
+
+def _package_checkout(root: Path) -> bool:
+    """True when `root` (the folder holding impact/) is this project's own checkout: a git
+    work tree's top whose pyproject.toml names the project jetbench. A venv or a wheel inside
+    some other repository is not."""
     try:
-        out = subprocess.run(["git", "describe", "--always", "--tags"], cwd=here,
-                             capture_output=True, text=True, timeout=10)
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=root, capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    if top.returncode != 0 or Path(top.stdout.strip()).resolve() != root:
+        return False
+    try:
+        import tomllib
+        project = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8")).get("project", {})
+    except (OSError, ValueError):
+        return False
+    return project.get("name") == "jetbench"
+
+
+@functools.lru_cache(maxsize=1)
+def _package_version() -> str:
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("jetbench")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def code_version() -> str:
+    """The package's version from its own metadata (pyproject.toml, as installed), and, only
+    when the package's files are its own git checkout, "+g" and the commit, "-dirty" when a
+    tracked file outside reports/ differs from it (the committed report is regenerated in
+    place, and is not code): "0.1.0+g77b7e2d" in the checkout, "0.1.0" from a wheel."""
+    version = _package_version()
+    root = Path(__file__).resolve().parent.parent
+    if not _package_checkout(root):
+        return version
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                             timeout=10)
         if out.returncode != 0 or not out.stdout.strip():
-            return "unknown"
-        changed = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", ".", ":(exclude)reports"], cwd=here,
+            return version
+        changed = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", ".", ":(exclude)reports"], cwd=root,
                                  capture_output=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() + ("-dirty" if changed.returncode == 1 else "")
+        return version
+    return f"{version}+g{out.stdout.strip()}" + ("-dirty" if changed.returncode == 1 else "")
 
 
 def _json_default(obj):
@@ -368,7 +422,7 @@ class RunRecordWriter:
                    "case_hash": self.case_hash,
                    "status": status, "message": message, "t_reached": float(t_reached),
                    "steps": int(steps), "wall_s": float(self.previous_wall_s + wall_s),
-                   "code_version": code_version(), "units": RECORD_UNITS,
+                   "code_version": code_version(), "versions": library_versions(), "units": RECORD_UNITS,
                    "snapshot_times": [t for t, _ in self.snapshots]}
         summary.update(extra)
         text = json.dumps(_clean_json(summary), indent=2, default=_json_default)

@@ -8,10 +8,18 @@ from __future__ import annotations
 TIME_EPS = 1e-9  # µs; times closer than this are the same instant
 
 
+def snapshot_times(snapshots, t_end: float) -> list[float]:
+    """The snapshots a run to `t_end` takes: the case's times up to its end, and always the end
+    itself, so every run that reaches its end time keeps its final state (a run shorter than
+    the case's first frame included)."""
+    kept = [t for t in sorted(snapshots) if t < t_end - TIME_EPS]
+    return kept + [t_end]
+
+
 class OutputTimes:
     def __init__(self, t_end: float, snapshots):
         self.t_end = t_end
-        self.pending = sorted(snapshots)
+        self.pending = snapshot_times(snapshots, t_end)
         self.targets = sorted(set(self.pending) | {t_end})
         # Whether the last `step` was shaped by the end time (shortened, halved or snapped to
         # it): from that step on, a run to a later end takes other steps. A record keeps the
@@ -22,7 +30,7 @@ class OutputTimes:
         """The snapshot times still to take when a record with the snapshots `taken` goes on
         under the snapshot list `snapshots` (a run extended to a later end time)."""
         last = max(taken, default=-float("inf"))
-        return [t for t in sorted(snapshots) if t > last + TIME_EPS]
+        return [t for t in snapshot_times(snapshots, self.t_end) if t > last + TIME_EPS]
 
     def snapshot_due(self, t: float) -> bool:
         return bool(self.pending) and abs(self.pending[0] - t) < TIME_EPS

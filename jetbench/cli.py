@@ -1,70 +1,110 @@
-"""`jetbench run sph|fem CASE ...`, `jetbench report|check ...`, `jetbench study STUDY ...`,
-`jetbench cases`: each passes its arguments to the module command it names
-(`python -m sph|reference_fem run`, `python -m comparisons report|check`,
-`python -m studies run`). CASE (and `--case`) may be a file or a bundled case's name."""
+"""The `jetbench` command: one argparse program over the packages' own commands, with the
+bundled case and study files, so an installed copy runs from any directory.
+
+    jetbench run sph|fem CASE --out DIR [options]     (python -m sph|reference_fem run)
+    jetbench report|check --case CASE --sph DIR ...   (python -m comparisons report|check)
+    jetbench study STUDY --out DIR [options]          (python -m studies run)
+    jetbench convergence --level SPACING:VALUE ...    (python -m comparisons.convergence)
+    jetbench cases | studies | keys [sph|fem]
+
+CASE is a case file or a bundled case's name, STUDY a study file or a bundled study's name.
+"""
 from __future__ import annotations
 
+import argparse
 import sys
-from pathlib import Path
-
-USAGE = ("usage: jetbench run sph|fem CASE --out DIR [options]\n"
-         "       jetbench report|check --case CASE --sph DIR ... [options]\n"
-         "       jetbench study STUDY.toml --out DIR [--scheduler ADDRESS] [--workers N]\n"
-         "       jetbench cases\n"
-         "CASE is a case file or the name of a bundled case (jetbench cases lists them).")
 
 
-def bundled_cases() -> dict:
-    """{name: path} of the case files shipped with the package: jetbench/cases/ in an
-    installed wheel, the checkout's cases/ in an editable install."""
-    here = Path(__file__).resolve().parent
-    for folder in (here / "cases", here.parent / "cases"):
-        if folder.is_dir():
-            return {p.stem: p for p in sorted(folder.glob("*.toml"))}
-    return {}
+def _version() -> str:
+    from impact.records import code_version, library_versions
+
+    libs = ", ".join(f"{k} {v}" for k, v in library_versions().items())
+    return f"jetbench {code_version()} ({libs})"
 
 
-def resolve_case(text: str) -> str:
-    """A path that exists is itself; otherwise a bundled case's name (with or without .toml)."""
-    if Path(text).exists():
-        return text
-    cases = bundled_cases()
-    name = text[:-5] if text.endswith(".toml") else text
-    return str(cases[name]) if name in cases else text   # the command then reports the missing file
+class _VersionAction(argparse.Action):
+    """--version on one unwrapped line of stdout, exit 0."""
+
+    def __init__(self, option_strings, dest, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(_version())
+        parser.exit(0)
+
+
+def _print_rows(rows, header):
+    """A plain aligned table on stdout (the last column runs on)."""
+    rows = [header, *rows]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header) - 1)]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1])
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+    from comparisons.__main__ import COMMANDS as COMPARE_COMMANDS, add_arguments as compare_arguments
+    from reference_fem.__main__ import COMMAND as FEM
+    from sph.__main__ import COMMAND as SPH
+    from studies.__main__ import DESCRIPTION as STUDY_DESCRIPTION, add_arguments as study_arguments
+
+    parser = argparse.ArgumentParser(prog="jetbench", description="SPH and axisymmetric FEM of a liquid cylinder hitting a rigid wall, compared as records with declared tolerances.",
+                                     epilog="jetbench COMMAND --help gives each command's options.")
+    parser.add_argument("--version", action=_VersionAction, help="print the version and the numerical libraries' versions, then exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    subparsers = {}
+    run = sub.add_parser("run", help="run a solver on a case and write its run record",
+                         description="run a solver on a case and write its run record")
+    solvers = run.add_subparsers(dest="solver", required=True, metavar="SOLVER")
+    for name, command in (("sph", SPH), ("fem", FEM)):
+        p = solvers.add_parser(name, help=command.description, description=command.description)
+        command.add_arguments(p)
+        subparsers[name] = p
+    for name, text in COMPARE_COMMANDS.items():
+        p = sub.add_parser(name, help=text, description=text)
+        compare_arguments(p)
+        subparsers[name] = p
+    study_arguments(sub.add_parser("study", help=STUDY_DESCRIPTION, description=STUDY_DESCRIPTION))
+    sub.add_parser("convergence", add_help=False, prefix_chars="\0",
+                   help="classify convergence levels given as numbers or records (--help for its options)"
+                   ).add_argument("rest", nargs=argparse.REMAINDER)
+    sub.add_parser("cases", help="list the bundled case files", description="list the bundled case files")
+    sub.add_parser("studies", help="list the bundled study files", description="list the bundled study files")
+    keys = sub.add_parser("keys", help="list the case keys with their defaults, units and meanings",
+                          description="list every case key (one solver's section when given) with its default, "
+                                      "internal unit and meaning, from the one parameter table (impact/case.py)")
+    keys.add_argument("section", nargs="?", choices=("sph", "fem"), help="only this solver's keys")
+    return parser, subparsers
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print(USAGE)
-        return 0 if argv else 2
-    command, rest = argv[0], argv[1:]
-    if command == "cases":
-        for name, path in sorted(bundled_cases().items()):
-            print(f"{name}\t{path}")
+    parser, subparsers = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        from reference_fem.__main__ import COMMAND as FEM
+        from sph.__main__ import COMMAND as SPH
+
+        return (SPH if args.solver == "sph" else FEM).execute(args, f"jetbench run {args.solver}")
+    if args.command in ("report", "check"):
+        from comparisons.__main__ import execute
+        return execute(args, subparsers[args.command])
+    if args.command == "study":
+        from studies.__main__ import _main, execute
+        return _main(run=lambda: execute(args))
+    if args.command == "convergence":
+        from comparisons.convergence import main as convergence_main
+        return convergence_main(args.rest, prog="jetbench convergence")
+    if args.command == "cases":
+        from impact.case import bundled_cases
+        _print_rows([(name, str(path)) for name, path in bundled_cases().items()], ("case", "file"))
         return 0
-    if command == "run":
-        if len(rest) < 2 or rest[0] not in ("sph", "fem"):
-            print(USAGE, file=sys.stderr)
-            return 2
-        solver, case, rest = rest[0], resolve_case(rest[1]), rest[2:]
-        if solver == "sph":
-            from sph.__main__ import main as solver_main
-        else:
-            from reference_fem.__main__ import main as solver_main
-        return solver_main(["run", case, *rest])
-    if command in ("report", "check"):
-        if "--case" in rest:
-            i = rest.index("--case")
-            if i + 1 < len(rest):
-                rest[i + 1] = resolve_case(rest[i + 1])
-        from comparisons.__main__ import main as comparisons_main
-        return comparisons_main([command, *rest])
-    if command == "study":
-        from studies.__main__ import _main as study_main
-        return study_main(["run", *rest])
-    print(f"jetbench: unknown command {command!r}\n{USAGE}", file=sys.stderr)
-    return 2
+    if args.command == "studies":
+        from studies.spec import bundled_studies
+        _print_rows([(name, str(path)) for name, path in bundled_studies().items()], ("study", "file"))
+        return 0
+    from impact.case import parameter_rows
+    _print_rows(parameter_rows(args.section), ("key", "default", "unit", "meaning"))
+    return 0
 
 
 if __name__ == "__main__":

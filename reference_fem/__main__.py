@@ -1,9 +1,10 @@
-"""`python -m reference_fem run CASE.toml --out DIR [--t-end US] [--refine K] [--set KEY=VALUE ...]`"""
+"""`python -m reference_fem run CASE.toml --out DIR [--t-end US] [--refine K] [--set KEY=VALUE ...]`
+(also `jetbench run fem ...`)."""
 from __future__ import annotations
 
 import sys
 
-from impact.cli import run_command
+from impact.cli import RunCommand, run_command
 
 
 def _runner():
@@ -17,14 +18,15 @@ def _figure_of_merit(case, s):
             f"energy error {100 * s['energy_relative_error']:+.3f} % (hourglass {s['hourglass_energy']:.3g})")
 
 
+# Reaching the first inverted element is this reference's normal end (SPEC §5).
+COMMAND = RunCommand(solver="fem", description="Axisymmetric FEM run of an impact case (Lagrangian or ALE)",
+                     factor="refine", factor_key="fem.refine", factor_help="refinement factor instead of fem.refine",
+                     load_runner=_runner, figure_of_merit=_figure_of_merit,
+                     ok_statuses=("complete", "element_inverted"))
+
+
 def main(argv=None) -> int:
-    # Reaching the first inverted element is this reference's normal end (SPEC §5).
-    return run_command(argv, prog="python -m reference_fem", solver="fem",
-                       description="Axisymmetric Lagrangian FEM run of an impact case",
-                       factor="refine", factor_key="fem.refine",
-                       factor_help="refinement factor instead of fem.refine",
-                       load_runner=_runner, figure_of_merit=_figure_of_merit,
-                       ok_statuses=("complete", "element_inverted"))
+    return run_command(argv, COMMAND, prog="python -m reference_fem")
 
 
 if __name__ == "__main__":

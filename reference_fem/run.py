@@ -546,7 +546,7 @@ def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale
 
     step0 = s.step
     final = FinalCheckpoint(writer, t_end)
-    with TimeLoop(writer, "reference_fem", checkpoint_every, s.t, s.step,
+    with TimeLoop(writer, checkpoint_every, s.t, s.step,
                   None if quiet else progress_bar(t_end, "fem")) as loop:
         while True:
             # Stop requests and periodic checkpoints at the top of a step (state whole).

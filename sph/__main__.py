@@ -1,9 +1,10 @@
-"""`python -m sph run CASE.toml --out DIR [--t-end US] [--resolution K] [--set KEY=VALUE ...]`"""
+"""`python -m sph run CASE.toml --out DIR [--t-end US] [--resolution K] [--set KEY=VALUE ...]`
+(also `jetbench run sph ...`)."""
 from __future__ import annotations
 
 import sys
 
-from impact.cli import run_command
+from impact.cli import RunCommand, run_command
 
 
 def _runner():
@@ -17,11 +18,13 @@ def _figure_of_merit(case, s):
             f"energy error {100 * s['energy_relative_error']:+.3f} %")
 
 
+COMMAND = RunCommand(solver="sph", description="SPH run of an impact case", factor="resolution",
+                     factor_key="sph.resolution", factor_help="resolution factor instead of sph.resolution",
+                     load_runner=_runner, figure_of_merit=_figure_of_merit)
+
+
 def main(argv=None) -> int:
-    return run_command(argv, prog="python -m sph", solver="sph", description="SPH run of an impact case",
-                       factor="resolution", factor_key="sph.resolution",
-                       factor_help="resolution factor instead of sph.resolution",
-                       load_runner=_runner, figure_of_merit=_figure_of_merit)
+    return run_command(argv, COMMAND, prog="python -m sph")
 
 
 if __name__ == "__main__":

@@ -445,7 +445,7 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     final = FinalCheckpoint(writer, t_end)
     step0 = s.step
     loop_start = time.perf_counter()
-    with TimeLoop(writer, "sph", checkpoint_every, s.t, s.step, None if quiet else progress_bar(t_end, "sph")) as loop:
+    with TimeLoop(writer, checkpoint_every, s.t, s.step, None if quiet else progress_bar(t_end, "sph")) as loop:
         # Stop requests and periodic checkpoints are served at the top of a step, where the
         # state is whole (none before the first neighbour list).
         while not (s.x_build is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,

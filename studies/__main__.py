@@ -1,4 +1,5 @@
-"""`python -m studies run STUDY.toml --out DIR [--scheduler ADDRESS] [--workers N]` (SPEC §8).
+"""`python -m studies run STUDY --out DIR [--scheduler ADDRESS] [--workers N]` (SPEC §8), also
+`jetbench study STUDY ...`; STUDY is a study file or a bundled study's name (paper).
 
 Without --scheduler a LocalCluster of worker processes, one per core (or --workers), runs
 the study on this machine; with it, an existing Dask scheduler does (`dask scheduler`,
@@ -24,11 +25,8 @@ from pathlib import Path
 MAX_WORKERS = 1024
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("run", help="run a study and write its table, figures and section")
-    p.add_argument("study", help="study file (TOML)")
+def add_arguments(p: argparse.ArgumentParser):
+    p.add_argument("study", help="study file (TOML), or the name of a bundled study (e.g. paper)")
     p.add_argument("--out", required=True, help="study directory (records, study.csv, figures)")
     p.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tls://10.0.0.5:8786")
     p.add_argument("--tls-ca-file", metavar="PEM", help="TLS: the certificate authority the scheduler's "
@@ -39,14 +37,26 @@ def main(argv=None) -> int:
                    "(the settings of distributed.Security)")
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    from .spec import StudyError, load_study
+
+
+DESCRIPTION = "run a study and write its table, figures and section"
+
+
+def main(argv=None, prog="python -m studies") -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_arguments(sub.add_parser("run", help=DESCRIPTION, description=DESCRIPTION))
+    return execute(parser.parse_args(argv))
+
+
+def execute(args) -> int:
+    from .spec import StudyError, load_study, resolve_study
 
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
         print(f"error: --workers has value {args.workers}; allowed: an integer in [1, {MAX_WORKERS}]", file=sys.stderr)
         return 2
     try:
-        study = load_study(args.study)
+        study = load_study(resolve_study(args.study))
     except StudyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -79,7 +89,8 @@ def main(argv=None) -> int:
 
     lines, figs = section(out, load_tolerances()["convergence"], out / "figures")
     lines += [f"![{caption}](figures/{path.name})" for path, caption in figs]
-    (out / "study.md").write_text("\n".join(lines) + "\n")
+    from comparisons.markdown import table_safe
+    (out / "study.md").write_text("\n".join(table_safe(lines)) + "\n")
     lost = [k for k, t in result["tasks"].items() if t.get("outcome") == "lost"]
     retried = [k for k, t in result["tasks"].items() if t.get("worker_deaths", 0) > 0 and t.get("outcome") != "lost"]
     print(f"study {study.name}: {result['ran']} ran, {result['reused']} reused, {len(lost)} lost, "
@@ -92,10 +103,10 @@ def main(argv=None) -> int:
     return 1 if lost else 0
 
 
-def _main(argv=None) -> int:
-    """main, with a Ctrl-C outside the runs (planning, writing the table) as one line."""
+def _main(argv=None, run=None) -> int:
+    """main (or `run()`), with a Ctrl-C outside the runs (planning, writing the table) as one line."""
     try:
-        return main(argv)
+        return main(argv) if run is None else run()
     except KeyboardInterrupt:
         print("study: interrupted before or after its runs; nothing of them was lost", file=sys.stderr)
         return 130

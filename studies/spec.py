@@ -1,6 +1,6 @@
 """The study file (TOML) and its expansion into runs.
 
-    base = "../cases/paper.toml"     # relative to the study file
+    base = "paper"                   # a case file relative to the study file, or a bundled case
     solvers = ["sph", "fem"]
     t_end = "1 us"                   # optional: both solvers' end time
     metrics = ["p8.ur", "p8.vr"]     # optional: history columns read at metric_time
@@ -29,7 +29,7 @@ import re
 import tomllib
 from pathlib import Path
 
-from impact.case import CaseError, PARAMETERS, load_case, parse_override
+from impact.case import CaseError, PARAMETERS, bundled_cases, load_case, parse_override
 from impact.units import UnitError, to_internal
 
 SOLVERS = ("sph", "fem")
@@ -121,6 +121,36 @@ def toml_literal(value) -> str:
     raise StudyError(f"value {value!r} cannot be passed to a solver; allowed: a number, string, boolean or list")
 
 
+def base_case(study_path: Path, text: str) -> Path:
+    """A study's `base`: a case file relative to the study file when one is there, otherwise
+    a bundled case's name ("paper"), so a study works from any directory and from the wheel."""
+    relative = (study_path.parent / text).resolve()
+    if relative.is_file():
+        return relative
+    name = text[:-5] if text.endswith(".toml") else text
+    cases = bundled_cases()
+    if "/" not in name and name in cases:
+        return Path(cases[name]).resolve()
+    raise StudyError(f"{study_path}: key 'base' has value {text!r}, which is neither a case file (relative to the "
+                     f"study file: {relative} does not exist) nor a bundled case; allowed: a case file path or one "
+                     f"of {', '.join(cases) or 'none'}")
+
+
+def bundled_studies() -> dict:
+    """{name: path} of the study files shipped with the package (studies/*.toml)."""
+    return {p.stem: p for p in sorted(Path(__file__).resolve().parent.glob("*.toml"))}
+
+
+def resolve_study(text) -> str:
+    """A study argument: a path that exists is itself; otherwise a bundled study's name."""
+    text = str(text)
+    if Path(text).exists():
+        return text
+    name = text[:-5] if text.endswith(".toml") else text
+    studies = bundled_studies()
+    return str(studies[name]) if "/" not in name and name in studies else text
+
+
 def load_study(path) -> Study:
     """Read and check a study file: every run's case is resolved here, so a bad level fails
     before anything runs (StudyError names the key, the value and what is allowed)."""
@@ -128,7 +158,8 @@ def load_study(path) -> Study:
     try:
         raw = tomllib.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
-        raise StudyError(f"study file {str(path)!r} does not exist") from None
+        raise StudyError(f"study file {str(path)!r} does not exist; allowed: a study file, or a bundled study's "
+                         f"name ({', '.join(bundled_studies()) or 'none'})") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
         raise StudyError(f"study file {str(path)!r} cannot be read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
@@ -138,8 +169,8 @@ def load_study(path) -> Study:
             raise StudyError(f"{path}: unknown key {key!r}; allowed: {', '.join(sorted(STUDY_KEYS))}")
     if not isinstance(raw.get("base"), str):
         raise StudyError(f"{path}: key 'base' has value {raw.get('base')!r}; allowed: a case file path "
-                         "(relative to the study file)")
-    base = (path.parent / raw["base"]).resolve()
+                         "(relative to the study file) or a bundled case's name")
+    base = base_case(path, raw["base"])
     try:
         base_text = base.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

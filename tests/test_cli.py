@@ -1,0 +1,172 @@
+"""The `jetbench` command line (jetbench/cli.py) and the package as installed: help and
+usage lines, the parameter table, the command quoted back to the user, bundled cases and
+studies from any directory, the wheel's layout and the records' provenance."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from impact.case import PARAMETERS, REQUIRED, load_case
+from impact.records import RECORDED_LIBRARIES, library_versions, read_snapshots, read_summary
+from impact.schedule import snapshot_times
+
+from .conftest import PAPER, ROOT, signal_at_step
+
+BIN = Path(sys.executable).parent
+
+
+def _jetbench(*args, cwd=ROOT, env=None, timeout=300):
+    # The installed console script (make venv installs the package into the venv).
+    script = BIN / "jetbench"
+    assert script.is_file(), f"{script}: the package is not installed in this environment (make venv)"
+    return subprocess.run([str(script), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env=env)
+
+
+def test_version_and_help_go_to_stdout_with_exit_0_and_name_the_program():
+    res = _jetbench("--version")
+    assert res.returncode == 0 and res.stderr == ""
+    # The package's own version (pyproject.toml) and the libraries that make the numbers.
+    assert res.stdout.startswith("jetbench 0.1.0") and "numpy " in res.stdout and "scikit-fem " in res.stdout
+    for args, usage in ((("--help",), "usage: jetbench "), (("run", "--help"), "usage: jetbench run "),
+                        (("run", "sph", "--help"), "usage: jetbench run sph "),
+                        (("run", "fem", "--help"), "usage: jetbench run fem "),
+                        (("report", "--help"), "usage: jetbench report "), (("check", "--help"), "usage: jetbench check "),
+                        (("study", "--help"), "usage: jetbench study "), (("keys", "--help"), "usage: jetbench keys "),
+                        (("convergence", "--help"), "usage: jetbench convergence ")):
+        res = _jetbench(*args)
+        assert res.returncode == 0 and res.stdout.startswith(usage) and res.stderr == "", (args, res.stderr)
+    # Every option of the solver and study commands is reachable through jetbench.
+    sph_help = _jetbench("run", "sph", "--help").stdout
+    for option in ("--out", "--t-end", "--resolution", "--set", "--resume", "--overwrite", "--checkpoint-every"):
+        assert option in sph_help
+    assert "--refine" in _jetbench("run", "fem", "--help").stdout
+    study_help = _jetbench("study", "--help").stdout
+    for option in ("--scheduler", "--workers", "--tls-ca-file", "--tls-cert", "--tls-key", "--security"):
+        assert option in study_help
+    # The module forms stay, each with its own name.
+    res = subprocess.run([sys.executable, "-m", "sph", "run", "--help"], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0 and res.stdout.startswith("usage: python -m sph run ")
+    # A usage error: exit 2, on stderr, naming the program.
+    res = _jetbench("frobnicate")
+    assert res.returncode == 2 and res.stdout == "" and res.stderr.startswith("usage: jetbench ")
+
+
+def test_keys_lists_every_case_key_from_the_one_parameter_table():
+    res = _jetbench("keys")
+    assert res.returncode == 0
+    rows = {line.split()[0]: line for line in res.stdout.splitlines()[1:]}
+    assert set(rows) == set(PARAMETERS)          # every key, no other
+    assert rows["sph.h_factor"].split()[1:3] == ["1.3", "1"]          # default, unit (dimensionless)
+    assert rows["geometry.radius"].split()[1:3] == ["required", "cm"]
+    assert "(one of: quadratic, cubic_spline, wendland_c2)" in rows["sph.kernel"]
+    fem = _jetbench("keys", "fem").stdout.splitlines()[1:]
+    assert {line.split()[0] for line in fem} == {k for k in PARAMETERS if k.startswith("fem.")}
+    assert sum(p.default is REQUIRED for p in PARAMETERS.values()) == res.stdout.count(" required ")
+
+
+def test_the_resume_hint_quotes_the_command_the_user_typed(tmp_path, monkeypatch, capsys):
+    """SIGTERM during `jetbench run sph`: the hint to go on is a `jetbench run sph` line with
+    the user's own case and --out; the record itself names no command."""
+    import sph.run as module
+    from jetbench.cli import main
+
+    signal_at_step(monkeypatch, module, 10, signal.SIGTERM)
+    out = tmp_path / "my run"
+    code = main(["run", "sph", "paper", "--out", str(out), "--t-end", "0.5", "--quiet"])
+    assert code == 128 + signal.SIGTERM
+    err = capsys.readouterr().err
+    assert f"continue with: jetbench run sph paper --out '{out}' --resume" in err
+    assert "python -m" not in read_summary(out)["message"]
+
+
+def test_a_run_writes_its_final_state_whatever_the_case_snapshot_times(paper_run_res1, fem_paper_run):
+    """The paper case lists frames at 0, 9, 30, 50 and 85 µs; the CI runs end at 10.95 µs, and
+    keep 0, 9 and their end (the record contract: the state a run ends with is in it)."""
+    assert snapshot_times([0.0, 9.0, 30.0], 2.0) == [0.0, 2.0]
+    assert snapshot_times([0.0, 2.0], 2.0 + 1e-12) == [0.0, 2.0 + 1e-12]      # the end is not taken twice
+    for out in (paper_run_res1[1], fem_paper_run[1]):
+        s = read_summary(out)
+        assert s["snapshot_times"] == [0.0, 9.0, s["t_reached"]] and s["t_reached"] == pytest.approx(10.95)
+        assert [t for t, _ in read_snapshots(out)] == s["snapshot_times"]
+
+
+def test_a_record_keeps_the_versions_of_python_and_its_numerical_libraries(paper_run_res1):
+    s = read_summary(paper_run_res1[1])
+    assert s["versions"] == library_versions()
+    assert set(s["versions"]) == {"python", *RECORDED_LIBRARIES} and "absent" not in s["versions"].values()
+    assert s["code_version"].startswith("0.1.0+g")          # this checkout: the version and the commit
+
+
+def _copy_packages(dest: Path):
+    import shutil
+
+    for package in ("impact", "sph", "reference_fem", "comparisons", "studies", "jetbench"):
+        shutil.copytree(ROOT / package, dest / package, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "cases", dest / "jetbench" / "cases")
+
+
+def test_the_code_version_names_a_commit_only_inside_the_package_s_own_checkout(tmp_path):
+    """The packages inside another project's git repository (a venv in a user's repository,
+    or a copy at its top) record the package version alone, never that repository's commit."""
+    probe = "from impact.records import code_version; print(code_version())"
+    for name, below in (("venv_inside", "lib/site-packages"), ("at_the_top", ".")):
+        other = tmp_path / name
+        root = other / below
+        _copy_packages(root)
+        (other / "pyproject.toml").write_text('[project]\nname = "someone-else"\n')
+        for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                    ["git", "-c", "user.name=u", "-c", "user.email=u@x", "commit", "-qm", "theirs"]):
+            subprocess.run(cmd, cwd=other, check=True, capture_output=True)
+        res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True,
+                             env=dict(os.environ, PYTHONPATH=str(root.resolve())))
+        assert res.returncode == 0, res.stderr
+        assert res.stdout.strip() == "0.1.0", (name, res.stdout)   # the metadata's version, no "+g<their commit>"
+
+
+def test_the_wheel_ships_the_bundled_cases_and_studies_and_runs_them_by_name(tmp_path):
+    """Built as pip builds it and unpacked outside the checkout, the wheel finds its bundled
+    case and studies by name, and its version carries no commit."""
+    wheels, site = tmp_path / "wheels", tmp_path / "site"
+    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(ROOT)],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    (wheel,) = wheels.glob("jetbench-*.whl")
+    res = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site), str(wheel)],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    env = dict(os.environ, PYTHONPATH=str(site))
+    away = tmp_path / "elsewhere"
+    away.mkdir()
+    res = _jetbench("--version", cwd=away, env=env)
+    assert res.returncode == 0 and res.stdout.startswith("jetbench 0.1.0 ("), res.stdout
+    listing = _jetbench("studies", cwd=away, env=env).stdout
+    assert f"paper  {site / 'studies' / 'paper.toml'}" in listing and "smoke" in listing
+    cases = _jetbench("cases", cwd=away, env=env).stdout
+    assert str(site / "jetbench" / "cases" / "paper.toml") in cases
+    probe = ("from studies.spec import load_study, resolve_study; s = load_study(resolve_study('paper')); "
+             "print(s.base)")
+    res = subprocess.run([sys.executable, "-c", probe], cwd=away, capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == str(site / "jetbench" / "cases" / "paper.toml")
+
+
+def test_a_bundled_study_runs_from_an_empty_directory_through_the_installed_command(tmp_path):
+    """`jetbench study smoke --out s` in an empty directory outside the checkout: both solvers
+    run on the bundled paper case, and the table lists them complete."""
+    res = _jetbench("study", "smoke", "--out", "s", "--workers", "2", "--quiet", cwd=tmp_path, timeout=600)
+    assert res.returncode == 0, res.stderr
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "s" / "study.csv")
+    assert sorted(table["solver"]) == ["fem", "sph"] and set(table["status"]) == {"complete"}
+    # The bundled case, with the study's levels (studies/smoke.toml) set.
+    levels = {"sph": {"sph.t_end": 0.5, "sph.resolution": 1}, "fem": {"fem.t_end": 0.5, "fem.element_size": 0.02}}
+    for record in table["record"]:
+        s = read_summary(tmp_path / "s" / record)
+        assert s["case_hash"] == load_case(PAPER, levels[s["method"]]).hash(s["method"])

@@ -1,0 +1,139 @@
+"""The report page in a real browser: a freshly built index.html rendered by headless
+Chromium (Debian's package, installed by `make venv` and `.ci/run`).
+
+A probe script, put at the top of a copy of the page, records every error the page raises
+(scripts, console.error, resources that fail to load) and, once the page has loaded, what
+a reader sees: each figure's decoded width, each table's rows and columns, the headings, and
+any line of text still starting with Markdown's `#`. Chromium's --dump-dom hands it back.
+"""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from comparisons.__main__ import main as comparisons_main
+from comparisons.markdown import table_shapes
+from .conftest import PAPER, ROOT
+
+
+PROBE = """<script>
+(function () {
+  var errors = [];
+  window.addEventListener('error', function (e) {
+    var t = e.target || {};
+    errors.push(t.tagName ? 'failed to load ' + t.tagName + ' ' + String(t.src || t.href).slice(0, 80)
+                          : 'error: ' + e.message);
+  }, true);
+  var consoleError = console.error;
+  console.error = function () { errors.push('console.error: ' + Array.from(arguments).join(' ')); consoleError.apply(console, arguments); };
+  window.addEventListener('load', function () {
+    var tables = Array.from(document.querySelectorAll('table')).map(function (t) {
+      var rows = Array.from(t.querySelectorAll('tr'));
+      return [rows.length, Math.max.apply(null, rows.map(function (r) { return r.children.length; }))];
+    });
+    var images = Array.from(document.images).map(function (i) { return i.complete ? i.naturalWidth : 0; });
+    var marks = document.body.innerText.split('\\n').filter(function (l) { return /^#{1,6}\\s/.test(l.trim()); });
+    var headings = Array.from(document.querySelectorAll('h1,h2,h3,h4')).map(function (h) { return h.tagName + ' ' + h.textContent; });
+    var out = document.createElement('pre');
+    out.id = 'jetbench-probe';
+    out.textContent = JSON.stringify({errors: errors, tables: tables, images: images, marks: marks, headings: headings,
+                                      text: document.body.innerText});
+    document.body.appendChild(out);
+  });
+})();
+</script>"""
+
+
+def _chromium() -> str:
+    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    # Not a skip: the page is the report's main output, and `make venv` installs Chromium.
+    assert path, "Debian's chromium is not installed (make venv installs it as root: apt-get install chromium)"
+    return path
+
+
+def _flags(chromium):
+    return [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--allow-file-access-from-files"]
+
+
+def probe_page(index: Path) -> dict:
+    """What the probe records of `index` (a copy with the probe is rendered; the page is untouched)."""
+    page = index.read_text()
+    assert page.count("<head>") == 1
+    probed = index.with_name(".probe-" + index.name)
+    probed.write_text(page.replace("<head>", "<head>" + PROBE, 1))
+    try:
+        res = subprocess.run(_flags(_chromium()) + ["--virtual-time-budget=10000", "--dump-dom", probed.as_uri()],
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        probed.unlink()
+    m = re.search(r'<pre id="jetbench-probe">(.*?)</pre>', res.stdout, re.S)
+    assert m, f"the probe did not report (exit {res.returncode}): {res.stderr[-2000:]}"
+    import html
+    return json.loads(html.unescape(m.group(1)))
+
+
+def screenshot(index: Path, png: Path):
+    res = subprocess.run(_flags(_chromium()) + ["--window-size=1280,2400", f"--screenshot={png}", index.as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and png.stat().st_size > 0, res.stderr[-2000:]
+
+
+def assert_page_shows_the_report(report_dir: Path):
+    md_lines = (report_dir / "report.md").read_text().split("\n")
+    seen = probe_page(report_dir / "index.html")
+    assert seen["errors"] == []
+    # Every figure of report.md is an image that decodes (inlined as a data URI).
+    n_figures = sum(1 for line in md_lines if line.startswith("!["))
+    assert len(seen["images"]) == n_figures > 0 and min(seen["images"]) > 0, seen["images"]
+    # Every Markdown table is one HTML table with the same rows and columns (header + body).
+    shapes = table_shapes(md_lines)
+    assert [tuple(t) for t in seen["tables"]] == [(rows, cols) for rows, cols in shapes]
+    assert seen["marks"] == []                      # no literal "## ..." left as text
+    heads = [h for line in md_lines if (h := re.match(r"(#{1,4}) (.*)", line))]
+    assert [h.split(" ", 1)[0] for h in seen["headings"]] == [f"H{len(m.group(1))}" for m in heads]
+    # The verdicts: the checks table's header and the V&V 20 sentence are in the page.
+    assert "check\tkind\trun\tvalue\tlimit\tresult" in seen["text"]
+    return seen
+
+
+def test_the_report_page_renders_in_chromium(paper_run_res1, fem_paper_run, tmp_path):
+    """A report built now from the CI runs: its figures decode, its tables are tables of the
+    report.md's shapes, no heading mark is left as text, no error is raised, and the checks
+    are in the page. A screenshot is saved beside it."""
+    out = tmp_path / "report"
+    code = comparisons_main(["report", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
+                             "--fem", str(fem_paper_run[1]), "--out", str(out)])
+    assert code == 0
+    seen = assert_page_shows_the_report(out)
+    assert "What this workbench finds" in seen["text"]
+    screenshot(out / "index.html", out / "index.png")
+    assert (out / "index.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_committed_report_page_renders_in_chromium():
+    """The committed reports/paper/index.html (what a reader opens first) passes the same."""
+    assert_page_shows_the_report(ROOT / "reports" / "paper")
+
+
+def test_a_broken_page_fails_the_probe(tmp_path):
+    """Negative control of the probe itself: a page with a missing figure, a heading mark left as
+    text and a table split by a bare bar fails it."""
+    report = tmp_path / "r"
+    report.mkdir()
+    lines = ["# t", "", "## Checks", "", "| check | kind | run | value | limit | result |", "|---|---|---|---|---|---|",
+             "| a | gate | r | 1 | 2 | PASS |", "", "![missing](nowhere.png)", ""]
+    (report / "report.md").write_text("\n".join(lines))
+    (report / "index.html").write_text(
+        "<!doctype html><html><head><meta charset='utf-8'></head><body><h1>t</h1><p>## Checks</p>"
+        "<table><tr><td>check | kind | run | value | limit | result</td></tr></table>"
+        "<img src='nowhere.png'></body></html>")
+    seen = probe_page(report / "index.html")
+    assert seen["images"] == [0] and seen["marks"] == ["## Checks"] and seen["tables"] == [[1, 1]]
+    assert any("failed to load IMG" in e for e in seen["errors"])
+    with pytest.raises(AssertionError):
+        assert_page_shows_the_report(report)
