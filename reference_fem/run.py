@@ -25,7 +25,7 @@ from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_st
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
 from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter, StateField, check_state
-from impact.schedule import OutputTimes
+from impact.schedule import TIME_EPS, OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
 from .remesh import interpolate_nodal, overlap_remap, remeshed_nodes, remeshed_shape
@@ -434,6 +434,9 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
         writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes_now(), s.kinetic, s.internal,
                                         s.hourglass_energy, s.contact_energy, s.remap_energy, s.wall_force,
                                         s.eroded_energy, _body(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
+        # The run's end: its final state is a snapshot, as at a complete run's t_end.
+        if not writer.snapshots or writer.snapshots[-1][0] < t - TIME_EPS:
+            _snapshot(writer, t, x, s.v_half, p, rho, conn, len(x), alive)
         return True
     # Rates, q and hourglass forces from v^n predicted with the last acceleration.
     v_pred = s.v_half + 0.5 * s.dt_prev * s.acc

@@ -96,6 +96,18 @@ def test_a_run_writes_its_final_state_whatever_the_case_snapshot_times(paper_run
         assert [t for t, _ in read_snapshots(out)] == s["snapshot_times"]
 
 
+def test_a_fem_run_that_ends_at_its_first_inverted_element_keeps_that_state(tmp_path):
+    """The Lagrangian FEM's normal end, the first inverted element (about 20 µs on the coarse
+    mesh), is a snapshot of the record too."""
+    from reference_fem.run import run
+
+    out = tmp_path / "fem"
+    s = run(load_case(PAPER, {"fem.t_end": 40.0, "fem.element_size": 0.04, "fem.snapshots": [0.0, 5.0]}), out,
+            quiet=True)
+    assert s["status"] == "element_inverted" and s["t_reached"] < 40.0
+    assert [t for t, _ in read_snapshots(out)] == [0.0, 5.0, s["t_reached"]]
+
+
 def test_a_record_keeps_the_versions_of_python_and_its_numerical_libraries(paper_run_res1):
     s = read_summary(paper_run_res1[1])
     assert s["versions"] == library_versions()
