@@ -71,7 +71,7 @@ def execute(args) -> int:
                          security=security)
         if result["signal"]:
             stopped = [k for k, t in result["tasks"].items() if t.get("outcome") == "recorded"
-                       and t.get("returncode") in (130, 143)]
+                       and t.get("status") == "interrupted"]
             print(f"study {study.name}: stopped by {result['signal']}; {len(stopped)} run(s) interrupted with "
                   f"their checkpoints in {out / 'runs'}; the table was not rewritten; the same command again "
                   "resumes them", file=sys.stderr)

@@ -321,6 +321,9 @@ def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
                 else:
                     if blob is not None:
                         _write_record(blob, record_dir(out, spec), res["source"])
+                        # The record says how the run ended: a run stopped by the study may
+                        # still be killed by the SIGTERM sent after it published its record.
+                        res["status"] = read_summary(record_dir(out, spec))["status"]
                     tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
             if bar is not None:
                 bar.update(1)
