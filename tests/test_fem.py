@@ -114,7 +114,7 @@ def test_uniaxial_strain_shock_matches_rankine_hugoniot(tmp_path, paper_case):
     for probe in ("p21_L1", "p2_L8"):
         z = s["probes"][probe]["z0"]
         window = (h["t"] > z / Us + 0.15) & (h["t"] < 1.3)
-        # 2 % (the issue's limit): the Q1/Q2 viscosity rounds the front but not the jump.
+        # 2 %: the Q1/Q2 viscosity rounds the front (a few elements wide) but not the jump behind it.
         assert h.loc[window, f"{probe}.p"].mean() == pytest.approx(p_h, rel=0.02)
     # Shock speed: the mean from the wall (t = 0) to each probe, z0/t_arrival, in the
     # material frame (a Lagrangian probe is met at t = z0/Us).
@@ -130,7 +130,7 @@ def test_paper_case_conservation(fem_paper_run):
     assert s["mass_total"] == pytest.approx(case.rho0 * math.pi * case.radius**2 * case.height, rel=1e-12)
     e = h["energy.total"].to_numpy()
     # The balance K + I + hourglass + contact (the work the kinematic wall removes) is
-    # closed by the scheme up to O(Δt²) terms; the issue allows 1 %.
+    # closed by the scheme up to O(Δt²) terms; 1 % as the fem.energy gate (tolerances.toml).
     assert np.abs(e / e[0] - 1).max() < 0.01
     # Hourglass control must stay a small correction: below 10 % of internal energy.
     assert (h["energy.hourglass"] < 0.1 * h["energy.internal"]).iloc[10:].all()
@@ -236,7 +236,7 @@ def _ale_to_90us(tmp_path, element_size):
 
 
 def _check_ale_record_to_90us(case, s, h, run_dir):
-    """What issue-level contract an ALE run to 90 µs must keep: status complete at t_end;
+    """What an ALE run to 90 µs must keep: status complete at t_end;
     energy.total the sum of its parts (the record contract, to round-off) and within 2 % of
     its start at every row (the ALE acceptance limit); the mass exact to 1e-12 (erosion keeps
     an eroded element's mass on its nodes, the remap moves mass between elements only); the

@@ -57,7 +57,7 @@ def _interrupted_record(out: Path, monkeypatch, t_end="1", step=20):
 # --- what --out may name ---------------------------------------------------------------------
 
 def test_out_naming_a_users_directory_or_file_is_refused_and_left_as_it_was(tmp_path, capsys):
-    """The first data-loss command of the issue: `--out x/d` where d holds a user's file. Exit
+    """The first data-loss command: `--out x/d` where d holds a user's file. Exit
     2 with one line naming what is there; the directory, the file, and a file given as --out,
     are untouched, and no hidden copy of anything is made."""
     d = tmp_path / "x" / "d"
@@ -237,7 +237,7 @@ def _damage_lost_rows(path):
     (_damage_lost_rows, r"history.csv: 16 rows, but the checkpoint at step 20 was taken after 20"),
 ], ids=["truncated", "bit-flip", "shape", "index", "missing-key", "lost-rows"])
 def test_a_damaged_record_is_refused_on_resume_and_left_as_it_was(tmp_path, monkeypatch, capsys, damage, words):
-    """Each damage of the issue: exit 2 naming the file and what is wrong (no traceback, no
+    """Each damage a record can suffer (cut, non-finite, empty, out of order…): exit 2 naming the file and what is wrong (no traceback, no
     segfault), and the record, damaged as it is, still there for the user to look at."""
     import re
 
@@ -370,7 +370,7 @@ def _no_snapshots(h):
     (_no_snapshots, r"no snapshots/snapshots.pvd"),
 ], ids=["cut", "nan", "inf", "empty", "order", "early", "column", "header", "snapshots"])
 def test_comparisons_refuse_a_corrupt_history_naming_record_and_row(tmp_path, capsys, short_record, damage, words):
-    """`comparisons check` on a record whose history was damaged each way the issue lists:
+    """`comparisons check` on a record whose history was damaged each way listed here:
     exit 2 with the record's path and the row, never a gate computed on part of a run."""
     import re
 

@@ -44,7 +44,8 @@ def _conservation_checks(case, out):
     exact_mass = case.rho0 * math.pi * case.radius**2 * case.height
     assert snap.point_data["mass"].sum() == pytest.approx(exact_mass, rel=1e-4)
     # Total energy: pairwise-conservative rates, central differences and a trapezoidal
-    # closed-form energy update; the issue allows 1 % drift.
+    # closed-form energy update: drift only from O(Δt²) terms; 1 % as the sph.energy gate
+    # (comparisons/tolerances.toml).
     e = h["energy.total"].to_numpy()
     assert np.abs(e / e[0] - 1).max() < 0.01
     assert e[0] == pytest.approx(0.5 * exact_mass * case.velocity**2, rel=1e-4)
