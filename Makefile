@@ -86,7 +86,7 @@ $(RUNS)/fem.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
 	$(PY) -m reference_fem run $(CASE) --out $(RUNS)/fem --overwrite $(FEM_ARGS)
 	touch $@
 
-# The ALE mesh reference (SPEC §5 ALE) on the paper mesh, to 90 µs (about 4 minutes on 2
+# The ALE mesh reference (design §5 ALE) on the paper mesh, to 90 µs (about 4 minutes on 2
 # cores); `make ale-study` adds the 0.02 and 0.005 cm meshes (the report's ALE sections
 # read them when present; the 0.005 cm mesh takes about 35 minutes).
 $(RUNS)/fem_ale.done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)

@@ -1,1 +1,1 @@
-"""Comparisons of run records: the paper's figures, metrics and the report (SPEC §6)."""
+"""Comparisons of run records: the paper's figures, metrics and the report (design §6)."""

@@ -2,7 +2,7 @@
 
 `report` writes reports/<case>/ (report.md, index.html, figures); `check` prints every
 declared check with value, limit and PASS/FAIL and exits 1 when a gate fails. Both read
-run records only (SPEC §6, §8). Several SPH resolutions and several FEM meshes make the
+run records only (design §6, §8). Several SPH resolutions and several FEM meshes make the
 convergence study; the finest of each method is compared with the other. `--ale` adds ALE
 records (fem.mode = "ale"), the mesh reference after the Lagrangian phase.
 

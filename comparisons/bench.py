@@ -1,4 +1,4 @@
-"""`python -m comparisons.bench [--only sph|reference_fem]` (make bench): the speed table of SPEC §9.
+"""`python -m comparisons.bench [--only sph|reference_fem]` (make bench): the speed table of design §9.
 
 Each measurement runs a solver's command in a fresh process and reads its run record, so
 the bench sees exactly what a user runs; peak memory is the child's maximum resident set.
@@ -118,7 +118,7 @@ def main(argv=None):
 
 
 def _targets(rows, per_particle):
-    """The SPEC §9 targets that these runs measure: (name, value, limit, met)."""
+    """The design §9 targets that these runs measure: (name, value, limit, met)."""
     by = {r["run"]: r for r in rows}
     out = []
     if "sph paper 90us" in by:
@@ -135,11 +135,11 @@ def _targets(rows, per_particle):
                     cold <= 15.0))
     if per_particle is not None:
         out.append(("SPH bytes per particle", per_particle, 1024.0, per_particle <= 1024.0))
-    for r in rows:   # SPEC §9: at 7k–29k elements
+    for r in rows:   # design §9: at 7k–29k elements
         if 7_000 <= r.get("elements", 0) <= 29_000 and "ale" not in r["run"]:
             rate = r["element_steps_per_s"]
             out.append((f"{r['run']} ({r['elements']} elements) element-steps/s", rate, 1e7, rate >= 1e7))
-    if "fem ale 0.01 cm 90us" in by:   # SPEC §9: the ALE paper mesh to 90 µs in a minute
+    if "fem ale 0.01 cm 90us" in by:   # design §9: the ALE paper mesh to 90 µs in a minute
         r = by["fem ale 0.01 cm 90us"]
         out.append((f"ALE paper mesh to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 60.0,
                     r["wall_s"] <= 60.0 and r["t_reached_us"] >= 90.0 - 1e-9))

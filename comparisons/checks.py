@@ -1,4 +1,4 @@
-"""Evaluate the declared checks (tolerances.toml) on run records (SPEC §6, §7).
+"""Evaluate the declared checks (tolerances.toml) on run records (design §6, §7).
 
 A run is identified by its record only: method, case, resolution (SPH) and histories come
 from the files, so any code that writes the record format can be checked.
@@ -128,7 +128,7 @@ def model_difference(there: dict, here: dict) -> str | None:
 
 
 def one_physical_model(case, case_label, runs) -> str | None:
-    """Why these runs cannot be compared (SPEC §6: records of different physical models are
+    """Why these runs cannot be compared (design §6: records of different physical models are
     never compared), or None. The first run is compared with the case file, every other run
     with the first, so all of them with each other and with the case; the message names the
     two sides and the first key that differs."""
@@ -186,7 +186,7 @@ def _run_measure(measure, run, case):
 
 
 def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
-    """The SPH arrival check (SPEC §7): |τ|, the lag of best correlation of the SPH probe's
+    """The SPH arrival check (design §7): |τ|, the lag of best correlation of the SPH probe's
     pressure with the FEM's over [0, 2z/Us], against limit = "kernel", the kernel support's
     travel time 2h0/Us. A front the correlation does not resolve (peak correlation below the
     entry's min_correlation, or no pressure rise in the window) cannot be evaluated: the gate

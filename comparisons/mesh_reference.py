@@ -1,4 +1,4 @@
-"""The ALE mesh reference in the report (SPEC §5 ALE; reads run records only): its
+"""The ALE mesh reference in the report (design §5 ALE; reads run records only): its
 convergence over three meshes, the 0–30 µs particle-8 window (the span of the paper's FEA),
 and the paper's open question on the tangling of the radial-velocity lines.
 

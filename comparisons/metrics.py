@@ -1,4 +1,4 @@
-"""Metrics between histories and the per-run verification values (SPEC §6, §7).
+"""Metrics between histories and the per-run verification values (design §6, §7).
 
 All functions take plain arrays (t in µs) read from run records; a comparison is made on
 the reference's time samples inside a declared window, the other history linearly

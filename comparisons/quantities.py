@@ -1,5 +1,5 @@
 """The scalar quantities read off one run record: those the convergence study and the
-sensitivity table report (SPEC §6), and the long-run state the dissipation study compares.
+sensitivity table report (design §6), and the long-run state the dissipation study compares.
 
 Each takes a loaded history (impact.records.read_history) and the case; none runs a solver.
 """
@@ -60,12 +60,12 @@ def kinetic_energy_ratio(history, case):
 
 
 def plateau(history, case):
-    """The bottom-centre plateau pressure (Mbar, SPEC §7)."""
+    """The bottom-centre plateau pressure (Mbar, design §7)."""
     probe = bottom_centre_probe(case.probes)
     return plateau_pressure(history["t"], history[f"{probe}.p"], case.radius, case["material.eos.C"])
 
 
-# The quantities of the convergence study (SPEC §6): key -> (label, unit scale, unit, function).
+# The quantities of the convergence study (design §6): key -> (label, unit scale, unit, function).
 CONVERGENCE_QUANTITIES = {
     "p8.ur": ("p8 u_r at 10.95 µs", 1.0, "cm", p8_displacement),
     "p8.vr_1_5": ("p8 mean v_r over 1–5 µs", 1e4, "m/s", p8_mean_radial_velocity),

@@ -1,4 +1,4 @@
-"""The report of a case: figures, metrics table, statuses, deviations, phases (SPEC §6).
+"""The report of a case: figures, metrics table, statuses, deviations, phases (design §6).
 
 Writes `report.md` and a self-contained `index.html` (figures embedded as data URIs) into
 the output directory, from run records only.

@@ -1,4 +1,4 @@
-"""The sensitivity table (SPEC §6): one row per model or numerical factor changed from the
+"""The sensitivity table (design §6): one row per model or numerical factor changed from the
 default case at the paper's 1472 particles, its effect on p8 and the plateau, its
 Sprague–Geers C against the FEM of its model, and whether the effect exceeds the SPH's own
 numerical uncertainty (the convergence procedure's U of the default's levels): a factor

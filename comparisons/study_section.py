@@ -43,7 +43,7 @@ def load(study_dir):
 
 
 def records(study_dir, case):
-    """The study's records that the report's tables read (SPEC §6): (levels, rows).
+    """The study's records that the report's tables read (design §6): (levels, rows).
 
     levels: the factorial's finished runs of the case's physical model (its default group
     when the study varies a model key), one per method and spacing: the convergence levels

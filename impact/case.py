@@ -1,4 +1,4 @@
-"""Case files: loading, validation and the resolved case (SPEC §1 "Case files", §10).
+"""Case files: loading, validation and the resolved case (design §1 "Case files", §10).
 
 Every key a case may hold is declared once, in `PARAMETERS`, with its physical kind, its
 default (REQUIRED when the case must give it) and its meaning. A case file is TOML; values
@@ -98,7 +98,7 @@ PARAMETERS: dict[str, Parameter] = {
                     choices=("quadratic", "cubic_spline", "wendland_c2")),
     "sph.h_factor": P("dimensionless", 1.3, "initial h over particle spacing",
                       lambda x: 0.8 <= x <= 3.0, "a number in [0.8, 3]"),
-    "sph.variable_h": P("bool", True, "evolve h by dh/dt = (h/3)∇·v (SPEC §2.3)"),
+    "sph.variable_h": P("bool", True, "evolve h by dh/dt = (h/3)∇·v (design §2.3)"),
     "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
                      choices=("continuity", "summation")),
     "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",
@@ -139,7 +139,7 @@ PARAMETERS: dict[str, Parameter] = {
                           _nonnegative, "a number >= 0"),
     "fem.uniaxial_strain": P("bool", False, "hold v_r = 0 everywhere (a verification mode: 1D strain)"),
     "fem.mode": P("choice", "lagrangian",
-                  "lagrangian (stops at the first invalid element) or ale (rezone and remap, SPEC §5)",
+                  "lagrangian (stops at the first invalid element) or ale (rezone and remap, design §5)",
                   choices=("lagrangian", "ale")),
     "fem.validity": P("choice", "corners",
                       "when an element is invalid: a non-positive corner Jacobian, or a non-positive "
@@ -237,11 +237,11 @@ class Case:
                               v["material.eos.a"], v["material.pressure_cutoff"])
 
     def shock_speed(self) -> float:
-        """Us = C + S1·u of the impact (SPEC §7)."""
+        """Us = C + S1·u of the impact (design §7)."""
         return self.values["material.eos.C"] + self.values["material.eos.S1"] * self.velocity
 
     def water_hammer_pressure(self) -> float:
-        """ρ0·Us·u, the bottom-centre pressure until the edge release arrives (SPEC §7)."""
+        """ρ0·Us·u, the bottom-centre pressure until the edge release arrives (design §7)."""
         return self.rho0 * self.shock_speed() * self.velocity
 
     def section(self, solver: str) -> dict:
@@ -250,7 +250,7 @@ class Case:
                 if not (k.startswith("sph.") or k.startswith("fem.")) or k.startswith(solver + ".")}
 
     def hash(self, solver: str) -> str:
-        """Hash of the resolved case and the solver's settings (SPEC §3 `case_hash`), without
+        """Hash of the resolved case and the solver's settings (design §3 `case_hash`), without
         the end time and the snapshot times (the record keeps them as its own fields): they
         say how far a run goes and what it saves, not what it solves, so a record extended to
         a later end (`--resume --t-end LATER`) is still a record of its case."""
@@ -566,7 +566,7 @@ def available_memory() -> int:
 
 
 def check_memory(case: Case, solver: str, available: int | None = None):
-    """CaseError naming the resolution key when the run would not fit in memory (SPEC §10)."""
+    """CaseError naming the resolution key when the run would not fit in memory (design §10)."""
     available = available_memory() if available is None else available
     size = estimated_size(case, solver)
     if solver == "sph":

@@ -1,4 +1,4 @@
-"""The `run` command both solvers share (SPEC §8):
+"""The `run` command both solvers share (design §8):
 `python -m SOLVER run CASE.toml --out DIR [--t-end US] [--<factor> K] [--set KEY=VALUE ...]`,
 also reached as `jetbench run SOLVER CASE ...`.
 

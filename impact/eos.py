@@ -1,4 +1,4 @@
-"""Mie–Grüneisen equation of state, LS-DYNA *EOS_GRUNEISEN form (SPEC §1, §2 item 4).
+"""Mie–Grüneisen equation of state, LS-DYNA *EOS_GRUNEISEN form (design §1, §2 item 4).
 
 E is internal energy per unit *initial* volume, E = ρ0·e (e per unit mass).
 Compression (μ = ρ/ρ0 − 1 > 0), paper eq. (14) with the squared denominator:
@@ -53,7 +53,7 @@ def gruneisen_linear_form(rho, par):
 
 @njit(cache=True)
 def gruneisen_pressure(rho, E, par):
-    """Pressure p(ρ, E) [Mbar], E per unit initial volume (eq. 14/15, SPEC §2.4).
+    """Pressure p(ρ, E) [Mbar], E per unit initial volume (eq. 14/15, design §2.4).
 
     The optional tensile cutoff (material.pressure_cutoff) bounds p from below.
     """

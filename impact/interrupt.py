@@ -1,4 +1,4 @@
-"""How a time loop ends early (SPEC §10), the same for both solvers.
+"""How a time loop ends early (design §10), the same for both solvers.
 
 SIGINT and SIGTERM are a stop request that the loop polls once a step: a signal never lands
 in the middle of a step; the loop sees it at the top of the next one, where its state is
@@ -61,7 +61,7 @@ class BlowUp(RuntimeError):
 
 
 def check_energy_drift(total: float, initial: float, limit: float, key: str, t: float, culprit):
-    """BlowUp when |total − initial| > limit·initial (SPEC §10); `culprit()` names, only then,
+    """BlowUp when |total − initial| > limit·initial (design §10); `culprit()` names, only then,
     the particle or element to look at."""
     drift = (total - initial) / initial
     if not abs(drift) <= limit:

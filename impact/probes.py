@@ -1,4 +1,4 @@
-"""Probe measurements shared by every solver check (SPEC §7 definitions, written once).
+"""Probe measurements shared by every solver check (design §7 definitions, written once).
 
 - plateau: the mean of the bottom-centre probe's pressure over t ∈ [0.2, 0.65]·R/C, before
   the edge release arrives;
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-PLATEAU_WINDOW = (0.2, 0.65)   # in units of R/C (SPEC §7)
+PLATEAU_WINDOW = (0.2, 0.65)   # in units of R/C (design §7)
 
 
 def plateau_window(radius: float, sound_speed: float) -> tuple[float, float]:
@@ -20,7 +20,7 @@ def plateau_window(radius: float, sound_speed: float) -> tuple[float, float]:
 
 
 def plateau_pressure(t, p, radius: float, sound_speed: float) -> float:
-    """Mean pressure of the bottom-centre probe over the plateau window (SPEC §7)."""
+    """Mean pressure of the bottom-centre probe over the plateau window (design §7)."""
     t, p = np.asarray(t), np.asarray(p)
     t0, t1 = plateau_window(radius, sound_speed)
     inside = (t >= t0) & (t <= t1)
@@ -31,7 +31,7 @@ def plateau_pressure(t, p, radius: float, sound_speed: float) -> float:
 
 
 def arrival_time(t, p, z: float, shock_speed: float) -> float:
-    """First time p reaches half its maximum over [0, 2z/Us] (SPEC §7)."""
+    """First time p reaches half its maximum over [0, 2z/Us] (design §7)."""
     t, p = np.asarray(t), np.asarray(p)
     window = t <= 2.0 * z / shock_speed
     if window.sum() < 2:
@@ -51,7 +51,7 @@ LAG_SAMPLES = 2000
 
 def arrival_lag(t_ref, p_ref, t, p, z: float, shock_speed: float) -> tuple[float, float]:
     """Lag τ (µs) of best normalised cross-correlation of p(t + τ) with p_ref(t), and that
-    correlation: the amplitude-independent SPH arrival of SPEC §7.
+    correlation: the amplitude-independent SPH arrival of design §7.
 
     Over the window t ∈ [0, W], W = 2z/Us, both histories are resampled (linear
     interpolation) on a uniform grid of LAG_SAMPLES + 1 points; τ is searched over

@@ -1,4 +1,4 @@
-"""Run records, the contract between the solvers and the comparisons (SPEC §3).
+"""Run records, the contract between the solvers and the comparisons (design §3).
 
 A run writes one directory atomically: everything goes into a hidden sibling
 `.<name>.jetbench-partial-<pid>` and is renamed to `<name>` only when `summary.json` is
@@ -529,7 +529,7 @@ def _save_checkpoint(path: Path, state: dict):
 
 
 class FinalCheckpoint:
-    """The checkpoint a complete record keeps, so that it can be extended (SPEC §3): the
+    """The checkpoint a complete record keeps, so that it can be extended (design §3): the
     state at the top of the first step the end time shapes (`OutputTimes.shaped_by_end`).
 
     Which step that is becomes known only inside the step, once its Δt is, and by then the

@@ -1,4 +1,4 @@
-"""The times a run must land on exactly: its snapshots and its end (SPEC §3).
+"""The times a run must land on exactly: its snapshots and its end (design §3).
 
 Both solvers shorten their stable Δt to hit these instants, so snapshots and the last
 history row sit at the requested times and two runs of a case share them.
@@ -23,7 +23,7 @@ class OutputTimes:
         self.targets = sorted(set(self.pending) | {t_end})
         # Whether the last `step` was shaped by the end time (shortened, halved or snapped to
         # it): from that step on, a run to a later end takes other steps. A record keeps the
-        # state at the top of the first such step, so it can be extended (SPEC §3).
+        # state at the top of the first such step, so it can be extended (design §3).
         self.shaped_by_end = False
 
     def pending_after(self, snapshots, taken):

@@ -1,4 +1,4 @@
-"""Units: case values with units (strings) to the internal cm-g-µs system (SPEC §1).
+"""Units: case values with units (strings) to the internal cm-g-µs system (design §1).
 
 Internal units: length cm, mass g, time µs. Derived: velocity cm/µs (100 m/s = 0.01),
 pressure Mbar (= 1e12 dyn/cm² = 100 GPa), energy 1e5 J, viscosity g/(cm·µs)

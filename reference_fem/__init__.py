@@ -1,1 +1,1 @@
-"""The axisymmetric Lagrangian FEM reference of SPEC §5 (scikit-fem mesh and mass, Numba loop)."""
+"""The axisymmetric Lagrangian FEM reference of design §5 (scikit-fem mesh and mass, Numba loop)."""

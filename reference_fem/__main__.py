@@ -18,7 +18,7 @@ def _figure_of_merit(case, s):
             f"energy error {100 * s['energy_relative_error']:+.3f} % (hourglass {s['hourglass_energy']:.3g})")
 
 
-# Reaching the first inverted element is this reference's normal end (SPEC §5).
+# Reaching the first inverted element is this reference's normal end (design §5).
 COMMAND = RunCommand(solver="fem", description="Axisymmetric FEM run of an impact case (Lagrangian or ALE)",
                      factor="refine", factor_key="fem.refine", factor_help="refinement factor instead of fem.refine",
                      load_runner=_runner, figure_of_merit=_figure_of_merit,

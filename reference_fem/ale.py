@@ -1,4 +1,4 @@
-"""ALE mode of the FEM reference (SPEC §5): rezone the r–z mesh, then remap conservatively.
+"""ALE mode of the FEM reference (design §5): rezone the r–z mesh, then remap conservatively.
 
 The mesh is the scikit-fem tensor mesh of `mesh.build_mesh`, so it stays logically
 rectangular: node (i, j) is i·(nz+1) + j and element (i, j) is i·nz + j, i along r, j along z.
@@ -216,7 +216,7 @@ def smooth_mesh(x, nr, nz, sweeps, wall_tol=0.0, floor=0.0, surface_weight=0.0, 
     the smoothing never inverts or spoils an element (the ones on the free surface, whose
     outer nodes do not move, included). With `surface_weight` > 0 the free-surface nodes of
     the outer side (i = nr) and the top (j = nz) first move that far towards equal arc-length
-    spacing along their own polylines (SPEC §5: the shape is unchanged), the outer side's
+    spacing along their own polylines (design §5: the shape is unchanged), the outer side's
     spacing blended towards equal height by `height_weight` (`_redistribute_surface`).
 
     With erosion (run.py), the nodes of eroded elements are `fixed`, so no face of an eroded

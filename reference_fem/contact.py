@@ -1,4 +1,4 @@
-"""Boundary conditions (SPEC §5): v_r = 0 on the axis; the wall z = 0 as a unilateral,
+"""Boundary conditions (design §5): v_r = 0 on the axis; the wall z = 0 as a unilateral,
 frictionless contact — a node that would cross it is stopped on it, and may lift off later.
 With `impact.wall = "bilateral"` a node that has reached the wall stays on it (the wall
 holds liquid in tension too), and slides along it freely.

@@ -1,4 +1,4 @@
-"""Nodal forces (SPEC §5): mean-dilatation pressure with bulk viscosity, the physical
+"""Nodal forces (design §5): mean-dilatation pressure with bulk viscosity, the physical
 viscosity's deviatoric stress, and Flanagan–Belytschko viscous hourglass control.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The FEM's per-step arithmetic outside the element operators, compiled (SPEC §5): the
+"""The FEM's per-step arithmetic outside the element operators, compiled (design §5): the
 stable time step, the constrained acceleration, the energy update and the energy sums.
 
 Each is one pass over nodes or elements, so a step makes no large temporaries; the
@@ -18,7 +18,7 @@ from impact.eos import gruneisen_linear_form, P_CUT
 @njit(cache=True, inline="always")
 def _transit_time(length, c, vol_rate, q1, q2):
     """l/(Q + √(Q² + c²)), Q = Q2·c + Q1²·l·|min(ε̇v, 0)|: one element's transit time with
-    bulk viscosity (SPEC §5); inf when it carries no signal."""
+    bulk viscosity (design §5); inf when it carries no signal."""
     signal = q2 * c + q1 * q1 * length * abs(min(vol_rate, 0.0))
     speed = signal + math.sqrt(signal * signal + c * c)
     return length / speed if speed > 0.0 else math.inf
@@ -116,7 +116,7 @@ def viscous_work(rates, volume, viscosity, dt):
 @njit(cache=True, parallel=True)
 def energy_update(E, V0, volume_old, volume_new, p_old, q, rho_new, viscous_work, par):
     """E^{n+1} (per initial volume) from dU = −(½(p^n + p^{n+1}) + q) dV + W_visc, U = E·V0;
-    p^{n+1} = A(ρ) + B(ρ)E^{n+1} makes the trapezoid rule explicit (SPEC §5)."""
+    p^{n+1} = A(ρ) + B(ρ)E^{n+1} makes the trapezoid rule explicit (design §5)."""
     out = np.empty_like(E)
     for e in prange(E.shape[0]):
         dV = volume_new[e] - volume_old[e]

@@ -1,4 +1,4 @@
-"""The r–z mesh of the cylinder and its lumped mass, from scikit-fem (SPEC §5).
+"""The r–z mesh of the cylinder and its lumped mass, from scikit-fem (design §5).
 
 Q1 quadrilaterals (`MeshQuad.init_tensor`, `ElementQuad1`); the lumped mass is the row sum
 of the consistent mass ∫ρ0 N_a N_b 2πr dA, assembled by scikit-fem on the initial mesh

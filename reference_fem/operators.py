@@ -1,4 +1,4 @@
-"""Element geometry and kinematics on the current configuration (SPEC §5), Numba.
+"""Element geometry and kinematics on the current configuration (design §5), Numba.
 
 For a Q1 quadrilateral with straight edges (nodes a = 0..3 counter-clockwise in r–z):
 - volume by Pappus, V = 2π∫r dA = (π/3) Σ_i (r_i + r_{i+1})(r_i z_{i+1} − r_{i+1} z_i), and
@@ -95,7 +95,7 @@ def element_geometry(x, conn):
 
 @njit(cache=True, parallel=True)
 def strain_rates(v, conn, b, r_c):
-    """Centroid rates of deformation (E, 4): ε̇rr, ε̇zz, ε̇rz, ε̇θθ = v_r/r (SPEC §5).
+    """Centroid rates of deformation (E, 4): ε̇rr, ε̇zz, ε̇rz, ε̇θθ = v_r/r (design §5).
     With uniform-gradient b they are exact for any linear velocity field."""
     n_el = conn.shape[0]
     out = np.empty((n_el, 4))

@@ -1,4 +1,4 @@
-"""Remesh for the FEM's ALE mode (SPEC §5): a new logical grid over the same body, the state
+"""Remesh for the FEM's ALE mode (design §5): a new logical grid over the same body, the state
 carried over by an overlap remap.
 
 Why: the rezone of `ale.py` keeps the grid's nr × nz. As the column turns into the sheet,

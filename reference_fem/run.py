@@ -1,4 +1,4 @@
-"""The FEM run: case → r–z mesh → explicit central-difference loop → run record (SPEC §5).
+"""The FEM run: case → r–z mesh → explicit central-difference loop → run record (design §5).
 
 One step, from t^n (x^n, v^{n−1/2}, E^n per element):
   1. geometry at x^n (volume, ∂V/∂x, b, corner Jacobians: stop if one is ≤ 0);
@@ -71,7 +71,7 @@ class ProbePoint:
         self.element, self.nodes, self.weights = element, conn[element], np.asarray(weights, dtype=float)
 
     def follow(self, x_old, x_new, conn, nr, nz):
-        """A tracer (SPEC §5 ALE): the material point where the mesh carried it, found again
+        """A tracer (design §5 ALE): the material point where the mesh carried it, found again
         in the rezoned mesh."""
         element, weights = locate(x_new, conn, self.position(x_old), self.element, nr, nz)
         if element >= 0:
@@ -333,7 +333,7 @@ def _resumed_state(case, mesh, st) -> State:
 
 
 def rezone_if_due(s: State, case: Case, cfg: Settings):
-    """ALE (SPEC §5): erode what folded since the last step, then rezone and remap when the
+    """ALE (design §5): erode what folded since the last step, then rezone and remap when the
     mesh degrades (the stable Δt fell below fem.ale_dt_ratio of its reference, or a corner's
     scaled Jacobian below fem.ale_min_quality), or remesh (reference_fem/remesh.py)."""
     volume, min_jac = s.geometry[0], s.geometry[6]
@@ -681,7 +681,7 @@ class BodyTable:
 
 def _body(x, alive, nr, nz, conn, m_el, table: BodyTable):
     """(largest r, largest z, detached mass fraction) of the body still connected to the
-    axis (SPEC §5 shape measures): the live elements face-connected to an axis element.
+    axis (design §5 shape measures): the live elements face-connected to an axis element.
     Eroded elements count as detached; their mass stays on their nodes."""
     if alive.all():
         return float(x[:, 0].max()), float(x[:, 1].max()), 0.0

@@ -1,1 +1,1 @@
-"""The SPH particle method of SPEC §4 (3D, Numba)."""
+"""The SPH particle method of design §4 (3D, Numba)."""

@@ -1,4 +1,4 @@
-"""Central-difference time stepping with a CFL time step (paper eq. 8, SPEC §4).
+"""Central-difference time stepping with a CFL time step (paper eq. 8, design §4).
 
     v^{n+1/2} = v^{n−1/2} + ½(Δt^{n+1/2} + Δt^{n−1/2}) a^n
     x^{n+1}   = x^n + Δt^{n+1/2} v^{n+1/2}
@@ -37,7 +37,7 @@ def energy_update(e, rho_old, rho_new, p_old, rho_dot, heating, dt, par):
 
     The Grüneisen EOS is linear in E = ρ0·e (p = A(ρ) + B(ρ)E), so the implicit average
     has a closed form, particle by particle; this keeps the energy balance second order in
-    Δt (the same device as the FEM's energy update, SPEC §5). `rho_dot` is the ρ̇ the
+    Δt (the same device as the FEM's energy update, design §5). `rho_dot` is the ρ̇ the
     density advances with, so pressure work and compression match exactly.
     """
     rho0 = par[RHO0]

@@ -1,4 +1,4 @@
-"""Smoothing kernels, normalised in 3D, support radius 2h (SPEC §2 item 1, §4).
+"""Smoothing kernels, normalised in 3D, support radius 2h (design §2 item 1, §4).
 
 Each kernel is a Numba scalar function of (q = r/h, h); a solver selects one by its id so
 the rate kernels take a plain integer rather than a function object.
@@ -33,7 +33,7 @@ def kernel_value_inv(q, hinv, kernel_id):
 
 @njit(cache=True, inline="always")
 def kernel_dwdr_inv(q, hinv, kernel_id):
-    """dW/dr at q with hinv = 1/h. Quadratic: 5/(4πh⁴)(3q/8 − 3/4), SPEC §2.1."""
+    """dW/dr at q with hinv = 1/h. Quadratic: 5/(4πh⁴)(3q/8 − 3/4), design §2.1."""
     h2 = hinv * hinv
     h4 = h2 * h2
     if kernel_id == 0:
@@ -52,7 +52,7 @@ def kernel_dwdr_inv(q, hinv, kernel_id):
 
 @njit(cache=True)
 def kernel_value(q, h, kernel_id):
-    """W(q, h) (Johnson's quadratic normalised in 3D, SPEC §2.1; cubic spline; Wendland C2)."""
+    """W(q, h) (Johnson's quadratic normalised in 3D, design §2.1; cubic spline; Wendland C2)."""
     return kernel_value_inv(q, 1.0 / h, kernel_id)
 
 

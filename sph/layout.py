@@ -1,4 +1,4 @@
-"""Initial particles: positions, Voronoi masses, ring membership (SPEC §1, §4; paper §3).
+"""Initial particles: positions, Voronoi masses, ring membership (design §1, §4; paper §3).
 
 Every layout stacks identical cross-sections in layers of height ΔH. A particle's mass is
 m = ΔS·ΔH·ρ0 with ΔS the area of its Voronoi cell in the cross-section, closed by the
@@ -15,7 +15,7 @@ from scipy.spatial import Voronoi
 
 from impact.case import Case, CaseError
 
-# The paper's particle model (SPEC §1): for R = 0.24 cm, H = 0.75 cm only.
+# The paper's particle model (design §1): for R = 0.24 cm, H = 0.75 cm only.
 PAPER_MODEL = {
     "radius": 0.24, "height": 0.75, "layers": 16,
     "ring_radii": (0.0, 0.05, 0.095, 0.14, 0.185, 0.23),
@@ -156,7 +156,7 @@ def _stack(xy, ring_in_section, areas, n_layers, height, rho0, description):
 
 
 def build_layout(case: Case) -> Layout:
-    """The particles of `case` at its resolution (SPEC §4)."""
+    """The particles of `case` at its resolution (design §4)."""
     R, H, rho0 = case.radius, case.height, case.rho0
     k = case["sph.resolution"]
     kind = case["sph.layout"]

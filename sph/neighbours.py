@@ -1,4 +1,4 @@
-"""Neighbour search: a cell list, then a CSR half neighbour list (SPEC §4).
+"""Neighbour search: a cell list, then a CSR half neighbour list (design §4).
 
 Cells are cubes of side 2·h_max (plus the Verlet skin), so every partner of a particle within
 its support lies in the 27 cells around it: O(N). The list holds each pair once, under its

@@ -1,4 +1,4 @@
-"""The SPH rate equations (SPEC §2, §4) as Numba kernels: the momentum rate, and the
+"""The SPH rate equations (design §2, §4) as Numba kernels: the momentum rate, and the
 continuity and heating rates in one pass (they share every pair quantity).
 
 Each pair is evaluated once, from a half neighbour list (`neighbours.neighbour_list`: the
@@ -30,7 +30,7 @@ def default_chunks() -> int:
 
 @njit(cache=True, inline="always")
 def artificial_viscosity(vdotx, hbar, inv_denominator, cbar, rhobar, alpha, beta):
-    """Monaghan's Π_IJ (SPEC §4): (−α c̄ μ + β μ²)/ρ̄ for approaching pairs, else 0, with
+    """Monaghan's Π_IJ (design §4): (−α c̄ μ + β μ²)/ρ̄ for approaching pairs, else 0, with
     μ = h̄ v_IJ·x_IJ/(r² + η²h̄²); `inv_denominator` is 1/(r² + η²h̄²), shared with the
     physical viscosity. Returns (Π, μ); μ also enters the CFL time step.
     """
@@ -111,7 +111,7 @@ def longest_row(start):
 @njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
                   n_chunks, wall_pulls):
-    """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (SPEC §2.2).
+    """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (design §2.2).
 
     The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
     In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes), unless
@@ -222,7 +222,7 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
 
     continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, returned with ρ̇_wall, its
     part from wall ghosts, which the wall's unilateral rule needs apart;
-    heating (SPEC §4): q_I = ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ − ½ Σ_J K_IJ |v_IJ|², K_IJ the
+    heating (design §4): q_I = ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ − ½ Σ_J K_IJ |v_IJ|², K_IJ the
     (negative) Morris coefficient of the momentum equation, so each dissipative force's work
     reappears as heat.
 
@@ -315,7 +315,7 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
 
 @njit(cache=True, parallel=True)
 def smoothing_length_rate(h, rho, rho_dot):
-    """ḣ = (h/3)∇·v = −h ρ̇/(3ρ) (SPEC §2.3), so h ∝ ρ^(−1/3)."""
+    """ḣ = (h/3)∇·v = −h ρ̇/(3ρ) (design §2.3), so h ∝ ρ^(−1/3)."""
     n = rho_dot.shape[0]
     out = np.empty(n)
     for i in prange(n):

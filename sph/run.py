@@ -1,4 +1,4 @@
-"""The SPH run: case → particles → time loop → run record (SPEC §3, §4).
+"""The SPH run: case → particles → time loop → run record (design §3, §4).
 
 One step, from t^n (x^n, v^{n−1/2}, ρ^n, e^n, h^n):
   1. EOS: p^n, c^n from ρ^n, e^n (impact.eos);
@@ -236,7 +236,7 @@ class State:
     n_chunks: int = 1
     kinetic: float = math.nan
     internal: float = math.nan
-    contact_energy: float = 0.0   # kinetic energy the wall removes when it stops a particle (SPEC §4)
+    contact_energy: float = 0.0   # kinetic energy the wall removes when it stops a particle (design §4)
     wall_stop_force: float = 0.0  # Σ m Δv_z/Δt of the last step's stops, part of wall.force
     body: tuple | None = None     # (radius, height, detached mass) of the body connected to the axis
 
@@ -386,7 +386,7 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     rho_dot, rho_dot_wall, heating, curl = continuity_and_heating_rates(
         xg, vg, mg, rhog, cg, hg, n, s.start, s.index, cfg.kernel_id, alpha_g, beta_g, cfg.eta2, cfg.viscosity,
         s.n_chunks, cfg.limiter)
-    # The wall only pushes (SPEC §4): a particle in tension is not held by it, so its images
+    # The wall only pushes (design §4): a particle in tension is not held by it, so its images
     # change neither its density nor (energy_update) its energy.
     if not cfg.wall_pulls:
         rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
@@ -552,7 +552,7 @@ def _root(parent, i):
 
 @njit(cache=True)
 def connected_body(x, h, m, start, index, support):
-    """The body still connected to the axis (SPEC §5 shape measures that spray does not
+    """The body still connected to the axis (design §5 shape measures that spray does not
     decide): particles joined when they are within each other's kernel support (r < support·h̄),
     the component holding the particles near the axis (r < h). Returns (its largest r, its
     largest z, the mass fraction outside it)."""

@@ -1,4 +1,4 @@
-"""`python -m sph.simd`: what the compiler made of the two pair loops (SPEC §9, `make bench`).
+"""`python -m sph.simd`: what the compiler made of the two pair loops (design §9, `make bench`).
 
 It compiles `rates.momentum_rate` and `rates.continuity_and_heating_rates` on a small list
 and counts, in the machine code Numba generated, the packed double-precision instructions

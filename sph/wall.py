@@ -1,4 +1,4 @@
-"""The rigid frictionless wall z = 0 as mirror (ghost) particles (SPEC §4).
+"""The rigid frictionless wall z = 0 as mirror (ghost) particles (design §4).
 
 Each real particle closer to the wall than 2·h_max gets an image reflected through z = 0
 with v_z negated and the same mass, density, energy, h and pressure. For a flat frictionless
@@ -86,7 +86,7 @@ def mirrored_velocity(source, velocity, out):
 
 @njit(cache=True, parallel=True)
 def unilateral_wall_rate(rate, rate_from_wall, pressure):
-    """The wall only pushes (SPEC §4): for a particle in tension (p < 0) the wall images'
+    """The wall only pushes (design §4): for a particle in tension (p < 0) the wall images'
     part of a rate is taken out, so the wall neither holds it nor changes its density."""
     out = np.empty_like(rate)
     for i in prange(rate.shape[0]):
@@ -96,7 +96,7 @@ def unilateral_wall_rate(rate, rate_from_wall, pressure):
 
 @njit(cache=True)
 def stop_at_wall(x, v_half, m, dt):
-    """Nothing crosses the wall z = 0 (SPEC §4): a particle whose z would go below 0 in this
+    """Nothing crosses the wall z = 0 (design §4): a particle whose z would go below 0 in this
     step gets v_z = −z/Δt, so it lands on the wall, and may lift off later. Changes v^{n+1/2}
     in place; returns (kinetic energy removed, Σ m Δv_z): the energy is LS-DYNA's
     sliding-interface energy, ½m(v_z² − v_z'²), the same accounting as the FEM's node stops;

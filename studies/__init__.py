@@ -1,4 +1,4 @@
-"""Studies (SPEC §8 `python -m studies run`): a declared set of runs of both solvers on Dask
+"""Studies (design §8 `python -m studies run`): a declared set of runs of both solvers on Dask
 distributed, cached by case hash and code version, summarised in one table (study.csv),
 figures and the report's "mesh versus particle" section.
 

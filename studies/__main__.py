@@ -1,4 +1,4 @@
-"""`python -m studies run STUDY --out DIR [--scheduler ADDRESS] [--workers N]` (SPEC §8), also
+"""`python -m studies run STUDY --out DIR [--scheduler ADDRESS] [--workers N]` (design §8), also
 `jetbench study STUDY ...`; STUDY is a study file or a bundled study's name (paper).
 
 Without --scheduler a LocalCluster of worker processes, one per core (or --workers), runs

@@ -1,4 +1,4 @@
-"""Run a study on Dask distributed (SPEC §8): plan what is stale, submit one task per run,
+"""Run a study on Dask distributed (design §8): plan what is stale, submit one task per run,
 write each record under OUT/runs/<solver>/<run id>/ as it comes back, then the table.
 
 Caching: a record with the same case hash and the same code (the fingerprint of its

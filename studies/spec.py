@@ -15,7 +15,7 @@
 
 Each solver gets the full factorial of the factors that apply to it: `sph.*` keys to the
 SPH, `fem.*` keys to the FEM, all others (the physical model) to both. A one-at-a-time row
-changes only its own keys from the base case (the sensitivity design of SPEC §6) and runs
+changes only its own keys from the base case (the sensitivity design of design §6) and runs
 for each solver every one of its keys applies to: a row of `sph.*` keys for the SPH alone,
 a row of model keys for both (so each has a FEM run of its own model).
 """

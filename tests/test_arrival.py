@@ -1,4 +1,4 @@
-"""The amplitude-independent SPH arrival (SPEC §7): impact.probes.arrival_lag and the
+"""The amplitude-independent SPH arrival (design §7): impact.probes.arrival_lag and the
 sph.arrival checks built on it, on synthetic histories with a known lag."""
 from pathlib import Path
 
@@ -9,7 +9,7 @@ import pytest
 from comparisons.checks import Run, evaluate, load_tolerances
 from impact.probes import arrival_lag
 
-# The paper's layer 8 (z0 of p2_L8) and Us = C + S1·u of the paper case (SPEC §7 table).
+# The paper's layer 8 (z0 of p2_L8) and Us = C + S1·u of the paper case (design §7 table).
 Z = 0.3515625
 US = 0.55199
 TRAVEL = Z / US                      # z/Us ≈ 0.637 µs

@@ -1,4 +1,4 @@
-"""Case loading: units and the errors of SPEC §10 (key, value, what is allowed; exit 2)."""
+"""Case loading: units and the errors of design §10 (key, value, what is allowed; exit 2)."""
 import subprocess
 import sys
 import tomllib
@@ -16,12 +16,12 @@ def paper_dict():
 
 def test_paper_case_in_internal_units(paper_case):
     c = paper_case
-    # SPEC §1 conversions: 100 m/s = 0.01 cm/µs, 1.18 mPa·s = 1.18e-8 g/(cm·µs).
+    # design §1 conversions: 100 m/s = 0.01 cm/µs, 1.18 mPa·s = 1.18e-8 g/(cm·µs).
     assert c.velocity == pytest.approx(0.01, rel=1e-12)
     assert c["material.viscosity"] == pytest.approx(1.18e-8, rel=1e-12)
     assert c.radius == pytest.approx(0.24) and c.height == pytest.approx(0.75)
     assert c["sph.snapshots"] == (0.0, 9.0, 30.0, 50.0, 85.0)
-    # SPEC §7 anchors, computed from the case: Us = 0.55199 cm/µs, ρ0·Us·u = 0.013800 Mbar.
+    # design §7 anchors, computed from the case: Us = 0.55199 cm/µs, ρ0·Us·u = 0.013800 Mbar.
     assert c.shock_speed() == pytest.approx(0.55199, abs=5e-6)
     assert c.water_hammer_pressure() == pytest.approx(0.013800, abs=5e-7)
 

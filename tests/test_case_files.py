@@ -1,4 +1,4 @@
-"""Every way a case file can be wrong is a case error (SPEC §10): exit 2, one line naming the
+"""Every way a case file can be wrong is a case error (design §10): exit 2, one line naming the
 file, no traceback and no record. The fixed examples are the inputs a new user tries first;
 the property test mutates cases/paper.toml at random, as a fuzzer would."""
 from __future__ import annotations

@@ -108,7 +108,7 @@ def test_model_difference_names_the_key_and_both_values():
 
 
 def test_records_of_different_physical_models_are_refused(paper_run_res1, fem_paper_run, tmp_path, capsys):
-    """SPEC §6: records of different physical models are never compared (exit 2)."""
+    """design §6: records of different physical models are never compared (exit 2)."""
     sph, fem = paper_run_res1[1], fem_paper_run[1]
 
     def denser(summary):

@@ -1,4 +1,4 @@
-"""Mie–Grüneisen EOS (SPEC §1, §2 correction 4)."""
+"""Mie–Grüneisen EOS (design §1, §2 correction 4)."""
 import pytest
 
 from impact.eos import eos_parameters, gruneisen_pressure, gruneisen_sound_speed, hugoniot_state
@@ -17,7 +17,7 @@ def test_pressure_lies_on_the_hugoniot(u_ms):
 
 
 def test_unsquared_denominator_is_low():
-    # SPEC §2.4: the paper's unsquared form is ~0.6 % low at 100 m/s.
+    # design §2.4: the paper's unsquared form is ~0.6 % low at 100 m/s.
     u = 0.01
     Us, rho, E, p_h = hugoniot_state(RHO0, C, S1, u)
     mu = rho / RHO0 - 1

@@ -1,4 +1,4 @@
-"""The axisymmetric FEM reference (SPEC §5) against exact facts and the SPEC §7 anchors."""
+"""The axisymmetric FEM reference (design §5) against exact facts and the design §7 anchors."""
 import math
 
 import numpy as np
@@ -82,7 +82,7 @@ def test_time_step_length_is_area_over_the_longest_side(paper_case):
 
 
 def test_body_measures_follow_erosion_as_it_happens():
-    """shape.radius_body / detached_mass (SPEC §5): the live elements face-connected to the
+    """shape.radius_body / detached_mass (design §5): the live elements face-connected to the
     axis. The connected set is labelled again only when `alive` changes (it changes in place,
     as erosion does): a stale set would keep the first answer below."""
     from reference_fem.run import BodyTable, _body
@@ -103,7 +103,7 @@ def test_body_measures_follow_erosion_as_it_happens():
 
 
 def test_uniaxial_strain_shock_matches_rankine_hugoniot(tmp_path, paper_case):
-    """v_r held at 0: a 1D shock. Its pressure is ρ0·Us·u and its speed Us (SPEC §7)."""
+    """v_r held at 0: a 1D shock. Its pressure is ρ0·Us·u and its speed Us (design §7)."""
     case = load_case(PAPER, {"fem.t_end": 1.4, "fem.uniaxial_strain": True})
     run(case, tmp_path / "run", quiet=True)
     h = read_history(tmp_path / "run")
@@ -140,7 +140,7 @@ def test_paper_case_plateau_and_arrivals(fem_paper_run):
     case, out = fem_paper_run
     s, h = read_summary(out), read_history(out)
     plateau = plateau_pressure(h["t"], h["p1.p"], case.radius, case["material.eos.C"])
-    # SPEC §7: the FEM resolves the front (0.01 cm ≈ 0.02 µs of travel): within 5 %.
+    # design §7: the FEM resolves the front (0.01 cm ≈ 0.02 µs of travel): within 5 %.
     assert plateau == pytest.approx(case.water_hammer_pressure(), rel=0.05)
     for probe in ("p2_L8", "p2_L12"):
         z = s["probes"][probe]["z0"]
@@ -173,7 +173,7 @@ def test_oversized_time_step_is_caught(tmp_path):
 
 @pytest.mark.parametrize("validity", ["corners", "centroid"])
 def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
-    """SPEC §5 fem.validity: a dart-shaped element (one reflex corner, negative Jacobian
+    """design §5 fem.validity: a dart-shaped element (one reflex corner, negative Jacobian
     there, positive one-point volume) is invalid by its corners and valid by its centroid,
     as in LS-DYNA's default one-point solid; the record says which rule was used."""
     from reference_fem.operators import element_geometry
@@ -196,7 +196,7 @@ def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
 
 def test_ale_carries_the_paper_mesh_past_its_lagrangian_inversion(tmp_path):
     """fem.mode = ale on the paper mesh: where the Lagrangian mesh inverts (19.3 µs with
-    cavitation) the rezoned one goes on; the remap conserves mass (1e-12, SPEC §5: fluxes
+    cavitation) the rezoned one goes on; the remap conserves mass (1e-12, design §5: fluxes
     between elements only) and the balance K + I + hourglass + contact + remap stays within
     1 % (the FEM energy gate)."""
     case = load_case(PAPER, {"fem.t_end": 22.0, "fem.mode": "ale"})

@@ -1,4 +1,4 @@
-"""Kernel normalisation in 3D (SPEC §2 correction 1) and gradient consistency."""
+"""Kernel normalisation in 3D (design §2 correction 1) and gradient consistency."""
 import math
 
 import numpy as np

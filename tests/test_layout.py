@@ -1,4 +1,4 @@
-"""Initial particles: the paper's model, Voronoi masses, probes (SPEC §1, §4)."""
+"""Initial particles: the paper's model, Voronoi masses, probes (design §1, §4)."""
 import math
 
 import numpy as np
@@ -17,7 +17,7 @@ def test_paper_layout_has_1472_particles_on_the_spec_rings(paper_case):
     z = lay.position[:, 2]
     dz = 0.75 / 16
     # 16 layers centred at (k − ½)ΔH; each holds 1 + 6 + 12 + 18 + 24 + 31 = 92 particles
-    # on rings at the SPEC radii (positions are set exactly, so compare to round-off).
+    # on rings at the radii of design §1 (positions are set exactly, so compare to round-off).
     assert np.allclose(np.unique(np.round(z, 12)), (np.arange(16) + 0.5) * dz, atol=1e-12)
     radii, counts = np.unique(np.round(r[lay.layer == 0], 12), return_counts=True)
     assert np.allclose(radii, [0, 0.05, 0.095, 0.14, 0.185, 0.23], atol=1e-12)
@@ -28,8 +28,8 @@ def test_paper_layout_has_1472_particles_on_the_spec_rings(paper_case):
 def test_voronoi_masses_sum_to_the_cylinder_mass(paper_case, layout, resolution):
     case = load_case(PAPER, {"sph.layout": layout, "sph.resolution": resolution})
     lay = build_layout(case)
-    exact = 2.5 * math.pi * 0.24**2 * 0.75  # ρ0πR²H = 0.339292 g (SPEC §7)
-    # SPEC §4: relative error < 1e-4. The cells tile the disk; the boundary is a polygon
+    exact = 2.5 * math.pi * 0.24**2 * 0.75  # ρ0πR²H = 0.339292 g (design §7)
+    # design §4: relative error < 1e-4. The cells tile the disk; the boundary is a polygon
     # of 4096 sides scaled to the disk's area, so the sum is exact to round-off.
     assert lay.mass.sum() == pytest.approx(exact, rel=1e-4)
     assert (lay.mass > 0).all()
@@ -79,7 +79,7 @@ def test_paper_layout_needs_the_paper_geometry():
 @pytest.mark.parametrize("layout", ["paper", "rings", "lattice"])
 @pytest.mark.parametrize("resolution", [1, 2])
 def test_memory_estimate_bounds_the_particle_count(layout, resolution):
-    """The memory check sizes a run before any allocation (SPEC §10), from the case alone:
+    """The memory check sizes a run before any allocation (design §10), from the case alone:
     exact for the paper model at resolution 1 (1472), and otherwise never below the real
     count nor above it by more than the 25 % its planning margin allows for."""
     from impact.case import estimated_size

@@ -1,4 +1,4 @@
-"""One writer per record, and a finished run extended to a later end time (SPEC §3, §10)."""
+"""One writer per record, and a finished run extended to a later end time (design §3, §10)."""
 from __future__ import annotations
 
 import json
@@ -92,7 +92,7 @@ def test_a_complete_run_extended_to_a_later_end_equals_one_run_to_it(tmp_path, s
     assert a["status"] == b["status"] == "complete" and a["t_end"] == b["t_end"] == later_end
     assert a["resumed_from_step"] > 0 and a["steps"] == b["steps"]
     assert a["case_hash"] == b["case_hash"] == load_case(PAPER, {f"{solver}.t_end": first_end}).hash(solver)
-    # The record holds the contract's files and nothing of the run's work (SPEC §3): the
+    # The record holds the contract's files and nothing of the run's work (design §3): the
     # checkpoint an extension starts from, saved near the end, and no candidate beside it.
     for record in (extended, single):
         assert sorted(p.name for p in record.iterdir()) == ["checkpoint.npz", "history.csv", "snapshots",

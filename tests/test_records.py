@@ -1,4 +1,4 @@
-"""The run-record contract (SPEC §3): atomic directory, summary keys, readable errors."""
+"""The run-record contract (design §3): atomic directory, summary keys, readable errors."""
 import json
 
 import numpy as np

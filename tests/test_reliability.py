@@ -1,4 +1,4 @@
-"""SPEC §10: bad input, numerical blow-up, interruption and resume, killed runs.
+"""design §10: bad input, numerical blow-up, interruption and resume, killed runs.
 
 Bad input goes through the real command line (`python -m sph run`, in-process): each class
 must exit with status 2, name the key, the value and what is allowed, and leave no record.
@@ -177,7 +177,7 @@ ALE_ERODING = {"fem.mode": "ale", "fem.element_size": 0.04, "fem.ale_erosion_dt_
     ("fem", signal.SIGTERM, ALE_ERODING, 600)], ids=["sph", "fem", "fem-ale-eroding"])
 def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatch, solver, signum, overrides,
                                                             step_cut):
-    """SPEC §10: a signal ends the run "interrupted" with a checkpoint; `--resume` continues
+    """design §10: a signal ends the run "interrupted" with a checkpoint; `--resume` continues
     it, and history.csv and every snapshot equal those of a run never interrupted, byte for
     byte (same machine and threads: the state, the neighbour list and the order of every
     sum are restored, so nothing but the same arithmetic happens)."""

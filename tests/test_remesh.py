@@ -31,7 +31,7 @@ def grids():
 
 def test_remeshed_shape_makes_the_average_element_square():
     # Elements 4× longer along i than along j: doubling the i divisions and halving the j
-    # divisions makes them square, with the element count kept (SPEC §5 ALE, remesh).
+    # divisions makes them square, with the element count kept (design §5 ALE, remesh).
     x = _grid(10, 40, radius=1.0, height=1.0)     # Δr = 0.1, Δz = 0.025
     assert remeshed_shape(x, 10, 40) == (20, 20)
 

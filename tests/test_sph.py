@@ -1,4 +1,4 @@
-"""The SPH solver against conservation laws and the analytic anchors of SPEC §7."""
+"""The SPH solver against conservation laws and the analytic anchors of design §7."""
 import math
 import platform
 import subprocess
@@ -38,7 +38,7 @@ def _arrival_error(case, out, probe):
 def _conservation_checks(case, out):
     s, h = read_summary(out), read_history(out)
     assert s["status"] == "complete", s["message"]
-    # Masses never change in SPH and the Voronoi masses sum to ρ0πR²H (SPEC §4: 1e-4).
+    # Masses never change in SPH and the Voronoi masses sum to ρ0πR²H (design §4: 1e-4).
     t_snap, vtu = read_snapshots(out)[-1]
     snap = meshio.read(vtu)
     exact_mass = case.rho0 * math.pi * case.radius**2 * case.height
@@ -57,7 +57,7 @@ def _conservation_checks(case, out):
     m, v = snap.point_data["mass"], snap.point_data["velocity"]
     lateral = np.abs((m[:, None] * v[:, :2]).sum(axis=0)).max()
     assert lateral < 1e-9 * exact_mass * case.velocity
-    # SPEC §2.3: dh/dt = (h/3)∇·v keeps h ∝ ρ^(−1/3); the explicit update of h and ρ
+    # design §2.3: dh/dt = (h/3)∇·v keeps h ∝ ρ^(−1/3); the explicit update of h and ρ
     # keeps h·ρ^(1/3) to first order in Δρ/ρ per step (~1e-3), so 1 % bounds the drift.
     hr = snap.point_data["h"] * snap.point_data["density"] ** (1 / 3)
     assert np.abs(hr / (s["h0"] * case.rho0 ** (1 / 3)) - 1).max() < 0.01
@@ -71,8 +71,8 @@ def test_paper_case_conserves_mass_energy_momentum(paper_run_res1):
 
 def test_plateau_resolution_1_within_15_percent(paper_run_res1):
     case, out, _ = paper_run_res1
-    # SPEC §7: at resolution 1 the kernel support is half the radius, so the release
-    # arrives early and SPH overshoots; 15 % is the SPEC's allowance.
+    # design §7: at resolution 1 the kernel support is half the radius, so the release
+    # arrives early and SPH overshoots; 15 % is design §7's allowance for the resolution-1 plateau.
     assert abs(_plateau_error(case, out)) < 0.15
 
 
@@ -87,7 +87,7 @@ def test_plateau_converges_with_resolution(paper_run_res1, paper_run_res2):
 @pytest.mark.parametrize("probe", ["p2_L8", "p2_L12"])
 def test_shock_arrival_lag_within_kernel_support_and_converging(paper_run_res1, paper_run_res2, fem_paper_run,
                                                                  probe):
-    """SPEC §7: the SPH front's timing as the lag of best correlation with the FEM pressure
+    """design §7: the SPH front's timing as the lag of best correlation with the FEM pressure
     over [0, 2z/Us] (amplitude-free): a kernel-smoothed front lies within the support 2h0 of
     the sharp one, |τ| ≤ 2h0/Us, and the lag must shrink as the spacing halves."""
     from impact.probes import arrival_lag
@@ -188,7 +188,7 @@ def _lattice(n=12, dx=0.05, rho0=2.5):
 
 
 def test_momentum_equation_reproduces_a_pressure_gradient():
-    """SPEC §2 correction 2: with the squares, v̇ = −∇p/ρ. A cubic lattice with a linear
+    """design §2 correction 2: with the squares, v̇ = −∇p/ρ. A cubic lattice with a linear
     pressure p = p0 + g·z must accelerate interior particles at −g/ρ (the paper's eq. 7
     without squares would give −g, wrong by the factor ρ = 2.5)."""
     rho0, p0, g = 2.5, 0.01, 0.02
@@ -333,7 +333,7 @@ def test_balsara_limiter_tells_compression_from_rotation():
 
 
 def test_wall_stop_lands_particles_on_it_and_counts_the_energy():
-    """SPEC §4 wall rule: a particle that would cross z = 0 in a step gets v_z = −z/Δt and
+    """design §4 wall rule: a particle that would cross z = 0 in a step gets v_z = −z/Δt and
     lands on the wall; ½m(v_z² − v_z'²) is the contact energy and m(v_z' − v_z) the impulse
     (exact algebra, so to round-off); a particle that does not reach the wall is untouched."""
     from sph.wall import drift, stop_at_wall
@@ -365,7 +365,7 @@ def _long_run_checks(case, out):
     # energy.total is K + I + contact in every row (the record contract, to round-off) …
     parts = h["energy.kinetic"] + h["energy.internal"] + h["energy.contact"]
     assert np.allclose(h["energy.total"], parts, rtol=1e-14, atol=0)
-    # … and stays within 1 % of the initial (SPEC §4 choice of default: energy within 1 %).
+    # … and stays within 1 % of the initial (design §4 choice of default: energy within 1 %).
     e = h["energy.total"].to_numpy()
     assert np.abs(e / e[0] - 1).max() < 0.01
     return s, h
@@ -387,7 +387,7 @@ def test_paper_case_to_90us_cavitates_without_crossing_the_wall(tmp_path):
 @pytest.mark.parametrize("resolution", [1, 2])
 @pytest.mark.parametrize("switch", ["none", "morris_monaghan", "balsara", "morris_monaghan_balsara"])
 def test_every_dissipation_option_runs_the_paper_case_to_90us(tmp_path, switch, resolution):
-    """SPEC §4 first criterion of the dissipation default, for every option: no failure.
+    """design §4 first criterion of the dissipation default, for every option: no failure.
     Slow (resolution 2 to 90 µs is minutes): `make test-slow`, not CI."""
     case = load_case(PAPER, {"sph.av_switch": switch, "sph.resolution": resolution})
     run(case, tmp_path / "run", quiet=True)
@@ -423,7 +423,7 @@ def test_connected_body_leaves_out_the_spray():
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="counts x86-64 mnemonics")
 def test_pair_loops_compile_to_packed_arithmetic():
-    """The pair passes are written so that the compiler vectorises their row loop (SPEC §9):
+    """The pair passes are written so that the compiler vectorises their row loop (design §9):
     a branch or a bool store in it turns it back into one pair at a time with no error and
     no change in the results, only in speed. So check the generated code: each pass must hold
     at least sph.simd.PAIR_MULTIPLIES packed double-precision multiplies (mulpd, any SIMD

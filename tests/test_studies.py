@@ -1,4 +1,4 @@
-"""Studies on Dask distributed (studies/, SPEC §8): a declared study runs as real solver
+"""Studies on Dask distributed (studies/, design §8): a declared study runs as real solver
 processes on worker processes, is cached, survives a failing run, and runs through a
 scheduler started apart from it."""
 from __future__ import annotations
@@ -198,7 +198,7 @@ t_end = "4 us"
     ('solvers = ["sph"]\ncolour = "red"\n', "unknown key 'colour'"),
     ('solvers = ["fem"]\n[factors]\n"fem.t_end" = ["1 us"]\n', "the study's key 't_end'")])
 def test_a_bad_study_file_is_refused_before_anything_runs(tmp_path, body, words):
-    """SPEC §10 for studies: every run's case is resolved before the first is submitted, and
+    """design §10 for studies: every run's case is resolved before the first is submitted, and
     an error names the key, the value and what is allowed (exit 2, nothing written)."""
     path = _study(tmp_path, body)
     with pytest.raises(StudyError, match=words.replace("(", r"\(")):
@@ -214,7 +214,7 @@ def test_a_bad_study_file_is_refused_before_anything_runs(tmp_path, body, words)
     ('[one_at_a_time]\nh_1.5 = { "sph.h_factor" = 1.5 }\n', "quote row names"),
     ('solvers = ["fem"]\n[one_at_a_time]\nrow = { "sph.kernel" = "cubic_spline" }\n', "apply to none")])
 def test_a_bad_one_at_a_time_row_is_refused_before_anything_runs(tmp_path, body, words):
-    """SPEC §10 for the sensitivity design: a row's keys and values are checked as factors
+    """design §10 for the sensitivity design: a row's keys and values are checked as factors
     are, with the row named (exit 2)."""
     path = _study(tmp_path, body)
     with pytest.raises(StudyError, match=words):
