@@ -12,7 +12,8 @@ from pathlib import Path
 
 
 from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
-from impact.records import FINISHED_STATUSES, RecordError, check_snapshots, read_history, read_snapshots, read_summary
+from impact.contract import FINISHED_STATUSES
+from impact.records import RecordError, check_snapshots, read_history, read_snapshots, read_summary
 
 from .quantities import spacing_of
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
@@ -52,8 +53,6 @@ class Result:
         return self.kind == "gate" and self.status not in ("PASS", "NOT RUN")
 
 
-# The ends of a run that comparisons accept: its end time, or the FEM's first inverted element.
-FINISHED = FINISHED_STATUSES
 
 
 def load_run(path, expected_method=None) -> Run:
@@ -61,9 +60,9 @@ def load_run(path, expected_method=None) -> Run:
     summary = read_summary(path)
     if expected_method and summary["method"] != expected_method:
         raise RecordError(f"{path}: a {summary['method']} record where a {expected_method} record was expected")
-    if summary["status"] not in FINISHED:
+    if summary["status"] not in FINISHED_STATUSES:
         raise RecordError(f"{path}: status {summary['status']!r} ({summary['message']}); a comparison needs a "
-                          f"finished run ({' or '.join(FINISHED)}): resume it (--resume) or run it again")
+                          f"finished run ({' or '.join(FINISHED_STATUSES)}): resume it (--resume) or run it again")
     # Validated: a gate is never computed on part of a run, nor a figure drawn without a line.
     history = read_history(path, summary)
     check_snapshots(path)

@@ -29,7 +29,8 @@ import sys
 
 import numpy as np
 
-from impact.records import FINISHED_STATUSES, RecordError, read_history, read_summary
+from impact.contract import FINISHED_STATUSES
+from impact.records import RecordError, read_history, read_summary
 
 MONOTONE, OSCILLATORY, DIVERGENT, CONVERGED, TWO_LEVELS = (
     "monotone convergent", "oscillatory", "divergent", "converged", "two levels")

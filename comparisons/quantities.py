@@ -117,7 +117,8 @@ def relative(value, reference):
 
 def run_row(path, case) -> dict:
     """The quantities of one record as a table row (missing ones as None, e.g. a short run)."""
-    from impact.records import FINISHED_STATUSES, read_history, read_summary
+    from impact.contract import FINISHED_STATUSES
+    from impact.records import read_history, read_summary
     from .metrics import energy_error
 
     summary = read_summary(path)

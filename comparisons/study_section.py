@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from impact.contract import FINISHED_STATUSES
+
 from .convergence import CELL_HEADER, convergence, formal_order
 from .figures import _save
 from .markdown import cell
@@ -25,7 +27,7 @@ from .markdown import cell
 RESOLUTION_KEYS = ("sph.resolution", "sph.spacing", "fem.element_size", "fem.refine")
 METHOD = {"sph": "SPH", "fem": "FEM"}
 TOLERANCES = (0.05, 0.01)
-USABLE = ("complete", "element_inverted")
+USABLE = FINISHED_STATUSES
 
 
 def load(study_dir):

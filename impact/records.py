@@ -43,18 +43,11 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .contract import RECORD_FORMAT, STATUSES, SUMMARY_KEYS, UNDEFINED_ALLOWED, required_columns
 from .schedule import TIME_EPS
 from .units import RECORD_UNITS
 
-STATUSES = ("complete", "element_inverted", "failed", "interrupted")
-# The ends of a run that comparisons accept: its end time, or the FEM's first inverted element.
-FINISHED_STATUSES = ("complete", "element_inverted")
 CHECKPOINT = "checkpoint.npz"
-# The marker of a record this program wrote: only such a directory is ever replaced.
-RECORD_FORMAT = "jetbench-run-record/1"
-SUMMARY_KEYS = ("format", "method", "case", "case_hash", "status", "message", "t_reached", "steps",
-                "wall_s", "code_version", "units")
-PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
 # Temporaries beside a record DIR: `.DIR.jetbench-KIND-PID`; nothing else there is ours.
 TEMPORARY_KINDS = ("partial", "checkpoint", "previous")
 
@@ -693,27 +686,6 @@ def read_summary(run_dir) -> dict:
     if summary["status"] not in STATUSES:
         raise RecordError(f"{path}: status {summary['status']!r} not one of {STATUSES}")
     return summary
-
-
-# The history columns every record has (README "Run records"), besides `t` and the probes'
-# `<probe>.<q>` for q in PROBE_QUANTITIES (and, in an SPH record, `<probe>.ring.<q>`).
-HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energy.total", "wall.force",
-                   "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass")
-METHOD_COLUMNS = {"sph": (), "fem": ("energy.hourglass", "energy.remap", "energy.eroded")}
-# The only cells that may be NaN (never ±inf): an eroded FEM element's pressure and density
-# at a probe, and the body measures once no body is connected to the axis.
-UNDEFINED_ALLOWED = re.compile(r"[A-Za-z][A-Za-z0-9_]*(\.ring)?\.(p|rho)|shape\.(radius|height)_body")
-
-
-def required_columns(summary: dict) -> list[str]:
-    """The history columns a comparison may read from the record of `summary`."""
-    columns = ["t", *HISTORY_COLUMNS, *METHOD_COLUMNS.get(summary.get("method"), ())]
-    rings = summary.get("method") == "sph"
-    for name in summary.get("probes", {}) or {}:
-        columns += [f"{name}.{q}" for q in PROBE_QUANTITIES]
-        if rings:
-            columns += [f"{name}.ring.{q}" for q in PROBE_QUANTITIES]
-    return columns
 
 
 def read_history(run_dir, summary: dict | None = None):

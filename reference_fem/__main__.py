@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from impact.cli import RunCommand, run_command
+from impact.contract import FINISHED_STATUSES
 
 
 def _runner():
@@ -22,7 +23,7 @@ def _figure_of_merit(case, s):
 COMMAND = RunCommand(solver="fem", description="Axisymmetric FEM run of an impact case (Lagrangian or ALE)",
                      factor="refine", factor_key="fem.refine", factor_help="refinement factor instead of fem.refine",
                      load_runner=_runner, figure_of_merit=_figure_of_merit,
-                     ok_statuses=("complete", "element_inverted"))
+                     ok_statuses=FINISHED_STATUSES)
 
 
 def main(argv=None) -> int:

@@ -24,7 +24,8 @@ from impact.case import Case, check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RunRecordWriter, StateField, check_state
+from impact.contract import PROBE_QUANTITIES
+from impact.records import FinalCheckpoint, RunRecordWriter, StateField, check_state
 from impact.schedule import TIME_EPS, OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh

@@ -20,7 +20,8 @@ from impact.case import Case, check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar
-from impact.records import PROBE_QUANTITIES, FinalCheckpoint, RecordError, RunRecordWriter, StateField, check_state
+from impact.contract import PROBE_QUANTITIES
+from impact.records import FinalCheckpoint, RecordError, RunRecordWriter, StateField, check_state
 from impact.schedule import OutputTimes
 
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy

@@ -19,6 +19,7 @@ import threading
 import time
 from pathlib import Path
 
+from impact.contract import ENDED_STATUSES
 from impact.interrupt import StopRequest
 from impact.records import (RecordError, RecordLock, inspect_out, read_summary, recover_temporaries,
                             replace_directory, temporary_name)
@@ -27,7 +28,7 @@ from impact.schedule import TIME_EPS
 from .spec import Study, StudyError
 from .worker import pack, run_solver, source_fingerprint, unpack
 
-ENDED = {"complete", "failed", "element_inverted"}
+ENDED = set(ENDED_STATUSES)
 STAMP = "study_run.json"     # beside a record: the fingerprint of the code that made it
 
 

@@ -7,7 +7,8 @@ import math
 from pathlib import Path
 
 from comparisons.quantities import spacing_of, value_at
-from impact.records import FINISHED_STATUSES, RecordError, read_history, read_summary
+from impact.contract import FINISHED_STATUSES
+from impact.records import RecordError, read_history, read_summary
 
 from .execute import record_dir
 

@@ -4,7 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from impact.records import (SUMMARY_KEYS, RecordError, RunRecordWriter, read_history,
+from impact.contract import SUMMARY_KEYS
+from impact.records import (RecordError, RunRecordWriter, read_history,
                             read_snapshots, read_summary)
 
 
@@ -32,3 +33,23 @@ def test_damaged_and_foreign_records_give_clear_errors(tmp_path):
     (tmp_path / "summary.json").write_text(json.dumps({"method": "sph"}))
     with pytest.raises(RecordError, match="missing"):
         read_summary(tmp_path)
+
+
+def test_the_records_the_solvers_write_keep_the_contract(paper_run_res1, fem_paper_run, tmp_path):
+    """Both writers' records hold every key and column impact/contract.py declares for their
+    method (what comparisons/ reads); a record without one of them is named as breaking it."""
+    import shutil
+
+    from impact.contract import METHOD_FIELDS, check_record
+
+    for out in (paper_run_res1[1], fem_paper_run[1]):
+        assert check_record(out) == []
+    broken = tmp_path / "broken"
+    shutil.copytree(paper_run_res1[1], broken)
+    summary = json.loads((broken / "summary.json").read_text())
+    for key in ("versions", "h0"):
+        summary.pop(key)
+    (broken / "summary.json").write_text(json.dumps(summary))
+    problems = check_record(broken)
+    assert len(problems) == 2 and "'versions'" in problems[0] and "'h0'" in problems[1]
+    assert "h0" in METHOD_FIELDS["sph"]

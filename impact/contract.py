@@ -1,0 +1,150 @@
+"""The run-record contract (design §3 "Run records"): what every record holds, declared once.
+
+The solvers' writers (impact/records.py, called by sph/ and reference_fem/) write these
+keys and columns, and comparisons/ reads nothing else. `check_record(DIR)` tells whether a
+directory keeps the contract, and `python -m impact.contract DIR ...` checks records from
+the command line (`make check` runs it on every record of the report).
+"""
+from __future__ import annotations
+
+import enum
+import re
+
+
+class Status(str, enum.Enum):
+    """How a run ended; a summary's `status` is one of these values."""
+    COMPLETE = "complete"                   # reached its end time
+    ELEMENT_INVERTED = "element_inverted"   # the Lagrangian FEM's normal end: its first inverted element
+    FAILED = "failed"                       # a blow-up, stopped with a diagnosis in `message`
+    INTERRUPTED = "interrupted"             # a signal; the record has a checkpoint to resume from
+
+    @property
+    def finished(self) -> bool:
+        """A run a comparison may read: it reached its end, or the FEM's first inverted element."""
+        return self in (Status.COMPLETE, Status.ELEMENT_INVERTED)
+
+    @property
+    def ended(self) -> bool:
+        """A run that will not go on by itself (a study reuses it; an interrupted one it resumes)."""
+        return self is not Status.INTERRUPTED
+
+
+STATUSES = tuple(s.value for s in Status)
+FINISHED_STATUSES = tuple(s.value for s in Status if s.finished)
+ENDED_STATUSES = tuple(s.value for s in Status if s.ended)
+
+# The marker of a record this program wrote: only such a directory is ever replaced.
+RECORD_FORMAT = "jetbench-run-record/1"
+
+# summary.json: the keys every record has, with what they mean.
+SUMMARY_FIELDS = {
+    "format": f"the marker {RECORD_FORMAT!r}",
+    "method": "sph | fem",
+    "case": "the case's name",
+    "case_hash": "hash of the resolved case without its end and snapshot times (resume and extend check it)",
+    "status": " | ".join(STATUSES),
+    "message": "how it ended, in words (a failure's diagnosis)",
+    "t_reached": "the time reached, µs",
+    "steps": "time steps taken",
+    "wall_s": "wall seconds, over every resumed part",
+    "code_version": "the package version, +g<commit> inside its own checkout",
+    "units": "the record's units (impact.units.RECORD_UNITS)",
+}
+SUMMARY_KEYS = tuple(SUMMARY_FIELDS)
+# Keys a complete record of either method writes, which comparisons/ and studies/ read.
+COMMON_FIELDS = {
+    "versions": "Python and the numerical libraries, as installed (impact.records.library_versions)",
+    "snapshot_times": "times of the VTU snapshots, µs",
+    "probes": "per probe: its initial r0, z0 (cm) and how it is measured",
+    "resolved_case": "the resolved case (impact.case.Case.to_dict): the physical model and every option",
+    "t_end": "the end time the run was given, µs",
+    "energy_relative_error": "(E_total(end) − E_total(0)) / E_total(0)",
+    "resumed_from_step": "the step a resumed run went on from (null when it was not resumed)",
+    "signal": "the signal that interrupted it (null otherwise)",
+}
+METHOD_FIELDS = {
+    "sph": {"n_particles": "particles", "layout": "paper | rings | lattice", "h0": "initial smoothing length, cm",
+            "spacing": "the layout's particle spacing, cm", "particle_steps_per_s": "the time loop's throughput",
+            "mean_neighbours": "mean neighbours per particle"},
+    "fem": {"n_elements": "elements", "n_nodes": "nodes", "element_size": "(Δr, Δz) of the initial mesh, cm",
+            "mode": "lagrangian | ale", "element_steps_per_s": "the time loop's throughput",
+            "mass_total": "the lumped mass, g", "eroded_elements": "ALE: elements eroded", "threads": "Numba threads"},
+}
+
+# history.csv: `t`, the probes' `<probe>.<q>` for q in PROBE_QUANTITIES (an SPH record also
+# has the ring means `<probe>.ring.<q>`), and these.
+PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
+HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energy.total", "wall.force",
+                   "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass")
+METHOD_COLUMNS = {"sph": (), "fem": ("energy.hourglass", "energy.remap", "energy.eroded")}
+# The only cells that may be NaN (never ±inf): an eroded FEM element's pressure and density
+# at a probe, and the body measures once no body is connected to the axis.
+UNDEFINED_ALLOWED = re.compile(r"[A-Za-z][A-Za-z0-9_]*(\.ring)?\.(p|rho)|shape\.(radius|height)_body")
+
+
+def required_columns(summary: dict) -> list[str]:
+    """The history columns a comparison may read from the record of `summary`."""
+    columns = ["t", *HISTORY_COLUMNS, *METHOD_COLUMNS.get(summary.get("method"), ())]
+    rings = summary.get("method") == "sph"
+    for name in summary.get("probes", {}) or {}:
+        columns += [f"{name}.{q}" for q in PROBE_QUANTITIES]
+        if rings:
+            columns += [f"{name}.ring.{q}" for q in PROBE_QUANTITIES]
+    return columns
+
+
+def required_summary_keys(summary: dict) -> list[str]:
+    """The summary keys a record of `summary`'s method and status must have: every record
+    the SUMMARY_KEYS; a finished one also the common and its method's fields."""
+    keys = list(SUMMARY_KEYS)
+    if summary.get("status") in FINISHED_STATUSES:
+        keys += list(COMMON_FIELDS) + list(METHOD_FIELDS.get(summary.get("method"), {}))
+    return keys
+
+
+def check_record(run_dir) -> list[str]:
+    """What `run_dir` lacks of the contract (empty when it keeps it): the summary's keys for
+    its method and status, a known status and method, and, for a finished run, a history with
+    every required column, finite, in time order to t_reached (impact.records.read_history)
+    and the snapshots its pvd lists."""
+    from .records import RecordError, check_snapshots, read_history, read_summary
+
+    try:
+        summary = read_summary(run_dir)
+    except RecordError as exc:
+        return [str(exc)]
+    problems = [f"{run_dir}: summary lacks {key!r} ({meaning})" for key, meaning in
+                {**SUMMARY_FIELDS, **COMMON_FIELDS, **METHOD_FIELDS.get(summary.get("method"), {})}.items()
+                if key in required_summary_keys(summary) and key not in summary]
+    if summary["method"] not in METHOD_FIELDS:
+        problems.append(f"{run_dir}: method {summary['method']!r} not one of {', '.join(METHOD_FIELDS)}")
+    if summary["format"] != RECORD_FORMAT:
+        problems.append(f"{run_dir}: format {summary['format']!r}, not {RECORD_FORMAT!r}")
+    if summary["status"] in FINISHED_STATUSES:
+        try:
+            read_history(run_dir, summary)
+            check_snapshots(run_dir)
+        except RecordError as exc:
+            problems.append(str(exc))
+    return problems
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m impact.contract",
+                                     description="check run records against the record contract")
+    parser.add_argument("records", nargs="+", metavar="DIR")
+    args = parser.parse_args(argv)
+    bad = 0
+    for d in args.records:
+        problems = check_record(d)
+        bad += bool(problems)
+        for p in problems:
+            print(p)
+    print(f"{len(args.records) - bad} of {len(args.records)} records keep the contract")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
