@@ -11,9 +11,10 @@ import tomllib
 from pathlib import Path
 
 
-from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
 from impact.contract import FINISHED_STATUSES
+from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
 from impact.records import RecordError, check_snapshots, read_history, read_snapshots, read_summary
+from impact.solvers import SOLVERS
 
 from .quantities import spacing_of
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
@@ -262,7 +263,7 @@ def evaluate(case, runs, tolerances=None, min_levels=None) -> list[Result]:
     for entry in tol["check"]:
         measure, kind, applies = entry["measure"], entry["kind"], entry["applies"]
         base = dict(id=entry["id"], kind=kind, rationale=entry["rationale"])
-        if applies in ("sph", "fem"):
+        if applies in SOLVERS:
             targets = [r for r in runs if r.method == applies]
             if "resolution" in entry and applies == "sph":
                 targets = [r for r in targets if r.resolution == int(entry["resolution"])]

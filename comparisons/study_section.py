@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from impact.contract import FINISHED_STATUSES
+from impact.solvers import SOLVERS
 
 from .convergence import CELL_HEADER, convergence, formal_order
 from .figures import _save
@@ -169,7 +170,7 @@ def _figures(df, group, meta, convs, out):
         if key in RESOLUTION_KEYS or len(levels) < 2:
             continue
         for solver in meta["solvers"]:
-            if key.split(".")[0] in ("sph", "fem") and key.split(".")[0] != solver:
+            if key.split(".")[0] in SOLVERS and key.split(".")[0] != solver:
                 continue
             rows = df[(df["solver"] == solver) & df["status"].isin(USABLE) & (df["row"] == "")]
             for other, lv in meta["factors"].items():

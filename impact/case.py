@@ -1,7 +1,8 @@
 """Case files: loading, validation and the resolved case (design §1 "Case files", §10).
 
-Every key a case may hold is declared once, in `PARAMETERS`, with its physical kind, its
-default (REQUIRED when the case must give it) and its meaning. A case file is TOML; values
+Every key a case may hold is declared once, with its physical kind, its default (REQUIRED
+when the case must give it) and its meaning: the physical model's here (`MODEL_PARAMETERS`),
+each solver's in its own package (impact/solvers.py), merged by `parameters()`. A case file is TOML; values
 may carry units as strings ("100 m/s"); bare numbers are internal units (cm, g, µs).
 Problems are reported as `CaseError`, whose message names the key, the value and what is
 allowed; the command-line tools turn it into exit status 2.
@@ -16,176 +17,57 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .eos import eos_parameters
+from .parameters import MAX_INTEGER, REQUIRED, CaseError, Parameter, nonnegative, positive
+from .solvers import SOLVERS, solver_parameters
 from .units import UnitError, to_internal
 
-REQUIRED = object()
-
-
-class CaseError(ValueError):
-    """A case that cannot be run; the message says which key, which value, what is allowed."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Parameter:
-    kind: str                 # unit kind (impact.units), or "str", "int", "bool", "choice", "times"
-    default: Any
-    meaning: str
-    check: Callable[[Any], bool] | None = None
-    allowed: str = ""         # words for the error message when `check` fails
-    choices: tuple = ()
-
-
-def _positive(x):
-    return x > 0
-
-
-def _nonnegative(x):
-    return x >= 0
-
-
-# Below this a Courant number only makes a run crawl: 1e-3 is 300x below the SPH default.
-MIN_COURANT = 1e-3
-# The time-step collapse rule (impact.interrupt.check_time_step), the same for both solvers.
-MIN_DT_RATIO = 1e-4
-MIN_DT_MEANING = ("stop as failed when the time step falls below this fraction of the first step's (a "
-                  "collapsed step: the run would never end)")
-MAX_STEPS = 100_000_000
-MAX_STEPS_MEANING = ("stop as failed when the time step is so small that reaching t_end would take more than "
-                     "this many steps")
-# No count a case may give is larger (a resolution, an interval): a bigger integer is refused
-# before any size is computed from it.
-MAX_INTEGER = 1_000_000_000
-
 P = Parameter
-PARAMETERS: dict[str, Parameter] = {
+# The physical model, shared by every solver; each solver declares its own section's keys in
+# its package (sph/parameters.py, reference_fem/parameters.py), merged by `parameters()`.
+MODEL_PARAMETERS: dict[str, Parameter] = {
     "name": P("str", REQUIRED, "case name, used in record summaries and report paths"),
     "geometry.shape": P("choice", REQUIRED, "body shape", choices=("cylinder",)),
-    "geometry.radius": P("length", REQUIRED, "cylinder radius R", _positive, "a length > 0"),
-    "geometry.height": P("length", REQUIRED, "cylinder height H", _positive, "a length > 0"),
-    "impact.velocity": P("velocity", REQUIRED, "speed towards the wall", _positive, "a speed > 0"),
+    "geometry.radius": P("length", REQUIRED, "cylinder radius R", positive, "a length > 0"),
+    "geometry.height": P("length", REQUIRED, "cylinder height H", positive, "a length > 0"),
+    "impact.velocity": P("velocity", REQUIRED, "speed towards the wall", positive, "a speed > 0"),
     "impact.wall": P("choice", "unilateral",
                      "the rigid frictionless wall: unilateral (pushes only; liquid may lift off) or "
                      "bilateral (also holds liquid in tension); nothing crosses it either way",
                      choices=("unilateral", "bilateral")),
-    "material.density": P("density", REQUIRED, "initial density ρ0", _positive, "a density > 0"),
-    "material.viscosity": P("viscosity", 0.0, "dynamic viscosity", _nonnegative, "a viscosity >= 0"),
+    "material.density": P("density", REQUIRED, "initial density ρ0", positive, "a density > 0"),
+    "material.viscosity": P("viscosity", 0.0, "dynamic viscosity", nonnegative, "a viscosity >= 0"),
     "material.pressure_cutoff": P("pressure", -math.inf,
                                   "most tensile pressure the liquid holds (default: none, eq. 15)",
                                   lambda x: x <= 0, "a pressure <= 0"),
     "material.eos.model": P("choice", REQUIRED, "equation of state", choices=("gruneisen",)),
-    "material.eos.C": P("velocity", REQUIRED, "Us–up intercept C", _positive, "a speed > 0"),
-    "material.eos.S1": P("dimensionless", REQUIRED, "Us–up slope S1", _nonnegative, "a number >= 0"),
+    "material.eos.C": P("velocity", REQUIRED, "Us–up intercept C", positive, "a speed > 0"),
+    "material.eos.S1": P("dimensionless", REQUIRED, "Us–up slope S1", nonnegative, "a number >= 0"),
     "material.eos.S2": P("dimensionless", REQUIRED, "Us–up coefficient S2"),
     "material.eos.S3": P("dimensionless", REQUIRED, "Us–up coefficient S3"),
-    "material.eos.gamma0": P("dimensionless", REQUIRED, "Grüneisen gamma γ0", _nonnegative, "a number >= 0"),
+    "material.eos.gamma0": P("dimensionless", REQUIRED, "Grüneisen gamma γ0", nonnegative, "a number >= 0"),
     "material.eos.a": P("dimensionless", REQUIRED, "first-order volume correction a"),
     "material.eos.E0": P("pressure", REQUIRED, "initial internal energy per initial volume",
-                         _nonnegative, "an energy per volume >= 0"),
-    # --- SPH solver settings (sph/) ---
-    "sph.layout": P("choice", "rings", "initial particles: the paper's 16×92 model, rings or a lattice",
-                    choices=("paper", "rings", "lattice")),
-    "sph.resolution": P("int", 1, "particle spacing divided by this factor", _positive, "an integer >= 1"),
-    "sph.spacing": P("length", 0.0, "base particle spacing for rings/lattice (0: R/5.5)",
-                     _nonnegative, "a length >= 0"),
-    "sph.t_end": P("time", REQUIRED, "end time of the SPH run", _positive, "a time > 0"),
-    "sph.snapshots": P("times", (), "times of the particle snapshots"),
-    "sph.kernel": P("choice", "quadratic", "smoothing kernel",
-                    choices=("quadratic", "cubic_spline", "wendland_c2")),
-    "sph.h_factor": P("dimensionless", 1.3, "initial h over particle spacing",
-                      lambda x: 0.8 <= x <= 3.0, "a number in [0.8, 3]"),
-    "sph.variable_h": P("bool", True, "evolve h by dh/dt = (h/3)∇·v (design §2.3)"),
-    "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
-                     choices=("continuity", "summation")),
-    "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",
-                     lambda x: MIN_COURANT <= x <= 1, f"a number in [{MIN_COURANT:g}, 1]"),
-    "sph.av_alpha": P("dimensionless", 1.0, "Monaghan artificial viscosity α (the maximum, with the switch)",
-                      _nonnegative, "a number >= 0"),
-    "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β (scaled with α/av_alpha)",
-                     _nonnegative, "a number >= 0"),
-    "sph.av_switch": P("choice", "balsara",
-                       "artificial viscosity: Balsara's shear limiter on a constant α (the default, chosen by "
-                       "the README's dissipation study), constant α (none), Morris–Monaghan α between "
-                       "av_alpha_min and av_alpha, or Morris–Monaghan with the limiter",
-                       choices=("balsara", "none", "morris_monaghan", "morris_monaghan_balsara")),
-    "sph.av_alpha_min": P("dimensionless", 0.05, "floor of the Morris–Monaghan α", _nonnegative, "a number >= 0"),
-    "sph.av_decay": P("dimensionless", 0.2, "Morris–Monaghan decay: α relaxes over h/(av_decay·c)",
-                      _positive, "a number > 0"),
-    "sph.av_eta2": P("dimensionless", 0.01, "η²/h² regulariser of the viscosity terms", _positive, "a number > 0"),
-    "sph.neighbour_skin": P("dimensionless", 0.1, "Verlet skin of the neighbour list, in units of h0 (0: rebuild every step)",
-                            _nonnegative, "a number >= 0"),
-    "sph.body_every": P("int", 20, "recompute the body connected to the axis (shape.*_body) every this many "
-                        "steps; rows between repeat the last value", _positive, "an integer >= 1"),
-    "sph.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
-    "sph.max_energy_error": P("dimensionless", 0.05,
-                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
-                              _positive, "a number > 0"),
-    "sph.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "sph.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, _positive, "an integer >= 1"),
-    # --- FEM reference settings (reference_fem/) ---
-    "fem.element_size": P("length", 0.01, "element size of the r–z mesh", _positive, "a length > 0"),
-    "fem.refine": P("int", 1, "element size divided by this factor", _positive, "an integer >= 1"),
-    "fem.t_end": P("time", REQUIRED, "end time of the FEM run (or first inverted element)", _positive, "a time > 0"),
-    "fem.snapshots": P("times", (), "times of the mesh snapshots"),
-    "fem.courant": P("dimensionless", 0.9, "safety factor of the stable time step",
-                     lambda x: MIN_COURANT <= x <= 1, f"a number in [{MIN_COURANT:g}, 1]"),
-    "fem.bulk_q1": P("dimensionless", 1.5, "quadratic bulk viscosity coefficient Q1", _nonnegative, "a number >= 0"),
-    "fem.bulk_q2": P("dimensionless", 0.06, "linear bulk viscosity coefficient Q2", _nonnegative, "a number >= 0"),
-    "fem.hourglass_qh": P("dimensionless", 0.1, "Flanagan–Belytschko viscous hourglass coefficient",
-                          _nonnegative, "a number >= 0"),
-    "fem.uniaxial_strain": P("bool", False, "hold v_r = 0 everywhere (a verification mode: 1D strain)"),
-    "fem.mode": P("choice", "lagrangian",
-                  "lagrangian (stops at the first invalid element) or ale (rezone and remap, design §5)",
-                  choices=("lagrangian", "ale")),
-    "fem.validity": P("choice", "corners",
-                      "when an element is invalid: a non-positive corner Jacobian, or a non-positive "
-                      "one-point (centroid) volume as in LS-DYNA's default solid",
-                      choices=("corners", "centroid")),
-    "fem.ale_min_quality": P("dimensionless", 0.9,
-                             "ALE: rezone when the smallest scaled corner Jacobian falls below this",
-                             lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.ale_dt_ratio": P("dimensionless", 0.9,
-                          "ALE: also rezone when the stable time step falls below this fraction of its value "
-                          "after the last rezone (thinning elements keep their corner angles)",
-                          lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.ale_check_every": P("int", 20, "ALE: check the mesh quality every this many steps", _positive,
-                             "an integer >= 1"),
-    "fem.ale_surface": P("dimensionless", 0.5,
-                         "ALE: how far free-surface nodes move towards equal arc-length spacing along the "
-                         "surface at a rezone (0: they stay)", lambda x: 0 <= x <= 1, "a number in [0, 1]"),
-    "fem.ale_surface_height": P("dimensionless", 0.5,
-                                "ALE: blend of the outer free surface's node spacing from equal arc length (0) "
-                                "towards equal height (1): fewer layers along a sheet on the wall, so thicker "
-                                "elements in its neck", lambda x: 0 <= x < 1, "a number in [0, 1)"),
-    "fem.ale_remesh": P("bool", False,
-                        "ALE: move to a new grid (other element counts, same body) when the rezone cannot "
-                        "keep the old one valid or the time step has collapsed (reference_fem/remesh.py)"),
-    "fem.ale_remesh_dt_ratio": P("dimensionless", 0.1,
-                                 "ALE: remesh when the stable time step falls below this fraction of its value "
-                                 "after the last remesh", lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.ale_erosion_dt_ratio": P("dimensionless", 0.02,
-                                  "ALE: erode an element (no more stress, its internal energy recorded as "
-                                  "energy.eroded, its mass kept on its nodes) when its stable time step falls "
-                                  "below this fraction of the first step's, or when it folds between rezones; "
-                                  "0: never (the run stops at the first folded element). Relative to the "
-                                  "first step, so the eroded thickness scales with the element size",
-                                  lambda x: 0 <= x < 1, "a number in [0, 1)"),
-    "fem.ale_max_eroded_mass": P("dimensionless", 0.75,
-                                 "ALE: stop as failed when the eroded mass exceeds this fraction of the total",
-                                 lambda x: 0 < x <= 1, "a number in (0, 1]"),
-    "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", _positive, "an integer >= 1"),
-    "fem.history_every": P("int", 1, "write a history row every this many steps", _positive, "an integer >= 1"),
-    "fem.max_energy_error": P("dimensionless", 0.05,
-                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
-                              _positive, "a number > 0"),
-    "fem.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, _positive, "an integer >= 1"),
+                         nonnegative, "an energy per volume >= 0"),
 }
-SECTIONS = {"geometry", "impact", "material", "material.eos", "sph", "fem"}
+SECTIONS = {"geometry", "impact", "material", "material.eos", *SOLVERS}
+
+
+def parameters() -> dict[str, Parameter]:
+    """The one table a case is validated against: the model's keys, then each solver's."""
+    return {**MODEL_PARAMETERS, **solver_parameters()}
+
+
+def __getattr__(name):
+    # `PARAMETERS`, the merged table, is built on first use: the solvers' tables import
+    # impact.parameters, never this module, so there is no import cycle.
+    if name == "PARAMETERS":
+        return parameters()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 PROBE_KEYS = {"name": "str", "r": "length", "z": "length"}
 
 @dataclasses.dataclass(frozen=True)
@@ -225,11 +107,6 @@ class Case:
     def name(self):
         return self.values["name"]
 
-    def base_spacing(self) -> float:
-        """The rings/lattice particle spacing before the resolution factor: sph.spacing, or
-        R/5.5 when it is 0."""
-        return self.values["sph.spacing"] or self.radius / 5.5
-
     def eos(self) -> np.ndarray:
         v = self.values
         return eos_parameters(v["material.density"], v["material.eos.C"], v["material.eos.S1"],
@@ -246,8 +123,8 @@ class Case:
 
     def section(self, solver: str) -> dict:
         """The resolved values a solver depends on: the problem plus its own settings."""
-        return {k: v for k, v in self.values.items()
-                if not (k.startswith("sph.") or k.startswith("fem.")) or k.startswith(solver + ".")}
+        own = tuple(f"{name}." for name in SOLVERS)
+        return {k: v for k, v in self.values.items() if not k.startswith(own) or k.startswith(solver + ".")}
 
     def hash(self, solver: str) -> str:
         """Hash of the resolved case and the solver's settings (design §3 `case_hash`), without
@@ -288,14 +165,15 @@ def _flatten(table: dict, prefix: str, out: dict, where: str):
 
 
 def _unknown(key, value, where):
-    known = list(PARAMETERS) + sorted(SECTIONS) + ["probes"]
+    table = parameters()
+    known = list(table) + sorted(SECTIONS) + ["probes"]
     close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-    hint = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(PARAMETERS)}"
+    hint = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(table)}"
     return f"{where}: unknown key {key!r} (value {value!r}){hint}"
 
 
 def _resolve(key: str, raw, where: str):
-    par = PARAMETERS[key]
+    par = parameters()[key]
     kind = par.kind
     bad = f"{where}: key {key!r} has value {raw!r}"
     if kind == "str":
@@ -373,7 +251,7 @@ def parameter_rows(section: str | None = None) -> list[tuple[str, str, str, str]
     from .units import INTERNAL_UNITS
 
     rows = []
-    for key, par in PARAMETERS.items():
+    for key, par in parameters().items():
         if section is not None and not key.startswith(section + "."):
             continue
         if par.default is REQUIRED:
@@ -451,15 +329,16 @@ def case_from_dict(raw: dict, overrides: dict | None = None, where: str = "case"
     probes_raw = raw.pop("probes", [])
     flat: dict = {}
     _flatten(raw, "", flat, where)
+    table = parameters()
     for key, value in (overrides or {}).items():
-        if key not in PARAMETERS:
+        if key not in table:
             raise CaseError(_unknown(key, value, "--set"))
         flat[key] = value
     for key in flat:
-        if key not in PARAMETERS:
+        if key not in table:
             raise CaseError(_unknown(key, flat[key], where))
     values = {}
-    for key, par in PARAMETERS.items():
+    for key, par in table.items():
         if key in flat:
             values[key] = _resolve(key, flat[key], where)
         elif par.default is REQUIRED:
@@ -467,7 +346,7 @@ def case_from_dict(raw: dict, overrides: dict | None = None, where: str = "case"
                             f"{par.allowed or ('one of ' + ', '.join(map(repr, par.choices)) if par.choices else 'a ' + par.kind)}")
         else:
             values[key] = par.default
-    for solver in ("sph", "fem"):
+    for solver in SOLVERS:
         # A shortened run (--t-end) keeps the snapshots that fall inside it.
         if f"{solver}.t_end" in (overrides or {}) and f"{solver}.snapshots" not in (overrides or {}):
             t_end = values[f"{solver}.t_end"]
@@ -513,78 +392,9 @@ def _resolve_probes(probes_raw, values, where) -> tuple:
 
 
 def _check_consistency(values, where):
-    for solver in ("sph", "fem"):
+    for solver in SOLVERS:
         t_end = values[f"{solver}.t_end"]
         for t in values[f"{solver}.snapshots"]:
             if not (0 <= t <= t_end):
                 raise CaseError(f"{where}: key '{solver}.snapshots' has value {t!r} us; "
                                 f"allowed: times in [0, {solver}.t_end = {t_end}] us")
-
-
-# Planning figures for the memory check, with a margin over what `make bench` measures
-# (about 0.9 kB per SPH particle, 0.6 kB per FEM element, beyond the interpreter's own).
-SPH_BYTES_PER_PARTICLE = 1500
-FEM_BYTES_PER_ELEMENT = 1000
-PAPER_PARTICLES = 1472   # sph/layout.py PAPER_MODEL: 16 layers x 92 (tests/test_layout.py ties the two)
-
-
-def estimated_size(case: Case, solver: str) -> int:
-    """Particles (sph) or elements (fem) the case will make, estimated before allocating."""
-    R, H = case.radius, case.height
-    if solver == "sph":
-        k = case["sph.resolution"]
-        if case["sph.layout"] == "paper":
-            return PAPER_PARTICLES * k ** 3
-        spacing = case.base_spacing() / k
-        return int(math.pi * R * R * H / spacing ** 3) + 1
-    size = case["fem.element_size"] / case["fem.refine"]
-    return math.ceil(R / size) * math.ceil(H / size)
-
-
-def available_memory() -> int:
-    """Bytes this process may still use: MemAvailable, capped by a cgroup limit if one is set."""
-    avail = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                avail = int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    if avail is None:
-        try:
-            import os
-            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-        except (ValueError, OSError, AttributeError):
-            return 1 << 62
-    try:
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        if limit.isdigit():
-            avail = min(avail, int(limit))
-    except OSError:
-        pass
-    return avail
-
-
-def check_memory(case: Case, solver: str, available: int | None = None):
-    """CaseError naming the resolution key when the run would not fit in memory (design §10)."""
-    available = available_memory() if available is None else available
-    size = estimated_size(case, solver)
-    if solver == "sph":
-        key, what, per = "sph.resolution", "particles", SPH_BYTES_PER_PARTICLE
-    else:
-        key, what, per = "fem.refine", "elements", FEM_BYTES_PER_ELEMENT
-    need = size * per
-    if need <= available:
-        return
-    # Size grows as factor³ (SPH) or factor² (FEM): the limit that would fit.
-    power = 3 if solver == "sph" else 2
-    shrink = (available / need) ** (1.0 / power)
-    if solver == "fem" and case["fem.refine"] == 1:
-        key, value = "fem.element_size", case["fem.element_size"]
-        allowed = f"fem.element_size >= {value / shrink:.3g} cm here"
-    else:
-        value = case[key]
-        allowed = f"{key} <= {max(int(value * shrink), 0)} here"
-    raise CaseError(f"{case.source}: key {key!r} has value {value}: about {size:.3g} {what}, which need about "
-                    f"{need / 1e9:.3g} GB, more than the {available / 1e9:.3g} GB available on this machine; "
-                    f"allowed: {allowed}")

@@ -45,6 +45,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     from comparisons.__main__ import COMMANDS as COMPARE_COMMANDS, add_arguments as compare_arguments
     from reference_fem.__main__ import COMMAND as FEM
     from sph.__main__ import COMMAND as SPH
+    from impact.solvers import SOLVERS
     from studies.__main__ import DESCRIPTION as STUDY_DESCRIPTION, add_arguments as study_arguments
 
     parser = argparse.ArgumentParser(prog="jetbench", description="SPH and axisymmetric FEM of a liquid cylinder hitting a rigid wall, compared as records with declared tolerances.",
@@ -72,7 +73,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     keys = sub.add_parser("keys", help="list the case keys with their defaults, units and meanings",
                           description="list every case key (one solver's section when given) with its default, "
                                       "internal unit and meaning, from the one parameter table (impact/case.py)")
-    keys.add_argument("section", nargs="?", choices=("sph", "fem"), help="only this solver's keys")
+    keys.add_argument("section", nargs="?", choices=tuple(SOLVERS), help="only this solver's keys")
     return parser, subparsers
 
 

@@ -15,6 +15,8 @@ from scipy.spatial import Voronoi
 
 from impact.case import Case, CaseError
 
+from .parameters import base_spacing
+
 # The paper's particle model (design §1): for R = 0.24 cm, H = 0.75 cm only.
 PAPER_MODEL = {
     "radius": 0.24, "height": 0.75, "layers": 16,
@@ -175,7 +177,7 @@ def build_layout(case: Case) -> Layout:
             desc = f"paper refined x{k}: {PAPER_MODEL['layers'] * k} layers x {len(xy)} particles, Voronoi masses"
         n_layers = PAPER_MODEL["layers"] * k
     else:
-        spacing = case.base_spacing() / k
+        spacing = base_spacing(case) / k
         n_layers = max(1, int(round(H / spacing)))
         if kind == "rings":
             xy, ring = _ring_cross_section(*_rings_for_spacing(R, spacing))

@@ -16,7 +16,8 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from impact.case import Case, check_memory
+from impact.case import Case
+from impact.host import check_memory
 from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
 from impact.eos import pressure_and_sound_speed
 from impact.progress import advance, progress_bar

@@ -29,10 +29,11 @@ import re
 import tomllib
 from pathlib import Path
 
-from impact.case import CaseError, PARAMETERS, bundled_cases, load_case, parse_override
+from impact.case import CaseError, bundled_cases, load_case, parameters, parse_override
+from impact.solvers import SOLVERS as REGISTRY
 from impact.units import UnitError, to_internal
 
-SOLVERS = ("sph", "fem")
+SOLVERS = tuple(REGISTRY)
 STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "name"}
 DEFAULT_METRICS = ("p8.ur", "p8.vr")
 
@@ -222,9 +223,9 @@ def load_study(path) -> Study:
 
 
 def _check_factor_key(path, key, what):
-    if key not in PARAMETERS:
+    if key not in parameters():
         raise StudyError(f"{path}: {what} {key!r} is not a case key; allowed: any key of "
-                         "impact/case.py PARAMETERS, e.g. \"sph.resolution\"")
+                         "`jetbench keys`, e.g. \"sph.resolution\"")
     if key.endswith(".t_end"):
         raise StudyError(f"{path}: {what} {key!r}: the end time is the study's key 't_end'")
 

@@ -13,11 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-MODULES = {"sph": "sph", "fem": "reference_fem"}
-# What a solver's results depend on besides its case: its package, the shared impact/, and
-# the numerical libraries under them.
-LIBRARIES = {"sph": ("numpy", "numba", "scipy"), "fem": ("numpy", "numba", "scipy", "scikit-fem")}
-
+from impact.solvers import SOLVERS
 
 def source_fingerprint(solver: str) -> str:
     """A hash of the code a solver's record depends on: the Python files of impact/ and of
@@ -30,12 +26,12 @@ def source_fingerprint(solver: str) -> str:
     import platform
 
     digest = hashlib.sha256(platform.python_version().encode())
-    for package in ("impact", MODULES[solver]):
+    for package in ("impact", SOLVERS[solver].package):
         folder = Path(importlib.util.find_spec(package).origin).parent
         for path in sorted(folder.glob("*.py")):
             digest.update(f"{package}/{path.name}\0".encode())
             digest.update(path.read_bytes())
-    for lib in LIBRARIES[solver]:
+    for lib in SOLVERS[solver].libraries:
         try:
             digest.update(f"{lib}=={importlib.metadata.version(lib)}\0".encode())
         except importlib.metadata.PackageNotFoundError:
@@ -118,7 +114,7 @@ def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resu
         case = tmp / f"{case_name}.toml"
         case.write_text(case_text, encoding="utf-8")
         record = tmp / "record"
-        cmd = [sys.executable, "-m", MODULES[solver], "run", str(case), "--out", str(record), "--quiet", *set_args]
+        cmd = [sys.executable, "-m", SOLVERS[solver].package, "run", str(case), "--out", str(record), "--quiet", *set_args]
         if resume_blob is not None:
             unpack(resume_blob, record)
             cmd.append("--resume")

@@ -14,7 +14,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from impact.case import CaseError, case_from_dict, estimated_size, load_case
+from impact.case import CaseError, case_from_dict, load_case
+from impact.host import estimated_size
 
 from .conftest import PAPER, ROOT
 

@@ -82,7 +82,7 @@ def test_memory_estimate_bounds_the_particle_count(layout, resolution):
     """The memory check sizes a run before any allocation (design §10), from the case alone:
     exact for the paper model at resolution 1 (1472), and otherwise never below the real
     count nor above it by more than the 25 % its planning margin allows for."""
-    from impact.case import estimated_size
+    from impact.host import estimated_size
 
     case = load_case(PAPER, {"sph.layout": layout, "sph.resolution": resolution})
     n = build_layout(case).n

@@ -1,0 +1,80 @@
+"""The FEM reference's case keys, section [fem] (design §5), and its planning figures for
+the memory check: merged into the one table of impact/case.py by impact/solvers.py."""
+from __future__ import annotations
+
+import math
+
+from impact.parameters import (MAX_STEPS, MAX_STEPS_MEANING, MIN_COURANT, MIN_DT_MEANING, MIN_DT_RATIO,
+                               REQUIRED, Parameter as P, nonnegative, positive)
+
+PARAMETERS = {
+    "fem.element_size": P("length", 0.01, "element size of the r–z mesh", positive, "a length > 0"),
+    "fem.refine": P("int", 1, "element size divided by this factor", positive, "an integer >= 1"),
+    "fem.t_end": P("time", REQUIRED, "end time of the FEM run (or first inverted element)", positive, "a time > 0"),
+    "fem.snapshots": P("times", (), "times of the mesh snapshots"),
+    "fem.courant": P("dimensionless", 0.9, "safety factor of the stable time step",
+                     lambda x: MIN_COURANT <= x <= 1, f"a number in [{MIN_COURANT:g}, 1]"),
+    "fem.bulk_q1": P("dimensionless", 1.5, "quadratic bulk viscosity coefficient Q1", nonnegative, "a number >= 0"),
+    "fem.bulk_q2": P("dimensionless", 0.06, "linear bulk viscosity coefficient Q2", nonnegative, "a number >= 0"),
+    "fem.hourglass_qh": P("dimensionless", 0.1, "Flanagan–Belytschko viscous hourglass coefficient",
+                          nonnegative, "a number >= 0"),
+    "fem.uniaxial_strain": P("bool", False, "hold v_r = 0 everywhere (a verification mode: 1D strain)"),
+    "fem.mode": P("choice", "lagrangian",
+                  "lagrangian (stops at the first invalid element) or ale (rezone and remap, design §5)",
+                  choices=("lagrangian", "ale")),
+    "fem.validity": P("choice", "corners",
+                      "when an element is invalid: a non-positive corner Jacobian, or a non-positive "
+                      "one-point (centroid) volume as in LS-DYNA's default solid",
+                      choices=("corners", "centroid")),
+    "fem.ale_min_quality": P("dimensionless", 0.9,
+                             "ALE: rezone when the smallest scaled corner Jacobian falls below this",
+                             lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "fem.ale_dt_ratio": P("dimensionless", 0.9,
+                          "ALE: also rezone when the stable time step falls below this fraction of its value "
+                          "after the last rezone (thinning elements keep their corner angles)",
+                          lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "fem.ale_check_every": P("int", 20, "ALE: check the mesh quality every this many steps", positive,
+                             "an integer >= 1"),
+    "fem.ale_surface": P("dimensionless", 0.5,
+                         "ALE: how far free-surface nodes move towards equal arc-length spacing along the "
+                         "surface at a rezone (0: they stay)", lambda x: 0 <= x <= 1, "a number in [0, 1]"),
+    "fem.ale_surface_height": P("dimensionless", 0.5,
+                                "ALE: blend of the outer free surface's node spacing from equal arc length (0) "
+                                "towards equal height (1): fewer layers along a sheet on the wall, so thicker "
+                                "elements in its neck", lambda x: 0 <= x < 1, "a number in [0, 1)"),
+    "fem.ale_remesh": P("bool", False,
+                        "ALE: move to a new grid (other element counts, same body) when the rezone cannot "
+                        "keep the old one valid or the time step has collapsed (reference_fem/remesh.py)"),
+    "fem.ale_remesh_dt_ratio": P("dimensionless", 0.1,
+                                 "ALE: remesh when the stable time step falls below this fraction of its value "
+                                 "after the last remesh", lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "fem.ale_erosion_dt_ratio": P("dimensionless", 0.02,
+                                  "ALE: erode an element (no more stress, its internal energy recorded as "
+                                  "energy.eroded, its mass kept on its nodes) when its stable time step falls "
+                                  "below this fraction of the first step's, or when it folds between rezones; "
+                                  "0: never (the run stops at the first folded element). Relative to the "
+                                  "first step, so the eroded thickness scales with the element size",
+                                  lambda x: 0 <= x < 1, "a number in [0, 1)"),
+    "fem.ale_max_eroded_mass": P("dimensionless", 0.75,
+                                 "ALE: stop as failed when the eroded mass exceeds this fraction of the total",
+                                 lambda x: 0 < x <= 1, "a number in (0, 1]"),
+    "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", positive, "an integer >= 1"),
+    "fem.history_every": P("int", 1, "write a history row every this many steps", positive, "an integer >= 1"),
+    "fem.max_energy_error": P("dimensionless", 0.05,
+                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
+                              positive, "a number > 0"),
+    "fem.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "fem.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, positive, "an integer >= 1"),
+}
+
+# Planning figure for the memory check, with a margin over what `make bench` measures (about
+# 0.6 kB per element beyond the interpreter's own).
+BYTES_PER_UNIT = 1000
+MEMORY = {"key": "fem.refine", "what": "elements", "bytes_per_unit": BYTES_PER_UNIT, "power": 2,
+          "size_key": "fem.element_size"}
+
+
+def estimated_size(case) -> int:
+    """Elements the case will make, estimated before allocating."""
+    size = case["fem.element_size"] / case["fem.refine"]
+    return math.ceil(case.radius / size) * math.ceil(case.height / size)

@@ -1,0 +1,73 @@
+"""The SPH's case keys, section [sph] (design §4), and its planning figures for the memory
+check: merged into the one table of impact/case.py by impact/solvers.py."""
+from __future__ import annotations
+
+import math
+
+from impact.parameters import (MAX_STEPS, MAX_STEPS_MEANING, MIN_COURANT, MIN_DT_MEANING, MIN_DT_RATIO,
+                               REQUIRED, Parameter as P, nonnegative, positive)
+
+PARAMETERS = {
+    "sph.layout": P("choice", "rings", "initial particles: the paper's 16×92 model, rings or a lattice",
+                    choices=("paper", "rings", "lattice")),
+    "sph.resolution": P("int", 1, "particle spacing divided by this factor", positive, "an integer >= 1"),
+    "sph.spacing": P("length", 0.0, "base particle spacing for rings/lattice (0: R/5.5)",
+                     nonnegative, "a length >= 0"),
+    "sph.t_end": P("time", REQUIRED, "end time of the SPH run", positive, "a time > 0"),
+    "sph.snapshots": P("times", (), "times of the particle snapshots"),
+    "sph.kernel": P("choice", "quadratic", "smoothing kernel",
+                    choices=("quadratic", "cubic_spline", "wendland_c2")),
+    "sph.h_factor": P("dimensionless", 1.3, "initial h over particle spacing",
+                      lambda x: 0.8 <= x <= 3.0, "a number in [0.8, 3]"),
+    "sph.variable_h": P("bool", True, "evolve h by dh/dt = (h/3)∇·v (design §2.3)"),
+    "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
+                     choices=("continuity", "summation")),
+    "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",
+                     lambda x: MIN_COURANT <= x <= 1, f"a number in [{MIN_COURANT:g}, 1]"),
+    "sph.av_alpha": P("dimensionless", 1.0, "Monaghan artificial viscosity α (the maximum, with the switch)",
+                      nonnegative, "a number >= 0"),
+    "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β (scaled with α/av_alpha)",
+                     nonnegative, "a number >= 0"),
+    "sph.av_switch": P("choice", "balsara",
+                       "artificial viscosity: Balsara's shear limiter on a constant α (the default, chosen by "
+                       "the README's dissipation study), constant α (none), Morris–Monaghan α between "
+                       "av_alpha_min and av_alpha, or Morris–Monaghan with the limiter",
+                       choices=("balsara", "none", "morris_monaghan", "morris_monaghan_balsara")),
+    "sph.av_alpha_min": P("dimensionless", 0.05, "floor of the Morris–Monaghan α", nonnegative, "a number >= 0"),
+    "sph.av_decay": P("dimensionless", 0.2, "Morris–Monaghan decay: α relaxes over h/(av_decay·c)",
+                      positive, "a number > 0"),
+    "sph.av_eta2": P("dimensionless", 0.01, "η²/h² regulariser of the viscosity terms", positive, "a number > 0"),
+    "sph.neighbour_skin": P("dimensionless", 0.1, "Verlet skin of the neighbour list, in units of h0 (0: rebuild every step)",
+                            nonnegative, "a number >= 0"),
+    "sph.body_every": P("int", 20, "recompute the body connected to the axis (shape.*_body) every this many "
+                        "steps; rows between repeat the last value", positive, "an integer >= 1"),
+    "sph.history_every": P("int", 1, "write a history row every this many steps", positive, "an integer >= 1"),
+    "sph.max_energy_error": P("dimensionless", 0.05,
+                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
+                              positive, "a number > 0"),
+    "sph.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
+    "sph.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, positive, "an integer >= 1"),
+}
+
+# Planning figures for the memory check, with a margin over what `make bench` measures
+# (about 0.9 kB per particle beyond the interpreter's own).
+BYTES_PER_UNIT = 1500
+PAPER_PARTICLES = 1472   # sph/layout.py PAPER_MODEL: 16 layers x 92 (tests/test_layout.py ties the two)
+# What check_memory says: the key that sizes a run, what it counts, and how the count grows.
+MEMORY = {"key": "sph.resolution", "what": "particles", "bytes_per_unit": BYTES_PER_UNIT, "power": 3}
+
+
+def base_spacing(case) -> float:
+    """The rings/lattice particle spacing before the resolution factor: sph.spacing, or
+    R/5.5 when it is 0."""
+    return case["sph.spacing"] or case.radius / 5.5
+
+
+def estimated_size(case) -> int:
+    """Particles the case will make, estimated before allocating."""
+    R, H = case.radius, case.height
+    k = case["sph.resolution"]
+    if case["sph.layout"] == "paper":
+        return PAPER_PARTICLES * k ** 3
+    spacing = base_spacing(case) / k
+    return int(math.pi * R * R * H / spacing ** 3) + 1
