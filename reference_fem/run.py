@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numba
 import numpy as np
@@ -21,12 +20,11 @@ from numba import njit
 from scipy import ndimage
 
 from impact.case import Case
-from impact.host import check_memory
-from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
-from impact.eos import pressure_and_sound_speed
-from impact.progress import advance, progress_bar
 from impact.contract import PROBE_QUANTITIES
-from impact.records import FinalCheckpoint, RunRecordWriter, StateField, check_state
+from impact.driver import drive
+from impact.eos import pressure_and_sound_speed
+from impact.interrupt import BlowUp, check_energy_drift, check_time_step
+from impact.records import StateField, check_state
 from impact.schedule import TIME_EPS, OutputTimes
 
 from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
@@ -173,7 +171,8 @@ def threads_for(n_elements: int) -> int:
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
         initial_nodes=None, dt_scale: float = 1.0, overwrite: bool = False) -> dict:
-    """Run the FEM reference on `case`, write the record to `out_dir`; return the summary.
+    """Run the FEM reference on `case`, write the record to `out_dir` (impact/driver.py);
+    return the summary.
 
     `resume` continues the interrupted record in `out_dir` from its checkpoint;
     `checkpoint_every` > 0 publishes a resumable record every that many steps; `overwrite`
@@ -183,9 +182,70 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     """
     before = numba.get_num_threads()
     try:
-        return _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale, overwrite)
+        return drive(case, out_dir, "fem", lambda: FEMRun(case, initial_nodes, dt_scale), quiet=quiet,
+                     resume=resume, checkpoint_every=checkpoint_every, overwrite=overwrite)
     finally:
         numba.set_num_threads(before)
+
+
+class FEMRun:
+    """The FEM's part of a run (impact/driver.py: SolverRun): its mesh and settings, and the
+    State it steps."""
+
+    def __init__(self, case: Case, initial_nodes=None, dt_scale: float = 1.0):
+        self.case = case
+        self.mesh = build_mesh(case)
+        numba.set_num_threads(threads_for(self.mesh.n_elements))
+        self.cfg = Settings.of(case, dt_scale)
+        self.initial_nodes = initial_nodes
+        self.s: State | None = None
+
+    t = property(lambda self: self.s.t)
+    step_count = property(lambda self: self.s.step)
+    dt_prev = property(lambda self: self.s.dt_prev)
+
+    def check_checkpoint(self, st, where):
+        check_checkpoint(len(self.case.probes), st, where)
+
+    def start(self):
+        self.s = _initial_state(self.case, self.mesh, self.initial_nodes, self.cfg.rho0)
+
+    def resume(self, st):
+        self.s = _resumed_state(self.case, self.mesh, st)
+
+    def whole(self) -> bool:
+        # No checkpoint before the first step has set the energy reference.
+        return self.s.energy0 is not None
+
+    def checkpoint(self, times):
+        return self.s.checkpoint(times)
+
+    def step(self, times, writer, loop, shaped_by_end) -> bool:
+        return step(self.s, self.case, self.cfg, times, writer, loop, shaped_by_end)
+
+    def energy(self):
+        s = self.s
+        return (s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy + s.eroded_energy,
+                s.energy0)
+
+    def probes_summary(self) -> dict:
+        return {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in self.s.probes}
+
+    def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
+        s, case = self.s, self.case
+        n_el = s.n_elements
+        return {
+            "n_elements": n_el, "n_nodes": len(s.x), "element_size": list(self.mesh.element_size),
+            "element_steps_per_s": n_el * (s.step - step0) / wall_s if wall_s > 0 else 0.0,
+            "hourglass_energy": s.hourglass_energy, "contact_energy": s.contact_energy,
+            "threads": numba.get_num_threads(),
+            "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": s.rezones,
+            "remeshes": s.remeshes, "grid_final": [s.nr, s.nz],
+            "remap_energy": s.remap_energy,
+            "eroded_elements": int((~s.alive).sum()), "eroded_energy": s.eroded_energy,
+            "eroded_mass_fraction": s.eroded_mass / float(s.M.sum()),
+            "mass_total": float(s.M.sum()),
+        }
 
 
 @dataclasses.dataclass
@@ -528,81 +588,6 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     s.step += 1
     s.dt_prev = dt
     return False
-
-
-def _run(case, out_dir, quiet, resume, checkpoint_every, initial_nodes, dt_scale, overwrite):
-    wall_start = time.perf_counter()
-    check_memory(case, "fem")
-    mesh = build_mesh(case)
-    numba.set_num_threads(threads_for(mesh.n_elements))
-    cfg = Settings.of(case, dt_scale)
-    t_end = case["fem.t_end"]
-    writer = RunRecordWriter(out_dir, "fem", case.name, case.hash("fem"), resume=resume, t_end=t_end,
-                             overwrite=overwrite,
-                             check_checkpoint=lambda st, where: check_checkpoint(len(case.probes), st, where))
-    times = OutputTimes(t_end, case["fem.snapshots"])
-    if resume:
-        st = writer.checkpoint_state
-        s = _resumed_state(case, mesh, st)
-        times.pending = (times.pending_after(case["fem.snapshots"], [ts for ts, _ in writer.snapshots])
-                         if writer.extending else st["pending_snapshots"].tolist())
-    else:
-        s = _initial_state(case, mesh, initial_nodes, cfg.rho0)
-
-    step0 = s.step
-    final = FinalCheckpoint(writer, t_end)
-    with TimeLoop(writer, checkpoint_every, s.t, s.step,
-                  None if quiet else progress_bar(t_end, "fem")) as loop:
-        while True:
-            # Stop requests and periodic checkpoints at the top of a step (state whole).
-            if s.energy0 is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
-                                                          lambda: s.checkpoint(times)):
-                break
-            final.at_step_top(s.t, s.dt_prev, lambda: None if s.energy0 is None else dict(
-                s.checkpoint(times), **writer.resume_marks()))
-            if step(s, case, cfg, times, writer, loop, final.keep):
-                break
-            advance(loop.bar, s.t, s.step, s.dt_prev)
-    return _finish(case, s, mesh, writer, loop, wall_start, step0, resume, final.state())
-
-
-def _finish(case, s: State, mesh, writer, loop, wall_start, step0, resume, final_state):
-    """Close the record with its summary (the figure of merit included) and return it. A
-    complete record keeps `final_state` as its checkpoint, so it can be extended."""
-    status, message = loop.status, loop.message
-    wall_s = time.perf_counter() - wall_start
-    energy_now = s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy + s.eroded_energy
-    t_end = case["fem.t_end"]
-    checkpoint = loop.checkpoint
-    if status == "complete":
-        message = f"reached t_end = {t_end} us in {s.step} steps"
-        checkpoint = final_state
-    n_el = s.n_elements
-    energy0 = s.energy0
-    extra = {
-        "n_elements": n_el, "n_nodes": len(s.x), "element_size": list(mesh.element_size),
-        "element_steps_per_s": n_el * (s.step - step0) / wall_s if wall_s > 0 else 0.0,
-        "resumed_from_step": step0 if resume else None,
-        "signal": loop.signal_name or None,
-        "energy_initial": energy0, "energy_final": energy_now,
-        "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
-        "hourglass_energy": s.hourglass_energy, "contact_energy": s.contact_energy,
-        "threads": numba.get_num_threads(),
-        "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": s.rezones, "remeshes": s.remeshes,
-        "grid_final": [s.nr, s.nz],
-        "remap_energy": s.remap_energy,
-        "eroded_elements": int((~s.alive).sum()), "eroded_energy": s.eroded_energy,
-        "eroded_mass_fraction": s.eroded_mass / float(s.M.sum()),
-        "mass_total": float(s.M.sum()),
-        "probes": {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in s.probes},
-        "resolved_case": case.to_dict(),
-        "t_end": t_end,
-    }
-    try:
-        writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **extra)
-    finally:
-        loop.release()
-    return dict(extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
 
 
 def _step_setter(length, c, vol_rate, cfg, x, conn):

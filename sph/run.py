@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 from numba import njit, prange
 
 from impact.case import Case
-from impact.host import check_memory
-from impact.interrupt import BlowUp, TimeLoop, check_energy_drift, check_time_step
-from impact.eos import pressure_and_sound_speed
-from impact.progress import advance, progress_bar
 from impact.contract import PROBE_QUANTITIES
-from impact.records import FinalCheckpoint, RecordError, RunRecordWriter, StateField, check_state
+from impact.driver import drive
+from impact.eos import pressure_and_sound_speed
+from impact.interrupt import BlowUp, check_energy_drift, check_time_step
+from impact.records import RecordError, StateField, check_state
 from impact.schedule import OutputTimes
 
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
@@ -415,99 +413,84 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
         dt_scale: float = 1.0, overwrite: bool = False) -> dict:
-    """Run the SPH method on `case` and write the run record to `out_dir`. Returns the summary.
+    """Run the SPH method on `case` and write the run record to `out_dir` (impact/driver.py).
+    Returns the summary.
 
     `resume` continues the interrupted record in `out_dir` from its checkpoint; `overwrite`
     replaces a record there (without it, a record there is an error);
     `checkpoint_every` > 0 publishes a resumable record every that many steps. `dt_scale`
     multiplies the CFL time step: it exists to force blow-ups in tests, not for production.
     """
-    wall_start = time.perf_counter()
-    check_memory(case, "sph")
-    layout = build_layout(case)
-    n = layout.n
-    h0 = case["sph.h_factor"] * layout.spacing
-    cfg = Settings.of(case, h0, dt_scale)
-    t_end = case["sph.t_end"]
-    p = np.empty(n)
-    c = np.empty(n)
-    probe_table = ProbeTable(case.probes)
-    n_tracers = int(probe_table.first[-1])
-    writer = RunRecordWriter(out_dir, "sph", case.name, case.hash("sph"), resume=resume, t_end=t_end,
-                             overwrite=overwrite,
-                             check_checkpoint=lambda st, where: check_checkpoint(n, n_tracers, st, where))
-    times = OutputTimes(t_end, case["sph.snapshots"])
-    if resume:
-        st = writer.checkpoint_state
-        s = State.from_checkpoint(st)
-        times.pending = (times.pending_after(case["sph.snapshots"], [t for t, _ in writer.snapshots])
-                         if writer.extending else st["pending_snapshots"].tolist())
-    else:
-        s = State.initial(case, layout, h0)
-    final = FinalCheckpoint(writer, t_end)
-    step0 = s.step
-    loop_start = time.perf_counter()
-    with TimeLoop(writer, checkpoint_every, s.t, s.step, None if quiet else progress_bar(t_end, "sph")) as loop:
-        # Stop requests and periodic checkpoints are served at the top of a step, where the
-        # state is whole (none before the first neighbour list).
-        while not (s.x_build is not None and loop.at_step_top(s.t, s.step, time.perf_counter() - wall_start,
-                                                               lambda: s.checkpoint(times))):
-            final.at_step_top(s.t, s.dt_prev, lambda: None if s.x_build is None else dict(
-                s.checkpoint(times), **writer.resume_marks()))
-            if step(s, cfg, p, c, times, writer, probe_table, final.keep):
-                break
-            advance(loop.bar, s.t, s.step, s.dt_prev)
-    status, message = loop.status, loop.message
-    return finish(case, s, layout, probe_table, writer, loop, status, message, wall_start, loop_start, step0, resume,
-                  final.state())
+    return drive(case, out_dir, "sph", lambda: SPHRun(case, dt_scale), quiet=quiet, resume=resume,
+                 checkpoint_every=checkpoint_every, overwrite=overwrite)
 
 
-def finish(case, s: State, layout, probe_table, writer, loop, status, message, wall_start, loop_start, step0, resume,
-           final_state=None):
-    """Close the record with its summary (the figure of merit included) and return it. A
-    complete record keeps `final_state` as its checkpoint, so it can be extended."""
-    n = layout.n
-    wall_s = time.perf_counter() - wall_start
-    loop_s = time.perf_counter() - loop_start
-    # The half list holds each real pair once and each real–ghost pair once.
-    ghost_pairs = int(np.count_nonzero(s.index >= n))
-    energy_now = s.kinetic + s.internal + s.contact_energy
-    energy0 = s.energy0
-    summary_extra = {
-        "n_particles": n,
-        "layout": layout.description,
-        "spacing": layout.spacing,
-        "h0": case["sph.h_factor"] * layout.spacing,
-        # Throughput of the time loop (set-up, e.g. the Voronoi masses, excluded).
-        "loop_s": loop_s,
-        "particle_steps_per_s": n * (s.step - step0) / loop_s if loop_s > 0 else 0.0,
-        "pairs_per_step": int(len(s.index)),
-        "dt_min": s.dt_min if s.step else 0.0,
-        "dt_max": s.dt_max,
-        "mean_neighbours": float(2 * len(s.index) - ghost_pairs) / n,
-        "n_chunks": s.n_chunks,
-        "resumed_from_step": step0 if resume else None,
-        "signal": loop.signal_name or None,
-        "neighbour_builds": s.n_builds,
-        "contact_energy": s.contact_energy,
-        "energy_initial": energy0,
-        "energy_final": energy_now,
-        "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
-        "mass_total": float(s.m.sum()),
-        "probes": probe_table.summary(),
-        "resolved_case": case.to_dict(),
-        "t_end": case["sph.t_end"],
-    }
-    t_end = case["sph.t_end"]
-    checkpoint = loop.checkpoint
-    if status == "complete":
-        message = f"reached t_end = {t_end} us in {s.step} steps"
-        checkpoint = final_state
-    try:
-        writer.finish(status, message, s.t, s.step, wall_s, checkpoint_state=checkpoint, **summary_extra)
-    finally:
-        loop.release()
-    return dict(summary_extra, status=status, message=message, t_reached=s.t, steps=s.step, wall_s=wall_s)
+class SPHRun:
+    """The SPH's part of a run (impact/driver.py: SolverRun): its layout, settings, work
+    arrays and probes, and the State it steps."""
+
+    def __init__(self, case: Case, dt_scale: float = 1.0):
+        self.case = case
+        self.layout = build_layout(case)
+        self.h0 = case["sph.h_factor"] * self.layout.spacing
+        self.cfg = Settings.of(case, self.h0, dt_scale)
+        n = self.layout.n
+        self.p, self.c = np.empty(n), np.empty(n)
+        self.probe_table = ProbeTable(case.probes)
+        self.n_tracers = int(self.probe_table.first[-1])
+        self.s: State | None = None
+
+    t = property(lambda self: self.s.t)
+    step_count = property(lambda self: self.s.step)
+    dt_prev = property(lambda self: self.s.dt_prev)
+
+    def check_checkpoint(self, st, where):
+        check_checkpoint(self.layout.n, self.n_tracers, st, where)
+
+    def start(self):
+        self.s = State.initial(self.case, self.layout, self.h0)
+
+    def resume(self, st):
+        self.s = State.from_checkpoint(st)
+
+    def whole(self) -> bool:
+        # No checkpoint before the first neighbour list.
+        return self.s.x_build is not None
+
+    def checkpoint(self, times):
+        return self.s.checkpoint(times)
+
+    def step(self, times, writer, loop, shaped_by_end) -> bool:
+        return step(self.s, self.cfg, self.p, self.c, times, writer, self.probe_table, shaped_by_end)
+
+    def energy(self):
+        s = self.s
+        return s.kinetic + s.internal + s.contact_energy, s.energy0
+
+    def probes_summary(self) -> dict:
+        return self.probe_table.summary()
+
+    def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
+        s, n = self.s, self.layout.n
+        # The half list holds each real pair once and each real–ghost pair once.
+        ghost_pairs = int(np.count_nonzero(s.index >= n))
+        return {
+            "n_particles": n,
+            "layout": self.layout.description,
+            "spacing": self.layout.spacing,
+            "h0": self.h0,
+            # Throughput of the time loop (set-up, e.g. the Voronoi masses, excluded).
+            "loop_s": loop_s,
+            "particle_steps_per_s": n * (s.step - step0) / loop_s if loop_s > 0 else 0.0,
+            "pairs_per_step": int(len(s.index)),
+            "dt_min": s.dt_min if s.step else 0.0,
+            "dt_max": s.dt_max,
+            "mean_neighbours": float(2 * len(s.index) - ghost_pairs) / n,
+            "n_chunks": s.n_chunks,
+            "neighbour_builds": s.n_builds,
+            "contact_energy": s.contact_energy,
+            "mass_total": float(s.m.sum()),
+        }
 
 
 class ProbeTable:

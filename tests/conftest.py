@@ -63,14 +63,16 @@ def fem_coarse_run(tmp_path_factory):
     return _fem_run(tmp_path_factory, "fem_coarse", **{"fem.element_size": 0.02})
 
 
-def signal_at_step(monkeypatch, module, step_to_signal, signum):
-    """Send a real signal to this process when the solver `module`'s loop reports
+def signal_at_step(monkeypatch, step_to_signal, signum):
+    """Send a real signal to this process when the driver's loop (impact/driver.py) reports
     `step_to_signal` (it is served at the top of that step, as a terminal's would be)."""
-    original = module.advance
+    import impact.driver as driver
+
+    original = driver.advance
 
     def advance(bar, t, step, dt):
         if step == step_to_signal:
             os.kill(os.getpid(), signum)
         original(bar, t, step, dt)
 
-    monkeypatch.setattr(module, "advance", advance)
+    monkeypatch.setattr(driver, "advance", advance)

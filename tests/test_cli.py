@@ -73,10 +73,9 @@ def test_keys_lists_every_case_key_from_the_one_parameter_table():
 def test_the_resume_hint_quotes_the_command_the_user_typed(tmp_path, monkeypatch, capsys):
     """SIGTERM during `jetbench run sph`: the hint to go on is a `jetbench run sph` line with
     the user's own case and --out; the record itself names no command."""
-    import sph.run as module
     from jetbench.cli import main
 
-    signal_at_step(monkeypatch, module, 10, signal.SIGTERM)
+    signal_at_step(monkeypatch, 10, signal.SIGTERM)
     out = tmp_path / "my run"
     code = main(["run", "sph", "paper", "--out", str(out), "--t-end", "0.5", "--quiet"])
     assert code == 128 + signal.SIGTERM

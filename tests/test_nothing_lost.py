@@ -46,9 +46,8 @@ def _dead_pid() -> int:
 
 def _interrupted_record(out: Path, monkeypatch, t_end="1", step=20):
     """An SPH record interrupted at `step` (a SIGINT served at that step top), resumable."""
-    import sph.run as module
 
-    signal_at_step(monkeypatch, module, step, signal.SIGINT)
+    signal_at_step(monkeypatch, step, signal.SIGINT)
     assert _sph("--out", out, "--t-end", t_end) == 130
     monkeypatch.undo()
     assert read_summary(out)["status"] == "interrupted"
@@ -259,7 +258,7 @@ def test_a_damaged_fem_checkpoint_is_refused(tmp_path, monkeypatch, capsys):
     from impact.case import load_case
     from reference_fem.__main__ import main
 
-    signal_at_step(monkeypatch, module, 20, signal.SIGTERM)
+    signal_at_step(monkeypatch, 20, signal.SIGTERM)
     out = tmp_path / "run"
     module.run(load_case(PAPER, {"fem.t_end": 1.0}), out, quiet=True)
     monkeypatch.undo()

@@ -190,7 +190,7 @@ def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatc
     if overrides is ALE_ERODING:
         assert straight["eroded_elements"] > 0
 
-    signal_at_step(monkeypatch, module, step_cut, signum)
+    signal_at_step(monkeypatch, step_cut, signum)
     s = module.run(case, tmp_path / "cut", quiet=True, checkpoint_every=20)
     assert s["status"] == "interrupted" and s["signal"] == signal.Signals(signum).name
     assert read_summary(tmp_path / "cut")["checkpoint"] == "checkpoint.npz"
@@ -218,10 +218,9 @@ def test_resume_refuses_a_complete_record_and_another_case(tmp_path, capsys):
 
 
 def test_resume_refuses_another_case(tmp_path, monkeypatch, capsys):
-    import sph.run as module
     from sph.__main__ import main
 
-    signal_at_step(monkeypatch, module, 5, signal.SIGINT)
+    signal_at_step(monkeypatch, 5, signal.SIGINT)
     out = tmp_path / "run"
     assert main(["run", str(PAPER), "--out", str(out), "--quiet", "--t-end", "1"]) == 130
     monkeypatch.undo()
@@ -238,7 +237,7 @@ def test_comparisons_refuse_an_interrupted_record(tmp_path, monkeypatch, capsys)
     import sph.run as module
     from comparisons.__main__ import main as compare
 
-    signal_at_step(monkeypatch, module, 5, signal.SIGINT)
+    signal_at_step(monkeypatch, 5, signal.SIGINT)
     module.run(load_case(PAPER, {"sph.t_end": 1.0}), tmp_path / "sph", quiet=True)
     monkeypatch.undo()
     assert compare(["check", "--case", str(PAPER), "--sph", str(tmp_path / "sph"), "--fem", str(tmp_path / "sph")]) == 2

@@ -335,7 +335,7 @@ t_end = "0.6 us"
     (spec,) = study.runs()
     out = tmp_path / "out"
     rec = record_dir(out, spec)
-    signal_at_step(monkeypatch, module, 30, signal.SIGINT)
+    signal_at_step(monkeypatch, 30, signal.SIGINT)
     cut = module.run(study.case_of(spec), rec, quiet=True)
     monkeypatch.undo()
     assert cut["status"] == "interrupted" and (rec / "checkpoint.npz").exists()

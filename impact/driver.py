@@ -1,0 +1,118 @@
+"""One driver for every solver (design §3): the record writer and its lock, the output times,
+resume and extension, the time loop's interrupt handling and final checkpoint, and the
+summary every record shares. A solver supplies only what is its own, as a `SolverRun`.
+
+    drive(case, out_dir, "sph", lambda: SPHRun(case), quiet=..., resume=..., ...)
+
+The loop, at the top of every step t^n: serve a stop request or a periodic checkpoint
+(once the state is whole), save the final-checkpoint candidate near the end, take one step
+(which writes the history row and the snapshot at t^n and returns True at the run's end),
+and advance the progress bar. The record is published with the method's summary fields and
+the common ones below; the signals are given back once it is.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable, Protocol
+
+from .case import Case
+from .host import check_memory
+from .interrupt import TimeLoop
+from .progress import advance, progress_bar
+from .records import FinalCheckpoint, RunRecordWriter
+from .schedule import OutputTimes
+
+
+class SolverRun(Protocol):
+    """What a solver supplies to `drive`: one run of it on one case."""
+    t: float                 # the time at the top of the current step, µs
+    step_count: int          # steps taken
+    dt_prev: float           # the last step's Δt
+
+    def check_checkpoint(self, st: dict, where) -> None:
+        """RecordError when a checkpoint's arrays do not fit this run."""
+
+    def start(self) -> None:
+        """Build the initial state."""
+
+    def resume(self, st: dict) -> None:
+        """Rebuild the state from a checkpoint."""
+
+    def whole(self) -> bool:
+        """Whether the state at this step top may be checkpointed (False before the first step)."""
+
+    def checkpoint(self, times: OutputTimes) -> dict:
+        """The state as the arrays and numbers of a checkpoint."""
+
+    def step(self, times: OutputTimes, writer: RunRecordWriter, loop: TimeLoop, shaped_by_end) -> bool:
+        """One step from t^n: records at t^n, then t^{n+1}; True when the run ends here."""
+
+    def energy(self) -> tuple[float, float]:
+        """(the total energy now, its initial value or None)."""
+
+    def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
+        """The method's own summary fields (impact/contract.py METHOD_FIELDS and more)."""
+
+    def probes_summary(self) -> dict:
+        """Per probe: its initial r0, z0 and how it is measured."""
+
+
+def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, quiet: bool = False,
+          resume: bool = False, checkpoint_every: int = 0, overwrite: bool = False) -> dict:
+    """Run `make()` on `case` into the record `out_dir`; return its summary."""
+    wall_start = time.perf_counter()
+    check_memory(case, method)
+    run = make()
+    t_end = case[f"{method}.t_end"]
+    writer = RunRecordWriter(out_dir, method, case.name, case.hash(method), resume=resume, t_end=t_end,
+                             overwrite=overwrite, check_checkpoint=run.check_checkpoint)
+    snapshots = case[f"{method}.snapshots"]
+    times = OutputTimes(t_end, snapshots)
+    if resume:
+        st = writer.checkpoint_state
+        run.resume(st)
+        times.pending = (times.pending_after(snapshots, [t for t, _ in writer.snapshots])
+                         if writer.extending else st["pending_snapshots"].tolist())
+    else:
+        run.start()
+    final = FinalCheckpoint(writer, t_end)
+    step0 = run.step_count
+    loop_start = time.perf_counter()
+    with TimeLoop(writer, checkpoint_every, run.t, step0, None if quiet else progress_bar(t_end, method)) as loop:
+        while not (run.whole() and loop.at_step_top(run.t, run.step_count, time.perf_counter() - wall_start,
+                                                     lambda: run.checkpoint(times))):
+            final.at_step_top(run.t, run.dt_prev, lambda: dict(run.checkpoint(times), **writer.resume_marks())
+                              if run.whole() else None)
+            if run.step(times, writer, loop, final.keep):
+                break
+            advance(loop.bar, run.t, run.step_count, run.dt_prev)
+    return _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume)
+
+
+def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume) -> dict:
+    """Publish the record with its summary (the figure of merit included) and return it. A
+    complete record keeps the final checkpoint, so it can be extended."""
+    wall_s = time.perf_counter() - wall_start
+    loop_s = time.perf_counter() - loop_start
+    status, message, checkpoint = loop.status, loop.message, loop.checkpoint
+    t_end = case[f"{method}.t_end"]
+    if status == "complete":
+        message = f"reached t_end = {t_end} us in {run.step_count} steps"
+        checkpoint = final.state()
+    energy_now, energy0 = run.energy()
+    extra = dict(run.summary(loop_s, wall_s, step0))
+    extra.update({
+        "resumed_from_step": step0 if resume else None,
+        "signal": loop.signal_name or None,
+        "energy_initial": energy0,
+        "energy_final": energy_now,
+        "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
+        "probes": run.probes_summary(),
+        "resolved_case": case.to_dict(),
+        "t_end": t_end,
+    })
+    try:
+        writer.finish(status, message, run.t, run.step_count, wall_s, checkpoint_state=checkpoint, **extra)
+    finally:
+        loop.release()
+    return dict(extra, status=status, message=message, t_reached=run.t, steps=run.step_count, wall_s=wall_s)
