@@ -35,6 +35,8 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--tls-key", metavar="PEM", help="TLS: this client's private key")
     p.add_argument("--security", metavar="YAML", help="a Dask configuration file holding distributed.comm.tls.* "
                    "(the settings of distributed.Security)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to wait for --scheduler to answer (default 10)")
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -52,6 +54,10 @@ def main(argv=None, prog="python -m studies") -> int:
 def execute(args) -> int:
     from .spec import StudyError, load_study, resolve_study
 
+    if not 0 < args.connect_timeout <= 3600:
+        print(f"error: --connect-timeout has value {args.connect_timeout:g}; allowed: seconds in (0, 3600]",
+              file=sys.stderr)
+        return 2
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
         print(f"error: --workers has value {args.workers}; allowed: an integer in [1, {MAX_WORKERS}]", file=sys.stderr)
         return 2
@@ -68,7 +74,7 @@ def execute(args) -> int:
     try:
         security = security_of(args.tls_ca_file, args.tls_cert, args.tls_key, args.security)
         result = execute(study, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
-                         security=security)
+                         security=security, connect_timeout=args.connect_timeout)
         if result["signal"]:
             stopped = [k for k, t in result["tasks"].items() if t.get("outcome") == "recorded"
                        and t.get("status") == "interrupted"]

@@ -165,7 +165,11 @@ def security_of(tls_ca_file=None, tls_cert=None, tls_key=None, config_file=None)
     return None
 
 
-def _cluster(scheduler, workers, security=None):
+# How long a client waits for a --scheduler to answer before the study gives up (exit 2).
+CONNECT_TIMEOUT_S = 10.0
+
+
+def _cluster(scheduler, workers, security=None, connect_timeout=CONNECT_TIMEOUT_S):
     """A client on the given scheduler, or on a LocalCluster of worker processes (one thread
     each) sized to the machine's cores, listening on the loopback interface only."""
     from distributed import Client, LocalCluster
@@ -175,7 +179,7 @@ def _cluster(scheduler, workers, security=None):
         if warning and security is None:
             print(warning, file=sys.stderr)
         try:
-            return Client(scheduler, timeout="10s", security=security), None
+            return Client(scheduler, timeout=f"{connect_timeout}s", security=security), None
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__}: "
                              f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
@@ -228,7 +232,8 @@ def _ignoring_sigint(start):
         signal.signal(signal.SIGINT, previous)
 
 
-def execute(study: Study, out, scheduler=None, workers=None, quiet=False, security=None) -> dict:
+def execute(study: Study, out, scheduler=None, workers=None, quiet=False, security=None,
+            connect_timeout=CONNECT_TIMEOUT_S) -> dict:
     """Run what the plan says; returns {run_id: task outcome} and writes OUT/tasks.json. One
     study at a time writes OUT (a RecordLock on it). A SIGINT or SIGTERM stops the study: the
     result's `signal` names it, and the records of the interrupted runs keep their
@@ -240,12 +245,12 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False, securi
     except RecordError as exc:
         raise StudyError(str(exc).replace("by another run", "by another study")) from None
     try:
-        return _execute(study, out, scheduler, workers, quiet, security)
+        return _execute(study, out, scheduler, workers, quiet, security, connect_timeout)
     finally:
         lock.release()
 
 
-def _execute(study, out, scheduler, workers, quiet, security):
+def _execute(study, out, scheduler, workers, quiet, security, connect_timeout):
     steps = plan(study, out)
     tasks_path = out / "tasks.json"
     tasks = json.loads(tasks_path.read_text()) if tasks_path.exists() else {}
@@ -258,7 +263,7 @@ def _execute(study, out, scheduler, workers, quiet, security):
     # the runs in flight (KeyboardInterrupt), as it aborts a run.
     stop = StopRequest()
     if todo:
-        client, cluster = _ignoring_sigint(lambda: _cluster(scheduler, workers, security))
+        client, cluster = _ignoring_sigint(lambda: _cluster(scheduler, workers, security, connect_timeout))
         try:
             with stop:
                 _run_tasks(client, study, out, todo, tasks, stop, quiet, say)

@@ -28,10 +28,23 @@ def _jetbench(*args, cwd=ROOT, env=None, timeout=300):
                           env=env)
 
 
-def test_version_and_help_go_to_stdout_with_exit_0_and_name_the_program():
+def _in_process(capsys, *args):
+    """jetbench's main in this process: (exit code, stdout, stderr); argparse's help and
+    usage errors end in SystemExit, as they do at the terminal."""
+    from jetbench.cli import main
+
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_version_and_help_go_to_stdout_with_exit_0_and_name_the_program(capsys):
+    # Through the installed console script once: the version from the package's metadata.
     res = _jetbench("--version")
     assert res.returncode == 0 and res.stderr == ""
-    # The package's own version (pyproject.toml) and the libraries that make the numbers.
     assert res.stdout.startswith("jetbench 0.1.0") and "numpy " in res.stdout and "scikit-fem " in res.stdout
     for args, usage in ((("--help",), "usage: jetbench "), (("run", "--help"), "usage: jetbench run "),
                         (("run", "sph", "--help"), "usage: jetbench run sph "),
@@ -39,35 +52,35 @@ def test_version_and_help_go_to_stdout_with_exit_0_and_name_the_program():
                         (("report", "--help"), "usage: jetbench report "), (("check", "--help"), "usage: jetbench check "),
                         (("study", "--help"), "usage: jetbench study "), (("keys", "--help"), "usage: jetbench keys "),
                         (("convergence", "--help"), "usage: jetbench convergence ")):
-        res = _jetbench(*args)
-        assert res.returncode == 0 and res.stdout.startswith(usage) and res.stderr == "", (args, res.stderr)
+        code, out, err = _in_process(capsys, *args)
+        assert code == 0 and out.startswith(usage) and err == "", (args, err)
     # Every option of the solver and study commands is reachable through jetbench.
-    sph_help = _jetbench("run", "sph", "--help").stdout
+    sph_help = _in_process(capsys, "run", "sph", "--help")[1]
     for option in ("--out", "--t-end", "--resolution", "--set", "--resume", "--overwrite", "--checkpoint-every"):
         assert option in sph_help
-    assert "--refine" in _jetbench("run", "fem", "--help").stdout
-    study_help = _jetbench("study", "--help").stdout
+    assert "--refine" in _in_process(capsys, "run", "fem", "--help")[1]
+    study_help = _in_process(capsys, "study", "--help")[1]
     for option in ("--scheduler", "--workers", "--tls-ca-file", "--tls-cert", "--tls-key", "--security"):
         assert option in study_help
     # The module forms stay, each with its own name.
     res = subprocess.run([sys.executable, "-m", "sph", "run", "--help"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0 and res.stdout.startswith("usage: python -m sph run ")
     # A usage error: exit 2, on stderr, naming the program.
-    res = _jetbench("frobnicate")
-    assert res.returncode == 2 and res.stdout == "" and res.stderr.startswith("usage: jetbench ")
+    code, out, err = _in_process(capsys, "frobnicate")
+    assert code == 2 and out == "" and err.startswith("usage: jetbench ")
 
 
-def test_keys_lists_every_case_key_from_the_one_parameter_table():
-    res = _jetbench("keys")
-    assert res.returncode == 0
-    rows = {line.split()[0]: line for line in res.stdout.splitlines()[1:]}
+def test_keys_lists_every_case_key_from_the_one_parameter_table(capsys):
+    code, stdout, _ = _in_process(capsys, "keys")
+    assert code == 0
+    rows = {line.split()[0]: line for line in stdout.splitlines()[1:]}
     assert set(rows) == set(PARAMETERS)          # every key, no other
     assert rows["sph.h_factor"].split()[1:3] == ["1.3", "1"]          # default, unit (dimensionless)
     assert rows["geometry.radius"].split()[1:3] == ["required", "cm"]
     assert "(one of: quadratic, cubic_spline, wendland_c2)" in rows["sph.kernel"]
-    fem = _jetbench("keys", "fem").stdout.splitlines()[1:]
+    fem = _in_process(capsys, "keys", "fem")[1].splitlines()[1:]
     assert {line.split()[0] for line in fem} == {k for k in PARAMETERS if k.startswith("fem.")}
-    assert sum(p.default is REQUIRED for p in PARAMETERS.values()) == res.stdout.count(" required ")
+    assert sum(p.default is REQUIRED for p in PARAMETERS.values()) == stdout.count(" required ")
 
 
 def test_the_resume_hint_quotes_the_command_the_user_typed(tmp_path, monkeypatch, capsys):

@@ -142,34 +142,48 @@ CONTROLS = {"alpha4": {"sph.av_alpha": 4.0}, "h15": {"sph.h_factor": 1.5}, "summ
 
 @pytest.fixture(scope="session")
 def control_runs(tmp_path_factory):
-    """The report's three negative controls on CI's two SPH levels (resolutions 1 and 2) over
-    the comparison window."""
+    """The report's three negative controls on two levels of a coarse lattice family (spacing
+    R/4 and R/8: about 600 and 5000 particles) over the comparison window. Coarser than the
+    report's levels so CI affords them; the validation gates treat any family alike.
+    Returns ({control: finished runs}, {control: levels that failed outright})."""
     from comparisons.checks import load_run
+    from impact.records import read_summary
     from sph.run import run
 
-    out = {}
+    runs, failed = {}, {}
+    family = {"sph.layout": "lattice", "sph.spacing": 0.06, "sph.t_end": 10.95, "sph.snapshots": [0.0]}
     for name, change in CONTROLS.items():
-        out[name] = []
+        runs[name], failed[name] = [], []
         for k in (1, 2):
-            case = load_case(PAPER, dict(change, **{"sph.t_end": 10.95, "sph.resolution": k, "sph.snapshots": [0.0]}))
+            case = load_case(PAPER, dict(change, **family, **{"sph.resolution": k}))
             rec = tmp_path_factory.mktemp(f"control_{name}_{k}") / "run"
             run(case, rec, quiet=True)
-            out[name].append(load_run(rec, "sph"))
-    return out
+            summary = read_summary(rec)
+            if summary["status"] == "failed":      # stopped by its own energy check: caught already
+                failed[name].append(f"res {k}: {summary['message']}")
+                break
+            runs[name].append(load_run(rec, "sph"))
+    return runs, failed
 
 
 def test_no_negative_control_passes_every_validation_gate(control_runs, fem_paper_run, fem_coarse_run, paper_case):
     """α × 4, h = 1.5 spacings and summation density, each on two levels, judged by the V&V 20
     gates against the two FEM meshes (two levels each, so Fs = 3 on the change between them):
     no control may pass every gate (with two levels a control may be INCONCLUSIVE rather than
-    FAIL; the report's three levels must FAIL each, `make check`)."""
+    FAIL; the report's three levels must FAIL each, `make check`). A control a level of which
+    fails outright (summation's energy check) is caught by that run's own checks."""
     from comparisons.checks import fem_levels, load_run, negative_controls
 
+    runs, failed = control_runs
     fem = fem_levels([load_run(fem_paper_run[1], "fem"), load_run(fem_coarse_run[1], "fem")])
-    results = negative_controls(paper_case, control_runs, fem, min_levels=2)
+    judged = {name: rs for name, rs in runs.items() if not failed[name]}
+    assert set(judged) >= {"alpha4", "h15"}         # the two that run to the end at CI's levels
+    results = negative_controls(paper_case, judged, fem, min_levels=2)
     for name, rs in results.items():
         assert len(rs) == 5 and all(r.status in ("PASS", "FAIL", "INCONCLUSIVE") for r in rs), [r.status for r in rs]
         assert any(r.status != "PASS" for r in rs), f"control {name} passes every gate"
+    for name, why in failed.items():
+        assert not why or "energy" in why[0], why   # a failure is a diagnosed one, never a crash
 
 
 def test_a_control_whose_level_fails_outright_is_caught_and_the_others_are_grouped():

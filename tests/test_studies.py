@@ -404,11 +404,11 @@ def test_a_study_out_that_no_study_wrote_is_refused(tmp_path):
 
 def test_ctrl_c_stops_a_study_cleanly_and_a_rerun_resumes_its_runs(tmp_path):
     """SIGINT to the study's process group, as a terminal's Ctrl-C sends it, while its first
-    run is in its time loop (one worker, two runs at resolution 2 of several seconds each): exit 130, no traceback from any process,
+    run is in its time loop (one worker, two runs at resolution 2 of about 10 s each): exit 130, no traceback from any process,
     the run in flight ends "interrupted" with its checkpoint in DIR, the other is not
     started; the same command again resumes the first (from its step) and runs the second."""
     study = _study(tmp_path, '''solvers = ["sph"]
-t_end = "5 us"
+t_end = "2.5 us"
 [factors]
 "sph.resolution" = [2]
 "sph.h_factor" = [1.2, 1.3]
@@ -445,7 +445,8 @@ t_end = "5 us"
     ("tcp://127.0.0.1:9", "--scheduler tcp://127.0.0.1:9: cannot connect"),
     ("nonsense://x:1", "--scheduler nonsense://x:1: cannot connect")])
 def test_an_unreachable_or_malformed_scheduler_is_one_line_and_exit_2(tmp_path, address, words):
-    res = _run_study(_study(tmp_path, TWO_BY_TWO), tmp_path / "out", "--scheduler", address)
+    # A 1 s wait for the answer keeps the test short; the default is 10 s.
+    res = _run_study(_study(tmp_path, TWO_BY_TWO), tmp_path / "out", "--scheduler", address, "--connect-timeout", "1")
     assert res.returncode == 2 and words in res.stderr, res.stderr
     assert "Traceback" not in res.stderr and res.stderr.strip().count("\n") == 0, res.stderr
 
