@@ -17,7 +17,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-slow report check bench dissipation-study ale-study study clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study study clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -55,6 +55,11 @@ constraints:
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The edit loop (about a minute): every test but the whole runs, clusters, subprocesses and
+# the browser (marker `integration`), which `make test` and CI run too.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow and not integration"
 
 # The slow tests (every SPH dissipation option on the paper case to 90 µs at resolutions 1
 # and 2, about 15 minutes on 2 cores); not part of CI.

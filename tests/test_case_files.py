@@ -182,6 +182,7 @@ def test_a_set_override_raises_only_case_errors(path, value):
                                                                  HealthCheck.function_scoped_fixture,
                                                                  HealthCheck.filter_too_much])
 @given(mutated_cases())
+@pytest.mark.integration
 def test_the_command_exits_0_or_2_and_writes_a_record_only_for_a_run(tmp_path_factory, raw):
     """The command on a mutated case file: exit 0 (a complete record) or 2 (a one-line case
     error, no record), never a traceback. 12 examples: each is a solver process (about 2 s)."""

@@ -153,6 +153,7 @@ def test_the_code_version_names_a_commit_only_inside_the_package_s_own_checkout(
         assert res.stdout.strip() == "0.1.0", (name, res.stdout)   # the metadata's version, no "+g<their commit>"
 
 
+@pytest.mark.integration
 def test_the_wheel_ships_the_bundled_cases_and_studies_and_runs_them_by_name(tmp_path):
     """Built as pip builds it and unpacked outside the checkout, the wheel finds its bundled
     case and studies by name, and its version carries no commit."""
@@ -180,6 +181,7 @@ def test_the_wheel_ships_the_bundled_cases_and_studies_and_runs_them_by_name(tmp
     assert res.stdout.strip() == str(site / "jetbench" / "cases" / "paper.toml")
 
 
+@pytest.mark.integration
 def test_a_bundled_study_runs_from_an_empty_directory_through_the_installed_command(tmp_path):
     """`jetbench study smoke --out s` in an empty directory outside the checkout: both solvers
     run on the bundled paper case, and the table lists them complete."""

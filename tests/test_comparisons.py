@@ -46,6 +46,7 @@ def test_phases_of_synthetic_lines():
     assert 10 <= start <= 14 and 56 <= steady <= 60
 
 
+@pytest.mark.integration
 def test_gates_pass_on_the_ci_runs(paper_run_res1, paper_run_res2, fem_paper_run, fem_coarse_run, capsys):
     """The CI form of `make check`: the declared gates on SPH resolutions 1 and 2 and FEM
     meshes 0.02 and 0.01 cm to 10.95 µs, through the same command a user runs. The V&V 20
@@ -166,6 +167,7 @@ def control_runs(tmp_path_factory):
     return runs, failed
 
 
+@pytest.mark.integration
 def test_no_negative_control_passes_every_validation_gate(control_runs, fem_paper_run, fem_coarse_run, paper_case):
     """α × 4, h = 1.5 spacings and summation density, each on two levels, judged by the V&V 20
     gates against the two FEM meshes (two levels each, so Fs = 3 on the change between them):

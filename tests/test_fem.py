@@ -194,6 +194,7 @@ def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
         assert s["status"] == "complete", s["message"]
 
 
+@pytest.mark.integration
 def test_ale_carries_the_paper_mesh_past_its_lagrangian_inversion(tmp_path):
     """fem.mode = ale on the paper mesh: where the Lagrangian mesh inverts (19.3 µs with
     cavitation) the rezoned one goes on; the remap conserves mass (1e-12, design §5: fluxes
@@ -259,6 +260,7 @@ def _check_ale_record_to_90us(case, s, h, run_dir):
     assert (last.cell_data["pressure"][0][eroded] == 0.0).all()
 
 
+@pytest.mark.integration
 def test_ale_carries_a_coarse_paper_case_to_90us(tmp_path):
     """The CI form of the ALE acceptance test: the 0.04 cm mesh (114 elements, about 20 s),
     which erodes part of its sheet, to 90 µs."""

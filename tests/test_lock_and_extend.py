@@ -14,6 +14,9 @@ from impact.records import read_summary
 
 from .conftest import PAPER, ROOT
 
+# Whole runs, clusters or a browser: `make test`, not `make test-fast`.
+pytestmark = pytest.mark.integration
+
 MODULES = {"sph": "sph", "fem": "reference_fem"}
 
 

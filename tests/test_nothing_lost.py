@@ -24,6 +24,9 @@ from impact.records import read_checkpoint, read_summary
 
 from .conftest import PAPER, ROOT, signal_at_step
 
+# Whole runs, clusters or a browser: `make test`, not `make test-fast`.
+pytestmark = pytest.mark.integration
+
 
 def _sph(*args):
     """`python -m sph` in this process: (exit code, stderr lines)."""

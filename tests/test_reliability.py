@@ -270,6 +270,7 @@ def test_a_checkpoint_holding_pickled_objects_is_refused(tmp_path):
 
 # --- a run killed outright ------------------------------------------------------------------
 
+@pytest.mark.integration
 def test_sigkill_leaves_no_complete_record_and_make_reruns_the_step(tmp_path):
     """SIGKILL the FEM run of `make` after its first periodic checkpoint: the record there
     must not claim "complete" and the stamp must be absent, so `make` runs the step again;

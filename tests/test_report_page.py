@@ -20,6 +20,9 @@ from comparisons.__main__ import main as comparisons_main
 from comparisons.markdown import table_shapes
 from .conftest import PAPER, ROOT
 
+# Whole runs, clusters or a browser: `make test`, not `make test-fast`.
+pytestmark = pytest.mark.integration
+
 
 PROBE = """<script>
 (function () {

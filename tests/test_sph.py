@@ -371,6 +371,7 @@ def _long_run_checks(case, out):
     return s, h
 
 
+@pytest.mark.integration
 def test_paper_case_to_90us_cavitates_without_crossing_the_wall(tmp_path):
     """The paper case to 90 µs at 1472 particles with the default dissipation: cavitated
     particles (p = 0) get no push from their images, and without the wall's kinematic rule
@@ -421,6 +422,7 @@ def test_connected_body_leaves_out_the_spray():
     assert connected_body(x, h, m, start, index, 2.0)[2] == 0.0
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="counts x86-64 mnemonics")
 def test_pair_loops_compile_to_packed_arithmetic():
     """The pair passes are written so that the compiler vectorises their row loop (design §9):

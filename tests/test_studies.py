@@ -21,6 +21,9 @@ from studies.spec import StudyError, load_study
 
 from .conftest import PAPER, ROOT, signal_at_step
 
+# Whole runs, clusters or a browser: `make test`, not `make test-fast`.
+pytestmark = pytest.mark.integration
+
 BIN = Path(sys.executable).parent
 
 
