@@ -134,9 +134,10 @@ $(REPORT)/report.md: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(COMPARISONS_SRC) $
 report: $(REPORT)/report.md
 
 # The gates on the full runs of `make report` (CI runs the same code path on short runs).
-# Every record behind the report keeps the record contract (impact/contract.py), then the gates.
+# Every record behind the report keeps the record contract (impact/contract.py, checked by
+# impact/record_check.py), then the gates.
 check: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv | $(STAMP)
-	$(PY) -m impact.contract $(RUNS)/sph $(RUNS)/sph_res2 $(RUNS)/fem $(RUNS)/fem_ale \
+	$(PY) -m impact.record_check $(RUNS)/sph $(RUNS)/sph_res2 $(RUNS)/fem $(RUNS)/fem_ale \
 	  $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),$(RUNS)/fem_ale_$(m))) \
 	  $(wildcard $(PAPER_STUDY)/runs/sph/* $(PAPER_STUDY)/runs/fem/*)
 	$(PY) -m comparisons check $(COMPARE)

@@ -22,7 +22,9 @@ from pathlib import Path
 from impact.case import CaseError, load_case, resolve_case
 from impact.records import RecordError
 
-from .checks import evaluate, failing_gates, format_table, load_run, one_physical_model
+from .checks import evaluate, failing_gates, format_table
+from .models import one_physical_model
+from .runs import load_run
 
 
 def add_arguments(p: argparse.ArgumentParser):
@@ -119,7 +121,8 @@ def execute(args, parser) -> int:
     gates = failing_gates(results)
     for r in gates:
         print(f"GATE {r.status}: {r.id} ({r.run}): {r.detail}", file=sys.stderr)
-    from .checks import controls_caught, fem_levels, group_controls, negative_controls
+    from .checks import controls_caught, group_controls, negative_controls
+    from .runs import fem_levels
 
     controls, failed_controls = group_controls(rows)
     uncaught = []

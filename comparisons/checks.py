@@ -10,30 +10,16 @@ import math
 import tomllib
 from pathlib import Path
 
-
-from impact.contract import FINISHED_STATUSES
 from impact.probes import arrival_lag, arrival_time, bottom_centre_probe, plateau_pressure
-from impact.records import RecordError, check_snapshots, read_history, read_snapshots, read_summary
 from impact.solvers import SOLVERS
 
-from .quantities import spacing_of
+from .convergence import convergence_of
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
+from .quantities import CONVERGENCE_QUANTITIES, spacing_of
+from .runs import fem_levels
+from .validation import validate
 
 TOLERANCES = Path(__file__).with_name("tolerances.toml")
-
-
-@dataclasses.dataclass
-class Run:
-    label: str
-    method: str
-    path: Path
-    summary: dict
-    history: object
-    resolution: int | None
-
-    @property
-    def snapshots(self):
-        return read_snapshots(self.path)     # every listed file exists (load_run checked)
 
 
 @dataclasses.dataclass
@@ -54,101 +40,6 @@ class Result:
         return self.kind == "gate" and self.status not in ("PASS", "NOT RUN")
 
 
-
-
-def load_run(path, expected_method=None) -> Run:
-    path = Path(path)
-    summary = read_summary(path)
-    if expected_method and summary["method"] != expected_method:
-        raise RecordError(f"{path}: a {summary['method']} record where a {expected_method} record was expected")
-    if summary["status"] not in FINISHED_STATUSES:
-        raise RecordError(f"{path}: status {summary['status']!r} ({summary['message']}); a comparison needs a "
-                          f"finished run ({' or '.join(FINISHED_STATUSES)}): resume it (--resume) or run it again")
-    # Validated: a gate is never computed on part of a run, nor a figure drawn without a line.
-    history = read_history(path, summary)
-    check_snapshots(path)
-    resolution = None
-    if summary["method"] == "sph":
-        resolution = int(summary.get("resolved_case", {}).get("values", {}).get("sph.resolution", 1))
-        label = f"SPH res {resolution} ({summary.get('n_particles', '?')} particles)"
-    else:
-        label = f"FEM ({summary.get('n_elements', '?')} elements)"
-    return Run(label, summary["method"], path, summary, history, resolution)
-
-
-def is_physical_key(key: str) -> bool:
-    """A key of the physical model (geometry, impact, material, material.eos): not the name,
-    not a solver's setting."""
-    return key != "name" and not key.startswith(("sph.", "fem."))
-
-
-def physical_model(summary) -> dict:
-    """The physical model a record solves: its resolved case's physical keys, as stored in
-    JSON (an infinite float as the string "-inf" or "inf"). For a case file itself, pass
-    {"resolved_case": case.to_dict()}."""
-    try:
-        values = summary["resolved_case"]["values"]
-    except (KeyError, TypeError):
-        raise RecordError("the record has no resolved_case: its physical model is unknown, "
-                          "so it cannot be compared with anything; run it again") from None
-    return {k: v for k, v in values.items() if is_physical_key(k)}
-
-
-def _as_number(value):
-    """A JSON number (not a bool), or an infinity written as a string, as a float; else None."""
-    if isinstance(value, bool):
-        return None
-    if isinstance(value, (int, float)):
-        return float(value)
-    if value in ("-inf", "inf"):
-        return float(value)
-    return None
-
-
-def _same_value(a, b) -> bool:
-    x, y = _as_number(a), _as_number(b)
-    if x is not None and y is not None:
-        # Internal-unit floats from the same case file agree to the last bits; 1e-12 allows
-        # only the rounding of a unit conversion done in another order.
-        return x == y or math.isclose(x, y, rel_tol=1e-12, abs_tol=0.0)
-    if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same_value(u, v) for u, v in zip(a, b))
-    return type(a) is type(b) and a == b
-
-
-def model_difference(there: dict, here: dict) -> str | None:
-    """The first physical key (sorted) where two models differ, as "key 'K' is A there and B
-    here", or None when they are the same model. A key that one model lacks is a difference."""
-    def show(model, key):
-        return repr(model[key]) if key in model else "absent"
-    for key in sorted(set(there) | set(here)):
-        if key not in there or key not in here or not _same_value(there[key], here[key]):
-            return f"key {key!r} is {show(there, key)} there and {show(here, key)} here"
-    return None
-
-
-def one_physical_model(case, case_label, runs) -> str | None:
-    """Why these runs cannot be compared (design §6: records of different physical models are
-    never compared), or None. The first run is compared with the case file, every other run
-    with the first, so all of them with each other and with the case; the message names the
-    two sides and the first key that differs."""
-    anchor = (case_label, physical_model({"resolved_case": case.to_dict()}))
-    for i, run in enumerate(runs):
-        try:
-            model = physical_model(run.summary)
-        except RecordError as exc:
-            return f"{run.path}: {exc}"
-        diff = model_difference(model, anchor[1])
-        if diff:
-            return f"{run.path} solves a different physical model than {anchor[0]}: {diff}; comparisons need one model"
-        if i == 0:
-            anchor = (run.path, model)
-    return None
-
-
-def fem_levels(runs) -> list:
-    """The FEM runs, finest mesh first: the first is the reference the SPH is compared with."""
-    return sorted((r for r in runs if r.method == "fem"), key=lambda r: spacing_of(r.summary))
 
 
 def load_tolerances(path=TOLERANCES) -> dict:
@@ -305,9 +196,6 @@ def _validation_result(entry, base, sph_runs, fem_runs, case, settings, min_leve
     """A V&V 20 gate (comparisons/validation.py): `validation:KEY`, the finest SPH against the
     finest FEM, or `verification:KEY`, the finest SPH against the exact value (the plateau
     against ρ0·Us·u), each method's uncertainty from its levels."""
-    from .convergence import convergence_of
-    from .quantities import CONVERGENCE_QUANTITIES
-    from .validation import validate
 
     kind_of, key = entry["measure"].split(":", 1)
     label, scale, unit, _ = CONVERGENCE_QUANTITIES[key]
@@ -335,7 +223,6 @@ def _approach_result(entry, base, sph_runs, fem, column, window) -> Result:
     if fem is None or len(sph_runs) < 2:
         return Result(run="—", value=None, limit=None, status="NOT EVALUATED",
                       detail="needs a FEM run and two SPH levels", **base)
-    from .quantities import spacing_of
 
     levels = sorted(sph_runs, key=lambda r: -spacing_of(r.summary))     # coarse to fine
     try:

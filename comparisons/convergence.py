@@ -32,6 +32,9 @@ import numpy as np
 from impact.contract import FINISHED_STATUSES
 from impact.records import RecordError, read_history, read_summary
 
+from .models import model_difference, physical_model
+from .quantities import CONVERGENCE_QUANTITIES, spacing_of
+
 MONOTONE, OSCILLATORY, DIVERGENT, CONVERGED, TWO_LEVELS = (
     "monotone convergent", "oscillatory", "divergent", "converged", "two levels")
 FS_CLOSE, FS_FAR = 1.25, 3.0     # Roache's safety factors: order observed near p_f, or not
@@ -216,7 +219,6 @@ def convergence_of(runs, case, key, settings, method=None) -> Convergence:
     """The convergence of quantity `key` (comparisons.quantities.CONVERGENCE_QUANTITIES) over
     one method's runs, each at its own spacing; `settings` is tolerances.toml [convergence],
     whose `formal_order` names each method's formal order."""
-    from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 
     fn = CONVERGENCE_QUANTITIES[key][3]
     if len(runs) < 2:
@@ -264,8 +266,6 @@ def main(argv=None, prog="python -m comparisons.convergence") -> int:
         if args.run:
             if args.column is None or args.t is None:
                 parser.error("--run needs --column and --t")
-            from .quantities import spacing_of
-            from .checks import model_difference, physical_model
 
             summaries = [read_summary(d) for d in args.run]
             models = [physical_model(s) for s in summaries]

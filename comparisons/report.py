@@ -12,14 +12,15 @@ from pathlib import Path
 from impact.records import code_version, library_versions
 
 from . import figures
-from .checks import (control_name, controls_caught, evaluate, failing_gates, fem_levels, format_table,
-                     group_controls, load_tolerances, negative_controls)
+from .checks import (control_name, controls_caught, evaluate, failing_gates, format_table, group_controls,
+                     load_tolerances, negative_controls)
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
 from .phases import PAPER_BOUNDARIES, find_phases
 from .markdown import cell, table_safe, to_html
 from .render import render_deformation
+from .runs import fem_levels
 
 DEVIATIONS = [
     "Kernel normalisation: eq. (11) with 1/(πh³) integrates to 1.6 in 3D; Johnson's quadratic kernel normalised in 3D, 5/(4πh³)(3q²/16 − 3q/4 + 3/4), is used.",

@@ -12,7 +12,8 @@ values differ from the default SPH run's.
 """
 from __future__ import annotations
 
-from .checks import agreement, model_difference, physical_model
+from .checks import agreement
+from .models import model_difference, physical_model
 from .quantities import cell, quantity_values
 
 # Keys that only say how long or how finely a run records, not what it solves.

@@ -53,7 +53,8 @@ def records(study_dir, case):
     and the runs the checks judge. rows: [(row name, SPH run, FEM run or None)], the
     one-at-a-time rows (the sensitivity table), and for a negative control whose run failed,
     (row name, None, "status: message"). Raises ValueError naming what is missing."""
-    from .checks import load_run, model_difference, physical_model
+    from .models import model_difference, physical_model
+    from .runs import load_run
 
     df, meta = load(study_dir)
     model = physical_model({"resolved_case": case.to_dict()})

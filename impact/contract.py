@@ -1,9 +1,9 @@
 """The run-record contract (design §3 "Run records"): what every record holds, declared once.
 
 The solvers' writers (impact/records.py, called by sph/ and reference_fem/) write these
-keys and columns, and comparisons/ reads nothing else. `check_record(DIR)` tells whether a
-directory keeps the contract, and `python -m impact.contract DIR ...` checks records from
-the command line (`make check` runs it on every record of the report).
+keys and columns, and comparisons/ reads nothing else. impact/record_check.py tells whether a
+directory keeps the contract (`python -m impact.record_check DIR ...`; `make check` runs it on
+every record of the report).
 """
 from __future__ import annotations
 
@@ -100,51 +100,3 @@ def required_summary_keys(summary: dict) -> list[str]:
     if summary.get("status") in FINISHED_STATUSES:
         keys += list(COMMON_FIELDS) + list(METHOD_FIELDS.get(summary.get("method"), {}))
     return keys
-
-
-def check_record(run_dir) -> list[str]:
-    """What `run_dir` lacks of the contract (empty when it keeps it): the summary's keys for
-    its method and status, a known status and method, and, for a finished run, a history with
-    every required column, finite, in time order to t_reached (impact.records.read_history)
-    and the snapshots its pvd lists."""
-    from .records import RecordError, check_snapshots, read_history, read_summary
-
-    try:
-        summary = read_summary(run_dir)
-    except RecordError as exc:
-        return [str(exc)]
-    problems = [f"{run_dir}: summary lacks {key!r} ({meaning})" for key, meaning in
-                {**SUMMARY_FIELDS, **COMMON_FIELDS, **METHOD_FIELDS.get(summary.get("method"), {})}.items()
-                if key in required_summary_keys(summary) and key not in summary]
-    if summary["method"] not in METHOD_FIELDS:
-        problems.append(f"{run_dir}: method {summary['method']!r} not one of {', '.join(METHOD_FIELDS)}")
-    if summary["format"] != RECORD_FORMAT:
-        problems.append(f"{run_dir}: format {summary['format']!r}, not {RECORD_FORMAT!r}")
-    if summary["status"] in FINISHED_STATUSES:
-        try:
-            read_history(run_dir, summary)
-            check_snapshots(run_dir)
-        except RecordError as exc:
-            problems.append(str(exc))
-    return problems
-
-
-def main(argv=None) -> int:
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m impact.contract",
-                                     description="check run records against the record contract")
-    parser.add_argument("records", nargs="+", metavar="DIR")
-    args = parser.parse_args(argv)
-    bad = 0
-    for d in args.records:
-        problems = check_record(d)
-        bad += bool(problems)
-        for p in problems:
-            print(p)
-    print(f"{len(args.records) - bad} of {len(args.records)} records keep the contract")
-    return 1 if bad else 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -95,7 +95,7 @@ def _copy_record(src, dst, edit):
 
 
 def test_model_difference_names_the_key_and_both_values():
-    from comparisons.checks import model_difference
+    from comparisons.models import model_difference
 
     here = {"material.density": 2.5, "material.pressure_cutoff": "-inf", "geometry.shape": "cylinder"}
     assert model_difference(dict(here), here) is None
@@ -147,7 +147,7 @@ def control_runs(tmp_path_factory):
     R/4 and R/8: about 600 and 5000 particles) over the comparison window. Coarser than the
     report's levels so CI affords them; the validation gates treat any family alike.
     Returns ({control: finished runs}, {control: levels that failed outright})."""
-    from comparisons.checks import load_run
+    from comparisons.runs import load_run
     from impact.records import read_summary
     from sph.run import run
 
@@ -174,7 +174,8 @@ def test_no_negative_control_passes_every_validation_gate(control_runs, fem_pape
     no control may pass every gate (with two levels a control may be INCONCLUSIVE rather than
     FAIL; the report's three levels must FAIL each, `make check`). A control a level of which
     fails outright (summation's energy check) is caught by that run's own checks."""
-    from comparisons.checks import fem_levels, load_run, negative_controls
+    from comparisons.checks import negative_controls
+    from comparisons.runs import fem_levels, load_run
 
     runs, failed = control_runs
     fem = fem_levels([load_run(fem_paper_run[1], "fem"), load_run(fem_coarse_run[1], "fem")])

@@ -40,7 +40,8 @@ def test_the_records_the_solvers_write_keep_the_contract(paper_run_res1, fem_pap
     method (what comparisons/ reads); a record without one of them is named as breaking it."""
     import shutil
 
-    from impact.contract import METHOD_FIELDS, check_record
+    from impact.contract import METHOD_FIELDS
+    from impact.record_check import check_record
 
     for out in (paper_run_res1[1], fem_paper_run[1]):
         assert check_record(out) == []
