@@ -50,30 +50,51 @@ def _relative(value, reference):
     return abs(value / reference - 1.0)
 
 
-def _run_measure(measure, run, case):
-    h, s = run.history, run.summary
-    if measure == "mass":
-        exact = case.rho0 * math.pi * case.radius**2 * case.height
-        return _relative(s["mass_total"], exact), f"{s['mass_total']:.7g} g against {exact:.7g} g"
-    if measure == "energy":
-        return energy_error(h["t"], h["energy.total"]), f"over 0–{h['t'].iloc[-1]:.4g} µs"
-    if measure == "hourglass":
-        if "energy.hourglass" not in h:
-            raise KeyError("no energy.hourglass column")
-        sig = h["energy.internal"] > 1e-3 * h["energy.total"].iloc[0]
-        ratio = (h.loc[sig, "energy.hourglass"] / h.loc[sig, "energy.internal"]).max()
-        return float(ratio), "largest hourglass/internal energy"
-    if measure == "plateau":
-        probe = bottom_centre_probe(case.probes)
-        p = plateau_pressure(h["t"], h[f"{probe}.p"], case.radius, case["material.eos.C"])
-        return _relative(p, case.water_hammer_pressure()), f"{p:.5g} Mbar at {probe} against ρ0·Us·u = {case.water_hammer_pressure():.5g}"
-    if measure.startswith("arrival:"):
-        probe = measure.split(":", 1)[1]
-        z0 = s["probes"][probe]["z0"]
-        Us = case.shock_speed()
-        t_arr = arrival_time(h["t"], h[f"{probe}.p"], z0, Us)
-        return _relative(t_arr, z0 / Us), f"{t_arr:.4g} µs against z0/Us = {z0 / Us:.4g} µs"
-    raise KeyError(f"unknown measure {measure!r}")
+# --- Measures of one run: (value, detail) of a record against its exact value ---------------
+
+def _mass(entry, run, case):
+    exact = case.rho0 * math.pi * case.radius**2 * case.height
+    m = run.summary["mass_total"]
+    return _relative(m, exact), f"{m:.7g} g against {exact:.7g} g"
+
+
+def _energy(entry, run, case):
+    h = run.history
+    return energy_error(h["t"], h["energy.total"]), f"over 0–{h['t'].iloc[-1]:.4g} µs"
+
+
+def _hourglass(entry, run, case):
+    h = run.history
+    if "energy.hourglass" not in h:
+        raise KeyError("no energy.hourglass column")
+    sig = h["energy.internal"] > 1e-3 * h["energy.total"].iloc[0]
+    ratio = (h.loc[sig, "energy.hourglass"] / h.loc[sig, "energy.internal"]).max()
+    return float(ratio), "largest hourglass/internal energy"
+
+
+def _plateau(entry, run, case):
+    h = run.history
+    probe = bottom_centre_probe(case.probes)
+    p = plateau_pressure(h["t"], h[f"{probe}.p"], case.radius, case["material.eos.C"])
+    exact = case.water_hammer_pressure()
+    return _relative(p, exact), f"{p:.5g} Mbar at {probe} against ρ0·Us·u = {exact:.5g}"
+
+
+def _arrival(entry, run, case):
+    """The FEM's arrival: the half-maximum time against z0/Us."""
+    h, probe = run.history, entry["probe"]
+    z0 = run.summary["probes"][probe]["z0"]
+    Us = case.shock_speed()
+    t_arr = arrival_time(h["t"], h[f"{probe}.p"], z0, Us)
+    return _relative(t_arr, z0 / Us), f"{t_arr:.4g} µs against z0/Us = {z0 / Us:.4g} µs"
+
+
+# The measures an entry of tolerances.toml may name for one run (applies = "sph" | "fem").
+# The SPH's arrival is judged against the FEM's history (_sph_arrival_results), and the pair
+# measures (validation, verification, approach) by evaluate itself.
+RUN_MEASURES = {"mass": _mass, "energy": _energy, "hourglass": _hourglass, "plateau": _plateau,
+                "arrival": _arrival}
+PAIR_MEASURES = ("validation", "verification", "approach")
 
 
 def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
@@ -82,7 +103,7 @@ def _sph_arrival_results(entry, base, targets, fem, case) -> list[Result]:
     travel time 2h0/Us. A front the correlation does not resolve (peak correlation below the
     entry's min_correlation, or no pressure rise in the window) cannot be evaluated: the gate
     is NOT EVALUATED, which fails like a FAIL."""
-    probe = entry["measure"].split(":", 1)[1]
+    probe = entry["probe"]
     if not targets:
         return [Result(run="—", value=None, limit=None, status="NOT EVALUATED", detail="no sph run", **base)]
     if fem is None:
@@ -158,7 +179,9 @@ def evaluate(case, runs, tolerances=None, min_levels=None) -> list[Result]:
             targets = [r for r in runs if r.method == applies]
             if "resolution" in entry and applies == "sph":
                 targets = [r for r in targets if r.resolution == int(entry["resolution"])]
-            if applies == "sph" and measure.startswith("arrival:"):
+            if measure not in RUN_MEASURES:
+                raise KeyError(f"{entry['id']}: unknown measure {measure!r}; allowed: {', '.join(RUN_MEASURES)}")
+            if applies == "sph" and measure == "arrival":
                 results.extend(_sph_arrival_results(entry, base, targets, fem, case))
                 continue
             if not targets:
@@ -167,7 +190,7 @@ def evaluate(case, runs, tolerances=None, min_levels=None) -> list[Result]:
                                       detail=f"no {applies} run" + (f" at resolution {entry['resolution']} given" if "resolution" in entry else ""), **base))
             for run in targets:
                 try:
-                    value, detail = _run_measure(measure, run, case)
+                    value, detail = RUN_MEASURES[measure](entry, run, case)
                     status = "PASS" if value <= entry["limit"] else "FAIL"
                 except (KeyError, ValueError) as exc:
                     value, detail, status = None, f"cannot evaluate: {exc}", "NOT EVALUATED"
@@ -181,14 +204,13 @@ def evaluate(case, runs, tolerances=None, min_levels=None) -> list[Result]:
                                       detail=detail, **dict(base, kind=run_kind)))
             continue
         # SPH against FEM.
-        kind_of, column = measure.split(":", 1)
-        if kind_of in ("validation", "verification"):
+        if measure in ("validation", "verification"):
             results.append(_validation_result(entry, base, sph_all, fem_all, case, tol["convergence"], min_levels))
             continue
-        if kind_of == "approach":
-            results.append(_approach_result(entry, base, sph_all, fem, column, window))
+        if measure == "approach":
+            results.append(_approach_result(entry, base, sph_all, fem, entry["column"], window))
             continue
-        raise KeyError(f"{entry['id']}: unknown measure {measure!r}")
+        raise KeyError(f"{entry['id']}: unknown measure {measure!r}; allowed: {', '.join(PAIR_MEASURES)}")
     return results
 
 
@@ -197,7 +219,7 @@ def _validation_result(entry, base, sph_runs, fem_runs, case, settings, min_leve
     finest FEM, or `verification:KEY`, the finest SPH against the exact value (the plateau
     against ρ0·Us·u), each method's uncertainty from its levels."""
 
-    kind_of, key = entry["measure"].split(":", 1)
+    kind_of, key = entry["measure"], entry["quantity"]
     label, scale, unit, _ = CONVERGENCE_QUANTITIES[key]
     need = int(entry.get("levels", 3) if min_levels is None else min_levels)
     groups = [("SPH", sph_runs)] + ([("FEM", fem_runs)] if kind_of == "validation" else [])
@@ -268,7 +290,7 @@ def negative_controls(case, controls: dict, fem_runs, tolerances=None, min_level
     degraded SPH variant's levels against the FEM levels, as the gates judge the SPH. A gate
     that can tell a wrong solution fails at least one of them for every control."""
     tol = tolerances or load_tolerances()
-    entries = [e for e in tol["check"] if e["measure"].split(":", 1)[0] in ("validation", "verification")]
+    entries = [e for e in tol["check"] if e["measure"] in ("validation", "verification")]
     out = {}
     for name, runs in controls.items():
         out[name] = [_validation_result(e, dict(id=e["id"], kind=e["kind"], rationale=e["rationale"]), runs, fem_runs,

@@ -37,7 +37,7 @@ def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     from .validation import validate
 
     settings = tol["convergence"]
-    u_max = {c["measure"].split(":", 1)[1]: c["u_max"] for c in tol["check"] if "u_max" in c}
+    u_max = {c["quantity"]: c["u_max"] for c in tol["check"] if "u_max" in c}
     lines = ["## Convergence", "",
              "Each quantity at every level, classified by R = ε21/ε32 of the finest three: monotone convergent "
              "(0 < R < 1: Celik's observed order, Roache's Fs = 1.25 only where it is within 10 % of the formal "
