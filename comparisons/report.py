@@ -5,6 +5,7 @@ the output directory, from run records only.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -158,6 +159,140 @@ def provenance(runs) -> str:
     return text + ("." if other or missing else "")
 
 
+@dataclasses.dataclass
+class Selection:
+    """Which runs each part of the report reads (build's docstring says why)."""
+    runs: list            # the long runs behind the figures of the whole flow
+    levels: list          # the convergence levels
+    long_sph: list        # the long SPH runs, coarse resolution first
+    sph: list             # the SPH levels, coarse first
+    fem_runs: list        # the FEM levels, finest first
+    ale_runs: list        # the ALE records, finest first
+    ale_main: object      # the ALE run on the case's own mesh
+    fem_long: object      # that, or the longest Lagrangian run
+    fem_paper: object     # the FEM level on the case's own mesh
+    main_sph: object      # the paper's own resolution over the whole flow
+    paper_point: object   # the paper's 1472-particle layout (not a level of the family)
+    shown: list           # every run the runs table lists
+
+    @property
+    def fem(self):
+        return self.fem_runs[0] if self.fem_runs else None     # the finest mesh: the reference
+
+
+def select(case, runs, levels, ale_runs) -> Selection:
+    long_sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
+    sph = sorted([r for r in levels if r.method == "sph"], key=lambda r: r.resolution)
+    fem_runs = fem_levels(levels)
+    ale_runs = fem_levels(ale_runs)
+    # Fig. 6, 7 and the phases take the ALE run nearest the case's own mesh,
+    # else the longest Lagrangian run (which stops at its first inverted element).
+    ale_main = _on_case_mesh(ale_runs, case)
+    fem_long = ale_main or (max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None)
+    paper_point = next((r for r in long_sph + sph if str(r.summary.get("layout", "")).startswith("paper:")), None)
+    shown = runs + [r for r in levels if all(r is not x for x in runs)]
+    return Selection(runs, levels, long_sph, sph, fem_runs, ale_runs, ale_main, fem_long,
+                     _on_case_mesh(fem_runs, case), long_sph[0], paper_point, shown)
+
+
+def flow_figures(sel: Selection, out: Path) -> list:
+    """Figs. 2–7 and the energy balance: [(path, caption)]."""
+    main_sph, ale_main = sel.main_sph, sel.ale_main
+    h_fem = sel.fem.history if sel.fem else None
+    figs = [(figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
+             "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"),
+            (figures.fig3_radial_velocity_short(main_sph.history, out / "fig3_radial_velocity.png", h_fem),
+             "Fig. 3: radial velocity of the bottom probes p1 … p63, 0–3 µs")]
+    p8_sph = {r.label: r.history for r in sel.sph}
+    if sel.paper_point is not None and all(sel.paper_point is not r for r in sel.sph):
+        p8_sph[f"{sel.paper_point.label}, the paper's layout (not a level)"] = sel.paper_point.history
+    fem_meshes = {f"FEM {spacing_of(r.summary):g} cm mesh ({r.summary['n_elements']} elements)": r.history
+                  for r in sel.fem_runs[:2]}
+    ur, vr = figures.fig45_p8(p8_sph, fem_meshes, out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
+    meshes = " and ".join(fem_meshes) or "no FEM"
+    figs.append((ur, f"Fig. 4: radial displacement of p8 at its material point, SPH (each level, and the paper's "
+                     f"layout) against {meshes}, the band the finest mesh's change from the next, 0–10.95 µs"))
+    figs.append((vr, f"Fig. 5: radial velocity of p8, SPH against {meshes}, 0–10.95 µs"))
+    paths, renderer = render_deformation(main_sph.snapshots, out,
+                                         fem_snapshots=sel.fem_long.snapshots if sel.fem_long else None)
+    if paths:
+        figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
+                                f"({renderer}), the FEM r–z mesh below while it lives"))
+    ale_name = None
+    if ale_main:
+        eroding = ale_main.summary.get("eroded_elements", 0) > 0
+        ale_name = (f"FEM {spacing_of(ale_main.summary):g} cm mesh, ALE" + (", eroding" if eroding else ""))
+    figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png",
+                                                   ale_main.history if ale_main else None,
+                                                   sph_name=main_sph.label,
+                                                   fem_name=ale_name or "FEM"),
+                 "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
+                 + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")))
+    figs.append((figures.energy_balance({r.label: r.history for r in sel.shown}, out / "energy_balance.png"),
+                 "Energy balance of every run, relative to the initial total"))
+    return figs
+
+
+def header_section(case, sel: Selection, study_dir) -> list[str]:
+    """The title, the case, the provenance and the runs table."""
+    lines = [f"# {case.name}: SPH against FEM", "",
+             f"Code version `{code_version()}`. Case `{case.source}`: R = {case.radius} cm, H = {case.height} cm, "
+             f"u = {case.velocity * 1e4:g} m/s, ρ0 = {case.rho0} g/cm³; ρ0·Us·u = {case.water_hammer_pressure():.5g} Mbar, "
+             f"Us = {case.shock_speed():.5g} cm/µs.", "",
+             provenance(sel.shown + [r for r in sel.ale_runs if all(r is not x for x in sel.shown)]), "",
+             "## Runs", "",
+             "The long runs behind the figures of the whole flow"
+             + (f", then the convergence levels of the study `{study_dir}` (read through its study.csv), which the "
+                "checks, Figs. 4 and 5 and the convergence table use" if sel.levels is not sel.runs else "") + ".", "",
+             "| run | record | status | reached | steps | wall | energy error |", "|---|---|---|---|---|---|---|"]
+    for r in sel.shown:
+        s = r.summary
+        lines.append(f"| {r.label} | `{r.path}` | {s['status']} | {s['t_reached']:.4g} µs | {s['steps']} | "
+                     f"{s['wall_s']:.1f} s | {100 * s.get('energy_relative_error', float('nan')):+.2f} % |")
+        if s["status"] != "complete":
+            lines.append(f"|  | {cell(s['message'])} | | | | | |")
+    return lines
+
+
+def checks_section(results) -> list[str]:
+    """The checks table and, in words, what the V&V 20 gates find."""
+    gates = failing_gates(results)
+    n_find = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
+    lines = ["", "## Checks", "",
+             f"Gates failing: **{len(gates)}**; findings not met: **{n_find}** (a finding never fails the build). "
+             "Limits and their reasons are declared in `comparisons/tolerances.toml`.", "", format_table(results), ""]
+    judged = [r for r in results if r.id.startswith("validation.")]
+    if judged:
+        def said(r):
+            word = {"PASS": "agree", "FAIL": "differ", "INCONCLUSIVE": "cannot decide"}.get(r.status, r.status.lower())
+            return f"{r.id}: **{word}** ({r.detail.split('; ', 1)[-1]})"
+        lines += ["What this workbench finds: the paper says SPH and FEA \"agree well\" for particle 8. In the "
+                  "form of ASME V&V 20, " + "; ".join(said(r) for r in judged) + ". \"Agree\" is said only where "
+                  "|E| ≤ U_val ≤ U_max.", ""]
+    return lines
+
+
+def phases_section(sel: Selection, out: Path) -> tuple[list[str], tuple]:
+    """The flow phases of the SPH and the ALE mesh against the paper's, and their figure."""
+    boundaries, centres, rate = find_phases(sel.main_sph.history)
+    ale_boundaries = find_phases(sel.ale_main.history)[0] if sel.ale_main else (None, None, None)
+    fig = (figures.phases(sel.main_sph.history, centres, rate, list(boundaries), list(PAPER_BOUNDARIES),
+                          out / "phases.png"),
+           "Flow phases: radial-velocity lines, their crossing rate, boundaries found (solid) and the paper's (dashed)")
+
+    def fmt(t):
+        return "not found" if t is None else f"{t:.3g} µs"
+
+    lines = ["## Flow phases", "",
+             "Read off the radial-velocity lines of the bottom probes, SPH and the ALE mesh reference "
+             "(definitions in `comparisons/phases.py`; the ALE column reads only as far as its run reaches):", "",
+             "| boundary | SPH | ALE mesh | paper |", "|---|---|---|---|",
+             f"| end of impact, steady flow begins | {fmt(boundaries[0])} | {fmt(ale_boundaries[0])} | 0.7 µs |",
+             f"| neighbouring lines tangle | {fmt(boundaries[1])} | {fmt(ale_boundaries[1])} | 10 µs |",
+             f"| new steady flow | {fmt(boundaries[2])} | {fmt(ale_boundaries[2])} | 60 µs |", ""]
+    return lines, fig
+
+
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
 
@@ -172,115 +307,27 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
     window = tuple(tol["window"]["compare"])
-    if levels is None:
-        levels = runs
-    long_sph = sorted([r for r in runs if r.method == "sph"], key=lambda r: r.resolution)
-    sph = sorted([r for r in levels if r.method == "sph"], key=lambda r: r.resolution)
-    fem_runs = fem_levels(levels)
-    fem = fem_runs[0] if fem_runs else None                   # the finest mesh: the reference
-    ale_runs = fem_levels(ale_runs)     # finest first
-    # Fig. 6, 7 and the phases take the ALE run nearest the case's own mesh,
-    # else the longest Lagrangian run (which stops at its first inverted element).
-    ale_main = _on_case_mesh(ale_runs, case)
-    fem_long = ale_main or (max(fem_runs, key=lambda r: r.summary["t_reached"]) if fem_runs else None)
-    # The sensitivity rows' FEM runs are on the case's own mesh: their default-model twin.
-    fem_paper = _on_case_mesh(fem_runs, case)
-    main_sph = long_sph[0]   # the paper's own resolution when given, over the whole flow
-    # The paper's own point: its 1472-particle layout (not one of the family's levels).
-    paper_point = next((r for r in long_sph + sph if str(r.summary.get("layout", "")).startswith("paper:")), None)
-    h_fem = fem.history if fem else None
-    results = evaluate(case, levels, tol)
-    figs = []
-    figs.append((figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
-                 "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"))
-    figs.append((figures.fig3_radial_velocity_short(main_sph.history, out / "fig3_radial_velocity.png", h_fem),
-                 "Fig. 3: radial velocity of the bottom probes p1 … p63, 0–3 µs"))
-    p8_sph = {r.label: r.history for r in sph}
-    if paper_point is not None and all(paper_point is not r for r in sph):
-        p8_sph[f"{paper_point.label}, the paper's layout (not a level)"] = paper_point.history
-    fem_meshes = {f"FEM {spacing_of(r.summary):g} cm mesh ({r.summary['n_elements']} elements)": r.history
-                  for r in fem_runs[:2]}
-    ur, vr = figures.fig45_p8(p8_sph, fem_meshes, out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
-    meshes = " and ".join(fem_meshes) or "no FEM"
-    figs.append((ur, f"Fig. 4: radial displacement of p8 at its material point, SPH (each level, and the paper's "
-                     f"layout) against {meshes}, the band the finest mesh's change from the next, 0–10.95 µs"))
-    figs.append((vr, f"Fig. 5: radial velocity of p8, SPH against {meshes}, 0–10.95 µs"))
-    paths, renderer = render_deformation(main_sph.snapshots, out, fem_snapshots=fem_long.snapshots if fem_long else None)
-    if paths:
-        figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
-                                f"({renderer}), the FEM r–z mesh below while it lives"))
-    ale_name = None
-    if ale_main:
-        eroding = ale_main.summary.get("eroded_elements", 0) > 0
-        ale_name = (f"FEM {spacing_of(ale_main.summary):g} cm mesh, ALE" + (", eroding" if eroding else ""))
-    figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png",
-                                                   ale_main.history if ale_main else None,
-                                                   sph_name=main_sph.label,
-                                                   fem_name=ale_name or "FEM"),
-                 "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
-                 + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")))
-    shown = runs + [r for r in levels if all(r is not x for x in runs)]
-    figs.append((figures.energy_balance({r.label: r.history for r in shown}, out / "energy_balance.png"),
-                 "Energy balance of every run, relative to the initial total"))
-    boundaries, centres, rate = find_phases(main_sph.history)
-    ale_boundaries = find_phases(ale_main.history)[0] if ale_main else (None, None, None)
-    figs.append((figures.phases(main_sph.history, centres, rate, list(boundaries), list(PAPER_BOUNDARIES),
-                                out / "phases.png"),
-                 "Flow phases: radial-velocity lines, their crossing rate, boundaries found (solid) and the paper's (dashed)"))
-
-    def fmt(t):
-        return "not found" if t is None else f"{t:.3g} µs"
-
-    lines = [f"# {case.name}: SPH against FEM", "",
-             f"Code version `{code_version()}`. Case `{case.source}`: R = {case.radius} cm, H = {case.height} cm, "
-             f"u = {case.velocity * 1e4:g} m/s, ρ0 = {case.rho0} g/cm³; ρ0·Us·u = {case.water_hammer_pressure():.5g} Mbar, "
-             f"Us = {case.shock_speed():.5g} cm/µs.", "",
-             provenance(shown + [r for r in ale_runs if all(r is not x for x in shown)]), "",
-             "## Runs", "",
-             "The long runs behind the figures of the whole flow"
-             + (f", then the convergence levels of the study `{study_dir}` (read through its study.csv), which the "
-                "checks, Figs. 4 and 5 and the convergence table use" if levels is not runs else "") + ".", "",
-             "| run | record | status | reached | steps | wall | energy error |", "|---|---|---|---|---|---|---|"]
-    for r in shown:
-        s = r.summary
-        lines.append(f"| {r.label} | `{r.path}` | {s['status']} | {s['t_reached']:.4g} µs | {s['steps']} | "
-                     f"{s['wall_s']:.1f} s | {100 * s.get('energy_relative_error', float('nan')):+.2f} % |")
-        if s["status"] != "complete":
-            lines.append(f"|  | {cell(s['message'])} | | | | | |")
-    gates = failing_gates(results)
-    n_find = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
-    lines += ["", "## Checks", "",
-              f"Gates failing: **{len(gates)}**; findings not met: **{n_find}** (a finding never fails the build). "
-              "Limits and their reasons are declared in `comparisons/tolerances.toml`.", "", format_table(results), ""]
-    judged = [r for r in results if r.id.startswith("validation.")]
-    if judged:
-        def said(r):
-            word = {"PASS": "agree", "FAIL": "differ", "INCONCLUSIVE": "cannot decide"}.get(r.status, r.status.lower())
-            return f"{r.id}: **{word}** ({r.detail.split('; ', 1)[-1]})"
-        lines += ["What this workbench finds: the paper says SPH and FEA \"agree well\" for particle 8. In the "
-                  "form of ASME V&V 20, " + "; ".join(said(r) for r in judged) + ". \"Agree\" is said only where "
-                  "|E| ≤ U_val ≤ U_max.", ""]
-    lines += ["## Flow phases", "",
-              "Read off the radial-velocity lines of the bottom probes, SPH and the ALE mesh reference "
-              "(definitions in `comparisons/phases.py`; the ALE column reads only as far as its run reaches):", "",
-              "| boundary | SPH | ALE mesh | paper |", "|---|---|---|---|",
-              f"| end of impact, steady flow begins | {fmt(boundaries[0])} | {fmt(ale_boundaries[0])} | 0.7 µs |",
-              f"| neighbouring lines tangle | {fmt(boundaries[1])} | {fmt(ale_boundaries[1])} | 10 µs |",
-              f"| new steady flow | {fmt(boundaries[2])} | {fmt(ale_boundaries[2])} | 60 µs |", "",
-              ]
-    ale_lines, ale_figs = mesh_reference.section(case, long_sph, ale_runs, tol["convergence"], out)
+    sel = select(case, runs, runs if levels is None else levels, ale_runs)
+    results = evaluate(case, sel.levels, tol)
+    figs = flow_figures(sel, out)
+    phase_lines, phase_fig = phases_section(sel, out)
+    figs.append(phase_fig)
+    lines = header_section(case, sel, study_dir) + checks_section(results) + phase_lines
+    ale_lines, ale_figs = mesh_reference.section(case, sel.long_sph, sel.ale_runs, tol["convergence"], out)
     lines += ale_lines
     figs += ale_figs
-    conv_lines, conv_fig = convergence_section(case, sph, fem_runs, tol, out, paper_point)
+    conv_lines, conv_fig = convergence_section(case, sel.sph, sel.fem_runs, tol, out, sel.paper_point)
     lines += conv_lines
     figs.append(conv_fig)
     controls, failed_controls = group_controls(sensitivity_rows)
     sensitivity_rows = [row for row in sensitivity_rows or [] if not control_name(row[0])]
     if controls:
-        lines += negative_controls_section(case, controls, failed_controls, fem_runs, tol)
+        lines += negative_controls_section(case, controls, failed_controls, sel.fem_runs, tol)
     if sensitivity_rows:
-        default_sph = paper_point or next((r for r in sph if r.resolution == case["sph.resolution"]), sph[0])
-        lines += sensitivity_section(case, default_sph, fem_paper, sph, sensitivity_rows, tol, window, study_dir)
+        default_sph = sel.paper_point or next((r for r in sel.sph if r.resolution == case["sph.resolution"]),
+                                              sel.sph[0])
+        lines += sensitivity_section(case, default_sph, sel.fem_paper, sel.sph, sensitivity_rows, tol, window,
+                                     study_dir)
     if study_dir is not None:
         from .study_section import section as study_section
 
