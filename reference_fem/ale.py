@@ -20,7 +20,7 @@ exactly, and a uniform velocity stays uniform. The kinetic energy the momentum r
 proportion to mass; a gain (which cannot be taken back from a cold element) is recorded as
 the remap's energy.
 
-Erosion (run.py `_erode`): an element that the rezone cannot keep thick enough leaves the
+Erosion (rezone.py `erode`): an element that the rezone cannot keep thick enough leaves the
 body. Its nodes are then held fixed by the rezone (`smooth_mesh(fixed=...)`), so none of its
 faces sweeps anything and the remap never moves mass into or out of it; its neighbours
 remap at first order, and only the live elements' quality counts.
@@ -106,14 +106,6 @@ def corner_volumes(x, nr, nz):
                     n_a = 0.25 * (1 + xi_c[a] * xi) * (1 + eta_c[a] * eta)
                     out[e, a] += TWO_PI * n_a * r * jac
     return out
-
-
-def grid_order(nr, nz):
-    """(E, 4) node indices of each element in the (i,j), (i+1,j), (i+1,j+1), (i,j+1) order."""
-    i, j = np.meshgrid(np.arange(nr), np.arange(nz), indexing="ij")
-    i, j = i.ravel(), j.ravel()
-    return np.stack([i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1],
-                    axis=1).astype(np.int64)
 
 
 @njit(cache=True, inline="always")

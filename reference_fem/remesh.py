@@ -33,7 +33,8 @@ import numpy as np
 from numba import njit
 
 from .ale import (_polygon_moments, balance_kinetic_loss, corner_volumes, element_moments, element_momenta, gather,
-                  grid_order, limited_gradients, locate)
+                  limited_gradients, locate)
+from .grid import grid_order
 
 
 def remeshed_shape(x, nr, nz, min_cells=4):

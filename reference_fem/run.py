@@ -6,8 +6,9 @@ One step, from t^n (x^n, v^{n−1/2}, E^n per element):
   3. nodal forces, a = f/M; history/snapshot at t^n; Δt = 0.9·min l/(Q + √(Q² + c²));
   4. v^{n+1/2} by the central difference, axis and wall constraints, x^{n+1};
   5. energy per element in closed form, dU = −(½(p^n + p^{n+1}) + q) dV + viscous work.
-ALE mode rezones and remaps at the top of a step when the mesh degrades (ale.py), and may
-erode an element the rezone cannot save (`_erode`).
+ALE mode rezones and remaps at the top of a step when the mesh degrades, and may erode an
+element the rezone cannot save (rezone.py, over the remap of ale.py and remesh.py). The grid's
+order and topology are grid.py's, the probes probes.py's; impact/driver.py runs the loop.
 """
 from __future__ import annotations
 
@@ -16,113 +17,25 @@ import math
 
 import numba
 import numpy as np
-from numba import njit
-from scipy import ndimage
 
 from impact.case import Case
-from impact.contract import PROBE_QUANTITIES
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift, check_time_step
 from impact.records import StateField, check_state
 from impact.schedule import TIME_EPS, OutputTimes
 
-from .ale import grid_order, locate, max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
-from .remesh import interpolate_nodal, overlap_remap, remeshed_nodes, remeshed_shape
 from .contact import apply_constraints
 from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces, node_element_lists
 from .integrate import (constrained_acceleration, count_unsound, energy_update, kinetic_energy,
                         element_transit_times, kinetic_energy_removed, resting_reaction, stable_time_step,
                         viscous_work, weighted_sum)
-from .mesh import AxisymmetricMesh, build_mesh
+from .grid import BodyTable, body_extent, grid_order, grid_topology
+from .mesh import build_mesh
 from .operators import element_geometry, strain_rates, volume_rate
+from .probes import ProbePoint, ProbeTable, probe_values
+from .rezone import erode, rezone_if_due
 
-
-
-class ProbePoint:
-    """A material point: its element and the shape-function weights at its (r, z)."""
-
-    def __init__(self, name, r, z, mesh: AxisymmetricMesh):
-        dr, dz = mesh.element_size
-        nr, nz = mesh.shape
-        i = min(int(r / dr), nr - 1)
-        j = min(int(z / dz), nz - 1)
-        corners = mesh.nodes[mesh.elements]
-        lo = corners.min(axis=1)
-        hit = np.flatnonzero((np.abs(lo[:, 0] - i * dr) < 1e-9 * dr) & (np.abs(lo[:, 1] - j * dz) < 1e-9 * dz))
-        self.name, self.r0, self.z0 = name, r, z
-        self.element = int(hit[0])
-        nodes = mesh.elements[self.element]
-        # Bilinear weights on the initial rectangle: N_a = (1 ± ξ)(1 ± η)/4.
-        xi = (r - lo[self.element, 0]) / dr
-        eta = (z - lo[self.element, 1]) / dz
-        w = []
-        for n in nodes:
-            rn, zn = mesh.nodes[n]
-            wr = xi if rn > lo[self.element, 0] + 0.5 * dr else 1.0 - xi
-            wz = eta if zn > lo[self.element, 1] + 0.5 * dz else 1.0 - eta
-            w.append(wr * wz)
-        self.nodes, self.weights = nodes, np.array(w)
-
-    def position(self, x):
-        return self.weights @ x[self.nodes]
-
-    def move_to(self, element, weights, conn):
-        self.element, self.nodes, self.weights = element, conn[element], np.asarray(weights, dtype=float)
-
-    def follow(self, x_old, x_new, conn, nr, nz):
-        """A tracer (design §5 ALE): the material point where the mesh carried it, found again
-        in the rezoned mesh."""
-        element, weights = locate(x_new, conn, self.position(x_old), self.element, nr, nz)
-        if element >= 0:
-            self.move_to(element, weights, conn)
-
-
-def _rezoned(x, nr, nz, sweeps, min_quality, surface_weight, height_weight, fixed=None, alive=None):
-    """The smoothed mesh, stepped back towards x (halving the step) until its worst scaled
-    Jacobian is at least min(now, min_quality/2): Winslow evens out sizes and may give up
-    some angle in the elements on the free surface, whose outer nodes it does not move;
-    None when even a small step fails. `fixed` nodes stay, and only `alive` elements count
-    (erosion)."""
-    target = smooth_mesh(x, nr, nz, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight, height_weight,
-                         fixed, alive)
-    quality_now = min(min_scaled_jacobian(x, nr, nz, alive), 0.5 * min_quality)
-    theta = 1.0
-    # The remap's Courant number: no face may sweep more than this fraction of an element.
-    swept = max_swept_fraction(x, target, nr, nz)
-    if swept > MAX_SWEPT_FRACTION:
-        theta = MAX_SWEPT_FRACTION / swept
-    for _ in range(6):
-        trial = x + theta * (target - x)
-        quality = min_scaled_jacobian(trial, nr, nz, alive)
-        if quality > 0.0 and quality >= quality_now:
-            return trial
-        theta *= 0.5
-    return None
-
-
-MAX_SWEPT_FRACTION = 0.25
-
-
-def _remeshed(x, nr, nz, sweeps, min_quality, surface_weight, height_weight):
-    """A new grid over the same body (reference_fem/remesh.py): counts that make the average
-    element square, nodes at uniform logical spacing of the old grid, then smoothed as a
-    rezone smooths. Returns (nodes, nr', nz')."""
-    nr_new, nz_new = remeshed_shape(x, nr, nz)
-    y = remeshed_nodes(x, nr, nz, nr_new, nz_new)
-    y = smooth_mesh(y, nr_new, nz_new, sweeps, WALL_TOLERANCE, 0.5 * min_quality, surface_weight, height_weight)
-    return y, nr_new, nz_new
-
-
-def _grid_topology(x, nr, nz, case):
-    """What a remeshed grid's connectivity gives the loop: conn (= grid order), order, the
-    axis nodes, and the node → element lists of the force gather."""
-    conn = grid_order(nr, nz)
-    return (conn, conn, x[:, 0] <= 1e-12 * case.radius) + node_element_lists(conn, len(x))
-
-
-# A node within this height of z = 0 rests on the wall (the contact lands nodes on it to round-off).
-WALL_TOLERANCE = 1e-12
 
 
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
@@ -351,7 +264,7 @@ class State:
         """A new grid of nr × nz elements over the nodes x (after a remesh, or on resume)."""
         self.nr, self.nz = nr, nz
         (self.conn, self.order, self.on_axis, self.node_start, self.node_elements,
-         self.node_corners) = _grid_topology(x, nr, nz, case)
+         self.node_corners) = grid_topology(x, nr, nz, case.radius)
 
 
 def _mesh_fields(case, mesh) -> dict:
@@ -394,69 +307,6 @@ def _resumed_state(case, mesh, st) -> State:
     return s
 
 
-def rezone_if_due(s: State, case: Case, cfg: Settings):
-    """ALE (design §5): erode what folded since the last step, then rezone and remap when the
-    mesh degrades (the stable Δt fell below fem.ale_dt_ratio of its reference, or a corner's
-    scaled Jacobian below fem.ale_min_quality), or remesh (reference_fem/remesh.py)."""
-    volume, min_jac = s.geometry[0], s.geometry[6]
-    if cfg.erosion_ratio > 0.0:
-        # Before a rezone, which must not carry a folded element as a live one.
-        folded = s.alive & ((min_jac if cfg.by_corners else volume) <= 0.0)
-        if folded.any():
-            s.eroded_energy, s.eroded_mass = _erode(folded, s.alive, s.E, s.E_before, s.V0, s.m_el, s.eroded_energy,
-                                                    s.eroded_mass)
-    if not (cfg.ale and s.step % case["fem.ale_check_every"] == 0 and s.step > 0 and (
-            s.dt_prev < case["fem.ale_dt_ratio"] * s.dt_reference
-            or min_scaled_jacobian(s.x, s.nr, s.nz, s.alive) < case["fem.ale_min_quality"])):
-        return
-    x, nr, nz = s.x, s.nr, s.nz
-    smoothing = (case["fem.ale_sweeps"], case["fem.ale_min_quality"], case["fem.ale_surface"],
-                 case["fem.ale_surface_height"])
-    eroded = not s.alive.all()
-    fixed = np.zeros(len(x), dtype=np.bool_)
-    fixed[s.conn[~s.alive].ravel()] = True
-    x_new = _rezoned(x, nr, nz, *smoothing, fixed, s.alive)
-    U = s.E * s.V0
-    # (A remesh would carry eroded elements into new ones: not with erosion.)
-    if case["fem.ale_remesh"] and not eroded and (x_new is None
-                                                  or s.dt_prev < case["fem.ale_remesh_dt_ratio"] * s.dt_remesh_reference):
-        # Remesh: a new grid when the rezone cannot keep the old one, or the stable Δt has
-        # fallen far below its value at the last.
-        x_new, nr_new, nz_new = _remeshed(x, nr, nz, *smoothing)
-        s.m_el, U, s.M, s.v_half, lost = overlap_remap(x, nr, nz, x_new, nr_new, nz_new, s.m_el, U, s.M, s.v_half,
-                                                       x_new[:, 0] <= 1e-12 * case.radius,
-                                                       x_new[:, 1] <= WALL_TOLERANCE)
-        s.acc = interpolate_nodal(x, s.order, nr, nz, s.acc, x_new)
-        s.set_grid(x_new, nr_new, nz_new, case)
-        s.alive = np.ones(s.n_elements, dtype=np.bool_)
-        s.remeshes += 1
-        s.dt_remesh_reference = math.inf
-    elif x_new is not None:
-        # A nearly empty (cavitated) element can be emptied by the sum of its faces'
-        # outflows even at first order: then the rezone moves half as far, and is skipped
-        # this time if that does not help.
-        for _ in range(4):
-            remapped = remap(x, x_new, nr, nz, s.order, s.m_el, U, s.M, s.v_half, s.on_axis,
-                             x[:, 1] <= WALL_TOLERANCE, s.alive)
-            if (remapped[0] > 0.0).all() and (remapped[2] > 0.0).all():
-                s.m_el, U, s.M, s.v_half, lost = remapped
-                s.rezones += 1
-                break
-            x_new = x + 0.5 * (x_new - x)
-        else:
-            x_new = None
-    if x_new is not None:
-        s.remap_energy += lost
-        for pp in s.probes:
-            pp.follow(x, x_new, s.conn, s.nr, s.nz)
-        s.probe_table = None
-        s.x = x_new
-        s.V0 = s.m_el / cfg.rho0
-        s.E = s.E_before = U / s.V0
-        s.update_geometry()
-        s.dt_reference = math.inf   # the next step's Δt becomes the reference
-
-
 def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, shaped_by_end=None) -> bool:
     """One step of the module docstring from t^n to t^{n+1}; the records of t^n are written
     on the way. Returns True, without advancing, when the run ends at t^n: its last time, or
@@ -495,7 +345,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
         s.energy0 = s.kinetic + s.internal if s.energy0 is None else s.energy0
         writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes_now(), s.kinetic, s.internal,
                                         s.hourglass_energy, s.contact_energy, s.remap_energy, s.wall_force,
-                                        s.eroded_energy, _body(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
+                                        s.eroded_energy, body_extent(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
         # The run's end: its final state is a snapshot, as at a complete run's t_end.
         if not writer.snapshots or writer.snapshots[-1][0] < t - TIME_EPS:
             _snapshot(writer, t, x, s.v_half, p, rho, conn, len(x), alive)
@@ -507,7 +357,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     if cfg.erosion_ratio > 0.0 and s.energy0 is not None:
         thin = alive & (element_transit_times(length, c, vol_rate, cfg.q1, cfg.q2) < cfg.erosion_ratio * s.transit0)
         if thin.any():
-            s.eroded_energy, s.eroded_mass = _erode(thin, alive, E, s.E_before, V0, m_el, s.eroded_energy,
+            s.eroded_energy, s.eroded_mass = erode(thin, alive, E, s.E_before, V0, m_el, s.eroded_energy,
                                                     s.eroded_mass)
             dead = ~alive
             rho[dead] = 0.0
@@ -536,7 +386,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     if s.step % cfg.history_every == 0 or snap_now or last:
         writer.add_history(_history_row(t, x, v_now, p, rho, s.probes_now(), s.kinetic, s.internal, s.hourglass_energy,
                                         s.contact_energy, s.remap_energy, s.wall_force, s.eroded_energy,
-                                        _body(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
+                                        body_extent(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
     if snap_now:
         _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
         times.snapshot_taken()
@@ -624,100 +474,6 @@ def _diagnose(t, x, v, E, rho, p, conn):
         i = int(np.argmax(below))
         return f"node below the wall z = 0 at t = {t:.6g} us: node {i} at x = {x[i].tolist()}, v = {v[i].tolist()}"
     return None
-
-
-def _erode(which, alive, E, E_before, V0, m_el, eroded_energy, eroded_mass):
-    """Take `which` elements out of the body (in place: alive, E); returns the running
-    eroded internal energy and mass. LS-DYNA erodes a solid whose time step falls below
-    TSMIN the same way (*CONTROL_TERMINATION DTMIN with *CONTROL_TIMESTEP ERODE = 1).
-
-    An element leaves with the energy it had before the last step's update (E_before): the
-    step that flattened or folded it took its volume to (or through) zero, where the
-    closed-form update of a nearly empty volume means nothing (one gave 2 % of the total)."""
-    E[which] = E_before[which]
-    alive[which] = False
-    eroded_energy += float((E[which] * V0[which]).sum())
-    eroded_mass += float(m_el[which].sum())
-    E[which] = 0.0
-    return eroded_energy, eroded_mass
-
-
-class BodyTable:
-    """The live elements face-connected to an axis element, and their nodes, for `_body`.
-    They change only when an element is eroded (`alive` changes, in place) or the grid is
-    remeshed (a new `conn`), so they are labelled again only then: labelling every row was a
-    fifth of an ALE run once elements erode."""
-
-    def __init__(self):
-        self.conn = None     # the grid and the `alive` pattern the masks were labelled on
-        self.alive = None
-        self.masks = None
-
-    def of(self, alive, nr, nz, conn, n_nodes):
-        """(body element mask, body node mask), or None when no live element touches the axis."""
-        if self.conn is not conn or not np.array_equal(self.alive, alive):
-            self.conn, self.alive = conn, alive.copy()
-            labels, _ = ndimage.label(alive.reshape(nr, nz))
-            on_axis = np.unique(labels[0][labels[0] > 0])
-            body = np.isin(labels.ravel(), on_axis)
-            nodes = np.zeros(n_nodes, dtype=np.bool_)
-            nodes[conn[body].ravel()] = True
-            self.masks = (body, nodes) if body.any() else None
-        return self.masks
-
-
-def _body(x, alive, nr, nz, conn, m_el, table: BodyTable):
-    """(largest r, largest z, detached mass fraction) of the body still connected to the
-    axis (design §5 shape measures): the live elements face-connected to an axis element.
-    Eroded elements count as detached; their mass stays on their nodes."""
-    if alive.all():
-        return float(x[:, 0].max()), float(x[:, 1].max()), 0.0
-    masks = table.of(alive, nr, nz, conn, x.shape[0])
-    if masks is None:
-        return math.nan, math.nan, 1.0
-    body, nodes = masks
-    # (A max does not depend on the order of its terms: the nodes as a mask give the same.)
-    return (float(x[nodes, 0].max()), float(x[nodes, 1].max()),
-            1.0 - float(m_el[body].sum()) / float(m_el.sum()))
-
-
-@njit(cache=True)
-def probe_values(x, v, p, rho, element, nodes, weights, r0):
-    """Per probe (its element, its 4 nodes and their weights): p, ρ, u_r, v_r, v_z, the
-    history's probe columns in PROBE_QUANTITIES order. Each nodal mean is summed from 0.0 in
-    node order, as numpy sums 4 terms, so the records do not depend on which computes them.
-    An eroded element carries no pressure and holds no body: its probe's p and ρ are NaN
-    (its motion, from the nodes, goes on)."""
-    out = np.empty((element.shape[0], 5))
-    for k in range(element.shape[0]):
-        gone = rho[element[k]] == 0.0
-        out[k, 0] = math.nan if gone else p[element[k]]
-        out[k, 1] = math.nan if gone else rho[element[k]]
-        r_now = 0.0
-        vr = 0.0
-        vz = 0.0
-        for a in range(4):
-            r_now += weights[k, a] * x[nodes[k, a], 0]
-            vr += weights[k, a] * v[nodes[k, a], 0]
-            vz += weights[k, a] * v[nodes[k, a], 1]
-        out[k, 2] = r_now - r0[k]
-        out[k, 3] = vr
-        out[k, 4] = vz
-    return out
-
-
-class ProbeTable:
-    """The probes' elements, nodes, weights and r0 as arrays, and their history columns, for
-    `probe_values`. ALE moves the probes (`ProbePoint.move_to`), and whoever moves them
-    drops the table (`State.probe_table = None`), so it is rebuilt at the next row."""
-
-    def __init__(self, probes):
-        n = len(probes)
-        self.element = np.array([pp.element for pp in probes], dtype=np.int64)
-        self.nodes = np.array([pp.nodes for pp in probes], dtype=np.int64).reshape(n, 4)
-        self.weights = np.array([pp.weights for pp in probes], dtype=float).reshape(n, 4)
-        self.r0 = np.array([pp.r0 for pp in probes], dtype=float)
-        self.columns = [f"{pp.name}.{q}" for pp in probes for q in PROBE_QUANTITIES]
 
 
 def _history_row(t, x, v, p, rho, table: ProbeTable, kinetic, internal, hourglass, contact, remap_energy,

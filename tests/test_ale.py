@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from reference_fem.ale import (corner_volumes, element_moments, grid_order, min_scaled_jacobian, remap,
+from reference_fem.grid import grid_order
+from reference_fem.ale import (corner_volumes, element_moments, min_scaled_jacobian, remap,
                                remap_element_fields, smooth_mesh)
 
 NR, NZ = 8, 10
@@ -170,7 +171,7 @@ def _eroded_setup():
 
 
 def test_eroded_elements_are_left_alone_by_the_rezone_and_the_remap():
-    """Erosion (reference_fem/run.py `_erode`): the smoothing holds the eroded elements'
+    """Erosion (reference_fem/rezone.py `erode`): the smoothing holds the eroded elements'
     nodes, so none of their faces sweeps anything, and the remap gives them back their
     mass, energy and momentum unchanged, bit for bit (no flux touches them), while the
     live elements are remapped conservatively: total mass and axial momentum to 1e-12

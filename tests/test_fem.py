@@ -85,7 +85,7 @@ def test_body_measures_follow_erosion_as_it_happens():
     """shape.radius_body / detached_mass (design §5): the live elements face-connected to the
     axis. The connected set is labelled again only when `alive` changes (it changes in place,
     as erosion does): a stale set would keep the first answer below."""
-    from reference_fem.run import BodyTable, _body
+    from reference_fem.grid import BodyTable, body_extent as _body
     nr, nz = 4, 3                                  # element (i, j) = i·nz + j, i = 0 on the axis
     x = np.array([(i, j) for i in range(nr + 1) for j in range(nz + 1)], dtype=float)
     conn = np.array([[i * (nz + 1) + j, (i + 1) * (nz + 1) + j, (i + 1) * (nz + 1) + j + 1, i * (nz + 1) + j + 1]
