@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from impact.case import CaseError, load_case, resolve_case
-from impact.records import RecordError
+from impact.contract import RecordError
 
 from .checks import evaluate, failing_gates, format_table
 from .models import one_physical_model

@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from impact.records import read_summary
+from impact.reading import read_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 CASE = ROOT / "cases" / "paper.toml"

@@ -29,8 +29,8 @@ import sys
 
 import numpy as np
 
-from impact.contract import FINISHED_STATUSES
-from impact.records import RecordError, read_history, read_summary
+from impact.contract import FINISHED_STATUSES, RecordError
+from impact.reading import read_history, read_summary
 
 from .models import model_difference, physical_model
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of

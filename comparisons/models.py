@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from impact.records import RecordError
+from impact.contract import RecordError
 from impact.solvers import SOLVERS
 
 

@@ -118,7 +118,7 @@ def relative(value, reference):
 def run_row(path, case) -> dict:
     """The quantities of one record as a table row (missing ones as None, e.g. a short run)."""
     from impact.contract import FINISHED_STATUSES
-    from impact.records import read_history, read_summary
+    from impact.reading import read_history, read_summary
     from .metrics import energy_error
 
     summary = read_summary(path)
@@ -142,7 +142,7 @@ def main(argv=None) -> int:
     import sys
 
     from impact.case import CaseError, load_case
-    from impact.records import RecordError
+    from impact.contract import RecordError
 
     parser = argparse.ArgumentParser(prog="python -m comparisons.quantities", description=main.__doc__)
     parser.add_argument("--case", required=True)

@@ -10,7 +10,7 @@ import json
 import math
 from pathlib import Path
 
-from impact.records import code_version, library_versions
+from impact.provenance import code_version, library_versions
 
 from . import figures
 from .checks import (control_name, controls_caught, evaluate, failing_gates, format_table, group_controls,

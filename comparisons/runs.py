@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from impact.contract import FINISHED_STATUSES
-from impact.records import RecordError, check_snapshots, read_history, read_snapshots, read_summary
+from impact.contract import FINISHED_STATUSES, RecordError
+from impact.reading import check_snapshots, read_history, read_snapshots, read_summary
 
 from .quantities import spacing_of
 

@@ -18,7 +18,8 @@ import sys
 from typing import Callable
 
 from .case import CaseError, load_case, parse_override, resolve_case
-from .records import RecordError, environment_error
+from .contract import RecordError
+from .records import environment_error
 
 
 @dataclasses.dataclass(frozen=True)

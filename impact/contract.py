@@ -35,6 +35,12 @@ ENDED_STATUSES = tuple(s.value for s in Status if s.ended)
 
 # The marker of a record this program wrote: only such a directory is ever replaced.
 RECORD_FORMAT = "jetbench-run-record/1"
+# The solver state a record keeps to go on from (resume, extend).
+CHECKPOINT = "checkpoint.npz"
+
+
+class RecordError(ValueError):
+    """A directory that is not a readable run record."""
 
 # summary.json: the keys every record has, with what they mean.
 SUMMARY_FIELDS = {

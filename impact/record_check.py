@@ -2,9 +2,9 @@
 `python -m impact.record_check DIR ...` prints what each record lacks and exits 1 if any does."""
 from __future__ import annotations
 
-from .contract import (COMMON_FIELDS, FINISHED_STATUSES, METHOD_FIELDS, RECORD_FORMAT, SUMMARY_FIELDS,
+from .contract import (COMMON_FIELDS, FINISHED_STATUSES, METHOD_FIELDS, RECORD_FORMAT, SUMMARY_FIELDS, RecordError,
                        required_summary_keys)
-from .records import RecordError, check_snapshots, read_history, read_summary
+from .reading import check_snapshots, read_history, read_summary
 
 
 def check_record(run_dir) -> list[str]:

@@ -16,7 +16,7 @@ import sys
 
 
 def _version() -> str:
-    from impact.records import code_version, library_versions
+    from impact.provenance import code_version, library_versions
 
     libs = ", ".join(f"{k} {v}" for k, v in library_versions().items())
     return f"jetbench {code_version()} ({libs})"

@@ -22,7 +22,7 @@ from impact.case import Case
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift, check_time_step
-from impact.records import StateField, check_state
+from impact.reading import check_state, StateField
 from impact.schedule import TIME_EPS, OutputTimes
 
 from .contact import apply_constraints

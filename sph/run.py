@@ -16,11 +16,11 @@ import numpy as np
 from numba import njit, prange
 
 from impact.case import Case
-from impact.contract import PROBE_QUANTITIES
+from impact.contract import PROBE_QUANTITIES, RecordError
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift, check_time_step
-from impact.records import RecordError, StateField, check_state
+from impact.reading import check_state, StateField
 from impact.schedule import OutputTimes
 
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy

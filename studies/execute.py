@@ -19,10 +19,10 @@ import threading
 import time
 from pathlib import Path
 
-from impact.contract import ENDED_STATUSES
+from impact.contract import ENDED_STATUSES, RecordError
 from impact.interrupt import StopRequest
-from impact.records import (RecordError, RecordLock, inspect_out, read_summary, recover_temporaries,
-                            replace_directory, temporary_name)
+from impact.out_dir import inspect_out, RecordLock, recover_temporaries, replace_directory, temporary_name
+from impact.reading import read_summary
 from impact.schedule import TIME_EPS
 
 from .spec import Study, StudyError

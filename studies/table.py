@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 
 from comparisons.quantities import spacing_of, value_at
-from impact.contract import FINISHED_STATUSES
-from impact.records import RecordError, read_history, read_summary
+from impact.contract import FINISHED_STATUSES, RecordError
+from impact.reading import read_history, read_summary
 
 from .execute import record_dir
 

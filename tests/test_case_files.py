@@ -202,5 +202,5 @@ def test_the_command_exits_0_or_2_and_writes_a_record_only_for_a_run(tmp_path_fa
     if res.returncode == 2:
         assert not (tmp / "out").exists()
     else:
-        from impact.records import read_summary
+        from impact.reading import read_summary
         assert read_summary(tmp / "out")["status"] == "complete"

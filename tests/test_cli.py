@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from impact.case import PARAMETERS, REQUIRED, load_case
-from impact.records import RECORDED_LIBRARIES, library_versions, read_snapshots, read_summary
+from impact.provenance import RECORDED_LIBRARIES, library_versions
+from impact.reading import read_snapshots, read_summary
 from impact.schedule import snapshot_times
 
 from .conftest import PAPER, ROOT, signal_at_step

@@ -148,7 +148,7 @@ def control_runs(tmp_path_factory):
     report's levels so CI affords them; the validation gates treat any family alike.
     Returns ({control: finished runs}, {control: levels that failed outright})."""
     from comparisons.runs import load_run
-    from impact.records import read_summary
+    from impact.reading import read_summary
     from sph.run import run
 
     runs, failed = {}, {}

@@ -6,7 +6,7 @@ import pytest
 
 from impact.case import load_case
 from impact.probes import arrival_time, plateau_pressure
-from impact.records import read_history, read_summary
+from impact.reading import read_history, read_summary
 from reference_fem.mesh import build_mesh
 from reference_fem.operators import element_geometry, strain_rates
 from reference_fem.run import run

@@ -10,7 +10,7 @@ import time
 import pytest
 
 from impact.case import load_case
-from impact.records import read_summary
+from impact.reading import read_summary
 
 from .conftest import PAPER, ROOT
 

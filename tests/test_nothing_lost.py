@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from impact.records import read_checkpoint, read_summary
+from impact.reading import read_checkpoint, read_summary
 
 from .conftest import PAPER, ROOT, signal_at_step
 

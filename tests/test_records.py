@@ -4,9 +4,9 @@ import json
 import numpy as np
 import pytest
 
-from impact.contract import SUMMARY_KEYS
-from impact.records import (RecordError, RunRecordWriter, read_history,
-                            read_snapshots, read_summary)
+from impact.contract import SUMMARY_KEYS, RecordError
+from impact.reading import read_history, read_snapshots, read_summary
+from impact.records import RunRecordWriter
 
 
 def test_record_appears_only_when_finished(tmp_path):

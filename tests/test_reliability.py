@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from impact.case import load_case
-from impact.records import RecordError, read_checkpoint, read_history, read_summary
+from impact.contract import RecordError
+from impact.reading import read_checkpoint, read_history, read_summary
 
 from .conftest import PAPER, ROOT, signal_at_step
 

@@ -11,7 +11,7 @@ import pytest
 
 from impact.case import load_case
 from impact.probes import arrival_time, bottom_centre_probe, plateau_pressure
-from impact.records import read_history, read_snapshots, read_summary
+from impact.reading import read_history, read_snapshots, read_summary
 from sph.neighbours import build_cells, neighbour_list
 from sph.rates import momentum_rate
 from sph.run import run

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from impact.case import load_case
-from impact.records import read_summary
+from impact.reading import read_summary
 from studies.spec import StudyError, load_study
 
 from .conftest import PAPER, ROOT, signal_at_step

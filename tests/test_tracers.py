@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from impact.case import load_case
-from impact.records import read_history, read_summary
+from impact.reading import read_history, read_summary
 from sph.kernels import KERNEL_IDS, SUPPORT
 from sph.tracers import advance_tracers, initial_tracers, interpolate_at_tracers, tracer_candidates
 

@@ -1,0 +1,190 @@
+"""Reading run records, and checking them as the comparisons need them (design §3): the
+summary, the history (every contract column, finite, in time order, to t_reached), the
+snapshots its pvd lists, and a checkpoint's arrays against what a solver expects."""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .contract import CHECKPOINT, STATUSES, SUMMARY_KEYS, UNDEFINED_ALLOWED, RecordError, required_columns
+from .schedule import TIME_EPS
+
+
+def read_checkpoint(run_dir) -> dict:
+    """The state saved in a record (NumPy arrays; nothing is unpickled). A file that is not
+    a whole, readable .npz (truncated, bit-flipped, foreign) is a RecordError naming it."""
+    path = Path(run_dir) / CHECKPOINT
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: no {CHECKPOINT}; this interrupted record cannot be resumed")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except Exception as exc:   # zipfile.BadZipFile (CRC), ValueError, OSError, EOFError, MemoryError…
+        raise RecordError(f"{path}: damaged or foreign checkpoint ({exc.__class__.__name__}: {exc}); "
+                          "the record was left as it is") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class StateField:
+    """What one checkpoint entry must be: its dtype kinds ("f" float, "i" integer, "b" bool),
+    its shape (None for a length that is not fixed), and for integers the half-open range
+    [low, high) of its values (indices into other arrays: a wrong one would be read out of
+    bounds by a compiled kernel). Float arrays must be finite."""
+    kinds: str
+    shape: tuple = ()
+    low: int | None = None
+    high: int | None = None
+
+
+_KIND_WORDS = {"f": "float", "i": "integer", "b": "bool"}
+
+
+def check_state(st: dict, fields: dict, where) -> None:
+    """RecordError naming the first entry of the checkpoint `st` that is missing, of another
+    dtype or shape, not finite or out of its range (`fields`: name → StateField)."""
+    missing = [k for k in fields if k not in st]
+    if missing:
+        raise RecordError(f"{where}: damaged or foreign checkpoint: no {', '.join(map(repr, missing))}; "
+                          "the record was left as it is")
+    for key, f in fields.items():
+        a = st[key]
+        bad = None
+        kind = "i" if a.dtype.kind == "u" else a.dtype.kind
+        if kind not in f.kinds:
+            bad = f"dtype {a.dtype}, expected {' or '.join(_KIND_WORDS[k] for k in f.kinds)}"
+        elif a.ndim != len(f.shape) or any(w is not None and w != n for w, n in zip(f.shape, a.shape)):
+            want = "(" + ", ".join("any" if w is None else str(w) for w in f.shape) + ("," if len(f.shape) == 1 else "") + ")"
+            bad = f"shape {a.shape}, expected {want}"
+        elif kind == "f" and not np.isfinite(a).all():
+            bad = "values that are not finite"
+        elif kind == "i" and a.size and ((f.low is not None and a.min() < f.low) or (f.high is not None and a.max() >= f.high)):
+            bad = f"values in [{a.min()}, {a.max()}], expected [{f.low}, {f.high})"
+        if bad:
+            raise RecordError(f"{where}: damaged or foreign checkpoint: {key!r} has {bad}; the record was left as it is")
+
+
+def read_history_rows(run_dir):
+    """(columns, rows) of history.csv exactly as written (repr of floats), or None if empty."""
+    path = Path(run_dir) / "history.csv"
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: no history.csv")
+    try:
+        with open(path, newline="") as fh:
+            lines = list(csv.reader(fh))
+        columns = lines[0]
+        rows = [[float(v) for v in line] for line in lines[1:]]
+    except (IndexError, ValueError, csv.Error, UnicodeDecodeError) as exc:
+        raise RecordError(f"{path}: damaged history ({exc})") from None
+    if any(len(r) != len(columns) for r in rows):
+        raise RecordError(f"{path}: damaged history (rows of unequal length)")
+    return (columns, rows) if rows else None
+
+
+def read_summary(run_dir) -> dict:
+    run_dir = Path(run_dir)
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: not a run record (no summary.json)")
+    try:
+        summary = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RecordError(f"{path}: damaged summary ({exc})") from None
+    if not isinstance(summary, dict):
+        raise RecordError(f"{path}: summary is not a JSON object")
+    missing = [k for k in SUMMARY_KEYS if k not in summary]
+    if missing:
+        raise RecordError(f"{path}: not a run record summary (missing {', '.join(missing)})")
+    if summary["status"] not in STATUSES:
+        raise RecordError(f"{path}: status {summary['status']!r} not one of {STATUSES}")
+    return summary
+
+
+def read_history(run_dir, summary: dict | None = None):
+    """history.csv as a pandas DataFrame (all columns float).
+
+    With `summary` (the record's own), the history is validated as the comparisons need it,
+    and any violation is a RecordError naming the record and the row: it ends with a whole
+    line, has rows, every column `required_columns` names, finite values (NaN only where
+    UNDEFINED_ALLOWED says), strictly increasing times, and reaches the summary's t_reached."""
+    import pandas as pd
+
+    path = Path(run_dir) / "history.csv"
+    if not path.is_file():
+        raise RecordError(f"{run_dir}: no history.csv")
+    try:
+        frame = pd.read_csv(path, dtype=np.float64)
+    except Exception as exc:
+        raise RecordError(f"{path}: damaged history ({exc.__class__.__name__}: {exc})") from None
+    if len(frame.columns) == 0 or frame.columns[0] != "t":
+        raise RecordError(f"{path}: first column must be 't'")
+    if summary is not None:
+        _check_history(path, frame, summary)
+    return frame
+
+
+def _check_history(path: Path, frame, summary: dict):
+    def row_of(i):
+        return f"data row {i + 1} (line {i + 2}, t = {float(frame['t'].iloc[i])!r})"
+
+    with open(path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() > 0:
+            fh.seek(-1, os.SEEK_END)
+            if fh.read(1) != b"\n":
+                raise RecordError(f"{path}: damaged history: its last line is cut off (no line end)")
+    if len(frame) == 0:
+        raise RecordError(f"{path}: damaged history: a header and no rows")
+    missing = [c for c in required_columns(summary) if c not in frame.columns]
+    if missing:
+        raise RecordError(f"{path}: history lacks the column(s) {', '.join(missing)} that the record contract "
+                          "requires and the comparisons read")
+    values = frame.to_numpy()
+    bad = ~np.isfinite(values)
+    if bad.any():
+        may_be_nan = np.array([bool(UNDEFINED_ALLOWED.fullmatch(c)) for c in frame.columns])
+        bad &= ~(np.isnan(values) & may_be_nan[None, :])
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise RecordError(f"{path}: damaged history: {frame.columns[j]} is {float(values[i, j])!r} (empty, cut or not "
+                          f"finite) at {row_of(i)}")
+    t = frame["t"].to_numpy()
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        i = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise RecordError(f"{path}: damaged history: time does not increase at {row_of(i)} (previous row "
+                          f"t = {float(t[i - 1])!r})")
+    reached = float(summary.get("t_reached", 0.0))
+    if t[-1] < reached - TIME_EPS * max(1.0, abs(reached)):
+        raise RecordError(f"{path}: damaged history: it ends at t = {float(t[-1])!r} us, before the t_reached = "
+                          f"{reached!r} us of its summary (rows lost); a comparison would judge part of the run")
+
+
+def read_snapshots(run_dir) -> list[tuple[float, Path]]:
+    """(time, VTU path) of each snapshot, from the .pvd collection."""
+    import xml.etree.ElementTree as ET
+
+    pvd = Path(run_dir) / "snapshots" / "snapshots.pvd"
+    if not pvd.is_file():
+        raise RecordError(f"{run_dir}: no snapshots/snapshots.pvd")
+    try:
+        root = ET.parse(pvd).getroot()
+    except ET.ParseError as exc:
+        raise RecordError(f"{pvd}: damaged collection ({exc})") from None
+    try:
+        return [(float(ds.get("timestep")), pvd.parent / ds.get("file")) for ds in root.iter("DataSet")]
+    except (TypeError, ValueError) as exc:
+        raise RecordError(f"{pvd}: damaged collection (a DataSet without a time or a file: {exc})") from None
+
+
+def check_snapshots(run_dir) -> list[tuple[float, Path]]:
+    """read_snapshots, and RecordError naming the first listed file that is missing."""
+    snapshots = read_snapshots(run_dir)
+    for t, path in snapshots:
+        if not path.is_file():
+            raise RecordError(f"{path}: the snapshot at t = {t:g} us listed in snapshots.pvd is missing")
+    return snapshots
