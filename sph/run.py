@@ -23,6 +23,8 @@ from impact.interrupt import BlowUp, check_energy_drift, check_time_step
 from impact.reading import check_state, StateField
 from impact.schedule import OutputTimes
 
+from .body import body_extent, connected_body
+from .diagnose import diagnose, largest_energy_particle
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
 from .kernels import KERNEL_IDS, SUPPORT
 from .layout import Layout, build_layout
@@ -57,61 +59,6 @@ def _step_setter(h, c, mu_max, acc, alpha, beta, x, particle_id):
     which = "CFL (h / signal speed)" if dt_cfl[i] <= dt_force[i] else "force (sqrt(h/|a|))"
     return (f"the step is set by particle {particle_id[i]} ({which} condition): x = {x[i].tolist()}, h = {h[i]:.6g}, "
             f"c = {c[i]:.6g}, max |mu| = {mu_max[i]:.6g}, |a| = {a[i]:.6g}")
-
-
-def _largest_energy_particle(x, v, rho, e, h, particle_id):
-    """The energy check's culprit: the particle of largest specific energy, as words."""
-    specific = 0.5 * (v * v).sum(axis=1) + e
-    i = int(np.nanargmax(np.where(np.isfinite(specific), specific, np.inf)))
-    return (f"largest specific energy at particle {particle_id[i]}: x = {x[i].tolist()}, v = {v[i].tolist()}, "
-            f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
-
-
-BAD_STATES = ("non-finite state", "density <= 0", "h outside [0.1, 10] x h0", "particle below the wall z = 0")
-
-
-@njit(cache=True, parallel=True)
-def count_bad_particles(x, v, rho, e, h, h0):
-    """How many particles fail any check of BAD_STATES (one parallel pass; 0 nearly always)."""
-    bad = 0
-    for i in prange(rho.shape[0]):
-        sound = (np.isfinite(rho[i]) and np.isfinite(e[i]) and np.isfinite(x[i, 0]) and np.isfinite(x[i, 1])
-                 and np.isfinite(x[i, 2]) and np.isfinite(v[i, 0]) and np.isfinite(v[i, 1])
-                 and np.isfinite(v[i, 2]) and rho[i] > 0.0 and h[i] >= 0.1 * h0 and h[i] <= 10.0 * h0
-                 and x[i, 2] >= 0.0)
-        if not sound:
-            bad += 1
-    return bad
-
-
-@njit(cache=True)
-def first_bad_particle(x, v, rho, e, h, h0):
-    """(check, particle) of the first failed check in BAD_STATES order, or (-1, -1)."""
-    n = rho.shape[0]
-    for check in range(4):
-        for i in range(n):
-            if check == 0:
-                bad = not (np.isfinite(rho[i]) and np.isfinite(e[i]) and np.isfinite(x[i, 0]) and np.isfinite(x[i, 1])
-                           and np.isfinite(x[i, 2]) and np.isfinite(v[i, 0]) and np.isfinite(v[i, 1]) and np.isfinite(v[i, 2]))
-            elif check == 1:
-                bad = rho[i] <= 0.0
-            elif check == 2:
-                bad = h[i] < 0.1 * h0 or h[i] > 10.0 * h0
-            else:
-                bad = x[i, 2] < 0.0
-            if bad:
-                return check, i
-    return -1, -1
-
-
-def _diagnose(x, v, rho, e, h, h0, t, particle_id):
-    """First particle in a non-physical state, as a sentence; None if all are sound."""
-    if count_bad_particles(x, v, rho, e, h, h0) == 0:
-        return None
-    check, i = first_bad_particle(x, v, rho, e, h, h0)
-    what = BAD_STATES[check] + (f" = {h0:.4g} cm" if check == 2 else "")
-    return (f"{what} at t = {t:.6g} us: particle {particle_id[i]} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
-            f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
 
 
 @dataclasses.dataclass
@@ -358,12 +305,12 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
                                         "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k],
                                         "av_alpha": alpha_used[k], "particle_id": s.particle_id[k]})
         times.snapshot_taken()
-    bad = _diagnose(s.x, v_now, s.rho, s.e, s.h, cfg.h0, t, s.particle_id)
+    bad = diagnose(s.x, v_now, s.rho, s.e, s.h, cfg.h0, t, s.particle_id)
     if bad:
         raise BlowUp(bad)
     check_energy_drift(s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error,
                        "sph.max_energy_error", t,
-                       lambda: _largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
+                       lambda: largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
     if last:
         return True
 
@@ -514,72 +461,6 @@ class ProbeTable:
         return {name: {"r0": r, "z0": z, "measured_by": self.MEASURED_BY,
                        "ring_tracers": int(self.first[k + 1] - self.first[k])}
                 for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
-
-
-@njit(cache=True)
-def body_extent(x):
-    """(largest distance from the axis, largest height) of the particles: the shape columns."""
-    r2_max = 0.0
-    z_max = -math.inf
-    for i in range(x.shape[0]):
-        r2_max = max(r2_max, x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
-        z_max = max(z_max, x[i, 2])
-    return math.sqrt(r2_max), z_max
-
-
-@njit(cache=True)
-def _root(parent, i):
-    while parent[i] != i:
-        parent[i] = parent[parent[i]]   # path halving
-        i = parent[i]
-    return i
-
-
-@njit(cache=True)
-def connected_body(x, h, m, start, index, support):
-    """The body still connected to the axis (design §5 shape measures that spray does not
-    decide): particles joined when they are within each other's kernel support (r < support·h̄),
-    the component holding the particles near the axis (r < h). Returns (its largest r, its
-    largest z, the mass fraction outside it)."""
-    n = m.shape[0]
-    parent = np.arange(n)
-    for i in range(n):
-        for s in range(start[i], start[i + 1]):
-            j = index[s]
-            if j >= n:
-                continue                      # wall images join nothing
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            dz = x[i, 2] - x[j, 2]
-            reach = 0.5 * support * (h[i] + h[j])
-            if dx * dx + dy * dy + dz * dz < reach * reach:
-                a, b = _root(parent, i), _root(parent, j)
-                if a != b:
-                    parent[max(a, b)] = min(a, b)
-    axis = -1
-    for i in range(n):
-        if x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1] < h[i] * h[i]:
-            if axis < 0:
-                axis = _root(parent, i)
-            else:
-                a = _root(parent, i)
-                if a != axis:
-                    parent[max(a, axis)] = min(a, axis)
-                    axis = min(a, axis)
-    if axis < 0:
-        return 0.0, 0.0, 1.0
-    axis = _root(parent, axis)
-    r_max = 0.0
-    z_max = 0.0
-    inside = 0.0
-    total = 0.0
-    for i in range(n):
-        total += m[i]
-        if _root(parent, i) == axis:
-            inside += m[i]
-            r_max = max(r_max, math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1]))
-            z_max = max(z_max, x[i, 2])
-    return r_max, z_max, 1.0 - inside / total
 
 
 def _history_row(t, x, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):

@@ -274,7 +274,7 @@ def test_every_viscosity_switch_dissipates_less_than_constant_alpha(tmp_path):
 
 
 def test_blow_up_diagnosis_names_the_first_bad_particle():
-    from sph.run import _diagnose
+    from sph.diagnose import diagnose as _diagnose
 
     n = 5
     x = np.zeros((n, 3)) + 0.1
@@ -400,7 +400,7 @@ def test_connected_body_leaves_out_the_spray():
     flown off beyond the kernel support. The body is the block (its largest r and z exactly),
     the droplet's share of the mass is detached, and joining them (moving the droplet within
     reach) makes it all one body."""
-    from sph.run import connected_body
+    from sph.body import connected_body
 
     dx = 0.02
     idx = np.arange(-3, 4) * dx
