@@ -83,19 +83,17 @@ def threads_for(n_elements: int) -> int:
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
-        initial_nodes=None, dt_scale: float = 1.0, overwrite: bool = False) -> dict:
+        overwrite: bool = False) -> dict:
     """Run the FEM reference on `case`, write the record to `out_dir` (impact/driver.py);
     return the summary.
 
     `resume` continues the interrupted record in `out_dir` from its checkpoint;
     `checkpoint_every` > 0 publishes a resumable record every that many steps; `overwrite`
     replaces a record there (without it, a record there is an error).
-    `initial_nodes` replaces the mesh's initial node positions and `dt_scale` multiplies the
-    stable time step: both exist to force failures in tests, not for production runs.
     """
     before = numba.get_num_threads()
     try:
-        return drive(case, out_dir, "fem", lambda: FEMRun(case, initial_nodes, dt_scale), quiet=quiet,
+        return drive(case, out_dir, "fem", lambda: FEMRun(case), quiet=quiet,
                      resume=resume, checkpoint_every=checkpoint_every, overwrite=overwrite)
     finally:
         numba.set_num_threads(before)
@@ -105,12 +103,11 @@ class FEMRun:
     """The FEM's part of a run (impact/driver.py: SolverRun): its mesh and settings, and the
     State it steps."""
 
-    def __init__(self, case: Case, initial_nodes=None, dt_scale: float = 1.0):
+    def __init__(self, case: Case):
         self.case = case
         self.mesh = build_mesh(case)
         numba.set_num_threads(threads_for(self.mesh.n_elements))
-        self.cfg = Settings.of(case, dt_scale)
-        self.initial_nodes = initial_nodes
+        self.cfg = Settings.of(case)
         self.s: State | None = None
 
     t = property(lambda self: self.s.t)
@@ -121,7 +118,7 @@ class FEMRun:
         check_checkpoint(len(self.case.probes), st, where)
 
     def start(self):
-        self.s = _initial_state(self.case, self.mesh, self.initial_nodes, self.cfg.rho0)
+        self.s = _initial_state(self.case, self.mesh, self.cfg.rho0)
 
     def resume(self, st):
         self.s = _resumed_state(self.case, self.mesh, st)
@@ -180,10 +177,9 @@ class Settings:
     courant: float
     min_dt_ratio: float
     max_steps: int
-    dt_scale: float
 
     @classmethod
-    def of(cls, case: Case, dt_scale: float) -> "Settings":
+    def of(cls, case: Case) -> "Settings":
         ale = case["fem.mode"] == "ale"
         return cls(ale=ale, by_corners=case["fem.validity"] == "corners", eos=case.eos(), rho0=case.rho0,
                    q1=case["fem.bulk_q1"], q2=case["fem.bulk_q2"], qh=case["fem.hourglass_qh"],
@@ -191,7 +187,7 @@ class Settings:
                    radial_fixed=case["fem.uniaxial_strain"], wall_pulls=case["impact.wall"] == "bilateral",
                    erosion_ratio=case["fem.ale_erosion_dt_ratio"] if ale else 0.0,
                    max_energy_error=case["fem.max_energy_error"], courant=case["fem.courant"],
-                   min_dt_ratio=case["fem.min_dt_ratio"], max_steps=case["fem.max_steps"], dt_scale=dt_scale)
+                   min_dt_ratio=case["fem.min_dt_ratio"], max_steps=case["fem.max_steps"])
 
 
 @dataclasses.dataclass
@@ -277,8 +273,14 @@ def _mesh_fields(case, mesh) -> dict:
                 probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes])
 
 
-def _initial_state(case, mesh, initial_nodes, rho0) -> State:
-    x = (mesh.nodes if initial_nodes is None else np.asarray(initial_nodes, dtype=float)).copy()
+def _initial_state(case, mesh, rho0) -> State:
+    """The state at t = 0: the mesh's nodes moving at the impact velocity, at rest inside."""
+    return _state_from_nodes(case, mesh, mesh.nodes.copy(), rho0)
+
+
+def _state_from_nodes(case, mesh, x, rho0) -> State:
+    """The state at t = 0 over the nodes x of the mesh's grid (element masses from their
+    volumes at x, the nodal masses the mesh's own)."""
     n_nodes, n_el = mesh.n_nodes, mesh.n_elements
     geometry = element_geometry(x, mesh.elements)
     V0 = geometry[0].copy()
@@ -404,8 +406,8 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     if last:
         return True
 
-    dt = cfg.dt_scale * cfg.courant * stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
-    check_time_step(dt, cfg.dt_scale * cfg.courant * s.transit0, t, times.t_end, s.step, cfg.min_dt_ratio,
+    dt = cfg.courant * stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
+    check_time_step(dt, cfg.courant * s.transit0, t, times.t_end, s.step, cfg.min_dt_ratio,
                     cfg.max_steps, "fem", lambda: _step_setter(length, c, vol_rate, cfg, x, conn))
     if s.dt_reference == math.inf:
         s.dt_reference = dt

@@ -85,10 +85,9 @@ class Settings:
     max_energy_error: float
     min_dt_ratio: float
     max_steps: int
-    dt_scale: float
 
     @classmethod
-    def of(cls, case: Case, h0: float, dt_scale: float) -> "Settings":
+    def of(cls, case: Case, h0: float) -> "Settings":
         alpha_max = case["sph.av_alpha"]
         return cls(kernel_id=KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
                    alpha_min=min(case["sph.av_alpha_min"], alpha_max), beta_max=case["sph.av_beta"],
@@ -100,7 +99,7 @@ class Settings:
                    eos=case.eos(), courant=case["sph.courant"], history_every=case["sph.history_every"],
                    body_every=case["sph.body_every"], h0=h0, skin=case["sph.neighbour_skin"] * h0,
                    max_energy_error=case["sph.max_energy_error"], min_dt_ratio=case["sph.min_dt_ratio"],
-                   max_steps=case["sph.max_steps"], dt_scale=dt_scale)
+                   max_steps=case["sph.max_steps"])
 
 
 # The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
@@ -314,7 +313,7 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     if last:
         return True
 
-    dt = cfg.dt_scale * cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
+    dt = cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
     if s.step == 0:
         s.dt_first = dt
     check_time_step(dt, s.dt_first, t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
@@ -359,16 +358,15 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
-        dt_scale: float = 1.0, overwrite: bool = False) -> dict:
+        overwrite: bool = False) -> dict:
     """Run the SPH method on `case` and write the run record to `out_dir` (impact/driver.py).
     Returns the summary.
 
     `resume` continues the interrupted record in `out_dir` from its checkpoint; `overwrite`
     replaces a record there (without it, a record there is an error);
-    `checkpoint_every` > 0 publishes a resumable record every that many steps. `dt_scale`
-    multiplies the CFL time step: it exists to force blow-ups in tests, not for production.
+    `checkpoint_every` > 0 publishes a resumable record every that many steps.
     """
-    return drive(case, out_dir, "sph", lambda: SPHRun(case, dt_scale), quiet=quiet, resume=resume,
+    return drive(case, out_dir, "sph", lambda: SPHRun(case), quiet=quiet, resume=resume,
                  checkpoint_every=checkpoint_every, overwrite=overwrite)
 
 
@@ -376,11 +374,11 @@ class SPHRun:
     """The SPH's part of a run (impact/driver.py: SolverRun): its layout, settings, work
     arrays and probes, and the State it steps."""
 
-    def __init__(self, case: Case, dt_scale: float = 1.0):
+    def __init__(self, case: Case):
         self.case = case
         self.layout = build_layout(case)
         self.h0 = case["sph.h_factor"] * self.layout.spacing
-        self.cfg = Settings.of(case, self.h0, dt_scale)
+        self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
         self.probe_table = ProbeTable(case.probes)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from impact.case import load_case
@@ -76,3 +77,25 @@ def signal_at_step(monkeypatch, step_to_signal, signum):
         original(bar, t, step, dt)
 
     monkeypatch.setattr(driver, "advance", advance)
+
+
+def scale_time_step(monkeypatch, solver: str, factor: float):
+    """Multiply a solver's stable time step by `factor` (a step too long to be stable), to
+    force the blow-ups the diagnosis tests need: the production code has no such option."""
+    if solver == "sph":
+        import sph.run as module
+        name = "cfl_time_step"
+    else:
+        import reference_fem.run as module
+        name = "stable_time_step"
+    original = getattr(module, name)
+    monkeypatch.setattr(module, name, lambda *args: factor * original(*args))
+
+
+def start_from_nodes(monkeypatch, x):
+    """Start the FEM from the nodes `x` of the case's own grid instead of the mesh's (a
+    distorted or inverted element at t = 0), with the element masses of their volumes."""
+    import reference_fem.run as module
+
+    monkeypatch.setattr(module, "_initial_state",
+                        lambda case, mesh, rho0: module._state_from_nodes(case, mesh, np.array(x, dtype=float), rho0))

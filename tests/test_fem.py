@@ -11,7 +11,7 @@ from reference_fem.mesh import build_mesh
 from reference_fem.operators import element_geometry, strain_rates
 from reference_fem.run import run
 
-from .conftest import PAPER
+from .conftest import PAPER, scale_time_step, start_from_nodes
 
 
 def test_lumped_mass_is_the_cylinder_mass(paper_case):
@@ -147,14 +147,15 @@ def test_paper_case_plateau_and_arrivals(fem_paper_run):
         assert arrival_time(h["t"], h[f"{probe}.p"], z, case.shock_speed()) == pytest.approx(z / case.shock_speed(), rel=0.05)
 
 
-def test_inverted_mesh_stops_cleanly_with_records(tmp_path, paper_case):
+def test_inverted_mesh_stops_cleanly_with_records(tmp_path, paper_case, monkeypatch):
     mesh = build_mesh(paper_case)
     x = mesh.nodes.copy()
     e = mesh.elements[500]
     # Push one node of element 500 through the opposite corner: a negative Jacobian.
     x[e[0]] = x[e[2]] + (x[e[2]] - x[e[0]])
     case = load_case(PAPER, {"fem.t_end": 1.0})
-    s = run(case, tmp_path / "run", quiet=True, initial_nodes=x)
+    start_from_nodes(monkeypatch, x)
+    s = run(case, tmp_path / "run", quiet=True)
     assert s["status"] == "element_inverted"
     summary = read_summary(tmp_path / "run")
     assert summary["status"] == "element_inverted" and "inverted at t = 0" in summary["message"]
@@ -162,9 +163,10 @@ def test_inverted_mesh_stops_cleanly_with_records(tmp_path, paper_case):
     assert len(read_history(tmp_path / "run")) >= 1
 
 
-def test_oversized_time_step_is_caught(tmp_path):
+def test_oversized_time_step_is_caught(tmp_path, monkeypatch):
     case = load_case(PAPER, {"fem.t_end": 2.0})
-    s = run(case, tmp_path / "run", quiet=True, dt_scale=4.0)
+    scale_time_step(monkeypatch, "fem", 4.0)
+    s = run(case, tmp_path / "run", quiet=True)
     # Four times the stable step: the explicit scheme diverges; the run must end as an
     # inversion or a diagnosed failure, with a readable record, never as "complete".
     assert s["status"] in ("element_inverted", "failed")
@@ -172,7 +174,7 @@ def test_oversized_time_step_is_caught(tmp_path):
 
 
 @pytest.mark.parametrize("validity", ["corners", "centroid"])
-def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
+def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity, monkeypatch):
     """design §5 fem.validity: a dart-shaped element (one reflex corner, negative Jacobian
     there, positive one-point volume) is invalid by its corners and valid by its centroid,
     as in LS-DYNA's default one-point solid; the record says which rule was used."""
@@ -185,7 +187,8 @@ def test_element_validity_is_judged_as_declared(tmp_path, paper_case, validity):
     volume, *_, min_jac = element_geometry(x, mesh.elements)
     assert min_jac.min() < 0.0 < volume.min()                # the premise of the test
     case = load_case(PAPER, {"fem.t_end": 0.05, "fem.validity": validity})
-    s = run(case, tmp_path / "run", quiet=True, initial_nodes=x)
+    start_from_nodes(monkeypatch, x)
+    s = run(case, tmp_path / "run", quiet=True)
     summary = read_summary(tmp_path / "run")
     assert summary["validity"] == validity
     if validity == "corners":

@@ -19,7 +19,7 @@ from impact.case import load_case
 from impact.contract import RecordError
 from impact.reading import read_checkpoint, read_history, read_summary
 
-from .conftest import PAPER, ROOT, signal_at_step
+from .conftest import PAPER, ROOT, scale_time_step, signal_at_step
 
 PAPER_TEXT = PAPER.read_text()
 
@@ -109,13 +109,14 @@ def test_fem_memory_check_names_the_element_size(tmp_path, capsys):
 
 # --- numerical blow-up -------------------------------------------------------------------
 
-def test_sph_blow_up_from_an_absurd_time_step_is_diagnosed(tmp_path):
+def test_sph_blow_up_from_an_absurd_time_step_is_diagnosed(tmp_path, monkeypatch):
     """Thirty times the CFL step must end "failed", naming the first bad particle and the
     time, with the records up to then readable; never "complete"."""
     from sph.run import run
 
     case = load_case(PAPER, {"sph.t_end": 5.0})
-    s = run(case, tmp_path / "run", quiet=True, dt_scale=30.0)
+    scale_time_step(monkeypatch, "sph", 30.0)
+    s = run(case, tmp_path / "run", quiet=True)
     assert s["status"] == "failed"
     assert re.search(r"at t = [\d.e+-]+ us.*particle \d+", s["message"]), s["message"]
     summary, history = read_summary(tmp_path / "run"), read_history(tmp_path / "run")
