@@ -321,20 +321,12 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     volume, dvdx, b, area, r_c, length, min_jac = s.geometry
     n_el = s.n_elements
     p, c = np.empty(n_el), np.empty(n_el)
-    invalid = min_jac if cfg.by_corners else volume
-    dead = None if alive.all() else ~alive
-    if dead is None:
-        rho = m_el / np.abs(volume)
-    else:
-        # An eroded element's volume may be ≤ 0: the EOS sees it at rest (ρ0, E = 0).
-        rho = np.where(dead, rho0, m_el / np.where(dead, 1.0, np.abs(volume)))
-        invalid = np.where(dead, math.inf, invalid)
+    live = Liveness(alive)
+    invalid = live.validity(min_jac if cfg.by_corners else volume)
+    rho = live.density(m_el, np.abs(volume), rho0)
     # E is per initial volume; the shared EOS takes e = E/ρ0 per mass.
     pressure_and_sound_speed(rho, E / rho0, cfg.eos, p, c)
-    if dead is not None:
-        p[dead], c[dead] = 0.0, 0.0
-        rho[dead] = 0.0      # in the records: no material of the body there any more
-        b[dead], dvdx[dead] = 0.0, 0.0   # a flattened element's gradients are not finite
+    live.zero(p, c, rho, b, dvdx)   # no material, no stress; a flattened element's gradients are not finite
     if invalid.min() <= 0.0:
         e_bad = int(np.argmin(invalid))
         loop.status = "element_inverted"
@@ -355,20 +347,18 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     # Rates, q and hourglass forces from v^n predicted with the last acceleration.
     v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
     rates = strain_rates(v_pred, conn, b, r_c)
-    vol_rate = volume_rate(v_pred, conn, dvdx) / (volume if dead is None else np.where(dead, 1.0, volume))
+    vol_rate = volume_rate(v_pred, conn, dvdx) / live.divisor(volume)
     if cfg.erosion_ratio > 0.0 and s.energy0 is not None:
         thin = alive & (element_transit_times(length, c, vol_rate, cfg.q1, cfg.q2) < cfg.erosion_ratio * s.transit0)
         if thin.any():
             s.eroded_energy, s.eroded_mass = erode(thin, alive, E, s.E_before, V0, m_el, s.eroded_energy,
                                                     s.eroded_mass)
-            dead = ~alive
-            rho[dead] = 0.0
-    if dead is not None:
-        p[dead], c[dead], vol_rate[dead], rates[dead] = 0.0, 0.0, 0.0, 0.0
+            live = Liveness(alive)
+            live.zero(rho)
+    live.zero(p, c, vol_rate, rates)
     q = bulk_viscosity(rho, length, c, vol_rate, cfg.q1, cfg.q2)
     hg_coef = hourglass_coefficient(cfg.qh, rho, c, r_c, area)
-    if dead is not None:
-        hg_coef[dead] = 0.0
+    live.zero(hg_coef)
     force, hg_power = nodal_forces(x, v_pred, conn, dvdx, p + q, b, volume, r_c, rates, cfg.viscosity, hg_coef,
                                    s.node_start, s.node_elements, s.node_corners)
     # Constraints act on the acceleration too, so v^n (records, kinetic energy) and the free
@@ -392,8 +382,7 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     if snap_now:
         _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
         times.snapshot_taken()
-    if (count_unsound(x, v_now, E, rho, p) if dead is None
-            else count_unsound(x, v_now, E[alive], rho[alive], p[alive])):
+    if live.unsound(x, v_now, E, rho, p):
         raise BlowUp(_diagnose(t, x, v_now, E, np.where(alive, rho, 1.0), p, conn))
     if s.eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
         loop.status = "failed"
@@ -431,15 +420,50 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     s.update_geometry()
     volume = s.geometry[0]
     s.E_before = E
-    s.E = energy_update(E, V0, volume_old, volume, p, q,
-                        m_el / volume if dead is None else np.where(dead, rho0, m_el / np.where(dead, 1.0, volume)),
-                        work, cfg.eos)
-    if dead is not None:
-        s.E[dead] = 0.0
+    s.E = energy_update(E, V0, volume_old, volume, p, q, live.density(m_el, volume, rho0), work, cfg.eos)
+    live.zero(s.E)
     s.t = t_next
     s.step += 1
     s.dt_prev = dt
     return False
+
+
+class Liveness:
+    """Which elements still carry the body (ALE erosion, design §5) and what a step does with
+    the others: an eroded element has no stress, no density in the records, no hourglass
+    force and no volume rate, and is never judged for inversion or unsoundness. With every
+    element alive each method is the plain expression, so a run without erosion computes
+    exactly what it would without this object."""
+
+    def __init__(self, alive):
+        self.alive = alive
+        self.dead = None if alive.all() else ~alive
+
+    def validity(self, invalid):
+        """The inversion measure, +inf where an element is eroded (it may be folded)."""
+        return invalid if self.dead is None else np.where(self.dead, math.inf, invalid)
+
+    def density(self, m_el, volume, rho0):
+        """m_e / V, and ρ0 where an element is eroded (its volume may be ≤ 0: the EOS sees it at rest)."""
+        if self.dead is None:
+            return m_el / volume
+        return np.where(self.dead, rho0, m_el / np.where(self.dead, 1.0, volume))
+
+    def divisor(self, volume):
+        """The volume to divide a rate by: 1 where an element is eroded."""
+        return volume if self.dead is None else np.where(self.dead, 1.0, volume)
+
+    def zero(self, *arrays):
+        """Set the eroded elements' entries of each per-element array to 0, in place."""
+        if self.dead is not None:
+            for a in arrays:
+                a[self.dead] = 0.0
+
+    def unsound(self, x, v, E, rho, p) -> int:
+        """Non-finite or non-positive values among the nodes and the live elements."""
+        if self.dead is None:
+            return count_unsound(x, v, E, rho, p)
+        return count_unsound(x, v, E[self.alive], rho[self.alive], p[self.alive])
 
 
 def _step_setter(length, c, vol_rate, cfg, x, conn):
