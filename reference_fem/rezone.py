@@ -58,8 +58,9 @@ def rezone_if_due(s, case, cfg):
         # Before a rezone, which must not carry a folded element as a live one.
         folded = s.alive & ((min_jac if cfg.by_corners else volume) <= 0.0)
         if folded.any():
-            s.eroded_energy, s.eroded_mass = erode(folded, s.alive, s.E, s.E_before, s.V0, s.m_el, s.eroded_energy,
-                                                    s.eroded_mass)
+            ledger = s.ledger
+            ledger.eroded_energy, ledger.eroded_mass = erode(folded, s.alive, s.E, s.E_before, s.V0, s.m_el,
+                                                             ledger.eroded_energy, ledger.eroded_mass)
     if not (cfg.ale and s.step % case["fem.ale_check_every"] == 0 and s.step > 0 and (
             s.dt_prev < case["fem.ale_dt_ratio"] * s.dt_reference
             or min_scaled_jacobian(s.x, s.nr, s.nz, s.alive) < case["fem.ale_min_quality"])):
@@ -101,7 +102,7 @@ def rezone_if_due(s, case, cfg):
         else:
             x_new = None
     if x_new is not None:
-        s.remap_energy += lost
+        s.ledger.remap_energy += lost
         for pp in s.probes:
             pp.follow(x, x_new, s.conn, s.nr, s.nz)
         s.probe_table = None

@@ -45,6 +45,9 @@ STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", 
 STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
                  "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference",
                  "eroded_energy", "eroded_mass", "transit0")
+# The numbers of the checkpoint that are the energy ledger's (State.ledger).
+LEDGER_NUMBERS = ("hourglass_energy", "contact_energy", "remap_energy", "eroded_energy", "eroded_mass", "wall_force",
+                  "energy0", "kinetic", "internal")
 # The largest grid a checkpoint may name (elements a side): beyond any machine's memory.
 MAX_GRID_SIDE = 1 << 16
 
@@ -125,7 +128,7 @@ class FEMRun:
 
     def whole(self) -> bool:
         # No checkpoint before the first step has set the energy reference.
-        return self.s.energy0 is not None
+        return self.s.ledger.energy0 is not None
 
     def checkpoint(self, times):
         return self.s.checkpoint(times)
@@ -135,8 +138,7 @@ class FEMRun:
 
     def energy(self):
         s = self.s
-        return (s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy + s.eroded_energy,
-                s.energy0)
+        return s.ledger.total(), s.ledger.energy0
 
     def probes_summary(self) -> dict:
         return {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in self.s.probes}
@@ -147,13 +149,13 @@ class FEMRun:
         return {
             "n_elements": n_el, "n_nodes": len(s.x), "element_size": list(self.mesh.element_size),
             "element_steps_per_s": n_el * (s.step - step0) / wall_s if wall_s > 0 else 0.0,
-            "hourglass_energy": s.hourglass_energy, "contact_energy": s.contact_energy,
+            "hourglass_energy": s.ledger.hourglass_energy, "contact_energy": s.ledger.contact_energy,
             "threads": numba.get_num_threads(),
             "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": s.rezones,
             "remeshes": s.remeshes, "grid_final": [s.nr, s.nz],
-            "remap_energy": s.remap_energy,
-            "eroded_elements": int((~s.alive).sum()), "eroded_energy": s.eroded_energy,
-            "eroded_mass_fraction": s.eroded_mass / float(s.M.sum()),
+            "remap_energy": s.ledger.remap_energy,
+            "eroded_elements": int((~s.alive).sum()), "eroded_energy": s.ledger.eroded_energy,
+            "eroded_mass_fraction": s.ledger.eroded_mass / float(s.M.sum()),
             "mass_total": float(s.M.sum()),
         }
 
@@ -191,11 +193,30 @@ class Settings:
 
 
 @dataclasses.dataclass
+class Ledger:
+    """The energy bookkeeping of a run (design §5): what closes the balance K + I + hourglass +
+    contact + remap + eroded, the wall's force, and the initial total it is judged against."""
+    hourglass_energy: float = 0.0
+    contact_energy: float = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
+    remap_energy: float = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
+    eroded_energy: float = 0.0    # internal energy of the eroded elements when they left
+    eroded_mass: float = 0.0
+    wall_force: float = 0.0
+    energy0: float | None = None
+    kinetic: float = math.nan
+    internal: float = math.nan
+
+    def total(self) -> float:
+        return (self.kinetic + self.internal + self.hourglass_energy + self.contact_energy + self.remap_energy
+                + self.eroded_energy)
+
+
+@dataclasses.dataclass
 class State:
     """Everything the loop carries from one step to the next, at the top of a step (t^n):
     the nodes and elements, the grid (a remesh replaces it), the geometry at x (derived, not
-    checkpointed), the probes, the clock and the energy bookkeeping. A checkpoint is the
-    fields of STATE_ARRAYS + STATE_NUMBERS."""
+    checkpointed), the probes and the clock; the energy bookkeeping is its `ledger`. A
+    checkpoint is the fields of STATE_ARRAYS + STATE_NUMBERS (the ledger's among them)."""
     x: np.ndarray
     v_half: np.ndarray          # v^{n−1/2}
     acc: np.ndarray
@@ -219,21 +240,13 @@ class State:
     dt_prev: float = 0.0
     dt_reference: float = math.inf         # ALE: the stable Δt after the last rezone (or the first step)
     dt_remesh_reference: float = math.inf  # ALE: the stable Δt after the last remesh (or the first step)
-    hourglass_energy: float = 0.0
-    contact_energy: float = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
-    remap_energy: float = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
     rezones: int = 0
     remeshes: int = 0
-    wall_force: float = 0.0
-    energy0: float | None = None
-    kinetic: float = math.nan
-    internal: float = math.nan
-    eroded_energy: float = 0.0
-    eroded_mass: float = 0.0
     transit0: float = math.inf
     geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
     probe_table: "ProbeTable | None" = None   # of `probes` (derived; None after they move)
     body_table: "BodyTable" = dataclasses.field(default_factory=lambda: BodyTable())
+    ledger: Ledger = dataclasses.field(default_factory=Ledger)
 
     @property
     def n_elements(self) -> int:
@@ -249,7 +262,7 @@ class State:
 
     def checkpoint(self, times: OutputTimes) -> dict:
         """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        out = {k: getattr(self, k) for k in STATE_ARRAYS + STATE_NUMBERS
+        out = {k: getattr(self.ledger if k in LEDGER_NUMBERS else self, k) for k in STATE_ARRAYS + STATE_NUMBERS
                if k not in ("probe_elements", "probe_weights", "pending_snapshots")}
         out["probe_elements"] = np.array([pp.element for pp in self.probes], dtype=np.int64)
         out["probe_weights"] = np.array([pp.weights for pp in self.probes]).reshape(len(self.probes), 4)
@@ -295,11 +308,10 @@ def _state_from_nodes(case, mesh, x, rho0) -> State:
 def _resumed_state(case, mesh, st) -> State:
     """The state of a checkpoint (arrays copied: the loop changes some in place)."""
     arrays = {k: st[k].copy() for k in ("x", "v_half", "acc", "E", "m_el", "V0", "M", "alive", "E_before")}
-    numbers = {k: float(st[k]) for k in ("t", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy",
-                                         "remap_energy", "wall_force", "energy0", "kinetic", "internal",
-                                         "eroded_energy", "eroded_mass", "transit0", "dt_remesh_reference")}
+    numbers = {k: float(st[k]) for k in ("t", "dt_prev", "dt_reference", "transit0", "dt_remesh_reference")}
+    ledger = Ledger(**{k: float(st[k]) for k in LEDGER_NUMBERS})
     counts = {k: int(st[k]) for k in ("step", "rezones", "remeshes")}
-    s = State(**arrays, **numbers, **counts, **_mesh_fields(case, mesh))
+    s = State(**arrays, **numbers, **counts, **_mesh_fields(case, mesh), ledger=ledger)
     if s.remeshes:
         s.set_grid(s.x, int(st["nr"]), int(st["nz"]), case)
     for pp, k, w in zip(s.probes, st["probe_elements"], st["probe_weights"]):
@@ -335,11 +347,11 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
         loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {s.step}): {what}, "
                         f"nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
         # The state at the inversion stays in the records (velocity v^{n−1/2}).
-        s.kinetic, s.internal = kinetic_energy(M, s.v_half), weighted_sum(E, V0)
-        s.energy0 = s.kinetic + s.internal if s.energy0 is None else s.energy0
-        writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes_now(), s.kinetic, s.internal,
-                                        s.hourglass_energy, s.contact_energy, s.remap_energy, s.wall_force,
-                                        s.eroded_energy, body_extent(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
+        ledger = s.ledger
+        ledger.kinetic, ledger.internal = kinetic_energy(M, s.v_half), weighted_sum(E, V0)
+        ledger.energy0 = ledger.kinetic + ledger.internal if ledger.energy0 is None else ledger.energy0
+        writer.add_history(_history_row(t, x, s.v_half, p, rho, s.probes_now(), ledger,
+                                        body_extent(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
         # The run's end: its final state is a snapshot, as at a complete run's t_end.
         if not writer.snapshots or writer.snapshots[-1][0] < t - TIME_EPS:
             _snapshot(writer, t, x, s.v_half, p, rho, conn, len(x), alive)
@@ -348,11 +360,12 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
     rates = strain_rates(v_pred, conn, b, r_c)
     vol_rate = volume_rate(v_pred, conn, dvdx) / live.divisor(volume)
-    if cfg.erosion_ratio > 0.0 and s.energy0 is not None:
+    if cfg.erosion_ratio > 0.0 and s.ledger.energy0 is not None:
         thin = alive & (element_transit_times(length, c, vol_rate, cfg.q1, cfg.q2) < cfg.erosion_ratio * s.transit0)
         if thin.any():
-            s.eroded_energy, s.eroded_mass = erode(thin, alive, E, s.E_before, V0, m_el, s.eroded_energy,
-                                                    s.eroded_mass)
+            ledger = s.ledger
+            ledger.eroded_energy, ledger.eroded_mass = erode(thin, alive, E, s.E_before, V0, m_el, ledger.eroded_energy,
+                                                             ledger.eroded_mass)
             live = Liveness(alive)
             live.zero(rho)
     live.zero(p, c, vol_rate, rates)
@@ -368,29 +381,27 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     reaction = resting_reaction(force, M, held)
     v_now = s.v_half + 0.5 * s.dt_prev * s.acc   # v^n for the records (paper eq. 8)
 
-    s.kinetic, s.internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
-    if s.energy0 is None:
-        s.energy0 = (s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy
-                     + s.eroded_energy)
+    s.ledger.kinetic, s.ledger.internal = kinetic_energy(M, v_now), weighted_sum(E, V0)
+    if s.ledger.energy0 is None:
+        s.ledger.energy0 = s.ledger.total()
         s.transit0 = stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
     snap_now = times.snapshot_due(t)
     last = times.finished(t)
     if s.step % cfg.history_every == 0 or snap_now or last:
-        writer.add_history(_history_row(t, x, v_now, p, rho, s.probes_now(), s.kinetic, s.internal, s.hourglass_energy,
-                                        s.contact_energy, s.remap_energy, s.wall_force, s.eroded_energy,
+        writer.add_history(_history_row(t, x, v_now, p, rho, s.probes_now(), s.ledger,
                                         body_extent(x, alive, s.nr, s.nz, conn, m_el, s.body_table)))
     if snap_now:
         _snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
         times.snapshot_taken()
     if live.unsound(x, v_now, E, rho, p):
         raise BlowUp(_diagnose(t, x, v_now, E, np.where(alive, rho, 1.0), p, conn))
-    if s.eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
+    if s.ledger.eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
         loop.status = "failed"
-        loop.message = (f"eroded mass {s.eroded_mass / M.sum():.3%} of the total at t = {t:.6g} us (step {s.step}) "
+        loop.message = (f"eroded mass {s.ledger.eroded_mass / M.sum():.3%} of the total at t = {t:.6g} us "
+                        f"(step {s.step}) "
                         f"exceeds fem.ale_max_eroded_mass = {case['fem.ale_max_eroded_mass']}")
         return True
-    check_energy_drift(s.kinetic + s.internal + s.hourglass_energy + s.contact_energy + s.remap_energy
-                       + s.eroded_energy, s.energy0, cfg.max_energy_error, "fem.max_energy_error", t,
+    check_energy_drift(s.ledger.total(), s.ledger.energy0, cfg.max_energy_error, "fem.max_energy_error", t,
                        lambda: _largest_energy_element(E, rho, p, x, conn))
     if last:
         return True
@@ -409,11 +420,11 @@ def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, 
     s.v_half += dt_mean * s.acc
     v_free = s.v_half.copy()
     wall_dv = apply_constraints(x, s.v_half, dt, s.on_axis, cfg.radial_fixed, cfg.wall_pulls)
-    s.wall_force = reaction + weighted_sum(M, wall_dv) / dt_mean
+    s.ledger.wall_force = reaction + weighted_sum(M, wall_dv) / dt_mean
     # LS-DYNA reports this as sliding-interface energy: ½M(|v_free|² − |v|²) of the
     # constrained nodes, so the balance K + I + hourglass + contact is closed.
-    s.contact_energy += kinetic_energy_removed(M, v_free, s.v_half)
-    s.hourglass_energy += dt * float(hg_power.sum())
+    s.ledger.contact_energy += kinetic_energy_removed(M, v_free, s.v_half)
+    s.ledger.hourglass_energy += dt * float(hg_power.sum())
     work = viscous_work(rates, volume, cfg.viscosity, dt)
     x += dt * s.v_half
     volume_old = volume
@@ -502,19 +513,18 @@ def _diagnose(t, x, v, E, rho, p, conn):
     return None
 
 
-def _history_row(t, x, v, p, rho, table: ProbeTable, kinetic, internal, hourglass, contact, remap_energy,
-                 wall_force, eroded_energy, body):
+def _history_row(t, x, v, p, rho, table: ProbeTable, ledger: Ledger, body):
     values = probe_values(x, v, p, rho, table.element, table.nodes, table.weights, table.r0)
     row = {"t": t}
     row.update(zip(table.columns, values.ravel().tolist()))
-    row["energy.kinetic"] = kinetic
-    row["energy.internal"] = internal
-    row["energy.hourglass"] = hourglass
-    row["energy.contact"] = contact
-    row["energy.remap"] = remap_energy
-    row["energy.eroded"] = eroded_energy
-    row["energy.total"] = kinetic + internal + hourglass + contact + remap_energy + eroded_energy
-    row["wall.force"] = wall_force
+    row["energy.kinetic"] = ledger.kinetic
+    row["energy.internal"] = ledger.internal
+    row["energy.hourglass"] = ledger.hourglass_energy
+    row["energy.contact"] = ledger.contact_energy
+    row["energy.remap"] = ledger.remap_energy
+    row["energy.eroded"] = ledger.eroded_energy
+    row["energy.total"] = ledger.total()
+    row["wall.force"] = ledger.wall_force
     row["shape.radius"] = float(x[:, 0].max())
     row["shape.height"] = float(x[:, 1].max())
     # Without erosion the mesh is one connected body, and its extent is the body's.
