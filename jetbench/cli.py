@@ -12,6 +12,8 @@ CASE is a case file or a bundled case's name, STUDY a study file or a bundled st
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 
 
@@ -78,6 +80,17 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 
 
 def main(argv=None) -> int:
+    """The command; output cut short by its reader (`jetbench keys | head`) ends it quietly,
+    with 128 + SIGPIPE as a shell's own commands do."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # Python flushes stdout again at exit: point it at nothing so that says nothing.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+
+
+def _main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser, subparsers = build_parser()
     args = parser.parse_args(argv)

@@ -84,6 +84,17 @@ def test_keys_lists_every_case_key_from_the_one_parameter_table(capsys):
     assert sum(p.default is REQUIRED for p in PARAMETERS.values()) == stdout.count(" required ")
 
 
+def test_a_reader_that_stops_early_ends_the_command_quietly():
+    """`jetbench keys | head`: the reader is gone before the table is written (closed at once,
+    while the command still imports); no traceback, and the exit status 128 + SIGPIPE that a
+    shell's own commands give."""
+    script = BIN / "jetbench"
+    proc = subprocess.Popen([str(script), "keys"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 128 + signal.SIGPIPE and "Traceback" not in err, err
+
+
 def test_the_resume_hint_quotes_the_command_the_user_typed(tmp_path, monkeypatch, capsys):
     """SIGTERM during `jetbench run sph`: the hint to go on is a `jetbench run sph` line with
     the user's own case and --out; the record itself names no command."""
