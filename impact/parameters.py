@@ -46,3 +46,19 @@ MAX_STEPS_MEANING = ("stop as failed when the time step is so small that reachin
 # before any size is computed from it.
 MAX_INTEGER = 1_000_000_000
 
+
+
+def driver_parameters(section: str) -> dict:
+    """The keys every solver's section holds for the shared driver (impact/driver.py and
+    impact/interrupt.py read them by the section's name): history stride, energy-drift limit
+    and the two time-step-collapse rules."""
+    return {
+        f"{section}.history_every": Parameter("int", 1, "write a history row every this many steps", positive,
+                                              "an integer >= 1"),
+        f"{section}.max_energy_error": Parameter(
+            "dimensionless", 0.05, "stop as failed when |total energy − initial| exceeds this fraction of the initial",
+            positive, "a number > 0"),
+        f"{section}.min_dt_ratio": Parameter("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1,
+                                             "a number in (0, 1)"),
+        f"{section}.max_steps": Parameter("int", MAX_STEPS, MAX_STEPS_MEANING, positive, "an integer >= 1"),
+    }

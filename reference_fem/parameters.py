@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import math
 
-from impact.parameters import (MAX_STEPS, MAX_STEPS_MEANING, MIN_COURANT, MIN_DT_MEANING, MIN_DT_RATIO,
-                               REQUIRED, Parameter as P, nonnegative, positive)
+from impact.parameters import MIN_COURANT, REQUIRED, Parameter as P, driver_parameters, nonnegative, positive
 
 PARAMETERS = {
     "fem.element_size": P("length", 0.01, "element size of the r–z mesh", positive, "a length > 0"),
@@ -59,12 +58,7 @@ PARAMETERS = {
                                  "ALE: stop as failed when the eroded mass exceeds this fraction of the total",
                                  lambda x: 0 < x <= 1, "a number in (0, 1]"),
     "fem.ale_sweeps": P("int", 10, "ALE: Winslow smoothing sweeps per rezone", positive, "an integer >= 1"),
-    "fem.history_every": P("int", 1, "write a history row every this many steps", positive, "an integer >= 1"),
-    "fem.max_energy_error": P("dimensionless", 0.05,
-                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
-                              positive, "a number > 0"),
-    "fem.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "fem.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, positive, "an integer >= 1"),
+    **driver_parameters("fem"),
 }
 
 # Planning figure for the memory check, with a margin over what `make bench` measures (about

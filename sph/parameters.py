@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import math
 
-from impact.parameters import (MAX_STEPS, MAX_STEPS_MEANING, MIN_COURANT, MIN_DT_MEANING, MIN_DT_RATIO,
-                               REQUIRED, Parameter as P, nonnegative, positive)
+from impact.parameters import MIN_COURANT, REQUIRED, Parameter as P, driver_parameters, nonnegative, positive
 
 PARAMETERS = {
     "sph.layout": P("choice", "rings", "initial particles: the paper's 16×92 model, rings or a lattice",
@@ -41,12 +40,7 @@ PARAMETERS = {
                             nonnegative, "a number >= 0"),
     "sph.body_every": P("int", 20, "recompute the body connected to the axis (shape.*_body) every this many "
                         "steps; rows between repeat the last value", positive, "an integer >= 1"),
-    "sph.history_every": P("int", 1, "write a history row every this many steps", positive, "an integer >= 1"),
-    "sph.max_energy_error": P("dimensionless", 0.05,
-                              "stop as failed when |total energy − initial| exceeds this fraction of the initial",
-                              positive, "a number > 0"),
-    "sph.min_dt_ratio": P("dimensionless", MIN_DT_RATIO, MIN_DT_MEANING, lambda x: 0 < x < 1, "a number in (0, 1)"),
-    "sph.max_steps": P("int", MAX_STEPS, MAX_STEPS_MEANING, positive, "an integer >= 1"),
+    **driver_parameters("sph"),
 }
 
 # Planning figures for the memory check, with a margin over what `make bench` measures
