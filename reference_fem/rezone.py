@@ -8,8 +8,9 @@ import math
 
 import numpy as np
 
-from .ale import max_swept_fraction, min_scaled_jacobian, remap, smooth_mesh
+from .ale import max_swept_fraction, remap
 from .grid import WALL_TOLERANCE
+from .smoothing import min_scaled_jacobian, smooth_mesh
 from .remesh import interpolate_nodal, overlap_remap, remeshed_nodes, remeshed_shape
 
 

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from reference_fem.grid import grid_order
-from reference_fem.ale import (corner_volumes, element_moments, min_scaled_jacobian, remap,
-                               remap_element_fields, smooth_mesh)
+from reference_fem.ale import corner_volumes, element_moments, remap, remap_element_fields
+from reference_fem.smoothing import min_scaled_jacobian, smooth_mesh
 
 NR, NZ = 8, 10
 

@@ -3,7 +3,8 @@ remap onto it, on small meshes whose exact integrals are known."""
 import numpy as np
 import pytest
 
-from reference_fem.ale import element_moments, min_scaled_jacobian
+from reference_fem.ale import element_moments
+from reference_fem.smoothing import min_scaled_jacobian
 from reference_fem.remesh import (overlap_remap, overlap_remap_elements, remeshed_nodes, remeshed_shape)
 
 from .test_ale import _grid, _lumped
