@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -57,17 +58,12 @@ MODEL_PARAMETERS: dict[str, Parameter] = {
 SECTIONS = {"geometry", "impact", "material", "material.eos", *SOLVERS}
 
 
+@functools.lru_cache(maxsize=1)
 def parameters() -> dict[str, Parameter]:
-    """The one table a case is validated against: the model's keys, then each solver's."""
+    """The one table a case is validated against: the model's keys, then each solver's. Built
+    on first use (the solvers' tables import impact.parameters, never this module) and once:
+    it is looked up for every key of every case."""
     return {**MODEL_PARAMETERS, **solver_parameters()}
-
-
-def __getattr__(name):
-    # `PARAMETERS`, the merged table, is built on first use: the solvers' tables import
-    # impact.parameters, never this module, so there is no import cycle.
-    if name == "PARAMETERS":
-        return parameters()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 PROBE_KEYS = {"name": "str", "r": "length", "z": "length"}
 
 @dataclasses.dataclass(frozen=True)
@@ -247,7 +243,7 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 def parameter_rows(section: str | None = None) -> list[tuple[str, str, str, str]]:
     """(key, default, unit, meaning) of every case key (of one solver's section, "sph" or
-    "fem", when given), from PARAMETERS: what `jetbench keys` prints."""
+    "fem", when given), from parameters(): what `jetbench keys` prints."""
     from .units import INTERNAL_UNITS
 
     rows = []
@@ -285,15 +281,27 @@ def bundled_cases() -> dict:
     return {}
 
 
-def resolve_case(text) -> str:
-    """A case argument: a path that exists is itself; otherwise a bundled case's name (with
-    or without .toml). Anything else is returned as given, and loading it names the missing file."""
+def bundled_file(text, bundled: dict) -> Path | None:
+    """The file of `bundled` ({name: path}) that `text` names: a bare name, with or without
+    .toml; None for anything else (a path, or an unknown name)."""
+    text = str(text)
+    name = text[:-5] if text.endswith(".toml") else text
+    return bundled.get(name) if "/" not in name else None
+
+
+def resolve_file(text, bundled: dict) -> str:
+    """A case or study argument: a path that exists is itself; otherwise a bundled file's
+    name. Anything else is returned as given, and loading it names the missing file."""
     text = str(text)
     if Path(text).exists():
         return text
-    name = text[:-5] if text.endswith(".toml") else text
-    cases = bundled_cases()
-    return str(cases[name]) if name in cases and "/" not in name else text
+    found = bundled_file(text, bundled)
+    return str(found) if found is not None else text
+
+
+def resolve_case(text) -> str:
+    """A case argument: a case file, or a bundled case's name (with or without .toml)."""
+    return resolve_file(text, bundled_cases())
 
 
 def load_case(path, overrides: dict | None = None) -> Case:

@@ -29,7 +29,7 @@ import re
 import tomllib
 from pathlib import Path
 
-from impact.case import CaseError, bundled_cases, load_case, parameters, parse_override
+from impact.case import CaseError, bundled_cases, bundled_file, load_case, parameters, parse_override, resolve_file
 from impact.solvers import SOLVERS as REGISTRY
 from impact.units import UnitError, to_internal
 
@@ -128,10 +128,10 @@ def base_case(study_path: Path, text: str) -> Path:
     relative = (study_path.parent / text).resolve()
     if relative.is_file():
         return relative
-    name = text[:-5] if text.endswith(".toml") else text
     cases = bundled_cases()
-    if "/" not in name and name in cases:
-        return Path(cases[name]).resolve()
+    found = bundled_file(text, cases)
+    if found is not None:
+        return Path(found).resolve()
     raise StudyError(f"{study_path}: key 'base' has value {text!r}, which is neither a case file (relative to the "
                      f"study file: {relative} does not exist) nor a bundled case; allowed: a case file path or one "
                      f"of {', '.join(cases) or 'none'}")
@@ -143,13 +143,8 @@ def bundled_studies() -> dict:
 
 
 def resolve_study(text) -> str:
-    """A study argument: a path that exists is itself; otherwise a bundled study's name."""
-    text = str(text)
-    if Path(text).exists():
-        return text
-    name = text[:-5] if text.endswith(".toml") else text
-    studies = bundled_studies()
-    return str(studies[name]) if "/" not in name and name in studies else text
+    """A study argument: a study file, or a bundled study's name (with or without .toml)."""
+    return resolve_file(text, bundled_studies())
 
 
 def load_study(path) -> Study:

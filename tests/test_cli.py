@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from impact.case import PARAMETERS, REQUIRED, load_case
+from impact.case import REQUIRED, load_case, parameters
 from impact.provenance import RECORDED_LIBRARIES, library_versions
 from impact.reading import read_snapshots, read_summary
 from impact.schedule import snapshot_times
@@ -75,13 +75,14 @@ def test_keys_lists_every_case_key_from_the_one_parameter_table(capsys):
     code, stdout, _ = _in_process(capsys, "keys")
     assert code == 0
     rows = {line.split()[0]: line for line in stdout.splitlines()[1:]}
-    assert set(rows) == set(PARAMETERS)          # every key, no other
+    table = parameters()
+    assert set(rows) == set(table)               # every key, no other
     assert rows["sph.h_factor"].split()[1:3] == ["1.3", "1"]          # default, unit (dimensionless)
     assert rows["geometry.radius"].split()[1:3] == ["required", "cm"]
     assert "(one of: quadratic, cubic_spline, wendland_c2)" in rows["sph.kernel"]
     fem = _in_process(capsys, "keys", "fem")[1].splitlines()[1:]
-    assert {line.split()[0] for line in fem} == {k for k in PARAMETERS if k.startswith("fem.")}
-    assert sum(p.default is REQUIRED for p in PARAMETERS.values()) == stdout.count(" required ")
+    assert {line.split()[0] for line in fem} == {k for k in table if k.startswith("fem.")}
+    assert sum(p.default is REQUIRED for p in table.values()) == stdout.count(" required ")
 
 
 def test_a_reader_that_stops_early_ends_the_command_quietly():
