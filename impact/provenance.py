@@ -11,19 +11,23 @@ from pathlib import Path
 RECORDED_LIBRARIES = ("numpy", "numba", "scipy", "scikit-fem", "pint")
 
 
+def installed_version(lib: str) -> str | None:
+    """The installed version of the distribution `lib`, or None when it is not installed."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version(lib)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def library_versions() -> dict:
     """{"python": ..., "numpy": ..., ...}: the interpreter and the numerical libraries that
     produce a record, as installed ("absent" for one that is not)."""
-    import importlib.metadata
     import platform
 
-    versions = {"python": platform.python_version()}
-    for lib in RECORDED_LIBRARIES:
-        try:
-            versions[lib] = importlib.metadata.version(lib)
-        except importlib.metadata.PackageNotFoundError:
-            versions[lib] = "absent"
-    return versions
+    return {"python": platform.python_version(),
+            **{lib: installed_version(lib) or "absent" for lib in RECORDED_LIBRARIES}}
 
 
 def _package_checkout(root: Path) -> bool:
@@ -45,22 +49,15 @@ def _package_checkout(root: Path) -> bool:
     return project.get("name") == "jetbench"
 
 
+
+
 @functools.lru_cache(maxsize=1)
-def _package_version() -> str:
-    import importlib.metadata
-
-    try:
-        return importlib.metadata.version("jetbench")
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
-
-
 def code_version() -> str:
     """The package's version from its own metadata (pyproject.toml, as installed), and, only
     when the package's files are its own git checkout, "+g" and the commit, "-dirty" when a
     tracked file outside reports/ differs from it (the committed report is regenerated in
     place, and is not code): "0.1.0+g77b7e2d" in the checkout, "0.1.0" from a wheel."""
-    version = _package_version()
+    version = installed_version("jetbench") or "unknown"
     root = Path(__file__).resolve().parent.parent
     if not _package_checkout(root):
         return version

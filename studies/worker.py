@@ -13,6 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from impact.provenance import installed_version
 from impact.solvers import SOLVERS
 
 def source_fingerprint(solver: str) -> str:
@@ -21,7 +22,6 @@ def source_fingerprint(solver: str) -> str:
     reuses a record only under the same fingerprint, so a change to the report, the studies
     or another solver reruns nothing, and a change to this solver's code reruns its runs."""
     import hashlib
-    import importlib.metadata
     import importlib.util
     import platform
 
@@ -32,10 +32,8 @@ def source_fingerprint(solver: str) -> str:
             digest.update(f"{package}/{path.name}\0".encode())
             digest.update(path.read_bytes())
     for lib in SOLVERS[solver].libraries:
-        try:
-            digest.update(f"{lib}=={importlib.metadata.version(lib)}\0".encode())
-        except importlib.metadata.PackageNotFoundError:
-            digest.update(f"{lib} absent\0".encode())
+        version = installed_version(lib)
+        digest.update((f"{lib}=={version}\0" if version else f"{lib} absent\0").encode())
     return digest.hexdigest()[:16]
 
 
