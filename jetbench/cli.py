@@ -12,6 +12,7 @@ CASE is a case file or a bundled case's name, STUDY a study file or a bundled st
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import signal
 import sys
@@ -43,10 +44,8 @@ def _print_rows(rows, header):
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1])
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+def build_parser() -> argparse.ArgumentParser:
     from comparisons.__main__ import COMMANDS as COMPARE_COMMANDS, add_arguments as compare_arguments
-    from reference_fem.__main__ import COMMAND as FEM
-    from sph.__main__ import COMMAND as SPH
     from impact.solvers import SOLVERS
     from studies.__main__ import DESCRIPTION as STUDY_DESCRIPTION, add_arguments as study_arguments
 
@@ -54,18 +53,18 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
                                      epilog="jetbench COMMAND --help gives each command's options.")
     parser.add_argument("--version", action=_VersionAction, help="print the version and the numerical libraries' versions, then exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    subparsers = {}
     run = sub.add_parser("run", help="run a solver on a case and write its run record",
                          description="run a solver on a case and write its run record")
     solvers = run.add_subparsers(dest="solver", required=True, metavar="SOLVER")
-    for name, command in (("sph", SPH), ("fem", FEM)):
+    for name, solver in SOLVERS.items():      # each solver's own `run` command (impact/cli.py: RunCommand)
+        command = importlib.import_module(f"{solver.package}.__main__").COMMAND
         p = solvers.add_parser(name, help=command.description, description=command.description)
         command.add_arguments(p)
-        subparsers[name] = p
+        p.set_defaults(run_command=command)
     for name, text in COMPARE_COMMANDS.items():
         p = sub.add_parser(name, help=text, description=text)
         compare_arguments(p)
-        subparsers[name] = p
+        p.set_defaults(own_parser=p)           # its usage errors name `jetbench report|check`
     study_arguments(sub.add_parser("study", help=STUDY_DESCRIPTION, description=STUDY_DESCRIPTION))
     sub.add_parser("convergence", add_help=False, prefix_chars="\0",
                    help="classify convergence levels given as numbers or records (--help for its options)"
@@ -76,7 +75,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
                           description="list every case key (one solver's section when given) with its default, "
                                       "internal unit and meaning, from the one parameter table (impact/case.py)")
     keys.add_argument("section", nargs="?", choices=tuple(SOLVERS), help="only this solver's keys")
-    return parser, subparsers
+    return parser
 
 
 def main(argv=None) -> int:
@@ -92,16 +91,12 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser, subparsers = build_parser()
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     if args.command == "run":
-        from reference_fem.__main__ import COMMAND as FEM
-        from sph.__main__ import COMMAND as SPH
-
-        return (SPH if args.solver == "sph" else FEM).execute(args, f"jetbench run {args.solver}")
+        return args.run_command.execute(args, f"jetbench run {args.solver}")
     if args.command in ("report", "check"):
         from comparisons.__main__ import execute
-        return execute(args, subparsers[args.command])
+        return execute(args, args.own_parser)
     if args.command == "study":
         from studies.__main__ import _main, execute
         return _main(run=lambda: execute(args))
