@@ -140,12 +140,18 @@ def cost_to(h, v, cpu, reference, tol, order, k):
 
 
 def _figures(df, group, meta, convs, out):
+    """The study's three figures, [(path, caption)]: convergence, sensitivity, trade-off."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    paths = []
+    return [_convergence_figure(plt, meta, convs, out), _sensitivity_figure(plt, df, group, meta, out),
+            _tradeoff_figure(plt, group, meta, convs, out)]
+
+
+def _convergence_figure(plt, meta, convs, out):
+    """Each metric's change between successive levels against spacing, per method."""
     metrics = meta["metrics"]
     fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 4), squeeze=False)
     for ax, metric in zip(axes[0], metrics):
@@ -162,10 +168,14 @@ def _figures(df, group, meta, convs, out):
         ax.set_title(f"convergence of {metric}")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    paths.append((_save(fig, out / "study_convergence.png"), "Study: each metric's change between successive "
-                  "levels against spacing (log–log), with each method's class and observed order"))
+    return (_save(fig, out / "study_convergence.png"), "Study: each metric's change between successive "
+            "levels against spacing (log–log), with each method's class and observed order")
 
-    metric = metrics[0]
+
+def _sensitivity_figure(plt, df, group, meta, out):
+    """The first metric's change from each factor's first to its last level, and of each
+    one-at-a-time row against the default run at its spacing."""
+    metric = meta["metrics"][0]
     labels, values = [], []
     for key, levels in meta["factors"].items():
         if key in RESOLUTION_KEYS or len(levels) < 2:
@@ -201,10 +211,14 @@ def _figures(df, group, meta, convs, out):
     ax.axhline(0, color="k", lw=0.5)
     ax.set_ylabel(f"change of {metric} (%)")
     ax.set_title("sensitivity: each factor from its first to its last level (finest spacing); each row")
-    paths.append((_save(fig, out / "study_sensitivity.png"), f"Study: the change of {metric} from each factor's "
-                  "first to its last level, the others at their first, at each method's finest spacing; and of each "
-                  "one-at-a-time row against the default run at its spacing"))
+    return (_save(fig, out / "study_sensitivity.png"), f"Study: the change of {metric} from each factor's "
+            "first to its last level, the others at their first, at each method's finest spacing; and of each "
+            "one-at-a-time row against the default run at its spacing")
 
+
+def _tradeoff_figure(plt, group, meta, convs, out):
+    """Each run's error against its CPU seconds, with the Pareto front (verified estimates only)."""
+    metric = meta["metrics"][0]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), squeeze=False)
     for ax, against in zip(axes[0], ("own", "other")):
         points = []
@@ -233,9 +247,8 @@ def _figures(df, group, meta, convs, out):
                      else "against the other method's estimate")
         if points:
             ax.legend(fontsize=8)
-    paths.append((_save(fig, out / "study_tradeoff.png"), "Study: the trade-off, each run's error against its "
-                  "CPU seconds, with the Pareto front (against verified estimates only)"))
-    return paths
+    return (_save(fig, out / "study_tradeoff.png"), "Study: the trade-off, each run's error against its "
+            "CPU seconds, with the Pareto front (against verified estimates only)")
 
 
 def section(study_dir, settings, out):

@@ -59,3 +59,18 @@ def diagnose(x, v, rho, e, h, h0, t, particle_id):
     what = BAD_STATES[check] + (f" = {h0:.4g} cm" if check == 2 else "")
     return (f"{what} at t = {t:.6g} us: particle {particle_id[i]} at x = {x[i].tolist()}, v = {v[i].tolist()}, "
             f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
+
+
+def step_setter(h, c, mu_max, acc, alpha, beta, x, particle_id):
+    """The particle whose CFL or force condition (sph.integrate.cfl_time_step) sets the step,
+    as words: the time-step collapse check's culprit."""
+    signal = c + 1.2 * (alpha * c + beta * mu_max)
+    a = np.sqrt((acc * acc).sum(axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt_cfl = np.where(signal > 0, h / signal, np.inf)
+        dt_force = np.where(a > 0, np.sqrt(h / np.where(a > 0, a, 1.0)), np.inf)
+    per = np.minimum(dt_cfl, dt_force)
+    i = int(np.nanargmin(np.where(np.isnan(per), -np.inf, per)))
+    which = "CFL (h / signal speed)" if dt_cfl[i] <= dt_force[i] else "force (sqrt(h/|a|))"
+    return (f"the step is set by particle {particle_id[i]} ({which} condition): x = {x[i].tolist()}, h = {h[i]:.6g}, "
+            f"c = {c[i]:.6g}, max |mu| = {mu_max[i]:.6g}, |a| = {a[i]:.6g}")

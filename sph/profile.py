@@ -20,7 +20,7 @@ from . import run as sph_run
 
 # The passes `sph.run.run` calls by name in its loop.
 PASSES = ("verlet_drift", "build_cells", "mirror_sources", "neighbour_list", "pressure_and_sound_speed",
-          "with_ghosts", "summation_density", "momentum_rate", "kinetic_and_internal_energy", "_history_row",
+          "with_ghosts", "summation_density", "momentum_rate", "kinetic_and_internal_energy", "history_row",
           "diagnose", "cfl_time_step", "mirrored_velocity", "continuity_and_heating_rates",
           "unilateral_wall_rate", "smoothing_length_rate", "viscosity_switch_rate", "energy_update",
           "stop_at_wall", "balsara_factor", "drift")

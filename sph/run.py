@@ -16,23 +16,24 @@ import numpy as np
 from numba import njit, prange
 
 from impact.case import Case
-from impact.contract import PROBE_QUANTITIES, RecordError
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift, check_time_step
-from impact.reading import check_state, StateField
 from impact.schedule import OutputTimes
 
-from .body import body_extent, connected_body
-from .diagnose import diagnose, largest_energy_particle
+from .body import connected_body
+from .diagnose import diagnose, largest_energy_particle, step_setter
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
 from .kernels import KERNEL_IDS, SUPPORT
-from .layout import Layout, build_layout
+from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
-from .rates import (balsara_factor, continuity_and_heating_rates, default_chunks, momentum_rate,
-                    smoothing_length_rate, summation_density, viscosity_switch_rate)
-from .tracers import RING_TRACERS, advance_tracers, initial_tracers, interpolate_at_tracers, probe_values, tracer_candidates
+from .probes import ProbeTable, history_row
+from .rates import (balsara_factor, continuity_and_heating_rates, momentum_rate, smoothing_length_rate,
+                    summation_density, viscosity_switch_rate)
+from .state import State, check_checkpoint
+from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
 from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
+
 
 @njit(cache=True, parallel=True)
 def verlet_drift(x, x_build, h, h_build):
@@ -44,21 +45,6 @@ def verlet_drift(x, x_build, h, h_build):
         moved = max(moved, d)
         grown = max(grown, h[i] - h_build[i])
     return math.sqrt(moved) + grown
-
-
-def _step_setter(h, c, mu_max, acc, alpha, beta, x, particle_id):
-    """The particle whose CFL or force condition (sph.integrate.cfl_time_step) sets the step,
-    as words: the time-step collapse check's culprit."""
-    signal = c + 1.2 * (alpha * c + beta * mu_max)
-    a = np.sqrt((acc * acc).sum(axis=1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dt_cfl = np.where(signal > 0, h / signal, np.inf)
-        dt_force = np.where(a > 0, np.sqrt(h / np.where(a > 0, a, 1.0)), np.inf)
-    per = np.minimum(dt_cfl, dt_force)
-    i = int(np.nanargmin(np.where(np.isnan(per), -np.inf, per)))
-    which = "CFL (h / signal speed)" if dt_cfl[i] <= dt_force[i] else "force (sqrt(h/|a|))"
-    return (f"the step is set by particle {particle_id[i]} ({which} condition): x = {x[i].tolist()}, h = {h[i]:.6g}, "
-            f"c = {c[i]:.6g}, max |mu| = {mu_max[i]:.6g}, |a| = {a[i]:.6g}")
 
 
 @dataclasses.dataclass
@@ -102,123 +88,6 @@ class Settings:
                    max_steps=case["sph.max_steps"])
 
 
-# The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
-# bit (the Verlet list and the pair-block count included, as they fix the order of sums).
-STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "position_of",
-                "x_build", "h_build", "src", "start", "index", "pending_snapshots", "tracer_x", "tracer_start",
-                "tracer_index")
-STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
-                 "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force", "body_radius",
-                 "body_height", "body_detached", "dt_first")
-
-
-def state_fields(n: int, n_tracers: int, st: dict) -> dict:
-    """What a checkpoint of a run of `n` particles and `n_tracers` tracers must hold
-    (impact.records.check_state): every array of STATE_ARRAYS with its shape, the indices
-    within the arrays they index."""
-    n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
-    vec, scalar = StateField("f", (n, 3)), StateField("f", (n,))
-    fields = {"x": vec, "v_half": vec, "acc": vec, "x_build": vec, "m": scalar, "rho": scalar, "e": scalar,
-              "h": scalar, "alpha": scalar, "balsara": scalar, "h_build": scalar,
-              "particle_id": StateField("i", (n,), 0, n), "position_of": StateField("i", (n,), 0, n),
-              "src": StateField("i", (None,), 0, n), "start": StateField("i", (n + 1,), 0, None),
-              "index": StateField("i", (None,), 0, n + n_src), "pending_snapshots": StateField("f", (None,)),
-              "tracer_x": StateField("f", (n_tracers, 3)), "tracer_start": StateField("i", (n_tracers + 1,), 0, None),
-              "tracer_index": StateField("i", (None,), 0, n + n_src),
-              "step": StateField("i", (), 1, None), "n_chunks": StateField("i", (), 1, 1 << 16),
-              "n_builds": StateField("i", (), 1, None), "expected_pairs": StateField("i", (), 0, None)}
-    fields.update({k: StateField("f") for k in STATE_NUMBERS if k not in fields})
-    return fields
-
-
-def check_checkpoint(n: int, n_tracers: int, st: dict, where):
-    """RecordError unless `st` is a checkpoint of a run of `n` particles and `n_tracers`
-    tracers: `state_fields`, and neighbour lists whose `start` rises from 0 to at most the
-    length of their `index` (what a kernel reads of it)."""
-    check_state(st, state_fields(n, n_tracers, st), where)
-    for start_key, index_key in (("start", "index"), ("tracer_start", "tracer_index")):
-        start, index = st[start_key], st[index_key]
-        if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
-            raise RecordError(f"{where}: damaged or foreign checkpoint: {start_key!r} is not a neighbour list over "
-                              f"{index_key!r}; the record was left as it is")
-
-
-@dataclasses.dataclass
-class State:
-    """Everything the loop carries from one step to the next, at the top of a step (t^n):
-    the particles (stored in cell order; `particle_id` maps storage to layout order and
-    `position_of` back), the Verlet list and its reference state, the clock and the energy
-    bookkeeping. A checkpoint is this object's fields (STATE_ARRAYS + STATE_NUMBERS)."""
-    x: np.ndarray
-    v_half: np.ndarray       # v^{n−1/2}
-    m: np.ndarray
-    rho: np.ndarray
-    e: np.ndarray            # specific internal energy
-    h: np.ndarray
-    alpha: np.ndarray
-    balsara: np.ndarray
-    acc: np.ndarray          # a^{n−1}, for the predicted v^n
-    particle_id: np.ndarray
-    position_of: np.ndarray
-    tracer_x: np.ndarray     # the probes' tracers (sph/tracers.py), moved with the flow
-    x_build: np.ndarray | None = None
-    h_build: np.ndarray | None = None
-    src: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    index: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    tracer_start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(1, dtype=np.int64))
-    tracer_index: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    t: float = 0.0
-    step: int = 0
-    dt_prev: float = 0.0
-    n_builds: int = 0
-    expected_pairs: int = 0  # the last list's length: room for the next one-pass search
-    energy0: float | None = None
-    dt_min: float = math.inf
-    dt_max: float = 0.0
-    dt_first: float = 0.0    # the first step's Δt: the time-step collapse check's reference
-    # Pair blocks per kernel call: one per thread. The sums depend on this number (not on
-    # thread timing), so a run is bitwise reproducible on the same machine and threads.
-    n_chunks: int = 1
-    kinetic: float = math.nan
-    internal: float = math.nan
-    contact_energy: float = 0.0   # kinetic energy the wall removes when it stops a particle (design §4)
-    wall_stop_force: float = 0.0  # Σ m Δv_z/Δt of the last step's stops, part of wall.force
-    body: tuple | None = None     # (radius, height, detached mass) of the body connected to the axis
-
-    @classmethod
-    def initial(cls, case: Case, layout: Layout, h0: float) -> "State":
-        n = layout.n
-        v_half = np.zeros((n, 3))
-        v_half[:, 2] = -case.velocity
-        rho0 = case.rho0
-        return cls(x=layout.position.copy(), v_half=v_half, m=layout.mass, rho=np.full(n, rho0),
-                   e=np.full(n, case["material.eos.E0"] / rho0), h=np.full(n, h0),
-                   # With the switch, α starts at its maximum: the impact is a shock along the whole wall.
-                   alpha=np.full(n, case["sph.av_alpha"]),
-                   balsara=np.ones(n),   # f = 1 at the start: the impact compresses the whole bottom face
-                   acc=np.zeros((n, 3)), particle_id=np.arange(n, dtype=np.int64),
-                   position_of=np.arange(n, dtype=np.int64), tracer_x=initial_tracers(case.probes)[0],
-                   n_chunks=default_chunks())
-
-    @classmethod
-    def from_checkpoint(cls, st) -> "State":
-        arrays = {k: st[k].copy() if k == "tracer_x" else st[k] for k in STATE_ARRAYS if k != "pending_snapshots"}
-        numbers = {k: float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
-                                             "contact_energy", "wall_stop_force", "dt_first")}
-        counts = {k: int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks")}
-        body = tuple(float(st[k]) for k in ("body_radius", "body_height", "body_detached"))
-        return cls(**arrays, **numbers, **counts, body=body)
-
-    def checkpoint(self, times: OutputTimes) -> dict:
-        """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        out = {k: getattr(self, k) for k in STATE_ARRAYS + STATE_NUMBERS
-               if k not in ("pending_snapshots", "body_radius", "body_height", "body_detached")}
-        out["pending_snapshots"] = np.array(times.pending, dtype=float)
-        out["body_radius"], out["body_height"], out["body_detached"] = self.body
-        return out
-
-
 def rebuild_neighbours_if_due(s: State, cfg: Settings):
     """Verlet list: pairs within h_I + h_J + skin at the last build stay complete while
     2(largest displacement + largest growth of h) < skin; else re-sort the particles in cell
@@ -250,12 +119,25 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     on the way. Returns True, without advancing, when t^n is the last time. `shaped_by_end()`
     is called when the end time shortens this step's Δt, before any array of the step's top
     state is changed in place (x, v, h and α are, below)."""
-    n = s.x.shape[0]
     # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
     # Numba kernels need.)
+    ghosts, dissipation, mu_max = _acceleration(s, cfg, p, c)                      # 1–3
+    v_now = s.v_half + 0.5 * s.dt_prev * s.acc
+    if _record_and_check(s, cfg, p, times, writer, probe_table, ghosts, dissipation[0], v_now):
+        return True
+    _advance(s, cfg, p, c, times, shaped_by_end, ghosts, dissipation, mu_max)      # 4–5
+    return False
+
+
+def _acceleration(s: State, cfg: Settings, p, c):
+    """Steps 1–3: p, c from the EOS; the wall images and the neighbour list at x^n (density
+    by summation when the case asks); a^n from the momentum equation (design §3), with v^n
+    predicted from the last acceleration. Returns the particles with their images (x, v, m,
+    ρ, p, c, h and the ghost's wall acceleration), the dissipation coefficients used (α, β and
+    the images' α, β) and the largest |μ| per particle."""
+    n = s.x.shape[0]
     rebuild, reach = rebuild_neighbours_if_due(s, cfg)
     pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
-    # Velocities at t^n for the forces, predicted with the previous acceleration.
     v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
     xg, vg, mg, rhog, pg, cg, hg = with_ghosts(s.src, s.x, v_pred, s.m, s.rho, p, c, s.h)
     if rebuild:
@@ -277,8 +159,13 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     beta_g = np.concatenate((beta_used, beta_used[s.src]))
     s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, s.start, s.index, cfg.kernel_id,
                                            alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks, cfg.wall_pulls)
-    v_now = s.v_half + 0.5 * s.dt_prev * s.acc
+    return (xg, vg, mg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
 
+
+def _record_and_check(s: State, cfg: Settings, p, times, writer, probe_table, ghosts, alpha_used, v_now) -> bool:
+    """The energies at t^n, its history row and snapshot when due, then the checks: a sound
+    state and the energy balance. True when t^n is the last time."""
+    xg, vg, mg, rhog, pg, cg, hg, wall_az = ghosts
     t = s.t
     snap_now = times.snapshot_due(t)
     last = times.finished(t)
@@ -294,9 +181,9 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
                                             mirrored_velocity(s.src, v_now, np.empty_like(vg)), mg, rhog, pg, hg,
                                             cfg.kernel_id)
         # The wall's force: its images' push, plus the last step's stops (as the FEM's).
-        writer.add_history(_history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic,
-                                        s.internal, s.contact_energy,
-                                        float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
+        writer.add_history(history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic,
+                                       s.internal, s.contact_energy,
+                                       float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
     if snap_now:
         # Snapshots list particles in layout order, whatever the storage order.
         k = s.position_of
@@ -310,14 +197,20 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     check_energy_drift(s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error,
                        "sph.max_energy_error", t,
                        lambda: largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
-    if last:
-        return True
+    return last
 
+
+def _advance(s: State, cfg: Settings, p, c, times, shaped_by_end, ghosts, dissipation, mu_max):
+    """Steps 4–5: Δt by CFL, v^{n+1/2} by the central difference and the wall's stops, then
+    ρ̇, ė, ḣ (and α̇, the limiter) from v^{n+1/2}, and x, ρ, e, h to t^{n+1} (design §3)."""
+    xg, vg, mg, rhog, pg, cg, hg, wall_az = ghosts
+    alpha_used, beta_used, alpha_g, beta_g = dissipation
+    n, t = s.x.shape[0], s.t
     dt = cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
     if s.step == 0:
         s.dt_first = dt
     check_time_step(dt, s.dt_first, t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
-                    lambda: _step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
+                    lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
     dt, t_next = times.step(t, dt)
     if times.shaped_by_end and shaped_by_end is not None:
         shaped_by_end()
@@ -354,7 +247,6 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     s.step += 1
     s.dt_prev = dt
     s.dt_min, s.dt_max = min(s.dt_min, dt), max(s.dt_max, dt)
-    return False
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -438,43 +330,3 @@ class SPHRun:
         }
 
 
-class ProbeTable:
-    """The case's probes as tracers (sph/tracers.py): their first tracer of each, their
-    initial radii, and their history columns."""
-
-    MEASURED_BY = (f"a passive tracer at the case's material point (r0, z0), moved with the Shepard-normalised kernel "
-                   f"interpolate of the particles' velocity; p, rho and v interpolated the same way; the ring mean over "
-                   f"{RING_TRACERS} tracers at (r0, z0) around the axis (sph/tracers.py)")
-
-    def __init__(self, probes):
-        self.names = [pr.name for pr in probes]
-        x0, self.first = initial_tracers(probes)
-        self.r0 = np.array([pr.r for pr in probes], dtype=float)
-        # The initial (r, z) of each probe's first tracer, as measured from its position.
-        self.measured = [(float(np.hypot(*x0[k, :2])), float(x0[k, 2])) for k in self.first[:-1]]
-        self.columns = [f"{name}.{q}" for name in self.names for q in PROBE_QUANTITIES]
-        self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
-
-    def summary(self) -> dict:
-        return {name: {"r0": r, "z0": z, "measured_by": self.MEASURED_BY,
-                       "ring_tracers": int(self.first[k + 1] - self.first[k])}
-                for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
-
-
-def _history_row(t, x, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):
-    # The probes from their tracers in one compiled pass; the shape in another.
-    point, ring_mean = probe_values(tracer_x, at_tracers, table.first, table.r0)
-    point, ring_mean = point.ravel(), ring_mean.ravel()
-    radius, height = body_extent(x)
-    row = {"t": t}
-    row.update(zip(table.columns, point.tolist()))
-    row.update(zip(table.ring_columns, ring_mean.tolist()))
-    row["energy.kinetic"] = kinetic
-    row["energy.internal"] = internal
-    row["energy.contact"] = contact
-    row["energy.total"] = kinetic + internal + contact
-    row["wall.force"] = wall_force
-    row["shape.radius"] = radius
-    row["shape.height"] = height
-    row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
-    return row

@@ -96,6 +96,7 @@ def start_from_nodes(monkeypatch, x):
     """Start the FEM from the nodes `x` of the case's own grid instead of the mesh's (a
     distorted or inverted element at t = 0), with the element masses of their volumes."""
     import reference_fem.run as module
+    from reference_fem.state import state_from_nodes
 
-    monkeypatch.setattr(module, "_initial_state",
-                        lambda case, mesh, rho0: module._state_from_nodes(case, mesh, np.array(x, dtype=float), rho0))
+    monkeypatch.setattr(module, "initial_state",
+                        lambda case, mesh, rho0: state_from_nodes(case, mesh, np.array(x, dtype=float), rho0))

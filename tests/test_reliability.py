@@ -141,7 +141,7 @@ def test_energy_error_above_the_setting_fails_with_a_diagnosis(tmp_path, solver)
 
 
 def test_fem_diagnosis_names_the_first_bad_node_and_element():
-    from reference_fem.run import _diagnose
+    from reference_fem.output import diagnose as _diagnose
 
     x = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
     v = np.zeros((4, 2))

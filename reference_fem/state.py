@@ -1,0 +1,181 @@
+"""The FEM run's state (design §5): the nodes and elements it carries from one step to the
+next, the energy ledger that closes its balance, and the checkpoint that holds both. The
+geometry is a function of x and is recomputed on resume; ALE changes element and nodal
+masses, the grid and the probes, so they are state too."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from impact.reading import check_state, StateField
+from impact.schedule import OutputTimes
+
+from .forces import node_element_lists
+from .grid import BodyTable, grid_order, grid_topology
+from .operators import element_geometry
+from .probes import ProbePoint, ProbeTable
+
+
+# The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
+# (ALE changes element and nodal masses and moves the probes, so they are state too.)
+STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots",
+                "alive", "E_before")
+STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
+                 "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference",
+                 "eroded_energy", "eroded_mass", "transit0")
+# The numbers of the checkpoint that are the energy ledger's (State.ledger).
+LEDGER_NUMBERS = ("hourglass_energy", "contact_energy", "remap_energy", "eroded_energy", "eroded_mass", "wall_force",
+                  "energy0", "kinetic", "internal")
+# The largest grid a checkpoint may name (elements a side): beyond any machine's memory.
+MAX_GRID_SIDE = 1 << 16
+
+
+def check_checkpoint(n_probes: int, st: dict, where):
+    """RecordError unless `st` is a checkpoint of a run with `n_probes` probes
+    (impact.records.check_state): its grid (nr × nz elements, (nr+1)(nz+1) nodes, a remesh
+    may have changed it) sizes every array, and the probes' elements lie in it."""
+    check_state(st, {"nr": StateField("i", (), 1, MAX_GRID_SIDE), "nz": StateField("i", (), 1, MAX_GRID_SIDE)},
+                where)
+    nr, nz = int(st["nr"]), int(st["nz"])
+    n_el, n_nodes = nr * nz, (nr + 1) * (nz + 1)
+    nodal, element = StateField("f", (n_nodes, 2)), StateField("f", (n_el,))
+    fields = {"x": nodal, "v_half": nodal, "acc": nodal, "E": element, "E_before": element, "m_el": element,
+              "V0": element, "M": StateField("f", (n_nodes,)), "alive": StateField("b", (n_el,)),
+              "probe_elements": StateField("i", (n_probes,), 0, n_el), "probe_weights": StateField("f", (n_probes, 4)),
+              "pending_snapshots": StateField("f", (None,)), "step": StateField("i", (), 1, None),
+              "rezones": StateField("i", (), 0, None), "remeshes": StateField("i", (), 0, None)}
+    # The references are +inf until their first step; every other number is finite.
+    fields.update({k: StateField("f") for k in STATE_NUMBERS
+                   if k not in fields and k not in ("nr", "nz", "dt_reference", "dt_remesh_reference", "transit0")})
+    check_state(st, fields, where)
+
+
+@dataclasses.dataclass
+class Ledger:
+    """The energy bookkeeping of a run (design §5): what closes the balance K + I + hourglass +
+    contact + remap + eroded, the wall's force, and the initial total it is judged against."""
+    hourglass_energy: float = 0.0
+    contact_energy: float = 0.0   # kinetic energy the kinematic wall removes (inelastic node stops)
+    remap_energy: float = 0.0     # what the ALE remap could not balance (reference_fem/ale.py)
+    eroded_energy: float = 0.0    # internal energy of the eroded elements when they left
+    eroded_mass: float = 0.0
+    wall_force: float = 0.0
+    energy0: float | None = None
+    kinetic: float = math.nan
+    internal: float = math.nan
+
+    def total(self) -> float:
+        return (self.kinetic + self.internal + self.hourglass_energy + self.contact_energy + self.remap_energy
+                + self.eroded_energy)
+
+
+@dataclasses.dataclass
+class State:
+    """Everything the loop carries from one step to the next, at the top of a step (t^n):
+    the nodes and elements, the grid (a remesh replaces it), the geometry at x (derived, not
+    checkpointed), the probes and the clock; the energy bookkeeping is its `ledger`. A
+    checkpoint is the fields of STATE_ARRAYS + STATE_NUMBERS (the ledger's among them)."""
+    x: np.ndarray
+    v_half: np.ndarray          # v^{n−1/2}
+    acc: np.ndarray
+    E: np.ndarray               # internal energy per initial volume
+    E_before: np.ndarray        # E before the last energy update (erosion of a folded element)
+    m_el: np.ndarray
+    V0: np.ndarray
+    M: np.ndarray               # lumped nodal masses
+    alive: np.ndarray           # not eroded
+    nr: int
+    nz: int
+    conn: np.ndarray
+    order: np.ndarray
+    on_axis: np.ndarray
+    node_start: np.ndarray
+    node_elements: np.ndarray
+    node_corners: np.ndarray
+    probes: list
+    t: float = 0.0
+    step: int = 0
+    dt_prev: float = 0.0
+    dt_reference: float = math.inf         # ALE: the stable Δt after the last rezone (or the first step)
+    dt_remesh_reference: float = math.inf  # ALE: the stable Δt after the last remesh (or the first step)
+    rezones: int = 0
+    remeshes: int = 0
+    transit0: float = math.inf
+    geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
+    probe_table: "ProbeTable | None" = None   # of `probes` (derived; None after they move)
+    body_table: "BodyTable" = dataclasses.field(default_factory=lambda: BodyTable())
+    ledger: Ledger = dataclasses.field(default_factory=Ledger)
+
+    @property
+    def n_elements(self) -> int:
+        return self.nr * self.nz
+
+    def update_geometry(self):
+        self.geometry = element_geometry(self.x, self.conn)
+
+    def probes_now(self) -> "ProbeTable":
+        if self.probe_table is None:
+            self.probe_table = ProbeTable(self.probes)
+        return self.probe_table
+
+    def checkpoint(self, times: OutputTimes) -> dict:
+        """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
+        out = {k: getattr(self.ledger if k in LEDGER_NUMBERS else self, k) for k in STATE_ARRAYS + STATE_NUMBERS
+               if k not in ("probe_elements", "probe_weights", "pending_snapshots")}
+        out["probe_elements"] = np.array([pp.element for pp in self.probes], dtype=np.int64)
+        out["probe_weights"] = np.array([pp.weights for pp in self.probes]).reshape(len(self.probes), 4)
+        out["pending_snapshots"] = np.array(times.pending, dtype=float)
+        return out
+
+    def set_grid(self, x, nr, nz, case):
+        """A new grid of nr × nz elements over the nodes x (after a remesh, or on resume)."""
+        self.nr, self.nz = nr, nz
+        (self.conn, self.order, self.on_axis, self.node_start, self.node_elements,
+         self.node_corners) = grid_topology(x, nr, nz, case.radius)
+
+
+def mesh_fields(case, mesh) -> dict:
+    """The State fields of the case's own grid: connectivity, axis nodes, node → element
+    lists and the probes."""
+    nr, nz = mesh.shape
+    conn = mesh.elements
+    return dict(nr=nr, nz=nz, conn=conn, order=grid_order(nr, nz), on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
+                **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, mesh.n_nodes))),
+                probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes])
+
+
+def initial_state(case, mesh, rho0) -> State:
+    """The state at t = 0: the mesh's nodes moving at the impact velocity, at rest inside."""
+    return state_from_nodes(case, mesh, mesh.nodes.copy(), rho0)
+
+
+def state_from_nodes(case, mesh, x, rho0) -> State:
+    """The state at t = 0 over the nodes x of the mesh's grid (element masses from their
+    volumes at x, the nodal masses the mesh's own)."""
+    n_nodes, n_el = mesh.n_nodes, mesh.n_elements
+    geometry = element_geometry(x, mesh.elements)
+    V0 = geometry[0].copy()
+    v_half = np.zeros((n_nodes, 2))
+    v_half[:, 1] = -case.velocity
+    E = np.full(n_el, case["material.eos.E0"])
+    return State(x=x, v_half=v_half, acc=np.zeros((n_nodes, 2)), E=E, E_before=E, m_el=rho0 * V0, V0=V0,
+                 M=mesh.lumped_mass.copy(), alive=np.ones(n_el, dtype=np.bool_), geometry=geometry,
+                 **mesh_fields(case, mesh))
+
+
+def resumed_state(case, mesh, st) -> State:
+    """The state of a checkpoint (arrays copied: the loop changes some in place)."""
+    arrays = {k: st[k].copy() for k in ("x", "v_half", "acc", "E", "m_el", "V0", "M", "alive", "E_before")}
+    numbers = {k: float(st[k]) for k in ("t", "dt_prev", "dt_reference", "transit0", "dt_remesh_reference")}
+    ledger = Ledger(**{k: float(st[k]) for k in LEDGER_NUMBERS})
+    counts = {k: int(st[k]) for k in ("step", "rezones", "remeshes")}
+    s = State(**arrays, **numbers, **counts, **mesh_fields(case, mesh), ledger=ledger)
+    if s.remeshes:
+        s.set_grid(s.x, int(st["nr"]), int(st["nz"]), case)
+    for pp, k, w in zip(s.probes, st["probe_elements"], st["probe_weights"]):
+        pp.move_to(int(k), w, s.conn)
+    s.probe_table = None
+    s.update_geometry()
+    return s

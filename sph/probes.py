@@ -1,0 +1,52 @@
+"""The SPH's probes (design §7): the case's material points as tracers (sph/tracers.py),
+their history columns, and the history row of t^n."""
+from __future__ import annotations
+
+import numpy as np
+
+from impact.contract import PROBE_QUANTITIES
+
+from .body import body_extent
+from .tracers import RING_TRACERS, initial_tracers, probe_values
+
+
+class ProbeTable:
+    """The case's probes as tracers (sph/tracers.py): their first tracer of each, their
+    initial radii, and their history columns."""
+
+    MEASURED_BY = (f"a passive tracer at the case's material point (r0, z0), moved with the Shepard-normalised kernel "
+                   f"interpolate of the particles' velocity; p, rho and v interpolated the same way; the ring mean over "
+                   f"{RING_TRACERS} tracers at (r0, z0) around the axis (sph/tracers.py)")
+
+    def __init__(self, probes):
+        self.names = [pr.name for pr in probes]
+        x0, self.first = initial_tracers(probes)
+        self.r0 = np.array([pr.r for pr in probes], dtype=float)
+        # The initial (r, z) of each probe's first tracer, as measured from its position.
+        self.measured = [(float(np.hypot(*x0[k, :2])), float(x0[k, 2])) for k in self.first[:-1]]
+        self.columns = [f"{name}.{q}" for name in self.names for q in PROBE_QUANTITIES]
+        self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
+
+    def summary(self) -> dict:
+        return {name: {"r0": r, "z0": z, "measured_by": self.MEASURED_BY,
+                       "ring_tracers": int(self.first[k + 1] - self.first[k])}
+                for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
+
+
+def history_row(t, x, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):
+    # The probes from their tracers in one compiled pass; the shape in another.
+    point, ring_mean = probe_values(tracer_x, at_tracers, table.first, table.r0)
+    point, ring_mean = point.ravel(), ring_mean.ravel()
+    radius, height = body_extent(x)
+    row = {"t": t}
+    row.update(zip(table.columns, point.tolist()))
+    row.update(zip(table.ring_columns, ring_mean.tolist()))
+    row["energy.kinetic"] = kinetic
+    row["energy.internal"] = internal
+    row["energy.contact"] = contact
+    row["energy.total"] = kinetic + internal + contact
+    row["wall.force"] = wall_force
+    row["shape.radius"] = radius
+    row["shape.height"] = height
+    row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
+    return row
