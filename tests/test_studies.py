@@ -38,6 +38,12 @@ def _run_study(path, out, *extra):
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
 
 
+def _start_study(path, out, *extra):
+    """`studies run` started in the background (stdout and stderr to pipes); the caller waits."""
+    return subprocess.Popen([sys.executable, "-m", "studies", "run", str(path), "--out", str(out), "--quiet", *extra],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
 def _table(out):
     with open(out / "study.csv", newline="") as fh:
         return list(csv.DictReader(fh))
@@ -48,6 +54,13 @@ t_end = "0.05 us"
 [factors]
 "sph.h_factor" = [1.2, 1.3]
 "material.pressure_cutoff" = ["0 Mbar", "-1 Mbar"]
+'''
+
+
+ONE_BY_TWO = '''solvers = ["sph"]
+t_end = "0.05 us"
+[factors]
+"sph.h_factor" = [1.2, 1.3]
 '''
 
 
@@ -257,7 +270,7 @@ def test_a_record_is_rerun_when_the_code_of_its_solver_changed(tmp_path):
     study = _study(tmp_path, 'solvers = ["sph", "fem"]\nt_end = "0.05 us"\n[factors]\n'
                              '"fem.element_size" = ["0.04 cm"]\n')
     out = tmp_path / "out"
-    assert _run_study(study, out, "--workers", "1").returncode == 0
+    assert _run_study(study, out, "--workers", "2").returncode == 0
     rows = _table(out)
     for r in rows:
         assert json.loads((out / r["record"] / STAMP).read_text())["source"] == source_fingerprint(r["solver"])
@@ -267,13 +280,18 @@ def test_a_record_is_rerun_when_the_code_of_its_solver_changed(tmp_path):
     assert again.returncode == 0 and "1 ran, 1 reused" in again.stdout, again.stdout + again.stderr
 
 
-def test_the_report_reads_its_levels_and_sensitivity_rows_from_the_study(tmp_path):
+def test_the_report_reads_its_levels_and_sensitivity_rows_from_the_study(tmp_path, capsys):
     """One path from runs to tables: with --study, the runs table, the checks and the
     sensitivity table are built from the study's records as its study.csv lists them
     (the factorial's runs of the case's model; the one-at-a-time rows), and a study with two
     runs of the case's model at one spacing is refused (exit 2), as its levels would be
     ambiguous."""
-    study = _study(tmp_path, 'solvers = ["sph", "fem"]\nt_end = "0.1 us"\n[factors]\n'
+    from comparisons.__main__ import main as compare
+
+    twice = _study(tmp_path, 'solvers = ["sph"]\nt_end = "0.05 us"\n[factors]\n"sph.h_factor" = [1.2, 1.3]\n',
+                   name="twice.toml")
+    twice_run = _start_study(twice, tmp_path / "twice", "--workers", "1")    # beside the first: they share nothing
+    study = _study(tmp_path, 'solvers = ["sph", "fem"]\nt_end = "0.05 us"\n[factors]\n'
                              '"fem.element_size" = ["0.04 cm", "0.02 cm"]\n'
                              '"material.pressure_cutoff" = ["0 Mbar", -inf]\n'
                              '[one_at_a_time]\nkernel_cubic = { "sph.kernel" = "cubic_spline" }\n')
@@ -283,10 +301,8 @@ def test_the_report_reads_its_levels_and_sensitivity_rows_from_the_study(tmp_pat
     default_model = [r for r in rows if not r["row"] and r["material.pressure_cutoff"] != "-inf"]
     long_sph = out / next(r["record"] for r in default_model if r["solver"] == "sph")
     report = tmp_path / "report"
-    res = subprocess.run([sys.executable, "-m", "comparisons", "report", "--case", str(PAPER), "--sph", str(long_sph),
-                          "--study", str(out), "--out", str(report)], cwd=ROOT, capture_output=True, text=True,
-                         timeout=300)
-    assert res.returncode == 0, res.stderr
+    assert compare(["report", "--case", str(PAPER), "--sph", str(long_sph), "--study", str(out),
+                    "--out", str(report)]) == 0, capsys.readouterr().err
     md = (report / "report.md").read_text()
     runs_table = md.split("## Runs")[1].split("## Checks")[0]
     for r in default_model:                       # every level of the case's model, by its record
@@ -296,17 +312,15 @@ def test_the_report_reads_its_levels_and_sensitivity_rows_from_the_study(tmp_pat
             assert r["record"] not in runs_table
     sens = md.split("## Sensitivity")[1].split("## ")[0]
     assert "| kernel_cubic | sph.kernel = cubic_spline | complete |" in sens
-    check = subprocess.run([sys.executable, "-m", "comparisons", "check", "--case", str(PAPER), "--sph", str(long_sph),
-                            "--study", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert "FEM (114 elements), study" in check.stdout and "FEM (456 elements), study" in check.stdout
+    capsys.readouterr()
+    compare(["check", "--case", str(PAPER), "--sph", str(long_sph), "--study", str(out)])
+    checked = capsys.readouterr().out
+    assert "FEM (114 elements), study" in checked and "FEM (456 elements), study" in checked
 
-    twice = _study(tmp_path, 'solvers = ["sph"]\nt_end = "0.05 us"\n[factors]\n"sph.h_factor" = [1.2, 1.3]\n',
-                   name="twice.toml")
-    assert _run_study(twice, tmp_path / "twice", "--workers", "2").returncode == 0
-    res = subprocess.run([sys.executable, "-m", "comparisons", "report", "--case", str(PAPER), "--sph", str(long_sph),
-                          "--study", str(tmp_path / "twice"), "--out", str(tmp_path / "r2")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300)
-    assert res.returncode == 2 and "one per spacing" in res.stderr
+    assert twice_run.wait(timeout=600) == 0, twice_run.stderr.read()
+    assert compare(["report", "--case", str(PAPER), "--sph", str(long_sph), "--study", str(tmp_path / "twice"),
+                    "--out", str(tmp_path / "r2")]) == 2
+    assert "one per spacing" in capsys.readouterr().err
 
 
 def test_the_installed_command_runs_a_bundled_case_from_any_directory(tmp_path):
@@ -360,14 +374,16 @@ def test_a_study_whose_end_time_grows_extends_its_records(tmp_path):
     extended history equals that of a study run to the later end from the start."""
     body = 'solvers = ["sph"]\nt_end = "{}"\n[factors]\n"material.pressure_cutoff" = ["0 Mbar"]\n'
     out, fresh = tmp_path / "out", tmp_path / "fresh"
-    assert _run_study(_study(tmp_path, body.format("0.05 us")), out, "--workers", "1").returncode == 0
     later = _study(tmp_path, body.format("0.1 us"), name="later.toml")
+    # The study run to the later end from the start, beside the first (they share nothing).
+    from_start = _start_study(later, fresh, "--workers", "1")
+    assert _run_study(_study(tmp_path, body.format("0.05 us")), out, "--workers", "1").returncode == 0
     res = _run_study(later, out, "--workers", "1")
     assert res.returncode == 0 and "1 ran, 0 reused" in res.stdout, res.stdout + res.stderr
     (row,) = _table(out)
     s = read_summary(out / row["record"])
     assert s["status"] == "complete" and s["t_end"] == pytest.approx(0.1) and s["resumed_from_step"] > 0
-    assert _run_study(later, fresh, "--workers", "1").returncode == 0
+    assert from_start.wait(timeout=600) == 0, from_start.stderr.read()
     (row_fresh,) = _table(fresh)
     assert (out / row["record"] / "history.csv").read_bytes() == (fresh / row_fresh["record"] / "history.csv").read_bytes()
 
@@ -377,7 +393,7 @@ def test_a_study_whose_end_time_grows_extends_its_records(tmp_path):
 def test_two_studies_into_one_out_the_second_is_refused(tmp_path):
     """Two real `studies run` processes into one --out: while the first holds the directory's
     lock, the second exits 2 naming the first's pid, and runs nothing; the first completes."""
-    study = _study(tmp_path, TWO_BY_TWO)
+    study = _study(tmp_path, ONE_BY_TWO)
     out = tmp_path / "out"
     first = subprocess.Popen([sys.executable, "-m", "studies", "run", str(study), "--out", str(out), "--quiet",
                               "--workers", "1"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -392,7 +408,7 @@ def test_two_studies_into_one_out_the_second_is_refused(tmp_path):
     assert "Traceback" not in second.stderr and second.stderr.count("\n") == 1
     stdout, stderr = first.communicate(timeout=300)
     assert first.returncode == 0, stderr
-    assert "4 ran, 0 reused" in stdout and len(_table(out)) == 4
+    assert "2 ran, 0 reused" in stdout and len(_table(out)) == 2
 
 
 def test_a_study_out_that_no_study_wrote_is_refused(tmp_path):
@@ -407,13 +423,13 @@ def test_a_study_out_that_no_study_wrote_is_refused(tmp_path):
 
 def test_ctrl_c_stops_a_study_cleanly_and_a_rerun_resumes_its_runs(tmp_path):
     """SIGINT to the study's process group, as a terminal's Ctrl-C sends it, while its first
-    run is in its time loop (one worker, two runs at resolution 2 of about 10 s each): exit 130, no traceback from any process,
-    the run in flight ends "interrupted" with its checkpoint in DIR, the other is not
-    started; the same command again resumes the first (from its step) and runs the second."""
+    run is in its time loop (one worker, two runs of the paper case of about 3 s each): exit
+    130, no traceback from any process, the run in flight ends "interrupted" with its
+    checkpoint in DIR, the other is not started; the same command again resumes the first
+    (from its step) and runs the second."""
     study = _study(tmp_path, '''solvers = ["sph"]
-t_end = "2.5 us"
+t_end = "7 us"
 [factors]
-"sph.resolution" = [2]
 "sph.h_factor" = [1.2, 1.3]
 ''')
     out, scratch = tmp_path / "out", tmp_path / "scratch"
@@ -426,7 +442,7 @@ t_end = "2.5 us"
     while not list(scratch.glob("jetbench-task-*/.record.jetbench-partial-*/snapshots/snapshot_000.vtu")):
         assert proc.poll() is None and time.time() < deadline, proc.communicate()
         time.sleep(0.05)
-    time.sleep(1.0)
+    time.sleep(0.3)
     os.killpg(proc.pid, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     print(stderr)
