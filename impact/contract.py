@@ -71,7 +71,7 @@ COMMON_FIELDS = {
 METHOD_FIELDS = {
     "sph": {"n_particles": "particles", "layout": "paper | rings | lattice", "h0": "initial smoothing length, cm",
             "spacing": "the layout's particle spacing, cm", "particle_steps_per_s": "the time loop's throughput",
-            "mean_neighbours": "mean neighbours per particle"},
+            "mean_neighbours": "mean neighbours per particle", "geometry": "3d | axisymmetric (r–z, each particle a ring)"},
     "fem": {"n_elements": "elements", "n_nodes": "nodes", "element_size": "(Δr, Δz) of the initial mesh, cm",
             "mode": "lagrangian | ale", "element_steps_per_s": "the time loop's throughput",
             "mass_total": "the lumped mass, g", "eroded_elements": "ALE: elements eroded", "threads": "Numba threads"},

@@ -60,3 +60,32 @@ def kernel_value(q, h, kernel_id):
 def kernel_dwdr(q, h, kernel_id):
     """dW/dr at q = r/h."""
     return kernel_dwdr_inv(q, 1.0 / h, kernel_id)
+
+
+# The same kernels normalised in 2D (the r–z plane of sph/axisymmetric.py): σ2/h² in place
+# of σ3/h³, σ2 = 2/π (quadratic), 10/(7π) (cubic spline), 7/(4π) (Wendland C2), so that
+# ∫W dA = 1 (tests/test_axisymmetric.py integrates them).
+
+
+@njit(cache=True, inline="always")
+def kernel_value_2d_inv(q, hinv, kernel_id):
+    """W(q) normalised in 2D, with hinv = 1/h."""
+    if kernel_id == 0:
+        ratio = 2.0 / math.pi / (5.0 / (4.0 * math.pi))
+    elif kernel_id == 1:
+        ratio = 10.0 / (7.0 * math.pi) / (1.0 / math.pi)
+    else:
+        ratio = 7.0 / (4.0 * math.pi) / (21.0 / (16.0 * math.pi))
+    return ratio * kernel_value_inv(q, hinv, kernel_id) / hinv
+
+
+@njit(cache=True, inline="always")
+def kernel_dwdr_2d_inv(q, hinv, kernel_id):
+    """dW/dr normalised in 2D, with hinv = 1/h."""
+    if kernel_id == 0:
+        ratio = 2.0 / math.pi / (5.0 / (4.0 * math.pi))
+    elif kernel_id == 1:
+        ratio = 10.0 / (7.0 * math.pi) / (1.0 / math.pi)
+    else:
+        ratio = 7.0 / (4.0 * math.pi) / (21.0 / (16.0 * math.pi))
+    return ratio * kernel_dwdr_inv(q, hinv, kernel_id) / hinv

@@ -33,9 +33,10 @@ class Layout:
     mass: np.ndarray          # (N,) g
     ring: np.ndarray          # (N,) id of the particle's ring (same radius and layer)
     layer: np.ndarray         # (N,) layer index from the wall, 0-based
-    spacing: float            # (volume per particle)^(1/3), the h reference
+    spacing: float            # (volume per particle)^(1/3), the h reference; in r–z (area per particle)^(1/2)
     layer_height: float
     description: str
+    area: np.ndarray | None = None   # (N,) cm², r–z only: each ring's cell in the r–z plane
 
     @property
     def n(self):
@@ -186,3 +187,49 @@ def build_layout(case: Case) -> Layout:
         desc = f"{kind}: {n_layers} layers x {len(xy)} particles, spacing {spacing:.5g} cm, Voronoi masses"
     areas = voronoi_areas(xy, R)
     return _stack(xy, ring, areas, n_layers, H, rho0, desc)
+
+
+def _rz_cells(radii, radius):
+    """The r–z cells of rings at `radii` (ascending, the first 0 or not): bounded by the
+    midpoints between neighbours, by the axis and by R. Returns (inner, outer) edges."""
+    radii = np.asarray(radii, dtype=float)
+    mid = 0.5 * (radii[1:] + radii[:-1])
+    return np.concatenate(([0.0], mid)), np.concatenate((mid, [radius]))
+
+
+def build_rz_layout(case: Case) -> Layout:
+    """The r–z particles of `case` (sph.geometry = "axisymmetric", design §4.8): the radii of
+    the 3D layout's rings (the paper's, rings or the lattice's columns, the axis included)
+    times its layers, each particle a ring whose mass is ρ0 × the exact volume of its cell
+    π(r_out² − r_in²)ΔH, so the masses sum to ρ0πR²H."""
+    R, H, rho0 = case.radius, case.height, case.rho0
+    k = case["sph.resolution"]
+    kind = case["sph.layout"]
+    if kind == "paper":
+        for key, want in (("geometry.radius", PAPER_MODEL["radius"]), ("geometry.height", PAPER_MODEL["height"])):
+            if not math.isclose(case[key], want, rel_tol=1e-9):
+                raise CaseError(f"{case.source}: key 'sph.layout' has value 'paper', which needs {key} = {want} cm "
+                                f"(the paper's particle model), but {key} = {case[key]!r} cm; "
+                                f"allowed for this geometry: 'rings' or 'lattice'")
+        radii = PAPER_MODEL["ring_radii"] if k == 1 else _rings_for_spacing(R, PAPER_MODEL["ring_spacing"] / k)[0]
+        n_layers = PAPER_MODEL["layers"] * k
+    else:
+        spacing = base_spacing(case) / k
+        n_layers = max(1, int(round(H / spacing)))
+        if kind == "rings":
+            radii = _rings_for_spacing(R, spacing)[0]
+        else:
+            radii = [i * spacing for i in range(int((R - 0.5 * spacing) / spacing + 1e-9) + 1)]
+    inner, outer = _rz_cells(radii, R)
+    dz = H / n_layers
+    n_col = len(radii)
+    position = np.zeros((n_col * n_layers, 3))
+    position[:, 0] = np.tile(radii, n_layers)
+    position[:, 2] = np.repeat((np.arange(n_layers) + 0.5) * dz, n_col)
+    mass = np.tile(math.pi * (outer ** 2 - inner ** 2) * dz * rho0, n_layers)
+    area = np.tile((outer - inner) * dz, n_layers)
+    layer = np.repeat(np.arange(n_layers), n_col)
+    ring = layer * n_col + np.tile(np.arange(n_col), n_layers)
+    spacing = math.sqrt(R * H / len(mass))
+    desc = f"r-z {kind}{'' if k == 1 else f' refined x{k}'}: {n_layers} layers x {n_col} rings, exact ring masses"
+    return Layout(position, mass, ring, layer, spacing, dz, desc, area)

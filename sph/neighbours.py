@@ -7,6 +7,8 @@ lower index: the rate kernels evaluate a pair once and give both partners their 
 """
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from numba import njit, prange
@@ -158,3 +160,15 @@ def _search(position, h, n_query, cell_size, origin, dims, cell_start, order, ro
         for s in range(count[bounds[blk + 1]] - dst):
             index[dst + s] = index[src + s]
     return count, index[:count[n_query]], True
+
+
+@njit(cache=True, parallel=True)
+def verlet_drift(x, x_build, h, h_build):
+    """Largest displacement plus largest growth of h since the neighbour list was built."""
+    moved = 0.0
+    grown = 0.0
+    for i in prange(h.shape[0]):   # max is exact: the parallel result is the serial one
+        d = (x[i, 0] - x_build[i, 0]) ** 2 + (x[i, 1] - x_build[i, 1]) ** 2 + (x[i, 2] - x_build[i, 2]) ** 2
+        moved = max(moved, d)
+        grown = max(grown, h[i] - h_build[i])
+    return math.sqrt(moved) + grown

@@ -7,6 +7,10 @@ import math
 from impact.parameters import MIN_COURANT, REQUIRED, Parameter as P, driver_parameters, nonnegative, positive
 
 PARAMETERS = {
+    "sph.geometry": P("choice", "3d", "the paper's 3D particles, or the same method in r–z, each particle a ring "
+                      "(design §4.8)", choices=("3d", "axisymmetric")),
+    "sph.uniaxial_strain": P("bool", False, "r–z only: hold v_r = 0 everywhere, a column inside a frictionless "
+                             "outer wall (the water-hammer verification, as fem.uniaxial_strain)"),
     "sph.layout": P("choice", "rings", "initial particles: the paper's 16×92 model, rings or a lattice",
                     choices=("paper", "rings", "lattice")),
     "sph.resolution": P("int", 1, "particle spacing divided by this factor", positive, "an integer >= 1"),
@@ -47,6 +51,7 @@ PARAMETERS = {
 # (about 0.9 kB per particle beyond the interpreter's own).
 BYTES_PER_UNIT = 1500
 PAPER_PARTICLES = 1472   # sph/layout.py PAPER_MODEL: 16 layers x 92 (tests/test_layout.py ties the two)
+PAPER_RZ_PARTICLES = 96  # its r–z form: 16 layers x 6 rings
 # What check_memory says: the key that sizes a run, what it counts, and how the count grows.
 MEMORY = {"key": "sph.resolution", "what": "particles", "bytes_per_unit": BYTES_PER_UNIT, "power": 3}
 
@@ -61,6 +66,9 @@ def estimated_size(case) -> int:
     """Particles the case will make, estimated before allocating."""
     R, H = case.radius, case.height
     k = case["sph.resolution"]
+    if case["sph.geometry"] == "axisymmetric":
+        return int(PAPER_RZ_PARTICLES * k * k * 1.2) if case["sph.layout"] == "paper" else \
+            int(R * H / (base_spacing(case) / k) ** 2) + 1
     if case["sph.layout"] == "paper":
         return PAPER_PARTICLES * k ** 3
     spacing = base_spacing(case) / k

@@ -18,9 +18,14 @@ class ProbeTable:
                    f"interpolate of the particles' velocity; p, rho and v interpolated the same way; the ring mean over "
                    f"{RING_TRACERS} tracers at (r0, z0) around the axis (sph/tracers.py)")
 
-    def __init__(self, probes):
+    MEASURED_BY_RZ = ("a passive tracer at the case's material point (r0, z0) of the r–z plane, moved with the "
+                      "Shepard-normalised kernel interpolate of the particles' velocity; p, rho and v interpolated the "
+                      "same way; the ring mean is the point's value (axisymmetry) (sph/tracers.py)")
+
+    def __init__(self, probes, axisymmetric: bool = False):
         self.names = [pr.name for pr in probes]
-        x0, self.first = initial_tracers(probes)
+        x0, self.first = initial_tracers(probes, 1 if axisymmetric else RING_TRACERS)
+        self.measured_by = self.MEASURED_BY_RZ if axisymmetric else self.MEASURED_BY
         self.r0 = np.array([pr.r for pr in probes], dtype=float)
         # The initial (r, z) of each probe's first tracer, as measured from its position.
         self.measured = [(float(np.hypot(*x0[k, :2])), float(x0[k, 2])) for k in self.first[:-1]]
@@ -28,7 +33,7 @@ class ProbeTable:
         self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
 
     def summary(self) -> dict:
-        return {name: {"r0": r, "z0": z, "measured_by": self.MEASURED_BY,
+        return {name: {"r0": r, "z0": z, "measured_by": self.measured_by,
                        "ring_tracers": int(self.first[k + 1] - self.first[k])}
                 for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
 

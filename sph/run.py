@@ -9,13 +9,9 @@ One step, from t^n (x^n, v^{n−1/2}, ρ^n, e^n, h^n):
 """
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import numpy as np
-from numba import njit, prange
 
-from impact.case import Case
+from impact.case import Case, CaseError
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift, check_time_step
@@ -24,68 +20,18 @@ from impact.schedule import OutputTimes
 from .body import connected_body
 from .diagnose import diagnose, largest_energy_particle, step_setter
 from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
-from .kernels import KERNEL_IDS, SUPPORT
+from .kernels import SUPPORT
 from .layout import build_layout
-from .neighbours import build_cells, neighbour_list
+from .neighbours import build_cells, neighbour_list, verlet_drift
+from .particle_run import ParticleRun
 from .probes import ProbeTable, history_row
 from .rates import (balsara_factor, continuity_and_heating_rates, momentum_rate, smoothing_length_rate,
                     summation_density, viscosity_switch_rate)
+from .rz_run import SPHRZRun
+from .settings import Settings
 from .state import State, check_checkpoint
 from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
 from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
-
-
-@njit(cache=True, parallel=True)
-def verlet_drift(x, x_build, h, h_build):
-    """Largest displacement plus largest growth of h since the neighbour list was built."""
-    moved = 0.0
-    grown = 0.0
-    for i in prange(h.shape[0]):   # max is exact: the parallel result is the serial one
-        d = (x[i, 0] - x_build[i, 0]) ** 2 + (x[i, 1] - x_build[i, 1]) ** 2 + (x[i, 2] - x_build[i, 2]) ** 2
-        moved = max(moved, d)
-        grown = max(grown, h[i] - h_build[i])
-    return math.sqrt(moved) + grown
-
-
-@dataclasses.dataclass
-class Settings:
-    """What the loop reads from the case, resolved once: the model and the numerical choices."""
-    kernel_id: int
-    alpha_max: float
-    alpha_min: float
-    beta_max: float
-    eta2: float
-    av_decay: float
-    switch: bool            # Morris–Monaghan evolves α per particle
-    limiter: bool           # Balsara multiplies α and β by the shear limiter f
-    wall_pulls: bool        # impact.wall = "bilateral"
-    viscosity: float
-    variable_h: bool
-    use_summation: bool
-    eos: object
-    courant: float
-    history_every: int
-    body_every: int
-    h0: float
-    skin: float
-    max_energy_error: float
-    min_dt_ratio: float
-    max_steps: int
-
-    @classmethod
-    def of(cls, case: Case, h0: float) -> "Settings":
-        alpha_max = case["sph.av_alpha"]
-        return cls(kernel_id=KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
-                   alpha_min=min(case["sph.av_alpha_min"], alpha_max), beta_max=case["sph.av_beta"],
-                   eta2=case["sph.av_eta2"], av_decay=case["sph.av_decay"],
-                   switch=case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara"),
-                   limiter=case["sph.av_switch"] in ("balsara", "morris_monaghan_balsara"),
-                   wall_pulls=case["impact.wall"] == "bilateral", viscosity=case["material.viscosity"],
-                   variable_h=case["sph.variable_h"], use_summation=case["sph.density"] == "summation",
-                   eos=case.eos(), courant=case["sph.courant"], history_every=case["sph.history_every"],
-                   body_every=case["sph.body_every"], h0=h0, skin=case["sph.neighbour_skin"] * h0,
-                   max_energy_error=case["sph.max_energy_error"], min_dt_ratio=case["sph.min_dt_ratio"],
-                   max_steps=case["sph.max_steps"])
 
 
 def rebuild_neighbours_if_due(s: State, cfg: Settings):
@@ -258,15 +204,19 @@ def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoi
     replaces a record there (without it, a record there is an error);
     `checkpoint_every` > 0 publishes a resumable record every that many steps.
     """
-    return drive(case, out_dir, "sph", lambda: SPHRun(case), quiet=quiet, resume=resume,
+    solver_run = SPHRZRun if case["sph.geometry"] == "axisymmetric" else SPHRun
+    return drive(case, out_dir, "sph", lambda: solver_run(case), quiet=quiet, resume=resume,
                  checkpoint_every=checkpoint_every, overwrite=overwrite)
 
 
-class SPHRun:
+class SPHRun(ParticleRun):
     """The SPH's part of a run (impact/driver.py: SolverRun): its layout, settings, work
     arrays and probes, and the State it steps."""
 
     def __init__(self, case: Case):
+        if case["sph.uniaxial_strain"]:
+            raise CaseError(f"{case.source}: key 'sph.uniaxial_strain' has value true, which only "
+                            f"sph.geometry = 'axisymmetric' offers; allowed with sph.geometry = '3d': false")
         self.case = case
         self.layout = build_layout(case)
         self.h0 = case["sph.h_factor"] * self.layout.spacing
@@ -277,10 +227,6 @@ class SPHRun:
         self.n_tracers = int(self.probe_table.first[-1])
         self.s: State | None = None
 
-    t = property(lambda self: self.s.t)
-    step_count = property(lambda self: self.s.step)
-    dt_prev = property(lambda self: self.s.dt_prev)
-
     def check_checkpoint(self, st, where):
         check_checkpoint(self.layout.n, self.n_tracers, st, where)
 
@@ -290,43 +236,5 @@ class SPHRun:
     def resume(self, st):
         self.s = State.from_checkpoint(st)
 
-    def whole(self) -> bool:
-        # No checkpoint before the first neighbour list.
-        return self.s.x_build is not None
-
-    def checkpoint(self, times):
-        return self.s.checkpoint(times)
-
     def step(self, times, writer, loop, shaped_by_end) -> bool:
         return step(self.s, self.cfg, self.p, self.c, times, writer, self.probe_table, shaped_by_end)
-
-    def energy(self):
-        s = self.s
-        return s.kinetic + s.internal + s.contact_energy, s.energy0
-
-    def probes_summary(self) -> dict:
-        return self.probe_table.summary()
-
-    def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
-        s, n = self.s, self.layout.n
-        # The half list holds each real pair once and each real–ghost pair once.
-        ghost_pairs = int(np.count_nonzero(s.index >= n))
-        return {
-            "n_particles": n,
-            "layout": self.layout.description,
-            "spacing": self.layout.spacing,
-            "h0": self.h0,
-            # Throughput of the time loop (set-up, e.g. the Voronoi masses, excluded).
-            "loop_s": loop_s,
-            "particle_steps_per_s": n * (s.step - step0) / loop_s if loop_s > 0 else 0.0,
-            "pairs_per_step": int(len(s.index)),
-            "dt_min": s.dt_min if s.step else 0.0,
-            "dt_max": s.dt_max,
-            "mean_neighbours": float(2 * len(s.index) - ghost_pairs) / n,
-            "n_chunks": s.n_chunks,
-            "neighbour_builds": s.n_builds,
-            "contact_energy": s.contact_energy,
-            "mass_total": float(s.m.sum()),
-        }
-
-

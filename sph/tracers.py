@@ -29,12 +29,13 @@ from .kernels import kernel_value_inv
 RING_TRACERS = 16    # tracers around a ring off the axis (one on the axis): the azimuthal mean
 
 
-def initial_tracers(probes) -> tuple[np.ndarray, np.ndarray]:
+def initial_tracers(probes, ring_tracers: int = RING_TRACERS) -> tuple[np.ndarray, np.ndarray]:
     """(positions (T, 3), first tracer of each probe (P + 1,)) of the case's probes: each
-    probe's tracers at (r0 cos φ, r0 sin φ, z0), φ = 2πk/RING_TRACERS, one where r0 = 0."""
+    probe's tracers at (r0 cos φ, r0 sin φ, z0), φ = 2πk/ring_tracers, one where r0 = 0
+    (and in r–z, where the ring is one point)."""
     points, first = [], [0]
     for pr in probes:
-        n = 1 if pr.r == 0.0 else RING_TRACERS
+        n = 1 if pr.r == 0.0 else ring_tracers
         phi = 2.0 * math.pi * np.arange(n) / n
         points.append(np.column_stack([pr.r * np.cos(phi), pr.r * np.sin(phi), np.full(n, pr.z)]))
         first.append(first[-1] + n)

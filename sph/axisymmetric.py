@@ -1,0 +1,287 @@
+"""The SPH method in r–z (`sph.geometry = "axisymmetric"`, design §4.8): the same equations
+for a body of revolution, each particle a ring.
+
+Positions are stored as (r, 0, z), so the neighbour search, the wall stop, the body and the
+diagnosis are the 3D ones; the pair kernels below read columns 0 and 2 only. A particle
+carries its ring mass m = ρ·2π r̃·A, with A its area in the r–z plane (state, advanced by
+Ȧ = A ∇·v in the plane) and r̃ = m/(2πρA) its ring's mean radius (r̃ = r for a cell centred
+on its particle; a particle on the axis has r̃ = a/2 for a cell of half-width a).
+
+With D_I = Σ_J A_J v_IJ·∇W_IJ (the plane's compression, −∇·v) and the hoop rate
+H_I = v_r/r (its limit ∂v_r/∂r on the axis):
+    ρ̇_I = ρ_I (D_I − H_I)                                         continuity
+    m_I v̇_I = −2π A_I Σ_J A_J (r̃_I p_I + r̃_J p_J + r̄_IJ ρ_Iρ_J Π_IJ) ∇W_IJ
+              + m_I p_I/(ρ_I r_I) ê_r                               momentum
+    ė_I = (p_I/ρ_I²) ρ̇_I + viscous heating                          energy
+The pressure force's work is exactly Σ m (p/ρ²)ρ̇ of the off-axis particles (the pair part
+against D, the hoop force against H), so the balance closes as in 3D; the pair forces are
+antisymmetric, so axial momentum changes only by the wall's push. The axis is a symmetry
+line: every particle within reach of it has an image at −r with v_r reversed (as the wall
+has images at −z), so the supports there are complete, and a particle on the axis keeps
+v_r = 0 (its images cancel its radial force exactly; it is held, as the FEM's axis nodes).
+Kernels are the 3D ones normalised in 2D (`kernel_2d`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .kernels import kernel_dwdr_2d_inv
+from .rates import artificial_viscosity, chunk_bounds
+
+
+# Image kinds: across the axis (r → −r), the wall (z → −z), and both.
+AXIS_IMAGE, WALL_IMAGE, CORNER_IMAGE = 0, 1, 2
+
+
+@njit(cache=True)
+def image_sources(position, reach):
+    """The real particles whose images can touch a real one, and the image kind: first the
+    axis images (0 < r < reach; a particle on the axis is its own image), then the wall
+    images (z < reach), then the corner images (both). Returns (source, kind, n_axis)."""
+    n = position.shape[0]
+    n_axis = 0
+    n_wall = 0
+    n_corner = 0
+    for i in range(n):
+        near_axis = 0.0 < position[i, 0] < reach
+        near_wall = position[i, 2] < reach
+        n_axis += near_axis
+        n_wall += near_wall
+        n_corner += near_axis and near_wall
+    source = np.empty(n_axis + n_wall + n_corner, dtype=np.int64)
+    kind = np.empty(n_axis + n_wall + n_corner, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if 0.0 < position[i, 0] < reach:
+            source[k] = i
+            kind[k] = AXIS_IMAGE
+            k += 1
+    for i in range(n):
+        if position[i, 2] < reach:
+            source[k] = i
+            kind[k] = WALL_IMAGE
+            k += 1
+    for i in range(n):
+        if 0.0 < position[i, 0] < reach and position[i, 2] < reach:
+            source[k] = i
+            kind[k] = CORNER_IMAGE
+            k += 1
+    return source, kind, n_axis
+
+
+@njit(cache=True)
+def image_signs(kind):
+    """The (r, z) sign of each image kind's position and velocity."""
+    sr = np.empty(kind.shape[0])
+    sz = np.empty(kind.shape[0])
+    for k in range(kind.shape[0]):
+        sr[k] = -1.0 if kind[k] != WALL_IMAGE else 1.0
+        sz[k] = -1.0 if kind[k] != AXIS_IMAGE else 1.0
+    return sr, sz
+
+
+@njit(cache=True)
+def reflected(source, kind, field, out):
+    """Rows 0..N−1 of `out` are `field` (N, 3); the images' rows follow, reflected by kind."""
+    n = field.shape[0]
+    sr, sz = image_signs(kind)
+    for i in range(n):
+        out[i, 0] = field[i, 0]
+        out[i, 1] = field[i, 1]
+        out[i, 2] = field[i, 2]
+    for k in range(source.shape[0]):
+        i = source[k]
+        out[n + k, 0] = sr[k] * field[i, 0]
+        out[n + k, 1] = field[i, 1]
+        out[n + k, 2] = sz[k] * field[i, 2]
+    return out
+
+
+def with_images(source, kind, x, v, scalars):
+    """Particles followed by their images: positions and velocities reflected, every array
+    of `scalars` (per particle) repeated for its images."""
+    n, g = x.shape[0], source.shape[0]
+    xg = reflected(source, kind, x, np.empty((n + g, 3)))
+    vg = reflected(source, kind, v, np.empty((n + g, 3)))
+    return (xg, vg, *(np.concatenate((a, a[source])) for a in scalars))
+
+
+@njit(cache=True, inline="always")
+def _pair(x, h, i, j, kernel_id):
+    """(dr, dz, r², r, h̄, ∇W/|x_IJ|) of a pair in the r–z plane, the kernel normalised in 2D."""
+    dx = x[i, 0] - x[j, 0]
+    dz = x[i, 2] - x[j, 2]
+    r2 = dx * dx + dz * dz
+    r = math.sqrt(r2)
+    hsum = h[i] + h[j]
+    hinv = 2.0 / hsum
+    dwdr = kernel_dwdr_2d_inv(r * hinv, hinv, kernel_id)
+    return dx, dz, r2, r, 0.5 * hsum, dwdr / r if r > 0.0 else 0.0
+
+
+@njit(cache=True, parallel=True)
+def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, start, index, kernel_id, alpha,
+                     beta, eta2, viscosity, n_chunks, wall_pulls):
+    """v̇ of the module docstring, with the physical viscosity in Morris' form weighted as the
+    pressure (the plane's part of the cylindrical Laplacian, and its hoop part −μ v_r/(ρr²)).
+    Images J ≥ n_real + n_axis_images are the wall's: tensile pressure is dropped in their
+    pairs unless `wall_pulls`. `r_mass` is r̃. Returns (acceleration, wall part of a_z,
+    max |μ_IJ| per particle)."""
+    buf = np.zeros((n_chunks, n_real, 4))
+    bounds = chunk_bounds(start, n_chunks)
+    wall_from = n_real + n_axis_images
+    for k in prange(n_chunks):
+        for i in range(bounds[k], bounds[k + 1]):
+            for s in range(start[i], start[i + 1]):
+                j = index[s]
+                dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
+                if g == 0.0:
+                    continue
+                dvx = v[i, 0] - v[j, 0]
+                dvz = v[i, 2] - v[j, 2]
+                vdotx = dvx * dx + dvz * dz
+                wall = j >= wall_from
+                pi_ = max(p[i], 0.0) if wall and not wall_pulls else p[i]
+                pj = max(p[j], 0.0) if wall and not wall_pulls else p[j]
+                rbar = 0.5 * (r_mass[i] + r_mass[j])
+                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
+                visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j]),
+                                                0.5 * (alpha[i] + alpha[j]), 0.5 * (beta[i] + beta[j]))
+                # The pair's force per 2π A_I A_J, and Morris' viscous coefficient.
+                coef = -(r_mass[i] * pi_ + r_mass[j] * pj + rbar * rho[i] * rho[j] * visc) * g
+                kv = rbar * 2.0 * viscosity * (g * r2) * inv_den
+                fx = coef * dx + kv * dvx
+                fz = coef * dz + kv * dvz
+                si = 1.0 / (r_mass[i] * rho[i])          # 2π A_I / m_I
+                buf[k, i, 0] += si * area[j] * fx
+                buf[k, i, 1] += si * area[j] * fz
+                buf[k, i, 3] = max(buf[k, i, 3], abs(mu))
+                if wall:
+                    buf[k, i, 2] += si * area[j] * fz
+                if j < n_real:
+                    sj = 1.0 / (r_mass[j] * rho[j])
+                    buf[k, j, 0] -= sj * area[i] * fx
+                    buf[k, j, 1] -= sj * area[i] * fz
+                    buf[k, j, 3] = max(buf[k, j, 3], abs(mu))
+    acc = np.zeros((n_real, 3))
+    wall_az = np.empty(n_real)
+    mu_max = np.empty(n_real)
+    for i in prange(n_real):
+        ar = 0.0
+        az = 0.0
+        wz = 0.0
+        mm = 0.0
+        for k in range(n_chunks):
+            ar += buf[k, i, 0]
+            az += buf[k, i, 1]
+            wz += buf[k, i, 2]
+            mm = max(mm, buf[k, i, 3])
+        ri = x[i, 0]
+        if ri > 0.0:
+            ar += p[i] / (rho[i] * ri) - viscosity * v[i, 0] / (rho[i] * ri * ri)   # the hoop terms
+            acc[i, 0] = ar
+        acc[i, 2] = az                     # a particle on the axis is held there: a_r = 0
+        wall_az[i] = wz
+        mu_max[i] = mm
+    return acc, wall_az, mu_max
+
+
+@njit(cache=True, parallel=True)
+def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axis_images, start, index, kernel_id,
+                                    alpha, beta, eta2, viscosity, n_chunks):
+    """ρ̇ (with ρ̇_wall, its part from the wall's images, for the unilateral rule), the hoop
+    rate H, the heating per unit mass and |∇×v| in the plane (for Balsara's limiter), in one
+    pass (module docstring). The heating is each dissipative force's work, as in 3D.
+    Returns (ρ̇, ρ̇_wall, H, heating, |∇×v|)."""
+    # Per block: D, D from the wall, heating·m, Σ A_J v_IJ × ∇W (the plane's curl), ∂v_r/∂r.
+    buf = np.zeros((n_chunks, n_real, 5))
+    bounds = chunk_bounds(start, n_chunks)
+    wall_from = n_real + n_axis_images
+    for k in prange(n_chunks):
+        for i in range(bounds[k], bounds[k + 1]):
+            for s in range(start[i], start[i + 1]):
+                j = index[s]
+                dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
+                if g == 0.0:
+                    continue
+                dvx = v[i, 0] - v[j, 0]
+                dvz = v[i, 2] - v[j, 2]
+                vdotx = dvx * dx + dvz * dz
+                compression = vdotx * g
+                rbar = 0.5 * (r_mass[i] + r_mass[j])
+                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
+                visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j]),
+                                               0.5 * (alpha[i] + alpha[j]), 0.5 * (beta[i] + beta[j]))
+                kv = rbar * 2.0 * viscosity * (g * r2) * inv_den
+                # Per 2π A_I A_J: half the pair's dissipative work, each side's heat.
+                heat = 0.5 * rbar * rho[i] * rho[j] * visc * compression - 0.5 * kv * (dvx * dvx + dvz * dvz)
+                curl = (dvz * dx - dvx * dz) * g
+                dvr_dr = -dvx * dx * g             # −(v_I − v_J)_r ∂W/∂r_I: this pair's ∂v_r/∂r
+                buf[k, i, 0] += area[j] * compression
+                buf[k, i, 2] += area[j] * heat / (r_mass[i] * rho[i])
+                buf[k, i, 3] += area[j] * curl
+                buf[k, i, 4] += area[j] * dvr_dr
+                if j >= wall_from:
+                    buf[k, i, 1] += area[j] * compression
+                if j < n_real:
+                    buf[k, j, 0] += area[i] * compression
+                    buf[k, j, 2] += area[i] * heat / (r_mass[j] * rho[j])
+                    buf[k, j, 3] += area[i] * curl
+                    buf[k, j, 4] += area[i] * dvr_dr
+    rho_dot = np.empty(n_real)
+    rho_dot_wall = np.empty(n_real)
+    hoop = np.empty(n_real)
+    heating = np.empty(n_real)
+    curl_abs = np.empty(n_real)
+    for i in prange(n_real):
+        d = 0.0
+        dw = 0.0
+        q = 0.0
+        w = 0.0
+        dvr = 0.0
+        for k in range(n_chunks):
+            d += buf[k, i, 0]
+            dw += buf[k, i, 1]
+            q += buf[k, i, 2]
+            w += buf[k, i, 3]
+            dvr += buf[k, i, 4]
+        ri = x[i, 0]
+        hoop[i] = v[i, 0] / ri if ri > 0.0 else dvr
+        if ri > 0.0:
+            q += viscosity * v[i, 0] * v[i, 0] / (rho[i] * ri * ri)   # the hoop viscous term's work
+        rho_dot[i] = rho[i] * (d - hoop[i])
+        rho_dot_wall[i] = rho[i] * dw
+        heating[i] = q
+        curl_abs[i] = abs(w)
+    return rho_dot, rho_dot_wall, hoop, heating, curl_abs
+
+
+@njit(cache=True, parallel=True)
+def area_rate(area, rho, rho_dot, hoop):
+    """Ȧ = A ∇·v in the plane = −A (ρ̇/ρ + H): the area follows the density's own rate (after
+    the wall's rule), so ρ·A·r̃ stays the ring's mass."""
+    out = np.empty(area.shape[0])
+    for i in prange(area.shape[0]):
+        out[i] = -area[i] * (rho_dot[i] / rho[i] + hoop[i])
+    return out
+
+
+@njit(cache=True, parallel=True)
+def rz_smoothing_length_rate(h, area, area_dot):
+    """ḣ = (h/2) Ȧ/A: h follows the particle's extent in the plane, h ∝ A^(1/2) (the r–z
+    form of design §2.3's h ∝ ρ^(−1/3))."""
+    out = np.empty(h.shape[0])
+    for i in prange(h.shape[0]):
+        out[i] = 0.5 * h[i] * area_dot[i] / area[i]
+    return out
+
+
+@njit(cache=True)
+def hold_axis(x, v):
+    """A particle on the axis stays on it: v_r = 0 (in place)."""
+    for i in range(x.shape[0]):
+        if x[i, 0] == 0.0:
+            v[i, 0] = 0.0

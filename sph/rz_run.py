@@ -1,0 +1,288 @@
+"""The r–z SPH run (sph.geometry = "axisymmetric", design §4.8): the step of sph/run.py
+with the rates of sph/axisymmetric.py, images across the axis as well as the wall, and the
+particles' r–z areas as state. Same record, same driver (impact/driver.py).
+
+One step, from t^n (x^n, v^{n−1/2}, ρ^n, e^n, h^n, A^n):
+  1. EOS: p^n, c^n from ρ^n, e^n (impact.eos);
+  2. axis and wall images and the neighbour list at x^n;
+  3. a^n from the momentum equation (a particle on the axis keeps a_r = 0); v^n for the
+     records; history/snapshot at t^n;
+  4. Δt^{n+1/2} by CFL; v^{n+1/2} by the central difference, the wall's stops;
+  5. ρ̇, Ȧ, ė, ḣ from v^{n+1/2}; x, ρ, A, e, h advance to t^{n+1}.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from impact.case import Case, CaseError
+from impact.contract import RecordError
+from impact.eos import pressure_and_sound_speed
+from impact.interrupt import BlowUp, check_energy_drift, check_time_step
+from impact.reading import check_state, StateField
+from impact.schedule import OutputTimes
+
+from .axisymmetric import (area_rate, hold_axis, image_sources, reflected, rz_continuity_and_heating_rates,
+                           rz_momentum_rate, rz_smoothing_length_rate, with_images)
+from .body import connected_body
+from .diagnose import diagnose, largest_energy_particle, step_setter
+from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
+from .kernels import SUPPORT
+from .layout import build_rz_layout
+from .neighbours import build_cells, neighbour_list, verlet_drift
+from .probes import ProbeTable, history_row
+from .rates import balsara_factor, viscosity_switch_rate
+from .particle_run import ParticleRun
+from .settings import Settings
+from .state import STATE_ARRAYS, STATE_NUMBERS, State, state_fields
+from .tracers import advance_tracers, initial_tracers, interpolate_at_tracers, tracer_candidates
+from .wall import drift, stop_at_wall, unilateral_wall_rate
+
+RZ_ARRAYS = STATE_ARRAYS + ("area", "kind")
+RZ_NUMBERS = STATE_NUMBERS + ("n_axis",)
+
+
+@dataclasses.dataclass
+class RZState(State):
+    """State (sph/state.py) and the particles' r–z areas, with the images' kinds and how
+    many are the axis's (their list fixes the order of the sums, so it is checkpointed)."""
+    area: np.ndarray = None
+    kind: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    n_axis: int = 0
+
+    @classmethod
+    def from_checkpoint(cls, st) -> "RZState":
+        base = State.from_checkpoint(st)
+        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(State)}
+        return cls(**fields, area=st["area"], kind=st["kind"], n_axis=int(st["n_axis"]))
+
+    def checkpoint(self, times: OutputTimes) -> dict:
+        out = State.checkpoint(self, times)
+        out.update(area=self.area, kind=self.kind, n_axis=self.n_axis)
+        return out
+
+
+def check_rz_checkpoint(n: int, n_tracers: int, st: dict, where):
+    """RecordError unless `st` is a checkpoint of an r–z run of `n` particles (state_fields
+    and the areas, the image kinds and the axis images' count)."""
+    fields = state_fields(n, n_tracers, st)
+    n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
+    fields.update(area=StateField("f", (n,)), kind=StateField("i", (n_src,), 0, 3),
+                  n_axis=StateField("i", (), 0, n_src + 1))
+    check_state(st, fields, where)
+    for start_key, index_key in (("start", "index"), ("tracer_start", "tracer_index")):
+        start, index = st[start_key], st[index_key]
+        if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
+            raise RecordError(f"{where}: damaged or foreign checkpoint: {start_key!r} is not a neighbour list over "
+                              f"{index_key!r}; the record was left as it is")
+
+
+def rz_mass_radius(m, rho, area):
+    """r̃ = m/(2πρA), each ring's mean radius (sph/axisymmetric.py)."""
+    return m / (2.0 * np.pi * rho * area)
+
+
+def rebuild_rz_neighbours_if_due(s: RZState, cfg: Settings):
+    """The Verlet rule of sph/run.py, with the images of sph/axisymmetric.py."""
+    rebuild = s.x_build is None or 2.0 * verlet_drift(s.x, s.x_build, s.h, s.h_build) >= cfg.skin
+    if not rebuild:
+        return False, None
+    reach = SUPPORT * float(s.h.max()) + cfg.skin
+    src, kind, _ = image_sources(s.x, reach)
+    images = reflected(src, kind, s.x, np.empty((s.x.shape[0] + src.shape[0], 3)))
+    order = build_cells(images, reach)[3]
+    perm = order[order < s.x.shape[0]]
+    for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "area"):
+        setattr(s, name, getattr(s, name)[perm])
+    s.position_of = np.empty_like(s.position_of)
+    s.position_of[s.particle_id] = np.arange(s.x.shape[0])
+    s.src, s.kind, s.n_axis = image_sources(s.x, reach)
+    s.x_build, s.h_build = s.x.copy(), s.h.copy()
+    s.n_builds += 1
+    return True, reach
+
+
+def step(s: RZState, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:
+    """One step of the module docstring; as sph/run.py's step."""
+    images, dissipation, mu_max = _acceleration(s, cfg, p, c)
+    v_now = s.v_half + 0.5 * s.dt_prev * s.acc
+    if _record_and_check(s, cfg, p, times, writer, probe_table, images, dissipation[0], v_now):
+        return True
+    _advance(s, cfg, p, c, times, shaped_by_end, images, dissipation, mu_max)
+    return False
+
+
+def _acceleration(s: RZState, cfg: Settings, p, c):
+    """Steps 1–3: EOS, images and neighbour list at x^n, a^n (with v^n predicted)."""
+    n = s.x.shape[0]
+    rebuild, reach = rebuild_rz_neighbours_if_due(s, cfg)
+    pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
+    v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
+    r_mass = rz_mass_radius(s.m, s.rho, s.area)
+    beta = s.alpha * (cfg.beta_max / cfg.alpha_max) if cfg.alpha_max > 0 else np.full(n, cfg.beta_max)
+    alpha_used = s.alpha * s.balsara if cfg.limiter else s.alpha
+    beta_used = beta * s.balsara if cfg.limiter else beta
+    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, alpha_g, beta_g = with_images(
+        s.src, s.kind, s.x, v_pred, (s.m, s.area, r_mass, s.rho, p, c, s.h, alpha_used, beta_used))
+    if rebuild:
+        s.start = s.index = None
+        origin, dims, cell_start, order = build_cells(xg, reach)
+        s.start, s.index = neighbour_list(xg, hg + 0.5 * cfg.skin, n, reach, origin, dims, cell_start, order,
+                                          s.expected_pairs)
+        s.expected_pairs = len(s.index)
+        s.tracer_start, s.tracer_index = tracer_candidates(s.tracer_x, xg, reach)
+    acc, wall_az, mu_max = rz_momentum_rate(xg, vg, ag, rmg, rhog, pg, cg, hg, n, s.n_axis, s.start, s.index,
+                                              cfg.kernel_id, alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks,
+                                              cfg.wall_pulls)
+    if cfg.radial_fixed:
+        acc[:, 0] = 0.0
+    s.acc = acc
+    return (xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
+
+
+def _interpolation_weights(images):
+    """The masses to hand interpolate_at_tracers so that its m/ρ·W(3D) is A·W(2D) up to one
+    constant, which the Shepard normalisation cancels: A·ρ·h (W3D/W2D ∝ 1/h)."""
+    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az = images
+    return ag * rhog * hg
+
+
+def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, images, alpha_used, v_now) -> bool:
+    """As sph/run.py: energies, history row and snapshot at t^n, then the checks."""
+    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az = images
+    t = s.t
+    snap_now = times.snapshot_due(t)
+    last = times.finished(t)
+    s.kinetic, s.internal = kinetic_and_internal_energy(s.m, v_now, s.e)
+    if s.energy0 is None:
+        s.energy0 = s.kinetic + s.internal
+    if s.step % cfg.history_every == 0 or snap_now or last:
+        if s.body is None or s.step % cfg.body_every == 0 or snap_now or last:
+            s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
+        at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
+                                            reflected(s.src, s.kind, v_now, np.empty_like(vg)),
+                                            _interpolation_weights(images), rhog, pg, hg, cfg.kernel_id)
+        writer.add_history(history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
+                                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
+    if snap_now:
+        k = s.position_of
+        # The r–z plane as the FEM writes it: points (r, z, 0), velocity (v_r, v_z, 0).
+        points = np.column_stack([s.x[k, 0], s.x[k, 2], np.zeros(len(k))])
+        velocity = np.column_stack([v_now[k, 0], v_now[k, 2], np.zeros(len(k))])
+        writer.add_snapshot(t, points, {"pressure": p[k], "density": s.rho[k], "velocity": velocity,
+                                        "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k],
+                                        "av_alpha": alpha_used[k], "particle_id": s.particle_id[k],
+                                        "area": s.area[k]})
+        times.snapshot_taken()
+    bad = diagnose(s.x, v_now, s.rho, s.e, s.h, cfg.h0, t, s.particle_id) or _crossed_axis(s, t)
+    if bad:
+        raise BlowUp(bad)
+    check_energy_drift(s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error,
+                       "sph.max_energy_error", t,
+                       lambda: largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
+    return last
+
+
+def _crossed_axis(s: RZState, t):
+    """A particle at r < 0 (the axis images failed to hold it), or a non-positive area, as words."""
+    bad = np.flatnonzero(s.x[:, 0] < 0.0)
+    if bad.size:
+        i = int(bad[0])
+        return f"particle {s.particle_id[i]} crossed the axis at t = {t:.6g} us: r = {s.x[i, 0]:.6g} cm"
+    bad = np.flatnonzero(~(s.area > 0.0))
+    if bad.size:
+        i = int(bad[0])
+        return f"particle {s.particle_id[i]} has area {s.area[i]!r} cm^2 at t = {t:.6g} us"
+    return None
+
+
+def _advance(s: RZState, cfg: Settings, p, c, times, shaped_by_end, images, dissipation, mu_max):
+    """Steps 4–5 (as sph/run.py), with the hoop rate, the area and the axis held."""
+    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az = images
+    alpha_used, beta_used, alpha_g, beta_g = dissipation
+    n, t = s.x.shape[0], s.t
+    dt = cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
+    if s.step == 0:
+        s.dt_first = dt
+    check_time_step(dt, s.dt_first, t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
+                    lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
+    dt, t_next = times.step(t, dt)
+    if times.shaped_by_end and shaped_by_end is not None:
+        shaped_by_end()
+    s.v_half += 0.5 * (s.dt_prev + dt) * s.acc
+    hold_axis(s.x, s.v_half)
+    if cfg.radial_fixed:
+        s.v_half[:, 0] = 0.0
+    removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
+    s.contact_energy += removed
+    s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))
+    vg = reflected(s.src, s.kind, s.v_half, vg)
+    tracer_v = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg, vg,
+                                      _interpolation_weights(images), rhog, pg, hg, cfg.kernel_id)
+    rho_dot, rho_dot_wall, hoop, heating, curl = rz_continuity_and_heating_rates(
+        xg, vg, ag, rmg, rhog, cg, hg, n, s.n_axis, s.start, s.index, cfg.kernel_id, alpha_g, beta_g, cfg.eta2,
+        cfg.viscosity, s.n_chunks)
+    if not cfg.wall_pulls:
+        rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
+    if cfg.limiter:
+        s.balsara = balsara_factor(s.rho, rho_dot, curl, c, s.h)
+    if cfg.switch:
+        s.alpha += dt * viscosity_switch_rate(s.alpha, cfg.alpha_min, cfg.alpha_max, cfg.av_decay, s.h, c, s.rho,
+                                              rho_dot)
+        np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
+    area_dot = area_rate(s.area, s.rho, rho_dot, hoop)
+    if cfg.variable_h:
+        s.h += dt * rz_smoothing_length_rate(s.h, s.area, area_dot)
+    drift(s.x, s.v_half, dt)
+    advance_tracers(s.tracer_x, tracer_v, dt)
+    rho_new = s.rho + dt * rho_dot
+    s.e = energy_update(s.e, s.rho, rho_new, p, rho_dot, heating, dt, cfg.eos)
+    s.rho = rho_new
+    s.area = s.area + dt * area_dot
+    s.t = t_next
+    s.step += 1
+    s.dt_prev = dt
+    s.dt_min, s.dt_max = min(s.dt_min, dt), max(s.dt_max, dt)
+
+
+class SPHRZRun(ParticleRun):
+    """The r–z SPH's part of a run: SPHRun with the r–z layout, state and step."""
+
+    def __init__(self, case: Case):
+        if case["sph.density"] != "continuity":   # (sph.uniaxial_strain is refused in 3D by SPHRun)
+            raise CaseError(f"{case.source}: key 'sph.density' has value {case['sph.density']!r}, which "
+                            f"sph.geometry = 'axisymmetric' does not offer (a summed density ρ = Σ m W/(2πr) "
+                            f"is singular on the axis); allowed there: 'continuity'")
+        self.case = case
+        self.layout = build_rz_layout(case)
+        self.h0 = case["sph.h_factor"] * self.layout.spacing
+        self.cfg = Settings.of(case, self.h0)
+        n = self.layout.n
+        self.p, self.c = np.empty(n), np.empty(n)
+        self.probe_table = ProbeTable(case.probes, axisymmetric=True)
+        self.n_tracers = int(self.probe_table.first[-1])
+        self.s = None
+
+    def check_checkpoint(self, st, where):
+        check_rz_checkpoint(self.layout.n, self.n_tracers, st, where)
+
+    def start(self):
+        base = State.initial(self.case, self.layout, self.h0)
+        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(State)}
+        fields["tracer_x"] = initial_tracers(self.case.probes, 1)[0]
+        self.s = RZState(**fields, area=self.layout.area.copy())
+
+    def resume(self, st):
+        self.s = RZState.from_checkpoint(st)
+
+    def step(self, times, writer, loop, shaped_by_end) -> bool:
+        return step(self.s, self.cfg, self.p, self.c, times, writer, self.probe_table, shaped_by_end)
+
+    def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
+        out = super().summary(loop_s, wall_s, step0)
+        n = self.layout.n
+        # The list holds each real pair once and each real–image pair once.
+        image_pairs = int(np.count_nonzero(self.s.index >= n))
+        out["mean_neighbours"] = float(2 * len(self.s.index) - image_pairs) / n
+        return out

@@ -1,0 +1,51 @@
+"""What the SPH loop reads from the case, resolved once (design §4): the model and the
+numerical choices, shared by the 3D and the r–z step."""
+from __future__ import annotations
+
+import dataclasses
+
+from impact.case import Case
+
+from .kernels import KERNEL_IDS
+
+
+@dataclasses.dataclass
+class Settings:
+    """What the loop reads from the case, resolved once: the model and the numerical choices."""
+    kernel_id: int
+    alpha_max: float
+    alpha_min: float
+    beta_max: float
+    eta2: float
+    av_decay: float
+    switch: bool            # Morris–Monaghan evolves α per particle
+    limiter: bool           # Balsara multiplies α and β by the shear limiter f
+    wall_pulls: bool        # impact.wall = "bilateral"
+    viscosity: float
+    variable_h: bool
+    use_summation: bool
+    eos: object
+    courant: float
+    history_every: int
+    body_every: int
+    h0: float
+    skin: float
+    max_energy_error: float
+    min_dt_ratio: float
+    max_steps: int
+    radial_fixed: bool = False   # sph.uniaxial_strain (r–z)
+
+    @classmethod
+    def of(cls, case: Case, h0: float) -> "Settings":
+        alpha_max = case["sph.av_alpha"]
+        return cls(kernel_id=KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
+                   alpha_min=min(case["sph.av_alpha_min"], alpha_max), beta_max=case["sph.av_beta"],
+                   eta2=case["sph.av_eta2"], av_decay=case["sph.av_decay"],
+                   switch=case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara"),
+                   limiter=case["sph.av_switch"] in ("balsara", "morris_monaghan_balsara"),
+                   wall_pulls=case["impact.wall"] == "bilateral", viscosity=case["material.viscosity"],
+                   variable_h=case["sph.variable_h"], use_summation=case["sph.density"] == "summation",
+                   eos=case.eos(), courant=case["sph.courant"], history_every=case["sph.history_every"],
+                   body_every=case["sph.body_every"], h0=h0, skin=case["sph.neighbour_skin"] * h0,
+                   max_energy_error=case["sph.max_energy_error"], min_dt_ratio=case["sph.min_dt_ratio"],
+                   max_steps=case["sph.max_steps"], radial_fixed=case["sph.uniaxial_strain"])
