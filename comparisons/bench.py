@@ -27,7 +27,13 @@ CASE = ROOT / "cases" / "paper.toml"
 SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
             ("sph res 2", ["--resolution", "2", "--t-end", "2"]),
             ("sph res 4", ["--resolution", "4", "--t-end", "0.5"]),
-            ("sph paper 90us", ["--resolution", "1"])]
+            ("sph paper 90us", ["--resolution", "1"]),
+            # The r–z SPH (design §4.8): resolution 16 to 10.95 µs (22,016 particles), and at
+            # resolution 4 (1408 particles) beside the 3D paper layout's 1472.
+            ("sph r-z res 4", ["--resolution", "4", "--t-end", "10.95", "--set", "sph.geometry=axisymmetric",
+                               "--set", "sph.layout=paper"]),
+            ("sph r-z res 16", ["--resolution", "16", "--t-end", "10.95", "--set", "sph.geometry=axisymmetric",
+                                "--set", "sph.layout=paper"])]
 # The Lagrangian FEM runs go to fem.t_end or, as they do, to their first inverted element;
 # the ALE run to 90 µs.
 FEM_RUNS = [("fem 0.01 cm", []),
@@ -84,7 +90,8 @@ def main(argv=None):
                 else:
                     row.update(elements=s["n_elements"], element_steps_per_s=s["element_steps_per_s"])
                 rows.append(row)
-    sph = [r for r in rows if "particles" in r and r["run"] != "sph paper 90us"]
+    # (3D runs only: an r–z particle's bytes differ.)
+    sph = [r for r in rows if "particles" in r and r["run"] != "sph paper 90us" and "r-z" not in r["run"]]
     if len(sph) >= 2:
         # Memory per particle from the growth of peak RSS between the smallest and largest run.
         a, b = sph[0], sph[-1]
@@ -93,14 +100,14 @@ def main(argv=None):
         per_particle = None
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
     print(f"machine: {machine}")
-    print(f"{'run':<15}{'size':>9}{'steps':>7}{'nbrs':>6}{'rate/s':>10}{'pairs/s':>10}{'wall s':>8}{'cold s':>8}{'RSS MB':>8}")
+    print(f"{'run':<16}{'size':>9}{'steps':>7}{'nbrs':>6}{'rate/s':>10}{'pairs/s':>10}{'wall s':>8}{'cold s':>8}{'RSS MB':>8}")
     for r in rows:
         size = r.get("particles", r.get("elements"))
         rate = r.get("particle_steps_per_s", r.get("element_steps_per_s"))
         nb = f"{r['neighbours']:.0f}" if "neighbours" in r else "-"
         pairs = f"{r['pairs_per_s']:.3g}" if "pairs_per_s" in r else "-"
         cold = f"{r['cold_process_s']:.1f}" if r["cold_process_s"] else "-"
-        print(f"{r['run']:<15}{size:>9}{r['steps']:>7}{nb:>6}{rate:>10.3g}{pairs:>10}{r['wall_s']:>8.2f}{cold:>8}{r['peak_rss_mb']:>8.0f}")
+        print(f"{r['run']:<16}{size:>9}{r['steps']:>7}{nb:>6}{rate:>10.3g}{pairs:>10}{r['wall_s']:>8.2f}{cold:>8}{r['peak_rss_mb']:>8.0f}")
     if simd:
         print(simd)
     if per_particle is not None:
@@ -124,6 +131,12 @@ def _targets(rows, per_particle):
     if "sph paper 90us" in by:
         wall = by["sph paper 90us"]["wall_s"]
         out.append(("SPH paper case to 90 us, wall s", wall, 3.0, wall <= 3.0))
+    if "sph r-z res 16" in by:   # issue target: r–z resolution 16 to 10.95 µs in 120 s on 2 cores
+        wall = by["sph r-z res 16"]["wall_s"]
+        out.append(("SPH r-z resolution 16 to 10.95 us, wall s", wall, 120.0, wall <= 120.0))
+    if "sph r-z res 4" in by and "sph res 1" in by:   # at a similar particle count, r–z at least the 3D rate
+        rz, d3 = by["sph r-z res 4"]["particle_steps_per_s"], by["sph res 1"]["particle_steps_per_s"]
+        out.append(("SPH r-z (1408 particles) particle-steps/s over 3D's (1472)", rz / d3, 1.0, rz >= d3))
     big = [r for r in rows if r.get("particles", 0) >= 90_000]
     if big:
         rate = big[0]["particle_steps_per_s"]
