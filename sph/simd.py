@@ -20,7 +20,6 @@ import tempfile
 import numpy as np
 
 from . import rates
-from .neighbours import build_cells, neighbour_list
 
 PACKED = ("vgatherqpd", "vgatherdpd", "vdivpd", "vsqrtpd", "vmulpd", "vaddpd", "vsubpd", "divpd", "sqrtpd", "mulpd")
 PAIR_MULTIPLIES = 20
@@ -32,6 +31,16 @@ def instruction_counts(asm: str) -> tuple[dict, str]:
     counts = {op: len(re.findall(rf"^\s+{op}\s", asm, flags=re.M)) for op in PACKED + SCALAR}
     widest = "zmm" if "%zmm" in asm else "ymm" if "%ymm" in asm else "xmm"
     return counts, widest
+
+
+def _half_list(x, h):
+    """The half neighbour list (partners J > I within h_I + h_J, CSR) of a few points, by
+    brute force: so that only the two passes compile in the child, not the cell search."""
+    n = len(x)
+    d = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2))
+    partners = [np.flatnonzero((d[i] < h[i] + h) & (np.arange(n) > i)) for i in range(n)]
+    start = np.concatenate(([0], np.cumsum([len(p) for p in partners]))).astype(np.int64)
+    return start, np.concatenate(partners).astype(np.int64)
 
 
 FRESH_CACHE = "SPH_SIMD_FRESH_CACHE"   # set in the child that compiles into an empty cache
@@ -48,8 +57,7 @@ def main():
     v = rng.random((n, 3))
     ones = np.ones(n)
     h = np.full(n, 0.3)
-    origin, dims, cell_start, order = build_cells(x, 0.6)
-    start, index = neighbour_list(x, h, n, 0.6, origin, dims, cell_start, order)
+    start, index = _half_list(x, h)
     rates.momentum_rate(x, v, ones, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, False)
     rates.continuity_and_heating_rates(x, v, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, True)
     for kernel in (rates.momentum_rate, rates.continuity_and_heating_rates):
