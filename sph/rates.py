@@ -370,5 +370,7 @@ def balsara_factor(rho, rho_dot, curl, c, h):
     out = np.empty(n)
     for i in prange(n):
         div = abs(rho_dot[i] / rho[i])
-        out[i] = div / (div + curl[i] + 1e-4 * c[i] / h[i])
+        denominator = div + curl[i] + 1e-4 * c[i] / h[i]
+        # At rest in a cavitated state (c = 0) the limiter has nothing to tell: f = 1, α as set.
+        out[i] = div / denominator if denominator > 0.0 else 1.0
     return out
