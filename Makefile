@@ -1,4 +1,5 @@
-# jetbench: `make report` builds .venv, runs what is stale and writes reports/paper/;
+# jetbench: `make report` builds .venv, runs what is stale and writes reports/paper/ (and
+# reports/rz/, the same comparison with the SPH in r–z);
 # `make test` runs the test suite; `make bench` prints the performance table.
 PYTHON3 ?= python3
 VENV    := .venv
@@ -131,7 +132,29 @@ $(REPORT)/report.md: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(COMPARISONS_SRC) $
                      $(wildcard $(ALE_STUDY)) | $(STAMP)
 	$(PY) -m comparisons report $(COMPARE) --out $(REPORT)
 
-report: $(REPORT)/report.md
+report: $(REPORT)/report.md $(RZ_REPORT)/report.md
+
+# The same comparison at one dimension (design §4.8): the r–z SPH's levels and controls
+# (studies/rz.toml, about 8 minutes on 2 cores) against the same FEM, and the paper layout in
+# r–z at resolution 4 to 90 µs as its long run: reports/rz/.
+RZ_RUNS   := runs/rz
+RZ_STUDY  := runs/study_rz
+RZ_REPORT := reports/rz
+$(RZ_RUNS)/sph_res4.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RZ_RUNS)
+	@rm -f $@
+	$(PY) -m sph run $(CASE) --out $(RZ_RUNS)/sph_res4 --overwrite --resolution 4 --set sph.geometry=axisymmetric \
+	  --set sph.layout=paper --quiet $(SPH_ARGS)
+	touch $@
+
+$(RZ_STUDY)/study.csv: studies/rz.toml $(CASE) $(SPH_SRC) $(FEM_SRC) $(IMPACT_SRC) $(STUDIES_SRC) | $(STAMP)
+	$(PY) -m studies run studies/rz.toml --out $(RZ_STUDY) $(STUDY_ARGS)
+
+$(RZ_REPORT)/report.md: $(RZ_RUNS)/sph_res4.done $(RUNS)/fem.done $(RUNS)/fem_ale.done $(RZ_STUDY)/study.csv \
+                        $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
+	$(PY) -m comparisons report --case $(CASE) --sph $(RZ_RUNS)/sph_res4 --fem $(RUNS)/fem --ale $(RUNS)/fem_ale \
+	  $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
+	  --study $(RZ_STUDY) --out $(RZ_REPORT)
 
 # The gates on the full runs of `make report` (CI runs the same code path on short runs).
 # Every record behind the report keeps the record contract (impact/contract.py, checked by

@@ -39,7 +39,9 @@ def load_run(path, expected_method=None) -> Run:
     resolution = None
     if summary["method"] == "sph":
         resolution = int(summary.get("resolved_case", {}).get("values", {}).get("sph.resolution", 1))
-        label = f"SPH res {resolution} ({summary.get('n_particles', '?')} particles)"
+        # (Records from before sph.geometry are 3D.)
+        rz = summary.get("geometry", "3d") == "axisymmetric"
+        label = f"SPH{' r-z' if rz else ''} res {resolution} ({summary.get('n_particles', '?')} particles)"
     else:
         label = f"FEM ({summary.get('n_elements', '?')} elements)"
     return Run(label, summary["method"], path, summary, history, resolution)

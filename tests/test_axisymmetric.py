@@ -177,3 +177,19 @@ def test_what_the_rz_method_does_not_offer_is_refused_naming_the_key():
         run(load_case(PAPER, {**RZ, "sph.density": "summation", "sph.t_end": 0.1}), "/nonexistent/x", quiet=True)
     with pytest.raises(CaseError, match="sph.uniaxial_strain"):
         run(load_case(PAPER, {"sph.uniaxial_strain": True, "sph.t_end": 0.1}), "/nonexistent/x", quiet=True)
+
+
+def test_an_rz_record_keeps_the_record_contract_and_reads_as_any_sph_record(rz_paper_runs):
+    """The r–z record is the SPH record (impact/contract.py: the same history columns, the
+    probes' ring columns, snapshots): the contract check finds nothing, and comparisons/
+    loads it as an SPH run, labelled with its geometry."""
+    from comparisons.runs import load_run
+    from impact.record_check import check_record
+
+    for k, (case, d) in rz_paper_runs.items():
+        assert check_record(d) == []
+        run_ = load_run(d, "sph")
+        assert run_.method == "sph" and run_.label.startswith(f"SPH r-z res {k} (")
+        h = run_.history
+        # One tracer per probe: the ring mean is the point's value (axisymmetry), exactly.
+        assert (h["p8.ring.ur"] == h["p8.ur"]).all() and (h["p8.ring.vr"] == h["p8.vr"]).all()
