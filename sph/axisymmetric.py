@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_dwdr_2d_inv
-from .rates import artificial_viscosity, chunk_bounds
+from .rates import artificial_viscosity, chunk_bounds, longest_row
 
 
 # Image kinds: across the axis (r → −r), the wall (z → −z), and both.
@@ -123,6 +123,15 @@ def _pair(x, h, i, j, kernel_id):
 
 
 @njit(cache=True, parallel=True)
+def _area_over_mass(r_mass, rho, n_real):
+    """2πA/m = 1/(r̃ρ) of the real particles (a pair's J is real where it receives)."""
+    out = np.empty(n_real)
+    for i in prange(n_real):
+        out[i] = 1.0 / (r_mass[i] * rho[i])
+    return out
+
+
+@njit(cache=True, parallel=True)
 def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, start, index, kernel_id, alpha,
                      beta, eta2, viscosity, n_chunks, wall_pulls):
     """v̇ of the module docstring, with the physical viscosity in Morris' form weighted as the
@@ -133,19 +142,28 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
     buf = np.zeros((n_chunks, n_real, 4))
     bounds = chunk_bounds(start, n_chunks)
     wall_from = n_real + n_axis_images
+    s_of = _area_over_mass(r_mass, rho, n_real)
+    width = longest_row(start)
+    # One row's pair terms per block (as sph/rates.py: momentum_rate), so that the loop that
+    # computes them has no branch and vectorises; the sums follow in list order.
+    f_x = np.empty((n_chunks, width))
+    f_z = np.empty((n_chunks, width))
+    mu_abs = np.empty((n_chunks, width))
+    pulls = 1.0 if wall_pulls else 0.0
     for k in prange(n_chunks):
         for i in range(bounds[k], bounds[k + 1]):
-            for s in range(start[i], start[i + 1]):
-                j = index[s]
+            s0 = start[i]
+            row = start[i + 1] - s0
+            for t in range(row):
+                j = index[s0 + t]
                 dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
-                if g == 0.0:
-                    continue
                 dvx = v[i, 0] - v[j, 0]
                 dvz = v[i, 2] - v[j, 2]
                 vdotx = dvx * dx + dvz * dz
-                wall = j >= wall_from
-                pi_ = max(p[i], 0.0) if wall and not wall_pulls else p[i]
-                pj = max(p[j], 0.0) if wall and not wall_pulls else p[j]
+                # A wall pair drops tension unless the wall pulls (a select, not a branch).
+                keep = 1.0 if j < wall_from else pulls
+                pi_ = keep * p[i] + (1.0 - keep) * max(p[i], 0.0)
+                pj = keep * p[j] + (1.0 - keep) * max(p[j], 0.0)
                 rbar = 0.5 * (r_mass[i] + r_mass[j])
                 inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
                 visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j]),
@@ -153,19 +171,33 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
                 # The pair's force per 2π A_I A_J, and Morris' viscous coefficient.
                 coef = -(r_mass[i] * pi_ + r_mass[j] * pj + rbar * rho[i] * rho[j] * visc) * g
                 kv = rbar * 2.0 * viscosity * (g * r2) * inv_den
-                fx = coef * dx + kv * dvx
-                fz = coef * dz + kv * dvz
-                si = 1.0 / (r_mass[i] * rho[i])          # 2π A_I / m_I
-                buf[k, i, 0] += si * area[j] * fx
-                buf[k, i, 1] += si * area[j] * fz
-                buf[k, i, 3] = max(buf[k, i, 3], abs(mu))
-                if wall:
-                    buf[k, i, 2] += si * area[j] * fz
-                if j < n_real:
-                    sj = 1.0 / (r_mass[j] * rho[j])
+                f_x[k, t] = coef * dx + kv * dvx
+                f_z[k, t] = coef * dz + kv * dvz
+                mu_abs[k, t] = abs(mu) if g != 0.0 else 0.0
+            ar = 0.0
+            az = 0.0
+            waz = 0.0
+            mmax = buf[k, i, 3]
+            si = s_of[i]                              # 2π A_I / m_I
+            for t in range(row):
+                j = index[s0 + t]
+                fx = f_x[k, t]
+                fz = f_z[k, t]
+                abs_mu = mu_abs[k, t]
+                ar += si * area[j] * fx
+                az += si * area[j] * fz
+                mmax = max(mmax, abs_mu)
+                if j >= wall_from:
+                    waz += si * area[j] * fz
+                elif j < n_real:
+                    sj = s_of[j]
                     buf[k, j, 0] -= sj * area[i] * fx
                     buf[k, j, 1] -= sj * area[i] * fz
-                    buf[k, j, 3] = max(buf[k, j, 3], abs(mu))
+                    buf[k, j, 3] = max(buf[k, j, 3], abs_mu)
+            buf[k, i, 0] += ar
+            buf[k, i, 1] += az
+            buf[k, i, 2] += waz
+            buf[k, i, 3] = mmax
     acc = np.zeros((n_real, 3))
     wall_az = np.empty(n_real)
     mu_max = np.empty(n_real)
@@ -200,13 +232,20 @@ def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axi
     buf = np.zeros((n_chunks, n_real, 5))
     bounds = chunk_bounds(start, n_chunks)
     wall_from = n_real + n_axis_images
+    s_of = _area_over_mass(r_mass, rho, n_real)
+    width = longest_row(start)
+    # The row's pair terms first, branch-free (as rz_momentum_rate), then the sums.
+    compression_of = np.empty((n_chunks, width))
+    heat_of = np.empty((n_chunks, width))
+    curl_of = np.empty((n_chunks, width))
+    dvr_of = np.empty((n_chunks, width))
     for k in prange(n_chunks):
         for i in range(bounds[k], bounds[k + 1]):
-            for s in range(start[i], start[i + 1]):
-                j = index[s]
+            s0 = start[i]
+            row = start[i + 1] - s0
+            for t in range(row):
+                j = index[s0 + t]
                 dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
-                if g == 0.0:
-                    continue
                 dvx = v[i, 0] - v[j, 0]
                 dvz = v[i, 2] - v[j, 2]
                 vdotx = dvx * dx + dvz * dz
@@ -217,20 +256,38 @@ def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axi
                                                0.5 * (alpha[i] + alpha[j]), 0.5 * (beta[i] + beta[j]))
                 kv = rbar * 2.0 * viscosity * (g * r2) * inv_den
                 # Per 2π A_I A_J: half the pair's dissipative work, each side's heat.
-                heat = 0.5 * rbar * rho[i] * rho[j] * visc * compression - 0.5 * kv * (dvx * dvx + dvz * dvz)
-                curl = (dvz * dx - dvx * dz) * g
-                dvr_dr = -dvx * dx * g             # −(v_I − v_J)_r ∂W/∂r_I: this pair's ∂v_r/∂r
-                buf[k, i, 0] += area[j] * compression
-                buf[k, i, 2] += area[j] * heat / (r_mass[i] * rho[i])
-                buf[k, i, 3] += area[j] * curl
-                buf[k, i, 4] += area[j] * dvr_dr
+                heat_of[k, t] = 0.5 * rbar * rho[i] * rho[j] * visc * compression - 0.5 * kv * (dvx * dvx + dvz * dvz)
+                compression_of[k, t] = compression
+                curl_of[k, t] = (dvz * dx - dvx * dz) * g
+                dvr_of[k, t] = -dvx * dx * g         # −(v_I − v_J)_r ∂W/∂r_I: this pair's ∂v_r/∂r
+            d_i = 0.0
+            dw_i = 0.0
+            q_i = 0.0
+            w_i = 0.0
+            dvr_i = 0.0
+            si = s_of[i]
+            for t in range(row):
+                j = index[s0 + t]
+                compression = compression_of[k, t]
+                heat = heat_of[k, t]
+                curl = curl_of[k, t]
+                dvr_dr = dvr_of[k, t]
+                d_i += area[j] * compression
+                q_i += area[j] * heat * si
+                w_i += area[j] * curl
+                dvr_i += area[j] * dvr_dr
                 if j >= wall_from:
-                    buf[k, i, 1] += area[j] * compression
-                if j < n_real:
+                    dw_i += area[j] * compression
+                elif j < n_real:
                     buf[k, j, 0] += area[i] * compression
-                    buf[k, j, 2] += area[i] * heat / (r_mass[j] * rho[j])
+                    buf[k, j, 2] += area[i] * heat * s_of[j]
                     buf[k, j, 3] += area[i] * curl
                     buf[k, j, 4] += area[i] * dvr_dr
+            buf[k, i, 0] += d_i
+            buf[k, i, 1] += dw_i
+            buf[k, i, 2] += q_i
+            buf[k, i, 3] += w_i
+            buf[k, i, 4] += dvr_i
     rho_dot = np.empty(n_real)
     rho_dot_wall = np.empty(n_real)
     hoop = np.empty(n_real)
