@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_dwdr_2d_inv
-from .rates import artificial_viscosity, chunk_bounds, longest_row
+from .rates import artificial_viscosity, block_sums, chunk_bounds, longest_row
 
 
 # Image kinds: across the axis (r → −r), the wall (z → −z), and both.
@@ -198,25 +198,19 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
             buf[k, i, 1] += az
             buf[k, i, 2] += waz
             buf[k, i, 3] = mmax
+    totals = block_sums(buf)             # (the column of max |μ| is summed too, and ignored)
     acc = np.zeros((n_real, 3))
     wall_az = np.empty(n_real)
     mu_max = np.empty(n_real)
     for i in prange(n_real):
-        ar = 0.0
-        az = 0.0
-        wz = 0.0
         mm = 0.0
         for k in range(n_chunks):
-            ar += buf[k, i, 0]
-            az += buf[k, i, 1]
-            wz += buf[k, i, 2]
             mm = max(mm, buf[k, i, 3])
         ri = x[i, 0]
-        if ri > 0.0:
-            ar += p[i] / (rho[i] * ri) - viscosity * v[i, 0] / (rho[i] * ri * ri)   # the hoop terms
-            acc[i, 0] = ar
-        acc[i, 2] = az                     # a particle on the axis is held there: a_r = 0
-        wall_az[i] = wz
+        if ri > 0.0:                       # the hoop terms; a particle on the axis is held: a_r = 0
+            acc[i, 0] = totals[i, 0] + (p[i] / (rho[i] * ri) - viscosity * v[i, 0] / (rho[i] * ri * ri))
+        acc[i, 2] = totals[i, 1]
+        wall_az[i] = totals[i, 2]
         mu_max[i] = mm
     return acc, wall_az, mu_max
 
@@ -293,18 +287,9 @@ def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axi
     hoop = np.empty(n_real)
     heating = np.empty(n_real)
     curl_abs = np.empty(n_real)
+    totals = block_sums(buf)
     for i in prange(n_real):
-        d = 0.0
-        dw = 0.0
-        q = 0.0
-        w = 0.0
-        dvr = 0.0
-        for k in range(n_chunks):
-            d += buf[k, i, 0]
-            dw += buf[k, i, 1]
-            q += buf[k, i, 2]
-            w += buf[k, i, 3]
-            dvr += buf[k, i, 4]
+        d, dw, q, w, dvr = totals[i, 0], totals[i, 1], totals[i, 2], totals[i, 3], totals[i, 4]
         ri = x[i, 0]
         hoop[i] = v[i, 0] / ri if ri > 0.0 else dvr
         if ri > 0.0:

@@ -68,24 +68,22 @@ def kernel_dwdr(q, h, kernel_id):
 
 
 @njit(cache=True, inline="always")
+def _norm_2d_over_3d(kernel_id):
+    """σ2/σ3 of a kernel: its 2D normalisation over the 3D one of kernel_value_inv."""
+    if kernel_id == 0:
+        return 2.0 / math.pi / (5.0 / (4.0 * math.pi))
+    if kernel_id == 1:
+        return 10.0 / (7.0 * math.pi) / (1.0 / math.pi)
+    return 7.0 / (4.0 * math.pi) / (21.0 / (16.0 * math.pi))
+
+
+@njit(cache=True, inline="always")
 def kernel_value_2d_inv(q, hinv, kernel_id):
     """W(q) normalised in 2D, with hinv = 1/h."""
-    if kernel_id == 0:
-        ratio = 2.0 / math.pi / (5.0 / (4.0 * math.pi))
-    elif kernel_id == 1:
-        ratio = 10.0 / (7.0 * math.pi) / (1.0 / math.pi)
-    else:
-        ratio = 7.0 / (4.0 * math.pi) / (21.0 / (16.0 * math.pi))
-    return ratio * kernel_value_inv(q, hinv, kernel_id) / hinv
+    return _norm_2d_over_3d(kernel_id) * kernel_value_inv(q, hinv, kernel_id) / hinv
 
 
 @njit(cache=True, inline="always")
 def kernel_dwdr_2d_inv(q, hinv, kernel_id):
     """dW/dr normalised in 2D, with hinv = 1/h."""
-    if kernel_id == 0:
-        ratio = 2.0 / math.pi / (5.0 / (4.0 * math.pi))
-    elif kernel_id == 1:
-        ratio = 10.0 / (7.0 * math.pi) / (1.0 / math.pi)
-    else:
-        ratio = 7.0 / (4.0 * math.pi) / (21.0 / (16.0 * math.pi))
-    return ratio * kernel_dwdr_inv(q, hinv, kernel_id) / hinv
+    return _norm_2d_over_3d(kernel_id) * kernel_dwdr_inv(q, hinv, kernel_id) / hinv

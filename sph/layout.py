@@ -158,17 +158,22 @@ def _stack(xy, ring_in_section, areas, n_layers, height, rho0, description):
     return Layout(position, mass, ring, layer, spacing, dz, description)
 
 
+def _check_paper_geometry(case: Case):
+    """CaseError unless the case has the paper's R and H, which its particle model needs."""
+    for key, want in (("geometry.radius", PAPER_MODEL["radius"]), ("geometry.height", PAPER_MODEL["height"])):
+        if not math.isclose(case[key], want, rel_tol=1e-9):
+            raise CaseError(f"{case.source}: key 'sph.layout' has value 'paper', which needs {key} = {want} cm "
+                            f"(the paper's particle model), but {key} = {case[key]!r} cm; "
+                            f"allowed for this geometry: 'rings' or 'lattice'")
+
+
 def build_layout(case: Case) -> Layout:
     """The particles of `case` at its resolution (design §4)."""
     R, H, rho0 = case.radius, case.height, case.rho0
     k = case["sph.resolution"]
     kind = case["sph.layout"]
     if kind == "paper":
-        for key, want in (("geometry.radius", PAPER_MODEL["radius"]), ("geometry.height", PAPER_MODEL["height"])):
-            if not math.isclose(case[key], want, rel_tol=1e-9):
-                raise CaseError(f"{case.source}: key 'sph.layout' has value 'paper', which needs {key} = {want} cm "
-                                f"(the paper's particle model), but {key} = {case[key]!r} cm; "
-                                f"allowed for this geometry: 'rings' or 'lattice'")
+        _check_paper_geometry(case)
         if k == 1:
             xy, ring = _ring_cross_section(PAPER_MODEL["ring_radii"], PAPER_MODEL["ring_counts"])
             desc = "paper: 16 layers x 92 particles (rings 1+6+12+18+24+31), Voronoi masses"
@@ -206,11 +211,7 @@ def build_rz_layout(case: Case) -> Layout:
     k = case["sph.resolution"]
     kind = case["sph.layout"]
     if kind == "paper":
-        for key, want in (("geometry.radius", PAPER_MODEL["radius"]), ("geometry.height", PAPER_MODEL["height"])):
-            if not math.isclose(case[key], want, rel_tol=1e-9):
-                raise CaseError(f"{case.source}: key 'sph.layout' has value 'paper', which needs {key} = {want} cm "
-                                f"(the paper's particle model), but {key} = {case[key]!r} cm; "
-                                f"allowed for this geometry: 'rings' or 'lattice'")
+        _check_paper_geometry(case)
         radii = PAPER_MODEL["ring_radii"] if k == 1 else _rings_for_spacing(R, PAPER_MODEL["ring_spacing"] / k)[0]
         n_layers = PAPER_MODEL["layers"] * k
     else:

@@ -4,6 +4,36 @@ from __future__ import annotations
 
 import numpy as np
 
+from impact.interrupt import check_time_step
+
+from .diagnose import step_setter
+from .integrate import cfl_time_step
+from .rates import balsara_factor, viscosity_switch_rate
+
+
+def next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end):
+    """Step 4's Δt^{n+1/2} (CFL, design §4), checked against collapse, cut to the end time
+    (`shaped_by_end()` told when it is); returns (Δt, t^{n+1})."""
+    dt = cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
+    if s.step == 0:
+        s.dt_first = dt
+    check_time_step(dt, s.dt_first, s.t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
+                    lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
+    dt, t_next = times.step(s.t, dt)
+    if times.shaped_by_end and shaped_by_end is not None:
+        shaped_by_end()
+    return dt, t_next
+
+
+def update_dissipation(s, cfg, rho_dot, curl, c, dt):
+    """Balsara's limiter from this step's rates and the Morris–Monaghan α, when the case asks."""
+    if cfg.limiter:
+        s.balsara = balsara_factor(s.rho, rho_dot, curl, c, s.h)
+    if cfg.switch:
+        s.alpha += dt * viscosity_switch_rate(s.alpha, cfg.alpha_min, cfg.alpha_max, cfg.av_decay, s.h, c, s.rho,
+                                              rho_dot)
+        np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
+
 
 class ParticleRun:
     """An SPH run's part of the driver's interface, given `layout`, `h0`, `probe_table` and

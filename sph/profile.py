@@ -16,9 +16,12 @@ from pathlib import Path
 
 from impact.case import CaseError, load_case, parse_override
 
-from . import run as sph_run
+from . import particle_run, run as sph_run
 
-# The passes `sph.run.run` calls by name in its loop.
+# The modules whose calls of the passes the profile times (each pass by its name there).
+MODULES = (sph_run, particle_run)
+
+# The passes the 3D loop calls by name (sph/run.py and the step helpers of sph/particle_run.py).
 PASSES = ("verlet_drift", "build_cells", "mirror_sources", "neighbour_list", "pressure_and_sound_speed",
           "with_ghosts", "summation_density", "momentum_rate", "kinetic_and_internal_energy", "history_row",
           "diagnose", "cfl_time_step", "mirrored_velocity", "continuity_and_heating_rates",
@@ -29,16 +32,17 @@ PASSES = ("verlet_drift", "build_cells", "mirror_sources", "neighbour_list", "pr
 def profile(case, warm_case):
     seconds, calls = collections.Counter(), collections.Counter()
     for name in PASSES:
-        original = getattr(sph_run, name)
+        for module in (m for m in MODULES if hasattr(m, name)):
+            original = getattr(module, name)
 
-        def timed(*args, _f=original, _name=name, **kwargs):
-            start = time.perf_counter()
-            out = _f(*args, **kwargs)
-            seconds[_name] += time.perf_counter() - start
-            calls[_name] += 1
-            return out
+            def timed(*args, _f=original, _name=name, **kwargs):
+                start = time.perf_counter()
+                out = _f(*args, **kwargs)
+                seconds[_name] += time.perf_counter() - start
+                calls[_name] += 1
+                return out
 
-        setattr(sph_run, name, timed)
+            setattr(module, name, timed)
     with tempfile.TemporaryDirectory() as tmp:
         sph_run.run(warm_case, Path(tmp) / "warm", quiet=True)
         seconds.clear()

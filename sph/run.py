@@ -14,19 +14,18 @@ import numpy as np
 from impact.case import Case, CaseError
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
-from impact.interrupt import BlowUp, check_energy_drift, check_time_step
+from impact.interrupt import BlowUp, check_energy_drift
 from impact.schedule import OutputTimes
 
 from .body import connected_body
-from .diagnose import diagnose, largest_energy_particle, step_setter
-from .integrate import cfl_time_step, energy_update, kinetic_and_internal_energy
+from .diagnose import diagnose, largest_energy_particle
+from .integrate import energy_update, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .layout import build_layout
 from .neighbours import build_cells, neighbour_list, verlet_drift
-from .particle_run import ParticleRun
+from .particle_run import ParticleRun, next_time_step, update_dissipation
 from .probes import ProbeTable, history_row
-from .rates import (balsara_factor, continuity_and_heating_rates, momentum_rate, smoothing_length_rate,
-                    summation_density, viscosity_switch_rate)
+from .rates import continuity_and_heating_rates, momentum_rate, smoothing_length_rate, summation_density
 from .rz_run import SPHRZRun
 from .settings import Settings
 from .state import State, check_checkpoint
@@ -151,15 +150,8 @@ def _advance(s: State, cfg: Settings, p, c, times, shaped_by_end, ghosts, dissip
     ρ̇, ė, ḣ (and α̇, the limiter) from v^{n+1/2}, and x, ρ, e, h to t^{n+1} (design §3)."""
     xg, vg, mg, rhog, pg, cg, hg, wall_az = ghosts
     alpha_used, beta_used, alpha_g, beta_g = dissipation
-    n, t = s.x.shape[0], s.t
-    dt = cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
-    if s.step == 0:
-        s.dt_first = dt
-    check_time_step(dt, s.dt_first, t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
-                    lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
-    dt, t_next = times.step(t, dt)
-    if times.shaped_by_end and shaped_by_end is not None:
-        shaped_by_end()
+    n = s.x.shape[0]
+    dt, t_next = next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end)
     s.v_half += 0.5 * (s.dt_prev + dt) * s.acc
     removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
     s.contact_energy += removed
@@ -175,12 +167,7 @@ def _advance(s: State, cfg: Settings, p, c, times, shaped_by_end, ghosts, dissip
     # change neither its density nor (energy_update) its energy.
     if not cfg.wall_pulls:
         rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
-    if cfg.limiter:
-        s.balsara = balsara_factor(s.rho, rho_dot, curl, c, s.h)
-    if cfg.switch:
-        s.alpha += dt * viscosity_switch_rate(s.alpha, cfg.alpha_min, cfg.alpha_max, cfg.av_decay, s.h, c, s.rho,
-                                              rho_dot)
-        np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
+    update_dissipation(s, cfg, rho_dot, curl, c, dt)
     if cfg.variable_h:
         s.h += dt * smoothing_length_rate(s.h, s.rho, rho_dot)
     drift(s.x, s.v_half, dt)

@@ -292,12 +292,12 @@ def test_blow_up_diagnosis_names_the_first_bad_particle():
 
 
 def test_profile_times_passes_the_loop_really_calls():
-    """`python -m sph.profile` times the loop's passes by name: each must exist in sph.run,
-    or the profile would silently report it as Python overhead."""
-    import sph.run
-    from sph.profile import PASSES
+    """`python -m sph.profile` times the loop's passes by name: each must exist in a module
+    it patches (sph.run or sph.particle_run), or the profile would silently report it as
+    Python overhead."""
+    from sph.profile import MODULES, PASSES
 
-    assert [name for name in PASSES if not callable(getattr(sph.run, name, None))] == []
+    assert [name for name in PASSES if not any(callable(getattr(m, name, None)) for m in MODULES)] == []
 
 
 def test_balsara_limiter_tells_compression_from_rotation():
