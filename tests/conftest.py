@@ -83,7 +83,7 @@ def scale_time_step(monkeypatch, solver: str, factor: float):
     """Multiply a solver's stable time step by `factor` (a step too long to be stable), to
     force the blow-ups the diagnosis tests need: the production code has no such option."""
     if solver == "sph":
-        import sph.run as module
+        import sph.particle_run as module      # where both SPH steps take their Δt
         name = "cfl_time_step"
     else:
         import reference_fem.run as module
