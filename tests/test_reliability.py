@@ -176,7 +176,11 @@ ALE_ERODING = {"fem.mode": "ale", "fem.element_size": 0.04, "fem.ale_erosion_dt_
 @pytest.mark.parametrize("solver, signum, overrides, step_cut", [
     ("sph", signal.SIGINT, {"sph.t_end": 2.0, "sph.snapshots": [0.0, 0.7, 1.5]}, 57),
     ("fem", signal.SIGTERM, {"fem.t_end": 2.0, "fem.snapshots": [0.0, 0.7, 1.5]}, 57),
-    ("fem", signal.SIGTERM, ALE_ERODING, 600)], ids=["sph", "fem", "fem-ale-eroding"])
+    ("fem", signal.SIGTERM, ALE_ERODING, 600),
+    # r–z: the areas, the image kinds and the axis images' count cross the checkpoint too.
+    ("sph", signal.SIGTERM, {"sph.geometry": "axisymmetric", "sph.layout": "paper", "sph.resolution": 2,
+                             "sph.t_end": 2.0, "sph.snapshots": [0.0, 0.7, 1.5]}, 57)],
+    ids=["sph", "fem", "fem-ale-eroding", "sph-rz"])
 def test_interrupt_then_resume_equals_the_uninterrupted_run(tmp_path, monkeypatch, solver, signum, overrides,
                                                             step_cut):
     """design §10: a signal ends the run "interrupted" with a checkpoint; `--resume` continues
