@@ -8,7 +8,36 @@ from impact.interrupt import check_time_step
 
 from .diagnose import step_setter
 from .integrate import cfl_time_step
+from .kernels import SUPPORT
+from .neighbours import build_cells, verlet_drift
 from .rates import balsara_factor, viscosity_switch_rate
+
+# The per-particle arrays of State that follow a particle when the storage is re-sorted.
+PER_PARTICLE = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id")
+
+
+def reorder_if_due(s, cfg, with_images, per_particle=PER_PARTICLE):
+    """Verlet list: pairs within h_I + h_J + skin at the last build stay complete while
+    2(largest displacement + largest growth of h) < skin; else re-sort the particles in cell
+    order (neighbours close in memory) and note that the list must be rebuilt. The cells are
+    those of the list (particles and their images, `with_images(x, reach)`), which lets the
+    neighbour search skip every earlier cell's particles. (A Z-order curve over finer cells
+    made the momentum pass 1.2x faster on its own data, but the whole time loop 10-14 %
+    slower, at 1472 and 93k particles; the search cannot skip on that order.) The caller
+    makes the images of the new order. Returns (rebuild, reach)."""
+    rebuild = s.x_build is None or 2.0 * verlet_drift(s.x, s.x_build, s.h, s.h_build) >= cfg.skin
+    if not rebuild:
+        return False, None
+    reach = SUPPORT * float(s.h.max()) + cfg.skin
+    order = build_cells(with_images(s.x, reach), reach)[3]
+    perm = order[order < s.x.shape[0]]
+    for name in per_particle:
+        setattr(s, name, getattr(s, name)[perm])
+    s.position_of = np.empty_like(s.position_of)
+    s.position_of[s.particle_id] = np.arange(s.x.shape[0])
+    s.x_build, s.h_build = s.x.copy(), s.h.copy()
+    s.n_builds += 1
+    return True, reach
 
 
 def next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end):

@@ -22,8 +22,8 @@ from .diagnose import diagnose, largest_energy_particle
 from .integrate import energy_update, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .layout import build_layout
-from .neighbours import build_cells, neighbour_list, verlet_drift
-from .particle_run import ParticleRun, next_time_step, update_dissipation
+from .neighbours import build_cells, neighbour_list
+from .particle_run import ParticleRun, next_time_step, reorder_if_due, update_dissipation
 from .probes import ProbeTable, history_row
 from .rates import continuity_and_heating_rates, momentum_rate, smoothing_length_rate, summation_density
 from .rz_run import SPHRZRun
@@ -33,30 +33,17 @@ from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
 from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
 
 
+def _with_wall_images(x, reach):
+    """The particles and their wall images (sph/wall.py)."""
+    return np.concatenate((x, x[mirror_sources(x, reach)] * np.array([1.0, 1.0, -1.0])))
+
+
 def rebuild_neighbours_if_due(s: State, cfg: Settings):
-    """Verlet list: pairs within h_I + h_J + skin at the last build stay complete while
-    2(largest displacement + largest growth of h) < skin; else re-sort the particles in cell
-    order (neighbours close in memory) and note that the list must be rebuilt. Returns
-    (rebuild, reach)."""
-    rebuild = s.x_build is None or 2.0 * verlet_drift(s.x, s.x_build, s.h, s.h_build) >= cfg.skin
-    if not rebuild:
-        return False, None
-    reach = SUPPORT * float(s.h.max()) + cfg.skin
-    # The cells are those of the list (particles and their wall images), which lets the
-    # neighbour search skip every earlier cell's particles. (A Z-order curve over finer
-    # cells made the momentum pass 1.2x faster on its own data, but the whole time loop
-    # 10-14 % slower, at 1472 and 93k particles; the search cannot skip on that order.)
-    images = s.x[mirror_sources(s.x, reach)] * np.array([1.0, 1.0, -1.0])
-    order = build_cells(np.concatenate((s.x, images)), reach)[3]
-    perm = order[order < s.x.shape[0]]
-    for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id"):
-        setattr(s, name, getattr(s, name)[perm])
-    s.position_of = np.empty_like(s.position_of)
-    s.position_of[s.particle_id] = np.arange(s.x.shape[0])
-    s.src = mirror_sources(s.x, reach)
-    s.x_build, s.h_build = s.x.copy(), s.h.copy()
-    s.n_builds += 1
-    return True, reach
+    """The Verlet rule (particle_run.reorder_if_due), then the wall's images of the new order."""
+    rebuild, reach = reorder_if_due(s, cfg, _with_wall_images)
+    if rebuild:
+        s.src = mirror_sources(s.x, reach)
+    return rebuild, reach
 
 
 def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:

@@ -17,10 +17,9 @@ import dataclasses
 import numpy as np
 
 from impact.case import Case, CaseError
-from impact.contract import RecordError
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift
-from impact.reading import check_state, StateField
+from impact.reading import StateField
 from impact.schedule import OutputTimes
 
 from .axisymmetric import (area_rate, hold_axis, image_sources, reflected, rz_continuity_and_heating_rates,
@@ -30,17 +29,13 @@ from .diagnose import diagnose, largest_energy_particle
 from .integrate import energy_update, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .layout import build_rz_layout
-from .neighbours import build_cells, neighbour_list, verlet_drift
+from .neighbours import build_cells, neighbour_list
 from .probes import ProbeTable, history_row
-from .particle_run import ParticleRun, next_time_step, update_dissipation
+from .particle_run import PER_PARTICLE, ParticleRun, next_time_step, reorder_if_due, update_dissipation
 from .settings import Settings
-from .state import STATE_ARRAYS, STATE_NUMBERS, State, state_fields
-from .tracers import advance_tracers, initial_tracers, interpolate_at_tracers, tracer_candidates
+from .state import State, check_checkpoint
+from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
 from .wall import drift, stop_at_wall, unilateral_wall_rate
-
-RZ_ARRAYS = STATE_ARRAYS + ("area", "kind")
-RZ_NUMBERS = STATE_NUMBERS + ("n_axis",)
-
 
 @dataclasses.dataclass
 class RZState(State):
@@ -63,18 +58,11 @@ class RZState(State):
 
 
 def check_rz_checkpoint(n: int, n_tracers: int, st: dict, where):
-    """RecordError unless `st` is a checkpoint of an r–z run of `n` particles (state_fields
-    and the areas, the image kinds and the axis images' count)."""
-    fields = state_fields(n, n_tracers, st)
+    """RecordError unless `st` is a checkpoint of an r–z run of `n` particles: the 3D run's
+    checks (sph/state.py) and the areas, the image kinds and the axis images' count."""
     n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
-    fields.update(area=StateField("f", (n,)), kind=StateField("i", (n_src,), 0, 3),
-                  n_axis=StateField("i", (), 0, n_src + 1))
-    check_state(st, fields, where)
-    for start_key, index_key in (("start", "index"), ("tracer_start", "tracer_index")):
-        start, index = st[start_key], st[index_key]
-        if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
-            raise RecordError(f"{where}: damaged or foreign checkpoint: {start_key!r} is not a neighbour list over "
-                              f"{index_key!r}; the record was left as it is")
+    check_checkpoint(n, n_tracers, st, where, {"area": StateField("f", (n,)), "kind": StateField("i", (n_src,), 0, 3),
+                                               "n_axis": StateField("i", (), 0, n_src + 1)})
 
 
 def rz_mass_radius(m, rho, area):
@@ -82,24 +70,19 @@ def rz_mass_radius(m, rho, area):
     return m / (2.0 * np.pi * rho * area)
 
 
+def _with_axis_and_wall_images(x, reach):
+    """The particles and their images across the axis and the wall (sph/axisymmetric.py)."""
+    src, kind, _ = image_sources(x, reach)
+    return reflected(src, kind, x, np.empty((x.shape[0] + src.shape[0], 3)))
+
+
 def rebuild_rz_neighbours_if_due(s: RZState, cfg: Settings):
-    """The Verlet rule of sph/run.py, with the images of sph/axisymmetric.py."""
-    rebuild = s.x_build is None or 2.0 * verlet_drift(s.x, s.x_build, s.h, s.h_build) >= cfg.skin
-    if not rebuild:
-        return False, None
-    reach = SUPPORT * float(s.h.max()) + cfg.skin
-    src, kind, _ = image_sources(s.x, reach)
-    images = reflected(src, kind, s.x, np.empty((s.x.shape[0] + src.shape[0], 3)))
-    order = build_cells(images, reach)[3]
-    perm = order[order < s.x.shape[0]]
-    for name in ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "area"):
-        setattr(s, name, getattr(s, name)[perm])
-    s.position_of = np.empty_like(s.position_of)
-    s.position_of[s.particle_id] = np.arange(s.x.shape[0])
-    s.src, s.kind, s.n_axis = image_sources(s.x, reach)
-    s.x_build, s.h_build = s.x.copy(), s.h.copy()
-    s.n_builds += 1
-    return True, reach
+    """The Verlet rule (particle_run.reorder_if_due, the areas re-sorted too), then the
+    images of the new order."""
+    rebuild, reach = reorder_if_due(s, cfg, _with_axis_and_wall_images, PER_PARTICLE + ("area",))
+    if rebuild:
+        s.src, s.kind, s.n_axis = image_sources(s.x, reach)
+    return rebuild, reach
 
 
 def step(s: RZState, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:
@@ -255,9 +238,8 @@ class SPHRZRun(ParticleRun):
         check_rz_checkpoint(self.layout.n, self.n_tracers, st, where)
 
     def start(self):
-        base = State.initial(self.case, self.layout, self.h0)
+        base = State.initial(self.case, self.layout, self.h0, ring_tracers=1)
         fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(State)}
-        fields["tracer_x"] = initial_tracers(self.case.probes, 1)[0]
         self.s = RZState(**fields, area=self.layout.area.copy())
 
     def resume(self, st):

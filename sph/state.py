@@ -15,7 +15,7 @@ from impact.schedule import OutputTimes
 
 from .layout import Layout
 from .rates import default_chunks
-from .tracers import initial_tracers
+from .tracers import RING_TRACERS, initial_tracers
 
 
 # The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
@@ -47,11 +47,11 @@ def state_fields(n: int, n_tracers: int, st: dict) -> dict:
     return fields
 
 
-def check_checkpoint(n: int, n_tracers: int, st: dict, where):
+def check_checkpoint(n: int, n_tracers: int, st: dict, where, extra_fields=None):
     """RecordError unless `st` is a checkpoint of a run of `n` particles and `n_tracers`
-    tracers: `state_fields`, and neighbour lists whose `start` rises from 0 to at most the
-    length of their `index` (what a kernel reads of it)."""
-    check_state(st, state_fields(n, n_tracers, st), where)
+    tracers: `state_fields` (and `extra_fields`, a geometry's own), and neighbour lists whose
+    `start` rises from 0 to at most the length of their `index` (what a kernel reads of it)."""
+    check_state(st, {**state_fields(n, n_tracers, st), **(extra_fields or {})}, where)
     for start_key, index_key in (("start", "index"), ("tracer_start", "tracer_index")):
         start, index = st[start_key], st[index_key]
         if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
@@ -103,7 +103,7 @@ class State:
     body: tuple | None = None     # (radius, height, detached mass) of the body connected to the axis
 
     @classmethod
-    def initial(cls, case: Case, layout: Layout, h0: float) -> "State":
+    def initial(cls, case: Case, layout: Layout, h0: float, ring_tracers: int = RING_TRACERS) -> "State":
         n = layout.n
         v_half = np.zeros((n, 3))
         v_half[:, 2] = -case.velocity
@@ -114,7 +114,7 @@ class State:
                    alpha=np.full(n, case["sph.av_alpha"]),
                    balsara=np.ones(n),   # f = 1 at the start: the impact compresses the whole bottom face
                    acc=np.zeros((n, 3)), particle_id=np.arange(n, dtype=np.int64),
-                   position_of=np.arange(n, dtype=np.int64), tracer_x=initial_tracers(case.probes)[0],
+                   position_of=np.arange(n, dtype=np.int64), tracer_x=initial_tracers(case.probes, ring_tracers)[0],
                    n_chunks=default_chunks())
 
     @classmethod
