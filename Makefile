@@ -56,13 +56,20 @@ constraints:
 	  .venv-constraints/bin/python -m pip freeze --exclude-editable; } > $(CONSTRAINTS)
 	rm -rf .venv-constraints
 
+# The tests spread over the host's cores (pytest-xdist: one process per core, each run's
+# Numba kernels on one thread). Most of the suite is serial work (subprocesses, clusters,
+# compiling), which leaves all cores but one idle in a single process. `TEST_JOBS=0` runs it
+# in one process.
+TEST_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+XDIST     := -n $(TEST_JOBS) --dist worksteal
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	NUMBA_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST)
 
 # The edit loop (about a minute): every test but the whole runs, clusters, subprocesses and
 # the browser (marker `integration`), which `make test` and CI run too.
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow and not integration"
+	NUMBA_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST) -m "not slow and not integration"
 
 # The slow tests (every SPH dissipation option on the paper case to 90 µs at resolutions 1
 # and 2, about 15 minutes on 2 cores); not part of CI.

@@ -28,8 +28,11 @@ NO_GRADIENT = np.zeros((0, 3))
 
 
 def default_chunks() -> int:
-    """One block of pairs per Numba thread."""
-    return numba.get_num_threads()
+    """One block of pairs per Numba thread, and at least two: the sums' order, so a record's
+    bytes, then do not depend on whether a run has one thread or two (a study's runs on a
+    two-core host, `make test`'s processes), and a one-thread run still takes the block sums
+    path that the parallel runs take."""
+    return max(2, numba.get_num_threads())
 
 
 @njit(cache=True, inline="always")

@@ -8,14 +8,21 @@ scalar pair loop of an earlier version compiled to 9 and 3 packed multiplies, th
 one to 45-63): so a pass whose code holds fewer than PAIR_MULTIPLIES packed multiplies has a
 scalar pair loop. A function loaded from Numba's cache has no machine code to inspect, so
 the counting runs in a child process with an empty cache of its own.
+
+`--kept` prints the counts kept from an earlier count of the same code: the key is the
+source of rates.py and of this file, the Numba and LLVM versions and the host CPU, so a change
+to any of them counts again (`jetbench compile` counts once when the venv is built; the
+test suite then reads the count).
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -46,11 +53,43 @@ def _half_list(x, h):
 FRESH_CACHE = "SPH_SIMD_FRESH_CACHE"   # set in the child that compiles into an empty cache
 
 
+def kept_counts_path() -> Path:
+    """Where the counts of this code on this host are kept (beside the Numba cache)."""
+    import llvmlite
+    import llvmlite.binding as llvm
+    import numba
+
+    key = hashlib.sha256()
+    for source in (Path(rates.__file__), Path(__file__)):
+        key.update(source.read_bytes())
+    key.update(f"{numba.__version__} {llvmlite.__version__} {llvm.get_host_cpu_name()} "
+               f"{llvm.get_host_cpu_features().flatten()}".encode())
+    return Path(__file__).resolve().parent / "__pycache__" / f"simd-{key.hexdigest()[:20]}.txt"
+
+
+def count_in_child() -> tuple[int, str]:
+    """Compile and count in a child with an empty cache; (exit code, its output)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, **{FRESH_CACHE: "1"})
+        proc = subprocess.run([sys.executable, "-m", "sph.simd"], env=env, capture_output=True, text=True)
+    sys.stderr.write(proc.stderr)
+    return proc.returncode, proc.stdout
+
+
 def main():
     if os.environ.get(FRESH_CACHE) != "1":
-        with tempfile.TemporaryDirectory() as cache:
-            env = dict(os.environ, NUMBA_CACHE_DIR=cache, **{FRESH_CACHE: "1"})
-            sys.exit(subprocess.run([sys.executable, "-m", "sph.simd"], env=env).returncode)
+        kept = kept_counts_path() if "--kept" in sys.argv[1:] else None
+        if kept is not None and kept.exists():
+            print(kept.read_text(), end="")
+            return
+        code, out = count_in_child()
+        print(out, end="")
+        if kept is not None and code == 0:
+            kept.parent.mkdir(exist_ok=True)
+            partial = kept.with_suffix(f".{os.getpid()}.partial")
+            partial.write_text(out)
+            os.replace(partial, kept)      # whole or absent, when two processes count at once
+        sys.exit(code)
     rng = np.random.default_rng(0)
     n = 64
     x = rng.random((n, 3))

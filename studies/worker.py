@@ -129,7 +129,10 @@ def run_solver(solver: str, case_name: str, case_text: str, set_args: list, resu
                     break
                 # The exit is seen within 0.05 s; the stop event (a scheduler round trip) every 0.5 s.
                 if not told and polls % 10 == 0 and _stop_requested(event):
-                    proc.send_signal(signal.SIGTERM)
+                    # os.kill, not proc.send_signal: that polls first, and a poll that reaps a
+                    # child which has just exited leaves wait4 above without its status (ECHILD).
+                    # Until wait4 reaps it the pid stays this child's, a zombie at worst.
+                    os.kill(proc.pid, signal.SIGTERM)
                     told = True
                 polls += 1
                 time.sleep(0.05)

@@ -1,7 +1,9 @@
 """Shared fixtures: short SPH runs made once per test session (they are the expensive part)."""
 from __future__ import annotations
 
+import fcntl
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +20,35 @@ def paper_case():
     return load_case(PAPER)
 
 
+def made_once(tmp_path_factory, name, make):
+    """The directory `make(directory)` fills, made once per test session even when
+    `make test` spreads the tests over several processes (pytest-xdist): the first worker to
+    ask makes it, under a lock in the directory its workers share, and the others wait and
+    read it. A session fixture's records are read-only to its tests, so sharing them between
+    workers is sharing them between tests, as one process does."""
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        directory = tmp_path_factory.mktemp(name)
+        make(directory)
+        return directory
+    common = tmp_path_factory.getbasetemp().parent     # this session's, above each worker's own
+    directory = common / f"shared-{name}"
+    with open(common / f"shared-{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (directory / ".made").exists():
+            shutil.rmtree(directory, ignore_errors=True)     # a worker that failed midway
+            directory.mkdir()
+            make(directory)
+            (directory / ".made").touch()
+    return directory
+
+
 def _sph_run(tmp_path_factory, name, **overrides):
+    from impact.reading import read_summary
     from sph.run import run
 
     case = load_case(PAPER, overrides)
-    out = tmp_path_factory.mktemp(name) / "run"
-    summary = run(case, out, quiet=True)
-    return case, out, summary
+    out = made_once(tmp_path_factory, name, lambda d: run(case, d / "run", quiet=True)) / "run"
+    return case, out, read_summary(out)
 
 
 # The comparison window of the paper's Figs. 4 and 5 (and of comparisons/tolerances.toml).
@@ -47,8 +71,7 @@ def _fem_run(tmp_path_factory, name, **overrides):
     from reference_fem.run import run
 
     case = load_case(PAPER, dict({"fem.t_end": T_COMPARE}, **overrides))
-    out = tmp_path_factory.mktemp(name) / "run"
-    run(case, out, quiet=True)
+    out = made_once(tmp_path_factory, name, lambda d: run(case, d / "run", quiet=True)) / "run"
     return case, out
 
 

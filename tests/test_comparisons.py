@@ -7,7 +7,7 @@ from comparisons.metrics import line_crossings, sprague_geers
 from comparisons.phases import find_phases
 from impact.case import load_case
 
-from .conftest import PAPER
+from .conftest import PAPER, made_once
 
 
 def test_sprague_geers_of_known_signals():
@@ -163,8 +163,7 @@ def control_runs(tmp_path_factory):
         runs[name], failed[name] = [], []
         for k in (1, 2):
             case = load_case(PAPER, dict(change, **family, **{"sph.resolution": k}))
-            rec = tmp_path_factory.mktemp(f"control_{name}_{k}") / "run"
-            run(case, rec, quiet=True)
+            rec = made_once(tmp_path_factory, f"control_{name}_{k}", lambda d: run(case, d / "run", quiet=True)) / "run"
             summary = read_summary(rec)
             if summary["status"] == "failed":      # stopped by its own energy check: caught already
                 failed[name].append(f"res {k}: {summary['message']}")

@@ -432,8 +432,9 @@ def test_pair_loops_compile_to_packed_arithmetic():
     at least sph.simd.PAIR_MULTIPLIES packed double-precision multiplies (mulpd, any SIMD
     width, which every x86-64 CPU has): the pair terms hold over 20 multiplications, the other
     loops under 10 (the scalar version of these kernels: 9 and 3)."""
-    # (sph.simd compiles the passes afresh, in a child with an empty cache.)
-    out = subprocess.run([sys.executable, "-m", "sph.simd"], capture_output=True, text=True, check=True,
+    # (sph.simd compiles the passes afresh, in a child with an empty cache; --kept reads the
+    # count that `jetbench compile` made of this same source, Numba, LLVM and CPU, if any.)
+    out = subprocess.run([sys.executable, "-m", "sph.simd", "--kept"], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parent.parent).stdout
     lines = [line for line in out.splitlines() if line.startswith("simd ")]
     assert [line.split(":")[0] for line in lines] == ["simd momentum_rate", "simd continuity_and_heating_rates"]

@@ -168,8 +168,9 @@ def _scheduler_and_two_workers(tmp_path, nanny=True):
 def test_a_study_runs_through_a_scheduler_and_two_workers_over_tcp(tmp_path):
     """A scheduler and two workers started apart from the study, reached with
     --scheduler tcp://…: the runs go to those workers and their records come back to the
-    client (the workers write nothing under --out)."""
-    with _scheduler_and_two_workers(tmp_path) as (address, _):
+    client (the workers write nothing under --out). The workers have no nanny here (two
+    processes fewer to start); the LocalCluster tests run workers under nannies."""
+    with _scheduler_and_two_workers(tmp_path, nanny=False) as (address, _):
         study = _study(tmp_path, '''solvers = ["sph", "fem"]
 t_end = "0.05 us"
 [factors]
