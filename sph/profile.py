@@ -16,17 +16,23 @@ from pathlib import Path
 
 from impact.case import CaseError, load_case, parse_override
 
-from . import particle_run, run as sph_run
+from . import particle_run, run as sph_run, rz_run
 
 # The modules whose calls of the passes the profile times (each pass by its name there).
-MODULES = (sph_run, particle_run)
+MODULES = (sph_run, particle_run, rz_run)
 
-# The passes the 3D loop calls by name (sph/run.py and the step helpers of sph/particle_run.py).
+# The passes the 3D loop calls by name (sph/run.py and the step helpers of sph/particle_run.py)
+# (compiled passes only: a Python helper that calls some would count them twice).
 PASSES = ("verlet_drift", "build_cells", "mirror_sources", "neighbour_list", "pressure_and_sound_speed",
           "with_ghosts", "summation_density", "momentum_rate", "kinetic_and_internal_energy", "history_row",
           "diagnose", "cfl_time_step", "mirrored_velocity", "continuity_and_heating_rates",
           "unilateral_wall_rate", "smoothing_length_rate", "viscosity_switch_rate", "energy_update",
-          "stop_at_wall", "balsara_factor", "drift")
+          "stop_at_wall", "balsara_factor", "drift",
+          # and those of the r–z loop (sph/rz_run.py)
+          "image_sources", "with_images", "rz_momentum_rate", "rz_continuity_and_heating_rates", "reflected",
+          "area_rate", "hold_axis", "rz_mass_radius", "tracer_candidates", "interpolate_at_tracers",
+          "advance_tracers", "connected_body", "ring_reference_h", "rz_renormalised_density_gradient",
+          "rz_smoothing_length_rate")
 
 
 def profile(case, warm_case):
