@@ -143,7 +143,9 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (design §2.2).
 
     Π_IJ is Monaghan's artificial viscosity, or with `riemann` the limited Riemann solver's
-    dissipation (riemann_dissipation, design §4.9).
+    dissipation (riemann_dissipation, design §4.9); with `riemann` the pressure term is the
+    Riemann solver's own, 2p̄/(ρ_Iρ_J) = (p_I + p_J)/(ρ_Iρ_J) (Zhang, Hu & Adams 2017), the
+    partner of its continuity equation's ρ_I Σ_J V_J form (continuity_and_heating_rates).
     The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
     In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes), unless
     `wall_pulls` (impact.wall = "bilateral").
@@ -195,14 +197,18 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
                 mu_abs[k, t] = abs(mu)
                 # In the support, and not a coincident pair:
                 inside[k, t] = 1.0 if (dwdr != 0.0) & (r != 0.0) else 0.0
-            if riemann:     # the Riemann solver's Π added on the same row (α = β = 0 above)
-                for t in range(row):
+            if riemann:     # the Riemann solver's Π added on the same row (α = β = 0 above), and its
+                for t in range(row):    # pressure term (p_I + p_J)/(ρ_Iρ_J) in the place of p_I/ρ_I² + p_J/ρ_J²
                     j = index[s0 + t]
                     dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
                     vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz
                     visc, mu, _ = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar), rho[i],
                                                       rho[j], c[i], c[j], riemann_eta)
-                    coef = -visc * (dwdr / r)
+                    wall_pair = j >= n_real and not wall_pulls
+                    p_i = max(p[i], 0.0) if wall_pair else p[i]
+                    p_j = max(p[j], 0.0) if wall_pair else p[j]
+                    standard = p_term_wall[i] + p_term_wall[j] if wall_pair else p_term[i] + p_term[j]
+                    coef = -(visc + (p_i + p_j) / (rho[i] * rho[j]) - standard) * (dwdr / r)
                     f_x[k, t] += coef * dx
                     f_y[k, t] += coef * dy
                     f_z[k, t] += coef * dz
@@ -265,13 +271,17 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                                  n_chunks, want_curl, riemann, riemann_eta, p, delta, grad_rho):
     """Two rates in one pass over the pairs (they share every pair quantity):
 
-    continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, returned with ρ̇_wall, its
-    part from wall ghosts, which the wall's unilateral rule needs apart;
+    continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, or with `riemann` the
+    Riemann solver's ρ̇_I = ρ_I Σ_J V_J (v_I − v_J)·∇_I W_IJ (Zhang, Hu & Adams 2017; V = m/ρ,
+    so ρ̇/ρ is the support's −∇·v and no step takes ρ below 0 while Δt|∇·v| < 1, as the r–z
+    kernel has it), returned with ρ̇_wall, its part from wall ghosts, which the wall's
+    unilateral rule needs apart;
     heating (design §4): q_I = ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ − ½ Σ_J K_IJ |v_IJ|², K_IJ the
     (negative) Morris coefficient of the momentum equation, so each dissipative force's work
     reappears as heat.
 
-    The reversible part of the energy equation, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ,
+    The reversible part of the energy equation, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ
+    (with `riemann`, ½ Σ_J m_J (p_I + p_J)/(ρ_Iρ_J) v_IJ·∇_I W_IJ, momentum_rate's partner),
     sums over all particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the
     latter, particle by particle, in the closed-form energy update (`integrate.energy_update`).
 
@@ -296,6 +306,9 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
     buf = np.zeros((n_chunks, n_real, 6 if want_curl else 3))
     diffusing = riemann or delta > 0.0
     diff_buf = np.zeros((n_chunks, n_real, 1 if diffusing else 0))
+    # The continuity sums' weight of a partner: its mass, or with `riemann` its volume (ρ̇ is
+    # multiplied by ρ_I after the sums).
+    weight = m / rho if riemann else m
     bounds = chunk_bounds(start, n_chunks)
     width = longest_row(start)
     diff_of = np.empty((n_chunks, width if diffusing else 0))     # (read only when diffusing)
@@ -363,16 +376,16 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                 j = index[s0 + t]
                 compression = compression_of[k, t]
                 heat = heat_of[k, t]
-                drho_i += m[j] * compression
+                drho_i += weight[j] * compression
                 heat_i += m[j] * heat
                 if diffusing:    # Σ_J V_J T_IJ; J gets −V_I T_IJ (T_JI = −T_IJ)
                     diff_buf[k, i, 0] += m[j] / rho[j] * diff_of[k, t]
                     if j < n_real:
                         diff_buf[k, j, 0] -= m[i] / rho[i] * diff_of[k, t]
                 if j >= n_real:
-                    drho_wall += m[j] * compression
+                    drho_wall += weight[j] * compression
                 else:
-                    buf[k, j, 0] += m[i] * compression
+                    buf[k, j, 0] += weight[i] * compression
                     buf[k, j, 2] += m[i] * heat
                 if want_curl:
                     wx = w_x[k, t]
@@ -394,6 +407,10 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
         for i in prange(n_real):
             curl[i] = math.sqrt(totals[i, 3] ** 2 + totals[i, 4] ** 2 + totals[i, 5] ** 2) / rho[i]
     rho_dot, rho_dot_wall, heating = totals[:, 0].copy(), totals[:, 1].copy(), totals[:, 2].copy()
+    if riemann:
+        for i in prange(n_real):
+            rho_dot[i] *= rho[i]
+            rho_dot_wall[i] *= rho[i]
     diffusion = np.zeros(n_real)
     if diffusing:
         sums = block_sums(diff_buf)

@@ -68,18 +68,20 @@ def test_each_form_conserves_momentum_and_energy_pairwise(form):
 
 def test_the_riemann_solver_dissipates_only_between_closing_pairs():
     """β = min(η·max(u_L − u_R, 0)/c̄, 1): in a uniform expansion v = εx every pair separates,
-    so the Riemann solver's momentum rate is the bare pressure rate (no Π), no heat is made
-    and its pressure diffusion is zero, whatever the pressures. In the same flow reversed,
-    every pair closes: heat is positive wherever a particle has partners, and grows with η."""
+    so the Riemann solver's momentum rate is its pressure rate alone, bit for bit the one at
+    rest (no Π: the pressure term does not depend on v), no heat is made and its pressure
+    diffusion is zero, whatever the pressures. In the same flow reversed, every pair closes:
+    the rate differs, heat is positive wherever a particle has partners, and grows with η."""
     x, _, m, rho, p, c, h, start, index = _cloud()
     eps = 1e-3
     centre = x.mean(axis=0)
     expanding = eps * (x - centre)
     acc_r, _, heat_r, diff_r = _rates("riemann", x, expanding, m, rho, p, c, h, start, index)
     n = len(m)
-    bare, _, _ = momentum_rate(x, expanding, m, rho, p, c, h, n, start, index, 0, np.zeros(n), np.zeros(n), 0.01, 0.0,
-                               2, False, False, 3.0)
-    assert np.array_equal(acc_r, bare)
+    at_rest, _, _, _ = _rates("riemann", x, np.zeros_like(x), m, rho, p, c, h, start, index)
+    assert np.array_equal(acc_r, at_rest)
+    closing, _, _, _ = _rates("riemann", x, -expanding, m, rho, p, c, h, start, index)
+    assert not np.array_equal(closing, at_rest)
     assert np.abs(heat_r).max() == 0.0 and np.abs(diff_r).max() == 0.0
     _, _, heat_in, diff_in = _rates("riemann", x, -expanding, m, rho, p, c, h, start, index)
     has_partner = np.diff(start) + np.bincount(index, minlength=n)[:n] > 0
