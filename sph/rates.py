@@ -139,13 +139,14 @@ def longest_row(start):
 
 @njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
-                  n_chunks, wall_pulls, riemann, riemann_eta):
+                  n_chunks, wall_pulls, riemann, riemann_eta, volume_form):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (design §2.2).
 
     Π_IJ is Monaghan's artificial viscosity, or with `riemann` the limited Riemann solver's
-    dissipation (riemann_dissipation, design §4.9); with `riemann` the pressure term is the
-    Riemann solver's own, 2p̄/(ρ_Iρ_J) = (p_I + p_J)/(ρ_Iρ_J) (Zhang, Hu & Adams 2017), the
-    partner of its continuity equation's ρ_I Σ_J V_J form (continuity_and_heating_rates).
+    dissipation (riemann_dissipation, design §4.9). With `volume_form` (the Riemann solver and
+    δ-SPH) the pressure term is theirs, (p_I + p_J)/(ρ_Iρ_J) (Zhang, Hu & Adams 2017's 2p̄/(ρ_Iρ_J);
+    Marrone et al. 2011), the partner of their continuity equation's ρ_I Σ_J V_J form
+    (continuity_and_heating_rates).
     The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
     In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes), unless
     `wall_pulls` (impact.wall = "bilateral").
@@ -197,13 +198,15 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
                 mu_abs[k, t] = abs(mu)
                 # In the support, and not a coincident pair:
                 inside[k, t] = 1.0 if (dwdr != 0.0) & (r != 0.0) else 0.0
-            if riemann:     # the Riemann solver's Π added on the same row (α = β = 0 above), and its
-                for t in range(row):    # pressure term (p_I + p_J)/(ρ_Iρ_J) in the place of p_I/ρ_I² + p_J/ρ_J²
+            if volume_form:     # the pressure term (p_I + p_J)/(ρ_Iρ_J) in the place of p_I/ρ_I² + p_J/ρ_J²,
+                for t in range(row):    # and the Riemann solver's Π added (α = β = 0 above)
                     j = index[s0 + t]
                     dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
                     vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz
                     visc, mu, _ = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar), rho[i],
                                                       rho[j], c[i], c[j], riemann_eta)
+                    if not riemann:     # (loop-invariant) δ-SPH: its artificial viscosity is above
+                        visc = 0.0
                     wall_pair = j >= n_real and not wall_pulls
                     p_i = max(p[i], 0.0) if wall_pair else p[i]
                     p_j = max(p[j], 0.0) if wall_pair else p[j]
@@ -271,17 +274,18 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                                  n_chunks, want_curl, riemann, riemann_eta, p, delta, grad_rho):
     """Two rates in one pass over the pairs (they share every pair quantity):
 
-    continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, or with `riemann` the
-    Riemann solver's ρ̇_I = ρ_I Σ_J V_J (v_I − v_J)·∇_I W_IJ (Zhang, Hu & Adams 2017; V = m/ρ,
-    so ρ̇/ρ is the support's −∇·v and no step takes ρ below 0 while Δt|∇·v| < 1, as the r–z
-    kernel has it), returned with ρ̇_wall, its part from wall ghosts, which the wall's
-    unilateral rule needs apart;
+    continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, or with a form that diffuses
+    (the Riemann solver, δ-SPH) their ρ̇_I = ρ_I Σ_J V_J (v_I − v_J)·∇_I W_IJ (Zhang, Hu & Adams
+    2017; Marrone et al. 2011; V = m/ρ, so ρ̇/ρ is the support's −∇·v and no step takes ρ below
+    0 while Δt|∇·v| < 1, as the r–z kernel has it), returned with ρ̇_wall, its part from wall
+    ghosts, which the wall's unilateral rule needs apart;
     heating (design §4): q_I = ½ Σ_J m_J Π_IJ v_IJ·∇_I W_IJ − ½ Σ_J K_IJ |v_IJ|², K_IJ the
     (negative) Morris coefficient of the momentum equation, so each dissipative force's work
     reappears as heat.
 
     The reversible part of the energy equation, ½ Σ_J m_J (p_I/ρ_I² + p_J/ρ_J²) v_IJ·∇_I W_IJ
-    (with `riemann`, ½ Σ_J m_J (p_I + p_J)/(ρ_Iρ_J) v_IJ·∇_I W_IJ, momentum_rate's partner),
+    (with a form that diffuses, ½ Σ_J m_J (p_I + p_J)/(ρ_Iρ_J) v_IJ·∇_I W_IJ, momentum_rate's
+    partner with its `volume_form`),
     sums over all particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the
     latter, particle by particle, in the closed-form energy update (`integrate.energy_update`).
 
@@ -306,9 +310,9 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
     buf = np.zeros((n_chunks, n_real, 6 if want_curl else 3))
     diffusing = riemann or delta > 0.0
     diff_buf = np.zeros((n_chunks, n_real, 1 if diffusing else 0))
-    # The continuity sums' weight of a partner: its mass, or with `riemann` its volume (ρ̇ is
-    # multiplied by ρ_I after the sums).
-    weight = m / rho if riemann else m
+    # The continuity sums' weight of a partner: its mass, or with a form that diffuses its
+    # volume (ρ̇ is multiplied by ρ_I after the sums).
+    weight = m / rho if diffusing else m
     bounds = chunk_bounds(start, n_chunks)
     width = longest_row(start)
     diff_of = np.empty((n_chunks, width if diffusing else 0))     # (read only when diffusing)
@@ -407,7 +411,7 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
         for i in prange(n_real):
             curl[i] = math.sqrt(totals[i, 3] ** 2 + totals[i, 4] ** 2 + totals[i, 5] ** 2) / rho[i]
     rho_dot, rho_dot_wall, heating = totals[:, 0].copy(), totals[:, 1].copy(), totals[:, 2].copy()
-    if riemann:
+    if diffusing:
         for i in prange(n_real):
             rho_dot[i] *= rho[i]
             rho_dot_wall[i] *= rho[i]

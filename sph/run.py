@@ -92,7 +92,7 @@ def _acceleration(s: State, cfg: Settings, p, c):
     beta_g = np.concatenate((beta_used, beta_used[s.src]))
     s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, s.start, s.index, cfg.kernel_id,
                                            alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks, cfg.wall_pulls,
-                                           cfg.riemann, cfg.riemann_eta)
+                                           cfg.riemann, cfg.riemann_eta, cfg.diffuses)
     return (xg, vg, mg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
 
 

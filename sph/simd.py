@@ -98,7 +98,7 @@ def main():
     h = np.full(n, 0.3)
     start, index = _half_list(x, h)
     rates.momentum_rate(x, v, ones, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, False, False,
-                        3.0)
+                        3.0, False)
     rates.continuity_and_heating_rates(x, v, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, True,
                                        False, 3.0, ones, 0.0, rates.NO_GRADIENT)
     for kernel in (rates.momentum_rate, rates.continuity_and_heating_rates):

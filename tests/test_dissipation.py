@@ -46,7 +46,7 @@ def _rates(form, x, v, m, rho, p, c, h, start, index, eta=3.0):
     riemann, delta = form == "riemann", 0.1 if form == "delta_sph" else 0.0
     grad = renormalised_density_gradient(x, m, rho, h, n, start, index, 0, 2) if delta else NO_GRADIENT
     acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, n, start, index, 0, alpha, beta, 0.01, 0.0, 2, False,
-                              riemann, eta)
+                              riemann, eta, form != "artificial_viscosity")
     rho_dot, _, heat, _, diff = continuity_and_heating_rates(x, v, m, rho, c, h, n, start, index, 0, alpha, beta,
                                                              0.01, 0.0, 2, False, riemann, eta, p, delta, grad)
     return acc, rho_dot, heat, diff

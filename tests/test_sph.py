@@ -200,7 +200,7 @@ def test_momentum_equation_reproduces_a_pressure_gradient():
     origin, dims, cs, order = build_cells(x, 2 * h.max())
     start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
     acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0, 2,
-                              False, False, 3.0)
+                              False, False, 3.0, False)
     # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
     # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
     assert acc[interior, 2] == pytest.approx(-g / rho0, rel=0.05)
