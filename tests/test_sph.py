@@ -387,11 +387,13 @@ def test_paper_case_to_90us_cavitates_without_crossing_the_wall(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("resolution", [1, 2])
-@pytest.mark.parametrize("switch", ["none", "morris_monaghan", "balsara", "morris_monaghan_balsara"])
-def test_every_dissipation_option_runs_the_paper_case_to_90us(tmp_path, switch, resolution):
-    """design §4 first criterion of the dissipation default, for every option: no failure.
+@pytest.mark.parametrize("key, option", [("sph.av_switch", switch) for switch in
+                                         ("none", "morris_monaghan", "balsara", "morris_monaghan_balsara")] +
+                         [("sph.dissipation", "riemann"), ("sph.dissipation", "delta_sph")])
+def test_every_dissipation_option_runs_the_paper_case_to_90us(tmp_path, key, option, resolution):
+    """design §4.9 first criterion of the dissipation default, for every option: no failure.
     Slow (resolution 2 to 90 µs is minutes): `make test-slow`, not CI."""
-    case = load_case(PAPER, {"sph.av_switch": switch, "sph.resolution": resolution})
+    case = load_case(PAPER, {key: option, "sph.resolution": resolution})
     run(case, tmp_path / "run", quiet=True)
     _long_run_checks(case, tmp_path / "run")
 
