@@ -72,7 +72,7 @@ test-fast: $(STAMP)
 	NUMBA_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST) -m "not slow and not integration"
 
 # The slow tests (every SPH dissipation option on the paper case to 90 µs at resolutions 1
-# and 2, about 15 minutes on 2 cores); not part of CI.
+# and 2, about 25 minutes on 2 cores); not part of CI.
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
