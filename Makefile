@@ -206,8 +206,10 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 	     set -- $$run; d=$(STUDY)/$$1; shift; \
 	     [ -f $$d/summary.json ] || eval $(PY) -m sph run $(CASE) --out $$d $$opt "$$@" --quiet || true; \
 	   done; done
-	$(PY) -m comparisons.dissipation --case $(CASE) --dir $(STUDY) \
-	  $(foreach f,$(wildcard $(PAPER_STUDY)/runs/fem/element-size=*-pressure-cutoff=0Mbar-*),--fem $(f))
+	@mkdir -p reports/dissipation
+	$(PY) -m comparisons.dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
+	  $(foreach f,$(wildcard $(PAPER_STUDY)/runs/fem/element-size=*-pressure-cutoff=0Mbar-*),--fem $(f)) \
+	  | tee reports/dissipation/tables.md
 
 bench: $(STAMP)
 	$(PY) -m comparisons.bench

@@ -11,7 +11,8 @@ option of the artificial viscosity):
   any levels as the report judges the SPH's) against the `--fem` levels;
 - `uniaxial.FORM.resK`: the r–z column in uniaxial strain to 1.4 µs (the water-hammer plateau
   and the shock speed).
-Missing records are "—". The tables print as Markdown.
+Missing records are "—". The tables print as Markdown; with `--figures DIR`, the last snapshot
+of each 90 µs run with clumped particles is drawn there (clumping_FORM_resK.png).
 """
 from __future__ import annotations
 
@@ -84,6 +85,50 @@ def arrivals(case, levels, fem):
     return out
 
 
+# A pair closer than half the spacing: the liquid, compressed by 1 % at most in this case,
+# cannot bring two particles that close (that is 8 times the density); only the pairing of
+# the tensile instability does, in the cavitated liquid where the pressure is at its cutoff.
+CLUMP = 0.5
+
+
+def clumping(record):
+    """The last snapshot of an SPH record: (t, lowest z, number below the wall, nearest-
+    neighbour distances over the record's spacing, positions). Wall crossings and tensile
+    clumping at the cavitating bottom (issue: what each dissipation form does there)."""
+    import meshio
+    from scipy.spatial import cKDTree
+
+    from impact.reading import read_snapshots, read_summary
+
+    t, vtu = read_snapshots(record)[-1]
+    x = meshio.read(vtu).points
+    distance, _ = cKDTree(x).query(x, k=2)
+    return t, float(x[:, 2].min()), int(np.count_nonzero(x[:, 2] < 0.0)), \
+        distance[:, 1] / read_summary(record)["spacing"], x
+
+
+def clumping_figure(path, title, x, nn):
+    """The particles of a snapshot in the r–z half plane, those closer than CLUMP spacings to
+    a partner in red."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = np.hypot(x[:, 0], x[:, 1])
+    close = nn < CLUMP
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    ax.scatter(r[~close], x[~close, 2], s=1, c="0.6", label=f"nearest partner ≥ {CLUMP} spacing")
+    ax.scatter(r[close], x[close, 2], s=4, c="tab:red", label=f"< {CLUMP} spacing ({close.sum()})")
+    ax.set_xlabel("r (cm)")
+    ax.set_ylabel("z (cm)")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def _verdict_cell(status, detail):
     """"**STATUS** (the SPH levels' class; E ± U_val)" from a gate's detail sentence."""
     klass = re.search(r"^SPH [^(]*\(([^,]+)", detail)
@@ -102,6 +147,7 @@ def main(argv=None) -> int:
     parser.add_argument("--case", required=True)
     parser.add_argument("--dir", required=True, help="the study's records (module docstring)")
     parser.add_argument("--fem", action="append", default=[], help="FEM levels of the case's model (10.95 µs)")
+    parser.add_argument("--figures", help="write the clumping snapshot of each 90 µs run that clumps here")
     args = parser.parse_args(argv)
     try:
         case = load_case(args.case)
@@ -124,6 +170,22 @@ def main(argv=None) -> int:
             msg = "" if s["status"] == "complete" else f" ({s['message'][:60]}…)"
             print(f"| {form} | {d.name.rpartition('.res')[2]} | {s['status']}{msg} | {s['t_reached']:.4g} | "
                   f"{100 * s.get('energy_relative_error', np.nan):+.2f} % | {body} |")
+    print(f"\n### Wall crossings and clumping at the cavitating bottom: the last snapshot of each run above "
+          f"(pairs closer than {CLUMP} spacing, CLUMP)\n")
+    print("| option | res | t (µs) | lowest z (cm) | below the wall | particles with a partner closer than "
+          f"{CLUMP} spacing | nearest partner, min (spacings) | in the bottom layer (z < 2 spacings): median |")
+    print("|---|---|---|---|---|---|---|---|")
+    for form, records in _runs(base, "").items():
+        for d in records:
+            t, z_min, below, nn, x = clumping(d)
+            bottom = x[:, 2] < 2 * read_summary(d)["spacing"]
+            res = d.name.rpartition('.res')[2]
+            print(f"| {form} | {res} | {t:g} | {z_min:.2g} | {below} | {np.count_nonzero(nn < CLUMP)} of {len(nn)} | "
+                  f"{nn.min():.3f} | {np.median(nn[bottom]) if bottom.any() else np.nan:.2f} |")
+            if args.figures and np.count_nonzero(nn < CLUMP):
+                Path(args.figures).mkdir(parents=True, exist_ok=True)
+                clumping_figure(Path(args.figures) / f"clumping_{form}_res{res}.png",
+                                f"{form}, resolution {res}, t = {t:g} µs", x, nn)
     print("\n### Uniaxial strain (r–z column, paper layout): plateau and shock speed against ρ0·Us·u and Us\n")
     print("| option | res | plateau p21_L1 | plateau p2_L8 | Us at p2_L8 | Us at p2_L12 |")
     print("|---|---|---|---|---|---|")

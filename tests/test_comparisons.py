@@ -260,3 +260,30 @@ def test_the_three_method_section_fits_cost_and_compares_the_sph_geometries_at_e
     assert figs[0][0].stat().st_size > 0 and "Three methods" in md
     alone, _ = section([own], settings, tmp_path / "out2")
     assert "Needs both SPH geometries" in "\n".join(alone) and "| 3D SPH | no study given has it |" in "\n".join(alone)
+
+
+def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the_wall(paper_run_res1, tmp_path):
+    """comparisons.dissipation.clumping reads a record's last snapshot: the nearest partner of
+    each particle in units of the record's spacing, and the particles below the wall. Its
+    negative control: in a copy of the CI run, one particle moved to 0.1 spacing from another
+    and one below the wall; the nearest-partner minimum is then exactly that 0.1 (the run's
+    own, at 10.95 µs, is above it: checked first, so the control is not vacuous), and one
+    particle is below the wall."""
+    import meshio
+
+    from comparisons.dissipation import CLUMP, clumping
+    from impact.reading import read_snapshots, read_summary
+
+    _, z_min, below, nn, x = clumping(paper_run_res1[1])
+    assert below == 0 and z_min >= 0.0 and nn.min() > 0.1
+    copy = _copy_record(paper_run_res1[1], tmp_path / "clumped", lambda s: None)
+    vtu = read_snapshots(copy)[-1][1]
+    mesh = meshio.read(vtu)
+    spacing = read_summary(copy)["spacing"]
+    mesh.points[0] = mesh.points[1] + [0.1 * spacing, 0.0, 0.0]
+    mesh.points[2, 2] = -1e-3
+    mesh.write(vtu)
+    _, z_min, below, nn, _ = clumping(copy)
+    assert below == 1 and z_min == -1e-3
+    assert nn.min() == pytest.approx(0.1, rel=1e-6)           # float32 points, if the VTU keeps them
+    assert np.count_nonzero(nn < CLUMP) >= 2
