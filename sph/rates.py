@@ -167,6 +167,8 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     mu_abs = np.empty((n_chunks, width))
     inside = np.empty((n_chunks, width))   # 1.0 or 0.0 (a bool array stops the vectoriser)
     viscous = viscosity > 0.0
+    riemann_weight = 1.0 if riemann else 0.0
+    tension_dropped = not wall_pulls    # in wall pairs (the wall only pushes)
     for k in prange(n_chunks):
         for i in range(bounds[k], bounds[k + 1]):
             s0 = start[i]
@@ -203,19 +205,20 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
                     j = index[s0 + t]
                     dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
                     vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz
-                    visc, mu, _ = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar), rho[i],
-                                                      rho[j], c[i], c[j], riemann_eta)
-                    if not riemann:     # (loop-invariant) δ-SPH: its artificial viscosity is above
-                        visc = 0.0
-                    wall_pair = j >= n_real and not wall_pulls
-                    p_i = max(p[i], 0.0) if wall_pair else p[i]
-                    p_j = max(p[j], 0.0) if wall_pair else p[j]
+                    # (Names of its own: a name shared with the loop above, assigned here under a
+                    # condition, can stop the vectoriser there.)
+                    pi_riemann, mu_riemann, _ = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar),
+                                                                    rho[i], rho[j], c[i], c[j], riemann_eta)
+                    # (`&`, not `and`: a short-circuit is a branch, which stops the vectoriser)
+                    wall_pair = (j >= n_real) & tension_dropped
+                    p_sum = max(p[i], 0.0) + max(p[j], 0.0) if wall_pair else p[i] + p[j]
                     standard = p_term_wall[i] + p_term_wall[j] if wall_pair else p_term[i] + p_term[j]
-                    coef = -(visc + (p_i + p_j) / (rho[i] * rho[j]) - standard) * (dwdr / r)
-                    f_x[k, t] += coef * dx
-                    f_y[k, t] += coef * dy
-                    f_z[k, t] += coef * dz
-                    mu_abs[k, t] = abs(mu)
+                    # (δ-SPH: its artificial viscosity is above, so the Riemann Π is weighted 0)
+                    coef_volume = -(riemann_weight * pi_riemann + p_sum / (rho[i] * rho[j]) - standard) * (dwdr / r)
+                    f_x[k, t] += coef_volume * dx
+                    f_y[k, t] += coef_volume * dy
+                    f_z[k, t] += coef_volume * dz
+                    mu_abs[k, t] = abs(mu_riemann)
             # 2. The sums, in list order: a_I += m_J f, a_J −= m_I f.
             ax = 0.0
             ay = 0.0
