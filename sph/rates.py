@@ -386,9 +386,9 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                 drho_i += weight[j] * compression
                 heat_i += m[j] * heat
                 if diffusing:    # Σ_J V_J T_IJ; J gets −V_I T_IJ (T_JI = −T_IJ)
-                    diff_buf[k, i, 0] += m[j] / rho[j] * diff_of[k, t]
+                    diff_buf[k, i, 0] += weight[j] * diff_of[k, t]
                     if j < n_real:
-                        diff_buf[k, j, 0] -= m[i] / rho[i] * diff_of[k, t]
+                        diff_buf[k, j, 0] -= weight[i] * diff_of[k, t]
                 if j >= n_real:
                     drho_wall += weight[j] * compression
                 else:
