@@ -93,8 +93,8 @@ CLUMP = 0.5
 
 def clumping(record):
     """The last snapshot of an SPH record: (t, lowest z, number below the wall, nearest-
-    neighbour distances over the record's spacing, positions). Wall crossings and tensile
-    clumping at the cavitating bottom (issue: what each dissipation form does there)."""
+    neighbour distances over the record's spacing, positions, that spacing). Wall crossings
+    and tensile clumping at the cavitating bottom (issue: what each dissipation form does there)."""
     import meshio
     from scipy.spatial import cKDTree
 
@@ -103,8 +103,8 @@ def clumping(record):
     t, vtu = read_snapshots(record)[-1]
     x = meshio.read(vtu).points
     distance, _ = cKDTree(x).query(x, k=2)
-    return t, float(x[:, 2].min()), int(np.count_nonzero(x[:, 2] < 0.0)), \
-        distance[:, 1] / read_summary(record)["spacing"], x
+    spacing = read_summary(record)["spacing"]
+    return t, float(x[:, 2].min()), int(np.count_nonzero(x[:, 2] < 0.0)), distance[:, 1] / spacing, x, spacing
 
 
 def clumping_figure(path, title, x, nn):
@@ -177,12 +177,13 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|---|")
     for form, records in _runs(base, "").items():
         for d in records:
-            t, z_min, below, nn, x = clumping(d)
-            bottom = x[:, 2] < 2 * read_summary(d)["spacing"]
+            t, z_min, below, nn, x, spacing = clumping(d)
+            bottom = x[:, 2] < 2 * spacing
+            clumped = np.count_nonzero(nn < CLUMP)
             res = d.name.rpartition('.res')[2]
-            print(f"| {form} | {res} | {t:g} | {z_min:.2g} | {below} | {np.count_nonzero(nn < CLUMP)} of {len(nn)} | "
+            print(f"| {form} | {res} | {t:g} | {z_min:.2g} | {below} | {clumped} of {len(nn)} | "
                   f"{nn.min():.3f} | {np.median(nn[bottom]) if bottom.any() else np.nan:.2f} |")
-            if args.figures and np.count_nonzero(nn < CLUMP):
+            if args.figures and clumped:
                 Path(args.figures).mkdir(parents=True, exist_ok=True)
                 clumping_figure(Path(args.figures) / f"clumping_{form}_res{res}.png",
                                 f"{form}, resolution {res}, t = {t:g} µs", x, nn)

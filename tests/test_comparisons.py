@@ -274,7 +274,7 @@ def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the
     from comparisons.dissipation import CLUMP, clumping
     from impact.reading import read_snapshots, read_summary
 
-    _, z_min, below, nn, x = clumping(paper_run_res1[1])
+    _, z_min, below, nn, _, _ = clumping(paper_run_res1[1])
     assert below == 0 and z_min >= 0.0 and nn.min() > 0.1
     copy = _copy_record(paper_run_res1[1], tmp_path / "clumped", lambda s: None)
     vtu = read_snapshots(copy)[-1][1]
@@ -283,7 +283,7 @@ def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the
     mesh.points[0] = mesh.points[1] + [0.1 * spacing, 0.0, 0.0]
     mesh.points[2, 2] = -1e-3
     mesh.write(vtu)
-    _, z_min, below, nn, _ = clumping(copy)
+    _, z_min, below, nn, _, _ = clumping(copy)
     assert below == 1 and z_min == -1e-3
     assert nn.min() == pytest.approx(0.1, rel=1e-6)           # float32 points, if the VTU keeps them
     assert np.count_nonzero(nn < CLUMP) >= 2
