@@ -101,13 +101,28 @@ def reflected(source, kind, field, out):
     return out
 
 
+@njit(cache=True, parallel=True)
+def repeated_for_images(source, fields):
+    """The rows of one (len(fields), N + G) array: each array of the tuple `fields` (per
+    particle) followed by its values at the images' sources (one pass for them all)."""
+    n = fields[0].shape[0]
+    out = np.empty((len(fields), n + source.shape[0]))
+    for i in prange(n):
+        for f in range(len(fields)):
+            out[f, i] = fields[f][i]
+    for k in prange(source.shape[0]):
+        for f in range(len(fields)):
+            out[f, n + k] = fields[f][source[k]]
+    return out
+
+
 def with_images(source, kind, x, v, scalars):
     """Particles followed by their images: positions and velocities reflected, every array
     of `scalars` (per particle) repeated for its images."""
     n, g = x.shape[0], source.shape[0]
     xg = reflected(source, kind, x, np.empty((n + g, 3)))
     vg = reflected(source, kind, v, np.empty((n + g, 3)))
-    return (xg, vg, *(np.concatenate((a, a[source])) for a in scalars))
+    return (xg, vg, *repeated_for_images(source, tuple(scalars)))
 
 
 @njit(cache=True, inline="always")

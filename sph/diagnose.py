@@ -2,6 +2,8 @@
 is wrong with it, so a blow-up stops with words, not a traceback."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -67,12 +69,17 @@ def diagnose(x, v, rho, e, h, h_ref, t, particle_id, h_ref_name="h0"):
             f"rho = {rho[i]:.6g}, e = {e[i]:.6g}, h = {h[i]:.6g}")
 
 
-def ring_reference_h(h0, ring_radius0, ring_radius):
+@njit(cache=True, parallel=True)
+def ring_reference_h(h0, ring_radius0, particle_id, ring_radius):
     """h0·√(r̃0/r̃): the smoothing length of an r–z ring at its present mean radius r̃ and the
-    initial density (design §4.8). h ∝ √A and A = m/(2πρr̃), so a ring that moves out from r̃0
-    to r̃ at constant density has its section, and its h, shrink by √(r̃0/r̃): kinematics, not a
-    blow-up. h/h_ref = √(ρ0/ρ) then, and [0.1, 10] of it bounds ρ to [0.01, 100] ρ0."""
-    return h0 * np.sqrt(ring_radius0 / ring_radius)
+    initial density (design §4.8), with r̃0 = ring_radius0[particle_id] (layout order). h ∝ √A
+    and A = m/(2πρr̃), so a ring that moves out from r̃0 to r̃ at constant density has its
+    section, and its h, shrink by √(r̃0/r̃): kinematics, not a blow-up. h/h_ref = √(ρ0/ρ)
+    then, and [0.1, 10] of it bounds ρ to [0.01, 100] ρ0."""
+    out = np.empty(particle_id.shape[0])
+    for i in prange(particle_id.shape[0]):
+        out[i] = h0 * math.sqrt(ring_radius0[particle_id[i]] / ring_radius[i])
+    return out
 
 
 def step_setter(h, c, mu_max, acc, alpha, beta, x, particle_id):

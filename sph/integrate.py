@@ -54,6 +54,16 @@ def energy_update(e, rho_old, rho_new, p_old, rho_dot, heating, dt, par):
     return out
 
 
+@njit(cache=True, parallel=True)
+def kicked(v, acc, dt, out):
+    """out = v + Δt·a, row by row (the velocity updates of the module docstring, with Δt the
+    half or the whole step; `out` may be `v`)."""
+    for i in prange(v.shape[0]):
+        for d in range(3):
+            out[i, d] = v[i, d] + dt * acc[i, d]
+    return out
+
+
 @njit(cache=True)
 def kinetic_and_internal_energy(m, v, e):
     """Σ ½ m|v|² and Σ m e over the particles (the energy columns of the history)."""

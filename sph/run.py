@@ -19,7 +19,7 @@ from impact.schedule import OutputTimes
 
 from .body import connected_body
 from .diagnose import diagnose, largest_energy_particle
-from .integrate import energy_update, kinetic_and_internal_energy
+from .integrate import energy_update, kicked, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
@@ -55,7 +55,7 @@ def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table,
     # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
     # Numba kernels need.)
     ghosts, dissipation, mu_max = _acceleration(s, cfg, p, c)                      # 1–3
-    v_now = s.v_half + 0.5 * s.dt_prev * s.acc
+    v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
     if _record_and_check(s, cfg, p, times, writer, probe_table, ghosts, dissipation[0], v_now):
         return True
     _advance(s, cfg, p, c, times, shaped_by_end, ghosts, dissipation, mu_max)      # 4–5
@@ -71,7 +71,7 @@ def _acceleration(s: State, cfg: Settings, p, c):
     n = s.x.shape[0]
     rebuild, reach = rebuild_neighbours_if_due(s, cfg)
     pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
-    v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
+    v_pred = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
     xg, vg, mg, rhog, pg, cg, hg = with_ghosts(s.src, s.x, v_pred, s.m, s.rho, p, c, s.h)
     if rebuild:
         s.start = s.index = None   # free the old list before the new one is built
@@ -141,7 +141,7 @@ def _advance(s: State, cfg: Settings, p, c, times, shaped_by_end, ghosts, dissip
     alpha_used, beta_used, alpha_g, beta_g = dissipation
     n = s.x.shape[0]
     dt, t_next = next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end)
-    s.v_half += 0.5 * (s.dt_prev + dt) * s.acc
+    kicked(s.v_half, s.acc, 0.5 * (s.dt_prev + dt), s.v_half)
     removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
     s.contact_energy += removed
     s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))

@@ -26,7 +26,7 @@ from .axisymmetric import (area_rate, hold_axis, image_sources, reflected, rz_co
                            rz_momentum_rate, rz_renormalised_density_gradient, rz_smoothing_length_rate, with_images)
 from .body import connected_body
 from .diagnose import diagnose, largest_energy_particle, ring_reference_h
-from .integrate import energy_update, kinetic_and_internal_energy
+from .integrate import energy_update, kicked, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .layout import build_rz_layout
 from .neighbours import build_cells, neighbour_list
@@ -90,7 +90,7 @@ def rebuild_rz_neighbours_if_due(s: RZState, cfg: Settings):
 def step(s: RZState, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:
     """One step of the module docstring; as sph/run.py's step."""
     images, dissipation, mu_max = _acceleration(s, cfg, p, c)
-    v_now = s.v_half + 0.5 * s.dt_prev * s.acc
+    v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
     if _record_and_check(s, cfg, p, times, writer, probe_table, images, dissipation[0], v_now):
         return True
     _advance(s, cfg, p, c, times, shaped_by_end, images, dissipation, mu_max)
@@ -102,13 +102,13 @@ def _acceleration(s: RZState, cfg: Settings, p, c):
     n = s.x.shape[0]
     rebuild, reach = rebuild_rz_neighbours_if_due(s, cfg)
     pressure_and_sound_speed(s.rho, s.e, cfg.eos, p, c)
-    v_pred = s.v_half + 0.5 * s.dt_prev * s.acc
+    v_pred = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
     r_mass = rz_mass_radius(s.m, s.rho, s.area)
     beta = s.alpha * (cfg.beta_max / cfg.alpha_max) if cfg.alpha_max > 0 else np.full(n, cfg.beta_max)
     alpha_used = s.alpha * s.balsara if cfg.limiter else s.alpha
     beta_used = beta * s.balsara if cfg.limiter else beta
-    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, alpha_g, beta_g = with_images(
-        s.src, s.kind, s.x, v_pred, (s.m, s.area, r_mass, s.rho, p, c, s.h, alpha_used, beta_used))
+    xg, vg, ag, rmg, rhog, pg, cg, hg, alpha_g, beta_g = with_images(
+        s.src, s.kind, s.x, v_pred, (s.area, r_mass, s.rho, p, c, s.h, alpha_used, beta_used))
     if rebuild:
         s.start = s.index = None
         origin, dims, cell_start, order = build_cells(xg, reach)
@@ -122,19 +122,19 @@ def _acceleration(s: RZState, cfg: Settings, p, c):
     if cfg.radial_fixed:
         acc[:, 0] = 0.0
     s.acc = acc
-    return (xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
+    weights = _interpolation_weights(ag, rhog, hg)
+    return (xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights), (alpha_used, beta_used, alpha_g, beta_g), mu_max
 
 
-def _interpolation_weights(images):
+def _interpolation_weights(area, rho, h):
     """The masses to hand interpolate_at_tracers so that its m/ρ·W(3D) is A·W(2D) up to one
     constant, which the Shepard normalisation cancels: A·ρ·h (W3D/W2D ∝ 1/h)."""
-    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az = images
-    return ag * rhog * hg
+    return area * rho * h
 
 
 def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, images, alpha_used, v_now) -> bool:
     """As sph/run.py: energies, history row and snapshot at t^n, then the checks."""
-    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az = images
+    xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights = images
     t = s.t
     snap_now = times.snapshot_due(t)
     last = times.finished(t)
@@ -146,7 +146,7 @@ def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, 
             s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
         at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
                                             reflected(s.src, s.kind, v_now, np.empty_like(vg)),
-                                            _interpolation_weights(images), rhog, pg, hg, cfg.kernel_id)
+                                            weights, rhog, pg, hg, cfg.kernel_id)
         writer.add_history(history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
                                        s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
     if snap_now:
@@ -159,7 +159,7 @@ def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, 
                                         "av_alpha": alpha_used[k], "particle_id": s.particle_id[k],
                                         "area": s.area[k]})
         times.snapshot_taken()
-    h_ref = ring_reference_h(cfg.h0, s.ring_radius0[s.particle_id], rmg[:s.x.shape[0]])
+    h_ref = ring_reference_h(cfg.h0, s.ring_radius0, s.particle_id, rmg)
     bad = diagnose(s.x, v_now, s.rho, s.e, s.h, h_ref, t, s.particle_id, "h0·√(r̃0/r̃)") or _crossed_axis(s, t)
     if bad:
         raise BlowUp(bad)
@@ -171,6 +171,8 @@ def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, 
 
 def _crossed_axis(s: RZState, t):
     """A particle at r < 0 (the axis images failed to hold it), or a non-positive area, as words."""
+    if s.x[:, 0].min() >= 0.0 and s.area.min() > 0.0:     # (a NaN fails the second; NaN positions are diagnose's)
+        return None
     bad = np.flatnonzero(s.x[:, 0] < 0.0)
     if bad.size:
         i = int(bad[0])
@@ -184,11 +186,11 @@ def _crossed_axis(s: RZState, t):
 
 def _advance(s: RZState, cfg: Settings, p, c, times, shaped_by_end, images, dissipation, mu_max):
     """Steps 4–5 (as sph/run.py), with the hoop rate, the area and the axis held."""
-    xg, vg, mg, ag, rmg, rhog, pg, cg, hg, wall_az = images
+    xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights = images
     alpha_used, beta_used, alpha_g, beta_g = dissipation
     n = s.x.shape[0]
     dt, t_next = next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end)
-    s.v_half += 0.5 * (s.dt_prev + dt) * s.acc
+    kicked(s.v_half, s.acc, 0.5 * (s.dt_prev + dt), s.v_half)
     hold_axis(s.x, s.v_half)
     if cfg.radial_fixed:
         s.v_half[:, 0] = 0.0
@@ -197,7 +199,7 @@ def _advance(s: RZState, cfg: Settings, p, c, times, shaped_by_end, images, diss
     s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))
     vg = reflected(s.src, s.kind, s.v_half, vg)
     tracer_v = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg, vg,
-                                      _interpolation_weights(images), rhog, pg, hg, cfg.kernel_id)
+                                      weights, rhog, pg, hg, cfg.kernel_id)
     grad_rho = NO_GRADIENT
     if cfg.delta > 0.0:     # δ-SPH: the plane's renormalised ∇ρ, reflected onto the images
         grad_rho = reflected(s.src, s.kind, rz_renormalised_density_gradient(xg, ag, rhog, hg, n, s.start, s.index,

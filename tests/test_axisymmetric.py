@@ -213,7 +213,7 @@ def test_the_h_bound_follows_a_ring_outward_and_still_catches_a_density_blow_up(
     # h as the Lagrangian area gives it: h0·√(A/A0), A ∝ 1/(ρ r̃).
     h = h0 * np.sqrt(rho0 * r0 / (rho * r_now))
     e, ids = np.zeros(n), np.arange(n)
-    h_ref = ring_reference_h(h0, r0, r_now)
+    h_ref = ring_reference_h(h0, r0, ids, r_now)
     assert diagnose(x[:2], v[:2], rho[:2], e[:2], h[:2], h_ref[:2], 1.0, ids[:2]) is None
     # The 3D bound (h0 for every particle) would have stopped the ring at constant density.
     assert diagnose(x[:2], v[:2], rho[:2], e[:2], h[:2], h0, 1.0, ids[:2]).startswith("h outside [0.1, 10] x h0")
