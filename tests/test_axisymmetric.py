@@ -55,7 +55,7 @@ def test_rz_layouts_hold_the_whole_mass_and_start_a_column_on_the_axis(layout, r
         assert lay.n == 96     # the paper's 16 layers x its 6 ring radii
 
 
-def _rates_of(x, v, area, rho, h, n):
+def _rates_of(x, v, area, rho, h, n, kernel="quadratic"):
     """ρ̇ and the hoop rate of particles x with velocities v (images made here)."""
     reach = SUPPORT * h.max()
     src, kind, n_axis = image_sources(x, reach)
@@ -67,21 +67,26 @@ def _rates_of(x, v, area, rho, h, n):
     origin, dims, cell_start, order = build_cells(xg, reach)
     start, index = neighbour_list(xg, hg, n, reach, origin, dims, cell_start, order)
     rho_dot, _, hoop, _, _, _ = rz_continuity_and_heating_rates(xg, vg, ag, rmg, rhog, cg, hg, n, n_axis, start,
-                                                                index, KERNEL_IDS["quadratic"], alpha, beta, 0.01,
+                                                                index, KERNEL_IDS[kernel], alpha, beta, 0.01,
                                                                 0.0, 1, False, 3.0, rhog, 0.0, NO_GRADIENT)
     return rho_dot, hoop, (xg, ag, hg, start, index)
 
 
-def test_a_uniformly_expanding_cylinder_has_the_exact_density_rate():
+@pytest.mark.parametrize("kernel", sorted(KERNEL_IDS))
+def test_a_uniformly_expanding_cylinder_has_the_exact_density_rate(kernel):
     """v_r = a·r, v_z = 0: ∇·v = 2a, so ρ̇ = −2aρ. On a lattice (spacing Δ, h = 1.3Δ as the
     case's, the axis column at r = 0), 2h inside its edges: D = −a·M_rr with M_rr the
     lattice's first moment Σ_J A_J (r_J − r_I)²(−W'/|x_IJ|), and H = a exactly off the axis
     (H = a·M_rr on it), so the relative error of ρ̇ is (M_rr − 1)/2 off the axis and M_rr − 1
-    on it; the hoop terms and the axis images add nothing (1e-9). M_rr is computed here from
-    the positions with the kernel's formula: the axis images complete the supports within
-    2h of the axis, so it is the interior's value there too. For the quadratic kernel at
-    h = 1.3Δ that is M_rr = 1.0205, a 1.03 % error of ρ̇ away from the axis: the kernel's
-    lattice error, the same in 3D, not the r–z terms."""
+    on it (the bound within 2h of the axis); the hoop terms and the axis images add nothing
+    (1e-9). M_rr is computed here from the positions with each kernel's derivative (itself
+    checked against the kernel's value above): the axis images complete the supports within
+    2h of the axis, so it is the interior's value there too.
+
+    So the error of ρ̇ away from the axis is the kernel's lattice error, the same in 3D, not the
+    r–z terms'. At h = 1.3Δ the cubic spline's M_rr = 1.0105 gives 0.53 %, within the 1 %
+    asked; the paper's quadratic kernel's M_rr = 1.0205 gives 1.03 %, and the Wendland C2's
+    0.9739 gives −1.3 %. (The moments are the lattice sums of this test, each kernel's own.)"""
     d, a, rho0 = 0.01, 0.3, 2.5
     nr, nz = 30, 40
     r, z = np.meshgrid(np.arange(nr) * d, (np.arange(nz) + 0.5) * d, indexing="ij")
@@ -89,26 +94,30 @@ def test_a_uniformly_expanding_cylinder_has_the_exact_density_rate():
     n = len(x)
     v = np.column_stack([a * x[:, 0], np.zeros(n), np.zeros(n)])
     area, rho, h = np.full(n, d * d), np.full(n, rho0), np.full(n, 1.3 * d)
-    rho_dot, hoop, (xg, ag, hg, start, index) = _rates_of(x, v, area, rho, h, n)
+    rho_dot, hoop, (xg, ag, hg, start, index) = _rates_of(x, v, area, rho, h, n, kernel)
     rel = rho_dot / (-2 * a * rho0) - 1
     zc = x[:, 2] - 1.0
     inside = (zc > 2.6 * d) & (zc < nz * d - 2.6 * d) & (x[:, 0] < (nr - 1) * d - 2.6 * d)
     # M_rr = Σ_J A_J (r_J − r_I) ∂W/∂r_I·(−1), from the pairs (both directions) of the list.
     m_rr = np.zeros(n)
+    kid, hinv = KERNEL_IDS[kernel], 1.0 / h[0]
     for i in range(n):
         for s in range(start[i], start[i + 1]):
             j = index[s]
             dr, dz = xg[i, 0] - xg[j, 0], xg[i, 2] - xg[j, 2]
-            q = math.hypot(dr, dz) / h[0]
-            if 0 < q < 2:
-                dwdr = 2 / (math.pi * h[0] ** 3) * (0.375 * q - 0.75)
+            q = math.hypot(dr, dz) * hinv
+            if 0 < q < SUPPORT:
+                dwdr = kernel_dwdr_2d_inv(q, hinv, kid)
                 m_rr[i] -= ag[j] * dr * dr / (q * h[0]) * dwdr
                 if j < n:
                     m_rr[j] -= ag[i] * dr * dr / (q * h[0]) * dwdr
-    predicted = np.where(x[:, 0] == 0.0, m_rr - 1.0, 0.5 * (m_rr - 1.0))
+    on_axis = x[:, 0] == 0.0
+    predicted = np.where(on_axis, m_rr - 1.0, 0.5 * (m_rr - 1.0))
     assert np.abs(rel[inside] - predicted[inside]).max() < 1e-9
     # The images complete the supports at the axis: its M_rr is the interior's.
-    assert np.ptp(m_rr[inside]) < 1e-9 and m_rr[inside][0] == pytest.approx(1.0205, abs=1e-4)
+    assert np.ptp(m_rr[inside]) < 1e-9
+    if kernel == "cubic_spline":     # the issue's 1 % away from the axis, met where the kernel's moment allows
+        assert np.abs(rel[inside & ~on_axis]).max() < 0.01
 
 
 @pytest.fixture(scope="module")
