@@ -17,6 +17,7 @@ of each 90 µs run with clumped particles is drawn there (clumping_FORM_resK.png
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import sys
 from pathlib import Path
@@ -24,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from impact.probes import arrival_time
+
+from .convergence import CONVERGED, MONOTONE, OSCILLATORY
 
 GATES = ("validation.p8.ur", "validation.p8.vr_1_5", "validation.ke.ratio", "verification.plateau")
 
@@ -36,7 +39,7 @@ def _runs(base: Path, prefix: str):
             continue
         name = d.name[len(prefix):] if prefix else d.name
         form, _, res = name.rpartition(".res")
-        if prefix == "" and "." in form:     # the long runs are FORM.resK only
+        if (prefix == "" and "." in form) or not res.isdigit():     # the long runs are FORM.resK only
             continue
         out.setdefault(form, []).append((int(res), d))
     return {f: [d for _, d in sorted(v)] for f, v in out.items()}
@@ -129,6 +132,87 @@ def clumping_figure(path, title, x, nn):
     plt.close(fig)
 
 
+# The default's criteria (README "Dissipation"), in their order, as code. Each narrows the
+# options still in the running; the first that leaves one decides. An option without the
+# evidence a criterion needs makes the study undecided at that criterion, never a pass.
+CRITERIA = ("1 no failure: the paper case to 90 µs complete at resolutions 1 and 2",
+            "2 energy within 1 % in those runs",
+            "3 validation verdicts at the finest 3D lattice levels: fewer FAIL, then more PASS",
+            "4 KE/KE0 at 10.95 µs (finest 3D lattice level) closest to the FEM's, within the FEM's own U",
+            "5 convergence class of p8 u_r and v_r: monotone or converged, then oscillatory, then the rest",
+            "6 the plateau at the finest level closest to the exact ρ0·Us·u")
+LONG_RESOLUTIONS = (1, 2)
+ENERGY_LIMIT = 0.01
+# Rank of a convergence class (comparisons/convergence.py: Convergence.klass): 0 is best.
+CLASS_RANK = {MONOTONE: 0, CONVERGED: 0, OSCILLATORY: 1}
+WORST_CLASS = 2      # divergent, two levels, a fit: nothing verified
+
+
+@dataclasses.dataclass
+class Evidence:
+    """What the criteria read of one option; None (or a missing resolution) where there is no record."""
+    form: str
+    long_runs: dict            # {resolution: (status, t_reached µs, relative energy error)}
+    verdicts: dict | None      # {gate: PASS | INCONCLUSIVE | FAIL | ...} at the finest 3D lattice levels
+    ke: float | None           # KE/KE0 at 10.95 µs, finest 3D lattice level
+    classes: tuple | None      # (class of p8.ur, class of p8.vr_1_5) over the 3D lattice levels
+    plateau_error: float | None  # plateau/ρ0Usu − 1, finest 3D lattice level
+
+
+def choose_default(evidence, ke_fem, ke_tie, t_end):
+    """(the chosen form or None, [one line per criterion applied]) by CRITERIA. `ke_fem` and
+    `ke_tie` are the FEM's KE/KE0 estimate and its uncertainty U: two options whose distances
+    from it differ by less than U are not told apart by criterion 4 (the reference cannot
+    resolve them), and go on to criterion 5. None: undecided, and the last line says why."""
+    def complete(e):
+        # A run that failed is a failure; one that ended complete before t_end (its own, shorter
+        # end time) or is missing says nothing of the 90 µs: no record.
+        runs = [e.long_runs.get(k) for k in LONG_RESOLUTIONS]
+        if any(r is not None and r[0] != "complete" for r in runs):
+            return False
+        return None if any(r is None or r[1] < t_end - 1e-9 for r in runs) else True
+
+    def energy_ok(e):
+        return all(abs(err) <= ENERGY_LIMIT for _, _, err in (e.long_runs[k] for k in LONG_RESOLUTIONS))
+
+    def verdict_score(e):
+        v = list(e.verdicts.values())
+        return v.count("FAIL"), -v.count("PASS")
+
+    # (criterion, the evidence it needs, its score, keep: the true ones | min: the best | band: within ke_tie of the best)
+    steps = [(CRITERIA[0], complete, complete, "keep"),
+             (CRITERIA[1], complete, energy_ok, "keep"),
+             (CRITERIA[2], lambda e: e.verdicts, verdict_score, "min"),
+             (CRITERIA[3], lambda e: e.ke, lambda e: abs(e.ke - ke_fem), "band"),
+             (CRITERIA[4], lambda e: e.classes, lambda e: sum(CLASS_RANK.get(c, WORST_CLASS) for c in e.classes), "min"),
+             (CRITERIA[5], lambda e: e.plateau_error, lambda e: abs(e.plateau_error), "min")]
+    alive = list(evidence)
+    lines = []
+    for name, needed, score, how in steps:
+        if len(alive) <= 1:
+            break
+        missing = [e.form for e in alive if needed(e) is None]
+        if how == "band" and ke_fem is None:
+            missing = ["the FEM (its KE/KE0 levels give no verified estimate)"]
+        if missing:
+            lines.append(f"criterion {name}: cannot decide, no record for {', '.join(missing)}")
+            return None, lines
+        before = [e.form for e in alive]
+        if how == "keep":
+            alive = [e for e in alive if score(e)]
+        else:
+            best = min(score(e) for e in alive)
+            alive = [e for e in alive if (score(e) - best < ke_tie if how == "band" else score(e) == best)]
+        out = [f for f in before if f not in {e.form for e in alive}]
+        lines.append(f"criterion {name}: still in: {', '.join(e.form for e in alive) or 'none'}"
+                     + (f" ({', '.join(out)} out)" if out else ""))
+    if len(alive) == 1:
+        return alive[0].form, lines
+    lines.append("cannot decide: " + (f"{', '.join(e.form for e in alive)} tie on every criterion" if alive
+                                      else "no option passes criteria 1 and 2"))
+    return None, lines
+
+
 def _verdict_cell(status, detail):
     """"**STATUS** (the SPH levels' class; E ± U_val)" from a gate's detail sentence."""
     klass = re.search(r"^SPH [^(]*\(([^,]+)", detail)
@@ -215,7 +299,68 @@ def main(argv=None) -> int:
             v = verdicts(case, records, fem) if len(records) >= 2 else {}
             cells = [_verdict_cell(*v[g]) if g in v else "—" for g in GATES]
             print(f"| {form} | {len(records)} | {' / '.join(kes)} | " + " | ".join(cells) + " |")
+    print_decision(case, base, fem)
     return 0
+
+
+def evidence_of(case, base: Path, fem, settings) -> list:
+    """An Evidence per option with a record in the study (the long runs' and the 3D lattice's)."""
+    from impact.reading import read_history, read_summary
+
+    from .convergence import convergence_of
+    from .quantities import CONVERGENCE_QUANTITIES, quantity_values
+    from .runs import load_run
+
+    long_runs, lattice = _runs(base, ""), _runs(base, "lattice.")
+    out = []
+    for form in sorted(set(long_runs) | set(lattice)):
+        runs = {}
+        for d in long_runs.get(form, []):
+            s = read_summary(d)
+            runs[int(d.name.rpartition(".res")[2])] = (s["status"], s["t_reached"],
+                                                       s.get("energy_relative_error", np.inf))
+        levels = lattice.get(form, [])
+        verdict = ke = classes = plateau_error = None
+        if len(levels) >= 2:
+            verdict = {g: status for g, (status, _) in verdicts(case, levels, fem).items()}
+            sph = [load_run(d, "sph") for d in levels]
+            classes = tuple(convergence_of(sph, case, key, settings, "sph").klass for key in ("p8.ur", "p8.vr_1_5"))
+        if levels:
+            finest = read_history(levels[-1])
+            ke = CONVERGENCE_QUANTITIES["ke.ratio"][3](finest, case)
+            plateau_error = quantity_values(finest, case)["plateau_error"]
+        out.append(Evidence(form, runs, verdict, ke, classes, plateau_error))
+    return out
+
+
+def print_decision(case, base: Path, fem):
+    """The default by CRITERIA on the study's records, with each option's evidence."""
+    from .checks import load_tolerances
+    from .convergence import convergence_of
+
+    settings = load_tolerances()["convergence"]
+    evidence = evidence_of(case, base, fem, settings)
+    ke_ref = convergence_of(list(fem), case, "ke.ratio", settings, "fem") if len(fem) >= 2 else None
+    ke_fem = ke_ref.estimate if ke_ref is not None else None
+    ke_tie = ke_ref.uncertainty if ke_fem is not None else None
+    t_end = case["sph.t_end"]
+    print("\n### The default by the README's criteria, in their order\n")
+    print("| option | 90 µs runs (res: status, reached, energy) | verdicts at the finest 3D levels (FAIL / INC / PASS)"
+          " | KE/KE0 10.95 µs, finest | class p8 u_r, v_r | plateau error, finest |")
+    print("|---|---|---|---|---|---|")
+    for e in evidence:
+        runs = "; ".join(f"{k}: {st}, {t:.4g} µs, {100 * err:+.2f} %" for k, (st, t, err) in sorted(e.long_runs.items()))
+        v = list(e.verdicts.values()) if e.verdicts else None
+        counts = f"{v.count('FAIL')} / {len(v) - v.count('FAIL') - v.count('PASS')} / {v.count('PASS')}" if v else "—"
+        print(f"| {e.form} | {runs or '—'} | {counts} | {'—' if e.ke is None else f'{e.ke:.3f}'} | "
+              f"{', '.join(e.classes) if e.classes else '—'} | "
+              f"{'—' if e.plateau_error is None else f'{100 * e.plateau_error:+.2f} %'} |")
+    fem_line = (f"{ke_fem:.4f} ± {ke_tie:.4f}" if ke_fem is not None else "not verified")
+    print(f"\nThe FEM's KE/KE0 at 10.95 µs: {fem_line} (criterion 4's reference and its band).\n")
+    chosen, lines = choose_default(evidence, ke_fem, ke_tie, t_end)
+    for line in lines:
+        print(f"- {line}")
+    print(f"\n**Chosen: `{chosen}`.**" if chosen else "\n**Undecided** (the last line above says why).")
 
 
 if __name__ == "__main__":
