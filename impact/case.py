@@ -54,8 +54,17 @@ MODEL_PARAMETERS: dict[str, Parameter] = {
     "material.eos.a": P("dimensionless", REQUIRED, "first-order volume correction a"),
     "material.eos.E0": P("pressure", REQUIRED, "initial internal energy per initial volume",
                          nonnegative, "an energy per volume >= 0"),
+    # Not the model: which member of an ensemble of the case a run is (impact/ensemble.py),
+    # applied the same way by every solver.
+    "ensemble.member": P("int", 0, "ensemble member k: 0 is the case itself; k >= 1 moves the initial points "
+                         "(particles, mesh nodes) by a uniform draw in ±ensemble.perturbation spacings, seeded by k",
+                         nonnegative, "an integer >= 0"),
+    "ensemble.perturbation": P("dimensionless", 1e-9, "the members' perturbation, in spacings of the method",
+                               lambda x: 0 < x <= 1e-3, "a number in (0, 1e-3]"),
 }
-SECTIONS = {"geometry", "impact", "material", "material.eos", *SOLVERS}
+SECTIONS = {"geometry", "impact", "material", "material.eos", "ensemble", *SOLVERS}
+# Member 0 is the case whatever the perturbation size: its ensemble keys leave its hash alone.
+ENSEMBLE_KEYS = ("ensemble.member", "ensemble.perturbation")
 
 
 @functools.lru_cache(maxsize=1)
@@ -126,9 +135,10 @@ class Case:
         """Hash of the resolved case and the solver's settings (design §3 `case_hash`), without
         the end time and the snapshot times (the record keeps them as its own fields): they
         say how far a run goes and what it saves, not what it solves, so a record extended to
-        a later end (`--resume --t-end LATER`) is still a record of its case."""
-        values = {k: v for k, v in self.section(solver).items()
-                  if k not in (f"{solver}.t_end", f"{solver}.snapshots")}
+        a later end (`--resume --t-end LATER`) is still a record of its case. The ensemble keys
+        enter only for a member (ensemble.member ≥ 1): member 0 is the case itself."""
+        dropped = (f"{solver}.t_end", f"{solver}.snapshots") + (ENSEMBLE_KEYS if self["ensemble.member"] == 0 else ())
+        values = {k: v for k, v in self.section(solver).items() if k not in dropped}
         payload = {"solver": solver, "values": _jsonable(values),
                    "probes": [dataclasses.asdict(p) for p in self.probes]}
         text = json.dumps(payload, sort_keys=True)

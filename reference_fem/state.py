@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from impact.ensemble import perturbed
 from impact.reading import check_state, StateField
 from impact.schedule import OutputTimes
 
@@ -147,8 +148,12 @@ def mesh_fields(case, mesh) -> dict:
 
 
 def initial_state(case, mesh, rho0) -> State:
-    """The state at t = 0: the mesh's nodes moving at the impact velocity, at rest inside."""
-    return state_from_nodes(case, mesh, mesh.nodes.copy(), rho0)
+    """The state at t = 0: the mesh's nodes moving at the impact velocity, at rest inside. An
+    ensemble member's nodes start moved by its perturbation (impact/ensemble.py), except r on
+    the axis and z on the wall; the element masses are those of the moved nodes."""
+    held = np.column_stack([mesh.nodes[:, 0] <= 1e-12 * case.radius, mesh.nodes[:, 1] <= 1e-12 * case.height])
+    x = perturbed(mesh.nodes, min(mesh.element_size), case["ensemble.member"], case["ensemble.perturbation"], held)
+    return state_from_nodes(case, mesh, x, rho0)
 
 
 def state_from_nodes(case, mesh, x, rho0) -> State:

@@ -10,6 +10,7 @@ import numpy as np
 
 from impact.case import Case
 from impact.contract import RecordError
+from impact.ensemble import perturbed
 from impact.reading import check_state, StateField
 from impact.schedule import OutputTimes
 
@@ -108,7 +109,16 @@ class State:
         v_half = np.zeros((n, 3))
         v_half[:, 2] = -case.velocity
         rho0 = case.rho0
-        return cls(x=layout.position.copy(), v_half=v_half, m=layout.mass, rho=np.full(n, rho0),
+        # An ensemble member's particles start moved by its perturbation (impact/ensemble.py);
+        # in r–z the plane's y = 0 and an axis particle's r = 0 stay.
+        x = layout.position
+        held = None
+        if case["sph.geometry"] == "axisymmetric":
+            held = np.zeros(x.shape, dtype=bool)
+            held[:, 1] = True
+            held[:, 0] = x[:, 0] == 0.0
+        x = perturbed(x, layout.spacing, case["ensemble.member"], case["ensemble.perturbation"], held)
+        return cls(x=x, v_half=v_half, m=layout.mass, rho=np.full(n, rho0),
                    e=np.full(n, case["material.eos.E0"] / rho0), h=np.full(n, h0),
                    # With the switch, α starts at its maximum: the impact is a shock along the whole wall
                    # (alpha0 is Settings.alpha_max: sph.av_alpha, δ-SPH's sph.delta_alpha, or 0 with the Riemann solver).

@@ -12,12 +12,17 @@
     [one_at_a_time]                  # optional: named rows, each a change from the base case
     tension = { "material.pressure_cutoff" = -inf }
     kernel_cubic = { "sph.kernel" = "cubic_spline" }
+    [ensemble]                       # optional: every run above as members 1..N (impact/ensemble.py)
+    members = 10
+    perturbation = 1e-9              # optional: the case's ensemble.perturbation (spacings)
 
 Each solver gets the full factorial of the factors that apply to it: `sph.*` keys to the
 SPH, `fem.*` keys to the FEM, all others (the physical model) to both. A one-at-a-time row
 changes only its own keys from the base case (the sensitivity design of design §6) and runs
 for each solver every one of its keys applies to: a row of `sph.*` keys for the SPH alone,
-a row of model keys for both (so each has a FEM run of its own model).
+a row of model keys for both (so each has a FEM run of its own model). With [ensemble], each
+of those runs is instead N members (`ensemble.member` = 1..N), which differ only in the seed of
+their initial positions' perturbation; study.csv's `member` column says which (0: no ensemble).
 """
 from __future__ import annotations
 
@@ -34,7 +39,8 @@ from impact.solvers import SOLVERS as REGISTRY
 from impact.units import UnitError, to_internal
 
 SOLVERS = tuple(REGISTRY)
-STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "name"}
+STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "ensemble", "name"}
+ENSEMBLE_KEYS = {"members", "perturbation"}
 DEFAULT_METRICS = ("p8.ur", "p8.vr")
 
 
@@ -50,6 +56,7 @@ class RunSpec:
     levels: tuple            # ((key, value), ...) in the study's factor order, this solver's factors
     overrides: tuple         # ((key, value), ...) as `--set` gives them, t_end included
     row: str = ""            # the one-at-a-time row's name; "" for a run of the factorial
+    member: int = 0          # the ensemble member (impact/ensemble.py); 0: the case itself
 
     @property
     def run_id(self) -> str:
@@ -59,7 +66,8 @@ class RunSpec:
         safe = re.sub(r"[^A-Za-z0-9=.+-]+", "-", text.replace(" ", ""))[:80]
         digest = hashlib.sha1(json.dumps([self.row, self.levels] if self.row else self.levels,
                                          default=str).encode()).hexdigest()[:8]
-        return f"{safe}-{digest}"
+        # A member's directory is its run's with the member's number (member 0 keeps the old name).
+        return f"{safe}-{digest}" + (f"-member={self.member}" if self.member else "")
 
     def set_args(self):
         """The solver command's `--set KEY=VALUE` arguments."""
@@ -81,6 +89,8 @@ class Study:
     metric_time: float | None
     factors: tuple           # ((key, (levels...)), ...)
     one_at_a_time: tuple = ()    # ((row name, ((key, value), ...)), ...)
+    members: int = 0             # [ensemble] members; 0: no ensemble
+    perturbation: float | None = None    # [ensemble] perturbation; None: the case's
 
     def runs(self) -> list[RunSpec]:
         """The full factorial per solver of the factors that apply to it, then the
@@ -95,7 +105,11 @@ class Study:
             for name, changes in self.one_at_a_time:
                 if all(applies(k, solver) for k, _ in changes):
                     out.append(RunSpec(solver, changes, changes + end, row=name))
-        return out
+        if not self.members:
+            return out
+        size = (("ensemble.perturbation", self.perturbation),) if self.perturbation is not None else ()
+        return [dataclasses.replace(spec, member=k, overrides=spec.overrides + (("ensemble.member", k),) + size)
+                for spec in out for k in range(1, self.members + 1)]
 
     def case_of(self, spec: RunSpec):
         """The resolved case a run solves, exactly as its solver's command builds it."""
@@ -205,9 +219,10 @@ def load_study(path) -> Study:
     if not any(applies(k, s) for k, _ in factors for s in solvers) and factors:
         raise StudyError(f"{path}: no factor applies to the solvers {solvers!r}")
     rows = _one_at_a_time(path, raw.get("one_at_a_time", {}), solvers)
+    members, perturbation = _ensemble(path, raw.get("ensemble"))
     study = Study(path=path, name=str(raw.get("name", path.stem)), base=base, base_text=base_text,
                   solvers=tuple(solvers), t_end=t_end, metrics=tuple(metrics), metric_time=metric_time,
-                  factors=tuple(factors), one_at_a_time=rows)
+                  factors=tuple(factors), one_at_a_time=rows, members=members, perturbation=perturbation)
     for spec in study.runs():
         try:
             study.case_of(spec)
@@ -215,6 +230,26 @@ def load_study(path) -> Study:
             where = f"row {spec.row!r}" if spec.row else f"run with {dict(spec.levels)}"
             raise StudyError(f"{path}: the {spec.solver} {where}: {exc}") from None
     return study
+
+
+def _ensemble(path, raw) -> tuple:
+    """(members, perturbation or None) of the [ensemble] table; (0, None) without one."""
+    if raw is None:
+        return 0, None
+    if not isinstance(raw, dict):
+        raise StudyError(f"{path}: key 'ensemble' has value {raw!r}; allowed: a table such as [ensemble] members = 10")
+    for key in raw:
+        if key not in ENSEMBLE_KEYS:
+            raise StudyError(f"{path}: [ensemble] has unknown key {key!r}; allowed: {', '.join(sorted(ENSEMBLE_KEYS))}")
+    members = raw.get("members")
+    if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+        raise StudyError(f"{path}: [ensemble] key 'members' has value {members!r}; allowed: an integer >= 1")
+    perturbation = raw.get("perturbation")
+    if perturbation is not None and (isinstance(perturbation, bool) or not isinstance(perturbation, (int, float))
+                                     or not 0 < perturbation <= 1e-3):
+        raise StudyError(f"{path}: [ensemble] key 'perturbation' has value {perturbation!r}; allowed: a number "
+                         "in (0, 1e-3] (spacings)")
+    return members, None if perturbation is None else float(perturbation)
 
 
 def _check_factor_key(path, key, what):

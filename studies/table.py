@@ -15,7 +15,7 @@ from .execute import record_dir
 
 def rows(study, out: Path, tasks: dict) -> list[dict]:
     """The table's rows, in the study's run order: solver, status, record, the one-at-a-time
-    row's name ("" for the factorial), one column per factor and per key a row changes (""
+    row's name ("" for the factorial), the ensemble member (0: none), one column per factor and per key a row changes (""
     where the run keeps the base case's value), spacing, costs (task wall and CPU seconds, peak memory; the solver's own wall
     seconds), the energy error and every metric at the metric time."""
     out_rows = []
@@ -23,7 +23,8 @@ def rows(study, out: Path, tasks: dict) -> list[dict]:
     for spec in study.runs():
         rec = record_dir(out, spec)
         task = tasks.get(f"{spec.solver}/{spec.run_id}", {})
-        row = {"solver": spec.solver, "status": None, "record": str(rec.relative_to(out)), "row": spec.row}
+        row = {"solver": spec.solver, "status": None, "record": str(rec.relative_to(out)), "row": spec.row,
+               "member": spec.member}
         levels = dict(spec.levels)
         row.update({k: levels.get(k, "") for k in factor_keys})
         try:
@@ -67,7 +68,7 @@ def key_columns(study) -> list[str]:
 
 def write(study, out: Path, tasks: dict) -> Path:
     table = rows(study, out, tasks)
-    columns = ["solver", "status", "record", "row", *key_columns(study), "spacing_cm", "t_reached_us", "steps",
+    columns = ["solver", "status", "record", "row", "member", *key_columns(study), "spacing_cm", "t_reached_us", "steps",
                "wall_s", "cpu_s", "peak_rss_mb", "solver_wall_s", "energy_relative_error", *study.metrics, "message"]
     path = out / "study.csv"
     with open(path, "w", newline="") as fh:
@@ -78,6 +79,7 @@ def write(study, out: Path, tasks: dict) -> Path:
     meta = {"name": study.name, "study_file": str(study.path), "base": str(study.base),
             "solvers": list(study.solvers), "t_end": study.t_end, "metrics": list(study.metrics),
             "metric_time_us": study.metric_time, "factors": {k: list(v) for k, v in study.factors},
-            "one_at_a_time": {name: dict(changes) for name, changes in study.one_at_a_time}}
+            "one_at_a_time": {name: dict(changes) for name, changes in study.one_at_a_time},
+            "ensemble": {"members": study.members, "perturbation": study.perturbation} if study.members else None}
     (out / "study.json").write_text(json.dumps(meta, indent=1, default=str) + "\n")
     return path
