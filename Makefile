@@ -183,9 +183,9 @@ check: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv | $(STAMP)
 # The study behind the SPH dissipation default (README "Dissipation"): every option (the four
 # sph.av_switch forms of the artificial viscosity, and sph.dissipation = riemann, delta_sph)
 # on the paper case to 90 µs at resolutions 1 and 2, on the lattice family in 3D (1, 2, 4) and
-# r–z (1, 2, 4, 8) to 10.95 µs, and in r–z uniaxial strain (1, 2, 4) to 1.4 µs; then the
-# tables that decide (comparisons/dissipation.py), the validation gates against the paper
-# study's FEM levels of the default model (about 90 minutes on 2 cores).
+# r–z (1, 2, 4, 8, 16) to 10.95 µs, and in r–z uniaxial strain (1, 2, 4) to 1.4 µs; then the
+# tables and the decision by the README's criteria (comparisons/dissipation.py), the validation
+# gates against the paper study's FEM levels of the default model (3 to 4 hours on 2 cores).
 AV_OPTIONS   := none morris_monaghan balsara morris_monaghan_balsara
 DISSIPATIONS := riemann delta_sph
 STUDY        := runs/dissipation
@@ -200,6 +200,7 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 	              "lattice.$$o.res4 --resolution 4 $(LATTICE)" \
 	              "rz.$$o.res1 --resolution 1 $(LATTICE) $(RZ)" "rz.$$o.res2 --resolution 2 $(LATTICE) $(RZ)" \
 	              "rz.$$o.res4 --resolution 4 $(LATTICE) $(RZ)" "rz.$$o.res8 --resolution 8 $(LATTICE) $(RZ)" \
+	              "rz.$$o.res16 --resolution 16 $(LATTICE) $(RZ)" \
 	              "uniaxial.$$o.res1 --resolution 1 --t-end 1.4 $(RZ) --set sph.uniaxial_strain=true" \
 	              "uniaxial.$$o.res2 --resolution 2 --t-end 1.4 $(RZ) --set sph.uniaxial_strain=true" \
 	              "uniaxial.$$o.res4 --resolution 4 --t-end 1.4 $(RZ) --set sph.uniaxial_strain=true"; do \

@@ -6,7 +6,8 @@ DIR holds, per dissipation option FORM (an `sph.dissipation` value, or an `sph.a
 option of the artificial viscosity):
 - `FORM.resK`: the paper case to 90 µs at resolution K (status, energy, the body and KE/KE0
   at 85 µs);
-- `lattice.FORM.resK` and `rz.FORM.resK`: the lattice families in 3D and r–z to 10.95 µs,
+- `lattice.FORM.resK` and `rz.FORM.resK`: the lattice families in 3D (1, 2, 4) and r–z (1, 2, 4,
+  8, 16) to 10.95 µs,
   the levels of the validation gates (comparisons/checks.py: negative_controls, which judges
   any levels as the report judges the SPH's) against the `--fem` levels;
 - `uniaxial.FORM.resK`: the r–z column in uniaxial strain to 1.4 µs (the water-hammer plateau
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import re
 import sys
 from pathlib import Path
@@ -28,7 +30,8 @@ from impact.probes import arrival_time
 
 from .convergence import CONVERGED, MONOTONE, OSCILLATORY
 
-GATES = ("validation.p8.ur", "validation.p8.vr_1_5", "validation.ke.ratio", "verification.plateau")
+GATES = ("validation.p8.ur", "validation.p8.vr_1_5", "validation.p8.ring.ur", "validation.ke.ratio",
+         "verification.plateau")
 
 
 def _runs(base: Path, prefix: str):
@@ -138,9 +141,11 @@ def clumping_figure(path, title, x, nn):
 CRITERIA = ("1 no failure: the paper case to 90 µs complete at resolutions 1 and 2",
             "2 energy within 1 % in those runs",
             "3 validation verdicts at the finest 3D lattice levels: fewer FAIL, then more PASS",
-            "4 KE/KE0 at 10.95 µs (finest 3D lattice level) closest to the FEM's, within the FEM's own U",
+            "4 KE/KE0 at 10.95 µs (finest 3D lattice level) closest to the finest FEM's, beyond the FEM's own U",
             "5 convergence class of p8 u_r and v_r: monotone or converged, then oscillatory, then the rest",
-            "6 the plateau at the finest level closest to the exact ρ0·Us·u")
+            "6 the plateau at the finest level closest to the exact ρ0·Us·u, beyond the levels' own U",
+            # Declared when 1–6 had tied two options, before the r–z resolution-16 levels it reads were run.
+            "7 validation verdicts at the finest r–z lattice levels (to resolution 16): fewer FAIL, then more PASS")
 LONG_RESOLUTIONS = (1, 2)
 ENERGY_LIMIT = 0.01
 # Rank of a convergence class (comparisons/convergence.py: Convergence.klass): 0 is best.
@@ -157,13 +162,17 @@ class Evidence:
     ke: float | None           # KE/KE0 at 10.95 µs, finest 3D lattice level
     classes: tuple | None      # (class of p8.ur, class of p8.vr_1_5) over the 3D lattice levels
     plateau_error: float | None  # plateau/ρ0Usu − 1, finest 3D lattice level
+    plateau_u: float | None = None   # its relative uncertainty U from the 3D lattice levels; None: not verified
+    rz_verdicts: dict | None = None  # as `verdicts`, at the finest r–z lattice levels (criterion 7)
 
 
 def choose_default(evidence, ke_fem, ke_tie, t_end):
     """(the chosen form or None, [one line per criterion applied]) by CRITERIA. `ke_fem` and
     `ke_tie` are the FEM's KE/KE0 estimate and its uncertainty U: two options whose distances
     from it differ by less than U are not told apart by criterion 4 (the reference cannot
-    resolve them), and go on to criterion 5. None: undecided, and the last line says why."""
+    resolve them), and go on to criterion 5. Likewise at criterion 6, where the reference is exact:
+    two plateaux closer than the root-sum-square of their own U (an unverified U is no bound) are
+    not told apart. None: undecided, and the last line says why."""
     def complete(e):
         # A run that failed is a failure; one that ended complete before t_end (its own, shorter
         # end time) or is missing says nothing of the 90 µs: no record.
@@ -175,17 +184,18 @@ def choose_default(evidence, ke_fem, ke_tie, t_end):
     def energy_ok(e):
         return all(abs(err) <= ENERGY_LIMIT for _, _, err in (e.long_runs[k] for k in LONG_RESOLUTIONS))
 
-    def verdict_score(e):
-        v = list(e.verdicts.values())
+    def verdict_score(verdicts):
+        v = list(verdicts.values())
         return v.count("FAIL"), -v.count("PASS")
 
     # (criterion, the evidence it needs, its score, keep: the true ones | min: the best | band: within ke_tie of the best)
     steps = [(CRITERIA[0], complete, complete, "keep"),
              (CRITERIA[1], complete, energy_ok, "keep"),
-             (CRITERIA[2], lambda e: e.verdicts, verdict_score, "min"),
+             (CRITERIA[2], lambda e: e.verdicts, lambda e: verdict_score(e.verdicts), "min"),
              (CRITERIA[3], lambda e: e.ke, lambda e: abs(e.ke - ke_fem), "band"),
              (CRITERIA[4], lambda e: e.classes, lambda e: sum(CLASS_RANK.get(c, WORST_CLASS) for c in e.classes), "min"),
-             (CRITERIA[5], lambda e: e.plateau_error, lambda e: abs(e.plateau_error), "min")]
+             (CRITERIA[5], lambda e: e.plateau_error, lambda e: abs(e.plateau_error), "plateau band"),
+             (CRITERIA[6], lambda e: e.rz_verdicts, lambda e: verdict_score(e.rz_verdicts), "min")]
     alive = list(evidence)
     lines = []
     for name, needed, score, how in steps:
@@ -200,6 +210,10 @@ def choose_default(evidence, ke_fem, ke_tie, t_end):
         before = [e.form for e in alive]
         if how == "keep":
             alive = [e for e in alive if score(e)]
+        elif how == "plateau band":
+            top = min(alive, key=score)
+            alive = [e for e in alive if e is top or score(e) - score(top) < math.hypot(
+                math.inf if e.plateau_u is None else e.plateau_u, math.inf if top.plateau_u is None else top.plateau_u)]
         else:
             best = min(score(e) for e in alive)
             alive = [e for e in alive if (score(e) - best < ke_tie if how == "band" else score(e) == best)]
@@ -311,7 +325,7 @@ def evidence_of(case, base: Path, fem, settings) -> list:
     from .quantities import CONVERGENCE_QUANTITIES, quantity_values
     from .runs import load_run
 
-    long_runs, lattice = _runs(base, ""), _runs(base, "lattice.")
+    long_runs, lattice, rz = _runs(base, ""), _runs(base, "lattice."), _runs(base, "rz.")
     out = []
     for form in sorted(set(long_runs) | set(lattice)):
         runs = {}
@@ -320,17 +334,31 @@ def evidence_of(case, base: Path, fem, settings) -> list:
             runs[int(d.name.rpartition(".res")[2])] = (s["status"], s["t_reached"],
                                                        s.get("energy_relative_error", np.inf))
         levels = lattice.get(form, [])
-        verdict = ke = classes = plateau_error = None
+        verdict = ke = classes = plateau_error = plateau_u = None
         if len(levels) >= 2:
             verdict = {g: status for g, (status, _) in verdicts(case, levels, fem).items()}
             sph = [load_run(d, "sph") for d in levels]
             classes = tuple(convergence_of(sph, case, key, settings, "sph").klass for key in ("p8.ur", "p8.vr_1_5"))
+            plateau = convergence_of(sph, case, "plateau", settings, "sph")
+            if plateau.uncertainty is not None:
+                plateau_u = plateau.uncertainty / case.water_hammer_pressure()
         if levels:
             finest = read_history(levels[-1])
             ke = CONVERGENCE_QUANTITIES["ke.ratio"][3](finest, case)
             plateau_error = quantity_values(finest, case)["plateau_error"]
-        out.append(Evidence(form, runs, verdict, ke, classes, plateau_error))
+        rz_verdict = None
+        if len(rz.get(form, [])) >= 2:
+            rz_verdict = {g: status for g, (status, _) in verdicts(case, rz[form], fem).items()}
+        out.append(Evidence(form, runs, verdict, ke, classes, plateau_error, plateau_u, rz_verdict))
     return out
+
+
+def _counts(verdicts):
+    """"FAIL / INCONCLUSIVE or other / PASS" counts of a {gate: status}, or "—"."""
+    if not verdicts:
+        return "—"
+    v = list(verdicts.values())
+    return f"{v.count('FAIL')} / {len(v) - v.count('FAIL') - v.count('PASS')} / {v.count('PASS')}"
 
 
 def print_decision(case, base: Path, fem):
@@ -341,20 +369,22 @@ def print_decision(case, base: Path, fem):
     settings = load_tolerances()["convergence"]
     evidence = evidence_of(case, base, fem, settings)
     ke_ref = convergence_of(list(fem), case, "ke.ratio", settings, "fem") if len(fem) >= 2 else None
-    ke_fem = ke_ref.estimate if ke_ref is not None else None
+    # The gates' D: the finest FEM level's value, with the U of the FEM's levels (None: not verified).
+    ke_fem = ke_ref.values[0] if ke_ref is not None and ke_ref.uncertainty is not None else None
     ke_tie = ke_ref.uncertainty if ke_fem is not None else None
     t_end = case["sph.t_end"]
     print("\n### The default by the README's criteria, in their order\n")
     print("| option | 90 µs runs (res: status, reached, energy) | verdicts at the finest 3D levels (FAIL / INC / PASS)"
-          " | KE/KE0 10.95 µs, finest | class p8 u_r, v_r | plateau error, finest |")
-    print("|---|---|---|---|---|---|")
+          " | KE/KE0 10.95 µs, finest | class p8 u_r, v_r | plateau error, finest, ± U of the levels "
+          "| verdicts at the finest r–z levels (FAIL / INC / PASS) |")
+    print("|---|---|---|---|---|---|---|")
     for e in evidence:
         runs = "; ".join(f"{k}: {st}, {t:.4g} µs, {100 * err:+.2f} %" for k, (st, t, err) in sorted(e.long_runs.items()))
-        v = list(e.verdicts.values()) if e.verdicts else None
-        counts = f"{v.count('FAIL')} / {len(v) - v.count('FAIL') - v.count('PASS')} / {v.count('PASS')}" if v else "—"
+        counts, rz_counts = (_counts(v) for v in (e.verdicts, e.rz_verdicts))
         print(f"| {e.form} | {runs or '—'} | {counts} | {'—' if e.ke is None else f'{e.ke:.3f}'} | "
               f"{', '.join(e.classes) if e.classes else '—'} | "
-              f"{'—' if e.plateau_error is None else f'{100 * e.plateau_error:+.2f} %'} |")
+              f"{'—' if e.plateau_error is None else f'{100 * e.plateau_error:+.2f} %'}"
+              f"{'' if e.plateau_u is None else f' ± {100 * e.plateau_u:.2f} %'} | {rz_counts} |")
     fem_line = (f"{ke_fem:.4f} ± {ke_tie:.4f}" if ke_fem is not None else "not verified")
     print(f"\nThe FEM's KE/KE0 at 10.95 µs: {fem_line} (criterion 4's reference and its band).\n")
     chosen, lines = choose_default(evidence, ke_fem, ke_tie, t_end)

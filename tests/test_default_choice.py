@@ -16,7 +16,7 @@ KE_FEM, KE_U = 0.98, 0.037
 
 def option(form, **change):
     base = dict(long_runs=GOOD_RUNS, verdicts=ALL_INC, ke=0.95, classes=("monotone convergent", "oscillatory"),
-                plateau_error=0.02)
+                plateau_error=0.02, rz_verdicts=ALL_INC)
     base.update(change)
     return Evidence(form, **base)
 
@@ -72,9 +72,16 @@ def test_kinetic_energy_decides_only_beyond_the_fem_uncertainty():
     assert chosen == "a" and lines[-1].startswith(f"criterion {CRITERIA[3]}")
 
 
-def test_the_plateau_decides_last():
-    chosen, lines = decide(option("a", plateau_error=-0.01), option("b", plateau_error=0.02))
+def test_the_plateau_decides_last_and_only_beyond_its_own_uncertainty():
+    # |−1 %| against |2 %|, each level set's U = 0.2 %: apart by 1 point, beyond √2 × 0.2 %.
+    chosen, lines = decide(option("a", plateau_error=-0.01, plateau_u=0.002),
+                           option("b", plateau_error=0.02, plateau_u=0.002))
     assert chosen == "a" and lines[-1].startswith(f"criterion {CRITERIA[5]}")
+    # The same plateaux with U = 2 % each, or with a U not verified, are not told apart.
+    for u in (0.02, None):
+        chosen, lines = decide(option("a", plateau_error=-0.01, plateau_u=0.002),
+                               option("b", plateau_error=0.02, plateau_u=u))
+        assert chosen is None and lines[-1] == "cannot decide: a, b tie on every criterion"
 
 
 def test_missing_evidence_or_a_full_tie_is_undecided():
@@ -92,13 +99,21 @@ def test_missing_evidence_or_a_full_tie_is_undecided():
     assert chosen is None and lines[-1] == "cannot decide: a, b tie on every criterion"
 
 
+def test_the_rz_verdicts_break_a_tie_of_the_first_six_and_their_absence_is_undecided():
+    rz_pass = verdicts(**{"p8.ur": "PASS"})
+    chosen, lines = decide(option("a"), option("b", rz_verdicts=rz_pass))
+    assert chosen == "b" and lines[-1].startswith(f"criterion {CRITERIA[6]}")
+    chosen, lines = decide(option("a", rz_verdicts=None), option("b", rz_verdicts=rz_pass))
+    assert chosen is None and lines[-1] == f"criterion {CRITERIA[6]}: cannot decide, no record for a"
+
+
 @pytest.mark.parametrize("worse", ["long_runs", "verdicts", "ke"])
 def test_degrading_the_winner_on_one_criterion_hands_the_choice_to_the_other(worse):
     """A negative control of the rule: the winner of a two-option study, made worse on one
     criterion only, loses to the option it beat."""
-    a = option("a", verdicts=verdicts(**{"p8.ur": "PASS"}), ke=0.98, plateau_error=0.01)
+    a = option("a", verdicts=verdicts(**{"p8.ur": "PASS"}), ke=0.98, plateau_error=0.01, plateau_u=0.001)
     # Against KE, the other option has a's verdicts, so that the KE criterion is reached.
-    b = option("b", ke=0.96, verdicts=a.verdicts if worse == "ke" else ALL_INC)
+    b = option("b", ke=0.96, verdicts=a.verdicts if worse == "ke" else ALL_INC, plateau_u=0.001)
     assert decide(a, b)[0] == "a"
     degraded = {"long_runs": {1: GOOD_RUNS[1], 2: ("failed", 30.0, 0.0)},
                 "verdicts": verdicts(**{"p8.ur": "PASS", "ke.ratio": "FAIL"}),
