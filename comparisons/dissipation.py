@@ -348,7 +348,10 @@ def evidence_of(case, base: Path, fem, settings) -> list:
             plateau_error = quantity_values(finest, case)["plateau_error"]
         rz_verdict = None
         if len(rz.get(form, [])) >= 2:
-            rz_verdict = {g: status for g, (status, _) in verdicts(case, rz[form], fem).items()}
+            # In r–z the ring mean is the point's value (one tracer per probe): its gate is p8.ur's
+            # again, and counts once.
+            rz_verdict = {g: status for g, (status, _) in verdicts(case, rz[form], fem).items()
+                          if g != "validation.p8.ring.ur"}
         out.append(Evidence(form, runs, verdict, ke, classes, plateau_error, plateau_u, rz_verdict))
     return out
 
