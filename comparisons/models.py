@@ -10,8 +10,9 @@ from impact.solvers import SOLVERS
 
 def is_physical_key(key: str) -> bool:
     """A key of the physical model (geometry, impact, material, material.eos): not the name,
-    not a solver's setting."""
-    return key != "name" and not key.startswith(tuple(f"{name}." for name in SOLVERS))
+    not a solver's setting, not the ensemble member (impact/ensemble.py: the same model, its
+    initial points moved by round-off's size)."""
+    return key != "name" and not key.startswith(("ensemble.", *(f"{name}." for name in SOLVERS)))
 
 
 def physical_model(summary) -> dict:

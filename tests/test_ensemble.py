@@ -107,3 +107,18 @@ def test_the_same_member_is_the_same_run_and_two_members_differ_by_round_off(tmp
     a, b = out["a"]["p8.ur"].to_numpy(), out["b"]["p8.ur"].to_numpy()
     assert not np.array_equal(a, b)
     assert np.abs(a - b).max() <= 1e-4 * np.abs(a).max()
+
+
+def test_a_member_and_a_record_from_before_the_ensemble_keys_solve_one_physical_model():
+    """The ensemble keys are not the model (comparisons/models.py): a member, and a record
+    written before the keys existed, compare with the case; a changed model key still does not."""
+    from comparisons.models import model_difference, physical_model
+
+    case = physical_model({"resolved_case": load_case(PAPER).to_dict()})
+    member = physical_model({"resolved_case": load_case(PAPER, {"ensemble.member": 4}).to_dict()})
+    resolved = load_case(PAPER).to_dict()
+    resolved["values"] = {k: v for k, v in resolved["values"].items() if not k.startswith("ensemble.")}
+    older = physical_model({"resolved_case": resolved})
+    assert model_difference(case, member) is None and model_difference(older, member) is None
+    tension = physical_model({"resolved_case": load_case(PAPER, {"material.pressure_cutoff": -1.0}).to_dict()})
+    assert model_difference(case, tension).startswith("key 'material.pressure_cutoff'")
