@@ -140,21 +140,18 @@ def test_records_of_different_physical_models_are_refused(paper_run_res1, fem_pa
 
 # The default method beside its controls, on the same levels: a control is caught by a gate it
 # FAILs where the default does not.
-# h = 1.5 spacings, the report's third control, is not among them: at these levels the gates'
-# uncertainty covers it under the default (p8 u_r E = +6.3 % ± 33.9 %, every gate INCONCLUSIVE, as
-# U_val > U_max whatever the solution), so CI cannot judge it; the report's levels judge it.
 CONTROLS = {"default": {"sph.geometry": "axisymmetric"},
-            "alpha4": {"sph.av_alpha": 4.0, "sph.av_switch": "none", "sph.geometry": "axisymmetric"},
-            "summation": {"sph.density": "summation"}}
+            "alpha4": {"sph.av_alpha": 4.0, "sph.geometry": "axisymmetric"},
+            "h15": {"sph.h_factor": 1.5, "sph.geometry": "axisymmetric"}, "summation": {"sph.density": "summation"}}
 
 
 @pytest.fixture(scope="session")
 def control_runs(tmp_path_factory):
-    """Two of the report's negative controls and the default method on two levels of a coarse
+    """The report's three negative controls and the default method on two levels of a coarse
     lattice family (spacing R/4 and R/8) over the comparison window. Coarser than the report's levels so CI affords
-    them; the validation gates read records only and treat any family alike, so the constant
-    α = 4 runs in r–z (48 and 200 rings, design §4.8), and summation density, which has no r–z
-    form, in 3D (444 particles; its energy check stops it at the first level).
+    them; the validation gates read records only and treat any family alike, so α × 4 and
+    h = 1.5 spacings run in r–z (48 and 200 rings, design §4.8), and summation density, which
+    has no r–z form, in 3D (444 particles; its energy check stops it at the first level).
     Returns ({control: finished runs}, {control: levels that failed outright})."""
     from comparisons.runs import load_run
     from impact.reading import read_summary
@@ -177,19 +174,19 @@ def control_runs(tmp_path_factory):
 
 @pytest.mark.integration
 def test_no_negative_control_passes_every_validation_gate(control_runs, fem_paper_run, fem_coarse_run, paper_case):
-    """A constant α = 4 and summation density, each on two levels, judged by the V&V 20 gates
-    against the two FEM meshes (two levels each, so Fs = 3 on the change between them). At
-    levels this coarse every gate of the default method is INCONCLUSIVE, so "not PASS" would
-    prove nothing: each control must FAIL a gate that the default, on the same levels, does
-    not FAIL. A control a level of which fails outright (summation's energy check) is caught by
-    that run's own checks."""
+    """α × 4, h = 1.5 spacings and summation density, each on two levels, judged by the V&V 20
+    gates against the two FEM meshes (two levels each, so Fs = 3 on the change between them).
+    At levels this coarse the default method itself is far from the FEM (p8 u_r about −21 %,
+    INCONCLUSIVE), so "not PASS" would prove nothing: each control must FAIL a gate that the
+    default, on the same levels, does not FAIL. A control a level of which fails outright
+    (summation's energy check) is caught by that run's own checks."""
     from comparisons.checks import negative_controls
     from comparisons.runs import fem_levels, load_run
 
     runs, failed = control_runs
     fem = fem_levels([load_run(fem_paper_run[1], "fem"), load_run(fem_coarse_run[1], "fem")])
     judged = {name: rs for name, rs in runs.items() if not failed[name]}
-    assert set(judged) >= {"default", "alpha4"}         # the ones that run to the end at CI's levels
+    assert set(judged) >= {"default", "alpha4", "h15"}         # the ones that run to the end at CI's levels
     results = negative_controls(paper_case, judged, fem, min_levels=2)
     default = {r.id: r.status for r in results.pop("default")}
     for name, rs in results.items():
