@@ -188,7 +188,8 @@ def choose_default(evidence, ke_fem, ke_tie, t_end):
         v = list(verdicts.values())
         return v.count("FAIL"), -v.count("PASS")
 
-    # (criterion, the evidence it needs, its score, keep: the true ones | min: the best | band: within ke_tie of the best)
+    # (criterion, the evidence it needs, its score, and which options stay: "keep" the true ones, "min"
+    # the best, "band" those within ke_tie of the best, "plateau band" those within their U of the best)
     steps = [(CRITERIA[0], complete, complete, "keep"),
              (CRITERIA[1], complete, energy_ok, "keep"),
              (CRITERIA[2], lambda e: e.verdicts, lambda e: verdict_score(e.verdicts), "min"),
@@ -301,6 +302,7 @@ def main(argv=None) -> int:
         for d, (a, b) in zip(records, arrivals(case, records, fem)):
             print(f"| {form} | {d.name.rpartition('.res')[2]} | {a.value:.4f} | {b.value:.4f} | {a.limit:.4f} | "
                   f"{a.status} / {b.status} |")
+    gate_verdicts = {}     # {(prefix, form): the gates' {id: (status, detail)}}, for the tables and the decision
     for geometry, prefix in (("3D", "lattice."), ("r–z", "rz.")):
         print(f"\n### The validation gates, {geometry} lattice levels against the FEM\n")
         print("| option | levels | KE/KE0 10.95 µs per level | " + " | ".join(GATES) + " |")
@@ -310,15 +312,23 @@ def main(argv=None) -> int:
             for d in records:
                 h = read_history(d)
                 kes.append(f"{h['energy.kinetic'].iloc[-1] / h['energy.kinetic'].iloc[0]:.3f}")
-            v = verdicts(case, records, fem) if len(records) >= 2 else {}
+            v = gate_verdicts[prefix, form] = verdicts(case, records, fem) if len(records) >= 2 else {}
             cells = [_verdict_cell(*v[g]) if g in v else "—" for g in GATES]
             print(f"| {form} | {len(records)} | {' / '.join(kes)} | " + " | ".join(cells) + " |")
-    print_decision(case, base, fem)
+    print_decision(case, base, fem, gate_verdicts)
     return 0
 
 
-def evidence_of(case, base: Path, fem, settings) -> list:
-    """An Evidence per option with a record in the study (the long runs' and the 3D lattice's)."""
+def evidence_of(case, base: Path, fem, settings, gate_verdicts=None) -> list:
+    """An Evidence per option with a record in the study (the long runs' and the 3D lattice's).
+    `gate_verdicts`: the gates' verdicts on the lattice levels, {(prefix, form): ...}, where the
+    tables have judged them already."""
+    gate_verdicts = gate_verdicts or {}
+
+    def judged(prefix, form, levels):
+        found = gate_verdicts.get((prefix, form))
+        return found if found else verdicts(case, levels, fem)
+
     from impact.reading import read_history, read_summary
 
     from .convergence import convergence_of
@@ -336,7 +346,7 @@ def evidence_of(case, base: Path, fem, settings) -> list:
         levels = lattice.get(form, [])
         verdict = ke = classes = plateau_error = plateau_u = None
         if len(levels) >= 2:
-            verdict = {g: status for g, (status, _) in verdicts(case, levels, fem).items()}
+            verdict = {g: status for g, (status, _) in judged("lattice.", form, levels).items()}
             sph = [load_run(d, "sph") for d in levels]
             classes = tuple(convergence_of(sph, case, key, settings, "sph").klass for key in ("p8.ur", "p8.vr_1_5"))
             plateau = convergence_of(sph, case, "plateau", settings, "sph")
@@ -350,7 +360,7 @@ def evidence_of(case, base: Path, fem, settings) -> list:
         if len(rz.get(form, [])) >= 2:
             # In r–z the ring mean is the point's value (one tracer per probe): its gate is p8.ur's
             # again, and counts once.
-            rz_verdict = {g: status for g, (status, _) in verdicts(case, rz[form], fem).items()
+            rz_verdict = {g: status for g, (status, _) in judged("rz.", form, rz[form]).items()
                           if g != "validation.p8.ring.ur"}
         out.append(Evidence(form, runs, verdict, ke, classes, plateau_error, plateau_u, rz_verdict))
     return out
@@ -364,13 +374,13 @@ def _counts(verdicts):
     return f"{v.count('FAIL')} / {len(v) - v.count('FAIL') - v.count('PASS')} / {v.count('PASS')}"
 
 
-def print_decision(case, base: Path, fem):
+def print_decision(case, base: Path, fem, gate_verdicts=None):
     """The default by CRITERIA on the study's records, with each option's evidence."""
     from .checks import load_tolerances
     from .convergence import convergence_of
 
     settings = load_tolerances()["convergence"]
-    evidence = evidence_of(case, base, fem, settings)
+    evidence = evidence_of(case, base, fem, settings, gate_verdicts)
     ke_ref = convergence_of(list(fem), case, "ke.ratio", settings, "fem") if len(fem) >= 2 else None
     # The gates' D: the finest FEM level's value, with the U of the FEM's levels (None: not verified).
     ke_fem = ke_ref.values[0] if ke_ref is not None and ke_ref.uncertainty is not None else None
