@@ -27,7 +27,7 @@ PASSES = ("verlet_drift", "build_cells", "mirror_sources", "neighbour_list", "pr
           "with_ghosts", "summation_density", "momentum_rate", "kinetic_and_internal_energy", "history_row",
           "diagnose", "cfl_time_step", "mirrored_velocity", "continuity_and_heating_rates",
           "unilateral_wall_rate", "smoothing_length_rate", "viscosity_switch_rate", "energy_update",
-          "stop_at_wall", "balsara_factor", "drift",
+          "stop_at_wall", "balsara_factor", "drift", "kicked",
           # and those of the r–z loop (sph/rz_run.py)
           "image_sources", "with_images", "rz_momentum_rate", "rz_continuity_and_heating_rates", "reflected",
           "area_rate", "hold_axis", "rz_mass_radius", "tracer_candidates", "interpolate_at_tracers",
