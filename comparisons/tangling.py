@@ -17,6 +17,8 @@ The verdict rule, declared before the numbers (PRESENT_RATE is `phases.TANGLED_R
 """
 from __future__ import annotations
 
+import numpy as np
+
 from .metrics import line_crossings
 from .phases import TANGLED_RATE
 
@@ -68,3 +70,61 @@ def verdict(sph_rates, fem_rates, window=WINDOW):
                                  f"shows {fem_finest:.2f}")
     return "undecided", (f"mesh {fem_coarsest:.2f} → {fem_finest:.2f}, SPH {sph_coarsest:.2f} → {sph_finest:.2f} "
                          "crossings/µs (coarsest → finest) fit neither rule")
+
+
+# The observables of the open question on ensembles (design §6 "Ensembles"): the ring-mean v_r
+# of every bottom ring at its material point, the order of the rings by their v_r, and the
+# crossings of neighbouring lines that clear the ensemble's own spread.
+HYSTERESIS_SIGMAS = 3.0
+
+
+def ring_lines(history, window=WINDOW):
+    """(t, [ring-mean v_r of each LINE_PROBES ring, in the order of their initial radii]) inside
+    `window`: the axisymmetric field at the rings' material points (in r–z the point's value)."""
+    t = history["t"].to_numpy()
+    keep = (t >= window[0]) & (t <= window[1])
+    return t[keep], [history[f"{p}.ring.vr"].to_numpy()[keep] for p in LINE_PROBES]
+
+
+def order_index(lines):
+    """Kendall's τ between the rings' order by initial radius (LINE_PROBES is ordered) and their
+    v_r, at every sample: 1 when v_r grows with the radius, −1 when the order is reversed. Ties
+    count half (τ-a): equal speeds are neither order."""
+    v = np.asarray(lines, dtype=float)          # (rings, samples)
+    n = v.shape[0]
+    pairs = n * (n - 1) / 2
+    score = np.zeros(v.shape[1])
+    for i in range(n):
+        for j in range(i + 1, n):
+            score += np.sign(v[j] - v[i])
+    return score / pairs
+
+
+def crossings_beyond(t, a, b, band):
+    """Times at which line a − b changes sign by more than `band` each way (a Schmitt trigger:
+    the difference must go from ≥ +band to ≤ −band, or back), so that a wobble inside the band,
+    whatever the sampling, is no crossing. Each is placed where a − b passes zero last before
+    it clears the band. `band` 0 counts every sign change."""
+    d = np.asarray(a, float) - np.asarray(b, float)
+    t = np.asarray(t, float)
+    times, state, zero_at = [], 0, None
+    for k in range(len(d)):
+        if k and (d[k - 1] > 0) != (d[k] > 0):
+            zero_at = t[k - 1] + (t[k] - t[k - 1]) * d[k - 1] / (d[k - 1] - d[k]) if d[k - 1] != d[k] else t[k]
+        side = 1 if d[k] > band else (-1 if d[k] < -band else 0)
+        if side and side != state:
+            if state and zero_at is not None:
+                times.append(zero_at)
+            state = side
+    return np.asarray(times)
+
+
+def ensemble_band(members_lines):
+    """HYSTERESIS_SIGMAS × the ensemble's standard deviation of each neighbouring difference,
+    as the root mean square over the samples: [(ring i, ring i+1) band]. `members_lines` is one
+    `ring_lines` list per member, on common samples. Needs two members or more."""
+    v = np.asarray(members_lines, dtype=float)   # (members, rings, samples)
+    if v.shape[0] < 2:
+        raise ValueError(f"an ensemble band needs two members or more, not {v.shape[0]}")
+    diff = v[:, :-1, :] - v[:, 1:, :]
+    return HYSTERESIS_SIGMAS * np.sqrt((diff.std(axis=0, ddof=1) ** 2).mean(axis=1))

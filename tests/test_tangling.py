@@ -1,6 +1,7 @@
 """The open-question measure and verdict (comparisons/tangling.py) on synthetic histories
 whose crossings are known by construction."""
 import numpy as np
+import pytest
 import pandas as pd
 
 from comparisons.tangling import LINE_PROBES, PRESENT_RATE, crossing_rate_over, verdict
@@ -46,3 +47,51 @@ def test_verdict_follows_the_declared_rule():
     # Too little coverage: undecided, whatever the rates.
     word, reason = verdict([(1, 2.0, full), (2, 2.0, 5.0)], [(0.01, PRESENT_RATE * 2, full)])
     assert word == "undecided" and "cover" in reason
+
+
+def test_the_order_index_is_kendalls_tau_of_the_rings():
+    """Ordered rings give τ = 1, reversed −1, and one swapped neighbouring pair of five loses
+    2 of the 10 pairs' agreement: τ = (9 − 1)/10 = 0.8 (Kendall's τ-a, here scipy's too)."""
+    from scipy.stats import kendalltau
+
+    from comparisons.tangling import order_index
+
+    ordered = [np.full(3, v) for v in (1.0, 2.0, 3.0, 4.0, 5.0)]
+    assert (order_index(ordered) == 1.0).all() and (order_index(ordered[::-1]) == -1.0).all()
+    swapped = [ordered[1], ordered[0], *ordered[2:]]
+    assert np.allclose(order_index(swapped), 0.8)
+    assert np.isclose(order_index(swapped)[0], kendalltau(range(5), [l[0] for l in swapped]).statistic)
+
+
+def test_crossings_beyond_a_band_ignore_wobble_and_do_not_depend_on_the_sampling():
+    """Two lines whose difference is 1.0·sin(2πt/4) + a 0.2 wobble at a high frequency, over
+    0.1–10.1 µs: with a band of 0.5 the slow sine crosses at 2, 4, 6 and 8 µs, whatever the
+    sampling (its zero at 10 µs is no crossing: the difference does not clear the band again
+    before the record ends); with no band every wobble through zero counts too."""
+    from comparisons.tangling import crossings_beyond
+
+    counts = {}
+    for n in (2001, 20001):
+        t = np.linspace(0.0, 10.0, n) + 0.1
+        d = np.sin(2 * np.pi * t / 4.0) + 0.2 * np.sin(2 * np.pi * t * 7.3)
+        crossings = crossings_beyond(t, d, np.zeros_like(d), 0.5)
+        assert len(crossings) == 4, (n, crossings)
+        # Each is placed at the last zero before the band is cleared: within a wobble (0.2 of
+        # the slope 2π/4 per µs: 0.13 µs) of the slow zeros.
+        assert np.abs(crossings - np.array([2.0, 4.0, 6.0, 8.0])).max() < 0.13
+        counts[n] = len(crossings_beyond(t, d, np.zeros_like(d), 0.0))
+    assert counts[2001] > 4 and counts[20001] >= counts[2001]
+
+
+def test_the_ensemble_band_is_three_sigmas_of_the_members_differences():
+    from comparisons.tangling import ensemble_band
+
+    rng = np.random.default_rng(1)
+    base = [np.full(400, v) for v in (1.0, 2.0, 3.0)]
+    members = [[line + rng.normal(0.0, 0.01, 400) for line in base] for _ in range(40)]
+    band = ensemble_band(members)
+    # Each difference of two independent lines of σ 0.01 has σ 0.01·√2: 3σ = 0.0424, to the
+    # sampling error of 40 members (a few per cent).
+    assert band.shape == (2,) and np.allclose(band, 3 * 0.01 * np.sqrt(2), rtol=0.05)
+    with pytest.raises(ValueError, match="two members"):
+        ensemble_band(members[:1])
