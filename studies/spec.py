@@ -40,7 +40,7 @@ from impact.units import UnitError, to_internal
 
 SOLVERS = tuple(REGISTRY)
 STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "ensemble", "name"}
-ENSEMBLE_KEYS = {"members", "perturbation"}
+ENSEMBLE_TABLE_KEYS = {"members", "perturbation"}     # a study's [ensemble] table
 DEFAULT_METRICS = ("p8.ur", "p8.vr")
 
 
@@ -239,16 +239,18 @@ def _ensemble(path, raw) -> tuple:
     if not isinstance(raw, dict):
         raise StudyError(f"{path}: key 'ensemble' has value {raw!r}; allowed: a table such as [ensemble] members = 10")
     for key in raw:
-        if key not in ENSEMBLE_KEYS:
-            raise StudyError(f"{path}: [ensemble] has unknown key {key!r}; allowed: {', '.join(sorted(ENSEMBLE_KEYS))}")
+        if key not in ENSEMBLE_TABLE_KEYS:
+            raise StudyError(f"{path}: [ensemble] has unknown key {key!r}; allowed: "
+                             f"{', '.join(sorted(ENSEMBLE_TABLE_KEYS))}")
     members = raw.get("members")
     if isinstance(members, bool) or not isinstance(members, int) or members < 1:
         raise StudyError(f"{path}: [ensemble] key 'members' has value {members!r}; allowed: an integer >= 1")
     perturbation = raw.get("perturbation")
+    size = parameters()["ensemble.perturbation"]      # the case key it sets, and its bounds
     if perturbation is not None and (isinstance(perturbation, bool) or not isinstance(perturbation, (int, float))
-                                     or not 0 < perturbation <= 1e-3):
-        raise StudyError(f"{path}: [ensemble] key 'perturbation' has value {perturbation!r}; allowed: a number "
-                         "in (0, 1e-3] (spacings)")
+                                     or not size.check(perturbation)):
+        raise StudyError(f"{path}: [ensemble] key 'perturbation' has value {perturbation!r}; allowed: "
+                         f"{size.allowed} (spacings)")
     return members, None if perturbation is None else float(perturbation)
 
 
