@@ -30,11 +30,16 @@ FADES = 0.5
 MIN_COVER = 0.5
 
 
+def _in_window(history, window):
+    """(the history's times, which of them lie inside `window`)."""
+    t = history["t"].to_numpy()
+    return t, (t >= window[0]) & (t <= window[1])
+
+
 def crossing_rate_over(history, window=WINDOW):
     """(crossings per µs, µs covered) of neighbouring v_r lines inside `window`; (None, 0)
     when the run does not reach it."""
-    t = history["t"].to_numpy()
-    keep = (t >= window[0]) & (t <= window[1])
+    t, keep = _in_window(history, window)
     if keep.sum() < 3:
         return None, 0.0
     lines = [history[f"{p}.vr"].to_numpy()[keep] for p in LINE_PROBES if f"{p}.vr" in history]
@@ -81,8 +86,7 @@ HYSTERESIS_SIGMAS = 3.0
 def ring_lines(history, window=WINDOW):
     """(t, [ring-mean v_r of each LINE_PROBES ring, in the order of their initial radii]) inside
     `window`: the axisymmetric field at the rings' material points (in r–z the point's value)."""
-    t = history["t"].to_numpy()
-    keep = (t >= window[0]) & (t <= window[1])
+    t, keep = _in_window(history, window)
     return t[keep], [history[f"{p}.ring.vr"].to_numpy()[keep] for p in LINE_PROBES]
 
 
@@ -127,4 +131,4 @@ def ensemble_band(members_lines):
     if v.shape[0] < 2:
         raise ValueError(f"an ensemble band needs two members or more, not {v.shape[0]}")
     diff = v[:, :-1, :] - v[:, 1:, :]
-    return HYSTERESIS_SIGMAS * np.sqrt((diff.std(axis=0, ddof=1) ** 2).mean(axis=1))
+    return HYSTERESIS_SIGMAS * np.sqrt(diff.var(axis=0, ddof=1).mean(axis=1))
