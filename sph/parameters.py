@@ -43,10 +43,10 @@ PARAMETERS = {
                       nonnegative, "a number >= 0"),
     "sph.av_beta": P("dimensionless", 2.0, "Monaghan artificial viscosity β (scaled with α/av_alpha)",
                      nonnegative, "a number >= 0"),
-    "sph.av_switch": P("choice", "balsara",
-                       "artificial viscosity: Balsara's shear limiter on a constant α (the default, chosen by "
-                       "the README's dissipation study), constant α (none), Morris–Monaghan α between "
-                       "av_alpha_min and av_alpha, or Morris–Monaghan with the limiter",
+    "sph.av_switch": P("choice", "morris_monaghan_balsara",
+                       "artificial viscosity: Morris–Monaghan α between av_alpha_min and av_alpha with Balsara's "
+                       "shear limiter (the default, chosen by the README's dissipation study), the limiter on a "
+                       "constant α (balsara), constant α (none), or Morris–Monaghan alone",
                        choices=("balsara", "none", "morris_monaghan", "morris_monaghan_balsara")),
     "sph.av_alpha_min": P("dimensionless", 0.05, "floor of the Morris–Monaghan α", nonnegative, "a number >= 0"),
     "sph.av_decay": P("dimensionless", 0.2, "Morris–Monaghan decay: α relaxes over h/(av_decay·c)",

@@ -61,10 +61,21 @@ def paper_run_res1(tmp_path_factory):
     return _sph_run(tmp_path_factory, "paper_res1", **{"sph.t_end": T_COMPARE})
 
 
+# The CI's convergence levels: resolutions 1 and 2 of the lattice family, the study's SPH
+# levels that `make check` judges (design §4, "Layouts and resolution": the paper layout is its own point, not a level).
+FAMILY = {"sph.layout": "lattice", "sph.t_end": T_COMPARE, "sph.snapshots": [0.0]}
+
+
 @pytest.fixture(scope="session")
-def paper_run_res2(tmp_path_factory):
-    """Resolution 2 over the comparison window: the finest SPH the CI gates afford."""
-    return _sph_run(tmp_path_factory, "paper_res2", **{"sph.t_end": T_COMPARE, "sph.resolution": 2})
+def family_run_res1(tmp_path_factory):
+    """The lattice family's first level (1377 particles) over the comparison window."""
+    return _sph_run(tmp_path_factory, "family_res1", **FAMILY, **{"sph.resolution": 1})
+
+
+@pytest.fixture(scope="session")
+def family_run_res2(tmp_path_factory):
+    """Its second level (11866 particles): the finest SPH the CI gates afford."""
+    return _sph_run(tmp_path_factory, "family_res2", **FAMILY, **{"sph.resolution": 2})
 
 
 def _fem_run(tmp_path_factory, name, **overrides):

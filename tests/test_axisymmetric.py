@@ -166,9 +166,11 @@ def test_no_particle_crosses_the_axis_and_the_axis_column_stays_on_it(rz_paper_r
 
 def test_rz_uniaxial_strain_gives_the_water_hammer_state(tmp_path):
     """A column inside a frictionless outer wall (sph.uniaxial_strain: v_r = 0): a 1D shock.
-    At resolution 4 of the paper layout the plateau behind it is ρ0·Us·u within 2 % and its
-    speed Us within 1 % (the mean from the wall to two probes, z0/t_arrival)."""
-    case = load_case(PAPER, {**RZ, "sph.layout": "paper", "sph.resolution": 4, "sph.t_end": 1.4,
+    At resolution 16 of the paper layout (22016 rings, about 10 s) the plateau behind it is
+    ρ0·Us·u within 2 % and its speed Us within 1 % (the mean from the wall to two probes,
+    z0/t_arrival). The default's shock speed converges from below: −10.3 / −4.1 / −3.1 / −1.7 /
+    −0.4 % at layer 8 over resolutions 1 / 2 / 4 / 8 / 16, so 1 % needs the finest level."""
+    case = load_case(PAPER, {**RZ, "sph.layout": "paper", "sph.resolution": 16, "sph.t_end": 1.4,
                              "sph.uniaxial_strain": True})
     s = run(case, tmp_path / "run", quiet=True)
     assert s["status"] == "complete"

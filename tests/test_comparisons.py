@@ -47,14 +47,15 @@ def test_phases_of_synthetic_lines():
 
 
 @pytest.mark.integration
-def test_gates_pass_on_the_ci_runs(paper_run_res1, paper_run_res2, fem_paper_run, fem_coarse_run, capsys):
-    """The CI form of `make check`: the declared gates on SPH resolutions 1 and 2 and FEM
-    meshes 0.02 and 0.01 cm to 10.95 µs, through the same command a user runs. The V&V 20
+def test_gates_pass_on_the_ci_runs(family_run_res1, family_run_res2, fem_paper_run, fem_coarse_run, capsys):
+    """The CI form of `make check`: the declared gates on the SPH family's resolutions 1 and 2
+    (the levels `make check` judges, at their coarsest two) and FEM meshes 0.02 and 0.01 cm to
+    10.95 µs, through the same command a user runs. The V&V 20
     gates need the finest three levels of each method, which CI does not run: they are
     listed NOT RUN (they fail nothing here, and `make check`, which has them, evaluates them);
     every other gate is evaluated."""
-    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
-                             "--sph", str(paper_run_res2[1]), "--fem", str(fem_paper_run[1]),
+    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(family_run_res1[1]),
+                             "--sph", str(family_run_res2[1]), "--fem", str(fem_paper_run[1]),
                              "--fem", str(fem_coarse_run[1])])
     out = capsys.readouterr()
     assert code == 0, out.out + out.err
@@ -139,30 +140,36 @@ def test_records_of_different_physical_models_are_refused(paper_run_res1, fem_pa
 
 
 # The default method beside its controls, on the same levels: a control is caught by a gate it
-# FAILs where the default does not.
-CONTROLS = {"default": {"sph.geometry": "axisymmetric"},
-            "alpha4": {"sph.av_alpha": 4.0, "sph.geometry": "axisymmetric"},
-            "h15": {"sph.h_factor": 1.5, "sph.geometry": "axisymmetric"}, "summation": {"sph.density": "summation"}}
+# FAILs where the default does not. The r–z ones run on levels 2 and 4 of the r–z study's own
+# lattice family (studies/rz.toml, spacing R/5.5 over 2 and 4: 370 and 1470 rings), the
+# coarsest pair at which the gates' uncertainty is below the degradation of h = 1.5 spacings:
+# on a family of spacing R/4 and R/8 its plateau (18 % off) carries U_val = 26 %, more than the
+# error, and every gate is INCONCLUSIVE whatever the solution.
+RZ_FAMILY = {"sph.geometry": "axisymmetric", "sph.layout": "lattice", "sph.t_end": 10.95, "sph.snapshots": [0.0]}
+CONTROLS = {"default": (RZ_FAMILY, (2, 4)),
+            "alpha4": (dict(RZ_FAMILY, **{"sph.av_alpha": 4.0, "sph.av_switch": "none"}), (2, 4)),
+            "h15": (dict(RZ_FAMILY, **{"sph.h_factor": 1.5}), (2, 4)),
+            # No r–z form: 3D, spacing R/4 (444 particles); its energy check stops it at once.
+            "summation": ({"sph.density": "summation", "sph.layout": "lattice", "sph.spacing": 0.06,
+                           "sph.t_end": 10.95, "sph.snapshots": [0.0]}, (1, 2))}
 
 
 @pytest.fixture(scope="session")
 def control_runs(tmp_path_factory):
-    """The report's three negative controls and the default method on two levels of a coarse
-    lattice family (spacing R/4 and R/8) over the comparison window. Coarser than the report's levels so CI affords
-    them; the validation gates read records only and treat any family alike, so α × 4 and
-    h = 1.5 spacings run in r–z (48 and 200 rings, design §4.8), and summation density, which
-    has no r–z form, in 3D (444 particles; its energy check stops it at the first level).
+    """The report's three negative controls and the default method on two levels of one
+    lattice family over the comparison window (CONTROLS). The validation gates read records
+    only and treat any family alike, so the constant α = 4 and h = 1.5 spacings run in r–z
+    (design §4.8), which CI affords at levels the gates can resolve.
     Returns ({control: finished runs}, {control: levels that failed outright})."""
     from comparisons.runs import load_run
     from impact.reading import read_summary
     from sph.run import run
 
     runs, failed = {}, {}
-    family = {"sph.layout": "lattice", "sph.spacing": 0.06, "sph.t_end": 10.95, "sph.snapshots": [0.0]}
-    for name, change in CONTROLS.items():
+    for name, (change, levels) in CONTROLS.items():
         runs[name], failed[name] = [], []
-        for k in (1, 2):
-            case = load_case(PAPER, dict(change, **family, **{"sph.resolution": k}))
+        for k in levels:
+            case = load_case(PAPER, dict(change, **{"sph.resolution": k}))
             rec = made_once(tmp_path_factory, f"control_{name}_{k}", lambda d: run(case, d / "run", quiet=True)) / "run"
             summary = read_summary(rec)
             if summary["status"] == "failed":      # stopped by its own energy check: caught already
@@ -174,12 +181,12 @@ def control_runs(tmp_path_factory):
 
 @pytest.mark.integration
 def test_no_negative_control_passes_every_validation_gate(control_runs, fem_paper_run, fem_coarse_run, paper_case):
-    """α × 4, h = 1.5 spacings and summation density, each on two levels, judged by the V&V 20
-    gates against the two FEM meshes (two levels each, so Fs = 3 on the change between them).
-    At levels this coarse the default method itself is far from the FEM (p8 u_r about −21 %,
-    INCONCLUSIVE), so "not PASS" would prove nothing: each control must FAIL a gate that the
-    default, on the same levels, does not FAIL. A control a level of which fails outright
-    (summation's energy check) is caught by that run's own checks."""
+    """A constant α = 4, h = 1.5 spacings and summation density, each on two levels, judged by
+    the V&V 20 gates against the two FEM meshes (two levels each, so Fs = 3 on the change
+    between them). At these levels every gate of the default method is INCONCLUSIVE, so "not PASS" would
+    prove nothing: each control must FAIL a gate that the default, on the same levels, does
+    not FAIL. A control a level of which fails outright (summation's energy check) is caught by
+    that run's own checks."""
     from comparisons.checks import negative_controls
     from comparisons.runs import fem_levels, load_run
 

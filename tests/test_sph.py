@@ -76,16 +76,16 @@ def test_plateau_resolution_1_within_15_percent(paper_run_res1):
     assert abs(_plateau_error(case, out)) < 0.15
 
 
-def test_plateau_converges_with_resolution(paper_run_res1, paper_run_res2):
-    e1 = _plateau_error(*paper_run_res1[:2])
-    e2 = _plateau_error(*paper_run_res2[:2])
+def test_plateau_converges_with_resolution(family_run_res1, family_run_res2):
+    e1 = _plateau_error(*family_run_res1[:2])
+    e2 = _plateau_error(*family_run_res2[:2])
     # Halving the spacing halves the smoothing of the wall start-up: the error must fall.
     assert abs(e2) < abs(e1)
     assert abs(e2) < 0.15
 
 
 @pytest.mark.parametrize("probe", ["p2_L8", "p2_L12"])
-def test_shock_arrival_lag_within_kernel_support_and_converging(paper_run_res1, paper_run_res2, fem_paper_run,
+def test_shock_arrival_lag_within_kernel_support_and_converging(family_run_res1, family_run_res2, fem_paper_run,
                                                                  probe):
     """design §7: the SPH front's timing as the lag of best correlation with the FEM pressure
     over [0, 2z/Us] (amplitude-free): a kernel-smoothed front lies within the support 2h0 of
@@ -95,7 +95,7 @@ def test_shock_arrival_lag_within_kernel_support_and_converging(paper_run_res1, 
     _, fem_out = fem_paper_run
     hf, sf = read_history(fem_out), read_summary(fem_out)
     lags = []
-    for case, out, _ in (paper_run_res1, paper_run_res2):
+    for case, out, _ in (family_run_res1, family_run_res2):
         h, s = read_history(out), read_summary(out)
         tau, corr = arrival_lag(hf["t"], hf[f"{probe}.p"], h["t"], h[f"{probe}.p"], sf["probes"][probe]["z0"],
                                 case.shock_speed())
