@@ -21,6 +21,7 @@ from .interrupt import TimeLoop
 from .progress import advance, progress_bar
 from .records import FinalCheckpoint, RunRecordWriter
 from .schedule import OutputTimes
+from .threads import ThreadGrant
 
 
 class SolverRun(Protocol):
@@ -56,13 +57,18 @@ class SolverRun(Protocol):
     def probes_summary(self) -> dict:
         """Per probe: its initial r0, z0 and how it is measured."""
 
+    # Optional: `usable_threads(granted) -> int`, the threads it takes of a study's grant
+    # (impact/threads.py); without it, all of them.
+
 
 def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, quiet: bool = False,
           resume: bool = False, checkpoint_every: int = 0, overwrite: bool = False) -> dict:
     """Run `make()` on `case` into the record `out_dir`; return its summary."""
     wall_start = time.perf_counter()
     check_memory(case, method)
+    grant = ThreadGrant()
     run = make()
+    grant.usable = getattr(run, "usable_threads", grant.usable)
     t_end = case[f"{method}.t_end"]
     writer = RunRecordWriter(out_dir, method, case.name, case.hash(method), resume=resume, t_end=t_end,
                              overwrite=overwrite, check_checkpoint=run.check_checkpoint)
@@ -83,13 +89,14 @@ def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, qu
                                                      lambda: run.checkpoint(times))):
             final.at_step_top(run.t, run.dt_prev, lambda: dict(run.checkpoint(times), **writer.resume_marks())
                               if run.whole() else None)
+            grant.apply()
             if run.step(times, writer, loop, final.keep):
                 break
             advance(loop.bar, run.t, run.step_count, run.dt_prev)
-    return _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume)
+    return _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant)
 
 
-def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume) -> dict:
+def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant) -> dict:
     """Publish the record with its summary (the figure of merit included) and return it. A
     complete record keeps the final checkpoint, so it can be extended."""
     wall_s = time.perf_counter() - wall_start
@@ -111,6 +118,8 @@ def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step
         "resolved_case": case.to_dict(),
         "t_end": t_end,
     })
+    if grant.path:
+        extra["thread_grants"] = grant.taken      # a study's grants, in order (impact/threads.py)
     try:
         writer.finish(status, message, run.t, run.step_count, wall_s, checkpoint_state=checkpoint, **extra)
     finally:

@@ -32,6 +32,12 @@ def available_memory() -> int:
     return avail
 
 
+def estimated_cpu_s(case, solver: str) -> float:
+    """CPU seconds a run of `case` will take on one core, estimated before it starts (the
+    solver's parameters.py says from what): a study starts the longest first."""
+    return float(SOLVERS[solver].parameters.estimated_cpu_s(case))
+
+
 def estimated_size(case, solver: str) -> int:
     """Particles or elements the case will make for `solver`, from its own estimate."""
     return SOLVERS[solver].parameters.estimated_size(case)

@@ -3,7 +3,8 @@ keys. Everything that dispatches on a solver (the case table, the studies, the c
 reads this one table instead of spelling the solver names.
 
 A solver package `P` has `P/parameters.py` with `PARAMETERS` (its section's keys, design §1),
-`estimated_size(case)` and `MEMORY` (impact/host.py: check_memory), and `P/__main__.py` with
+`estimated_size(case)` and `MEMORY` (impact/host.py: check_memory), `estimated_cpu_s(case)`
+(a study's order), and `P/__main__.py` with
 its `COMMAND` (impact/cli.py: RunCommand). Every section declares the keys the shared layer
 reads by the section's name: `t_end`, `snapshots` (impact/case.py, impact/schedule.py) and
 `min_dt_ratio`, `max_steps` (impact/interrupt.py: check_time_step).

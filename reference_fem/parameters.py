@@ -72,3 +72,20 @@ def estimated_size(case) -> int:
     """Elements the case will make, estimated before allocating."""
     size = case["fem.element_size"] / case["fem.refine"]
     return math.ceil(case.radius / size) * math.ceil(case.height / size)
+
+
+# Planning figures for the order of a study's runs (studies/execute.py: the longest first),
+# from the records on a 2-core x86_64 host, one core: element-steps per CPU second, and steps
+# per µs as a multiple of C/element size (Lagrangian 8, from 436 steps/µs at 0.01 cm to 10.95 µs;
+# ALE 40, its rezoned mesh keeping the smallest elements: 27–49 on 0.02–0.005 cm to 90 µs).
+ELEMENT_STEPS_PER_S = {"lagrangian": 2.8e6, "ale": 1.15e6}
+STEPS_PER_TRANSIT = {"lagrangian": 8.0, "ale": 40.0}
+START_S = 2.0
+
+
+def estimated_cpu_s(case) -> float:
+    """CPU seconds the run will take on one core, estimated before it starts."""
+    mode = case["fem.mode"]
+    size = case["fem.element_size"] / case["fem.refine"]
+    steps = STEPS_PER_TRANSIT[mode] * case["fem.t_end"] * case["material.eos.C"] / size
+    return START_S + estimated_size(case) * steps / ELEMENT_STEPS_PER_S[mode]

@@ -24,6 +24,7 @@ from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
 from impact.interrupt import BlowUp, check_energy_drift, check_time_step
 from impact.schedule import TIME_EPS, OutputTimes
+from impact.threads import granted_threads
 
 from .contact import apply_constraints
 from .forces import bulk_viscosity, hourglass_coefficient, nodal_forces
@@ -44,11 +45,12 @@ from .state import State, check_checkpoint, initial_state, resumed_state
 FEM_SERIAL_BELOW = 15000
 
 
-def threads_for(n_elements: int) -> int:
+def threads_for(n_elements: int, granted: int | None = None) -> int:
     """The run's Numba threads: one below FEM_SERIAL_BELOW elements, where a parallel region's
-    start and join cost more than its work, else all the process may use (NUMBA_NUM_THREADS).
-    Fixed for the whole run and recorded (`threads`); the results do not depend on it."""
-    return 1 if n_elements < FEM_SERIAL_BELOW else numba.config.NUMBA_NUM_THREADS
+    start and join cost more than its work, else all the process may use (NUMBA_NUM_THREADS,
+    or a study's grant: impact/threads.py). Recorded (`threads`, at the end); the results do
+    not depend on it (every parallel loop writes per element or per node)."""
+    return 1 if n_elements < FEM_SERIAL_BELOW else (granted_threads() if granted is None else granted)
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -78,6 +80,10 @@ class FEMRun:
         numba.set_num_threads(threads_for(self.mesh.n_elements))
         self.cfg = Settings.of(case)
         self.s: State | None = None
+
+    def usable_threads(self, granted: int) -> int:
+        """Of a study's grant, what this mesh can use (threads_for)."""
+        return threads_for(self.mesh.n_elements, granted)
 
     t = property(lambda self: self.s.t)
     step_count = property(lambda self: self.s.step)

@@ -85,3 +85,37 @@ def estimated_size(case) -> int:
         return PAPER_PARTICLES * k ** 3
     spacing = base_spacing(case) / k
     return int(math.pi * R * R * H / spacing ** 3) + 1
+
+
+# Planning figures for the order of a study's runs (studies/execute.py: the longest first):
+# particle-steps per CPU second on one core, at h = 1.3 spacings, as the paper and r–z
+# studies' records measure them on a 2-core x86_64 host (3D lattice 3.4e5–4.7e5, r–z
+# 7e5–8e5), and the seconds a run takes to start. Only the order depends on them.
+PARTICLE_STEPS_PER_S = {"3d": 4e5, "axisymmetric": 8e5}
+START_S = 2.0
+PAPER_SPACING = 0.045    # cm: the paper layout's ring spacing at resolution 1 (design §4)
+
+
+def signal_alpha(case) -> float:
+    """The α that sets the CFL step (sph/integrate.py: cfl_time_step) over most of a run:
+    the constant α of `none` and `balsara` (f = 1 in compression), the floor of the
+    Morris–Monaghan forms, δ-SPH's own α, none for the Riemann solver."""
+    form = case["sph.dissipation"]
+    if form == "riemann":
+        return 0.0
+    if form == "delta_sph":
+        return case["sph.delta_alpha"]
+    return case["sph.av_alpha"] if case["sph.av_switch"] in ("none", "balsara") else case["sph.av_alpha_min"]
+
+
+def estimated_cpu_s(case) -> float:
+    """CPU seconds the run will take on one core, estimated before it starts: particles ×
+    steps × partners, the steps from the CFL step at the initial spacing s,
+    Δt = courant·h/(C(1 + 1.2α)) with h = h_factor·s."""
+    k = case["sph.resolution"]
+    spacing = (PAPER_SPACING if case["sph.layout"] == "paper" else base_spacing(case)) / k
+    h_factor = case["sph.h_factor"]
+    dt = case["sph.courant"] * h_factor * spacing / (case["material.eos.C"] * (1.0 + 1.2 * signal_alpha(case)))
+    dims = 2 if case["sph.geometry"] == "axisymmetric" else 3
+    work = estimated_size(case) * (case["sph.t_end"] / dt) * (h_factor / 1.3) ** dims
+    return START_S + work / PARTICLE_STEPS_PER_S[case["sph.geometry"]]

@@ -28,11 +28,12 @@ NO_GRADIENT = np.zeros((0, 3))
 
 
 def default_chunks() -> int:
-    """One block of pairs per Numba thread, and at least two: the sums' order, so a record's
-    bytes, then do not depend on whether a run has one thread or two (a study's runs on a
-    two-core host, `make test`'s processes), and a one-thread run still takes the block sums
-    path that the parallel runs take."""
-    return max(2, numba.get_num_threads())
+    """One block of pairs per thread the process was started with (NUMBA_NUM_THREADS), and at
+    least two: the sums' order, so a record's bytes, then do not depend on how many of those
+    threads it uses, or on whether it has one or two (a study's runs on a two-core host, `make
+    test`'s processes, a study's grant of idle cores: impact/threads.py), and a one-thread run
+    still takes the block sums path that the parallel runs take."""
+    return max(2, numba.config.NUMBA_NUM_THREADS)
 
 
 @njit(cache=True, inline="always")

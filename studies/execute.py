@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from impact.contract import ENDED_STATUSES, RecordError
+from impact.host import estimated_cpu_s
 from impact.interrupt import StopRequest
 from impact.out_dir import inspect_out, RecordLock, recover_temporaries, replace_directory, temporary_name
 from impact.reading import read_summary
@@ -195,12 +196,31 @@ def _worker_deaths(keys, dask_scheduler=None):
     return {k: int(dask_scheduler.tasks[k].suspicious) for k in keys if k in dask_scheduler.tasks}
 
 
-def _cost_rank(case, solver) -> int:
-    """A priority that starts the most expensive runs first (a shorter makespan): work grows
-    about as resolution⁴ (SPH: particles × steps) and as (1/element size)³ (FEM)."""
-    if solver == "sph":
-        return int(case["sph.resolution"] ** 4)
-    return int((0.01 * case["fem.refine"] / case["fem.element_size"]) ** 3 * 16)
+def expected_cpu_s(case, solver, measured: dict | None) -> float:
+    """What a run will cost, to start the longest first (design §8, "Scheduling"): the CPU
+    seconds its last run under this study measured (tasks.json, the same run id: the same
+    case), scaled to this end time, else the solver's estimate (impact/host.py)."""
+    if measured and measured.get("cpu_s") and measured.get("t_reached"):
+        return float(measured["cpu_s"]) * case[f"{solver}.t_end"] / float(measured["t_reached"])
+    return estimated_cpu_s(case, solver)
+
+
+def _measured(out, spec, tasks) -> dict | None:
+    """The last run of this run id under the study: its task's CPU seconds and the time its
+    record reached, or None."""
+    task = tasks.get(f"{spec.solver}/{spec.run_id}") or {}
+    if not task.get("cpu_s"):
+        return None
+    try:
+        t_reached = task.get("t_reached") or read_summary(record_dir(out, spec))["t_reached"]
+    except (RecordError, OSError, ValueError, KeyError):
+        return None
+    return {"cpu_s": task["cpu_s"], "t_reached": t_reached}
+
+
+def _priority(seconds: float) -> int:
+    """Dask's priority (higher first) from expected CPU seconds, to the millisecond."""
+    return int(round(1000.0 * seconds))
 
 
 def _write_record(blob: bytes, rec: Path, source: str):
@@ -295,7 +315,7 @@ def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
         blob = pack(rec) if action == "resume" else None
         fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
                             stop_event=stop_name, key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False,
-                            retries=1, priority=_cost_rank(case, spec.solver))
+                            retries=1, priority=_priority(expected_cpu_s(case, spec.solver, _measured(out, spec, tasks))))
         futures[fut] = spec
     bar = None
     if not quiet:
@@ -334,7 +354,8 @@ def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
                         _write_record(blob, record_dir(out, spec), res["source"])
                         # The record says how the run ended: a run stopped by the study may
                         # still be killed by the SIGTERM sent after it published its record.
-                        res["status"] = read_summary(record_dir(out, spec))["status"]
+                        done_summary = read_summary(record_dir(out, spec))
+                        res["status"], res["t_reached"] = done_summary["status"], done_summary["t_reached"]
                     tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
             if bar is not None:
                 bar.update(1)

@@ -508,3 +508,65 @@ def test_the_local_cluster_listens_on_loopback_only():
     finally:
         client.close()
         cluster.close()
+
+
+# Scheduling (design §8, "Scheduling"): the longest runs first, and idle cores granted to a
+# run when nothing waits.
+@pytest.mark.parametrize("share, cores, waiting, executing, granted", [
+    (1, 2, 3, 2, 1),     # runs wait for a core: each keeps its share
+    (1, 2, 0, 2, 1),     # both cores busy, nothing waits: nothing idle to give
+    (1, 2, 0, 1, 2),     # the last run on a 2-core host: both cores
+    (1, 16, 0, 3, 5),    # three runs left on 16 cores: 16 // 3 each
+    (4, 16, 0, 8, 4),    # a grant never takes a run below its share
+])
+def test_a_run_is_granted_the_idle_cores_only_when_nothing_waits(share, cores, waiting, executing, granted):
+    from studies.worker import threads_to_grant
+
+    assert threads_to_grant(share, cores, waiting, executing) == granted
+
+
+def _sph_subprocess(out, env_extra, t_end):
+    cmd = [sys.executable, "-m", "sph", "run", str(PAPER), "--out", str(out), "--quiet",
+           "--set", f"sph.t_end={t_end}", "--set", "sph.snapshots=[0.0]"]
+    env = dict(os.environ, OMP_NUM_THREADS="1", **env_extra)
+    env.pop("JETBENCH_THREAD_GRANT", None)
+    env.update(env_extra)
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+@pytest.mark.integration
+def test_a_grant_taken_up_mid_run_leaves_the_record_unchanged(tmp_path):
+    """The SPH's sums are split into blocks fixed by the threads the process was started with
+    (at least two), so a run started on one of two threads and given the second mid-run
+    writes the bytes of a run on one thread throughout (design §8: a study's records do not
+    depend on its scheduling)."""
+    from impact.threads import LISTENING_SUFFIX
+
+    grant = tmp_path / "threads"
+    grant.write_text("1\n")
+    granted = _sph_subprocess(tmp_path / "granted", {"NUMBA_NUM_THREADS": "2", "JETBENCH_THREAD_GRANT": str(grant)}, 5.0)
+    listening = Path(str(grant) + LISTENING_SUFFIX)
+    deadline = time.monotonic() + 120
+    while not listening.exists() and granted.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert listening.exists(), granted.stderr.read().decode()
+    grant.write_text("2\n")
+    granted.send_signal(signal.SIGUSR1)
+    assert granted.wait(timeout=300) == 0, granted.stderr.read().decode()
+    plain = _sph_subprocess(tmp_path / "plain", {"NUMBA_NUM_THREADS": "1"}, 5.0)
+    assert plain.wait(timeout=300) == 0, plain.stderr.read().decode()
+    s = read_summary(tmp_path / "granted")
+    assert s["status"] == "complete" and s["thread_grants"] == [1, 2]
+    assert "thread_grants" not in read_summary(tmp_path / "plain")
+    assert (tmp_path / "granted" / "history.csv").read_bytes() == (tmp_path / "plain" / "history.csv").read_bytes()
+
+
+def test_a_run_measured_before_is_ordered_by_its_measurement_scaled_to_the_end_time():
+    """A study orders its runs by the CPU seconds their last run measured (tasks.json), scaled
+    by the end time, before any estimate; without one, by the solver's estimate."""
+    from impact.host import estimated_cpu_s
+    from studies.execute import expected_cpu_s
+
+    case = load_case(PAPER, {"sph.t_end": 20.0})
+    assert expected_cpu_s(case, "sph", {"cpu_s": 30.0, "t_reached": 10.0}) == pytest.approx(60.0)
+    assert expected_cpu_s(case, "sph", None) == estimated_cpu_s(case, "sph")
