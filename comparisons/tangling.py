@@ -132,3 +132,149 @@ def ensemble_band(members_lines):
         raise ValueError(f"an ensemble band needs two members or more, not {v.shape[0]}")
     diff = v[:, :-1, :] - v[:, 1:, :]
     return HYSTERESIS_SIGMAS * np.sqrt(diff.var(axis=0, ddof=1).mean(axis=1))
+
+
+# The open question decided on ensembles: the rule, declared before the tangling study's runs
+# (design §6, "The open question"). The observable of a run family at one level is the rate of
+# crossings of neighbouring ring-mean v_r lines that clear the ensemble's band, per µs of the
+# window, with the 95 % confidence interval of its ensemble mean; "ordered" is a rate of 0.
+# - **physical**: the default SPH family shows it at its finest level (mean > DECISIVE ×
+#   its interval U), it has converged there (three levels or more, the last change below U,
+#   the changes shrinking), it moves by less than U with every dissipation option and kernel,
+#   and no mesh that covers the window contradicts it (a mesh within DECISIVE × U of 0);
+# - **numerical**: it falls with resolution (the finest level below the coarsest by more
+#   than DECISIVE × their combined interval), or an option moves it by more than DECISIVE × U;
+# - **artefact of the printed scheme**: only `sph.formulation = "paper_as_printed"` shows it:
+#   the printed scheme's rate > DECISIVE × its U, and every corrected family at every level
+#   within DECISIVE × U of ordered;
+# - **ordered**: no family shows it (every level within DECISIVE × U of 0, the printed scheme
+#   included): the flow the corrected and the printed schemes compute is ordered, to the
+#   power of the test (a rate of DECISIVE × U could not have been missed);
+# - **undecided** otherwise, or when a level has fewer than MIN_MEMBERS members or covers less
+#   than MIN_COVER of the window; never counted as a decision.
+# U at a level is the root-sum-square of the ensemble mean's 95 % interval and, at the finest
+# level, the last change with resolution (the level's own discretisation uncertainty).
+DECISIVE = 3.0
+MIN_MEMBERS = 2
+SAMPLES = 501      # the common times on which the members' lines are compared
+
+
+def common_lines(histories, window=WINDOW):
+    """(t, [member: [ring-mean v_r of each ring]]) on SAMPLES common times over the part of
+    `window` every member covers (each member's history interpolated linearly)."""
+    ends = [float(h["t"].iloc[-1]) for h in histories]
+    t_end = min(min(ends), window[1])
+    if t_end <= window[0]:
+        return np.zeros(0), []
+    t = np.linspace(window[0], t_end, SAMPLES)
+    members = [[np.interp(t, h["t"].to_numpy(), h[f"{p}.ring.vr"].to_numpy()) for p in LINE_PROBES]
+               for h in histories]
+    return t, members
+
+
+class Estimate:
+    """An ensemble's estimate of one observable at one level: its mean, the 95 % interval of
+    the mean (Student's t over the members), the members and the µs of the window covered."""
+
+    def __init__(self, values, covered, window=WINDOW):
+        from scipy.stats import t as student
+
+        self.values = np.asarray(values, dtype=float)
+        self.n = len(self.values)
+        self.mean = float(self.values.mean()) if self.n else float("nan")
+        self.ci = (float(student.ppf(0.975, self.n - 1) * self.values.std(ddof=1) / np.sqrt(self.n))
+                   if self.n >= 2 else float("inf"))
+        self.covered = covered
+        self.usable = self.n >= MIN_MEMBERS and covered >= MIN_COVER * (window[1] - window[0])
+
+    def __repr__(self):
+        return f"{self.mean:.3g} ± {self.ci:.2g} ({self.n} members, {self.covered:.3g} µs)"
+
+
+def ensemble_observables(histories, window=WINDOW):
+    """(crossing-rate Estimate, disorder Estimate) of one level's members: crossings per µs of
+    neighbouring ring lines beyond the ensemble's HYSTERESIS_SIGMAS band, and the mean
+    disorder (1 − τ)/2 over the window (0 ordered, 1 reversed)."""
+    t, members = common_lines(histories, window)
+    covered = float(t[-1] - t[0]) if len(t) else 0.0
+    if len(members) < 2 or covered <= 0.0:
+        return Estimate([], covered, window), Estimate([], covered, window)
+    band = ensemble_band(members)
+    rates, disorder = [], []
+    for lines in members:
+        n = sum(len(crossings_beyond(t, lines[i], lines[i + 1], band[i])) for i in range(len(lines) - 1))
+        rates.append(n / covered)
+        disorder.append(float(np.mean((1.0 - order_index(lines)) / 2.0)))
+    return Estimate(rates, covered, window), Estimate(disorder, covered, window)
+
+
+def _shows(e: Estimate, u: float) -> bool:
+    return e.mean > DECISIVE * u
+
+
+def decide_open_question(levels, options=(), printed=None, meshes=()):
+    """The rule above. levels: [(resolution, Estimate)] of the default SPH family, coarsest
+    first; options: [(name, Estimate)] of other dissipation options and kernels at the level
+    of `levels` whose resolution they name as `name@resolution`; printed: (resolution,
+    Estimate) of the printed scheme or None; meshes: [(label, Estimate)] of the mesh
+    reference over the window before its horizon. Returns (verdict, interval, power, reasons):
+    the finest level's estimate as (mean, U), and the smallest rate the test could not miss."""
+    reasons = []
+    usable = [(k, e) for k, e in levels if e.usable]
+    if len(usable) < 2 or len(usable) < len(levels):
+        short = [f"resolution {k}: {e!r}" for k, e in levels if not e.usable]
+        return "undecided", None, None, [f"the default family needs two usable levels or more "
+                                          f"(≥ {MIN_MEMBERS} members, ≥ {MIN_COVER:.0%} of the window); "
+                                          f"not usable: {', '.join(short) or 'fewer than two levels'}"]
+    (k_c, coarse), (_, prev), (k_f, fine) = usable[0], usable[-2], usable[-1]
+    change = fine.mean - prev.mean
+    u = float(np.hypot(fine.ci, change))
+    power = DECISIVE * u
+    interval = (fine.mean, u)
+    reasons.append(f"finest level (resolution {k_f}): {fine!r}; U = √(interval² + last change²) = {u:.3g}")
+    opts = [(name, e) for name, e in options if e.usable]
+    at = {k: e for k, e in usable}
+    moved = []
+    for name, e in opts:
+        ref = at.get(int(name.rsplit("@", 1)[1])) if "@" in name else fine
+        if ref is None:
+            continue
+        moved.append((name, abs(e.mean - ref.mean), float(np.hypot(e.ci, ref.ci))))
+    falls = coarse.mean - fine.mean > DECISIVE * float(np.hypot(coarse.ci, fine.ci))
+    sensitive = [m for m in moved if m[1] > DECISIVE * max(m[2], u)]
+    if falls or sensitive:
+        if falls:
+            reasons.append(f"it falls with resolution: {coarse.mean:.3g} at {k_c} → {fine.mean:.3g} at {k_f}")
+        for name, d, _ in sensitive:
+            reasons.append(f"{name} moves it by {d:.3g} (> {DECISIVE:g} × U)")
+        return "numerical", interval, power, reasons
+    shown_anywhere = any(_shows(e, max(e.ci, u if k == k_f else e.ci)) for k, e in usable) or \
+        any(_shows(e, e.ci) for _, e in opts)
+    printed_shows = printed is not None and printed[1].usable and _shows(printed[1], printed[1].ci)
+    if _shows(fine, u):
+        diffs = [abs(b.mean - a.mean) for (_, a), (_, b) in zip(usable, usable[1:])]
+        converged = len(usable) >= 3 and abs(change) < u and diffs[-1] <= diffs[-2]
+        insensitive = all(d < max(ci, u) for _, d, ci in moved)
+        contradicted = [label for label, e in meshes if e.usable and not _shows(e, max(e.ci, u))]
+        if converged and insensitive and not contradicted:
+            reasons.append("converged in resolution, insensitive to every option, no mesh contradicts it")
+            return "physical", interval, power, reasons
+        if not converged:
+            reasons.append(f"shown at the finest level but not converged (changes {', '.join(f'{d:.3g}' for d in diffs)})")
+        if not insensitive:
+            reasons.append("an option moves it by more than U")
+        if contradicted:
+            reasons.append(f"the mesh ({', '.join(contradicted)}) is within {DECISIVE:g} × U of ordered")
+        return "undecided", interval, power, reasons
+    if printed_shows and not shown_anywhere:
+        reasons.append(f"only the printed scheme shows it: {printed[1]!r} at resolution {printed[0]}")
+        return "artefact of the printed scheme", interval, power, reasons
+    if not shown_anywhere and (printed is None or (printed[1].usable and not printed_shows)):
+        reasons.append(f"no family shows a rate above {DECISIVE:g} × its U"
+                       + ("" if printed is None else ", the printed scheme included"))
+        if printed is None:
+            reasons.append("the printed scheme was not run, so the paper's tangling is not explained")
+            return "undecided", interval, power, reasons
+        return "ordered", interval, power, reasons
+    reasons.append("shown by some family or level but not by the default's finest")
+    return "undecided", interval, power, reasons

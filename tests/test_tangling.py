@@ -95,3 +95,77 @@ def test_the_ensemble_band_is_three_sigmas_of_the_members_differences():
     assert band.shape == (2,) and np.allclose(band, 3 * 0.01 * np.sqrt(2), rtol=0.05)
     with pytest.raises(ValueError, match="two members"):
         ensemble_band(members[:1])
+
+
+# The ensemble observables and the declared rule (comparisons/tangling.py: ensemble_observables,
+# decide_open_question), on synthetic members whose crossings are known by construction.
+def _members(n, swing, noise, seed=0, t_end=60.0, swap=True):
+    """n members of five ordered ring lines 1 m/s apart (0.0001 cm/µs), the first two swapping
+    about their mean with amplitude `swing` (below 1.5 gaps: they meet no third line) and period
+    5 µs (two crossings per period: 0.4/µs), each member's lines shifted by a constant of size
+    `noise` (its round-off seed)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, t_end, 6001)
+    out = []
+    for _ in range(n):
+        data = {"t": t}
+        for k, p in enumerate(LINE_PROBES):
+            data[f"{p}.ring.vr"] = 0.0001 * (k + 1) + 0.0 * t
+        if swap:
+            mid = 0.5 * (data["p2.ring.vr"] + data["p8.ring.vr"])
+            wave = swing * np.sin(2 * np.pi * t / 5.0 + 0.3)
+            data["p2.ring.vr"], data["p8.ring.vr"] = mid + wave, mid - wave
+        for p in LINE_PROBES:
+            data[f"{p}.ring.vr"] = data[f"{p}.ring.vr"] + noise * rng.standard_normal()
+        out.append(pd.DataFrame(data))
+    return out
+
+
+def test_ensemble_crossings_clear_the_band_and_a_wobble_inside_it_does_not():
+    from comparisons.tangling import ensemble_observables
+
+    # Swapping lines (amplitude one gap): 2 crossings per 5 µs over the 50 µs window = 0.4/µs,
+    # within one crossing at either end of the window.
+    rate, disorder = ensemble_observables(_members(6, 0.0001, 1e-6))
+    assert rate.n == 6 and abs(rate.mean - 0.4) <= 2 / 50 and rate.usable
+    assert 0.0 < disorder.mean < 0.5        # ordered except while the first two are swapped
+    # The same wobble well inside the ensemble's band (3 sigma of members 2e-4 apart): no crossing.
+    rate, _ = ensemble_observables(_members(6, 0.00003, 2e-4))
+    assert rate.mean == 0.0
+    # Ordered lines: no crossing, no disorder.
+    rate, disorder = ensemble_observables(_members(4, 0.0, 1e-6, swap=False))
+    assert rate.mean == 0.0 and disorder.mean == 0.0
+    # One member has no ensemble band: not usable, never a decision.
+    rate, _ = ensemble_observables(_members(1, 0.0001, 1e-6))
+    assert not rate.usable
+
+
+def _e(mean, spread, n=10, covered=50.0):
+    from comparisons.tangling import Estimate
+
+    return Estimate(mean + spread * np.linspace(-1, 1, n), covered)
+
+
+def test_the_open_question_rule_decides_each_case_and_says_when_it_cannot():
+    from comparisons.tangling import decide_open_question as decide
+
+    converged = [(1, _e(0.9, 0.01)), (2, _e(1.0, 0.01)), (4, _e(1.02, 0.01))]
+    options = [("riemann@4", _e(1.02, 0.01)), ("cubic_spline@4", _e(1.01, 0.01))]
+    shows = [("ALE 0.01 cm", _e(1.0, 0.05))]
+    word, (mean, u), power, _ = decide(converged, options, None, shows)
+    assert word == "physical" and mean == pytest.approx(1.02) and power == pytest.approx(3 * u)
+    # Negative controls of "physical": each single change must take the verdict away.
+    assert decide(converged, options + [("delta_sph@4", _e(0.5, 0.01))], None, shows)[0] == "numerical"
+    assert decide(converged, options, None, [("ALE 0.01 cm", _e(0.0, 0.01))])[0] == "undecided"
+    assert decide(converged[:2], options, None, shows)[0] == "undecided"        # two levels: not converged
+    # Falls with resolution: numerical.
+    falling = [(1, _e(2.0, 0.05)), (2, _e(1.0, 0.05)), (4, _e(0.3, 0.05))]
+    assert decide(falling)[0] == "numerical"
+    # Only the printed scheme tangles: an artefact of it; nothing tangles at all: ordered.
+    flat = [(1, _e(0.0, 0.01)), (2, _e(0.0, 0.01)), (4, _e(0.0, 0.01))]
+    assert decide(flat, options[:0], (1, _e(0.8, 0.02)))[0] == "artefact of the printed scheme"
+    assert decide(flat, [("riemann@4", _e(0.0, 0.01))], (1, _e(0.0, 0.01)))[0] == "ordered"
+    assert decide(flat)[0] == "undecided"          # the printed scheme not run: its cause not asked
+    # Too few members at a level: undecided, whatever the numbers.
+    thin = [(1, _e(0.9, 0.01)), (2, _e(1.0, 0.01, n=1)), (4, _e(1.02, 0.01))]
+    assert decide(thin, options, None, shows)[0] == "undecided"
