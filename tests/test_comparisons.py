@@ -1,5 +1,6 @@
 """The comparison layer: metrics, phases, and the CI gates through the `check` command."""
 import numpy as np
+import pandas as pd
 import pytest
 
 from comparisons.__main__ import main as comparisons_main
@@ -294,3 +295,31 @@ def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the
     assert below == 1 and z_min == -1e-3
     assert nn.min() == pytest.approx(0.1, rel=1e-6)           # float32 points, if the VTU keeps them
     assert np.count_nonzero(nn < CLUMP) >= 2
+
+
+def test_the_late_shape_audit_finds_the_wall_impulse_in_the_axial_momentum(paper_run_res1, tmp_path):
+    """comparisons/late_shape.py: the wall is the only external force, so P_z(t) − P_z(0) is
+    ∫ wall.force dt, and the centre of mass follows ∫ P_z/m dt. The SPH's pair forces cancel
+    to round-off and the leapfrog applies the wall force once per step; the history's
+    trapezoid on its rows differs from the kicks' sum by about one row interval's share of the
+    impulse, (max Δt_row / T)·|I|, which bounds the residual. Negative control: a copy whose
+    recorded wall force is 1 % too large leaves a residual of 1 % of the impulse, above it."""
+    from comparisons.late_shape import audit
+
+    a = audit(paper_run_res1[1], "sph")
+    h = pd.read_csv(paper_run_res1[1] / "history.csv")
+    share = float(np.diff(h["t"]).max() / (h["t"].iloc[-1] - h["t"].iloc[0]))
+    last = a["rows"][-1]
+    impulse = abs(last["P_z_from_impulse"] - a["rows"][0]["P_z"]) / abs(a["rows"][0]["P_z"])
+    assert impulse > 0.1          # the wall has taken a tenth of the momentum by 10.95 µs: not vacuous
+    bound = share * impulse
+    assert all(abs(r["momentum_residual"]) <= bound for r in a["rows"]), (bound, [r["momentum_residual"] for r in a["rows"]])
+    # z_cm's residual is P_z's carried through ∫ dt/m: at most bound·u0·t.
+    assert abs(last["z_cm"] - last["z_cm_from_impulse"]) <= bound * paper_run_res1[0].velocity * last["t"]
+    assert 0.01 * impulse > 2 * bound           # the control below is outside the bound
+    copy = _copy_record(paper_run_res1[1], tmp_path / "force", lambda s: None)
+    hc = pd.read_csv(copy / "history.csv")
+    hc["wall.force"] *= 1.01
+    hc.to_csv(copy / "history.csv", index=False)
+    worse = audit(copy, "sph")["rows"][-1]["momentum_residual"]
+    assert abs(worse) > bound
