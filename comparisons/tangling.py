@@ -167,8 +167,9 @@ def common_lines(histories, window=WINDOW):
     if t_end <= window[0]:
         return np.zeros(0), []
     t = np.linspace(window[0], t_end, SAMPLES)
-    members = [[np.interp(t, h["t"].to_numpy(), h[f"{p}.ring.vr"].to_numpy()) for p in LINE_PROBES]
-               for h in histories]
+    # The axisymmetric FEM's ring mean is its point's value (it records no ring columns).
+    members = [[np.interp(t, h["t"].to_numpy(), h[f"{p}.ring.vr" if f"{p}.ring.vr" in h else f"{p}.vr"].to_numpy())
+                for p in LINE_PROBES] for h in histories]
     return t, members
 
 
@@ -212,13 +213,15 @@ def _shows(e: Estimate, u: float) -> bool:
     return e.mean > DECISIVE * u
 
 
-def decide_open_question(levels, options=(), printed=None, meshes=()):
+def decide_open_question(levels, options=(), printed=None, meshes=(), others=()):
     """The rule above. levels: [(resolution, Estimate)] of the default SPH family, coarsest
     first; options: [(name, Estimate)] of other dissipation options and kernels at the level
-    of `levels` whose resolution they name as `name@resolution`; printed: (resolution,
-    Estimate) of the printed scheme or None; meshes: [(label, Estimate)] of the mesh
-    reference over the window before its horizon. Returns (verdict, interval, power, reasons):
-    the finest level's estimate as (mean, U), and the smallest rate the test could not miss."""
+    of `levels` whose resolution they name as `name@resolution`; printed: (label, Estimate)
+    of the printed scheme or None; meshes: [(label, Estimate)] of the mesh reference over the
+    window before its horizon; others: [(label, Estimate)] of other corrected families (the
+    3D SPH), which count in whether any corrected run shows it. Returns (verdict, interval,
+    power, reasons): the finest level's estimate as (mean, U), and the smallest rate the test
+    could not miss."""
     reasons = []
     usable = [(k, e) for k, e in levels if e.usable]
     if len(usable) < 2 or len(usable) < len(levels):
@@ -249,7 +252,7 @@ def decide_open_question(levels, options=(), printed=None, meshes=()):
             reasons.append(f"{name} moves it by {d:.3g} (> {DECISIVE:g} × U)")
         return "numerical", interval, power, reasons
     shown_anywhere = any(_shows(e, max(e.ci, u if k == k_f else e.ci)) for k, e in usable) or \
-        any(_shows(e, e.ci) for _, e in opts)
+        any(_shows(e, e.ci) for _, e in opts) or any(e.usable and _shows(e, e.ci) for _, e in others)
     printed_shows = printed is not None and printed[1].usable and _shows(printed[1], printed[1].ci)
     if _shows(fine, u):
         diffs = [abs(b.mean - a.mean) for (_, a), (_, b) in zip(usable, usable[1:])]
@@ -267,7 +270,7 @@ def decide_open_question(levels, options=(), printed=None, meshes=()):
             reasons.append(f"the mesh ({', '.join(contradicted)}) is within {DECISIVE:g} × U of ordered")
         return "undecided", interval, power, reasons
     if printed_shows and not shown_anywhere:
-        reasons.append(f"only the printed scheme shows it: {printed[1]!r} at resolution {printed[0]}")
+        reasons.append(f"only the printed scheme shows it: {printed[0]}: {printed[1]!r}")
         return "artefact of the printed scheme", interval, power, reasons
     if not shown_anywhere and (printed is None or (printed[1].usable and not printed_shows)):
         reasons.append(f"no family shows a rate above {DECISIVE:g} × its U"

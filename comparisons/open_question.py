@@ -1,0 +1,117 @@
+"""The tangling study's verdict (design §6, "The open question decided"): reads the records of
+`studies/tangling.toml` (and of the ALE ensembles, up to the horizon t_ref), forms each run
+family's ensemble estimate and applies the rule declared in comparisons/tangling.py.
+
+    python -m comparisons.open_question --study runs/study_tangling \\
+        [--ale-study runs/study_ale_ensemble ...] --out reports/tangling
+
+It writes OUT/tables.md (every family's estimate, the horizon, the verdict with its interval and
+power) and OUT/result.json, which `make report` reads. A family with members still to run is
+shown with the members it has; the rule says when that cannot decide.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+from impact.reading import read_history
+
+from .horizon import reference_horizon
+from .tangling import WINDOW, decide_open_question, ensemble_observables
+
+# The families the rule reads, by their study rows (studies/tangling.toml): the default r–z
+# lattice levels are the factorial runs, options are rows named rz_<option>_res<k>, the 3D
+# families lattice3d_res<k> and paper3d_res1, and the printed scheme paper3d_printed_res1.
+PRINTED_ROW = "paper3d_printed_res1"
+
+
+def study_members(study: Path) -> dict:
+    """{family: [history of each complete member]} and {family: members not complete}."""
+    families, missing = {}, {}
+    with open(study / "study.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            if row["solver"] == "sph":
+                name = row["row"] or f"rz_default_res{row['sph.resolution']}"
+            else:
+                name = f"ale_{row['fem.element_size'].replace(' ', '')}"
+            if row["status"] != "complete" or not row["record"]:
+                missing.setdefault(name, []).append(f"member {row['member']}: {row['status']}")
+                continue
+            families.setdefault(name, []).append(read_history(study / row["record"]))
+    return families, missing
+
+
+def _resolution(name: str) -> int:
+    return int(name.rsplit("_res", 1)[1])
+
+
+def decide(families: dict, ale: dict, t_ref: float | None):
+    """(verdict, interval, power, reasons, table rows) from the families' histories."""
+    rows = []
+    estimates = {}
+    for name, hs in sorted(families.items()):
+        rate, disorder = ensemble_observables(hs, WINDOW)
+        estimates[name] = rate
+        rows.append((name, rate, disorder))
+    levels = sorted(((_resolution(n), e) for n, e in estimates.items() if n.startswith("rz_default_res")))
+    options = [(f"{n.rsplit('_res', 1)[0]}@{_resolution(n)}", e) for n, e in estimates.items()
+               if n.startswith("rz_") and not n.startswith("rz_default_res")]
+    others = [(n, e) for n, e in estimates.items() if n.startswith(("lattice3d_", "paper3d_")) and n != PRINTED_ROW]
+    printed = (PRINTED_ROW, estimates[PRINTED_ROW]) if PRINTED_ROW in estimates else None
+    meshes = []
+    if t_ref is not None:
+        window = (WINDOW[0], min(WINDOW[1], t_ref))
+        for label, hs in sorted(ale.items()):
+            rate, disorder = ensemble_observables(hs, window) if window[1] > window[0] else (None, None)
+            if rate is not None:
+                meshes.append((f"{label} to t_ref", rate))
+                rows.append((f"{label} (to t_ref = {t_ref:.3g} µs)", rate, disorder))
+    verdict, interval, power, reasons = decide_open_question(levels, options, printed, meshes, others)
+    return verdict, interval, power, reasons, rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m comparisons.open_question", description=__doc__.splitlines()[0])
+    ap.add_argument("--study", required=True, help="the tangling study's directory")
+    ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    families, missing = study_members(Path(args.study))
+    ale, ale_missing = {}, {}
+    for d in args.ale_study:
+        f, m = study_members(Path(d))
+        ale.update(f)
+        ale_missing.update(m)
+    t_ref, why = None, "no ALE ensemble given"
+    if ale:
+        t_ref, why, _ = reference_horizon([(float(k[4:-2]), hs) for k, hs in ale.items()])
+    verdict, interval, power, reasons, rows = decide(families, ale, t_ref)
+    lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | disorder (1 − τ)/2 | window covered (µs) |",
+             "|---|---|---|---|---|"]
+    for name, rate, disorder in rows:
+        lines.append(f"| {name} | {rate.n} | {rate.mean:.3g} ± {rate.ci:.2g} | {disorder.mean:.3g} ± {disorder.ci:.2g} | "
+                     f"{rate.covered:.3g} |")
+    text = ["## The open question: tangling over 10–60 µs", "", *lines, "",
+            f"Horizon of the mesh reference: t_ref = {t_ref if t_ref is None else f'{t_ref:.3g} µs'} ({why}).", "",
+            f"**Verdict: {verdict}**" + (f" (finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs; "
+                                         f"power: a rate of {power:.2g}/µs could not have been missed)" if interval else ""),
+            "", *[f"- {r}" for r in reasons]]
+    if missing or ale_missing:
+        text += ["", "Members without a complete record: " + "; ".join(
+            f"{k}: {', '.join(v)}" for k, v in sorted({**missing, **ale_missing}.items()))]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tables.md").write_text("\n".join(text) + "\n")
+    (out / "result.json").write_text(json.dumps({
+        "verdict": verdict, "interval": interval, "power": power, "reasons": reasons, "t_ref": t_ref,
+        "t_ref_reason": why, "families": {n: {"members": r.n, "rate": r.mean, "ci": r.ci, "disorder": d.mean}
+                                          for n, r, d in rows}}, indent=1, default=float) + "\n")
+    print("\n".join(text))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
