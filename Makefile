@@ -18,7 +18,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study study clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble tangling-study study clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -211,6 +211,23 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 	$(PY) -m comparisons.dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
 	  $(foreach f,$(wildcard $(PAPER_STUDY)/runs/fem/element-size=*-pressure-cutoff=0Mbar-*),--fem $(f)) \
 	  | tee reports/dissipation/tables.md
+
+# The mesh reference's horizon t_ref (design §5 "The horizon"): ALE ensembles of 8 members on
+# the 0.02 and 0.01 cm meshes to 90 µs and of 3 on 0.005 cm to 50 µs (about 2 hours on 2 cores;
+# a second call resumes what is done).
+ALE_ENSEMBLES := runs/study_ale_ensemble runs/study_ale_ensemble_fine
+ale-ensemble: | $(STAMP)
+	$(PY) -m studies run studies/ale_ensemble.toml --out runs/study_ale_ensemble $(STUDY_ARGS)
+	$(PY) -m studies run studies/ale_ensemble_fine.toml --out runs/study_ale_ensemble_fine $(STUDY_ARGS)
+
+# The paper's open question decided by the rule declared before its runs (design §6, "The open
+# question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs (hours on 2 cores;
+# a second call resumes what is done), then the verdict in reports/tangling/ (committed; `make
+# report` reads it). Run `make ale-ensemble` first for the mesh's part up to t_ref.
+tangling-study: | $(STAMP)
+	$(PY) -m studies run studies/tangling.toml --out runs/study_tangling $(STUDY_ARGS)
+	$(PY) -m comparisons.open_question --study runs/study_tangling \
+	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) --out reports/tangling
 
 bench: $(STAMP)
 	$(PY) -m comparisons.bench

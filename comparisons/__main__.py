@@ -19,6 +19,7 @@ physical models are refused (exit 2).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -40,6 +41,11 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--ale", action="append", default=[], metavar="DIR",
                    help="FEM run record in ALE mode (repeat for several meshes): the mesh reference after "
                         "the Lagrangian phase")
+    p.add_argument("--ale-ensemble", action="append", default=[], metavar="DIR",
+                   help="an ALE ensemble study (make ale-ensemble): the mesh reference's horizon t_ref "
+                        "(comparisons/horizon.py), after which ALE numbers are samples")
+    p.add_argument("--tangling", metavar="FILE",
+                   help="the tangling study's result.json (make tangling-study): the open question's verdict")
     p.add_argument("--out", help="output directory (report: required)")
     p.add_argument("--study", metavar="DIR",
                    help="a study's directory (jetbench study): its records are the convergence levels, "
@@ -63,6 +69,28 @@ def main(argv=None, prog="python -m comparisons") -> int:
         add_arguments(sub.add_parser(name, help=text, description=text))
     args = parser.parse_args(argv)
     return execute(args, parser)
+
+
+def ale_horizon(ensemble_dirs, ale_runs):
+    """(t_ref, reason, [(element size, member histories)]) of the ALE ensemble studies, each
+    mesh's member 0 the --ale record on it (the case itself), and an --ale mesh without an
+    ensemble one member (its mean in the mesh sequence, no spread); None without an ensemble."""
+    if not ensemble_dirs:
+        return None
+    from .horizon import reference_horizon
+    from .open_question import study_members
+    from .quantities import spacing_of
+
+    meshes = {}
+    for d in ensemble_dirs:
+        families, _ = study_members(Path(d))
+        for name, histories in families.items():
+            meshes.setdefault(float(name[len("ale_"):-len("cm")]), []).extend(histories)
+    for run in ale_runs:
+        size = spacing_of(run.summary)
+        meshes.setdefault(size, []).append(run.history)
+    t_ref, reason, ordered = reference_horizon(list(meshes.items()))
+    return t_ref, reason, ordered
 
 
 def execute(args, parser) -> int:
@@ -128,8 +156,15 @@ def execute(args, parser) -> int:
             parser.error("report needs --out")
         from .report import build
         try:
+            horizon = ale_horizon(args.ale_ensemble, ale_runs)
+            tangling = json.loads(Path(args.tangling).read_text()) if args.tangling else None
+        except (RecordError, ValueError, OSError, KeyError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        try:
             md, results = build(case, runs, args.out, ale_runs=ale_runs, study_dir=args.study, levels=levels,
-                                sensitivity_rows=rows, other_studies=args.other_study, beside=beside)
+                                sensitivity_rows=rows, other_studies=args.other_study, beside=beside,
+                                horizon=horizon, tangling=tangling)
         except RecordError as exc:      # a record read only while the report is written (snapshots)
             print(f"error: {exc}", file=sys.stderr)
             return 2

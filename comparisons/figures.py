@@ -89,13 +89,22 @@ def fig3_radial_velocity_short(history_sph, out, history_fem=None):
                             "Fig. 3 — radial velocity, 0–3 µs", (0.0, 3.0))
 
 
-def fig7_radial_velocity_long(history_sph, out, history_fem=None, sph_name="SPH", fem_name="FEM"):
+def fig7_radial_velocity_long(history_sph, out, history_fem=None, sph_name="SPH", fem_name="FEM", t_ref=None):
     """Paper Fig. 7: radial velocity of the same six probes over the whole run (to 90 µs);
-    the ALE mesh reference (`history_fem`) dashed, as far as it reaches; the legend, naming
-    the SPH resolution and the mesh, outside the curves."""
+    the ALE mesh reference (`history_fem`) dashed, as far as it reaches, and grey after its
+    horizon `t_ref` (comparisons/horizon.py), where it is a sample; the legend, naming the
+    SPH resolution and the mesh, outside the curves."""
     t_end = float(history_sph["t"].max())
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    _plot_probes(ax, [(history_sph, "-"), (history_fem, "--")], [(p, f"{p}.vr") for p in VR_PROBES], VR_COLOURS,
+    columns = [(p, f"{p}.vr") for p in VR_PROBES]
+    if history_fem is not None and t_ref is not None:
+        after = history_fem[history_fem["t"] >= t_ref]
+        _plot_probes(ax, [(after, "--")], columns, ["0.72"] * len(columns), CM_PER_US_TO_M_PER_S, t_max=t_end)
+        history_fem = history_fem[history_fem["t"] <= t_ref]
+        ax.axvline(t_ref, color="0.5", lw=0.8, ls=":")
+        ax.text(t_ref, 1.0, f" t_ref = {t_ref:.3g} µs: the mesh a sample after (grey)", transform=ax.get_xaxis_transform(),
+                fontsize=7, va="top", color="0.35")
+    _plot_probes(ax, [(history_sph, "-"), (history_fem, "--")], columns, VR_COLOURS,
                  CM_PER_US_TO_M_PER_S, t_max=t_end)
     return _finish(fig, ax, out, f"Fig. 7 — radial velocity, 0–{t_end:g} µs: {sph_name}"
                    + (f" against {fem_name}" if history_fem is not None else ""), "radial velocity (m/s)",

@@ -7,11 +7,14 @@ of the 0–10.95 µs checks (comparisons/checks.py), the ALE levels carry the la
 """
 from __future__ import annotations
 
+import numpy as np
+
 from . import figures
 from .convergence import CELL_HEADER, convergence, formal_order
 from .metrics import on_common_times, sprague_geers
 from .quantities import cell, spacing_of, value_at
-from .tangling import WINDOW, crossing_rate_over, verdict
+from .horizon import RANGE_BELOW
+from .tangling import WINDOW, crossing_rate_over
 
 P8_WINDOW = (0.0, 30.0)          # µs: the span of the paper's LS-DYNA run
 P8_TIME = 30.0                   # µs: p8.ur's convergence time in the ALE study
@@ -24,21 +27,49 @@ def is_ale(run) -> bool:
 
 
 def ale_quantities():
-    """(label, unit, scale, function of a history) of the ALE convergence study."""
-    out = [(f"p8.ur @ {P8_TIME:g} µs", "mm", 10.0, lambda h: value_at(h, "p8.ur", P8_TIME))]
+    """(label, unit, scale, function of a history, its time) of the ALE convergence study."""
+    out = [(f"p8.ur @ {P8_TIME:g} µs", "mm", 10.0, lambda h: value_at(h, "p8.ur", P8_TIME), P8_TIME)]
     for t in SHAPE_TIMES:
         for col in ("shape.radius_body", "shape.height_body", "shape.radius"):
-            out.append((f"{col} @ {t:g} µs", "cm", 1.0, lambda h, c=col, tt=t: value_at(h, c, tt)))
+            out.append((f"{col} @ {t:g} µs", "cm", 1.0, lambda h, c=col, tt=t: value_at(h, c, tt), t))
         # Erosion's share (fem.ale_erosion_dt_ratio): what the body measures leave out.
         out.append((f"shape.detached_mass @ {t:g} µs", "%", 100.0,
-                    lambda h, tt=t: value_at(h, "shape.detached_mass", tt)))
+                    lambda h, tt=t: value_at(h, "shape.detached_mass", tt), t))
     return out
 
 
-def convergence_lines(ale_runs, settings):
-    """Markdown rows: each quantity over the ALE meshes that reach its time."""
+def spread_of(values) -> tuple[float, float]:
+    """(mean, spread) of an ensemble's values: 2σ, or the range below 5 members (horizon.py)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 2:
+        return float(v.mean()), float("nan")
+    return float(v.mean()), float(2.0 * v.std(ddof=1) if len(v) >= RANGE_BELOW else np.ptp(v))
+
+
+def sample_cell(histories, fn, scale) -> str:
+    """'mean ± spread (n)' of fn over an ensemble's members that reach its time."""
+    values = []
+    for h in histories:
+        try:
+            values.append(fn(h) * scale)
+        except ValueError:
+            continue
+    if not values:
+        return "—"
+    mean, spread = spread_of(values)
+    return f"{mean:.4g}" + ("" if np.isnan(spread) else f" ± {spread:.2g}") + f" ({len(values)})"
+
+
+def convergence_lines(ale_runs, settings, horizon=None):
+    """Markdown rows: each quantity over the ALE meshes that reach its time; after the
+    horizon t_ref a sample per mesh, mean ± spread of its members, and no extrapolate."""
     lines = ["| quantity " + CELL_HEADER.replace("spacing cm", "element size cm"), "|---|---|---|---|---|---|"]
-    for label, unit, scale, fn in ale_quantities():
+    for label, unit, scale, fn, t_q in ale_quantities():
+        if horizon is not None and t_q > horizon[0]:
+            cells = "; ".join(f"{size:g}: {sample_cell(hs, fn, scale)}" for size, hs in horizon[2])
+            lines.append(f"| {label} ({unit}) | {cells} | sample | — | — | after t_ref = {horizon[0]:.3g} µs: "
+                         "a sample (mean ± spread of the members), never an extrapolate |")
+            continue
         levels = []
         for r in ale_runs:
             try:
@@ -53,6 +84,22 @@ def convergence_lines(ale_runs, settings):
         conv = convergence([h for h, _ in levels], [v for _, v in levels], formal_order(settings, "fem"))
         lines.append(f"| {label} ({unit}) | " + " | ".join(conv.cells(scale)) + " |")
     return lines
+
+
+def horizon_lines(horizon) -> list[str]:
+    """The horizon t_ref, why, and the members' p8 u_r and detached mass on each mesh."""
+    t_ref, reason, meshes = horizon
+    times = [t for t in (5.0, 10.0, 20.0, 30.0, 50.0, 85.0)]
+    lines = ["### The horizon of the mesh reference", "",
+             f"**t_ref = {t_ref:.3g} µs**: {reason} (`comparisons/horizon.py`; the rule: the first time the "
+             "ensemble spread of p8 u_r exceeds 1 %, the detached mass 1 %, or the mesh sequence reverses beyond "
+             "the members' scatter or cannot be judged). After it every ALE number below is a sample, drawn grey.",
+             "", "| mesh (members) | " + " | ".join(f"p8 u_r @ {t:g} µs (mm)" for t in times) + " |",
+             "|---|" + "---|" * len(times)]
+    for size, hs in meshes:
+        cells = [sample_cell(hs, lambda h, tt=t: value_at(h, "p8.ur", tt), 10.0) for t in times]
+        lines.append(f"| {size:g} cm ({len(hs)}) | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def p8_window_lines(sph, ale_ref):
@@ -75,26 +122,39 @@ def p8_window_lines(sph, ale_ref):
 
 
 def tangling_lines(sph, ale_runs):
-    """The crossing-rate table over 10–60 µs and the verdict (comparisons/tangling.py)."""
-    sph_rates = []
+    """The single lines' crossing rates over 10–60 µs (raw sign changes, no ensemble): data
+    only; the verdict is the tangling study's (comparisons/open_question.py)."""
+    lines = ["| method | level | crossings per µs (raw) | µs of the window covered |", "|---|---|---|---|"]
     for r in sorted(sph, key=lambda r: -spacing_of(r.summary)):
         rate, covered = crossing_rate_over(r.history)
-        sph_rates.append((r.label, rate, covered))
-    fem_rates = []
+        lines.append(f"| SPH | {r.label} | {cell(rate, '.2f')} | {covered:.3g} |")
     for r in sorted(ale_runs, key=lambda r: -spacing_of(r.summary)):
         rate, covered = crossing_rate_over(r.history)
-        fem_rates.append((spacing_of(r.summary), rate, covered))
-    word, reason = verdict(sph_rates, fem_rates)
-    lines = ["| method | level | crossings per µs | µs of the window covered |", "|---|---|---|---|"]
-    for level, rate, covered in sph_rates:
-        lines.append(f"| SPH | {level} | {cell(rate, '.2f')} | {covered:.3g} |")
-    for level, rate, covered in fem_rates:
-        lines.append(f"| ALE mesh | {level:g} cm | {cell(rate, '.2f')} | {covered:.3g} |")
-    return lines, word, reason
+        lines.append(f"| ALE mesh | {spacing_of(r.summary):g} cm | {cell(rate, '.2f')} | {covered:.3g} |")
+    return lines
 
 
-def late_shape_lines(runs, t=LATE_TIME):
-    """Every long run's body at time t: status, shape.radius_body, shape.height_body, KE/KE0."""
+def verdict_lines(tangling) -> list[str]:
+    """The open question's verdict from the tangling study's result.json, or why there is none."""
+    if tangling is None:
+        return ["**No verdict.** The rule (`comparisons/tangling.py: decide_open_question`) reads the tangling "
+                "study's ensembles (`make tangling-study`), which this report was not given (`--tangling`); raw "
+                "crossings of single lines, above, count noise and depend on the time step, and decide nothing.", ""]
+    interval = tangling.get("interval")
+    lines = [f"**Verdict (the tangling study, `reports/tangling/`): {tangling['verdict']}**"
+             + (f", the finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs beyond the ensemble's "
+                f"3σ band; power: a rate of {tangling['power']:.2g}/µs could not have been missed" if interval else "")
+             + ".", ""]
+    lines += [f"- {r}" for r in tangling.get("reasons", [])] + [""]
+    lines += ["| family | members | crossings/µs (mean ± 95 %) | disorder (1 − τ)/2 |", "|---|---|---|---|"]
+    for name, f in sorted(tangling.get("families", {}).items()):
+        lines.append(f"| {name} | {f['members']} | {f['rate']:.3g} ± {f['ci']:.2g} | {f['disorder']:.3g} |")
+    return lines + [""]
+
+
+def late_shape_lines(runs, t=LATE_TIME, t_ref=None):
+    """Every long run's body at time t: status, shape.radius_body, shape.height_body, KE/KE0;
+    an ALE run after its horizon `t_ref` is marked a sample."""
     lines = [f"### The whole flow at {t:g} µs, every long run", "",
              "The body (the particles or live elements joined to the axis: design §4, §5) and the kinetic energy "
              "each long run still carries, at the last Fig. 6 frame; \"—\" where the run ends before it.", "",
@@ -113,13 +173,17 @@ def late_shape_lines(runs, t=LATE_TIME):
         except (ValueError, ZeroDivisionError):
             cells.append("—")
         name = f"ALE {spacing_of(r.summary):g} cm" if is_ale(r) else r.label
+        if is_ale(r) and t_ref is not None and t > t_ref:
+            name += f" (a sample: after t_ref = {t_ref:.3g} µs)"
         lines.append(f"| {name} | {r.summary['status']}, {r.summary['t_reached']:.4g} µs | " + " | ".join(cells) + " |")
     return lines
 
 
-def section(case, sph, ale_runs, settings, out, beside=()):
+def section(case, sph, ale_runs, settings, out, beside=(), horizon=None, tangling=None):
     """Markdown lines and figures of the ALE reference; ale_runs finest first; `beside`: long
-    SPH runs of the other geometry, in the whole-flow table only."""
+    SPH runs of the other geometry, in the whole-flow table only; `horizon`: (t_ref, reason,
+    ensembles) of comparisons/horizon.py, or None (then no ALE number is marked a sample, and
+    the report says the horizon is not measured); `tangling`: the tangling study's result."""
     if not ale_runs:
         return (["## The mesh reference after the Lagrangian phase (ALE)", "",
                  "No ALE record was given (`--ale`), so there is no mesh reference after the Lagrangian mesh's "
@@ -139,16 +203,18 @@ def section(case, sph, ale_runs, settings, out, beside=()):
              "elements still connected to the axis; `shape.detached_mass` is the rest, eroded or cut off. "
              "Where it is large the mesh reference describes the body, not the spray, and a body measure that "
              "moves with the erosion ratio is a finding of this numerical choice, not of the model.", "",
-             "### Convergence of the ALE reference", ""] + convergence_lines(ale_runs, settings) + [""]
+             ] + (horizon_lines(horizon) if horizon else [
+                 "The horizon of the mesh reference (t_ref, `comparisons/horizon.py`) is not measured: this report "
+                 "was given no ALE ensemble (`--ale-ensemble`, `make ale-ensemble`), so its late ALE numbers are "
+                 "single samples whose round-off spread is unknown.", ""]) + [
+             "### Convergence of the ALE reference", ""] + convergence_lines(ale_runs, settings, horizon) + [""]
     lines += [f"### Particle 8 over {P8_WINDOW[0]:g}–{P8_WINDOW[1]:g} µs (the span of the paper's FEA)", "",
               f"Sprague–Geers C against the finest ALE mesh ({spacing_of(ref.summary):g} cm):", ""]
     lines += p8_window_lines(sph, ref) + [""]
-    lines += late_shape_lines(list(sph) + list(beside) + list(ale_runs)) + [""]
-    table, word, reason = tangling_lines(sph, ale_runs)
+    lines += late_shape_lines(list(sph) + list(beside) + list(ale_runs), t_ref=horizon[0] if horizon else None) + [""]
     lines += [f"### The paper's open question: tangling of the v_r lines over {WINDOW[0]:g}–{WINDOW[1]:g} µs", "",
-              "Crossings per µs of neighbouring bottom-probe radial-velocity lines (p2 … p63 by radius), and the "
-              "verdict by the rule declared in `comparisons/tangling.py`:", ""] + table + [
-              "", f"**Verdict: {word}.** {reason}.", ""]
+              "Raw crossings per µs of neighbouring bottom-probe radial-velocity lines (p2 … p63 by radius) in the "
+              "long runs:", ""] + tangling_lines(sph, ale_runs) + [""] + verdict_lines(tangling)
     title = f"particle 8, 0–{P8_WINDOW[1]:g} µs: SPH against the ALE mesh reference"
     ur, vr = figures.p8_figures({r.label: r.history for r in sph},
                                 {f"ALE {spacing_of(r.summary):g} cm": r.history for r in ale_runs},

@@ -195,8 +195,9 @@ def select(case, runs, levels, ale_runs) -> Selection:
                      _on_case_mesh(fem_runs, case), long_sph[0], paper_point, shown)
 
 
-def flow_figures(sel: Selection, out: Path) -> list:
-    """Figs. 2–7 and the energy balance: [(path, caption)]."""
+def flow_figures(sel: Selection, out: Path, t_ref=None) -> list:
+    """Figs. 2–7 and the energy balance: [(path, caption)]; `t_ref`: the mesh reference's
+    horizon (comparisons/horizon.py), after which Fig. 7 draws the ALE grey."""
     main_sph, ale_main = sel.main_sph, sel.ale_main
     h_fem = sel.fem.history if sel.fem else None
     figs = [(figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
@@ -225,9 +226,11 @@ def flow_figures(sel: Selection, out: Path) -> list:
     figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png",
                                                    ale_main.history if ale_main else None,
                                                    sph_name=main_sph.label,
-                                                   fem_name=ale_name or "FEM"),
+                                                   fem_name=ale_name or "FEM", t_ref=t_ref),
                  "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
-                 + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")))
+                 + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")
+                 + (f", grey after its horizon t_ref = {t_ref:.3g} µs, where it is a sample" if ale_main and t_ref
+                    is not None else "")))
     figs.append((figures.energy_balance({r.label: r.history for r in sel.shown}, out / "energy_balance.png"),
                  "Energy balance of every run, relative to the initial total"))
     return figs
@@ -294,7 +297,7 @@ def phases_section(sel: Selection, out: Path) -> tuple[list[str], tuple]:
 
 
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None, other_studies=(),
-          beside=()) -> tuple[Path, list]:
+          beside=(), horizon=None, tangling=None) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
 
     `runs`: the long runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, phases,
@@ -305,19 +308,21 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     reference after the Lagrangian phase; `study_dir`: the study's directory, whose
     study.csv gives the "mesh versus particle" section; `other_studies`: studies of the other
     SPH geometry, for the three-method section (comparisons/methods_section.py); `beside`:
-    long SPH runs of the other geometry, in the whole-flow table at 85 µs only."""
+    long SPH runs of the other geometry, in the whole-flow table at 85 µs only; `horizon`: (t_ref,
+    reason, [(element size, member histories)]) of the ALE ensembles (comparisons/horizon.py);
+    `tangling`: the tangling study's result (comparisons/open_question.py), or None."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
     window = tuple(tol["window"]["compare"])
     sel = select(case, runs, runs if levels is None else levels, ale_runs)
     results = evaluate(case, sel.levels, tol)
-    figs = flow_figures(sel, out)
+    figs = flow_figures(sel, out, horizon[0] if horizon else None)
     phase_lines, phase_fig = phases_section(sel, out)
     figs.append(phase_fig)
     lines = header_section(case, sel, study_dir) + checks_section(results) + phase_lines
     ale_lines, ale_figs = mesh_reference.section(case, sel.long_sph, sel.ale_runs, tol["convergence"], out,
-                                                 beside=beside)
+                                                 beside=beside, horizon=horizon, tangling=tangling)
     lines += ale_lines
     figs += ale_figs
     conv_lines, conv_fig = convergence_section(case, sel.sph, sel.fem_runs, tol, out, sel.paper_point)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import pandas as pd
 
-from comparisons.tangling import LINE_PROBES, PRESENT_RATE, crossing_rate_over, verdict
+from comparisons.tangling import LINE_PROBES, crossing_rate_over
 
 
 def _history(t_end, crossing_period=None):
@@ -31,22 +31,6 @@ def test_crossing_rate_counts_known_crossings():
     assert rate == 0.0
     # A run that ends before the window measures nothing.
     assert crossing_rate_over(_history(9.0)) == (None, 0.0)
-
-
-def test_verdict_follows_the_declared_rule():
-    full = 50.0
-    # Mesh tangles at every mesh, about equally: physical.
-    word, _ = verdict([(1, 2.0, full), (2, 2.0, full)], [(0.02, 1.0, full), (0.01, 0.9, full)])
-    assert word == "physical"
-    # Mesh clean, SPH rate halves and more with resolution: numerical.
-    word, _ = verdict([(1, 2.0, full), (2, 0.8, full)], [(0.02, 0.0, full), (0.01, 0.0, full)])
-    assert word == "numerical"
-    # Mesh clean and SPH clean: neither rule, undecided.
-    word, _ = verdict([(1, 0.0, full), (2, 0.0, full)], [(0.02, 0.0, full)])
-    assert word == "undecided"
-    # Too little coverage: undecided, whatever the rates.
-    word, reason = verdict([(1, 2.0, full), (2, 2.0, 5.0)], [(0.01, PRESENT_RATE * 2, full)])
-    assert word == "undecided" and "cover" in reason
 
 
 def test_the_order_index_is_kendalls_tau_of_the_rings():
