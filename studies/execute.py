@@ -310,12 +310,15 @@ def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
     stop_event = Event(stop_name, client=client)
     say(f"dashboard: {client.dashboard_link}")
     futures = {}
-    for spec, action, case in todo:
+    # Submitted longest first, as well as prioritised so: the scheduler hands a task to an idle
+    # worker as soon as it is submitted, before a longer one submitted after it is known.
+    costs = [expected_cpu_s(case, spec.solver, _measured(out, spec, tasks)) for spec, _, case in todo]
+    for cost, (spec, action, case) in sorted(zip(costs, todo), key=lambda item: -item[0]):
         rec = record_dir(out, spec)
         blob = pack(rec) if action == "resume" else None
         fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
                             stop_event=stop_name, key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False,
-                            retries=1, priority=_priority(expected_cpu_s(case, spec.solver, _measured(out, spec, tasks))))
+                            retries=1, priority=_priority(cost))
         futures[fut] = spec
     bar = None
     if not quiet:

@@ -570,3 +570,25 @@ def test_a_run_measured_before_is_ordered_by_its_measurement_scaled_to_the_end_t
     case = load_case(PAPER, {"sph.t_end": 20.0})
     assert expected_cpu_s(case, "sph", {"cpu_s": 30.0, "t_reached": 10.0}) == pytest.approx(60.0)
     assert expected_cpu_s(case, "sph", None) == estimated_cpu_s(case, "sph")
+
+
+def test_the_longest_run_starts_first_and_is_given_the_core_the_others_leave(tmp_path):
+    """Two runs on two single-thread workers: the resolution-2 run (expected 8 times the
+    other's work) starts first; when the short one ends nothing waits, so the worker grants
+    the long one the idle core (design §8, "Scheduling"), which its summary records."""
+    from studies.worker import host_cores
+
+    study = _study(tmp_path, '''solvers = ["sph"]
+t_end = "4 us"
+[factors]
+"sph.resolution" = [1, 2]
+''')
+    out = tmp_path / "out"
+    done = _run_study(study, out, "--workers", "2")
+    assert done.returncode == 0, done.stderr
+    tasks = json.loads((out / "tasks.json").read_text())
+    long_key = next(k for k in tasks if "resolution=2" in k)
+    cores = min(2, host_cores())
+    assert tasks[long_key]["threads"] == 1 and tasks[long_key]["threads_most"] == cores, tasks[long_key]
+    summary = read_summary(out / next(r["record"] for r in _table(out) if r["sph.resolution"] == "2"))
+    assert summary["thread_grants"] == ([1, 2] if cores == 2 else [1])
