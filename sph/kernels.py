@@ -10,6 +10,9 @@ import math
 from numba import njit
 
 KERNEL_IDS = {"quadratic": 0, "cubic_spline": 1, "wendland_c2": 2}
+# The paper's eq. (11) as printed, 1/(πh³)(3q²/8 − 3q/2 + 3/2): 1.6 times the quadratic, so it
+# integrates to 1.6 in 3D (design §2.1); sph.formulation = "paper_as_printed" only.
+PRINTED_QUADRATIC = 3
 SUPPORT = 2.0  # every kernel here vanishes for q >= 2
 
 
@@ -21,6 +24,8 @@ def kernel_value_inv(q, hinv, kernel_id):
     h3 = hinv * hinv * hinv
     if kernel_id == 0:
         return 5.0 / (4.0 * math.pi) * h3 * (3.0 / 16.0 * q * q - 0.75 * q + 0.75)
+    if kernel_id == 3:
+        return h3 / math.pi * (0.375 * q * q - 1.5 * q + 1.5)
     if kernel_id == 1:
         if q < 1.0:
             return h3 / math.pi * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
@@ -39,6 +44,8 @@ def kernel_dwdr_inv(q, hinv, kernel_id):
     if kernel_id == 0:
         # 3q/8 − 3/4 reaches 0 at q = 2: min(…, 0) is the support cut without a branch.
         return 5.0 / (4.0 * math.pi) * h4 * min(0.375 * q - 0.75, 0.0)
+    if kernel_id == 3:
+        return h4 / math.pi * min(0.75 * q - 1.5, 0.0)
     if q >= 2.0:
         return 0.0
     if kernel_id == 1:

@@ -23,6 +23,11 @@ PARAMETERS = {
     "sph.h_factor": P("dimensionless", 1.3, "initial h over particle spacing",
                       lambda x: 0.8 <= x <= 3.0, "a number in [0.8, 3]"),
     "sph.variable_h": P("bool", True, "evolve h by dh/dt = (h/3)∇·v (design §2.3)"),
+    "sph.formulation": P("choice", "corrected",
+                         "the equations: corrected (design §2), or paper_as_printed, the paper's eqs. (7), (11) and (13) "
+                         "as printed (no squares in the momentum equation, the quadratic kernel's 1/(πh³), dh/dt = h∇·v; "
+                         "design §4.10), in 3D with the quadratic kernel and the artificial viscosity only",
+                         choices=("corrected", "paper_as_printed")),
     "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
                      choices=("continuity", "summation")),
     "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",

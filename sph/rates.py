@@ -71,13 +71,14 @@ def riemann_dissipation(vdotx, r, hbar, inv_denominator, rho_i, rho_j, c_i, c_j,
 
 
 @njit(cache=True, parallel=True)
-def pressure_terms(p, rho):
-    """p/ρ² of every particle, and with tension dropped, max(p, 0)/ρ² (for wall pairs)."""
+def pressure_terms(p, rho, squared=True):
+    """p/ρ² of every particle, and with tension dropped, max(p, 0)/ρ² (for wall pairs); with
+    `squared` False the paper's eq. (7) as printed, p/ρ (sph.formulation = "paper_as_printed")."""
     n = p.shape[0]
     full = np.empty(n)
     pushing = np.empty(n)
     for i in prange(n):
-        inv = 1.0 / (rho[i] * rho[i])
+        inv = 1.0 / (rho[i] * rho[i]) if squared else 1.0 / rho[i]
         full[i] = p[i] * inv
         pushing[i] = max(p[i], 0.0) * inv
     return full, pushing
@@ -140,7 +141,7 @@ def longest_row(start):
 
 @njit(cache=True, parallel=True)
 def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
-                  n_chunks, wall_pulls, riemann, riemann_eta, volume_form):
+                  n_chunks, wall_pulls, riemann, riemann_eta, volume_form, squared=True):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (design §2.2).
 
     Π_IJ is Monaghan's artificial viscosity, or with `riemann` the limited Riemann solver's
@@ -158,7 +159,7 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     # view buf[k]: a view is an alias, and with none Numba tells LLVM that no two arrays of
     # the block's loop overlap, which is what lets it vectorise the row loop below.)
     buf = np.zeros((n_chunks, n_real, 5))
-    p_term, p_term_wall = pressure_terms(p, rho)
+    p_term, p_term_wall = pressure_terms(p, rho, squared)
     bounds = chunk_bounds(start, n_chunks)
     width = longest_row(start)
     # One row's pair terms per block: the force per unit partner mass f and |μ|.
@@ -486,12 +487,13 @@ def renormalised_density_gradient(x, m, rho, h, n_real, start, index, kernel_id,
 
 
 @njit(cache=True, parallel=True)
-def smoothing_length_rate(h, rho, rho_dot):
-    """ḣ = (h/3)∇·v = −h ρ̇/(3ρ) (design §2.3), so h ∝ ρ^(−1/3)."""
+def smoothing_length_rate(h, rho, rho_dot, dimension=3.0):
+    """ḣ = (h/d)∇·v = −h ρ̇/(dρ) (design §2.3), so h ∝ ρ^(−1/3) with d = 3; d = 1 is the
+    paper's eq. (13) as printed (sph.formulation = "paper_as_printed")."""
     n = rho_dot.shape[0]
     out = np.empty(n)
     for i in prange(n):
-        out[i] = -h[i] * rho_dot[i] / (3.0 * rho[i])
+        out[i] = -h[i] * rho_dot[i] / (dimension * rho[i])
     return out
 
 

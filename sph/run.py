@@ -92,7 +92,7 @@ def _acceleration(s: State, cfg: Settings, p, c):
     beta_g = np.concatenate((beta_used, beta_used[s.src]))
     s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, s.start, s.index, cfg.kernel_id,
                                            alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks, cfg.wall_pulls,
-                                           cfg.riemann, cfg.riemann_eta, cfg.diffuses)
+                                           cfg.riemann, cfg.riemann_eta, cfg.diffuses, cfg.density_power == 2.0)
     return (xg, vg, mg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
 
 
@@ -166,7 +166,7 @@ def _advance(s: State, cfg: Settings, p, c, times, shaped_by_end, ghosts, dissip
     # work term takes ρ̇ alone, so Σ m(½v² + e) stays balanced by the pressure's work (design §4.9).
     rho_rate = rho_dot + diffusion if cfg.diffuses else rho_dot
     if cfg.variable_h:
-        s.h += dt * smoothing_length_rate(s.h, s.rho, rho_rate)
+        s.h += dt * smoothing_length_rate(s.h, s.rho, rho_rate, cfg.h_rate_dimension)
     drift(s.x, s.v_half, dt)
     advance_tracers(s.tracer_x, tracer_v, dt)
     rho_new = s.rho + dt * rho_rate
@@ -201,6 +201,12 @@ class SPHRun(ParticleRun):
         if case["sph.uniaxial_strain"]:
             raise CaseError(f"{case.source}: key 'sph.uniaxial_strain' has value true, which only "
                             f"sph.geometry = 'axisymmetric' offers; allowed with sph.geometry = '3d': false")
+        if case["sph.formulation"] == "paper_as_printed":
+            # The paper printed its scheme for the quadratic kernel and the artificial viscosity.
+            for key, want in (("sph.kernel", "quadratic"), ("sph.dissipation", "artificial_viscosity")):
+                if case[key] != want:
+                    raise CaseError(f"{case.source}: key {key!r} has value {case[key]!r}, which sph.formulation = "
+                                    f"'paper_as_printed' does not take; allowed with it: {want!r}")
         self.case = case
         self.layout = build_layout(case)
         self.h0 = case["sph.h_factor"] * self.layout.spacing

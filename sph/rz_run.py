@@ -232,6 +232,10 @@ class SPHRZRun(ParticleRun):
     """The r–z SPH's part of a run: SPHRun with the r–z layout, state and step."""
 
     def __init__(self, case: Case):
+        if case["sph.formulation"] != "corrected":
+            raise CaseError(f"{case.source}: key 'sph.formulation' has value {case['sph.formulation']!r}, which "
+                            f"sph.geometry = 'axisymmetric' does not offer (the paper printed a 3D scheme); "
+                            f"allowed there: 'corrected'")
         if case["sph.density"] != "continuity":   # (sph.uniaxial_strain is refused in 3D by SPHRun)
             raise CaseError(f"{case.source}: key 'sph.density' has value {case['sph.density']!r}, which "
                             f"sph.geometry = 'axisymmetric' does not offer (a summed density ρ = Σ m W/(2πr) "

@@ -6,7 +6,7 @@ import dataclasses
 
 from impact.case import Case
 
-from .kernels import KERNEL_IDS
+from .kernels import KERNEL_IDS, PRINTED_QUADRATIC
 
 
 @dataclasses.dataclass
@@ -37,6 +37,10 @@ class Settings:
     riemann: bool = False        # sph.dissipation = "riemann": the limited acoustic Riemann solver
     riemann_eta: float = 3.0
     delta: float = 0.0           # δ-SPH's δ (0: no density diffusion)
+    # sph.formulation = "paper_as_printed" (design §4.10): eq. (7)'s σ/ρ for σ/ρ², eq. (13)'s
+    # dh/dt = h∇·v for (h/3)∇·v (the kernel is PRINTED_QUADRATIC)
+    density_power: float = 2.0
+    h_rate_dimension: float = 3.0
 
     @property
     def diffuses(self) -> bool:
@@ -49,7 +53,9 @@ class Settings:
         av = form == "artificial_viscosity"
         # The Riemann solver needs no artificial viscosity; δ-SPH takes a small constant one (β = 0).
         alpha_max = case["sph.av_alpha"] if av else (case["sph.delta_alpha"] if form == "delta_sph" else 0.0)
-        return cls(kernel_id=KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
+        printed = case["sph.formulation"] == "paper_as_printed"
+        return cls(kernel_id=PRINTED_QUADRATIC if printed else KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
+                   density_power=1.0 if printed else 2.0, h_rate_dimension=1.0 if printed else 3.0,
                    alpha_min=min(case["sph.av_alpha_min"], alpha_max), beta_max=case["sph.av_beta"] if av else 0.0,
                    eta2=case["sph.av_eta2"], av_decay=case["sph.av_decay"],
                    switch=av and case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara"),

@@ -38,3 +38,21 @@ def test_gradient_is_derivative_of_kernel(name):
         scale = abs(kernel_dwdr(0.5, h, kid))
         assert kernel_dwdr(q, h, kid) == pytest.approx(fd, abs=1e-6 * scale)
     assert kernel_value(2.0, h, kid) == 0.0 and kernel_dwdr(2.0, h, kid) == 0.0
+
+
+def test_the_printed_kernel_is_eq_11_as_printed():
+    """sph.formulation = "paper_as_printed" uses eq. (11) as printed: 1.6 times the quadratic
+    (it integrates to 1.6, as above), and its gradient is its derivative (central difference,
+    error O(δ²) ≈ 1e-10)."""
+    from sph.kernels import PRINTED_QUADRATIC
+
+    h = 0.06
+    integral, _ = quad(lambda r: 4 * math.pi * r * r * kernel_value(r / h, h, PRINTED_QUADRATIC), 0.0, 2.0 * h,
+                       epsabs=0, epsrel=1e-12)
+    assert integral == pytest.approx(1.6, rel=1e-9)
+    for q in (0.3, 1.1, 1.9):
+        assert kernel_value(q, h, PRINTED_QUADRATIC) == pytest.approx(1.6 * kernel_value(q, h, KERNEL_IDS["quadratic"]),
+                                                                       rel=1e-14)
+        d = 1e-6 * h
+        numeric = (kernel_value((q * h + d) / h, h, PRINTED_QUADRATIC) - kernel_value((q * h - d) / h, h, PRINTED_QUADRATIC)) / (2 * d)
+        assert kernel_dwdr(q, h, PRINTED_QUADRATIC) == pytest.approx(numeric, rel=1e-6)

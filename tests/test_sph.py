@@ -442,3 +442,26 @@ def test_pair_loops_compile_to_packed_arithmetic():
     assert [line.split(":")[0] for line in lines] == ["simd momentum_rate", "simd continuity_and_heating_rates"]
     for line in lines:
         assert "pair loop vectorised" in line, line
+
+
+def test_the_printed_equations_are_the_papers_and_are_refused_where_they_do_not_exist(tmp_path):
+    """sph.formulation = "paper_as_printed": eq. (7) without the squares (the pressure term p/ρ
+    for p/ρ²), eq. (13) without the dimension (ḣ = h∇·v, three times the corrected rate); only
+    in 3D with the quadratic kernel and the artificial viscosity, which the paper printed."""
+    from impact.case import CaseError
+    from sph.rates import pressure_terms, smoothing_length_rate
+    from sph.run import run
+
+    p, rho = np.array([0.01, -0.002]), np.array([2.4, 2.3])
+    assert np.allclose(pressure_terms(p, rho, False)[0], p / rho, rtol=1e-15)
+    assert np.allclose(pressure_terms(p, rho, True)[0], p / rho ** 2, rtol=1e-15)
+    h, rho_dot = np.array([0.06, 0.05]), np.array([0.3, -0.1])
+    assert np.allclose(smoothing_length_rate(h, rho, rho_dot, 1.0), 3.0 * smoothing_length_rate(h, rho, rho_dot),
+                       rtol=1e-15)
+    for change, key in (({"sph.kernel": "cubic_spline"}, "'sph.kernel'"),
+                        ({"sph.dissipation": "riemann"}, "'sph.dissipation'"),
+                        ({"sph.geometry": "axisymmetric"}, "'sph.formulation'")):
+        case = load_case(PAPER, {"sph.formulation": "paper_as_printed", "sph.t_end": 0.1, **change})
+        with pytest.raises(CaseError, match=key):
+            run(case, tmp_path / key.strip("'"), quiet=True)
+        assert not (tmp_path / key.strip("'") / "summary.json").exists()
