@@ -28,8 +28,9 @@ from .tangling import WINDOW, decide_open_question, ensemble_observables
 PRINTED_ROW = "paper3d_printed_res1"
 
 
-def study_members(study: Path) -> dict:
-    """{family: [history of each complete member]} and {family: members not complete}."""
+def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]:
+    """{family: [history of each complete member]} and {family: members not complete}; the
+    histories of members that ended early go to `partial` ({family: [history]}) when given."""
     families, missing = {}, {}
     with open(study / "study.csv", newline="") as f:
         for row in csv.DictReader(f):
@@ -38,7 +39,10 @@ def study_members(study: Path) -> dict:
             else:
                 name = f"ale_{row['fem.element_size'].replace(' ', '')}"
             if row["status"] != "complete" or not row["record"]:
-                missing.setdefault(name, []).append(f"member {row['member']}: {row['status']}")
+                missing.setdefault(name, []).append(f"member {row['member']}: {row['status']}"
+                                                    + (f" at {float(row['t_reached_us']):.3g} µs" if row.get("t_reached_us") else ""))
+                if partial is not None and row["record"] and (study / row["record"] / "history.csv").exists():
+                    partial.setdefault(name, []).append(read_history(study / row["record"]))
                 continue
             families.setdefault(name, []).append(read_history(study / row["record"]))
     return families, missing
@@ -48,8 +52,13 @@ def _resolution(name: str) -> int:
     return int(name.rsplit("_res", 1)[1])
 
 
-def decide(families: dict, ale: dict, t_ref: float | None):
-    """(verdict, interval, power, reasons, table rows) from the families' histories."""
+def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None = None):
+    """(verdict, interval, power, reasons, table rows) from the families' histories; the
+    printed scheme's family, when none of its members completed, from the part its members
+    ran (`partial`), which the rule then cannot read if it covers too little of the window."""
+    families = dict(families)
+    if PRINTED_ROW not in families and partial and PRINTED_ROW in partial:
+        families[PRINTED_ROW + " (ended early)"] = partial[PRINTED_ROW]
     rows = []
     estimates = {}
     for name, hs in sorted(families.items()):
@@ -59,8 +68,9 @@ def decide(families: dict, ale: dict, t_ref: float | None):
     levels = sorted(((_resolution(n), e) for n, e in estimates.items() if n.startswith("rz_default_res")))
     options = [(f"{n.rsplit('_res', 1)[0]}@{_resolution(n)}", e) for n, e in estimates.items()
                if n.startswith("rz_") and not n.startswith("rz_default_res")]
-    others = [(n, e) for n, e in estimates.items() if n.startswith(("lattice3d_", "paper3d_")) and n != PRINTED_ROW]
-    printed = (PRINTED_ROW, estimates[PRINTED_ROW]) if PRINTED_ROW in estimates else None
+    others = [(n, e) for n, e in estimates.items() if n.startswith(("lattice3d_", "paper3d_"))
+              and not n.startswith(PRINTED_ROW)]
+    printed = next(((n, e) for n, e in estimates.items() if n.startswith(PRINTED_ROW)), None)
     meshes = []
     if t_ref is not None:
         window = (WINDOW[0], min(WINDOW[1], t_ref))
@@ -79,7 +89,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
-    families, missing = study_members(Path(args.study))
+    partial = {}
+    families, missing = study_members(Path(args.study), partial)
     ale, ale_missing = {}, {}
     for d in args.ale_study:
         f, m = study_members(Path(d))
@@ -88,7 +99,7 @@ def main(argv=None) -> int:
     t_ref, why = None, "no ALE ensemble given"
     if ale:
         t_ref, why, _ = reference_horizon([(float(k[4:-2]), hs) for k, hs in ale.items()])
-    verdict, interval, power, reasons, rows = decide(families, ale, t_ref)
+    verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial)
     lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | disorder (1 − τ)/2 | window covered (µs) |",
              "|---|---|---|---|---|"]
     for name, rate, disorder in rows:

@@ -231,12 +231,16 @@ def decide_open_question(levels, options=(), printed=None, meshes=(), others=())
     if printed_shows and not shown_anywhere:
         reasons.append(f"only the printed scheme shows it: {printed[0]}: {printed[1]!r}")
         return "artefact of the printed scheme", interval, power, reasons
-    if not shown_anywhere and (printed is None or (printed[1].usable and not printed_shows)):
-        reasons.append(f"no family shows a rate above {DECISIVE:g} × its U"
-                       + ("" if printed is None else ", the printed scheme included"))
+    if not shown_anywhere:
+        reasons.append(f"no corrected family shows a rate above {DECISIVE:g} × its U")
         if printed is None:
             reasons.append("the printed scheme was not run, so the paper's tangling is not explained")
             return "undecided", interval, power, reasons
+        if not printed[1].usable:
+            reasons.append(f"the printed scheme's runs cannot be read over the window ({printed[0]}: {printed[1]!r}), "
+                           "so the paper's tangling is not explained")
+            return "undecided", interval, power, reasons
+        reasons.append("nor does the printed scheme")
         return "ordered", interval, power, reasons
     reasons.append("shown by some family or level but not by the default's finest")
     return "undecided", interval, power, reasons

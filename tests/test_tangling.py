@@ -150,6 +150,8 @@ def test_the_open_question_rule_decides_each_case_and_says_when_it_cannot():
     assert decide(flat, options[:0], (1, _e(0.8, 0.02)))[0] == "artefact of the printed scheme"
     assert decide(flat, [("riemann@4", _e(0.0, 0.01))], (1, _e(0.0, 0.01)))[0] == "ordered"
     assert decide(flat)[0] == "undecided"          # the printed scheme not run: its cause not asked
+    # The printed scheme's runs ended before covering half the window: they cannot say "ordered".
+    assert decide(flat, (), (1, _e(0.0, 0.01, covered=14.0)))[0] == "undecided"
     # A corrected family outside the default's (the 3D SPH) that tangles: not the printed scheme's alone.
     assert decide(flat, (), (1, _e(0.8, 0.02)), others=[("3D res 1", _e(0.8, 0.02))])[0] == "undecided"
     # Too few members at a level: undecided, whatever the numbers.
