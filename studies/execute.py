@@ -197,7 +197,7 @@ def _worker_deaths(keys, dask_scheduler=None):
 
 
 def expected_cpu_s(case, solver, measured: dict | None) -> float:
-    """What a run will cost, to start the longest first (design §8, "Scheduling"): the CPU
+    """What a run will cost, to start the longest first (design §3, "Scheduling"): the CPU
     seconds its last run under this study measured (tasks.json, the same run id: the same
     case), scaled to this end time, else the solver's estimate (impact/host.py)."""
     if measured and measured.get("cpu_s") and measured.get("t_reached"):

@@ -90,7 +90,7 @@ def host_load(host: str, dask_scheduler=None) -> tuple[int, int]:
 
 
 def threads_to_grant(share: int, cores: int, waiting: int, executing: int) -> int:
-    """A run's threads (design §8, "Scheduling"): its share while other runs wait for a core;
+    """A run's threads (design §3, "Scheduling"): its share while other runs wait for a core;
     when none waits, an equal part of the host's cores among the runs executing on it."""
     if waiting > 0:
         return share

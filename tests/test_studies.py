@@ -510,7 +510,7 @@ def test_the_local_cluster_listens_on_loopback_only():
         cluster.close()
 
 
-# Scheduling (design §8, "Scheduling"): the longest runs first, and idle cores granted to a
+# Scheduling (design §3, "Scheduling"): the longest runs first, and idle cores granted to a
 # run when nothing waits.
 @pytest.mark.parametrize("share, cores, waiting, executing, granted", [
     (1, 2, 3, 2, 1),     # runs wait for a core: each keeps its share
@@ -538,7 +538,7 @@ def _sph_subprocess(out, env_extra, t_end):
 def test_a_grant_taken_up_mid_run_leaves_the_record_unchanged(tmp_path):
     """The SPH's sums are split into blocks fixed by the threads the process was started with
     (at least two), so a run started on one of two threads and given the second mid-run
-    writes the bytes of a run on one thread throughout (design §8: a study's records do not
+    writes the bytes of a run on one thread throughout (design §3, "Scheduling": a study's records do not
     depend on its scheduling)."""
     from impact.threads import LISTENING_SUFFIX
 
@@ -575,7 +575,7 @@ def test_a_run_measured_before_is_ordered_by_its_measurement_scaled_to_the_end_t
 def test_the_longest_run_starts_first_and_is_given_the_core_the_others_leave(tmp_path):
     """Two runs on two single-thread workers: the resolution-2 run (expected 8 times the
     other's work) starts first; when the short one ends nothing waits, so the worker grants
-    the long one the idle core (design §8, "Scheduling"), which its summary records."""
+    the long one the idle core (design §3, "Scheduling"), which its summary records."""
     from studies.worker import host_cores
 
     study = _study(tmp_path, '''solvers = ["sph"]
