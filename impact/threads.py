@@ -1,4 +1,4 @@
-"""The Numba threads a run may use, and more of them granted while it runs (design §8,
+"""The Numba threads a run may use, and more of them granted while it runs (design §3,
 "Scheduling").
 
 A study's worker starts a solver with NUMBA_NUM_THREADS set to the host's cores (the most it
