@@ -184,7 +184,8 @@ def test_the_wheel_ships_the_bundled_cases_and_studies_and_runs_them_by_name(tmp
     res = _jetbench("--version", cwd=away, env=env)
     assert res.returncode == 0 and res.stdout.startswith("jetbench 0.1.0 ("), res.stdout
     listing = _jetbench("studies", cwd=away, env=env).stdout
-    assert f"paper  {site / 'studies' / 'paper.toml'}" in listing and "smoke" in listing
+    rows = [line.split() for line in listing.splitlines()]
+    assert ["paper", str(site / "studies" / "paper.toml")] in rows and any(r[:1] == ["smoke"] for r in rows)
     cases = _jetbench("cases", cwd=away, env=env).stdout
     assert str(site / "jetbench" / "cases" / "paper.toml") in cases
     probe = ("from studies.spec import load_study, resolve_study; s = load_study(resolve_study('paper')); "
