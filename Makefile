@@ -143,12 +143,18 @@ $(PAPER_STUDY)/study.csv: studies/paper.toml $(CASE) $(SPH_SRC) $(FEM_SRC) $(IMP
 study: $(STAMP)
 	$(PY) -m studies run studies/paper.toml --out $(PAPER_STUDY) $(STUDY_ARGS)
 
+# The late flow's results where they have been made (make ale-ensemble, make tangling-study):
+# the mesh reference's horizon t_ref and the open question's verdict.
+TANGLING_RESULT := reports/tangling/result.json
+LATE_FLOW = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-ensemble $(d))) \
+            $(if $(wildcard $(TANGLING_RESULT)),--tangling $(TANGLING_RESULT))
+
 # The paper report also sets the 3D SPH beside the r–z SPH of the r–z study (its three-method
 # section) and the r–z long runs beside the 3D ones (the whole-flow table at 85 µs).
 $(REPORT)/report.md: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(RZ_LONG) $(COMPARISONS_SRC) \
                      $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) | $(STAMP)
 	$(PY) -m comparisons report $(COMPARE) --other-study $(RZ_STUDY) $(foreach r,$(RZ_LONG:.done=),--beside $(r)) \
-	  --out $(REPORT)
+	  $(LATE_FLOW) --out $(REPORT)
 
 report: $(REPORT)/report.md $(RZ_REPORT)/report.md
 
@@ -169,7 +175,8 @@ $(RZ_REPORT)/report.md: $(RZ_LONG) $(RUN_STAMPS) $(RZ_STUDY)/study.csv $(PAPER_S
                         $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
 	$(PY) -m comparisons report --case $(CASE) $(foreach r,$(RZ_LONG:.done=),--sph $(r)) --fem $(RUNS)/fem \
 	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
-	  --beside $(RUNS)/sph --beside $(RUNS)/sph_res2 --study $(RZ_STUDY) --other-study $(PAPER_STUDY) --out $(RZ_REPORT)
+	  --beside $(RUNS)/sph --beside $(RUNS)/sph_res2 --study $(RZ_STUDY) --other-study $(PAPER_STUDY) $(LATE_FLOW) \
+	  --out $(RZ_REPORT)
 
 # The gates on the full runs of `make report` (CI runs the same code path on short runs).
 # Every record behind the report keeps the record contract (impact/contract.py, checked by
