@@ -220,8 +220,8 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 	  | tee reports/dissipation/tables.md
 
 # The mesh reference's horizon t_ref (design §5 "The horizon"): ALE ensembles of 8 members on
-# the 0.02 and 0.01 cm meshes to 90 µs and of 3 on 0.005 cm to 50 µs (about 2 hours on 2 cores;
-# a second call resumes what is done).
+# the 0.02 and 0.01 cm meshes and of 3 on 0.005 cm, to 50 µs (about 20 and 70 minutes on 2
+# cores; a second call resumes what is done).
 ALE_ENSEMBLES := runs/study_ale_ensemble runs/study_ale_ensemble_fine
 ale-ensemble: | $(STAMP)
 	$(PY) -m studies run studies/ale_ensemble.toml --out runs/study_ale_ensemble $(STUDY_ARGS)
