@@ -216,14 +216,18 @@ def decide_open_question(levels, options=(), printed=None, meshes=(), others=())
     if _shows(fine, u):
         diffs = [abs(b.mean - a.mean) for (_, a), (_, b) in zip(usable, usable[1:])]
         converged = len(usable) >= 3 and abs(change) < u and diffs[-1] <= diffs[-2]
-        insensitive = all(d < max(ci, u) for _, d, ci in moved)
+        # No option run is no evidence of insensitivity (missing evidence never passes).
+        insensitive = bool(moved) and all(d < max(ci, u) for _, d, ci in moved)
         contradicted = [label for label, e in meshes if e.usable and not _shows(e, max(e.ci, u))]
         if converged and insensitive and not contradicted:
             reasons.append("converged in resolution, insensitive to every option, no mesh contradicts it")
             return "physical", interval, power, reasons
         if not converged:
             reasons.append(f"shown at the finest level but not converged (changes {', '.join(f'{d:.3g}' for d in diffs)})")
-        if not insensitive:
+        if not moved:
+            reasons.append("no dissipation option or kernel was run at a level of the family, so its "
+                           "insensitivity to them is not shown")
+        elif not insensitive:
             reasons.append("an option moves it by more than U")
         if contradicted:
             reasons.append(f"the mesh ({', '.join(contradicted)}) is within {DECISIVE:g} × U of ordered")

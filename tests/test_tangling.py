@@ -142,6 +142,7 @@ def test_the_open_question_rule_decides_each_case_and_says_when_it_cannot():
     assert decide(converged, options + [("delta_sph@4", _e(0.5, 0.01))], None, shows)[0] == "numerical"
     assert decide(converged, options, None, [("ALE 0.01 cm", _e(0.0, 0.01))])[0] == "undecided"
     assert decide(converged[:2], options, None, shows)[0] == "undecided"        # two levels: not converged
+    assert decide(converged, (), None, shows)[0] == "undecided"                 # no option run: not shown insensitive
     # Falls with resolution: numerical.
     falling = [(1, _e(2.0, 0.05)), (2, _e(1.0, 0.05)), (4, _e(0.3, 0.05))]
     assert decide(falling)[0] == "numerical"
