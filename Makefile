@@ -234,7 +234,9 @@ ale-ensemble: | $(STAMP)
 tangling-study: | $(STAMP)
 	$(PY) -m studies run studies/tangling.toml --out runs/study_tangling $(STUDY_ARGS)
 	$(PY) -m comparisons.open_question --study runs/study_tangling \
-	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) --out reports/tangling
+	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
+	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
+	  --out reports/tangling
 
 bench: $(STAMP)
 	$(PY) -m comparisons.bench

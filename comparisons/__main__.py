@@ -72,25 +72,15 @@ def main(argv=None, prog="python -m comparisons") -> int:
 
 
 def ale_horizon(ensemble_dirs, ale_runs):
-    """(t_ref, reason, [(element size, member histories)]) of the ALE ensemble studies, each
-    mesh's member 0 the --ale record on it (the case itself), and an --ale mesh without an
-    ensemble one member (its mean in the mesh sequence, no spread); None without an ensemble."""
+    """(t_ref, reason, [(element size, member histories)]) of the ALE ensemble studies with
+    the --ale records as each mesh's member 0 (open_question.ale_meshes); None without an
+    ensemble."""
     if not ensemble_dirs:
         return None
     from .horizon import reference_horizon
-    from .open_question import study_members
-    from .quantities import spacing_of
+    from .open_question import ale_meshes
 
-    meshes = {}
-    for d in ensemble_dirs:
-        families, _ = study_members(Path(d))
-        for name, histories in families.items():
-            meshes.setdefault(float(name[len("ale_"):-len("cm")]), []).extend(histories)
-    for run in ale_runs:
-        size = spacing_of(run.summary)
-        meshes.setdefault(size, []).append(run.history)
-    t_ref, reason, ordered = reference_horizon(list(meshes.items()))
-    return t_ref, reason, ordered
+    return reference_horizon(list(ale_meshes(ensemble_dirs, ale_runs).items()))
 
 
 def execute(args, parser) -> int:

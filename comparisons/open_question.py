@@ -48,6 +48,22 @@ def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]
     return families, missing
 
 
+def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
+    """{element size: [member histories]} of ALE ensemble studies, each mesh's member 0 the
+    ALE record on it (the case itself), and a record's mesh without an ensemble one member
+    (its mean in the mesh sequence, no spread). `ale_records`: loaded runs (comparisons/runs.py)."""
+    from .quantities import spacing_of
+
+    meshes = {}
+    for d in ensemble_dirs:
+        families, _ = study_members(Path(d))
+        for name, histories in families.items():
+            meshes.setdefault(float(name[len("ale_"):-len("cm")]), []).extend(histories)
+    for run in ale_records:
+        meshes.setdefault(spacing_of(run.summary), []).append(run.history)
+    return meshes
+
+
 def _resolution(name: str) -> int:
     return int(name.rsplit("_res", 1)[1])
 
@@ -87,18 +103,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m comparisons.open_question", description=__doc__.splitlines()[0])
     ap.add_argument("--study", required=True, help="the tangling study's directory")
     ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")
+    ap.add_argument("--ale", action="append", default=[], help="an ALE record (each mesh's member 0)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     partial = {}
     families, missing = study_members(Path(args.study), partial)
-    ale, ale_missing = {}, {}
+    from .runs import load_run
+
+    ale_missing = {}
     for d in args.ale_study:
-        f, m = study_members(Path(d))
-        ale.update(f)
-        ale_missing.update(m)
+        ale_missing.update(study_members(Path(d))[1])
+    meshes = ale_meshes(args.ale_study, [load_run(d, "fem") for d in args.ale])
+    ale = {f"ALE {size:g} cm ({len(hs)} members)": hs for size, hs in sorted(meshes.items())}
     t_ref, why = None, "no ALE ensemble given"
-    if ale:
-        t_ref, why, _ = reference_horizon([(float(k[4:-2]), hs) for k, hs in ale.items()])
+    if args.ale_study:
+        t_ref, why, _ = reference_horizon(list(meshes.items()))
     verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial)
     lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | disorder (1 − τ)/2 | window covered (µs) |",
              "|---|---|---|---|---|"]
