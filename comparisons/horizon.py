@@ -3,10 +3,14 @@ meshes are a reference, and after which their numbers are samples.
 
 t_ref is the first time at which any of these holds:
 - the ensemble spread of p8 u_r on a mesh exceeds SPREAD_LIMIT of its ensemble mean (the
-  spread is 2σ of the members, or their range below 5 members), on any mesh with an ensemble;
+  spread is 2σ of the members, or their range below 5 members; the mean is its largest
+  magnitude so far, and counts once it exceeds 100 times the members' initial spread, so that
+  the perturbation put in is not taken for its growth), on any mesh with an ensemble;
 - the ensemble mean detached mass exceeds DETACHED_LIMIT of the body's mass on any mesh;
-- the mesh sequence of p8 u_r (ensemble means, coarsest to finest) stops being monotone (two
-  successive differences of opposite sign, each beyond the members' spread on its meshes), or
+- the mesh sequence of p8 u_r (ensemble means, coarsest to finest), from the end of the impact
+  phase on, stops being monotone (two successive differences of opposite sign, each beyond the
+  members' spread on its meshes and beyond SPREAD_LIMIT of the value, the precision the
+  reference is held to), or
   can no longer be judged because fewer than three meshes reach the time: a sequence that
   cannot be checked is not a reference.
 Read from records only; histories are compared on common samples every SAMPLE_DT µs.
@@ -36,10 +40,17 @@ def ensemble_spread(histories, column, t):
     return mean, spread
 
 
-def reference_horizon(meshes, t_max=90.0, column="p8.ur"):
+def reference_horizon(meshes, t_max=90.0, column="p8.ur", judged_from=None):
     """(t_ref, reason, per-mesh rows) of `meshes`: [(element size, [member histories])], any
-    order. A mesh with one member has no spread and adds only its mean to the sequence."""
+    order. A mesh with one member has no spread and adds only its mean to the sequence. The
+    sequence is judged from `judged_from` on, by default the end of the impact phase on the
+    finest mesh (comparisons/phases.py): before it the front is passing the probe, and the
+    meshes' order there is the front's timing, which the 0–10.95 µs gates judge."""
     meshes = sorted(meshes, key=lambda m: -m[0])          # coarsest first
+    if judged_from is None:
+        from .phases import find_phases
+
+        judged_from = find_phases(meshes[-1][1][0])[0][0] or 0.0
     t = np.arange(0.0, t_max + 0.5 * SAMPLE_DT, SAMPLE_DT)
     means, spreads, detached = [], [], []
     for _, hs in meshes:
@@ -50,19 +61,28 @@ def reference_horizon(meshes, t_max=90.0, column="p8.ur"):
     events = []
     for (size, hs), mean, s, d in zip(meshes, means, spreads, detached):
         if len(hs) >= 2:
-            over = np.flatnonzero(s > SPREAD_LIMIT * np.abs(mean))
+            # Relative to the largest |mean| reached so far, and only once that is beyond
+            # 1/SPREAD_LIMIT times the members' initial spread: before, the 1 % would measure
+            # the perturbation put in (u_r is 0 until the shock reaches the probe), not its growth.
+            scale = np.fmax.accumulate(np.abs(np.nan_to_num(mean)))
+            initial = float(np.nan_to_num(s)[0])
+            over = np.flatnonzero((scale > initial / SPREAD_LIMIT) & (s > SPREAD_LIMIT * scale))
             if over.size:
                 k = over[0]
                 events.append((t[k], f"the spread of {column} over the {len(hs)} members on {size:g} cm "
-                                     f"exceeds {SPREAD_LIMIT:.0%} of their mean ({s[k] / abs(mean[k]):.2%})"))
+                                     f"exceeds {SPREAD_LIMIT:.0%} of their mean ({s[k] / scale[k]:.2%})"))
         over = np.flatnonzero(d > DETACHED_LIMIT)
         if over.size:
             events.append((t[over[0]], f"the detached mass on {size:g} cm exceeds {DETACHED_LIMIT:.0%}"))
     # The mesh sequence: reversed where two successive differences have opposite signs and
     # each is larger than the members' spread on its two meshes (a difference inside the
     # ensemble's own scatter orders nothing).
-    noise = [np.nan_to_num(s, nan=0.0) for s in spreads]
+    # A difference below SPREAD_LIMIT of the value is a tie too: the reference is trusted to
+    # that precision, so an order finer than it is not judged.
+    noise = [np.fmax(np.nan_to_num(s, nan=0.0), SPREAD_LIMIT * np.abs(np.nan_to_num(m))) for s, m in zip(spreads, means)]
     for k, tk in enumerate(t):
+        if tk < judged_from:
+            continue
         here = [(m[k], n[k]) for m, n in zip(means, noise) if not np.isnan(m[k])]
         if len(here) < 3:
             events.append((tk, f"only {len(here)} mesh(es) reach {tk:g} µs: the sequence cannot be judged"))
