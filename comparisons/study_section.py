@@ -99,11 +99,14 @@ def default_group(df, meta):
 
 
 def method_levels(group, solver, metric):
-    """(spacings, values, cpu seconds) of a method's usable runs with the metric, coarse to fine."""
+    """(spacings, values, cpu seconds) of a method's usable runs with the metric, coarse to fine;
+    an ensemble's members at one spacing as their mean (and a member's mean CPU seconds)."""
     g = group[(group["solver"] == solver) & group["status"].isin(USABLE)]
     g = g[np.isfinite(g[metric].astype(float)) & np.isfinite(g["spacing_cm"].astype(float))]
-    g = g.sort_values("spacing_cm", ascending=False)
-    return g["spacing_cm"].astype(float).to_numpy(), g[metric].astype(float).to_numpy(), g["cpu_s"].astype(float).to_numpy()
+    g = (g.assign(spacing_cm=g["spacing_cm"].astype(float), value=g[metric].astype(float), cpu=g["cpu_s"].astype(float))
+         .groupby("spacing_cm", as_index=False)[["value", "cpu"]].mean()
+         .sort_values("spacing_cm", ascending=False))
+    return g["spacing_cm"].to_numpy(), g["value"].to_numpy(), g["cpu"].to_numpy()
 
 
 def conv_of(group, solver, metric, settings):
