@@ -25,6 +25,15 @@ SAMPLE_DT = 0.05
 RANGE_BELOW = 5          # members: below this the spread is the range, else 2σ
 
 
+def spread_of(values) -> tuple[float, float]:
+    """(mean, spread) of one ensemble's values: 2σ, or the range below RANGE_BELOW members;
+    NaN spread for one member."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 2:
+        return float(v.mean()), float("nan")
+    return float(v.mean()), float(2.0 * v.std(ddof=1) if len(v) >= RANGE_BELOW else np.ptp(v))
+
+
 def ensemble_spread(histories, column, t):
     """(mean, spread) of `column` over the members on times `t` (linear interpolation; each
     member counts only up to its own end: NaN beyond)."""

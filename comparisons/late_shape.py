@@ -20,19 +20,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
-from impact.reading import read_history, read_summary
-
-
-def snapshots(record) -> list[tuple[float, Path]]:
-    """[(t, VTU path)] of a record's snapshots, in time order (its snapshots.pvd)."""
-    folder = Path(record) / "snapshots"
-    root = ET.parse(folder / "snapshots.pvd").getroot()
-    return sorted((float(d.get("timestep")), folder / d.get("file")) for d in root.iter("DataSet"))
+from impact.reading import read_history, read_snapshots, read_summary
 
 
 def wall_impulse(history):
@@ -87,7 +79,7 @@ def audit(record, method: str) -> dict:
     t, impulse, bound = wall_impulse(history)
     rows = []
     first = None
-    for ts, vtu in snapshots(record):
+    for ts, vtu in sorted(read_snapshots(record)):
         s = body_state(vtu, method, geometry)
         if first is None:
             first = s

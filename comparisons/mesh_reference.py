@@ -13,7 +13,7 @@ from . import figures
 from .convergence import CELL_HEADER, convergence, formal_order
 from .metrics import on_common_times, sprague_geers
 from .quantities import cell, spacing_of, value_at
-from .horizon import RANGE_BELOW
+from .horizon import spread_of
 from .tangling import WINDOW, crossing_rate_over
 
 P8_WINDOW = (0.0, 30.0)          # µs: the span of the paper's LS-DYNA run
@@ -36,14 +36,6 @@ def ale_quantities():
         out.append((f"shape.detached_mass @ {t:g} µs", "%", 100.0,
                     lambda h, tt=t: value_at(h, "shape.detached_mass", tt), t))
     return out
-
-
-def spread_of(values) -> tuple[float, float]:
-    """(mean, spread) of an ensemble's values: 2σ, or the range below 5 members (horizon.py)."""
-    v = np.asarray(values, dtype=float)
-    if len(v) < 2:
-        return float(v.mean()), float("nan")
-    return float(v.mean()), float(2.0 * v.std(ddof=1) if len(v) >= RANGE_BELOW else np.ptp(v))
 
 
 def sample_cell(histories, fn, scale) -> str:
