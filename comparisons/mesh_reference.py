@@ -138,9 +138,12 @@ def verdict_lines(tangling) -> list[str]:
                 f"3σ band; power: a rate of {tangling['power']:.2g}/µs could not have been missed" if interval else "")
              + ".", ""]
     lines += [f"- {r}" for r in tangling.get("reasons", [])] + [""]
-    lines += ["| family | members | crossings/µs (mean ± 95 %) | disorder (1 − τ)/2 |", "|---|---|---|---|"]
+    lines += ["| family | members | crossings/µs (mean ± 95 %) | its U (≥ 1 crossing/window) | disorder (1 − τ)/2 |",
+              "|---|---|---|---|---|"]
     for name, f in sorted(tangling.get("families", {}).items()):
-        lines.append(f"| {name} | {f['members']} | {f['rate']:.3g} ± {f['ci']:.2g} | {f['disorder']:.3g} |")
+        u = f.get("u")      # a result from before the rule's amendment has no U
+        lines.append(f"| {name} | {f['members']} | {f['rate']:.3g} ± {f['ci']:.2g} | "
+                     f"{'—' if u is None else f'{u:.2g}'} | {f['disorder']:.3g} |")
     return lines + [""]
 
 

@@ -2,7 +2,7 @@
 `studies/tangling.toml` (and of the ALE ensembles, up to the horizon t_ref), forms each run
 family's ensemble estimate and applies the rule declared in comparisons/tangling.py.
 
-    python -m comparisons.open_question --study runs/study_tangling \\
+    python -m comparisons.open_question --study runs/study_tangling [--study runs/study_tangling_3d_res4] \\
         [--ale-study runs/study_ale_ensemble ...] --out reports/tangling
 
 It writes OUT/tables.md (every family's estimate, the horizon, the verdict with its interval and
@@ -35,7 +35,7 @@ def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]
     with open(study / "study.csv", newline="") as f:
         for row in csv.DictReader(f):
             if row["solver"] == "sph":
-                name = row["row"] or f"rz_default_res{row['sph.resolution']}"
+                name = row["row"] or _factorial_family(row)
             else:
                 name = f"ale_{row['fem.element_size'].replace(' ', '')}"
             if row["status"] != "complete" or not row["record"]:
@@ -46,6 +46,15 @@ def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]
                 continue
             families.setdefault(name, []).append(read_history(study / row["record"]))
     return families, missing
+
+
+def _factorial_family(row) -> str:
+    """A factorial run's family name: the default r–z lattice (studies/tangling.toml) as
+    rz_default_res<k>; a 3D one (studies/tangling_3d_res4.toml) by its layout."""
+    k = row.get("sph.resolution") or "1"
+    if row.get("sph.geometry") == "axisymmetric":
+        return f"rz_default_res{k}"
+    return f"{'lattice3d' if row.get('sph.layout') == 'lattice' else 'paper3d'}_res{k}"
 
 
 def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
@@ -101,13 +110,20 @@ def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m comparisons.open_question", description=__doc__.splitlines()[0])
-    ap.add_argument("--study", required=True, help="the tangling study's directory")
+    ap.add_argument("--study", action="append", required=True,
+                    help="a tangling study's directory (repeat: studies/tangling.toml's and tangling_3d_res4.toml's)")
     ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")
     ap.add_argument("--ale", action="append", default=[], help="an ALE record (each mesh's member 0)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     partial = {}
-    families, missing = study_members(Path(args.study), partial)
+    families, missing = {}, {}
+    for d in args.study:
+        more, short = study_members(Path(d), partial)
+        for name, histories in more.items():
+            families.setdefault(name, []).extend(histories)
+        for name, why in short.items():
+            missing.setdefault(name, []).extend(why)
     from .runs import load_run
 
     ale_missing = {}
@@ -119,11 +135,12 @@ def main(argv=None) -> int:
     if args.ale_study:
         t_ref, why, _ = reference_horizon(list(meshes.items()))
     verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial)
-    lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | disorder (1 − τ)/2 | window covered (µs) |",
-             "|---|---|---|---|---|"]
+    lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | its U (≥ 1 crossing/window) "
+             "| disorder (1 − τ)/2 | window covered (µs) |",
+             "|---|---|---|---|---|---|"]
     for name, rate, disorder in rows:
-        lines.append(f"| {name} | {rate.n} | {rate.mean:.3g} ± {rate.ci:.2g} | {disorder.mean:.3g} ± {disorder.ci:.2g} | "
-                     f"{rate.covered:.3g} |")
+        lines.append(f"| {name} | {rate.n} | {rate.mean:.3g} ± {rate.ci:.2g} | {rate.u:.2g} | "
+                     f"{disorder.mean:.3g} ± {disorder.ci:.2g} | {rate.covered:.3g} |")
     text = ["## The open question: tangling over 10–60 µs", "", *lines, "",
             f"Horizon of the mesh reference: t_ref = {t_ref if t_ref is None else f'{t_ref:.3g} µs'} ({why}).", "",
             f"**Verdict: {verdict}**" + (f" (finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs; "
@@ -137,7 +154,7 @@ def main(argv=None) -> int:
     (out / "tables.md").write_text("\n".join(text) + "\n")
     (out / "result.json").write_text(json.dumps({
         "verdict": verdict, "interval": interval, "power": power, "reasons": reasons, "t_ref": t_ref,
-        "t_ref_reason": why, "families": {n: {"members": r.n, "rate": r.mean, "ci": r.ci, "disorder": d.mean}
+        "t_ref_reason": why, "families": {n: {"members": r.n, "rate": r.mean, "ci": r.ci, "u": r.u, "disorder": d.mean}
                                           for n, r, d in rows}}, indent=1, default=float) + "\n")
     print("\n".join(text))
     return 0

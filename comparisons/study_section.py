@@ -109,6 +109,41 @@ def method_levels(group, solver, metric):
     return g["spacing_cm"].to_numpy(), g["value"].to_numpy(), g["cpu"].to_numpy()
 
 
+def level_spreads(rows, metric, by):
+    """[(key, members, mean, spread)] of the usable runs with the metric, grouped by the column
+    `by` (spacing_cm for a method's levels, row for the one-at-a-time rows): an ensemble's mean
+    and spread (2σ, or the range below 5 members: comparisons/horizon.py, spread_of)."""
+    from .horizon import spread_of
+
+    g = rows[rows["status"].isin(USABLE)]
+    g = g[np.isfinite(g[metric].astype(float))]
+    out = []
+    for key, members in g.groupby(by, sort=False):
+        mean, spread = spread_of(members[metric].astype(float).to_numpy())
+        out.append((key, len(members), mean, spread))
+    return out
+
+
+def _spread_lines(df, group, meta) -> list[str]:
+    """The ensemble's table: each level's and each row's mean and spread of every metric."""
+    lines = ["### Ensemble spread", "",
+             f"Every run is {meta['ensemble']['members']} members that differ only in the seed of their initial "
+             "positions' perturbation (design §6, \"Ensembles\"); the tables above use the members' mean. The "
+             "spread is 2σ of the members, or their range below 5.", "",
+             "| method | level or row | members | " + " | ".join(f"{m} mean ± spread" for m in meta["metrics"]) + " |",
+             "|---|---|---|" + "---|" * len(meta["metrics"])]
+    for solver in meta["solvers"]:
+        for label, rows, by in (("", group[group["solver"] == solver], "spacing_cm"),
+                                ("row ", df[(df["solver"] == solver) & (df["row"] != "")], "row")):
+            per_metric = [{k: (n, m, sp) for k, n, m, sp in level_spreads(rows, metric, by)} for metric in meta["metrics"]]
+            keys = sorted(per_metric[0], key=float, reverse=True) if by == "spacing_cm" else list(per_metric[0])
+            for key in keys:
+                cells = [f"{v[key][1]:.4g} ± {v[key][2]:.2g}" if key in v else "—" for v in per_metric]
+                name = f"{float(key):.4g} cm" if by == "spacing_cm" else f"{label}`{key}`"
+                lines.append(f"| {METHOD[solver]} | {name} | {per_metric[0][key][0]} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def conv_of(group, solver, metric, settings):
     h, v, _ = method_levels(group, solver, metric)
     if len(set(h)) < 2:
@@ -149,12 +184,14 @@ def _figures(df, group, meta, convs, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return [_convergence_figure(plt, meta, convs, out), _sensitivity_figure(plt, df, group, meta, out),
+    return [_convergence_figure(plt, group, meta, convs, out), _sensitivity_figure(plt, df, group, meta, out),
             _tradeoff_figure(plt, group, meta, convs, out)]
 
 
-def _convergence_figure(plt, meta, convs, out):
-    """Each metric's change between successive levels against spacing, per method."""
+def _convergence_figure(plt, group, meta, convs, out):
+    """Each metric's change between successive levels against spacing, per method; with an
+    ensemble, each finer level's spread of its members beside it (that of their mean is smaller
+    by √members)."""
     metrics = meta["metrics"]
     fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 4), squeeze=False)
     for ax, metric in zip(axes[0], metrics):
@@ -165,14 +202,21 @@ def _convergence_figure(plt, meta, convs, out):
             h = np.array(conv.spacings[:-1])
             change = np.abs(np.diff(np.array(conv.values)))
             order = "" if conv.order is None else f", order {conv.order:.2f}"
-            ax.loglog(h, np.maximum(change, 1e-300), "o-", label=f"{METHOD[solver]} ({conv.klass}{order})")
+            line, = ax.loglog(h, np.maximum(change, 1e-300), "o-", label=f"{METHOD[solver]} ({conv.klass}{order})")
+            if meta.get("ensemble"):
+                spread = {round(float(k), 12): sp for k, _, _, sp in
+                          level_spreads(group[group["solver"] == solver], metric, "spacing_cm")}
+                sp = np.array([spread.get(round(float(x), 12), np.nan) for x in h])
+                ax.loglog(h, sp, "x--", color=line.get_color(), label=f"{METHOD[solver]}: ensemble spread")
         ax.set_xlabel("spacing of the finer level (cm)")
         ax.set_ylabel(f"|change of {metric}| between successive levels")
         ax.set_title(f"convergence of {metric}")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
     return (_save(fig, out / "study_convergence.png"), "Study: each metric's change between successive "
-            "levels against spacing (log–log), with each method's class and observed order")
+            "levels against spacing (log–log), with each method's class and observed order"
+            + ("; dashed, the finer level's ensemble spread (of its members; that of their mean is smaller by "
+               "√members)" if meta.get("ensemble") else ""))
 
 
 def _sensitivity_figure(plt, df, group, meta, out):
@@ -196,27 +240,37 @@ def _sensitivity_figure(plt, df, group, meta, out):
             rows = rows[rows["spacing_cm"].astype(float) == finest]
             first = rows[rows[key].astype(str) == str(levels[0])][metric].astype(float)
             last = rows[rows[key].astype(str) == str(levels[-1])][metric].astype(float)
-            if first.empty or last.empty or first.iloc[0] == 0:
+            if first.empty or last.empty or first.mean() == 0:
                 continue
             labels.append(f"{METHOD[solver]}: {key}\n{levels[0]} → {levels[-1]}")
-            values.append(100.0 * (last.iloc[0] / first.iloc[0] - 1.0))
-    # The one-at-a-time rows: each against the default group's run of its method at its spacing.
-    for _, r in df[(df["row"] != "") & df["status"].isin(USABLE)].iterrows():
-        twin = group[(group["solver"] == r["solver"]) & group["status"].isin(USABLE)
-                     & np.isclose(group["spacing_cm"].astype(float), float(r["spacing_cm"]))]
-        if twin.empty or not np.isfinite(float(r[metric])) or float(twin[metric].iloc[0]) == 0.0:
-            continue
-        labels.append(f"{METHOD[r['solver']]}: {r['row']}")
-        values.append(100.0 * (float(r[metric]) / float(twin[metric].iloc[0]) - 1.0))
+            values.append(100.0 * (last.mean() / first.mean() - 1.0))     # an ensemble's members: their mean
+    errors = [0.0] * len(values)
+    # The one-at-a-time rows: each against the default group's run of its method at its spacing
+    # (an ensemble's members as their mean, its spread as the bar's error).
+    rows = df[(df["row"] != "") & df["status"].isin(USABLE)]
+    for solver in meta["solvers"]:
+        mine = rows[rows["solver"] == solver]
+        for name, n, mean, spread in level_spreads(mine, metric, "row"):
+            spacing = float(mine[mine["row"] == name]["spacing_cm"].iloc[0])
+            twin = group[(group["solver"] == solver) & group["status"].isin(USABLE)
+                         & np.isclose(group["spacing_cm"].astype(float), spacing)][metric].astype(float)
+            twin = twin[np.isfinite(twin)]
+            if twin.empty or twin.mean() == 0.0:
+                continue
+            labels.append(f"{METHOD[solver]}: {name}" + (f" ({n})" if n > 1 else ""))
+            values.append(100.0 * (mean / twin.mean() - 1.0))
+            errors.append(100.0 * spread / abs(twin.mean()) if n > 1 else 0.0)
     fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(labels) + 2), 4))
-    ax.bar(range(len(values)), values, color="tab:blue")
+    ax.bar(range(len(values)), values, yerr=errors, color="tab:blue", ecolor="k", capsize=3)
     ax.set_xticks(range(len(values)), labels, fontsize=7)
     ax.axhline(0, color="k", lw=0.5)
     ax.set_ylabel(f"change of {metric} (%)")
-    ax.set_title("sensitivity: each factor from its first to its last level (finest spacing); each row")
+    ax.set_title("sensitivity: each factor from its first to its last level (finest spacing); each row",
+                 fontsize=8)
     return (_save(fig, out / "study_sensitivity.png"), f"Study: the change of {metric} from each factor's "
             "first to its last level, the others at their first, at each method's finest spacing; and of each "
-            "one-at-a-time row against the default run at its spacing")
+            "one-at-a-time row against the default run at its spacing (an ensemble's mean, its spread as the "
+            "error bar, the members in brackets)")
 
 
 def _tradeoff_figure(plt, group, meta, convs, out):
@@ -315,11 +369,20 @@ def section(study_dir, settings, out):
     lines += ["", "### Where each method fails", "", "| method | run | spacing (cm) | status | at (µs) | message |",
               "|---|---|---|---|---|---|"]
     failures = df[~df["status"].isin(["complete"])]
-    for _, r in failures.iterrows():
+    # An ensemble's members that fail alike are one line: the first member's record and message.
+    family = failures["record"].astype(str).str.replace(r"-member=\d+$", "", regex=True)
+    for _, runs in failures.groupby([family, failures["status"]], sort=False):
+        r = runs.iloc[0]
         msg = cell(str(r.get("message", ""))[:160])     # a message is text, never a cell break
-        lines.append(f"| {METHOD.get(r['solver'], r['solver'])} | `{r['record']}` | {r.get('spacing_cm', '')} | "
-                     f"{r['status']} | {r.get('t_reached_us', '')} | {msg} |")
+        reached = runs["t_reached_us"].astype(float) if "t_reached_us" in runs else None
+        at = (f"{reached.min():.4g}–{reached.max():.4g}" if reached is not None and len(runs) > 1
+              else r.get("t_reached_us", ""))
+        lines.append(f"| {METHOD.get(r['solver'], r['solver'])} | `{r['record']}`"
+                     + (f" and {len(runs) - 1} more members" if len(runs) > 1 else "")
+                     + f" | {r.get('spacing_cm', '')} | {r['status']} | {at} | {msg} |")
     if failures.empty:
         lines.append("| — | every run completed | | | | |")
     lines.append("")
+    if meta.get("ensemble"):
+        lines += _spread_lines(df, group, meta)
     return lines, _figures(df, group, meta, convs, out)

@@ -113,6 +113,12 @@ def ensemble_band(members_lines):
 #   than MIN_COVER of the window; never counted as a decision.
 # U at a level is the root-sum-square of the ensemble mean's 95 % interval and, at the finest
 # level, the last change with resolution (the level's own discretisation uncertainty).
+# Amended after the first runs, and disclosed as such (design §6): a crossing count that every
+# member shares has a zero interval, which made U = 0 and the test's power 0. So the interval
+# is taken as at least the count's resolution, one crossing over the window covered
+# (Estimate.u), and every level of a family with a coarser level (the 3D SPH's too, not only
+# the default's finest) carries its change from that level. Both raise U only, so they can
+# take a "shows" away but never make one.
 DECISIVE = 3.0
 MIN_MEMBERS = 2
 SAMPLES = 501      # the common times on which the members' lines are compared
@@ -136,7 +142,7 @@ class Estimate:
     """An ensemble's estimate of one observable at one level: its mean, the 95 % interval of
     the mean (Student's t over the members), the members and the µs of the window covered."""
 
-    def __init__(self, values, covered, window=WINDOW):
+    def __init__(self, values, covered, window=WINDOW, floor=0.0):
         from scipy.stats import t as student
 
         self.values = np.asarray(values, dtype=float)
@@ -146,9 +152,13 @@ class Estimate:
                    if self.n >= 2 else float("inf"))
         self.covered = covered
         self.usable = self.n >= MIN_MEMBERS and covered >= MIN_COVER * (window[1] - window[0])
+        # The uncertainty the rule reads: the interval, at least the observable's resolution
+        # (`floor`; for a crossing count, one crossing over the window covered).
+        self.u = max(self.ci, floor)
 
     def __repr__(self):
-        return f"{self.mean:.3g} ± {self.ci:.2g} ({self.n} members, {self.covered:.3g} µs)"
+        return (f"{self.mean:.3g} ± {self.ci:.2g}" + (f" (U {self.u:.2g})" if self.u > self.ci else "")
+                + f" ({self.n} members, {self.covered:.3g} µs)")
 
 
 def ensemble_observables(histories, window=WINDOW):
@@ -165,11 +175,30 @@ def ensemble_observables(histories, window=WINDOW):
         n = sum(len(crossings_beyond(t, lines[i], lines[i + 1], band[i])) for i in range(len(lines) - 1))
         rates.append(n / covered)
         disorder.append(float(np.mean((1.0 - order_index(lines)) / 2.0)))
-    return Estimate(rates, covered, window), Estimate(disorder, covered, window)
+    return Estimate(rates, covered, window, floor=1.0 / covered), Estimate(disorder, covered, window)
 
 
 def _shows(e: Estimate, u: float) -> bool:
     return e.mean > DECISIVE * u
+
+
+def _level_uncertainties(levels):
+    """U of each level of one family, [(resolution, Estimate)] coarsest first: its Estimate.u,
+    and from the second level on its change from the level before in root-sum-square."""
+    return [float(np.hypot(e.u, e.mean - levels[i - 1][1].mean)) if i else e.u for i, (_, e) in enumerate(levels)]
+
+
+def _families(named):
+    """[(label, Estimate)] named `<family>_res<k>` (others without a resolution are a family of
+    one) as [[(k, Estimate)] of each family's usable levels, coarsest first]."""
+    out = {}
+    for label, e in named:
+        if not e.usable:
+            continue
+        family, _, k = label.rpartition("_res")
+        key, k = (family, int(k)) if family and k.isdigit() else (label, 1)
+        out.setdefault(key, []).append((k, e))
+    return [sorted(levels, key=lambda x: x[0]) for levels in out.values()]
 
 
 def decide_open_question(levels, options=(), printed=None, meshes=(), others=()):
@@ -190,7 +219,7 @@ def decide_open_question(levels, options=(), printed=None, meshes=(), others=())
                                           f"not usable: {', '.join(short) or 'fewer than two levels'}"]
     (k_c, coarse), (_, prev), (k_f, fine) = usable[0], usable[-2], usable[-1]
     change = fine.mean - prev.mean
-    u = float(np.hypot(fine.ci, change))
+    u = float(np.hypot(fine.u, change))
     power = DECISIVE * u
     interval = (fine.mean, u)
     reasons.append(f"finest level (resolution {k_f}): {fine!r}; U = √(interval² + last change²) = {u:.3g}")
@@ -201,8 +230,8 @@ def decide_open_question(levels, options=(), printed=None, meshes=(), others=())
         ref = at.get(int(name.rsplit("@", 1)[1])) if "@" in name else fine
         if ref is None:
             continue
-        moved.append((name, abs(e.mean - ref.mean), float(np.hypot(e.ci, ref.ci))))
-    falls = coarse.mean - fine.mean > DECISIVE * float(np.hypot(coarse.ci, fine.ci))
+        moved.append((name, abs(e.mean - ref.mean), float(np.hypot(e.u, ref.u))))
+    falls = coarse.mean - fine.mean > DECISIVE * float(np.hypot(coarse.u, fine.u))
     sensitive = [m for m in moved if m[1] > DECISIVE * max(m[2], u)]
     if falls or sensitive:
         if falls:
@@ -210,15 +239,18 @@ def decide_open_question(levels, options=(), printed=None, meshes=(), others=())
         for name, d, _ in sensitive:
             reasons.append(f"{name} moves it by {d:.3g} (> {DECISIVE:g} × U)")
         return "numerical", interval, power, reasons
-    shown_anywhere = any(_shows(e, max(e.ci, u if k == k_f else e.ci)) for k, e in usable) or \
-        any(_shows(e, e.ci) for _, e in opts) or any(e.usable and _shows(e, e.ci) for _, e in others)
-    printed_shows = printed is not None and printed[1].usable and _shows(printed[1], printed[1].ci)
+    shown_anywhere = any(_shows(e, max(level_u, u if k == k_f else level_u))
+                         for (k, e), level_u in zip(usable, _level_uncertainties(usable))) or \
+        any(_shows(e, e.u) for _, e in opts) or \
+        any(_shows(e, level_u) for family in _families(others) for (_, e), level_u in
+            zip(family, _level_uncertainties(family)))
+    printed_shows = printed is not None and printed[1].usable and _shows(printed[1], printed[1].u)
     if _shows(fine, u):
         diffs = [abs(b.mean - a.mean) for (_, a), (_, b) in zip(usable, usable[1:])]
         converged = len(usable) >= 3 and abs(change) < u and diffs[-1] <= diffs[-2]
         # No option run is no evidence of insensitivity (missing evidence never passes).
         insensitive = bool(moved) and all(d < max(ci, u) for _, d, ci in moved)
-        contradicted = [label for label, e in meshes if e.usable and not _shows(e, max(e.ci, u))]
+        contradicted = [label for label, e in meshes if e.usable and not _shows(e, max(e.u, u))]
         if converged and insensitive and not contradicted:
             reasons.append("converged in resolution, insensitive to every option, no mesh contradicts it")
             return "physical", interval, power, reasons

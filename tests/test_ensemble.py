@@ -122,3 +122,51 @@ def test_a_member_and_a_record_from_before_the_ensemble_keys_solve_one_physical_
     assert model_difference(case, member) is None and model_difference(older, member) is None
     tension = physical_model({"resolved_case": load_case(PAPER, {"material.pressure_cutoff": -1.0}).to_dict()})
     assert model_difference(case, tension).startswith("key 'material.pressure_cutoff'")
+
+
+def test_a_study_section_gives_each_levels_ensemble_mean_and_spread_and_one_line_per_failed_ensemble(tmp_path):
+    """comparisons/study_section.py on a study.csv written here: a level's members count as
+    their mean (the convergence levels) and their spread, 2σ at 5 members or more and the
+    range below; members that failed alike are one line of the failures table."""
+    import csv
+    import json
+
+    from comparisons.checks import load_tolerances
+    from comparisons.study_section import method_levels, section
+
+    cols = ["solver", "status", "record", "row", "member", "sph.resolution", "spacing_cm", "t_reached_us",
+            "cpu_s", "p8.ur", "p8.vr", "message"]
+    level_values = {(1, 0.04): [0.060, 0.061, 0.062, 0.063, 0.064, 0.065], (2, 0.02): [0.070, 0.071, 0.072, 0.073,
+                                                                                          0.074, 0.075]}
+    rows = []
+    for (k, h), values in level_values.items():
+        rows += [dict(solver="sph", status="complete", record=f"runs/sph/res{k}-member={m}", row="", member=m,
+                      **{"sph.resolution": k}, spacing_cm=h, t_reached_us=10, cpu_s=1, **{"p8.ur": v, "p8.vr": 0.01},
+                      message="") for m, v in enumerate(values, 1)]
+    rows += [dict(solver="sph", status="complete", record=f"runs/sph/opt-member={m}", row="opt", member=m,
+                  **{"sph.resolution": 2}, spacing_cm=0.02, t_reached_us=10, cpu_s=1, **{"p8.ur": v, "p8.vr": 0.01},
+                  message="") for m, v in enumerate([0.070, 0.072, 0.077], 1)]
+    rows += [dict(solver="sph", status="failed", record=f"runs/sph/bad-member={m}", row="bad", member=m,
+                  **{"sph.resolution": 1}, spacing_cm=0.04, t_reached_us=5.0 + m, cpu_s=1, **{"p8.ur": "", "p8.vr": ""},
+                  message="density <= 0") for m in (1, 2, 3)]
+    with open(tmp_path / "study.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    (tmp_path / "study.json").write_text(json.dumps({
+        "name": "s", "solvers": ["sph"], "t_end": "10 us", "metrics": ["p8.ur", "p8.vr"], "metric_time_us": None,
+        "factors": {"sph.resolution": [1, 2]}, "one_at_a_time": {"opt": {"sph.kernel": "cubic_spline"}},
+        "ensemble": {"members": 6, "perturbation": None}}))
+    lines, _ = section(tmp_path, load_tolerances()["convergence"], tmp_path / "figures")
+    # The levels are the members' means, 0.0625 and 0.0725.
+    import pandas as pd
+    df = pd.read_csv(tmp_path / "study.csv", dtype={"row": str}, keep_default_na=False,
+                     na_values={c: [""] for c in ("spacing_cm", "cpu_s", "p8.ur", "p8.vr")})
+    _, v, _ = method_levels(df[df["row"] == ""], "sph", "p8.ur")
+    assert v == pytest.approx([0.0625, 0.0725])
+    text = "\n".join(lines)
+    sigma2 = 2.0 * np.std(level_values[(1, 0.04)], ddof=1)        # 2σ of 6 members 0.001 apart
+    assert f"| SPH | 0.04 cm | 6 | {0.0625:.4g} ± {sigma2:.2g} |" in text
+    assert f"| SPH | row `opt` | 3 | {0.073:.4g} ± {0.007:.2g} |" in text     # 3 members: the range
+    failed = [line for line in lines if "runs/sph/bad-member=" in line]
+    assert len(failed) == 1 and "and 2 more members" in failed[0] and "| 6–8 |" in failed[0]

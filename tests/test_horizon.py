@@ -53,3 +53,22 @@ def test_the_mesh_sequence_must_stay_monotone_and_be_judged():
     meshes = [(0.02, _members(8, 0.05)), (0.01, _members(8, 0.06)), (0.005, _members(3, 0.065, t_end=50.0))]
     t_ref, reason, _ = reference_horizon(meshes)
     assert t_ref == pytest.approx(50.05, abs=0.06) and "cannot be judged" in reason
+
+
+def test_an_erosion_ratio_moves_a_measure_only_outside_the_round_off_band():
+    """comparisons/erosion.py: a value outside the default ensemble's mean ± 2σ moves beyond
+    round-off; one inside does not; without two members the ensemble cannot say."""
+    from comparisons.erosion import beyond_round_off
+
+    # 10 members evenly in [0.99, 1.01]: mean 1, 2σ = 2·0.00673 (the sample σ of that grid).
+    members = np.linspace(0.99, 1.01, 10)
+    spread = 2.0 * members.std(ddof=1)
+    out, mean, sp = beyond_round_off(1.0 + 1.01 * spread, members)
+    assert out is True and mean == pytest.approx(1.0) and sp == pytest.approx(spread)
+    assert beyond_round_off(1.0 + 0.99 * spread, members)[0] is False
+    # Below 5 members the spread is the range (0.02), taken each side of the mean: [0.98, 1.02],
+    # wider than the members, as few members bound little.
+    assert beyond_round_off(1.021, [0.99, 1.0, 1.01])[0] is True
+    assert beyond_round_off(1.019, [0.99, 1.0, 1.01])[0] is False
+    # A member past its run's end (NaN) does not count; one member left cannot decide.
+    assert beyond_round_off(2.0, [1.0, float("nan")])[0] is None

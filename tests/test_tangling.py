@@ -158,3 +158,34 @@ def test_the_open_question_rule_decides_each_case_and_says_when_it_cannot():
     # Too few members at a level: undecided, whatever the numbers.
     thin = [(1, _e(0.9, 0.01)), (2, _e(1.0, 0.01, n=1)), (4, _e(1.02, 0.01))]
     assert decide(thin, options, None, shows)[0] == "undecided"
+
+
+def test_a_count_every_member_shares_carries_one_crossing_of_uncertainty_not_zero():
+    """The rule's amendment (comparisons/tangling.py): a crossing rate that every member shares
+    has a zero interval; its U is one crossing over the window covered, and a family's finer
+    level carries its change from the coarser one. Neither may hide a rate that is there."""
+    from comparisons.tangling import Estimate, ensemble_observables
+    from comparisons.tangling import decide_open_question as decide
+
+    # Identical members (no seed noise): the interval is exactly 0, U is 1/50 µs⁻¹.
+    rate, _ = ensemble_observables(_members(4, 0.0001, 0.0))
+    assert rate.ci == 0.0 and rate.u == pytest.approx(1.0 / rate.covered)
+
+    def shared(rate):
+        return Estimate([rate] * 10, 50.0, floor=1.0 / 50.0)
+
+    flat = [(2, shared(0.0)), (4, shared(0.0)), (8, shared(0.0))]
+    printed_ordered = ("printed", shared(0.0))
+    word, (_, u), power, _ = decide(flat, [("riemann@4", shared(0.0))], printed_ordered)
+    # Power: three crossings per member over the window (3 × 1/50), where the zero interval gave 0.
+    assert word == "ordered" and u == pytest.approx(0.02) and power == pytest.approx(0.06)
+    # Two crossings over the window in every member at the 3D's finer level, none at its coarser
+    # (the 3D lattice's resolutions 1 and 2): within U = √(0.02² + 0.04²) of ordered.
+    few = [("lattice3d_res1", shared(0.0)), ("lattice3d_res2", shared(0.04))]
+    assert decide(flat, [("riemann@4", shared(0.0))], printed_ordered, others=few)[0] == "ordered"
+    # Negative controls: a shared rate of 0.4/µs (20 crossings a window) still shows, in a 3D
+    # family and in the default's own levels (converged, insensitive: physical).
+    many = [("lattice3d_res1", shared(0.4)), ("lattice3d_res2", shared(0.4))]
+    assert decide(flat, [("riemann@4", shared(0.0))], printed_ordered, others=many)[0] == "undecided"
+    tangled = [(2, shared(0.4)), (4, shared(0.4)), (8, shared(0.4))]
+    assert decide(tangled, [("riemann@4", shared(0.4))], None, [("ALE", shared(0.4))])[0] == "physical"
