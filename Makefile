@@ -18,7 +18,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble tangling-study study clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion tangling-study study clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -220,20 +220,30 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 	  | tee reports/dissipation/tables.md
 
 # The mesh reference's horizon t_ref (design §5 "The horizon"): ALE ensembles of 8 members on
-# the 0.02 and 0.01 cm meshes and of 3 on 0.005 cm, to 50 µs (about 20 and 70 minutes on 2
-# cores; a second call resumes what is done).
+# the 0.02 and 0.01 cm meshes and of 2 on 0.005 cm (with each mesh's ALE record, member 0), to
+# 50 µs (about 20 and 25 minutes on 2 cores; a second call resumes what is done).
 ALE_ENSEMBLES := runs/study_ale_ensemble runs/study_ale_ensemble_fine
 ale-ensemble: | $(STAMP)
 	$(PY) -m studies run studies/ale_ensemble.toml --out runs/study_ale_ensemble $(STUDY_ARGS)
 	$(PY) -m studies run studies/ale_ensemble_fine.toml --out runs/study_ale_ensemble_fine $(STUDY_ARGS)
 
+# The late body measures against the erosion threshold fem.ale_erosion_dt_ratio 0.01 / 0.02 / 0.04
+# on the paper mesh, set against its ensemble (about 6 minutes on 2 cores after ale-ensemble).
+ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
+	$(PY) -m studies run studies/ale_erosion.toml --out runs/study_ale_erosion $(STUDY_ARGS)
+	$(PY) -m comparisons.erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \
+	  --ensemble runs/study_ale_ensemble $(if $(wildcard $(TANGLING_RESULT)),--tangling $(TANGLING_RESULT)) \
+	  --out reports/erosion
+
 # The paper's open question decided by the rule declared before its runs (design §6, "The open
-# question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs (hours on 2 cores;
-# a second call resumes what is done), then the verdict in reports/tangling/ (committed; `make
-# report` reads it). Run `make ale-ensemble` first for the mesh's part up to t_ref.
+# question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, and the 3D
+# lattice's resolution 4 with 2 (studies/tangling_3d_res4.toml); about 3 and 1.5 hours on 2
+# cores, and a second call resumes what is done. Then the verdict in reports/tangling/
+# (committed; `make report` reads it). Run `make ale-ensemble` first for the mesh's part up to t_ref.
 tangling-study: | $(STAMP)
 	$(PY) -m studies run studies/tangling.toml --out runs/study_tangling $(STUDY_ARGS)
-	$(PY) -m comparisons.open_question --study runs/study_tangling \
+	$(PY) -m studies run studies/tangling_3d_res4.toml --out runs/study_tangling_3d_res4 $(STUDY_ARGS)
+	$(PY) -m comparisons.open_question --study runs/study_tangling --study runs/study_tangling_3d_res4 \
 	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
 	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
 	  --out reports/tangling
