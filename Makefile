@@ -221,14 +221,14 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 
 # The mesh reference's horizon t_ref (design §5 "The horizon"): ALE ensembles of 8 members on
 # the 0.02 and 0.01 cm meshes and of 2 on 0.005 cm (with each mesh's ALE record, member 0), to
-# 50 µs (about 20 and 25 minutes on 2 cores; a second call resumes what is done).
+# 50 µs (about 20 and 40 minutes on 2 cores; a second call resumes what is done).
 ALE_ENSEMBLES := runs/study_ale_ensemble runs/study_ale_ensemble_fine
 ale-ensemble: | $(STAMP)
 	$(PY) -m studies run studies/ale_ensemble.toml --out runs/study_ale_ensemble $(STUDY_ARGS)
 	$(PY) -m studies run studies/ale_ensemble_fine.toml --out runs/study_ale_ensemble_fine $(STUDY_ARGS)
 
 # The late body measures against the erosion threshold fem.ale_erosion_dt_ratio 0.01 / 0.02 / 0.04
-# on the paper mesh, set against its ensemble (about 6 minutes on 2 cores after ale-ensemble).
+# on the paper mesh, set against its ensemble (about 12 minutes on 2 cores after ale-ensemble).
 ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 	$(PY) -m studies run studies/ale_erosion.toml --out runs/study_ale_erosion $(STUDY_ARGS)
 	$(PY) -m comparisons.erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \

@@ -6,11 +6,12 @@
 
 The ratios' runs (studies/ale_erosion.toml: 0.01 and 0.04) and the default's record (0.02) are on
 one mesh. Up to the end of that mesh's ensemble (studies/ale_ensemble.toml, 50 µs) each value is
-set against the ensemble, the distribution of a run at the default ratio under round-off: a ratio
-whose value lies outside the ensemble's mean ± spread (2σ, or the range below 5 members, each side
-of the mean) moves it beyond what round-off alone does (for 2σ, a member falls outside 1 time in 20). After the
-ensemble's end there is no spread, and a difference is a sample that decides nothing. After the
-horizon t_ref every ALE value is a sample, never a reference (comparisons/horizon.py).
+set against the ensemble, the distribution of a run at the default ratio under round-off: a
+ratio whose value lies outside the ensemble's mean ± spread (2σ, or the range below 5 members,
+each side of the mean) moves it beyond what round-off alone does (for 2σ, a member falls outside
+1 time in 20). After the ensemble's end there is no spread, and a difference is a sample that
+decides nothing. After the horizon t_ref every ALE value is a sample, never a reference
+(comparisons/horizon.py).
 """
 from __future__ import annotations
 
@@ -79,11 +80,12 @@ def ratio_runs(default_record, study) -> list[tuple[float, object]]:
     return sorted(runs, key=lambda x: x[0])
 
 
-def table(runs, ensemble, mesh, t_ref=None) -> list[str]:
+def table(runs, ensemble, default, mesh, t_ref=None) -> list[str]:
     """The markdown table: each measure at each time, a column per ratio, and the ensemble's
-    mean ± spread with whether each other ratio lies outside it."""
+    (at the ratio `default`) mean ± spread with whether each other ratio lies outside it."""
     ratios = [r for r, _ in runs]
-    lines = [f"| measure @ time | {' | '.join(f'ratio {r:g}' for r in ratios)} | ensemble at 0.02 on {mesh:g} cm "
+    ends = min(float(h["t"].iloc[-1]) for h in ensemble)
+    lines = [f"| measure @ time | {' | '.join(f'ratio {r:g}' for r in ratios)} | ensemble at {default:g} on {mesh:g} cm "
              f"(mean ± spread, {len(ensemble)} members) | outside it |",
              "|---|" + "---|" * len(ratios) + "---|---|"]
     for t in TIMES:
@@ -93,12 +95,12 @@ def table(runs, ensemble, mesh, t_ref=None) -> list[str]:
             verdicts, mean, spread = [], float("nan"), float("nan")
             for r, v in zip(ratios, values):
                 out, mean, spread = beyond_round_off(v, members)
-                if r != 0.02:
+                if r != default:
                     verdicts.append(f"{r:g}: " + ("cannot say (no ensemble)" if out is None else
                                                   ("**yes**" if out else "no")))
             sample = " (sample)" if t_ref is not None and t > t_ref else ""
             cells = [f"{scale * v:.4g}" if np.isfinite(v) else "—" for v in values]
-            ens = f"{scale * mean:.4g} ± {scale * spread:.2g}" if np.isfinite(mean) else "— (ends at 50 µs)"
+            ens = f"{scale * mean:.4g} ± {scale * spread:.2g}" if np.isfinite(mean) else f"— (ends at {ends:.3g} µs)"
             lines.append(f"| {label}{f' ({unit})' if unit else ''} @ {t:g} µs{sample} | {' | '.join(cells)} | "
                          f"{ens} | {'; '.join(verdicts)} |")
     return lines
@@ -113,6 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     runs = ratio_runs(args.ale, args.study)
+    default = float(read_summary(args.ale)["resolved_case"]["values"][RATIO_KEY])
     mesh = spacing_of(read_summary(args.ale))
     families, _ = study_members(Path(args.ensemble))
     ensemble = families.get(f"ale_{mesh:g}cm", [])
@@ -122,9 +125,9 @@ def main(argv=None) -> int:
     t_ref = json.loads(Path(args.tangling).read_text()).get("t_ref") if args.tangling else None
     text = ["## ALE body measures against the erosion threshold `fem.ale_erosion_dt_ratio`", "",
             f"Mesh {mesh:g} cm. \"outside it\": the ratio's value lies outside the ensemble's mean ± spread (2σ, or "
-            "the range below 5 members) at the default 0.02, that is, it moves beyond what round-off alone does."
+            f"the range below 5 members) at the default {default:g}, that is, it moves beyond what round-off alone does."
             + (f" After the horizon t_ref = {t_ref:.3g} µs every value is a sample (comparisons/horizon.py)."
-               if t_ref is not None else ""), "", *table(runs, ensemble, mesh, t_ref)]
+               if t_ref is not None else ""), "", *table(runs, ensemble, default, mesh, t_ref)]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tables.md").write_text("\n".join(text) + "\n")
