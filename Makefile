@@ -236,14 +236,15 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 	  --out reports/erosion
 
 # The paper's open question decided by the rule declared before its runs (design §6, "The open
-# question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, and the 3D
-# lattice's resolution 4 with 2 (studies/tangling_3d_res4.toml); about 3 and 1.5 hours on 2
-# cores, and a second call resumes what is done. Then the verdict in reports/tangling/
-# (committed; `make report` reads it). Run `make ale-ensemble` first for the mesh's part up to t_ref.
+# question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, with 2 members
+# the 3D lattice's resolution 4 (studies/tangling_3d_res4.toml) and the r–z lattice's 1 and 16
+# (studies/tangling_rz_ends.toml); about 70, 50 and 40 minutes on 2 cores, and a second call
+# resumes what is done. Then the verdict in reports/tangling/ (committed; `make report` reads
+# it). Run `make ale-ensemble` first for the mesh's part up to t_ref.
+TANGLING_STUDIES := tangling tangling_3d_res4 tangling_rz_ends
 tangling-study: | $(STAMP)
-	$(PY) -m studies run studies/tangling.toml --out runs/study_tangling $(STUDY_ARGS)
-	$(PY) -m studies run studies/tangling_3d_res4.toml --out runs/study_tangling_3d_res4 $(STUDY_ARGS)
-	$(PY) -m comparisons.open_question --study runs/study_tangling --study runs/study_tangling_3d_res4 \
+	$(foreach s,$(TANGLING_STUDIES),$(PY) -m studies run studies/$(s).toml --out runs/study_$(s) $(STUDY_ARGS) &&) true
+	$(PY) -m comparisons.open_question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
 	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
 	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
 	  --out reports/tangling
