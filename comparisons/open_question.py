@@ -84,11 +84,17 @@ def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None 
     families = dict(families)
     if PRINTED_ROW not in families and partial and PRINTED_ROW in partial:
         families[PRINTED_ROW + " (ended early)"] = partial[PRINTED_ROW]
+    # Any other family none of whose members completed: shown with the part its members ran, as
+    # an estimate the rule cannot use (it covers less than MIN_COVER of the window, or is no
+    # level or option the rule reads), never as a level of the default family.
+    ended = {f"{name} (ended early)": hs for name, hs in (partial or {}).items()
+             if name not in families and name != PRINTED_ROW and not name.startswith("rz_default_res")}
     rows = []
     estimates = {}
-    for name, hs in sorted(families.items()):
+    for name, hs in sorted({**families, **ended}.items()):
         rate, disorder = ensemble_observables(hs, WINDOW)
-        estimates[name] = rate
+        if name not in ended:
+            estimates[name] = rate
         rows.append((name, rate, disorder))
     levels = sorted(((_resolution(n), e) for n, e in estimates.items() if n.startswith("rz_default_res")))
     options = [(f"{n.rsplit('_res', 1)[0]}@{_resolution(n)}", e) for n, e in estimates.items()

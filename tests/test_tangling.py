@@ -189,3 +189,21 @@ def test_a_count_every_member_shares_carries_one_crossing_of_uncertainty_not_zer
     assert decide(flat, [("riemann@4", shared(0.0))], printed_ordered, others=many)[0] == "undecided"
     tangled = [(2, shared(0.4)), (4, shared(0.4)), (8, shared(0.4))]
     assert decide(tangled, [("riemann@4", shared(0.4))], None, [("ALE", shared(0.4))])[0] == "physical"
+
+
+def test_a_family_whose_members_all_ended_early_is_shown_but_never_decides():
+    """comparisons/open_question.py: decide. A family with no complete member is a row of the
+    table, from the part its members ran, and the verdict is what it is without it."""
+    from comparisons.open_question import decide
+
+    ordered = {f"rz_default_res{k}": _members(3, 0.0, 1e-6, swap=False) for k in (2, 4, 8)}
+    ordered["rz_riemann_res4"] = _members(3, 0.0, 1e-6, swap=False)
+    ordered["paper3d_printed_res1"] = _members(3, 0.0, 1e-6, swap=False)
+    base = decide(ordered, {}, None)
+    # A 3D family that swaps lines at 0.4/µs but stops at 30 µs (20 of the 50 µs window: unusable).
+    partial = {"lattice3d_res4": _members(3, 0.0001, 1e-6, t_end=30.0)}
+    verdict, interval, power, reasons, rows = decide(ordered, {}, None, partial)
+    assert base[0] == verdict == "ordered" and (interval, power, reasons) == base[1:4]
+    shown = {name: rate for name, rate, _ in rows}
+    assert shown["lattice3d_res4 (ended early)"].covered == pytest.approx(20.0, abs=0.1)
+    assert not shown["lattice3d_res4 (ended early)"].usable
