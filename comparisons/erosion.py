@@ -92,12 +92,14 @@ def table(runs, ensemble, default, mesh, t_ref=None) -> list[str]:
         for label, unit, scale, fn in MEASURES:
             values = [_at(fn, h, t) for _, h in runs]
             members = [_at(fn, h, t) for h in ensemble]
-            verdicts, mean, spread = [], float("nan"), float("nan")
+            _, mean, spread = beyond_round_off(0.0, members)      # the ensemble's cell, once
+            verdicts = []
             for r, v in zip(ratios, values):
-                out, mean, spread = beyond_round_off(v, members)
-                if r != default:
-                    verdicts.append(f"{r:g}: " + ("cannot say (no ensemble)" if out is None else
-                                                  ("**yes**" if out else "no")))
+                if r == default:
+                    continue
+                out = beyond_round_off(v, members)[0]
+                verdicts.append(f"{r:g}: " + ("cannot say (no ensemble)" if out is None else
+                                              ("**yes**" if out else "no")))
             sample = " (sample)" if t_ref is not None and t > t_ref else ""
             cells = [f"{scale * v:.4g}" if np.isfinite(v) else "—" for v in values]
             ens = f"{scale * mean:.4g} ± {scale * spread:.2g}" if np.isfinite(mean) else f"— (ends at {ends:.3g} µs)"
