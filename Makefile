@@ -240,14 +240,21 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # the 3D lattice's resolution 4 (studies/tangling_3d_res4.toml) and the r–z lattice's 1 and 16
 # (studies/tangling_rz_ends.toml); about 70, 55 and 40 minutes on 2 cores, and a second call
 # resumes what is done. Then the verdict in reports/tangling/ (committed; `make report` reads
-# it). Run `make ale-ensemble` first for the mesh's part up to t_ref.
-TANGLING_STUDIES := tangling tangling_3d_res4 tangling_rz_ends
+# it). Run `make ale-ensemble` first for the mesh's part up to t_ref. The committed result is
+# the prior: a family (or the horizon) whose study is not run here, as with
+# `make tangling-study TANGLING_STUDIES=tangling_rz_ends`, keeps its estimate from it, and its
+# row in reports/tangling/tables.md says so (comparisons/open_question.py --prior). The written
+# reports then show the new verdict (comparisons/verdict_refresh.py; the rest of each is as it was).
+TANGLING_STUDIES ?= tangling tangling_3d_res4 tangling_rz_ends
+ALE_MEMBERS = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
+              $(foreach r,fem_ale $(foreach m,0.02 0.005,fem_ale_$(m)),$(if $(wildcard $(RUNS)/$(r).done),--ale $(RUNS)/$(r)))
+WRITTEN_REPORTS = $(patsubst %/report.md,%,$(wildcard $(REPORT)/report.md $(RZ_REPORT)/report.md))
 tangling-study: | $(STAMP)
 	$(foreach s,$(TANGLING_STUDIES),$(PY) -m studies run studies/$(s).toml --out runs/study_$(s) $(STUDY_ARGS) &&) true
 	$(PY) -m comparisons.open_question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
-	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
-	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
-	  --out reports/tangling
+	  $(if $(findstring --ale-study,$(ALE_MEMBERS)),$(ALE_MEMBERS)) \
+	  $(if $(wildcard $(TANGLING_RESULT)),--prior $(TANGLING_RESULT)) --out reports/tangling
+	$(if $(WRITTEN_REPORTS),$(PY) -m comparisons.verdict_refresh --tangling $(TANGLING_RESULT) $(WRITTEN_REPORTS))
 
 bench: $(STAMP)
 	$(PY) -m comparisons.bench

@@ -126,19 +126,26 @@ def tangling_lines(sph, ale_runs):
     return lines
 
 
+# The verdict block's first line (with a verdict, or without) and its family table's header
+# start, by which comparisons/verdict_refresh.py finds the block in a written report.
+VERDICT_HEAD = "**Verdict (the tangling study, `reports/tangling/`): "
+NO_VERDICT = "**No verdict.**"
+FAMILY_HEAD = "| family | members |"
+
+
 def verdict_lines(tangling) -> list[str]:
     """The open question's verdict from the tangling study's result.json, or why there is none."""
     if tangling is None:
-        return ["**No verdict.** The rule (`comparisons/tangling.py: decide_open_question`) reads the tangling "
+        return [f"{NO_VERDICT} The rule (`comparisons/tangling.py: decide_open_question`) reads the tangling "
                 "study's ensembles (`make tangling-study`), which this report was not given (`--tangling`); raw "
                 "crossings of single lines, above, count noise and depend on the time step, and decide nothing.", ""]
     interval = tangling.get("interval")
-    lines = [f"**Verdict (the tangling study, `reports/tangling/`): {tangling['verdict']}**"
+    lines = [f"{VERDICT_HEAD}{tangling['verdict']}**"
              + (f", the finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs beyond the ensemble's "
                 f"3σ band; power: a rate of {tangling['power']:.2g}/µs could not have been missed" if interval else "")
              + ".", ""]
     lines += [f"- {r}" for r in tangling.get("reasons", [])] + [""]
-    lines += ["| family | members | crossings/µs (mean ± 95 %) | its U (≥ 1 crossing/window) | disorder (1 − τ)/2 |",
+    lines += [f"{FAMILY_HEAD} crossings/µs (mean ± 95 %) | its U (≥ 1 crossing/window) | disorder (1 − τ)/2 |",
               "|---|---|---|---|---|"]
     for name, f in sorted(tangling.get("families", {}).items()):
         u = f.get("u")      # a result from before the rule's amendment has no U

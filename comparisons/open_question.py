@@ -8,19 +8,26 @@ family's ensemble estimate and applies the rule declared in comparisons/tangling
 It writes OUT/tables.md (every family's estimate, the horizon, the verdict with its interval and
 power) and OUT/result.json, which `make report` reads. A family with members still to run is
 shown with the members it has; the rule says when that cannot decide.
+
+`--prior OUT/result.json` lets a machine that holds only some of the studies' records decide
+on all of them: each family, and the horizon, that no study given here supplies is taken from
+the earlier result (its ensemble estimate as that run formed it), and its row names the result
+it came from. A family that a study given here supplies is always formed again from its records.
 """
 from __future__ import annotations
 
 import argparse
 import csv
 import json
+import math
+import subprocess
 import sys
 from pathlib import Path
 
 from impact.reading import read_history
 
 from .horizon import reference_horizon
-from .tangling import WINDOW, decide_open_question, ensemble_observables
+from .tangling import WINDOW, Estimate, decide_open_question, ensemble_observables
 
 # The families the rule reads, by their study rows (studies/tangling.toml): the default r–z
 # lattice levels are the factorial runs, options are rows named rz_<option>_res<k>, the 3D
@@ -77,51 +84,118 @@ def _resolution(name: str) -> int:
     return int(name.rsplit("_res", 1)[1])
 
 
-def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None = None):
+ENDED = " (ended early)"
+
+
+def prior_rows(result: dict, source: str) -> list:
+    """[(name, rate Estimate, disorder Estimate, source)] of the families a previous result
+    (this program's result.json) holds, for the families whose records are not on this machine;
+    `source` names the records it was formed from and the result(s) it came through.
+    A result written before it kept each family's window covered gives it as 1/U where U is
+    the floor of one crossing over the window (Estimate.u); where the interval set U instead,
+    the window cannot be known and the family is refused."""
+    t_ref = result.get("t_ref")
+    rows = []
+    for name, f in result["families"].items():
+        window = tuple(f["window"]) if "window" in f else (
+            (WINDOW[0], min(WINDOW[1], t_ref)) if name.startswith("ALE ") and t_ref is not None else WINDOW)
+        covered = f.get("covered")
+        if covered is None:
+            if not f["u"] > f["ci"]:
+                raise ValueError(f"{source}: family {name!r} keeps no 'covered', and its U ({f['u']:.3g}) is its "
+                                 f"interval, not the one-crossing floor 1/covered: rerun its study instead")
+            covered = 1.0 / f["u"]
+        rate = Estimate.from_summary(f["members"], f["rate"], f["ci"], f["u"], covered, window)
+        disorder = Estimate.from_summary(f["members"], f["disorder"], f.get("disorder_ci", float("nan")),
+                                         f.get("disorder_ci", float("nan")), covered, window)
+        rows.append((name, rate, disorder, f"{f['source']}, via {source}" if f.get("source") else source))
+    return rows
+
+
+def result_of(verdict, interval, power, reasons, rows, t_ref=None, t_ref_reason="", missing=None) -> dict:
+    """The result file's content (OUT/result.json, read by `make report` and by `prior_rows`):
+    the verdict, and each table row's estimates with what a later run needs to read them again."""
+    return {"verdict": verdict, "interval": interval, "power": power, "reasons": reasons, "t_ref": t_ref,
+            "t_ref_reason": t_ref_reason,
+            "families": {n: {"members": r.n, "rate": r.mean, "ci": r.ci, "u": r.u, "covered": r.covered,
+                             "window": list(r.window), "disorder": d.mean, "disorder_ci": d.ci, "source": src}
+                         for n, r, d, src in rows},
+            "missing": missing or {}}
+
+
+def _provenance(path: Path) -> str:
+    """The path of a prior result, with the commit that last wrote it where git tracks it
+    unchanged, so that a row taken from it names the result it came from."""
+    git = ["git", "-C", str(path.parent)]
+    try:
+        changed = subprocess.run(git + ["status", "--porcelain", "--", path.name], capture_output=True, text=True,
+                                 timeout=10).stdout.strip()
+        commit = subprocess.run(git + ["log", "-1", "--format=%h", "--", path.name], capture_output=True,
+                                text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return str(path)
+    return f"{path} at {commit}" if commit and not changed else str(path)
+
+
+def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None = None, prior=(), source=""):
     """(verdict, interval, power, reasons, table rows) from the families' histories; the
     printed scheme's family, when none of its members completed, from the part its members
-    ran (`partial`), which the rule then cannot read if it covers too little of the window."""
+    ran (`partial`), which the rule then cannot read if it covers too little of the window.
+    `prior`: rows of `prior_rows`, each taken for a family none of the histories give (the ALE
+    rows only when no ALE mesh is given). A table row is (name, rate, disorder, source)."""
     families = dict(families)
     if PRINTED_ROW not in families and partial and PRINTED_ROW in partial:
-        families[PRINTED_ROW + " (ended early)"] = partial[PRINTED_ROW]
+        families[PRINTED_ROW + ENDED] = partial[PRINTED_ROW]
     # Any other family none of whose members completed: shown with the part its members ran, as
     # an estimate the rule cannot use (it covers less than MIN_COVER of the window, or is no
     # level or option the rule reads), never as a level of the default family.
-    ended = {f"{name} (ended early)": hs for name, hs in (partial or {}).items()
+    ended = {f"{name}{ENDED}": hs for name, hs in (partial or {}).items()
              if name not in families and name != PRINTED_ROW and not name.startswith("rz_default_res")}
     rows = []
-    estimates = {}
     for name, hs in sorted({**families, **ended}.items()):
-        rate, disorder = ensemble_observables(hs, WINDOW)
-        if name not in ended:
-            estimates[name] = rate
-        rows.append((name, rate, disorder))
+        rows.append((name, *ensemble_observables(hs, WINDOW), source))
+    if t_ref is not None:
+        window = (WINDOW[0], min(WINDOW[1], t_ref))
+        for label, hs in sorted(ale.items()):
+            rate, disorder = ensemble_observables(hs, window) if window[1] > window[0] else (None, None)
+            if rate is not None:
+                rows.append((f"{label} (to t_ref = {t_ref:.3g} µs)", rate, disorder, source))
+    have = {name.removesuffix(ENDED) for name, *_ in rows}
+    any_mesh = any(name.startswith("ALE ") for name in have)
+
+    def wanted(name):
+        return not any_mesh if name.startswith("ALE ") else name.removesuffix(ENDED) not in have
+
+    rows += [r for r in prior if wanted(r[0])]
+    rows.sort(key=lambda r: (r[0].startswith("ALE "), r[0]))
+    # The rule's inputs by the rows' names: a family that ended early is no estimate, except
+    # the printed scheme's, which the rule reads to say it cannot be read.
+    estimates = {name: rate for name, rate, *_ in rows if not name.startswith("ALE ")
+                 and (not name.endswith(ENDED) or name.startswith(PRINTED_ROW))}
     levels = sorted(((_resolution(n), e) for n, e in estimates.items() if n.startswith("rz_default_res")))
     options = [(f"{n.rsplit('_res', 1)[0]}@{_resolution(n)}", e) for n, e in estimates.items()
                if n.startswith("rz_") and not n.startswith("rz_default_res")]
     others = [(n, e) for n, e in estimates.items() if n.startswith(("lattice3d_", "paper3d_"))
               and not n.startswith(PRINTED_ROW)]
     printed = next(((n, e) for n, e in estimates.items() if n.startswith(PRINTED_ROW)), None)
-    meshes = []
-    if t_ref is not None:
-        window = (WINDOW[0], min(WINDOW[1], t_ref))
-        for label, hs in sorted(ale.items()):
-            rate, disorder = ensemble_observables(hs, window) if window[1] > window[0] else (None, None)
-            if rate is not None:
-                meshes.append((f"{label} to t_ref", rate))
-                rows.append((f"{label} (to t_ref = {t_ref:.3g} µs)", rate, disorder))
+    meshes = [(name, rate) for name, rate, *_ in rows if name.startswith("ALE ")]
     verdict, interval, power, reasons = decide_open_question(levels, options, printed, meshes, others)
     return verdict, interval, power, reasons, rows
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m comparisons.open_question", description=__doc__.splitlines()[0])
-    ap.add_argument("--study", action="append", required=True,
+    ap.add_argument("--study", action="append", default=[],
                     help="a tangling study's directory (repeat: studies/tangling.toml's and tangling_3d_res4.toml's)")
     ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")
-    ap.add_argument("--ale", action="append", default=[], help="an ALE record (each mesh's member 0)")
+    ap.add_argument("--ale", action="append", default=[],
+                    help="an ALE record (each mesh's member 0; read only beside an --ale-study)")
+    ap.add_argument("--prior", help="a previous result.json of this program: its families (and its t_ref) stand "
+                                    "for those whose studies are not given here, each row naming where it came from")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
+    if not args.study and not args.prior:
+        ap.error("give a tangling study (--study) or a previous result (--prior)")
     partial = {}
     families, missing = {}, {}
     for d in args.study:
@@ -135,33 +209,47 @@ def main(argv=None) -> int:
     ale_missing = {}
     for d in args.ale_study:
         ale_missing.update(study_members(Path(d))[1])
-    meshes = ale_meshes(args.ale_study, [load_run(d, "fem") for d in args.ale])
+    # The ALE records are the ensembles' member 0: without an ensemble they make no mesh row.
+    meshes = ale_meshes(args.ale_study, [load_run(d, "fem") for d in args.ale]) if args.ale_study else {}
     ale = {f"ALE {size:g} cm ({len(hs)} members)": hs for size, hs in sorted(meshes.items())}
+    prior, prior_result = [], {}
+    if args.prior:
+        prior_result = json.loads(Path(args.prior).read_text())
+        prior_source = _provenance(Path(args.prior))
+        prior = prior_rows(prior_result, prior_source)
     t_ref, why = None, "no ALE ensemble given"
     if args.ale_study:
         t_ref, why, _ = reference_horizon(list(meshes.items()))
-    verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial)
+    elif prior_result.get("t_ref") is not None:
+        t_ref, why = prior_result["t_ref"], f"{prior_result['t_ref_reason']}; from {prior_source}"
+    here = ", ".join(args.study + args.ale_study + args.ale)
+    verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial, prior, source=here)
+    # The members that did not complete, of the families in the table: those of the studies
+    # given here, and the prior's for its families taken.
+    missing = {**missing, **ale_missing}
+    taken = {name.removesuffix(ENDED) for name, *_, src in rows if src != here}
+    missing.update({k: v for k, v in prior_result.get("missing", {}).items() if k in taken and k not in missing})
     lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | its U (≥ 1 crossing/window) "
-             "| disorder (1 − τ)/2 | window covered (µs) |",
-             "|---|---|---|---|---|---|"]
-    for name, rate, disorder in rows:
+             "| disorder (1 − τ)/2 | window covered (µs) | records |",
+             "|---|---|---|---|---|---|---|"]
+    for name, rate, disorder, src in rows:
+        # A prior result written before it kept the disorder's interval has none to show.
+        spread = f" ± {disorder.ci:.2g}" if math.isfinite(disorder.ci) else ""
         lines.append(f"| {name} | {rate.n} | {rate.mean:.3g} ± {rate.ci:.2g} | {rate.u:.2g} | "
-                     f"{disorder.mean:.3g} ± {disorder.ci:.2g} | {rate.covered:.3g} |")
+                     f"{disorder.mean:.3g}{spread} | {rate.covered:.3g} | {src} |")
     text = ["## The open question: tangling over 10–60 µs", "", *lines, "",
             f"Horizon of the mesh reference: t_ref = {t_ref if t_ref is None else f'{t_ref:.3g} µs'} ({why}).", "",
             f"**Verdict: {verdict}**" + (f" (finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs; "
                                          f"power: a rate of {power:.2g}/µs could not have been missed)" if interval else ""),
             "", *[f"- {r}" for r in reasons]]
-    if missing or ale_missing:
+    if missing:
         text += ["", "Members without a complete record: " + "; ".join(
-            f"{k}: {', '.join(v)}" for k, v in sorted({**missing, **ale_missing}.items()))]
+            f"{k}: {', '.join(v)}" for k, v in sorted(missing.items()))]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tables.md").write_text("\n".join(text) + "\n")
-    (out / "result.json").write_text(json.dumps({
-        "verdict": verdict, "interval": interval, "power": power, "reasons": reasons, "t_ref": t_ref,
-        "t_ref_reason": why, "families": {n: {"members": r.n, "rate": r.mean, "ci": r.ci, "u": r.u, "disorder": d.mean}
-                                          for n, r, d in rows}}, indent=1, default=float) + "\n")
+    result = result_of(verdict, interval, power, reasons, rows, t_ref, why, missing)
+    (out / "result.json").write_text(json.dumps(result, indent=1, default=float) + "\n")
     print("\n".join(text))
     return 0
 

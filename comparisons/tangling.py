@@ -138,6 +138,11 @@ def common_lines(histories, window=WINDOW):
     return t, members
 
 
+def _usable(members, covered, window):
+    """Whether an estimate counts for the rule: MIN_MEMBERS or more, MIN_COVER of the window."""
+    return members >= MIN_MEMBERS and covered >= MIN_COVER * (window[1] - window[0])
+
+
 class Estimate:
     """An ensemble's estimate of one observable at one level: its mean, the 95 % interval of
     the mean (Student's t over the members), the members and the µs of the window covered."""
@@ -150,11 +155,20 @@ class Estimate:
         self.mean = float(self.values.mean()) if self.n else float("nan")
         self.ci = (float(student.ppf(0.975, self.n - 1) * self.values.std(ddof=1) / np.sqrt(self.n))
                    if self.n >= 2 else float("inf"))
-        self.covered = covered
-        self.usable = self.n >= MIN_MEMBERS and covered >= MIN_COVER * (window[1] - window[0])
+        self.covered, self.window = covered, tuple(window)
+        self.usable = _usable(self.n, covered, window)
         # The uncertainty the rule reads: the interval, at least the observable's resolution
         # (`floor`; for a crossing count, one crossing over the window covered).
         self.u = max(self.ci, floor)
+
+    @classmethod
+    def from_summary(cls, n, mean, ci, u, covered, window=WINDOW):
+        """The Estimate a result file keeps of an ensemble (comparisons/open_question.py): its
+        members, mean, interval, U and µs covered, without the members' values."""
+        e = cls([], covered, window)
+        e.values, e.n, e.mean, e.ci, e.u = None, int(n), float(mean), float(ci), float(u)
+        e.usable = _usable(e.n, covered, window)
+        return e
 
     def __repr__(self):
         return (f"{self.mean:.3g} ± {self.ci:.2g}" + (f" (U {self.u:.2g})" if self.u > self.ci else "")

@@ -1,5 +1,7 @@
 """The open-question measure and verdict (comparisons/tangling.py) on synthetic histories
 whose crossings are known by construction."""
+import json
+
 import numpy as np
 import pytest
 import pandas as pd
@@ -204,6 +206,40 @@ def test_a_family_whose_members_all_ended_early_is_shown_but_never_decides():
     partial = {"lattice3d_res4": _members(3, 0.0001, 1e-6, t_end=30.0)}
     verdict, interval, power, reasons, rows = decide(ordered, {}, None, partial)
     assert base[0] == verdict == "ordered" and (interval, power, reasons) == base[1:4]
-    shown = {name: rate for name, rate, _ in rows}
+    shown = {name: rate for name, rate, *_ in rows}
     assert shown["lattice3d_res4 (ended early)"].covered == pytest.approx(20.0, abs=0.1)
     assert not shown["lattice3d_res4 (ended early)"].usable
+
+
+def test_a_prior_result_stands_for_the_families_whose_records_are_absent_and_no_other():
+    """comparisons/open_question.py: prior_rows and decide(prior=...). The estimates a result
+    file keeps decide as the histories they came from did (the rule reads only their members,
+    mean, U and window covered), a family whose records are given is formed from them, not
+    from the prior, and a result that cannot say what window a family covered is refused."""
+    from comparisons.open_question import decide, prior_rows, result_of
+
+    ordered = {f"rz_default_res{k}": _members(3, 0.0, 1e-6, swap=False) for k in (2, 4, 8)}
+    ordered["rz_riemann_res4"] = _members(3, 0.0, 1e-6, swap=False)
+    ordered["paper3d_printed_res1"] = _members(3, 0.0, 1e-6, swap=False)
+    base = decide(ordered, {}, None, source="study A")
+    assert base[0] == "ordered"
+    result = json.loads(json.dumps(result_of(*base[:4], base[4]), default=float))
+    prior = prior_rows(result, "earlier")
+    # Round trip: the same verdict, interval, power and reasons from the kept estimates alone.
+    assert decide({}, {}, None, prior=prior)[:4] == base[:4]
+    # The printed scheme run again here, now swapping lines at 0.4/µs: its records win over the
+    # prior's ordered row (negative control: were the prior's row kept, the verdict stays "ordered").
+    tangled = {"paper3d_printed_res1": _members(3, 0.0001, 1e-6)}
+    verdict, *_, rows = decide(tangled, {}, None, prior=prior, source="here")
+    assert verdict == "artefact of the printed scheme"
+    assert {name: src for name, *_, src in rows}["paper3d_printed_res1"] == "here"
+    assert {name: src for name, *_, src in rows}["rz_default_res8"] == "study A, via earlier"
+    # A result written before it kept the window: covered is 1/U where U is the one-crossing floor ...
+    old = json.loads(json.dumps(result))
+    for f in old["families"].values():
+        del f["covered"], f["window"]
+    assert decide({}, {}, None, prior=prior_rows(old, "older"))[:4] == base[:4]
+    # ... and where the interval set U, the window is unknown: refused, naming the family.
+    old["families"]["rz_default_res4"].update(ci=0.5, u=0.5)
+    with pytest.raises(ValueError, match="rz_default_res4"):
+        prior_rows(old, "older")
