@@ -196,6 +196,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if not args.study and not args.prior:
         ap.error("give a tangling study (--study) or a previous result (--prior)")
+    for flag, dirs in (("--study", args.study), ("--ale-study", args.ale_study)):
+        for d in dirs:
+            if not (Path(d) / "study.csv").exists():
+                print(f"error: {flag} {d}: no study.csv there (run the study first: python -m studies run)",
+                      file=sys.stderr)
+                return 2
     partial = {}
     families, missing = {}, {}
     for d in args.study:

@@ -243,3 +243,14 @@ def test_a_prior_result_stands_for_the_families_whose_records_are_absent_and_no_
     old["families"]["rz_default_res4"].update(ci=0.5, u=0.5)
     with pytest.raises(ValueError, match="rz_default_res4"):
         prior_rows(old, "older")
+
+
+def test_a_study_directory_without_its_study_csv_is_refused_by_name_and_nothing_is_written(tmp_path, capsys):
+    """comparisons/open_question.py: a --study that has not finished (no study.csv yet) is a clear
+    error naming it, exit 2, and no result that looks complete."""
+    from comparisons.open_question import main
+
+    out = tmp_path / "verdict"
+    assert main(["--study", str(tmp_path / "half_run"), "--out", str(out)]) == 2
+    assert "half_run: no study.csv" in capsys.readouterr().err
+    assert not out.exists()
