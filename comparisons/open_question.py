@@ -90,7 +90,7 @@ ENDED = " (ended early)"
 def prior_rows(result: dict, source: str) -> list:
     """[(name, rate Estimate, disorder Estimate, source)] of the families a previous result
     (this program's result.json) holds, for the families whose records are not on this machine;
-    `source` names the records it was formed from and the result(s) it came through.
+    `source` names the records it was formed from and the result that first carried it.
     A result written before it kept each family's window covered gives it as 1/U where U is
     the floor of one crossing over the window (Estimate.u); where the interval set U instead,
     the window cannot be known and the family is refused."""
@@ -108,8 +108,19 @@ def prior_rows(result: dict, source: str) -> list:
         rate = Estimate.from_summary(f["members"], f["rate"], f["ci"], f["u"], covered, window)
         disorder = Estimate.from_summary(f["members"], f["disorder"], f.get("disorder_ci", float("nan")),
                                          f.get("disorder_ci", float("nan")), covered, window)
-        rows.append((name, rate, disorder, f"{f['source']}, via {source}" if f.get("source") else source))
+        rows.append((name, rate, disorder, _carried(f.get("source"), source)))
     return rows
+
+
+CARRIED = " (carried in "
+
+
+def _carried(formed_from: str | None, prior: str) -> str:
+    """A prior row's source: the records it was formed from and the first result that carried
+    it here, so that running the same command again writes the same result."""
+    if not formed_from:
+        return prior
+    return formed_from if CARRIED in formed_from else f"{formed_from}{CARRIED}{prior})"
 
 
 def result_of(verdict, interval, power, reasons, rows, t_ref=None, t_ref_reason="", missing=None) -> dict:

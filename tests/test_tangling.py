@@ -233,7 +233,11 @@ def test_a_prior_result_stands_for_the_families_whose_records_are_absent_and_no_
     verdict, *_, rows = decide(tangled, {}, None, prior=prior, source="here")
     assert verdict == "artefact of the printed scheme"
     assert {name: src for name, *_, src in rows}["paper3d_printed_res1"] == "here"
-    assert {name: src for name, *_, src in rows}["rz_default_res8"] == "study A, via earlier"
+    assert {name: src for name, *_, src in rows}["rz_default_res8"] == "study A (carried in earlier)"
+    # Carried again, the same source: the same command run twice writes the same result.
+    carried = decide({}, {}, None, prior=prior)
+    again = prior_rows(json.loads(json.dumps(result_of(*carried[:4], carried[4]), default=float)), "later")
+    assert {name: src for name, *_, src in again}["rz_default_res8"] == "study A (carried in earlier)"
     # A result written before it kept the window: covered is 1/U where U is the one-crossing floor ...
     old = json.loads(json.dumps(result))
     for f in old["families"].values():
