@@ -118,8 +118,7 @@ CARRIED = " (carried in "
 def _carried(formed_from: str | None, prior: str) -> str:
     """A prior row's source: the records it was formed from and the first result that carried
     it here, so that running the same command again writes the same result."""
-    if not formed_from:
-        return prior
+    formed_from = formed_from or "an earlier run"     # a result from before rows kept their source
     return formed_from if CARRIED in formed_from else f"{formed_from}{CARRIED}{prior})"
 
 
@@ -238,7 +237,8 @@ def main(argv=None) -> int:
     if args.ale_study:
         t_ref, why, _ = reference_horizon(list(meshes.items()))
     elif prior_result.get("t_ref") is not None:
-        t_ref, why = prior_result["t_ref"], f"{prior_result['t_ref_reason']}; from {prior_source}"
+        why = prior_result["t_ref_reason"]      # with the result that first carried it
+        t_ref, why = prior_result["t_ref"], why if "; from " in why else f"{why}; from {prior_source}"
     here = ", ".join(args.study + args.ale_study + args.ale)
     verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial, prior, source=here)
     # The members that did not complete, of the families in the table: those of the studies
