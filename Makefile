@@ -238,7 +238,7 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # The paper's open question decided by the rule declared before its runs (design §6, "The open
 # question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, with 2 members
 # the 3D lattice's resolution 4 (studies/tangling_3d_res4.toml) and the r–z lattice's 1 and 16
-# (studies/tangling_rz_ends.toml); about 70, 55 and 40 minutes on 2 cores, and a second call
+# (studies/tangling_rz_ends.toml); about 70, 55 and 115 minutes on 2 cores, and a second call
 # resumes what is done. Then the verdict in reports/tangling/ (committed; `make report` reads
 # it). Run `make ale-ensemble` first for the mesh's part up to t_ref. The committed result is
 # the prior: a family (or the horizon) whose study is not run here, as with
