@@ -81,7 +81,10 @@ METHOD_FIELDS = {
 # has the ring means `<probe>.ring.<q>`), and these.
 PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
 HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energy.total", "wall.force",
-                   "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass")
+                   "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass",
+                   # impact/integrals.py: the mass and radial momentum beyond r = 1.2 R, and the radius
+                   # holding 99 % of the mass
+                   "outer.mass", "outer.momentum_r", "shape.front_radius")
 METHOD_COLUMNS = {"sph": (), "fem": ("energy.hourglass", "energy.remap", "energy.eroded")}
 # The only cells that may be NaN (never ±inf): an eroded FEM element's pressure and density
 # at a probe, and the body measures once no body is connected to the axis.

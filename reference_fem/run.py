@@ -151,6 +151,7 @@ class Settings:
     courant: float
     min_dt_ratio: float
     max_steps: int
+    radius: float             # the body's initial radius: impact/integrals.py's cylinder
 
     @classmethod
     def of(cls, case: Case) -> "Settings":
@@ -161,7 +162,8 @@ class Settings:
                    radial_fixed=case["fem.uniaxial_strain"], wall_pulls=case["impact.wall"] == "bilateral",
                    erosion_ratio=case["fem.ale_erosion_dt_ratio"] if ale else 0.0,
                    max_energy_error=case["fem.max_energy_error"], courant=case["fem.courant"],
-                   min_dt_ratio=case["fem.min_dt_ratio"], max_steps=case["fem.max_steps"])
+                   min_dt_ratio=case["fem.min_dt_ratio"], max_steps=case["fem.max_steps"],
+                   radius=case.radius)
 
 
 def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, shaped_by_end=None) -> bool:
@@ -214,7 +216,7 @@ def _end_at_inversion(s: State, cfg: Settings, writer, loop, invalid, p, rho):
     ledger = s.ledger
     ledger.kinetic, ledger.internal = kinetic_energy(s.M, s.v_half), weighted_sum(s.E, s.V0)
     ledger.energy0 = ledger.kinetic + ledger.internal if ledger.energy0 is None else ledger.energy0
-    writer.add_history(history_row(t, x, s.v_half, p, rho, s.probes_now(), ledger,
+    writer.add_history(history_row(t, x, s.v_half, s.M, cfg.radius, p, rho, s.probes_now(), ledger,
                                    body_extent(x, s.alive, s.nr, s.nz, conn, s.m_el, s.body_table)))
     if not writer.snapshots or writer.snapshots[-1][0] < t - TIME_EPS:
         snapshot(writer, t, x, s.v_half, p, rho, conn, len(x), s.alive)
@@ -273,7 +275,7 @@ def _record_and_check(s: State, case: Case, cfg: Settings, times, writer, loop, 
     snap_now = times.snapshot_due(t)
     last = times.finished(t)
     if s.step % cfg.history_every == 0 or snap_now or last:
-        writer.add_history(history_row(t, x, v_now, p, rho, s.probes_now(), s.ledger,
+        writer.add_history(history_row(t, x, v_now, s.M, cfg.radius, p, rho, s.probes_now(), s.ledger,
                                        body_extent(x, alive, s.nr, s.nz, conn, s.m_el, s.body_table)))
     if snap_now:
         snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)

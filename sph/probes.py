@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from impact.contract import PROBE_QUANTITIES
+from impact.integrals import cylindrical, history_integrals
 
 from .body import body_extent
 from .tracers import RING_TRACERS, initial_tracers, probe_values
@@ -22,8 +23,10 @@ class ProbeTable:
                       "Shepard-normalised kernel interpolate of the particles' velocity; p, rho and v interpolated the "
                       "same way; the ring mean is the point's value (axisymmetry) (sph/tracers.py)")
 
-    def __init__(self, probes, axisymmetric: bool = False):
+    def __init__(self, probes, radius: float, axisymmetric: bool = False):
         self.names = [pr.name for pr in probes]
+        self.radius = radius              # the body's initial radius: impact/integrals.py's cylinder
+        self.axisymmetric = axisymmetric
         x0, self.first = initial_tracers(probes, 1 if axisymmetric else RING_TRACERS)
         self.measured_by = self.MEASURED_BY_RZ if axisymmetric else self.MEASURED_BY
         self.r0 = np.array([pr.r for pr in probes], dtype=float)
@@ -38,7 +41,7 @@ class ProbeTable:
                 for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
 
 
-def history_row(t, x, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):
+def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):
     # The probes from their tracers in one compiled pass; the shape in another.
     point, ring_mean = probe_values(tracer_x, at_tracers, table.first, table.r0)
     point, ring_mean = point.ravel(), ring_mean.ravel()
@@ -54,4 +57,7 @@ def history_row(t, x, tracer_x, at_tracers, table: ProbeTable, kinetic, internal
     row["shape.radius"] = radius
     row["shape.height"] = height
     row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
+    # r–z particles are rings stored at (r, 0, z): x and v_x are already r and v_r.
+    r, v_r = (x[:, 0], v[:, 0]) if table.axisymmetric else cylindrical(x, v)
+    row.update(history_integrals(r, v_r, m, table.radius))
     return row

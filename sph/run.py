@@ -115,7 +115,7 @@ def _record_and_check(s: State, cfg: Settings, p, times, writer, probe_table, gh
                                             mirrored_velocity(s.src, v_now, np.empty_like(vg)), mg, rhog, pg, hg,
                                             cfg.kernel_id)
         # The wall's force: its images' push, plus the last step's stops (as the FEM's).
-        writer.add_history(history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic,
+        writer.add_history(history_row(t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic,
                                        s.internal, s.contact_energy,
                                        float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
     if snap_now:
@@ -213,7 +213,7 @@ class SPHRun(ParticleRun):
         self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
-        self.probe_table = ProbeTable(case.probes)
+        self.probe_table = ProbeTable(case.probes, case.radius)
         self.n_tracers = int(self.probe_table.first[-1])
         self.s: State | None = None
 

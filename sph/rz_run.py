@@ -147,7 +147,7 @@ def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, 
         at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
                                             reflected(s.src, s.kind, v_now, np.empty_like(vg)),
                                             weights, rhog, pg, hg, cfg.kernel_id)
-        writer.add_history(history_row(t, s.x, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
+        writer.add_history(history_row(t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
                                        s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
     if snap_now:
         k = s.position_of
@@ -246,7 +246,7 @@ class SPHRZRun(ParticleRun):
         self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
-        self.probe_table = ProbeTable(case.probes, axisymmetric=True)
+        self.probe_table = ProbeTable(case.probes, case.radius, axisymmetric=True)
         self.n_tracers = int(self.probe_table.first[-1])
         self.s = None
 

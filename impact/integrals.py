@@ -1,0 +1,89 @@
+"""Mass-weighted integrals of the spreading flow that converge where a point does not
+(design §6, "Curves"), computed the same way by both solvers from their material points
+(SPH particles or rings, FEM nodes with their lumped masses) for every history row:
+
+- `outer.mass`, `outer.momentum_r`: the mass beyond the cylinder r = OUTER_RADIUS_FACTOR·R
+  and its radial momentum Σ m v_r. Mass is conserved, so the change of `outer.mass` over a
+  window is the mass that crossed the cylinder (the time-mean mass flux); the change of
+  `outer.momentum_r` is the radial momentum delivered through it and by the forces on the
+  material outside it. The edge particle (p63, at the 90° contact corner) has a slip speed
+  that grows without bound with resolution (the corner's pressure-impulse singularity), but
+  these integrals over the sheet do not.
+- `shape.front_radius`: r_f, the smallest radius within which FRONT_MASS_FRACTION of the mass
+  lies (the mass-weighted quantile of r), the front of the sheet without its last fragments,
+  which `shape.radius` (the largest r of any particle or node) follows.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+OUTER_RADIUS_FACTOR = 1.2      # the cylinder r = 1.2 R: outside the body at t = 0, inside the sheet by 3 µs
+FRONT_MASS_FRACTION = 0.99     # r_f holds 99 % of the mass
+_BINS = 1024                   # histogram bins for the quantile's first pass (the second is exact)
+
+
+@njit(cache=True)
+def radial_integrals(r, v_r, m, r_outer, fraction):
+    """(mass beyond r_outer, Σ m v_r beyond it, r_f): r_f is the smallest r_k such that the
+    points with r ≤ r_k hold at least `fraction` of the mass. O(n): a mass histogram finds the
+    bin where the cumulative mass crosses the target, and only that bin's points are sorted."""
+    n = r.shape[0]
+    total, m_out, p_out, r_max = 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        total += m[i]
+        if r[i] > r_outer:
+            m_out += m[i]
+            p_out += m[i] * v_r[i]
+        if r[i] > r_max:
+            r_max = r[i]
+    if r_max <= 0.0:
+        return m_out, p_out, 0.0
+    hist = np.zeros(_BINS)
+    scale = _BINS / r_max
+    for i in range(n):
+        k = min(int(r[i] * scale), _BINS - 1)
+        hist[k] += m[i]
+    target = fraction * total
+    below = 0.0
+    k = 0
+    while k < _BINS - 1 and below + hist[k] < target:
+        below += hist[k]
+        k += 1
+    count = 0
+    for i in range(n):
+        if min(int(r[i] * scale), _BINS - 1) == k:
+            count += 1
+    rs = np.empty(count)
+    ms = np.empty(count)
+    j = 0
+    for i in range(n):
+        if min(int(r[i] * scale), _BINS - 1) == k:
+            rs[j] = r[i]
+            ms[j] = m[i]
+            j += 1
+    order = np.argsort(rs, kind="mergesort")
+    for j in range(count):
+        below += ms[order[j]]
+        if below >= target:
+            return m_out, p_out, rs[order[j]]
+    # Round-off between the two passes' sums: the crossing is this bin's last point.
+    return m_out, p_out, rs[order[count - 1]]
+
+
+def history_integrals(r, v_r, m, radius) -> dict:
+    """The history columns of the module docstring from the points' radii, radial velocities
+    and masses, for a body of initial radius `radius` (cm)."""
+    m_out, p_out, r_front = radial_integrals(np.ascontiguousarray(r, dtype=np.float64),
+                                             np.ascontiguousarray(v_r, dtype=np.float64),
+                                             np.ascontiguousarray(m, dtype=np.float64),
+                                             OUTER_RADIUS_FACTOR * radius, FRONT_MASS_FRACTION)
+    return {"outer.mass": m_out, "outer.momentum_r": p_out, "shape.front_radius": r_front}
+
+
+def cylindrical(x, v):
+    """(r, v_r) of 3D points x (n, 3) moving with v (n, 3), z the axis; v_r = 0 on the axis."""
+    r = np.hypot(x[:, 0], x[:, 1])
+    safe = np.where(r > 0.0, r, 1.0)
+    v_r = np.where(r > 0.0, (x[:, 0] * v[:, 0] + x[:, 1] * v[:, 1]) / safe, 0.0)
+    return r, v_r
