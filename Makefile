@@ -5,6 +5,7 @@ PYTHON3 ?= python3
 VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
+STUDIES_SRC := $(wildcard studies/*.py)
 CASE    := cases/paper.toml
 RUNS    := runs/paper
 REPORT  := reports/paper
@@ -18,7 +19,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion tangling-study study clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion tangling-study study sph3d-late fem-fine step-audit clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -126,9 +127,36 @@ RZ_REPORT := reports/rz
 RZ_LONG   := $(RZ_RUNS)/sph_res4.done $(RZ_RUNS)/sph_res8.done
 
 RUN_STAMPS  := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/fem.done $(RUNS)/fem_ale.done
-COMPARE     := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --fem $(RUNS)/fem --ale $(RUNS)/fem_ale \
+
+# The mesh reference both reports judge the SPH against (studies/reference.toml: the Lagrangian
+# FEM on 0.01, 0.005 and 0.0025 cm to its first inverted element, the ALE FEM on 0.02, 0.01 and
+# 0.005 cm to t_ref; about 15 minutes on 2 cores). `make fem-fine` adds the 0.00125 cm mesh
+# (studies/reference_fine.toml), which the reports then read as a fourth Lagrangian level.
+REF_STUDY  := runs/study_reference
+FINE_STUDY := runs/study_reference_fine
+REFERENCE   = --reference $(REF_STUDY) $(if $(wildcard $(FINE_STUDY)/study.csv),--reference $(FINE_STUDY))
+$(REF_STUDY)/study.csv: studies/reference.toml $(CASE) $(FEM_SRC) $(IMPACT_SRC) $(STUDIES_SRC) | $(STAMP)
+	$(PY) -m studies run studies/reference.toml --out $(REF_STUDY) $(STUDY_ARGS)
+
+fem-fine: | $(STAMP)
+	$(PY) -m studies run studies/reference_fine.toml --out $(FINE_STUDY) $(STUDY_ARGS)
+
+# Which elements set the Lagrangian FEM's step (reference_fem/step_audit.py) on the reference's
+# three meshes; the README's "The mesh reference" quotes it.
+step-audit: | $(STAMP)
+	@for m in 0.01 0.005 0.0025; do echo "== $$m cm"; \
+	  $(PY) -m reference_fem.step_audit $(CASE) --set fem.element_size=$$m --t-end 25.5 --every 2000 | tail -3; done
+
+# The 3D family past 10.95 µs (studies/late_3d.toml: lattice resolutions 1, 2, 4 to t_ref;
+# the time it takes is in the README); the paper report reads it for its last two curve windows
+# when it is there.
+LATE_3D := runs/study_late_3d
+sph3d-late: | $(STAMP)
+	$(PY) -m studies run studies/late_3d.toml --out $(LATE_3D) $(STUDY_ARGS)
+
+COMPARE     = --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --fem $(RUNS)/fem --ale $(RUNS)/fem_ale \
                $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
-               --study $(PAPER_STUDY)
+               --study $(PAPER_STUDY) $(REFERENCE) $(if $(wildcard $(LATE_3D)/study.csv),--late-study $(LATE_3D))
 
 # The paper study (studies/paper.toml) on Dask distributed: the convergence levels and the
 # sensitivity rows the report's tables and checks read through its study.csv. A LocalCluster
@@ -136,7 +164,6 @@ COMPARE     := --case $(CASE) --sph $(RUNS)/sph --sph $(RUNS)/sph_res2 --fem $(R
 # "Studies"). The study reuses every record whose case and solver code are unchanged, so a
 # rerun after a change to the report or to one solver runs only what changed (about 12
 # minutes on 2 cores from nothing).
-STUDIES_SRC := $(wildcard studies/*.py)
 $(PAPER_STUDY)/study.csv: studies/paper.toml $(CASE) $(SPH_SRC) $(FEM_SRC) $(IMPACT_SRC) $(STUDIES_SRC) | $(STAMP)
 	$(PY) -m studies run studies/paper.toml --out $(PAPER_STUDY) $(STUDY_ARGS)
 
@@ -151,16 +178,17 @@ LATE_FLOW = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-e
 
 # The paper report also sets the 3D SPH beside the r–z SPH of the r–z study (its three-method
 # section) and the r–z long runs beside the 3D ones (the whole-flow table at 85 µs).
-$(REPORT)/report.md: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(RZ_LONG) $(COMPARISONS_SRC) \
-                     $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) | $(STAMP)
+$(REPORT)/report.md: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(REF_STUDY)/study.csv $(RZ_LONG) \
+                     $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) | $(STAMP)
 	$(PY) -m comparisons report $(COMPARE) --other-study $(RZ_STUDY) $(foreach r,$(RZ_LONG:.done=),--beside $(r)) \
 	  $(LATE_FLOW) --out $(REPORT)
 
 report: $(REPORT)/report.md $(RZ_REPORT)/report.md
 
-# The same comparison at one dimension (design §4.8): the r–z SPH's levels and controls
-# (studies/rz.toml, about 8 minutes on 2 cores) against the same FEM, and the paper layout in
-# r–z at resolutions 4 and 8 to 90 µs as its long runs (1 and 10 minutes): reports/rz/.
+# The same comparison at one dimension (design §4.8): the r–z SPH's levels (studies/rz.toml, to
+# t_ref) and its controls (studies/controls_rz.toml, over the comparison window) against the same
+# mesh reference, and the paper layout in r–z at resolutions 4 and 8 to 90 µs as its long runs
+# (1 and 10 minutes): reports/rz/.
 $(RZ_RUNS)/sph_res%.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	@mkdir -p $(RZ_RUNS)
 	@rm -f $@
@@ -168,24 +196,31 @@ $(RZ_RUNS)/sph_res%.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	  --set sph.layout=paper --quiet $(SPH_ARGS)
 	touch $@
 
-$(RZ_STUDY)/study.csv: studies/rz.toml $(CASE) $(SPH_SRC) $(FEM_SRC) $(IMPACT_SRC) $(STUDIES_SRC) | $(STAMP)
+$(RZ_STUDY)/study.csv: studies/rz.toml $(CASE) $(SPH_SRC) $(IMPACT_SRC) $(STUDIES_SRC) | $(STAMP)
 	$(PY) -m studies run studies/rz.toml --out $(RZ_STUDY) $(STUDY_ARGS)
 
-$(RZ_REPORT)/report.md: $(RZ_LONG) $(RUN_STAMPS) $(RZ_STUDY)/study.csv $(PAPER_STUDY)/study.csv \
-                        $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
-	$(PY) -m comparisons report --case $(CASE) $(foreach r,$(RZ_LONG:.done=),--sph $(r)) --fem $(RUNS)/fem \
+RZ_CONTROLS := runs/study_controls_rz
+$(RZ_CONTROLS)/study.csv: studies/controls_rz.toml $(CASE) $(SPH_SRC) $(IMPACT_SRC) $(STUDIES_SRC) | $(STAMP)
+	$(PY) -m studies run studies/controls_rz.toml --out $(RZ_CONTROLS) $(STUDY_ARGS)
+
+RZ_COMPARE = --case $(CASE) $(foreach r,$(RZ_LONG:.done=),--sph $(r)) --fem $(RUNS)/fem \
 	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
-	  --beside $(RUNS)/sph --beside $(RUNS)/sph_res2 --study $(RZ_STUDY) --other-study $(PAPER_STUDY) $(LATE_FLOW) \
-	  --out $(RZ_REPORT)
+	  --study $(RZ_STUDY) --controls $(RZ_CONTROLS) $(REFERENCE)
+$(RZ_REPORT)/report.md: $(RZ_LONG) $(RUN_STAMPS) $(RZ_STUDY)/study.csv $(RZ_CONTROLS)/study.csv $(REF_STUDY)/study.csv \
+                        $(PAPER_STUDY)/study.csv $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
+	$(PY) -m comparisons report $(RZ_COMPARE) --beside $(RUNS)/sph --beside $(RUNS)/sph_res2 --other-study $(PAPER_STUDY) \
+	  $(LATE_FLOW) --out $(RZ_REPORT)
 
 # The gates on the full runs of `make report` (CI runs the same code path on short runs).
 # Every record behind the report keeps the record contract (impact/contract.py, checked by
 # impact/record_check.py), then the gates.
-check: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv | $(STAMP)
+check: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(RZ_CONTROLS)/study.csv $(REF_STUDY)/study.csv \
+       $(RZ_LONG) | $(STAMP)
 	$(PY) -m impact.record_check $(RUNS)/sph $(RUNS)/sph_res2 $(RUNS)/fem $(RUNS)/fem_ale \
 	  $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),$(RUNS)/fem_ale_$(m))) \
-	  $(wildcard $(PAPER_STUDY)/runs/sph/* $(PAPER_STUDY)/runs/fem/*)
+	  $(wildcard $(PAPER_STUDY)/runs/sph/* $(PAPER_STUDY)/runs/fem/* $(REF_STUDY)/runs/fem/*)
 	$(PY) -m comparisons check $(COMPARE)
+	$(PY) -m comparisons check $(RZ_COMPARE)
 
 # The study behind the SPH dissipation default (README "Dissipation"): every option (the four
 # sph.av_switch forms of the artificial viscosity, and sph.dissipation = riemann, delta_sph)
@@ -198,7 +233,7 @@ DISSIPATIONS := riemann delta_sph
 STUDY        := runs/dissipation
 LATTICE      := --set sph.layout=lattice --set "sph.snapshots=[0.0]" --t-end 10.95
 RZ           := --set sph.geometry=axisymmetric
-dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
+dissipation-study: $(REF_STUDY)/study.csv | $(STAMP)
 	@mkdir -p $(STUDY)
 	@for o in $(AV_OPTIONS) $(DISSIPATIONS); do \
 	   case " $(DISSIPATIONS) " in *" $$o "*) opt="--set sph.dissipation=$$o";; *) opt="--set sph.av_switch=$$o";; esac; \
@@ -216,7 +251,7 @@ dissipation-study: $(PAPER_STUDY)/study.csv | $(STAMP)
 	   done; done
 	@mkdir -p reports/dissipation
 	$(PY) -m comparisons.dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
-	  $(foreach f,$(wildcard $(PAPER_STUDY)/runs/fem/element-size=*-pressure-cutoff=0Mbar-*),--fem $(f)) \
+	  $(foreach f,$(wildcard $(REF_STUDY)/runs/fem/element-size=*),--fem $(f)) \
 	  | tee reports/dissipation/tables.md
 
 # The mesh reference's horizon t_ref (design §5 "The horizon"): ALE ensembles of 8 members on

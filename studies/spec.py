@@ -15,6 +15,9 @@
     [ensemble]                       # optional: every run above as members 1..N (impact/ensemble.py)
     members = 10
     perturbation = 1e-9              # optional: the case's ensemble.perturbation (spacings)
+    [controls]                       # optional: the negative controls, declared before their runs
+    tension = { kind = "model", must_fail = ["validation.p8.ur"] }
+    c0_90 = { kind = "model", must_fail = [], sweep = { key = "material.eos.C", factor = 0.9 } }
 
 Each solver gets the full factorial of the factors that apply to it: `sph.*` keys to the
 SPH, `fem.*` keys to the FEM, all others (the physical model) to both. A one-at-a-time row
@@ -39,7 +42,10 @@ from impact.solvers import SOLVERS as REGISTRY
 from impact.units import UnitError, to_internal
 
 SOLVERS = tuple(REGISTRY)
-STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "ensemble", "name"}
+STUDY_KEYS = {"base", "solvers", "t_end", "metrics", "metric_time", "factors", "one_at_a_time", "ensemble", "name",
+              "controls"}
+CONTROL_KINDS = ("discretisation", "model")
+CONTROL_KEYS = {"kind", "must_fail", "sweep"}
 ENSEMBLE_TABLE_KEYS = {"members", "perturbation"}     # a study's [ensemble] table
 DEFAULT_METRICS = ("p8.ur", "p8.vr")
 
@@ -91,6 +97,7 @@ class Study:
     one_at_a_time: tuple = ()    # ((row name, ((key, value), ...)), ...)
     members: int = 0             # [ensemble] members; 0: no ensemble
     perturbation: float | None = None    # [ensemble] perturbation; None: the case's
+    controls: tuple = ()         # ((control name, {kind, must_fail, sweep}), ...): [controls]
 
     def runs(self) -> list[RunSpec]:
         """The full factorial per solver of the factors that apply to it, then the
@@ -222,14 +229,92 @@ def load_study(path) -> Study:
     members, perturbation = _ensemble(path, raw.get("ensemble"))
     study = Study(path=path, name=str(raw.get("name", path.stem)), base=base, base_text=base_text,
                   solvers=tuple(solvers), t_end=t_end, metrics=tuple(metrics), metric_time=metric_time,
-                  factors=tuple(factors), one_at_a_time=rows, members=members, perturbation=perturbation)
+                  factors=tuple(factors), one_at_a_time=rows, members=members, perturbation=perturbation,
+                  controls=_controls(path, raw.get("controls"), rows))
+    cases = {}
     for spec in study.runs():
         try:
-            study.case_of(spec)
+            cases[spec] = study.case_of(spec)
         except CaseError as exc:
             where = f"row {spec.row!r}" if spec.row else f"run with {dict(spec.levels)}"
             raise StudyError(f"{path}: the {spec.solver} {where}: {exc}") from None
+    _check_sweeps(study, cases)
     return study
+
+
+def control_of(row: str) -> str | None:
+    """The control a one-at-a-time row `control_NAME_resK` belongs to (None: not a control)."""
+    if not row.startswith("control_"):
+        return None
+    return row[len("control_"):].rsplit("_res", 1)[0]
+
+
+def _controls(path, raw, rows) -> tuple:
+    """The [controls] table, checked against the rows it declares (module docstring)."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, dict):
+        raise StudyError(f"{path}: key 'controls' has value {raw!r}; allowed: a table of named controls, e.g. "
+                         "[controls] tension = { kind = \"model\", must_fail = [\"validation.p8.ur\"] }")
+    by_control = {}
+    for name, changes in rows:
+        control = control_of(name)
+        if control is not None:
+            by_control.setdefault(control, []).append((name, dict(changes)))
+    undeclared = sorted(set(by_control) - set(raw))
+    if undeclared:
+        raise StudyError(f"{path}: rows of the control(s) {', '.join(undeclared)} are not declared in [controls]; "
+                         "allowed: every control_NAME_resK row's NAME declared there")
+    out = []
+    for name, entry in raw.items():
+        where = f"{path}: [controls] {name!r}"
+        if not isinstance(entry, dict) or set(entry) - CONTROL_KEYS or "kind" not in entry or "must_fail" not in entry:
+            raise StudyError(f"{where} has value {entry!r}; allowed: a table with kind and must_fail (and "
+                             "optionally sweep)")
+        if entry["kind"] not in CONTROL_KINDS:
+            raise StudyError(f"{where}: key 'kind' has value {entry['kind']!r}; allowed: "
+                             f"{' or '.join(map(repr, CONTROL_KINDS))}")
+        must = entry["must_fail"]
+        if not (must == "any" or (isinstance(must, list) and all(isinstance(g, str) for g in must))):
+            raise StudyError(f"{where}: key 'must_fail' has value {must!r}; allowed: \"any\" or a list of gate ids")
+        if name not in by_control:
+            raise StudyError(f"{where} has no rows; allowed: a control with one-at-a-time rows "
+                             f"control_{name}_resK")
+        for row, changes in by_control[name]:
+            model = [k for k in changes if k.split(".", 1)[0] not in SOLVERS + ("ensemble",)]
+            if entry["kind"] == "model" and not model:
+                raise StudyError(f"{path}: row {row!r} of the model control {name!r} changes no model key; "
+                                 "allowed: a row that changes a physical key (outside [sph] and [fem])")
+            if entry["kind"] == "model" and any(k.split(".", 1)[0] == "fem" for k in changes):
+                raise StudyError(f"{path}: row {row!r} of the model control {name!r} changes an FEM key; a "
+                                 "model-error control changes the SPH only")
+            if entry["kind"] == "discretisation" and model:
+                raise StudyError(f"{path}: row {row!r} of the discretisation control {name!r} changes the model "
+                                 f"key(s) {', '.join(model)}; allowed: numerical keys only, or kind = \"model\"")
+        sweep = entry.get("sweep")
+        if sweep is not None:
+            if (not isinstance(sweep, dict) or set(sweep) != {"key", "factor"} or sweep["key"] not in parameters()
+                    or isinstance(sweep["factor"], bool) or not isinstance(sweep["factor"], (int, float))
+                    or not sweep["factor"] > 0):
+                raise StudyError(f"{where}: key 'sweep' has value {sweep!r}; allowed: "
+                                 "{ key = \"<case key>\", factor = <number > 0> }")
+        out.append((name, dict(entry)))
+    return tuple(out)
+
+
+def _check_sweeps(study, cases):
+    """Each row of a sweep's control sets its key to the declared factor × the base value."""
+    controls = dict(study.controls)
+    base = load_case(study.base)
+    for spec, case in cases.items():
+        entry = controls.get(control_of(spec.row) or "")
+        if not entry or "sweep" not in entry:
+            continue
+        key, factor = entry["sweep"]["key"], float(entry["sweep"]["factor"])
+        if abs(case[key] / base[key] - factor) > 1e-5 * factor:
+            raise StudyError(f"{study.path}: row {spec.row!r} sets {key} to {case[key]:.6g}, "
+                             f"{case[key] / base[key]:.6g} of the base case's {base[key]:.6g}; its control declares "
+                             f"the factor {factor:g}")
 
 
 def _ensemble(path, raw) -> tuple:

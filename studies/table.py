@@ -80,6 +80,7 @@ def write(study, out: Path, tasks: dict) -> Path:
             "solvers": list(study.solvers), "t_end": study.t_end, "metrics": list(study.metrics),
             "metric_time_us": study.metric_time, "factors": {k: list(v) for k, v in study.factors},
             "one_at_a_time": {name: dict(changes) for name, changes in study.one_at_a_time},
-            "ensemble": {"members": study.members, "perturbation": study.perturbation} if study.members else None}
+            "ensemble": {"members": study.members, "perturbation": study.perturbation} if study.members else None,
+            "controls": {name: entry for name, entry in study.controls}}
     (out / "study.json").write_text(json.dumps(meta, indent=1, default=str) + "\n")
     return path
