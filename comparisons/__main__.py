@@ -57,6 +57,15 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--beside", action="append", default=[], metavar="DIR",
                    help="a long SPH run of the other geometry, listed beside the long runs in the whole-flow "
                         "table at 85 µs")
+    p.add_argument("--reference", action="append", default=[], metavar="DIR",
+                   help="a mesh-reference study (studies/reference.toml; repeat for reference_fine.toml): its "
+                        "Lagrangian levels are the FEM levels of every table and gate, its ALE levels judge the "
+                        "curve window after the Lagrangian run's end")
+    p.add_argument("--controls", action="append", default=[], metavar="DIR",
+                   help="a study of negative controls (studies/controls_rz.toml), declared in its [controls]")
+    p.add_argument("--late-study", metavar="DIR",
+                   help="a study of the same SPH family to a later end (studies/late_3d.toml), for the curve "
+                        "windows past the study's end")
 
 
 COMMANDS = {"report": "write the report and its figures", "check": "evaluate the declared checks"}
@@ -69,6 +78,12 @@ def main(argv=None, prog="python -m comparisons") -> int:
         add_arguments(sub.add_parser(name, help=text, description=text))
     args = parser.parse_args(argv)
     return execute(args, parser)
+
+
+def study_controls(study_dir) -> dict:
+    """{control: its declaration} of a study's [controls] (study.json; studies/spec.py)."""
+    meta = json.loads((Path(study_dir) / "study.json").read_text())
+    return dict(meta.get("controls") or {})
 
 
 def ale_horizon(ensemble_dirs, ale_runs):
@@ -133,11 +148,31 @@ def execute(args, parser) -> int:
                 print(f"error: {run.path} is a FEM run in mode {run.summary.get('mode')!r}; {flag} takes {mode} "
                       "records", file=sys.stderr)
                 return 2
-    for run in runs + ale_runs + beside + (levels or []):
+    reference, controls, late, declared = None, [], [], {}
+    try:
+        if args.reference:
+            from .curves import reference_levels
+
+            reference = reference_levels(args.reference, case)
+            if not reference.lagrangian:
+                raise ValueError(f"--reference {' '.join(args.reference)}: no Lagrangian level")
+        for d in ([args.study] if args.study else []) + args.controls:
+            declared.update(study_controls(d))
+        for d in args.controls:
+            controls += records(d, case)[1]
+        if args.late_study:
+            late = records(args.late_study, case)[0]
+    except (RecordError, ValueError, OSError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if levels is not None and reference is not None:
+        levels = [r for r in levels if r.method != "fem"] + list(reference.lagrangian)
+    rows = (rows or []) + controls if (rows or controls) else rows
+    for run in runs + ale_runs + beside + (levels or []) + late:
         if run.summary["case"] != case.name:
             print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
             return 2
-    problem = one_physical_model(case, case_path, runs + ale_runs + beside + (levels or []))
+    problem = one_physical_model(case, case_path, runs + ale_runs + beside + (levels or []) + late)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -152,9 +187,15 @@ def execute(args, parser) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         try:
+            from .curve_report import cpu_of
+
+            other_levels = [r for d in args.other_study for r in records(d, case)[0] if r.method == "sph"]
             md, results = build(case, runs, args.out, ale_runs=ale_runs, study_dir=args.study, levels=levels,
                                 sensitivity_rows=rows, other_studies=args.other_study, beside=beside,
-                                horizon=horizon, tangling=tangling)
+                                horizon=horizon, tangling=tangling, reference=reference,
+                                reference_dirs=args.reference, late_levels=late, declared=declared,
+                                cpu=cpu_of([args.study, *args.reference, *args.other_study, args.late_study]),
+                                other_levels=other_levels)
         except RecordError as exc:      # a record read only while the report is written (snapshots)
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -162,8 +203,10 @@ def execute(args, parser) -> int:
             where = f" ({exc.filename})" if exc.filename else ""
             print(f"error: cannot write the report at {args.out}: {exc.strerror or exc}{where}", file=sys.stderr)
             return 2
-        gates = failing_gates(results)
-        print(f"wrote {md} and index.html; {len(gates)} gate(s) failing")
+        from .curve_report import counts_line
+
+        gates = [r for r in results if r.kind == "gate"]
+        print(f"wrote {md} and index.html; gates: {counts_line(gates)}")
         return 0
     results = evaluate(case, levels if levels is not None else runs)
     print(format_table(results))
@@ -177,14 +220,21 @@ def execute(args, parser) -> int:
     uncaught = []
     if controls:
         fem_all = [r for r in (levels if levels is not None else runs) if r.method == "fem"]
-        caught = controls_caught(negative_controls(case, controls, fem_levels(fem_all), min_levels=2),
-                                 failed_controls)
-        uncaught = [name for name, ok in caught.items() if not ok]
-        print(f"negative controls: {len(caught) - len(uncaught)} of {len(caught)} fail a validation gate"
-              + (f"; not caught: {', '.join(uncaught)}" if uncaught else ""))
-    n_gates = sum(1 for r in results if r.kind == "gate")
-    unmet = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
-    print(f"gates: {n_gates - len(gates)} of {n_gates} pass; findings: {unmet} not met (they never fail the build)")
+        try:
+            caught = controls_caught(negative_controls(case, controls, fem_levels(fem_all), min_levels=2,
+                                                       declared=declared), failed_controls, declared)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        must = [name for name, ok in caught.items() if ok is not None]
+        uncaught = [name for name in must if not caught[name]]
+        print(f"negative controls: {len(must) - len(uncaught)} of the {len(must)} that must FAIL do"
+              + (f"; not caught: {', '.join(uncaught)}" if uncaught else "")
+              + (f"; {len(caught) - len(must)} reported as they are" if len(caught) > len(must) else ""))
+    from .curve_report import counts_line
+
+    print(f"gates: {counts_line([r for r in results if r.kind == 'gate'])}; findings: "
+          f"{counts_line([r for r in results if r.kind == 'finding'])} (findings never fail the build)")
     return 1 if gates or uncaught else 0
 
 

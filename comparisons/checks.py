@@ -29,9 +29,42 @@ class Result:
     run: str
     value: float | None
     limit: float | None
-    status: str          # PASS | FAIL | NOT EVALUATED
+    status: str          # PASS | FAIL | INCONCLUSIVE | NOT RUN | NOT EVALUATED
     rationale: str
     detail: str = ""
+    # A validation entry's numbers (comparisons/validation.py), so that checks.json can be
+    # judged without its words: E, U_val, U_S, U_D relative to `scale`, U_max, the levels'
+    # classes, and whether the methods are detectably different (|E| > U_val).
+    quantity: str | None = None
+    probe: str | None = None
+    window: list | None = None
+    E: float | None = None
+    U_val: float | None = None
+    U_max: float | None = None
+    U_S: float | None = None
+    U_D: float | None = None
+    class_S: str | None = None
+    class_D: str | None = None
+    detectably_different: bool | None = None
+    scale: float | None = None
+
+    @property
+    def verdict(self) -> str:
+        return self.status
+
+    def record(self) -> dict:
+        """The entry as checks.json keeps it (a validation entry with its numbers and verdict)."""
+        out = dataclasses.asdict(self)
+        if self.measure_is_validation:
+            out["verdict"] = self.status
+        else:
+            for key in VALIDATION_FIELDS:
+                out.pop(key)
+        return out
+
+    @property
+    def measure_is_validation(self) -> bool:
+        return self.quantity is not None
 
     @property
     def fails_check(self):
@@ -235,8 +268,16 @@ def _validation_result(entry, base, sph_runs, fem_runs, case, settings, min_leve
     exact = case.water_hammer_pressure() if kind_of == "verification" else None
     v = validate(S, D, float(entry["u_max"]), exact=exact, scale=scale, unit=unit)
     run = f"SPH {len(S.values)} levels vs " + (f"FEM {len(D.values)} levels" if D else "exact")
-    return Result(run=run, value=None if v.E is None else abs(v.E), limit=v.U_val, status=v.verdict,
-                  detail=v.detail, **base)
+    result = Result(run=run, value=None if v.E is None else abs(v.E), limit=v.U_max, status=v.verdict,
+                    detail=v.detail, **base)
+    return with_numbers(result, v, key, *QUANTITY_WHERE.get(key, (None, None)))
+
+
+# Where each headline quantity sits on the curves (comparisons/tolerances.toml [curves]): its
+# probe and the window its time mean or end value belongs to.
+QUANTITY_WHERE = {"p8.ur": ("p8", (5.0, 10.95)), "p8.vr_1_5": ("p8", (1.0, 5.0)),
+                  "p8.ring.ur": ("p8.ring", (5.0, 10.95)), "ke.ratio": (None, (0.0, 10.95)),
+                  "plateau": ("p1", None)}
 
 
 def _approach_result(entry, base, sph_runs, fem, column, window) -> Result:
@@ -257,6 +298,18 @@ def _approach_result(entry, base, sph_runs, fem, column, window) -> Result:
                   status="PASS" if growth <= 1.0 else "FAIL",
                   detail=f"C of {column} against the finest FEM, coarse to fine: {path}; largest ratio of "
                          f"successive C {growth:.3f}", **base)
+
+
+VALIDATION_FIELDS = ("quantity", "probe", "window", "E", "U_val", "U_max", "U_S", "U_D", "class_S", "class_D",
+                     "detectably_different", "scale")
+
+
+def with_numbers(result: Result, v, quantity, probe=None, window=None) -> Result:
+    """`result` with the numbers of the Validation `v` (comparisons/validation.py)."""
+    n = v.numbers()
+    n.pop("verdict")
+    return dataclasses.replace(result, quantity=quantity, probe=probe, window=None if window is None else list(window),
+                               **n)
 
 
 CONTROL_PREFIX = "control_"
@@ -285,24 +338,79 @@ def group_controls(rows):
     return controls, failed
 
 
-def negative_controls(case, controls: dict, fem_runs, tolerances=None, min_levels=None) -> dict:
+DEFAULT_CONTROL = {"kind": "discretisation", "must_fail": "any"}
+
+
+def negative_controls(case, controls: dict, fem_runs, tolerances=None, min_levels=None, declared=None) -> dict:
     """{control: [Result]}: the validation gates (validation.* and verification.*) of each
-    degraded SPH variant's levels against the FEM levels, as the gates judge the SPH. A gate
-    that can tell a wrong solution fails at least one of them for every control."""
+    control's SPH levels against the FEM levels, as the gates judge the SPH. `declared`:
+    {control: its [controls] entry} (studies/spec.py; a control not declared is a
+    discretisation control). A control whose physical model differs from the FEM's must be
+    declared kind = "model": every other comparison of two models is refused (ValueError)."""
+    from .models import model_difference, physical_model
+
     tol = tolerances or load_tolerances()
+    declared = declared or {}
     entries = [e for e in tol["check"] if e["measure"] in ("validation", "verification")]
+    reference_model = physical_model(fem_runs[0].summary) if fem_runs else None
     out = {}
     for name, runs in controls.items():
+        kind = declared.get(name, DEFAULT_CONTROL)["kind"]
+        for run in runs:
+            diff = model_difference(physical_model(run.summary), reference_model) if reference_model else None
+            if diff and kind != "model":
+                raise ValueError(f"control {name}: {run.path} solves another physical model than the FEM ({diff}); "
+                                 "only a control declared kind = \"model\" in its study's [controls] is compared "
+                                 "across models")
         out[name] = [_validation_result(e, dict(id=e["id"], kind=e["kind"], rationale=e["rationale"]), runs, fem_runs,
                                         case, tol["convergence"], min_levels) for e in entries]
     return out
 
 
-def controls_caught(results: dict, failed: dict | None = None) -> dict:
-    """{control: whether some gate FAILs it, or a level of it failed outright (its run's own
-    checks stopped it)}: what a negative control must do."""
+def control_outcome(name, results, failed=None, declared=None):
+    """Whether a control did what its declaration asks (studies/spec.py [controls]): True or
+    False for a control that must FAIL ("any": some gate, or a level failed outright by its own
+    run checks; a list: every gate named), None for one reported with whatever verdict it gets."""
+    entry = (declared or {}).get(name, DEFAULT_CONTROL)
+    must = entry["must_fail"]
+    statuses = {r.id: r.status for r in results}
+    if must == "any":
+        return any(s == "FAIL" for s in statuses.values()) or bool((failed or {}).get(name))
+    if not must:
+        return None
+    return all(statuses.get(g) == "FAIL" for g in must)
+
+
+def controls_caught(results: dict, failed: dict | None = None, declared=None) -> dict:
+    """{control: control_outcome}: True or False where a control must FAIL, None where it is
+    reported as it is."""
     failed = failed or {}
-    return {name: any(r.status == "FAIL" for r in rs) or bool(failed.get(name)) for name, rs in results.items()}
+    return {name: control_outcome(name, rs, failed, declared) for name, rs in results.items()}
+
+
+def resolving_power(declared, gate_results: dict, curve_results: dict | None = None) -> dict | None:
+    """The smallest model change the gates detect: of the declared sweep controls (each a
+    factor on one key), the smallest |1 − factor| whose levels some gate FAILs, and the same
+    for the curve matrix; with each step's outcome. None without a sweep."""
+    sweep = [(name, e["sweep"]) for name, e in (declared or {}).items() if e.get("sweep") and name in gate_results]
+    if not sweep:
+        return None
+    steps = []
+    for name, sw in sorted(sweep, key=lambda item: abs(1.0 - float(item[1]["factor"]))):
+        gates = [r.id for r in gate_results[name] if r.status == "FAIL"]
+        curves_failed = [r.id for r in (curve_results or {}).get(name, []) if r.status == "FAIL"]
+        steps.append({"control": name, "key": sw["key"], "change": float(sw["factor"]) - 1.0, "gates_failed": gates,
+                      "curves_failed": curves_failed})
+
+    def smallest(field):
+        found = [s for s in steps if s[field]]
+        if not found:
+            return None
+        first = found[0]
+        # Monotone when every larger change is detected too.
+        larger = [s for s in steps if abs(s["change"]) > abs(first["change"])]
+        return {"change": first["change"], "control": first["control"], "monotone": all(s[field] for s in larger)}
+    return {"key": steps[0]["key"], "steps": steps, "gates": smallest("gates_failed"), "curves": smallest("curves_failed")}
 
 
 def failing_gates(results):
@@ -311,8 +419,8 @@ def failing_gates(results):
 
 def format_table(results) -> str:
     """Markdown table: check, kind, run, value, limit, status, why."""
-    rows = ["| check | kind | run | value | limit | result | detail | why this limit |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = ["| check | kind | run | value (validation: \|E\|) | limit (validation: U_max) | result | detail | "
+            "why this limit |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
         value = "—" if r.value is None else f"{r.value:.4g}"
         limit = "—" if r.limit is None else f"{r.limit:.4g}"

@@ -8,13 +8,16 @@ Three levels, fine first (f1, f2, f3 at spacings h1 < h2 < h3): ε21 = f2 − f1
   formal order, tolerances.toml), else Fs = 3 and p = min(max(0.5, p_obs), p_f) (Roache 1998;
   Oberkampf & Roy 2010 §8.6); the Richardson estimate f1 + ε12/(r21^p − 1) and
   U = Fs·|ε21|/(r21^p − 1);
-- oscillatory (R < 0): no extrapolate; the fine value, U = ½ (max − min) of the levels;
+- oscillatory (−1 ≤ R < 0): no extrapolate; the fine value, U = ½ (max − min) of the levels;
+- growing oscillation (R < −1: the change grows while its sign alternates): "not verified";
 - divergent (R ≥ 1, or ε32 = 0 ≠ ε21): "not verified", no order, no estimate, no U;
+- the two finest equal (R = 0, ε32 ≠ 0): the fine value, U = max − min of all the levels, never 0
+  unless every level is equal;
 - converged (ε21 = ε32 = 0): the fine value, U = 0.
 Two levels: not classified; the fine value, U = 3·|ε21|/(r21^p_f − 1) (Roache's two-grid
 factor). Four or more: the finest triple classifies them as above, and a monotone set is
-fitted by least squares, f = f0 + α h^p, in the manner of Eça & Hoekstra (2014)
-(`least_squares_convergence`).
+fitted by weighted least squares, f = f0 + α h^p, as Eça & Hoekstra (2014) do
+(`least_squares_convergence`). The procedure is ../shared/VV.md's (README "Convergence").
 
 `python -m comparisons.convergence --level SPACING:VALUE ...` (or `--run DIR ... --column
 C --t T`) prints the class, the order, the estimate and its uncertainty; exit 0 for any
@@ -35,11 +38,12 @@ from impact.reading import read_history, read_summary
 from .models import model_difference, physical_model
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 
-MONOTONE, OSCILLATORY, DIVERGENT, CONVERGED, TWO_LEVELS = (
-    "monotone convergent", "oscillatory", "divergent", "converged", "two levels")
+MONOTONE, OSCILLATORY, GROWING, DIVERGENT, CONVERGED, TWO_LEVELS = (
+    "monotone convergent", "oscillatory", "growing oscillation", "divergent", "converged", "two levels")
 FS_CLOSE, FS_FAR = 1.25, 3.0     # Roache's safety factors: order observed near p_f, or not
 ORDER_CLOSE = 0.1                # |p − p_f|/p_f within which the observed order is the formal one
 ORDER_FLOOR = 0.5                # the lowest order an estimate is allowed to use
+LSQ_ORDER_RANGE = (0.5, 2.1)     # Eça & Hoekstra: a fitted order in [0.5, 2.1) earns Fs = 1.25 (with σ < Δ)
 
 
 def observed_order_uneven(f_fine, f_medium, f_coarse, r21, r32, iterations=200):
@@ -151,6 +155,9 @@ def convergence(spacings, values, formal_order=1.0) -> Convergence:
         return Convergence(h, f, DIVERGENT, math.inf, None, None, None, None, None,
                            "ε32 = 0 ≠ ε21: the change grows on refinement; not verified")
     R = e21 / e32
+    if R < -1:
+        return Convergence(h, f, GROWING, R, None, None, None, None, None,
+                           "R < −1: the change grows on refinement while its sign alternates; not verified")
     if R < 0:
         u = 0.5 * (max(f) - min(f))
         return Convergence(h, f, OSCILLATORY, R, None, None, None, f[0], u,
@@ -158,9 +165,9 @@ def convergence(spacings, values, formal_order=1.0) -> Convergence:
     if R >= 1:
         return Convergence(h, f, DIVERGENT, R, None, None, None, None, None,
                            "R ≥ 1: the change does not shrink on refinement; not verified")
-    if e21 == 0:    # R = 0: the two finest agree exactly
-        return Convergence(h, f, MONOTONE, 0.0, math.inf, formal_order, FS_FAR, f[0], 0.0,
-                           "ε21 = 0: the two finest levels agree; U = 0")
+    if e21 == 0:    # R = 0: the two finest agree exactly, the coarser does not
+        return Convergence(h, f, MONOTONE, 0.0, None, None, None, f[0], max(f) - min(f),
+                           "ε21 = 0 ≠ ε32: the two finest levels agree; the fine value, U = max − min of the levels")
     if len(f) >= 4:
         return least_squares_convergence(h, f, formal_order, R)
     p_obs = observed_order_uneven(f[0], f[1], f[2], r21, h[2] / h[1])
@@ -171,47 +178,53 @@ def convergence(spacings, values, formal_order=1.0) -> Convergence:
 
 
 def least_squares_convergence(h, f, formal_order=1.0, R=None) -> Convergence:
-    """Four or more levels whose finest triple is monotone convergent, in the manner of Eça &
-    Hoekstra (2014): f = f0 + α h^p fitted by least squares (p searched over (0, 8], then
-    refined); when the fitted p is not in [0.5, 2 p_f) the fits with p = p_f and p = 2 p_f
-    are taken instead and the one of smaller standard deviation kept. σ is the fit's
-    standard deviation, Δ = max − min of the data, ε = |f0 − f1|. Fs = 1.25 when
-    |p − p_f|/p_f ≤ 0.1 and σ < Δ, else 3. U = Fs·ε + σ + |f1 − fit(h1)| when σ < Δ, and
-    3σ/Δ·(ε + σ + |f1 − fit(h1)|) when the data scatter more than they change."""
+    """Four or more levels whose finest triple is monotone convergent, as Eça & Hoekstra (2014)
+    and ../shared/VV.md: f = f0 + α h^p fitted by least squares weighted by w_i ∝ 1/h_i
+    (Σ w = 1; the finest levels weigh most), p searched over (0, 8] and refined; when the fitted
+    p is not in [0.5, 2 p_f) the two-parameter fits with p = p_f and p = 2 p_f are taken instead
+    and the one of smaller standard deviation kept. σ = √(n Σ w_i r_i² / (n − k)), r_i the
+    residuals and k the fit's parameters (3 with a free order, 2 with a fixed one); the data
+    range Δ = (max − min)/(n − 1); ε = |f0 − f1|. Fs = 1.25 when the order is within [0.5, 2.1)
+    and σ < Δ, else 3. U = Fs·ε + σ + |f1 − fit(h1)| when σ < Δ, and 3σ/Δ·(ε + σ + |f1 − fit(h1)|)
+    when the data scatter more than they change."""
     from scipy.optimize import minimize_scalar
 
     h, f = np.asarray(h, float), np.asarray(f, float)
     n = len(h)
     x = h / h[0]
+    w = (1.0 / h) / (1.0 / h).sum()
+    sw = np.sqrt(w)
 
-    def fit(p):
+    def fit(p, k):
         A = np.column_stack([np.ones(n), x ** p])
-        coef, *_ = np.linalg.lstsq(A, f, rcond=None)
+        coef, *_ = np.linalg.lstsq(A * sw[:, None], f * sw, rcond=None)
         resid = f - A @ coef
-        return coef, float(np.sqrt((resid ** 2).sum() / max(n - 3, 1)))
+        return coef, float(np.sqrt(n * (w * resid ** 2).sum() / max(n - k, 1)))
 
     grid = np.linspace(0.05, 8.0, 160)
-    k = int(np.argmin([fit(p)[1] for p in grid]))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    p_fit = float(minimize_scalar(lambda p: fit(p)[1], bounds=(lo, hi), method="bounded",
+    best = int(np.argmin([fit(p, 3)[1] for p in grid]))
+    lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
+    p_fit = float(minimize_scalar(lambda p: fit(p, 3)[1], bounds=(lo, hi), method="bounded",
                                   options={"xatol": 1e-10}).x)
-    spread = float(f.max() - f.min())
-    (f0, alpha), sigma = fit(p_fit)
+    spread = float(f.max() - f.min()) / (n - 1)
+    (f0, alpha), sigma = fit(p_fit, 3)
     p_used = p_fit
     if not (ORDER_FLOOR <= p_fit < 2 * formal_order):
-        sigma, p_used = min((fit(p)[1], p) for p in (formal_order, 2 * formal_order))
-        (f0, alpha), sigma = fit(p_used)
+        sigma, p_used = min((fit(p, 2)[1], p) for p in (formal_order, 2 * formal_order))
+        (f0, alpha), sigma = fit(p_used, 2)
     eps = abs(f0 - f[0])
     misfit = abs(f[0] - (f0 + alpha))
-    close = abs(p_used - formal_order) / formal_order <= ORDER_CLOSE
+    in_range = LSQ_ORDER_RANGE[0] <= p_used < LSQ_ORDER_RANGE[1]
     if sigma < spread:
-        safety = FS_CLOSE if close else FS_FAR
+        safety = FS_CLOSE if in_range else FS_FAR
         u = safety * eps + sigma + misfit
-        words = f"least squares over {n} levels (Eça & Hoekstra 2014): Fs = {safety:g}, U = Fs·ε + σ + |f1 − fit|"
+        words = (f"weighted least squares over {n} levels (Eça & Hoekstra 2014): p = {p_used:.3g}, Fs = {safety:g}, "
+                 "U = Fs·ε + σ + |f1 − fit|")
     else:
         safety = FS_FAR
         u = 3.0 * sigma / spread * (eps + sigma + misfit)
-        words = f"least squares over {n} levels, scatter above the change: U = 3σ/Δ·(ε + σ + |f1 − fit|)"
+        words = (f"weighted least squares over {n} levels, σ ≥ Δ = (max − min)/(n − 1): "
+                 "U = 3σ/Δ·(ε + σ + |f1 − fit|)")
     return Convergence(list(h), list(f), MONOTONE, R, p_fit, p_used, safety, float(f0), float(u), words)
 
 

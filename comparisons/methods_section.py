@@ -1,14 +1,15 @@
 """The report's "three methods" section (design §8): the SPH in 3D, the SPH in r–z and the
 r–z FEM side by side, from two studies of one case (reads their study.csv only).
 
-The report's own study gives its SPH and the FEM; another study (`--other-study`, the other
-SPH geometry) adds its SPH. Each method's levels are its study's default group
+The FEM comes from the first study that has it (the mesh reference, studies/reference.toml,
+when the report is given one), each SPH geometry from the first that has it (the report's own
+study, then `--other-study`). Each method's levels are its study's default group
 (study_section.default_group), labelled by `sph.geometry`. For each method and the study's
-first metric: the convergence of its levels, the fitted cost exponent k, and what it costs to
-come within 5 % and 1 % of the FEM's estimate and within 1 % of its own (study_section.cost_to).
-Then 3D against r–z at equal spacing: how much of the 3D SPH's difference from the FEM is not
-the particle method's, since at one spacing the two SPH share kernel, h factor and dissipation
-and differ only by the 3D lattice and the third dimension.
+first metric: the convergence of its levels and the fitted cost exponent k; what each costs to
+meet the curves is judged over every probe and window (comparisons/curve_report.py). Then 3D
+against r–z at equal spacing: how much of the 3D SPH's difference from the FEM is not the
+particle method's, since at one spacing the two SPH share kernel, h factor and dissipation and
+differ only by the 3D lattice and the third dimension.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from .convergence import convergence, formal_order
 from .figures import _save
-from .study_section import TOLERANCES, cost_exponent, cost_to, default_group, load, method_levels
+from .study_section import TOLERANCES, cost_exponent, default_group, load, method_levels
 
 FEM = "r–z FEM"
 SPH_3D, SPH_RZ = "3D SPH", "r–z SPH"
@@ -60,10 +61,9 @@ def section(study_dirs, settings, out):
     lines = ["## Three methods: 3D SPH, r–z SPH and r–z FEM", "",
              "The same case and metric from two studies: " + "; ".join(f"{m} from study `{origin[m]}`" for m in groups)
              + ". CPU seconds are those each study recorded (the studies ran apart, on the machine each record "
-             "names), so costs compare within a factor of the machines' difference. Errors are against the FEM's "
-             "estimate where its levels verify one, and against each method's own. A cost is that of the cheapest "
-             "run within the tolerance, even where finer levels leave it again (levels that pass through the "
-             "estimate on their way); the class column says whether the levels converge.", ""]
+             "names), so costs compare within a factor of the machines' difference. What the levels cost to meet "
+             "the curves within 5 % and 1 % is the Curves section's table \"What the curves cost\", judged over "
+             "every probe and window, not at one instant.", ""]
     convs, fits = {}, {}
     for method, rows in groups.items():
         h, v, cpu = method_levels(rows, _solver(method), metric)
@@ -72,28 +72,18 @@ def section(study_dirs, settings, out):
                          if len(set(h)) >= 2 else None)
     fem_conv = convs.get(FEM)
     fem_ref = fem_conv.estimate if fem_conv is not None and fem_conv.verified else math.nan
-    lines += [f"### Cost of {metric}", "",
-              "| method | levels | class, estimate ± U | fitted k (CPU ∝ h^−k) | 5 % of the FEM estimate | "
-              "1 % of the FEM estimate | 1 % of its own estimate |", "|---|---|---|---|---|---|---|"]
+    lines += [f"### Convergence of {metric} and cost growth", "",
+              "| method | levels | class, estimate ± U | fitted k (CPU ∝ h^−k) |", "|---|---|---|---|"]
     for method in (SPH_3D, SPH_RZ, FEM):
         if method not in groups:
-            lines.append(f"| {method} | no study given has it | | | | | |")
+            lines.append(f"| {method} | no study given has it | | |")
             continue
         h, v, cpu, k = fits[method]
         conv = convs[method]
         klass = "fewer than two spacings" if conv is None else (
             f"{conv.klass}, {conv.estimate:.4g} ± {conv.uncertainty:.2g}" if conv.verified else f"{conv.klass}, not verified")
-        cells = []
-        for tol, ref, own in ((TOLERANCES[0], fem_ref, False), (TOLERANCES[1], fem_ref, False),
-                              (TOLERANCES[1], conv.estimate if conv is not None and conv.verified else math.nan, True)):
-            if not np.isfinite(ref):
-                cells.append("not verified")
-                continue
-            order = conv.order_used if own and conv is not None and conv.verified else None
-            sec, how = cost_to(h, v, cpu, ref, tol, order, k)
-            cells.append(f"{sec:.3g} s: {how}" if np.isfinite(sec) else how)
         lines.append(f"| {method} | {len(h)}: {h.max():.3g}–{h.min():.3g} cm | {klass} | "
-                     f"{'—' if k is None else f'{k:.2f}'} | " + " | ".join(cells) + " |")
+                     f"{'—' if k is None else f'{k:.2f}'} |")
     lines += [""] + equal_spacing_lines(groups, metrics, settings) + [""]
     return lines, [_figure(fits, fem_ref, metric, Path(out))]
 

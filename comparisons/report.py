@@ -12,9 +12,9 @@ from pathlib import Path
 
 from impact.provenance import code_version, library_versions
 
-from . import figures
+from . import curve_figures, curve_report, curves, figures
 from .checks import (control_name, controls_caught, evaluate, failing_gates, format_table, group_controls,
-                     load_tolerances, negative_controls)
+                     load_tolerances, negative_controls, resolving_power)
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
@@ -87,25 +87,63 @@ def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     return lines, (path, "Convergence: the change between successive levels against spacing, log–log, SPH and FEM")
 
 
-def negative_controls_section(case, controls, failed, fem_runs, tol):
-    """Markdown lines: which validation gates each negative control (a degraded SPH variant
-    on the family's levels) fails; every control must fail at least one (or fail outright)."""
-    results = negative_controls(case, controls, fem_runs, tol, min_levels=2)
-    caught = controls_caught(results, failed)
+def negative_controls_section(case, controls, failed, fem_runs, tol, declared=None, reference=None):
+    """Markdown lines: what each negative control (declared in its study's [controls] before
+    its runs) gets from the validation gates and from the curve matrix over the windows its
+    levels cover, whether it does what it must, and the resolving power of the gates (the
+    smallest model change of a declared sweep that they FAIL)."""
+    declared = declared or {}
+    results = negative_controls(case, controls, fem_runs, tol, min_levels=2, declared=declared)
+    caught = controls_caught(results, failed, declared)
+    curve_results = {}
+    if reference is not None:
+        for name, runs in controls.items():
+            if len(runs) >= 2:
+                found = curves.matrix(curves.Family(f"control {name}", [runs]), reference, tol, min_levels=2)
+                curve_results[name] = [r for r in found if r.status != curves.NOT_RUN]
     ids = [r.id for r in next(iter(results.values()))]
+    must = [n for n, ok in caught.items() if ok is not None]
     lines = ["## Negative controls", "",
-             "Degraded SPH variants on the family's levels (study rows `control_*`), judged by the same validation "
-             "gates as the SPH (with as many levels as each has): a gate is worth only what could have made it fail. "
-             f"Every control must FAIL at least one gate; {sum(caught.values())} of {len(caught)} do.", "",
-             "| control | levels | " + " | ".join(ids) + " | caught |", "|---|---|" + "---|" * len(ids) + "---|"]
+             "Each control is declared, with the verdict it must get, in its study's `[controls]` before its runs "
+             "(`studies/*.toml`). Discretisation controls make a numerical choice worse; model-error controls "
+             "change a physical key in the SPH only and are judged against the unchanged mesh reference, the one "
+             "comparison of two models the workbench allows. Each is judged by the same gates and rule as the SPH "
+             "(with as many levels as it has), and on the curve matrix over the windows its levels cover. "
+             f"Of the {len(must)} that must FAIL, {sum(1 for n in must if caught[n])} do; "
+             f"{len(caught) - len(must)} are reported with whatever verdict they get.", "",
+             "| control | kind | levels | must FAIL | " + " | ".join(ids) + " | curves | outcome |",
+             "|---|---|---|---|" + "---|" * len(ids) + "---|---|"]
     for name, rs in results.items():
+        entry = declared.get(name, {"kind": "discretisation", "must_fail": "any"})
         n = len(controls[name])
-        cells = [f"{r.status}" + ("" if r.value is None or r.limit is None else f" ({100 * r.value:.1f} % vs "
-                                                                                f"{100 * r.limit:.1f} %)") for r in rs]
-        lines.append(f"| {name} | {n} | " + " | ".join(cells) + f" | {'yes' if caught[name] else '**no**'} |")
-    lines += ["", "Each cell: the verdict (|E| against U_val) on the levels that finished."]
+        cells = [f"{r.status}" + ("" if r.E is None else f" ({curves.fmt_interval(r)})") for r in rs]
+        must_text = {"any": "some gate"}.get(entry["must_fail"], ", ".join(entry["must_fail"]) or "— (reported)") \
+            if isinstance(entry["must_fail"], (str, list)) else "?"
+        outcome = {True: "yes", False: "**no**", None: "reported"}[caught[name]]
+        crv = curve_report.counts_line(curve_results[name]) if name in curve_results else "—"
+        lines.append(f"| {name} | {entry['kind']} | {n} | {must_text} | " + " | ".join(cells) + f" | {crv} | {outcome} |")
+    lines += ["", "Each gate cell: the verdict (E ± U_val on the levels that finished). Curves: the matrix's "
+              "verdicts over the windows the control's levels cover."]
     for name, why in failed.items():
         lines.append(f"- {name}: a level failed outright, caught by the run's own checks ({'; '.join(why)}).")
+    power = resolving_power(declared, results, curve_results)
+    if power:
+        lines += ["", f"**Resolving power in {power['key']}.** The sweep of declared model changes (each in the SPH "
+                  "only), smallest first: the gates and the curve quantities that FAIL it.", "",
+                  "| change of the key | control | gates FAILed | curve quantities FAILed |", "|---|---|---|---|"]
+        for step in power["steps"]:
+            lines.append(f"| {100 * step['change']:+.0f} % | {step['control']} | "
+                         f"{', '.join(step['gates_failed']) or 'none'} | {len(step['curves_failed'])}"
+                         + (f" ({', '.join(x.replace('curve.', '') for x in step['curves_failed'][:4])}"
+                            + (", …" if len(step['curves_failed']) > 4 else "") + ")" if step['curves_failed'] else "")
+                         + " |")
+
+        def said(found, what):
+            if not found:
+                return f"no change of the sweep is detected by the {what}"
+            return (f"the smallest change the {what} detect (FAIL) is {100 * found['change']:+.0f} % "
+                    f"({found['control']})" + ("" if found["monotone"] else ", though a larger change is not detected"))
+        lines += ["", f"So {said(power['gates'], 'gates')}; {said(power['curves'], 'curve quantities')}.", ""]
     return lines + [""]
 
 
@@ -195,42 +233,52 @@ def select(case, runs, levels, ale_runs) -> Selection:
                      _on_case_mesh(fem_runs, case), long_sph[0], paper_point, shown)
 
 
-def flow_figures(sel: Selection, out: Path, t_ref=None) -> list:
-    """Figs. 2–7 and the energy balance: [(path, caption)]; `t_ref`: the mesh reference's
-    horizon (comparisons/horizon.py), after which Fig. 7 draws the ALE grey."""
-    main_sph, ale_main = sel.main_sph, sel.ale_main
-    h_fem = sel.fem.history if sel.fem else None
+def family_of(sph_levels, late_levels=()) -> curves.Family:
+    """The SPH family of the report's levels (its geometry's name), with a later-ending level set."""
+    rz = any(r.summary.get("geometry") == "axisymmetric" for r in sph_levels)
+    return curves.Family("r–z SPH" if rz else "3D SPH", [list(sph_levels), list(late_levels)])
+
+
+def flow_figures(sel: Selection, out: Path, family, reference, tol, results, t_ref=None) -> list:
+    """Figs. 2–7 and the energy balance: [(path, caption)]. Figs. 3, 4, 5 and 7 draw the finest
+    SPH and mesh levels with their uncertainty bands, the windows and their verdicts
+    (comparisons/curve_figures.py); `t_ref`: the mesh reference's horizon, after which Fig. 7
+    draws the ALE run in lighter colours."""
+    main_sph = sel.main_sph
+    h_fem = reference.lagrangian[0].history if reference.lagrangian else (sel.fem.history if sel.fem else None)
+    fem_name = (f"FEM {spacing_of(reference.lagrangian[0].summary):g} cm" if reference.lagrangian else "FEM")
     figs = [(figures.fig2_pressure(main_sph.history, out / "fig2_pressure.png", h_fem),
-             "Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 (SPH solid, FEM dashed), 0–3 µs"),
-            (figures.fig3_radial_velocity_short(main_sph.history, out / "fig3_radial_velocity.png", h_fem),
-             "Fig. 3: radial velocity of the bottom probes p1 … p63, 0–3 µs")]
-    p8_sph = {r.label: r.history for r in sel.sph}
-    if sel.paper_point is not None and all(sel.paper_point is not r for r in sel.sph):
-        p8_sph[f"{sel.paper_point.label}, the paper's layout (not a level)"] = sel.paper_point.history
-    fem_meshes = {f"FEM {spacing_of(r.summary):g} cm mesh ({r.summary['n_elements']} elements)": r.history
-                  for r in sel.fem_runs[:2]}
-    ur, vr = figures.fig45_p8(p8_sph, fem_meshes, out / "fig4_p8_ur.png", out / "fig5_p8_vr.png")
-    meshes = " and ".join(fem_meshes) or "no FEM"
-    figs.append((ur, f"Fig. 4: radial displacement of p8 at its material point, SPH (each level, and the paper's "
-                     f"layout) against {meshes}, the band the finest mesh's change from the next, 0–10.95 µs"))
-    figs.append((vr, f"Fig. 5: radial velocity of p8, SPH against {meshes}, 0–10.95 µs"))
+             f"Fig. 2: pressure at p2, p21, p63 in layers 1, 8, 12 ({main_sph.label} solid, {fem_name} dashed), 0–3 µs")]
+    figs.append((curve_figures.radial_velocity_panels(family, reference, tol, results, out / "fig3_radial_velocity.png",
+                                                      f"Fig. 3 — radial velocity of the bottom probes, 0–3 µs: "
+                                                      f"{family.name} against the Lagrangian mesh reference", 3.0),
+                 f"Fig. 3: radial velocity of the bottom probes p1 … p63, 0–3 µs, the finest {family.name} level ± "
+                 "U_S(t) and the finest Lagrangian mesh ± U_D(t), the windows shaded with each probe's verdict on "
+                 "its mean v_r"))
+    for column, name, title in (("ur", "fig4_p8_ur.png", "Fig. 4 — radial displacement of particle 8"),
+                                ("vr", "fig5_p8_vr.png", "Fig. 5 — radial velocity of particle 8")):
+        figs.append((curve_figures.p8_figure(family, reference, tol, results, column, out / name, title,
+                                             paper_point=sel.paper_point),
+                     f"{title.split(' — ')[0]}: {title.split(' — ')[1]} at its material point, 0–10.95 µs: the finest "
+                     f"{family.name} level ± U_S(t) (coarser levels thin, the paper's 1472-particle layout dash-dotted) "
+                     "against the finest Lagrangian mesh ± U_D(t) (coarser meshes thin), the windows shaded with the "
+                     "verdicts on the mean and the end value"))
     paths, renderer = render_deformation(main_sph.snapshots, out,
                                          fem_snapshots=sel.fem_long.snapshots if sel.fem_long else None)
     if paths:
         figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
                                 f"({renderer}), the FEM r–z mesh below while it lives"))
-    ale_name = None
-    if ale_main:
-        eroding = ale_main.summary.get("eroded_elements", 0) > 0
-        ale_name = (f"FEM {spacing_of(ale_main.summary):g} cm mesh, ALE" + (", eroding" if eroding else ""))
-    figs.append((figures.fig7_radial_velocity_long(main_sph.history, out / "fig7_radial_velocity_long.png",
-                                                   ale_main.history if ale_main else None,
-                                                   sph_name=main_sph.label,
-                                                   fem_name=ale_name or "FEM", t_ref=t_ref),
-                 "Fig. 7: radial velocity of the bottom probes over the whole SPH run (solid)"
-                 + (f", the ALE mesh reference dashed (to {ale_main.summary['t_reached']:.3g} µs)" if ale_main else "")
-                 + (f", grey after its horizon t_ref = {t_ref:.3g} µs, where it is a sample" if ale_main and t_ref
-                    is not None else "")))
+    long_fem = sel.ale_runs[0] if sel.ale_runs else None      # the finest ALE mesh given
+    t_end = float(main_sph.summary["t_reached"])
+    figs.append((curve_figures.radial_velocity_panels(
+        family, reference, tol, results, out / "fig7_radial_velocity_long.png",
+        f"Fig. 7 — radial velocity of the bottom probes, 0–{t_end:g} µs: {family.name} against the ALE mesh reference",
+        t_end, long_sph=main_sph, long_fem=long_fem, t_ref=t_ref, reference_kind="ale"),
+        f"Fig. 7: radial velocity of the bottom probes over the whole SPH run: the long run {main_sph.label} thin, "
+        f"the finest {family.name} level ± U_S(t) over its span, the finest ALE mesh level ± U_D(t) dashed to t_ref"
+        + (f" = {t_ref:.3g} µs, and after it {long_fem.label} ({spacing_of(long_fem.summary):g} cm) in lighter "
+           "colours, a sample there" if long_fem is not None and t_ref is not None else "")
+        + "; the windows shaded with each probe's verdict on its mean v_r"))
     figs.append((figures.energy_balance({r.label: r.history for r in sel.shown}, out / "energy_balance.png"),
                  "Energy balance of every run, relative to the initial total"))
     return figs
@@ -259,11 +307,14 @@ def header_section(case, sel: Selection, study_dir) -> list[str]:
 
 def checks_section(results) -> list[str]:
     """The checks table and, in words, what the V&V 20 gates find."""
-    gates = failing_gates(results)
-    n_find = sum(1 for r in results if r.kind == "finding" and r.status != "PASS")
+    gates = [r for r in results if r.kind == "gate"]
+    findings = [r for r in results if r.kind == "finding"]
     lines = ["", "## Checks", "",
-             f"Gates failing: **{len(gates)}**; findings not met: **{n_find}** (a finding never fails the build). "
-             "Limits and their reasons are declared in `comparisons/tolerances.toml`.", "", format_table(results), ""]
+             f"Gates: {curve_report.counts_line(gates)}; findings: {curve_report.counts_line(findings)} (a finding "
+             "never fails the build; NOT RUN fails nothing). Limits and their reasons are declared in "
+             "`comparisons/tolerances.toml`."
+             + (" Gates not passing: " + ", ".join(f"{r.id} ({r.status})" for r in failing_gates(results)) + "."
+                if failing_gates(results) else ""), "", format_table(results), ""]
     judged = [r for r in results if r.id.startswith("validation.")]
     if judged:
         def said(r):
@@ -271,7 +322,8 @@ def checks_section(results) -> list[str]:
             return f"{r.id}: **{word}** ({r.detail.split('; ', 1)[-1]})"
         lines += ["What this workbench finds: the paper says SPH and FEA \"agree well\" for particle 8. In the "
                   "form of ASME V&V 20, " + "; ".join(said(r) for r in judged) + ". \"Agree\" is said only where "
-                  "|E| ≤ U_val ≤ U_max.", ""]
+                  "the whole model-error interval lies inside the requirement, |E| + U_val ≤ U_max; \"differ\" "
+                  "only where it lies wholly outside, |E| − U_val > U_max.", ""]
     return lines
 
 
@@ -297,30 +349,49 @@ def phases_section(sel: Selection, out: Path) -> tuple[list[str], tuple]:
 
 
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None, other_studies=(),
-          beside=(), horizon=None, tangling=None) -> tuple[Path, list]:
+          beside=(), horizon=None, tangling=None, reference=None, reference_dirs=(), late_levels=(), declared=None,
+          cpu=None, other_levels=()) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
 
     `runs`: the long runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, phases,
     the ALE section); `levels`: the convergence levels, which the checks, Figs. 4 and 5 and
     the convergence table read (a study's records, comparisons/study_section.py: records;
     by default `runs`); `sensitivity_rows`: [(name, SPH run, FEM run or None)], the study's
-    one-at-a-time rows; `ale_runs`: ALE records (comparisons/mesh_reference.py), the mesh
-    reference after the Lagrangian phase; `study_dir`: the study's directory, whose
-    study.csv gives the "mesh versus particle" section; `other_studies`: studies of the other
-    SPH geometry, for the three-method section (comparisons/methods_section.py); `beside`:
-    long SPH runs of the other geometry, in the whole-flow table at 85 µs only; `horizon`: (t_ref,
-    reason, [(element size, member histories)]) of the ALE ensembles (comparisons/horizon.py);
-    `tangling`: the tangling study's result (comparisons/open_question.py), or None."""
+    one-at-a-time rows and the negative controls' rows; `ale_runs`: ALE records
+    (comparisons/mesh_reference.py), the mesh reference after the Lagrangian phase;
+    `study_dir`: the study's directory, whose study.csv gives the "mesh versus particle"
+    section; `other_studies`: studies of the other SPH geometry, for the three-method section
+    (comparisons/methods_section.py); `beside`: long SPH runs of the other geometry, in the
+    whole-flow table at 85 µs only; `horizon`: (t_ref, reason, [(element size, member
+    histories)]) of the ALE ensembles (comparisons/horizon.py); `tangling`: the tangling
+    study's result (comparisons/open_question.py), or None. `reference`: the mesh reference
+    (comparisons/curves.py: Reference; studies/reference.toml, from `reference_dirs`), whose
+    Lagrangian levels then are the FEM levels of every table; `late_levels`: the SPH family to
+    a later end (its last curve windows); `declared`: the negative controls' declarations
+    (study.json [controls]); `cpu`: {record path: CPU s}; `other_levels`: the other SPH
+    geometry's levels, for the cost of the curves."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
     window = tuple(tol["window"]["compare"])
-    sel = select(case, runs, runs if levels is None else levels, ale_runs)
+    levels = runs if levels is None else levels
+    if reference is not None:     # the reference's Lagrangian levels replace any other FEM level
+        levels = [r for r in levels if r.method != "fem"] + list(reference.lagrangian)
+    sel = select(case, runs, levels, ale_runs)
+    if reference is None:
+        reference = curves.Reference(list(sel.fem_runs), [r for r in sel.ale_runs
+                                                          if r.summary["t_reached"] >= tol["curves"]["t_ref"]])
     results = evaluate(case, sel.levels, tol)
-    figs = flow_figures(sel, out, horizon[0] if horizon else None)
+    family = family_of(sel.sph, [r for r in late_levels if r.method == "sph"])
+    curve_lines, curve_figs, curve_results = curve_report.section(
+        case, family, reference, tol, out, cpu=cpu,
+        others=[family_of([r for r in other_levels if r.method == "sph"])] if other_levels else ())
+    t_ref = horizon[0] if horizon else (tangling or {}).get("t_ref", tol["curves"]["t_ref"])
+    figs = flow_figures(sel, out, family, reference, tol, curve_results, t_ref)
     phase_lines, phase_fig = phases_section(sel, out)
     figs.append(phase_fig)
-    lines = header_section(case, sel, study_dir) + checks_section(results) + phase_lines
+    lines = header_section(case, sel, study_dir) + checks_section(results) + curve_lines + phase_lines
+    figs += curve_figs
     ale_lines, ale_figs = mesh_reference.section(case, sel.long_sph, sel.ale_runs, tol["convergence"], out,
                                                  beside=beside, horizon=horizon, tangling=tangling)
     lines += ale_lines
@@ -331,7 +402,7 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     controls, failed_controls = group_controls(sensitivity_rows)
     sensitivity_rows = [row for row in sensitivity_rows or [] if not control_name(row[0])]
     if controls:
-        lines += negative_controls_section(case, controls, failed_controls, sel.fem_runs, tol)
+        lines += negative_controls_section(case, controls, failed_controls, sel.fem_runs, tol, declared, reference)
     if sensitivity_rows:
         default_sph = sel.paper_point or next((r for r in sel.sph if r.resolution == case["sph.resolution"]),
                                               sel.sph[0])
@@ -340,20 +411,24 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     if study_dir is not None:
         from .study_section import section as study_section
 
-        study_lines, study_figs = study_section(study_dir, tol["convergence"], out)
+        study_lines, study_figs = study_section(study_dir, tol["convergence"], out, reference_dirs=reference_dirs)
         lines += study_lines
         figs += study_figs
         if other_studies:
             from .methods_section import section as methods_section
 
-            methods_lines, methods_figs = methods_section([study_dir, *other_studies], tol["convergence"], out)
+            methods_lines, methods_figs = methods_section([*reference_dirs, study_dir, *other_studies],
+                                                          tol["convergence"], out)
             lines += methods_lines
             figs += methods_figs
     lines += ["## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + ["", "## Figures", ""]
     for path, caption in figs:
         lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]
     md = out / "report.md"
+    title = f"{case.name}: {family.name} against the axisymmetric FEM"
+    lines[0] = f"# {title}"
     md.write_text("\n".join(table_safe(lines)) + "\n")
-    (out / "index.html").write_text(to_html(lines, out, title=f"{case.name}: SPH against FEM"))
-    (out / "checks.json").write_text(json.dumps([r.__dict__ for r in results], indent=1, default=str) + "\n")
+    (out / "index.html").write_text(to_html(lines, out, title=title))
+    (out / "checks.json").write_text(json.dumps([r.record() for r in results + curve_results], indent=1,
+                                                default=str) + "\n")
     return md, results

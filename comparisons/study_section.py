@@ -308,9 +308,30 @@ def _tradeoff_figure(plt, group, meta, convs, out):
             "CPU seconds, with the Pareto front (against verified estimates only)")
 
 
-def section(study_dir, settings, out):
-    """Markdown lines and [(figure, caption)] of the study's mesh-versus-particle section."""
-    df, meta = load(study_dir)
+def with_reference(df, meta, reference_dirs):
+    """The study's table with the FEM levels of the mesh reference (studies/reference.toml's
+    factorial, its Lagrangian levels) in place of its own FEM runs, when reference studies are
+    given: every table of the report takes its FEM levels from one place."""
+    if not reference_dirs:
+        return df, meta
+    frames = [df[df["solver"] != "fem"]]
+    for d in reference_dirs:
+        ref, _ = load(d)
+        ref = ref[(ref["solver"] == "fem") & (ref["row"] == "")].copy()
+        ref["record"] = [str(Path(d) / r) for r in ref["record"]]
+        frames.append(ref)
+    out = pd.concat(frames, ignore_index=True)
+    for column in out.columns:            # a key column one table lacks: "" as a study writes it
+        if out[column].dtype == object:
+            out[column] = out[column].fillna("")
+    meta = dict(meta, solvers=list(dict.fromkeys([*meta["solvers"], "fem"])))
+    return out, meta
+
+
+def section(study_dir, settings, out, reference_dirs=()):
+    """Markdown lines and [(figure, caption)] of the study's mesh-versus-particle section (its
+    FEM levels the mesh reference's, when `reference_dirs` are given)."""
+    df, meta = with_reference(*load(study_dir), reference_dirs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     group = default_group(df, meta)
@@ -333,32 +354,10 @@ def section(study_dir, settings, out):
         conv = convs[(solver, metric)]
         lines.append(f"| {METHOD[solver]} | " + (" | ".join(conv.cells()) if conv else
                                                  "fewer than two usable spacings | — | — | — | —") + " |")
-    lines += ["", f"### Cost to reach {metric} within 5 % and 1 %", "",
-              "CPU seconds of the cheapest run within the tolerance of a method's verified estimate, or the "
-              "prediction of the method's fits where no run is (error ∝ h^order from the convergence, cost ∝ h^−k "
-              "from the runs); \"not verified\" where the reference method's levels give no estimate.", "",
-              "| method | against | 5 % | 1 % |", "|---|---|---|---|"]
-    exponents = {}
-    for solver in meta["solvers"]:
-        h, v, cpu = method_levels(group, solver, metric)
-        exponents[solver] = cost_exponent(h, cpu)
-        conv_own = convs[(solver, metric)]
-        for against in meta["solvers"]:
-            conv = convs[(against, metric)]
-            if conv is None or len(v) == 0:
-                lines.append(f"| {METHOD[solver]} | {METHOD[against]} estimate | — | — |")
-                continue
-            if not conv.verified:
-                lines.append(f"| {METHOD[solver]} | {METHOD[against]} ({conv.klass}) | not verified | not verified |")
-                continue
-            order = conv_own.order_used if conv_own and conv_own.verified else None
-            cells = []
-            for tol in TOLERANCES:
-                sec, how = cost_to(h, v, cpu, conv.estimate, tol, order if against == solver else None,
-                                   exponents[solver])
-                cells.append(f"{sec:.3g} s: {how}" if np.isfinite(sec) else how)
-            lines.append(f"| {METHOD[solver]} | {METHOD[against]} estimate ({conv.estimate:.4g}) | "
-                         + " | ".join(cells) + " |")
+    exponents = {solver: cost_exponent(*[method_levels(group, solver, metric)[k] for k in (0, 2)])
+                 for solver in meta["solvers"]}
+    lines += ["", "What each method's levels cost to meet the curves within 5 % and 1 % is judged over every probe and "
+              "window of the matrix, not at one instant: the table \"What the curves cost\" of the Curves section."]
     lines += ["", "### How cost grows with resolution", "", "| method | fitted k in CPU s ∝ spacing^−k | runs |",
               "|---|---|---|"]
     for solver in meta["solvers"]:

@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
-from comparisons.convergence import (DIVERGENT, MONOTONE, OSCILLATORY, TWO_LEVELS, convergence,
-                                     observed_order_uneven)
+from comparisons.convergence import (DIVERGENT, GROWING, MONOTONE, OSCILLATORY, TWO_LEVELS, convergence,
+                                     least_squares_convergence, observed_order_uneven)
 
 from .conftest import ROOT
 
@@ -75,8 +75,10 @@ def test_the_order_keeps_its_sign():
         observed_order_uneven(1.0, 1.2, 0.9, 2.0, 2.0)
 
 
-# The test vectors of the validation procedure: (h, f fine → coarse, class, R, p_obs, Fs,
-# estimate, U relative to the fine value). Each is the report's row named.
+# The test vectors of ../shared/VV.md: (h, f fine → coarse, class, R, p_obs, Fs, estimate, U
+# relative to the fine value). Each is the report's row named. The FEM plateau's levels
+# (R = −3: the change grows while its sign alternates) are "not verified" under VV.md's
+# growing-oscillation rule, which the table's older class column predates.
 VECTORS = [
     ("SPH plateau", SPH_H, [1.369, 1.516, 1.582], DIVERGENT, 2.227, None, None, None, None),
     ("SPH p8 u_r", SPH_H, [0.05766, 0.06467, 0.05626], OSCILLATORY, -0.834, None, None, 0.05766, 0.07293),
@@ -84,7 +86,7 @@ VECTORS = [
     ("SPH ring-mean u_r", SPH_H, [0.06298, 0.06147, 0.05220], MONOTONE, 0.163, 2.718, 3.0, 0.06445, 0.0698),
     ("FEM p8 u_r", FEM_H, [0.06138, 0.06209, 0.06385], MONOTONE, 0.403, 1.310, 3.0, 0.06067, 0.0347),
     ("FEM p8 mean v_r", FEM_H, [70.58, 70.91, 72.01], MONOTONE, 0.300, 1.737, 3.0, 70.25, 0.0140),
-    ("FEM plateau", FEM_H, [1.379, 1.376, 1.377], OSCILLATORY, -3.000, None, None, 1.379, 0.0015 / 1.379),
+    ("FEM plateau", FEM_H, [1.379, 1.376, 1.377], GROWING, -3.000, None, None, None, None),
 ]
 
 
@@ -104,6 +106,61 @@ def test_the_validation_procedures_vectors(name, h, f, klass, R, p, fs, estimate
         assert c.estimate == pytest.approx(estimate, rel=2e-3)
         assert c.relative_uncertainty == pytest.approx(rel_u, rel=2e-3)
         assert c.uncertainty >= 0
+
+
+def test_vv_vectors_f_h_and_one_over_h():
+    """VV.md's analytic vectors: f = h and f = h² (p_f = 2) are convergent with their exact order,
+    Fs = 1.25 and the estimate 0; f = 1/h is divergent (R = 2)."""
+    h = [0.01, 0.02, 0.04]
+    for f, p_f, R in (([0.01, 0.02, 0.04], 1.0, 0.5), ([1e-4, 4e-4, 16e-4], 2.0, 0.25)):
+        c = convergence(h, f, formal_order=p_f)
+        assert (c.klass, c.safety) == (MONOTONE, 1.25) and c.R == pytest.approx(R, rel=1e-12)
+        assert c.order == pytest.approx(p_f, rel=1e-12) and c.estimate == pytest.approx(0.0, abs=1e-15)
+    c = convergence(h, [100.0, 50.0, 25.0])
+    assert c.klass == DIVERGENT and c.R == pytest.approx(2.0, rel=1e-12) and not c.verified
+
+
+def test_an_oscillation_that_grows_is_not_verified():
+    """R < −1 (VV.md): 1.0, 1.2, 1.1 has ε21 = 0.2, ε32 = −0.1, R = −2: the change grows while
+    its sign alternates, so no value or U comes out of it; R = −0.5 (1.0, 1.1, 0.9) is an
+    oscillation that shrinks and keeps its half-range U."""
+    c = convergence([0.01, 0.02, 0.04], [1.0, 1.2, 1.1])
+    assert c.klass == GROWING and c.R == pytest.approx(-2.0) and not c.verified and c.uncertainty is None
+    c = convergence([0.01, 0.02, 0.04], [1.0, 1.1, 0.9])
+    assert c.klass == OSCILLATORY and c.uncertainty == pytest.approx(0.1, rel=1e-12)
+
+
+def test_two_equal_finest_levels_take_their_uncertainty_from_the_range():
+    """R = 0 with a coarser level unlike them (VV.md): U is the range of every level, never 0
+    unless all are equal (the old code gave U = 0 here)."""
+    c = convergence([0.01, 0.02, 0.04], [1.0, 1.0, 1.3])
+    assert c.R == 0.0 and c.estimate == 1.0 and c.uncertainty == pytest.approx(0.3, rel=1e-12)
+    c = convergence([0.01, 0.02, 0.04], [1.0, 1.0, 1.0])
+    assert c.uncertainty == 0.0
+
+
+def test_least_squares_data_range_is_per_interval_and_the_fit_weighted():
+    """Eça & Hoekstra (VV.md) on five levels f = 2 + h + noise: Δ = (max − min)/(n − 1), the fit
+    weighted by 1/h (so the finest level's residual is the smallest), σ with n − 3 degrees of
+    freedom for the free-order fit. Checked against a direct evaluation of the same formulas."""
+    import numpy as np
+
+    h = np.array([0.01, 0.02, 0.04, 0.08, 0.16])
+    noise = np.array([0.0004, -0.0006, 0.0008, -0.0005, 0.0003])
+    f = 2.0 + h + noise
+    c = least_squares_convergence(list(h), list(f), formal_order=1.0)
+    w = (1 / h) / (1 / h).sum()
+    x = h / h[0]
+    A = np.column_stack([np.ones(5), x ** c.order_used])
+    coef, *_ = np.linalg.lstsq(A * np.sqrt(w)[:, None], f * np.sqrt(w), rcond=None)
+    resid = f - A @ coef
+    k = 3 if c.order_used == c.order else 2
+    sigma = np.sqrt(5 * (w * resid ** 2).sum() / (5 - k))
+    delta = (f.max() - f.min()) / 4
+    assert sigma < delta and c.safety == 1.25     # order in [0.5, 2.1) with σ < Δ
+    want = 1.25 * abs(coef[0] - f[0]) + sigma + abs(f[0] - (coef[0] + coef[1]))
+    assert c.uncertainty == pytest.approx(want, rel=1e-6) and c.estimate == pytest.approx(coef[0], rel=1e-9)
+    assert c.estimate == pytest.approx(2.0, abs=2e-3)       # the exact limit, to the noise's size
 
 
 def test_no_estimate_lies_outside_what_the_data_allow():

@@ -1,0 +1,48 @@
+"""The V&V 20 verdict of ../shared/VV.md (comparisons/validation.py): the model-error interval
+E ± U_val inside U_max is PASS, wholly outside it FAIL, across its edge INCONCLUSIVE, and
+|E| > U_val the separate finding "detectably different". The examples are VV.md's."""
+import pytest
+
+from comparisons.convergence import convergence
+from comparisons.validation import FAIL, INCONCLUSIVE, PASS, validate, verdict
+
+
+@pytest.mark.parametrize("E, U_val, U_max, want", [
+    (0.0184, 0.0349, 0.05, INCONCLUSIVE),     # VV.md: the interval reaches 5.33 %, past 5 %
+    (-0.15, 0.04, 0.05, FAIL),                # VV.md: the whole interval lies beyond −5 %
+    (0.005, 0.001, 0.05, PASS),               # VV.md: within, and detectably different
+    (0.0218, 0.0403, 0.05, INCONCLUSIVE),     # the r–z p8 u_r of the old report (+6.21 % at most)
+    (0.03, 0.02, 0.05, PASS),                 # on the edge: |E| + U_val = U_max is inside
+    (0.08, 0.03, 0.05, INCONCLUSIVE),         # on the edge the other way: |E| − U_val = U_max is not outside
+])
+def test_the_verdict_bounds_the_model_error(E, U_val, U_max, want):
+    assert verdict(E, U_val, U_max) == want
+    assert verdict(-E, U_val, U_max) == want      # the rule is symmetric in the sign of E
+
+
+def test_validate_carries_the_numbers_and_the_finding():
+    """E and U relative to |D|, U_val = √(U_S² + U_D²), the classes, and |E| > U_val flagged."""
+    S = convergence([0.01, 0.02, 0.04], [1.005, 1.0051, 1.0054])    # R = 1/3: U = 3·1e-4 relative
+    D = convergence([0.01, 0.02, 0.04], [1.0, 1.0001, 1.0004])
+    v = validate(S, D, 0.05)
+    assert v.verdict == PASS and v.detectably_different
+    assert v.E == pytest.approx(0.005, rel=1e-9)
+    assert v.U_val == pytest.approx((v.U_S ** 2 + v.U_D ** 2) ** 0.5, rel=1e-12)
+    assert v.class_S == S.klass and v.class_D == D.klass and v.scale == 1.0
+
+
+def test_a_declared_scale_replaces_the_reference_value():
+    """relative_to: E and U divided by the declared scale (the reference curve's size over a
+    window), not by a reference that may cross zero."""
+    S = convergence([0.01, 0.02, 0.04], [0.02, 0.02, 0.02])
+    D = convergence([0.01, 0.02, 0.04], [0.0, 0.0, 0.0])
+    assert validate(S, D, 0.05).verdict == INCONCLUSIVE       # relative to 0: no relative error
+    v = validate(S, D, 0.05, relative_to=1.0)
+    assert v.E == pytest.approx(0.02) and v.U_val == 0.0 and v.verdict == PASS
+
+
+def test_unverified_levels_cannot_decide():
+    S = convergence([0.01, 0.02, 0.04], [1.0, 1.2, 1.1])      # a growing oscillation
+    D = convergence([0.01, 0.02, 0.04], [1.0, 1.0, 1.0])
+    v = validate(S, D, 0.5)
+    assert v.verdict == INCONCLUSIVE and v.U_val is None and v.detectably_different is None
