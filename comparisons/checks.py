@@ -419,7 +419,7 @@ def failing_gates(results):
 
 def format_table(results) -> str:
     """Markdown table: check, kind, run, value, limit, status, why."""
-    rows = ["| check | kind | run | value (validation: \|E\|) | limit (validation: U_max) | result | detail | "
+    rows = ["| check | kind | run | value (validation: \\|E\\|) | limit (validation: U_max) | result | detail | "
             "why this limit |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
         value = "—" if r.value is None else f"{r.value:.4g}"

@@ -36,7 +36,7 @@ def _band(ax, runs, column_of, t, settings, method, scale, colour, label, style=
     fine, u = curves.pointwise(runs, column_of, t, settings, method)
     if not np.isfinite(fine).any():
         return False
-    ax.fill_between(t, (fine - u) * scale, (fine + u) * scale, color=lighter(colour, 0.7), lw=0, zorder=zorder - 1)
+    ax.fill_between(t, (fine - u) * scale, (fine + u) * scale, color=colour, alpha=0.18, lw=0, zorder=zorder - 1)
     ax.plot(t, fine * scale, color=colour, ls=style, lw=1.4, label=label, zorder=zorder)
     return True
 
@@ -110,7 +110,7 @@ def radial_velocity_panels(family, reference, tol, results, out, title, t_max, l
     the windows shaded with each probe's verdicts (p63: not a validation quantity)."""
     settings = tol["convergence"]
     t = np.linspace(0.0, t_max, SAMPLES)
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7.6), sharex=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.6), sharex=True, sharey=True)
     wins = curves.windows(tol, reference.lagrangian)
     ref_runs = reference.lagrangian if reference_kind == "lagrangian" else reference.ale
     for ax, probe, colour in zip(axes.flat, VR_PROBES, VR_COLOURS):

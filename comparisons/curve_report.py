@@ -118,14 +118,14 @@ def _singular_lines(found, u0) -> list[str]:
     return lines + [""]
 
 
-def cost_rows(methods, tol, windows, reference_runs) -> list[dict]:
+def cost_rows(methods, tol, windows, reference_runs, only=None) -> list[dict]:
     """Per method (name → (levels, {record path: CPU s})) and level: its largest deviation from
     the FEM's estimates and from its own over the windows given, and whether it meets 5 % and
     1 % of them on every quantity (curves.level_deviations)."""
-    fem_est = curves.estimates(reference_runs, tol, windows, "fem")
+    fem_est = curves.estimates(reference_runs, tol, windows, "fem", only)
     out = []
     for name, (runs, cpu, method) in methods.items():
-        own = curves.estimates(runs, tol, windows, method)
+        own = curves.estimates(runs, tol, windows, method, only)
         against_fem = curves.level_deviations(runs, fem_est, tol["curves"], windows, cpu)
         against_own = curves.level_deviations(runs, own, tol["curves"], windows, cpu)
         for a, b in zip(against_fem, against_own):
@@ -215,7 +215,8 @@ def section(case, family: curves.Family, reference: curves.Reference, tol, out: 
     if cost_windows and reference.lagrangian:
         methods = {fam.name: (fam.level_sets[0], cpu, "sph") for fam in (family, *others) if fam.level_sets[0]}
         methods["r–z FEM"] = (reference.lagrangian, cpu, "fem")
-        rows = cost_rows(methods, tol, cost_windows, reference.lagrangian)
+        judged = {r.id for r in results if r.status in (PASS, FAIL, INCONCLUSIVE)}
+        rows = cost_rows(methods, tol, cost_windows, reference.lagrangian, judged)
         lines += ["### What the curves cost", ""] + _cost_lines(rows, cost_windows) + [""]
     (out / f"curves_{slug}.json").write_text(json.dumps([r.record() for r in results], indent=1, default=str) + "\n")
     return lines, [(fig, f"Curves: the verdict of every quantity in every window, {family.name} against the mesh "

@@ -229,11 +229,12 @@ def _levels_of(runs, q: Quantity, window: Window):
 
 
 def judge(q: Quantity, window: Window, sph_runs, ref_runs, settings, u_max, min_levels=3, kind="finding",
-          why_no_levels="", rationale=None) -> Result:
+          why_no_levels="", rationale=None, signal_floor=1e-3) -> Result:
     """One quantity in one window: the SPH levels' convergence against the reference levels',
     the V&V 20 verdict relative to the reference's size over the window (a checks Result with
     its numbers); NOT RUN where a method has fewer than `min_levels` levels that reach it, NOT
-    EVALUATED where the quantity cannot be computed or the reference is 0 over the window."""
+    EVALUATED where the quantity cannot be computed or the reference's signal over the window is
+    below `signal_floor` of its largest over the run (tolerances.toml [curves])."""
     base = dict(id=q.id(window), kind=kind, rationale=rationale or q.reason)
     where = dict(quantity=f"{q.column}.{q.statistic}", probe=q.probe or None, window=list(window.span))
     short = [f"{name} has {len(g)}" for name, g in (("SPH", sph_runs), ("FEM", ref_runs)) if len(g) < min_levels]
@@ -250,9 +251,14 @@ def judge(q: Quantity, window: Window, sph_runs, ref_runs, settings, u_max, min_
     except ValueError as exc:
         return Result(run=run, value=None, limit=u_max, status=NOT_EVALUATED, U_max=u_max,
                       detail=f"cannot evaluate: {exc}", **base, **where)
-    if scale == 0.0:
+    column = fine.history[q.column_of(fine)].to_numpy(dtype=float)
+    largest = float(np.nanmax(np.abs(column))) if np.isfinite(column).any() else 0.0
+    change = window_scale(fine.history["t"], fine.history[q.column_of(fine)], window.span, "mean") \
+        if q.statistic != "rate" else scale * (window.end - window.start)
+    if largest == 0.0 or change < signal_floor * largest:
         return Result(run=run, value=None, limit=u_max, status=NOT_EVALUATED, U_max=u_max,
-                      detail="the reference is 0 over the window: not a quantity here", **base, **where)
+                      detail=(f"the reference's signal over the window is below {signal_floor:g} of its largest over the "
+                              "run: not a quantity here (tolerances.toml [curves] signal_floor)"), **base, **where)
     try:
         S = convergence(hs, vs, formal_order(settings, "sph"))
         D = convergence(hd, vd, formal_order(settings, "fem"))
@@ -279,7 +285,8 @@ def matrix(family: Family, reference: Reference, tol, kind="finding", min_levels
         sph, why = family.levels(w)
         ref = reference.levels(w)
         for q in quantities(tol):
-            out.append(judge(q, w, sph, ref, settings, u_max, need, kind, why_no_levels=why))
+            out.append(judge(q, w, sph, ref, settings, u_max, need, kind, why_no_levels=why,
+                             signal_floor=float(curves.get("signal_floor", 0.0))))
     return out
 
 
@@ -394,7 +401,7 @@ def level_deviations(runs, reference_conv: dict, tol_curves, windows_, cpu=None)
     for run in sorted(runs, key=lambda r: -spacing_of(r.summary)):
         worst, worst_id, verdicts = 0.0, None, {0.05: True, 0.01: True}
         unverified = 0
-        for (qid, (q, w)), (conv, scale) in reference_conv.items():
+        for qid, ((q, w), (conv, scale)) in reference_conv.items():
             try:
                 value = window_statistic(run.history["t"], run.history[q.column_of(run)], w.span, q.statistic)
             except (KeyError, ValueError):
@@ -419,14 +426,17 @@ def level_deviations(runs, reference_conv: dict, tol_curves, windows_, cpu=None)
     return rows
 
 
-def estimates(runs, tol, windows_, method) -> dict:
+def estimates(runs, tol, windows_, method, only=None) -> dict:
     """{quantity id: ((Quantity, Window), (Convergence or None, scale))} of a method's levels
     over the given windows: the estimates `level_deviations` measures against, relative to the
-    finest level's size over each window (tolerances.toml [curves] window_peak)."""
+    finest level's size over each window (tolerances.toml [curves] window_peak). `only`: the
+    quantity ids to take (those the matrix judged)."""
     out = {}
     p_f = formal_order(tol["convergence"], method)
     for w in windows_:
         for q in quantities(tol):
+            if only is not None and q.id(w) not in only:
+                continue
             try:
                 h, v = _levels_of(runs, q, w)
                 fine = min(runs, key=lambda r: spacing_of(r.summary))

@@ -60,7 +60,8 @@ def verdict(E: float, U_val: float, U_max: float) -> str:
 def _describe(name, c: Convergence, scale, unit):
     if not c.verified:
         return f"{name} {c.fine * scale:.4g} {unit} ({c.klass}: not verified)"
-    return f"{name} {c.fine * scale:.4g} ± {c.uncertainty * scale:.2g} {unit} ({c.klass}, {len(c.values)} levels)"
+    levels = "" if len(c.values) == 2 else f", {len(c.values)} levels"
+    return f"{name} {c.fine * scale:.4g} ± {c.uncertainty * scale:.2g} {unit} ({c.klass}{levels})"
 
 
 WHY = {PASS: "|E| + U_val ≤ U_max: the model-error interval lies within the requirement",

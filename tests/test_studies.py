@@ -260,7 +260,9 @@ def test_one_at_a_time_rows_change_only_their_keys_and_run_where_they_apply():
     study = load_study(ROOT / "studies" / "paper.toml")
     specs = study.runs()
     factorial = [s for s in specs if not s.row]
-    assert sorted(s.solver for s in factorial) == ["fem"] * 6 + ["sph"] * 6
+    # The SPH family's three levels; the FEM's one run is the case's own mesh (the FEM levels
+    # are the mesh reference's, studies/reference.toml).
+    assert sorted(s.solver for s in factorial) == ["fem"] + ["sph"] * 3
     base = load_case(PAPER).to_dict()["values"]
     for spec in (s for s in specs if s.row):
         values = study.case_of(spec).to_dict()["values"]
@@ -269,7 +271,39 @@ def test_one_at_a_time_rows_change_only_their_keys_and_run_where_they_apply():
         assert changed == {k for k, _ in spec.levels} | {f"{spec.solver}.t_end"}, spec.row
     rows = {(s.row, s.solver) for s in specs if s.row}
     assert {("tension", "fem"), ("bilateral_wall", "fem"), ("tension", "sph")} <= rows
-    assert not any(solver == "fem" and row.startswith(("av_", "kernel_")) for row, solver in rows)
+    assert not any(solver == "fem" and row.startswith(("av_", "kernel_", "control_")) for row, solver in rows)
+
+
+CONTROL_ROWS = """solvers = ["sph"]
+[one_at_a_time]
+control_tension_res1 = { "material.pressure_cutoff" = -inf }
+control_wide_res1 = { "sph.h_factor" = 1.5 }
+control_c0_90_res1 = { "material.eos.C" = "0.48474 cm/us" }
+"""
+GOOD_CONTROLS = """[controls]
+tension = { kind = "model", must_fail = ["validation.p8.ur"] }
+wide = { kind = "discretisation", must_fail = "any" }
+"c0_90" = { kind = "model", must_fail = [], sweep = { key = "material.eos.C", factor = 0.9 } }
+"""
+
+
+@pytest.mark.parametrize("controls, words", [
+    (GOOD_CONTROLS.replace('wide = { kind = "discretisation", must_fail = "any" }\n', ""),
+     "control(s) wide are not declared"),
+    (GOOD_CONTROLS.replace('tension = { kind = "model"', 'tension = { kind = "discretisation"'),
+     "changes the model key(s) material.pressure_cutoff"),
+    (GOOD_CONTROLS.replace('wide = { kind = "discretisation"', 'wide = { kind = "model"'), "changes no model key"),
+    (GOOD_CONTROLS.replace("factor = 0.9", "factor = 0.8"), "declares the factor 0.8"),
+    (GOOD_CONTROLS.replace('must_fail = "any"', 'must_fail = "some"'), "key 'must_fail' has value 'some'"),
+    (GOOD_CONTROLS + 'ghost = { kind = "model", must_fail = [] }\n', "'ghost' has no rows")])
+def test_a_control_is_declared_with_what_it_must_get_before_it_runs(tmp_path, controls, words):
+    """studies/spec.py [controls]: every control's rows are declared, a model control changes a
+    model key and a discretisation control none, a sweep's rows set the factor it declares; each
+    refusal names the row or the key, before anything runs. The good declaration loads."""
+    good = load_study(_study(tmp_path, CONTROL_ROWS + GOOD_CONTROLS, "good.toml"))
+    assert dict(good.controls)["tension"] == {"kind": "model", "must_fail": ["validation.p8.ur"]}
+    with pytest.raises(StudyError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        load_study(_study(tmp_path, CONTROL_ROWS + controls))
 
 
 def test_the_solvers_code_fingerprints_differ():
