@@ -242,8 +242,8 @@ def test_the_three_method_section_fits_cost_and_compares_the_sph_geometries_at_e
     """Levels built with exact laws, so every number of the section is known beforehand:
     FEM p8.ur = 0.06 − 0.1 h (first order: its Richardson estimate is 0.06 exactly), 3D SPH
     0.06 (1 + 2h) with CPU ∝ h^−3, r–z SPH 0.06 (1 − 2h) with CPU ∝ h^−2 at spacings 5 %
-    coarser. The fitted exponents are the laws' (3.00, 2.00, to round-off), the 5 % cost is
-    the cheapest run within 5 % of 0.06, and at equal spacing 3D − r–z is
+    coarser. The fitted exponents are the laws' (3.00, 2.00, to round-off), and at equal
+    spacing 3D − r–z is
     (1 + 2h3)/(1 − 2hz) − 1. Without the other geometry the comparison says it cannot be made."""
     from comparisons.checks import load_tolerances
     from comparisons.methods_section import section
@@ -260,8 +260,9 @@ def test_the_three_method_section_fits_cost_and_compares_the_sph_geometries_at_e
     row = {line.split(" | ")[0].strip("| "): line for line in lines if line.startswith("| ")}
     assert "| 3.00 |" in row["3D SPH"] and "| 2.00 |" in row["r–z SPH"] and "| 2.00 |" in row["r–z FEM"]
     assert "0.06 ± " in row["r–z FEM"]                           # the exact Richardson estimate
-    # 3D errors 8, 4, 2 %: the cheapest within 5 % is h = 0.02, CPU 100 × (0.01/0.02)^3 = 12.5 s.
-    assert "12.5 s: run at 0.02 cm (error 4.00 %)" in row["3D SPH"]
+    # What the levels cost to meet the curves is judged over every probe and window (the curves
+    # section), not from this one metric: no cost column here.
+    assert "run at" not in md and "What the curves cost" in md
     finest = next(line for line in lines if line.startswith("| p8.ur | 0.01 |"))
     assert f"{100 * ((1 + 0.02) / (1 - 0.021) - 1):+.2f} %" in finest and "| +2.00 % | -2.10 % |" in finest
     assert sum(line.startswith("| p8.ur | ") for line in lines) == 3
