@@ -73,8 +73,6 @@ class Result:
         return self.kind == "gate" and self.status not in ("PASS", "NOT RUN")
 
 
-
-
 def load_tolerances(path=TOLERANCES) -> dict:
     return tomllib.loads(Path(path).read_text())
 
