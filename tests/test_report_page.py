@@ -100,7 +100,8 @@ def assert_page_shows_the_report(report_dir: Path):
     heads = [h for line in md_lines if (h := re.match(r"(#{1,4}) (.*)", line))]
     assert [h.split(" ", 1)[0] for h in seen["headings"]] == [f"H{len(m.group(1))}" for m in heads]
     # The verdicts: the checks table's header and the V&V 20 sentence are in the page.
-    assert "check\tkind\trun\tvalue\tlimit\tresult" in seen["text"]
+    # (the value and limit columns may name what they hold for validations: |E| and U_max)
+    assert re.search(r"check\tkind\trun\tvalue[^\t\n]*\tlimit[^\t\n]*\tresult", seen["text"])
     return seen
 
 
