@@ -17,7 +17,7 @@ from .convergence import convergence_of
 from .metrics import energy_error, on_common_times, peak_time_difference, relative_peak_difference, sprague_geers
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from .runs import fem_levels
-from .validation import validate
+from .validation import NUMBER_FIELDS, validate
 
 TOLERANCES = Path(__file__).with_name("tolerances.toml")
 
@@ -298,8 +298,7 @@ def _approach_result(entry, base, sph_runs, fem, column, window) -> Result:
                          f"successive C {growth:.3f}", **base)
 
 
-VALIDATION_FIELDS = ("quantity", "probe", "window", "E", "U_val", "U_max", "U_S", "U_D", "class_S", "class_D",
-                     "detectably_different", "scale")
+VALIDATION_FIELDS = ("quantity", "probe", "window") + NUMBER_FIELDS
 
 
 def with_numbers(result: Result, v, quantity, probe=None, window=None) -> Result:

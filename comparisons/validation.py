@@ -43,8 +43,11 @@ class Validation:
 
     def numbers(self) -> dict:
         """The fields checks.json keeps for a validation entry."""
-        return {k: getattr(self, k) for k in ("E", "U_val", "U_max", "U_S", "U_D", "class_S", "class_D",
-                                                "detectably_different", "scale", "verdict")}
+        return {k: getattr(self, k) for k in NUMBER_FIELDS + ("verdict",)}
+
+
+# A validation's numbers as checks.json carries them (comparisons/checks.py adds where they were taken).
+NUMBER_FIELDS = ("E", "U_val", "U_max", "U_S", "U_D", "class_S", "class_D", "detectably_different", "scale")
 
 
 def verdict(E: float, U_val: float, U_max: float) -> str:
