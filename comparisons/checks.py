@@ -378,6 +378,15 @@ def control_outcome(name, results, failed=None, declared=None):
     return all(statuses.get(g) == "FAIL" for g in must)
 
 
+def must_fail_text(entry) -> str:
+    """What a [controls] declaration asks, in words for the report's table: "some gate" for
+    "any", the gate ids of a list, "— (reported)" for an empty list (studies/spec.py)."""
+    must = entry["must_fail"]
+    if must == "any":
+        return "some gate"
+    return ", ".join(must) or "— (reported)"
+
+
 def controls_caught(results: dict, failed: dict | None = None, declared=None) -> dict:
     """{control: control_outcome}: True or False where a control must FAIL, None where it is
     reported as it is."""

@@ -13,8 +13,8 @@ from pathlib import Path
 from impact.provenance import code_version, library_versions
 
 from . import curve_figures, curve_report, curves, figures
-from .checks import (control_name, controls_caught, evaluate, failing_gates, format_table, group_controls,
-                     load_tolerances, negative_controls, resolving_power)
+from .checks import (DEFAULT_CONTROL, control_name, controls_caught, evaluate, failing_gates, format_table,
+                     group_controls, load_tolerances, must_fail_text, negative_controls, resolving_power)
 from .convergence import convergence_of
 from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from . import mesh_reference
@@ -114,11 +114,10 @@ def negative_controls_section(case, controls, failed, fem_runs, tol, declared=No
              "| control | kind | levels | must FAIL | " + " | ".join(ids) + " | curves | outcome |",
              "|---|---|---|---|" + "---|" * len(ids) + "---|---|"]
     for name, rs in results.items():
-        entry = declared.get(name, {"kind": "discretisation", "must_fail": "any"})
+        entry = declared.get(name, DEFAULT_CONTROL)
         n = len(controls[name])
         cells = [f"{r.status}" + ("" if r.E is None else f" ({curves.fmt_interval(r)})") for r in rs]
-        must_text = {"any": "some gate"}.get(entry["must_fail"], ", ".join(entry["must_fail"]) or "— (reported)") \
-            if isinstance(entry["must_fail"], (str, list)) else "?"
+        must_text = must_fail_text(entry)
         outcome = {True: "yes", False: "**no**", None: "reported"}[caught[name]]
         crv = curve_report.counts_line(curve_results[name]) if name in curve_results else "—"
         lines.append(f"| {name} | {entry['kind']} | {n} | {must_text} | " + " | ".join(cells) + f" | {crv} | {outcome} |")

@@ -58,6 +58,15 @@ def test_tension_in_the_sph_only_fails_the_displacement_gate(tmp_path_factory, f
     assert abs(t.E) - t.U_val > t.U_max                  # the rule, from the numbers checks.json keeps
     assert control_outcome("tension", results["tension"], declared=DECLARED) is True
     assert gate["default"].status != "FAIL", gate["default"].detail
+    # The report's table says what each declaration asked and whether it was met.
+    from comparisons.checks import load_tolerances
+    from comparisons.report import negative_controls_section
+
+    rows = {line.split(" | ")[0].lstrip("| "): line
+            for line in negative_controls_section(paper_case, controls, {}, fem, load_tolerances(), DECLARED)
+            if line.startswith(("| tension ", "| default "))}
+    assert rows["tension"].split(" | ")[3] == "validation.p8.ur" and rows["tension"].endswith("| yes |")
+    assert rows["default"].split(" | ")[3] == "— (reported)" and rows["default"].endswith("| reported |")
 
 
 def test_a_control_of_another_model_must_be_declared_a_model_control(fem_paper_run, paper_case, tmp_path):
