@@ -394,19 +394,33 @@ def controls_caught(results: dict, failed: dict | None = None, declared=None) ->
     return {name: control_outcome(name, rs, failed, declared) for name, rs in results.items()}
 
 
-def resolving_power(declared, gate_results: dict, curve_results: dict | None = None) -> dict | None:
+def resolving_power(declared, gate_results: dict, curve_results: dict | None = None, unchanged_gates=None,
+                    unchanged_curves=None) -> dict | None:
     """The smallest model change the gates detect: of the declared sweep controls (each a
     factor on one key), the smallest |1 − factor| whose levels some gate FAILs, and the same
-    for the curve matrix; with each step's outcome. None without a sweep."""
+    for the curve matrix; with each step's outcome. None without a sweep.
+
+    A FAIL detects the change only where the unchanged SPH family (`unchanged_gates`,
+    `unchanged_curves`: its Results on the same reference) PASSes the same quantity: a gate
+    that does not pass the unchanged model cannot tell its change (design §6, "Negative
+    controls"). FAILs where the unchanged family does not PASS are kept apart, as
+    `*_not_counted`. Without the unchanged family's results every FAIL counts."""
+    def passes(results):
+        return None if results is None else {r.id for r in results if r.status == "PASS"}
+
+    base_gates, base_curves = passes(unchanged_gates), passes(unchanged_curves)
     sweep = [(name, e["sweep"]) for name, e in (declared or {}).items() if e.get("sweep") and name in gate_results]
     if not sweep:
         return None
     steps = []
     for name, sw in sorted(sweep, key=lambda item: abs(1.0 - float(item[1]["factor"]))):
-        gates = [r.id for r in gate_results[name] if r.status == "FAIL"]
-        curves_failed = [r.id for r in (curve_results or {}).get(name, []) if r.status == "FAIL"]
-        steps.append({"control": name, "key": sw["key"], "change": float(sw["factor"]) - 1.0, "gates_failed": gates,
-                      "curves_failed": curves_failed})
+        step = {"control": name, "key": sw["key"], "change": float(sw["factor"]) - 1.0}
+        for field, found, base in (("gates", gate_results[name], base_gates),
+                                   ("curves", (curve_results or {}).get(name, []), base_curves)):
+            failed = [r.id for r in found if r.status == "FAIL"]
+            step[f"{field}_failed"] = [i for i in failed if base is None or i in base]
+            step[f"{field}_not_counted"] = [i for i in failed if base is not None and i not in base]
+        steps.append(step)
 
     def smallest(field):
         found = [s for s in steps if s[field]]

@@ -87,11 +87,13 @@ def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     return lines, (path, "Convergence: the change between successive levels against spacing, log–log, SPH and FEM")
 
 
-def negative_controls_section(case, controls, failed, fem_runs, tol, declared=None, reference=None):
+def negative_controls_section(case, controls, failed, fem_runs, tol, declared=None, reference=None,
+                              unchanged_gates=None, unchanged_curves=None):
     """Markdown lines: what each negative control (declared in its study's [controls] before
     its runs) gets from the validation gates and from the curve matrix over the windows its
     levels cover, whether it does what it must, and the resolving power of the gates (the
-    smallest model change of a declared sweep that they FAIL)."""
+    smallest model change of a declared sweep that they FAIL where they PASS the unchanged SPH
+    family: `unchanged_gates`, `unchanged_curves`, its check and curve Results)."""
     declared = declared or {}
     results = negative_controls(case, controls, fem_runs, tol, min_levels=2, declared=declared)
     caught = controls_caught(results, failed, declared)
@@ -125,17 +127,22 @@ def negative_controls_section(case, controls, failed, fem_runs, tol, declared=No
               "verdicts over the windows the control's levels cover."]
     for name, why in failed.items():
         lines.append(f"- {name}: a level failed outright, caught by the run's own checks ({'; '.join(why)}).")
-    power = resolving_power(declared, results, curve_results)
+    power = resolving_power(declared, results, curve_results, unchanged_gates, unchanged_curves)
     if power:
         lines += ["", f"**Resolving power in {power['key']}.** The sweep of declared model changes (each in the SPH "
-                  "only), smallest first: the gates and the curve quantities that FAIL it.", "",
-                  "| change of the key | control | gates FAILed | curve quantities FAILed |", "|---|---|---|---|"]
+                  "only), smallest first: the gates and the curve quantities that FAIL it. A FAIL detects the "
+                  "change only where the same quantity PASSes the unchanged SPH family on the same reference; "
+                  "a FAIL where the unchanged family does not PASS either is listed apart and not counted.", "",
+                  "| change of the key | control | gates FAILed | curve quantities FAILed | FAILed, not counted |",
+                  "|---|---|---|---|---|"]
+
+        def listed(ids):
+            return (f"{len(ids)}" + (f" ({', '.join(x.replace('curve.', '') for x in ids[:4])}"
+                                     + (", …" if len(ids) > 4 else "") + ")" if ids else ""))
         for step in power["steps"]:
             lines.append(f"| {100 * step['change']:+.0f} % | {step['control']} | "
-                         f"{', '.join(step['gates_failed']) or 'none'} | {len(step['curves_failed'])}"
-                         + (f" ({', '.join(x.replace('curve.', '') for x in step['curves_failed'][:4])}"
-                            + (", …" if len(step['curves_failed']) > 4 else "") + ")" if step['curves_failed'] else "")
-                         + " |")
+                         f"{', '.join(step['gates_failed']) or 'none'} | {listed(step['curves_failed'])} | "
+                         f"{listed(step['gates_not_counted'] + step['curves_not_counted'])} |")
 
         def said(found, what):
             if not found:
@@ -401,7 +408,8 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     controls, failed_controls = group_controls(sensitivity_rows)
     sensitivity_rows = [row for row in sensitivity_rows or [] if not control_name(row[0])]
     if controls:
-        lines += negative_controls_section(case, controls, failed_controls, sel.fem_runs, tol, declared, reference)
+        lines += negative_controls_section(case, controls, failed_controls, sel.fem_runs, tol, declared, reference,
+                                           unchanged_gates=results, unchanged_curves=curve_results)
     if sensitivity_rows:
         default_sph = sel.paper_point or next((r for r in sel.sph if r.resolution == case["sph.resolution"]),
                                               sel.sph[0])

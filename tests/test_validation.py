@@ -46,3 +46,28 @@ def test_unverified_levels_cannot_decide():
     D = convergence([0.01, 0.02, 0.04], [1.0, 1.0, 1.0])
     v = validate(S, D, 0.5)
     assert v.verdict == INCONCLUSIVE and v.U_val is None and v.detectably_different is None
+
+
+def test_resolving_power_counts_a_fail_only_where_the_unchanged_model_passes():
+    """A control's FAIL detects its model change only where the same quantity PASSes the
+    unchanged SPH family (design §6, "Negative controls"): a quantity the unchanged model does
+    not pass cannot tell the change. The sweep's smallest counted change is the resolving power."""
+    from types import SimpleNamespace as R
+
+    from comparisons.checks import resolving_power
+
+    declared = {f"c0_{k}": {"kind": "model", "must_fail": [], "sweep": {"key": "material.eos.C", "factor": k / 100}}
+                for k in (99, 95, 90)}
+    gates = {"c0_99": [R(id="g", status="PASS")], "c0_95": [R(id="g", status="FAIL")],
+             "c0_90": [R(id="g", status="FAIL")]}
+    curves = {"c0_99": [R(id="a", status="FAIL")], "c0_95": [R(id="a", status="PASS")],
+              "c0_90": [R(id="a", status="FAIL"), R(id="b", status="FAIL")]}
+    unchanged_curves = [R(id="a", status="INCONCLUSIVE"), R(id="b", status="PASS")]
+    power = resolving_power(declared, gates, curves, [R(id="g", status="PASS")], unchanged_curves)
+    assert power["gates"] == {"change": pytest.approx(-0.05), "control": "c0_95", "monotone": True}
+    # 'a' FAILs at −1 % but the unchanged family does not PASS it: not a detection.
+    assert power["curves"] == {"change": pytest.approx(-0.10), "control": "c0_90", "monotone": True}
+    assert [s["curves_not_counted"] for s in power["steps"]] == [["a"], [], ["a"]]
+    # Without the unchanged family every FAIL counts, and −1 % is the smallest (not monotone).
+    bare = resolving_power(declared, gates, curves)
+    assert bare["curves"] == {"change": pytest.approx(-0.01), "control": "c0_99", "monotone": False}
