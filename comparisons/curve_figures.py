@@ -41,17 +41,23 @@ def _band(ax, runs, column_of, t, settings, method, scale, colour, label, style=
     return True
 
 
-def _windows(ax, windows, t_max, verdicts):
+def _windows(ax, windows, t_max, verdicts, note=None):
     """Shade each window inside [0, t_max] and write its verdicts (a list of short strings)
-    at its top."""
-    for k, w in enumerate(windows):
-        if w.start >= t_max:
-            continue
+    at its top: across a window wide enough for them, upright in a narrow one (a 0.7 µs window
+    on a 90 µs axis), so that neighbouring windows' verdicts do not overprint. `note`: one text
+    over all the windows instead (p63, which holds no validation quantity)."""
+    shown = [w for w in windows if w.start < t_max]
+    if note and shown:
+        ax.text(0.5 * (shown[0].start + min(shown[-1].end, t_max)), 0.98, note,
+                transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=6, color="0.2", zorder=5)
+    for k, w in enumerate(shown):
         ax.axvspan(w.start, min(w.end, t_max), color=WINDOW_SHADES[k % 2], zorder=0, lw=0)
         text = verdicts.get(w.id)
         if text:
-            ax.text(0.5 * (w.start + min(w.end, t_max)), 0.98, text, transform=ax.get_xaxis_transform(), ha="center",
-                    va="top", fontsize=6, color="0.2", zorder=5)
+            narrow = (min(w.end, t_max) - w.start) / t_max < 0.1
+            ax.text(0.5 * (w.start + min(w.end, t_max)), 0.98, text.replace("\n", " · ") if narrow else text,
+                    transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=5.5 if narrow else 6,
+                    rotation=90 if narrow else 0, color="0.2", zorder=5)
 
 
 def _verdict_text(results, quantity_name, statistics=("mean", "end")):
@@ -138,9 +144,10 @@ def radial_velocity_panels(family, reference, tol, results, out, title, t_max, l
             ts = t[t <= span]
             _band(ax, refs, lambda r: column, ts, settings, "fem", CM_PER_US_TO_M_PER_S, "0.15",
                   f"FEM finest ({spacing_of(refs[0].summary):g} cm, {reference_kind}) ± U_D(t)", style="--")
-        text = ({w.id: "corner: not validated" for w in wins} if probe == "p63"
-                else _verdict_text(results, column, ("mean",)))
-        _windows(ax, wins, t_max, text)
+        if probe == "p63":
+            _windows(ax, wins, t_max, {}, note="the corner: not validated (flux and front radius are)")
+        else:
+            _windows(ax, wins, t_max, _verdict_text(results, column, ("mean",)))
         if t_ref is not None and t_ref < t_max:
             ax.axvline(t_ref, color="0.4", lw=0.8, ls=":")
         ax.axhline(0.0, color="0.6", lw=0.6)

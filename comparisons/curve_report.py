@@ -149,7 +149,7 @@ def _cost_lines(rows, windows) -> list[str]:
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         a, b = r["fem"], r["own"]
-        cpu = "—" if r["cpu_s"] is None or not np.isfinite(r["cpu_s"]) else f"{r['cpu_s']:.3g}"
+        cpu = f"{r['cpu_s']:.3g}" if _known(r["cpu_s"]) else "not known"
         lines.append(f"| {r['method']} | {r['spacing']:.4g} | {cpu} | {100 * a['worst']:.1f} % "
                      f"({(a['worst_id'] or '—').replace('curve.', '')}) | {_word(a['meets'][0.05])} | "
                      f"{_word(a['meets'][0.01])} | {_word(b['meets'][0.01])} | {a['unverified']} / {b['unverified']} |")
@@ -161,15 +161,20 @@ def _cost_lines(rows, windows) -> list[str]:
         for key, t in (("fem", 0.05), ("fem", 0.01), ("own", 0.01)):
             ok = [r for r in mine if r[key]["meets"][t] is True]
             if ok:
-                best = min(ok, key=lambda r: (r["cpu_s"] if r["cpu_s"] is not None else math.inf))
-                cells.append(f"{best['spacing']:.4g} cm ({best['cpu_s']:.3g} CPU s)" if best["cpu_s"] else
-                             f"{best['spacing']:.4g} cm")
+                # A level whose cost is not known (a resumed run's earlier sittings) sorts last.
+                best = min(ok, key=lambda r: r["cpu_s"] if _known(r["cpu_s"]) else math.inf)
+                cells.append(f"{best['spacing']:.4g} cm ({best['cpu_s']:.3g} CPU s)" if _known(best["cpu_s"]) else
+                             f"{best['spacing']:.4g} cm (CPU s not known)")
             elif any(r[key]["meets"][t] is None for r in mine):
                 cells.append("cannot tell")
             else:
                 cells.append("none of its levels")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return lines
+
+
+def _known(cpu_s) -> bool:
+    return cpu_s is not None and bool(np.isfinite(cpu_s)) and cpu_s > 0
 
 
 def section(case, family: curves.Family, reference: curves.Reference, tol, out: Path, cpu=None,

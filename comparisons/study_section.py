@@ -167,7 +167,7 @@ def cost_to(h, v, cpu, reference, tol, order, k):
     err = np.abs(v / reference - 1.0)
     within = err <= tol
     if within.any():
-        i = int(np.argmin(np.where(within, cpu, np.inf)))
+        i = int(np.argmin(np.where(within & np.isfinite(cpu), cpu, np.inf)))
         return float(cpu[i]), f"run at {h[i]:.4g} cm (error {100 * err[i]:.2f} %)"
     f = int(np.argmin(h))
     if order is None or k is None or k <= 0 or not np.isfinite(cpu[f]) or err[f] == 0:

@@ -300,6 +300,24 @@ def _execute(study, out, scheduler, workers, quiet, security, connect_timeout):
             "signal": signal.Signals(stop.signum).name if stop.signum else None}
 
 
+def with_earlier_sittings(res: dict, earlier: dict | None) -> dict:
+    """A resumed run's task entry: its wall and CPU seconds summed over every sitting, so that a
+    record's cost is the whole run's (the record's own wall_s is summed the same way,
+    impact/records.py). Where an earlier sitting's cost was not kept, `cpu_s` and `wall_s` are
+    None (not known) and `sittings` says so, never the last sitting's alone."""
+    out = dict(res)
+    known = bool(earlier) and earlier.get("outcome") == "recorded" and earlier.get("cpu_s") is not None \
+        and earlier.get("wall_s") is not None
+    if known:
+        out["cpu_s"] = float(earlier["cpu_s"]) + float(res["cpu_s"])
+        out["wall_s"] = float(earlier["wall_s"]) + float(res["wall_s"])
+        out["sittings"] = int(earlier.get("sittings", 1)) + 1
+    else:
+        out["cpu_s"] = out["wall_s"] = None
+        out["sittings"] = "earlier sittings' cost not kept"
+    return out
+
+
 def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
     """Submit the runs, write each record as it comes back; on a stop request, tell the
     workers (a Dask Event the tasks poll) and collect what the interrupted runs send back."""
@@ -310,12 +328,14 @@ def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
     stop_event = Event(stop_name, client=client)
     say(f"dashboard: {client.dashboard_link}")
     futures = {}
+    actions = {}
     # Submitted longest first, as well as prioritised so: the scheduler hands a task to an idle
     # worker as soon as it is submitted, before a longer one submitted after it is known.
     costs = [expected_cpu_s(case, spec.solver, _measured(out, spec, tasks)) for spec, _, case in todo]
     for cost, (spec, action, case) in sorted(zip(costs, todo), key=lambda item: -item[0]):
         rec = record_dir(out, spec)
         blob = pack(rec) if action == "resume" else None
+        actions[spec.run_id] = action
         fut = client.submit(run_solver, spec.solver, study.base.stem, study.base_text, spec.set_args(), blob,
                             stop_event=stop_name, key=f"{spec.solver}-{spec.run_id}-{time.time_ns()}", pure=False,
                             retries=1, priority=_priority(cost))
@@ -359,6 +379,8 @@ def _run_tasks(client, study, out, todo, tasks, stop, quiet, say):
                         # still be killed by the SIGTERM sent after it published its record.
                         done_summary = read_summary(record_dir(out, spec))
                         res["status"], res["t_reached"] = done_summary["status"], done_summary["t_reached"]
+                    if actions[spec.run_id] == "resume":
+                        res = with_earlier_sittings(res, tasks.get(key))
                     tasks[key] = dict(res, outcome="recorded" if blob is not None else "no record")
             if bar is not None:
                 bar.update(1)

@@ -41,8 +41,12 @@ def rows(study, out: Path, tasks: dict) -> list[dict]:
         row["spacing_cm"] = spacing_of(s) if (s["method"] == "sph" or s.get("element_size")) else math.nan
         row["t_reached_us"] = s["t_reached"]
         row["steps"] = s["steps"]
-        row["wall_s"] = task.get("wall_s", math.nan)
-        row["cpu_s"] = task.get("cpu_s", math.nan)
+        # Summed over a resumed run's sittings (execute.py: with_earlier_sittings); not known
+        # (NaN) where an earlier sitting's cost was not kept, or for a record resumed before
+        # the sittings were counted.
+        whole = not s.get("resumed_from_step") or isinstance(task.get("sittings"), int)
+        row["wall_s"] = _number(task.get("wall_s")) if whole else math.nan
+        row["cpu_s"] = _number(task.get("cpu_s")) if whole else math.nan
         row["peak_rss_mb"] = task.get("peak_rss_mb", math.nan)
         row["solver_wall_s"] = s["wall_s"]
         row["energy_relative_error"] = s.get("energy_relative_error", math.nan)
@@ -56,6 +60,10 @@ def rows(study, out: Path, tasks: dict) -> list[dict]:
         row["message"] = s.get("message", "")
         out_rows.append(row)
     return out_rows
+
+
+def _number(value) -> float:
+    return math.nan if value is None else float(value)
 
 
 def key_columns(study) -> list[str]:

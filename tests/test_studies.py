@@ -626,3 +626,19 @@ t_end = "4 us"
     assert tasks[long_key]["threads"] == 1 and tasks[long_key]["threads_most"] == cores, tasks[long_key]
     summary = read_summary(out / next(r["record"] for r in _table(out) if r["sph.resolution"] == "2"))
     assert summary["thread_grants"] == ([1, 2] if cores == 2 else [1])
+
+
+def test_a_resumed_runs_cost_is_summed_over_its_sittings():
+    """The record contract (impact/records.py sums a resumed record's wall_s): the study's
+    wall and CPU seconds of a resumed run are those of every sitting, and not known (None)
+    when an earlier sitting's were not kept, never the last sitting's alone."""
+    from studies.execute import with_earlier_sittings
+
+    last = {"cpu_s": 400.0, "wall_s": 230.0, "returncode": 0}
+    first = {"cpu_s": 3000.0, "wall_s": 1600.0, "outcome": "recorded"}
+    whole = with_earlier_sittings(last, first)
+    assert (whole["cpu_s"], whole["wall_s"], whole["sittings"]) == (3400.0, 1830.0, 2)
+    third = with_earlier_sittings(last, dict(whole, outcome="recorded"))
+    assert (third["cpu_s"], third["sittings"]) == (3800.0, 3)
+    unknown = with_earlier_sittings(last, None)
+    assert unknown["cpu_s"] is None and unknown["wall_s"] is None and not isinstance(unknown["sittings"], int)
