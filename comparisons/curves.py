@@ -251,11 +251,7 @@ def judge(q: Quantity, window: Window, sph_runs, ref_runs, settings, u_max, min_
     except ValueError as exc:
         return Result(run=run, value=None, limit=u_max, status=NOT_EVALUATED, U_max=u_max,
                       detail=f"cannot evaluate: {exc}", **base, **where)
-    column = fine.history[q.column_of(fine)].to_numpy(dtype=float)
-    largest = float(np.nanmax(np.abs(column))) if np.isfinite(column).any() else 0.0
-    change = window_scale(fine.history["t"], fine.history[q.column_of(fine)], window.span, "mean") \
-        if q.statistic != "rate" else scale * (window.end - window.start)
-    if largest == 0.0 or change < signal_floor * largest:
+    if below_signal_floor(fine, q, window, signal_floor, scale):
         return Result(run=run, value=None, limit=u_max, status=NOT_EVALUATED, U_max=u_max,
                       detail=(f"the reference's signal over the window is below {signal_floor:g} of its largest over the "
                               "run: not a quantity here (tolerances.toml [curves] signal_floor)"), **base, **where)
@@ -272,6 +268,20 @@ def judge(q: Quantity, window: Window, sph_runs, ref_runs, settings, u_max, min_
                                       f"over the window, {scale * factor:.4g} {unit}" + ("/µs" if q.statistic == 'rate' else "") + ")",
                     **base)
     return with_numbers(result, v, f"{q.column}.{q.statistic}", q.probe or None, window.span)
+
+
+def below_signal_floor(fine, q, window, signal_floor, scale=None) -> bool:
+    """Whether the reference's signal over the window is below `signal_floor` of its largest over
+    the run (tolerances.toml [curves] signal_floor): a window the signal has not reached holds
+    no validation quantity and no Sprague–Geers measure. `scale`: the quantity's window scale
+    (window_scale), for a rate."""
+    column = fine.history[q.column_of(fine)].to_numpy(dtype=float)
+    largest = float(np.nanmax(np.abs(column))) if np.isfinite(column).any() else 0.0
+    if q.statistic == "rate":
+        change = scale * (window.end - window.start)
+    else:
+        change = window_scale(fine.history["t"], fine.history[q.column_of(fine)], window.span, "mean")
+    return largest == 0.0 or change < signal_floor * largest
 
 
 def matrix(family: Family, reference: Reference, tol, kind="finding", min_levels=None, windows_=None) -> list[Result]:
@@ -310,6 +320,11 @@ def sprague_geers_rows(family: Family, reference: Reference, tol, columns=None) 
         for probe, column in names:
             q = Quantity(probe, column, "mean")
             if columns is not None and q.name not in columns:
+                continue
+            try:
+                if below_signal_floor(fine, q, w, float(tol["curves"].get("signal_floor", 0.0))):
+                    continue     # M is a ratio to the reference's size: meaningless where it has none
+            except (KeyError, ValueError):
                 continue
             for run in sorted(sph, key=lambda r: -spacing_of(r.summary)):
                 try:

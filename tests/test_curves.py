@@ -113,3 +113,20 @@ def test_the_declared_windows_resolve_the_lagrangian_end_and_t_ref():
     assert wins["tL-tref"].reference == "ale"
     early = [_run("fem", 0.01, None, 10.95)]
     assert "10.95-tL" not in {w.id for w in curves.windows(TOL, early)}
+
+
+def test_sprague_geers_is_not_measured_where_the_reference_has_no_signal():
+    """M is a ratio to the reference's size: in a window the reference's signal has not reached
+    (below signal_floor of its largest) there is no M, as there is no validation quantity; where
+    the signal is, a curve 10 % larger has M = +0.10."""
+    t = np.linspace(0.0, 12.0, 1201)
+    # Nothing before 1 µs but round-off (1e-9 of the signal), as a probe the wave has not reached.
+    arrival = np.where(t > 1.0, 1.0 - np.exp(-(t - 1.0)), 1e-9 * np.sin(7 * t))
+
+    def runs(method, spacings, factor):
+        return [_run(method, h, pd.DataFrame({"t": t, "p2_L12.p": 0.01 * factor * arrival})) for h in spacings]
+    family = curves.Family("SPH", [runs("sph", [0.0054, 0.0109, 0.022], 1.1)])
+    reference = curves.Reference(runs("fem", [0.0025, 0.005, 0.01], 1.0), [])
+    rows = [r for r in curves.sprague_geers_rows(family, reference, TOL) if r["column"] == "p2_L12.p"]
+    assert rows and {r["window"] for r in rows}.isdisjoint({"impact"})
+    assert all(r["M"] == pytest.approx(0.10, abs=1e-3) for r in rows if r["window"] == "1-5")
