@@ -41,6 +41,16 @@ def _band(ax, runs, column_of, t, settings, method, scale, colour, label, style=
     return True
 
 
+def _levels_to(family, t_max):
+    """The family's first level set that reaches t_max, else the one that reaches farthest (the
+    3D family's later-ending set for Fig. 7 past 10.95 µs)."""
+    sets = [runs for runs in family.level_sets if runs]
+    if not sets:
+        return []
+    reach = [min(r.summary["t_reached"] for r in runs) for runs in sets]
+    return next((runs for runs, t in zip(sets, reach) if t >= t_max), sets[reach.index(max(reach))])
+
+
 def _windows(ax, windows, t_max, verdicts, note=None):
     """Shade each window inside [0, t_max] and write its verdicts (a list of short strings)
     at its top: across a window wide enough for them, upright in a narrow one (a 0.7 µs window
@@ -48,8 +58,7 @@ def _windows(ax, windows, t_max, verdicts, note=None):
     over all the windows instead (p63, which holds no validation quantity)."""
     shown = [w for w in windows if w.start < t_max]
     if note and shown:
-        ax.text(0.5 * (shown[0].start + min(shown[-1].end, t_max)), 0.98, note,
-                transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=6, color="0.2", zorder=5)
+        ax.text(0.01, 0.98, note, transform=ax.transAxes, ha="left", va="top", fontsize=6, color="0.2", zorder=5)
     for k, w in enumerate(shown):
         ax.axvspan(w.start, min(w.end, t_max), color=WINDOW_SHADES[k % 2], zorder=0, lw=0)
         text = verdicts.get(w.id)
@@ -78,7 +87,7 @@ def p8_figure(family, reference, tol, results, column, out, title, t_max=10.95, 
     settings = tol["convergence"]
     t = np.linspace(0.0, t_max, SAMPLES)
     fig, ax = plt.subplots(figsize=(8, 4.8))
-    sph = next((runs for runs in family.level_sets if runs), [])
+    sph = _levels_to(family, t_max)
     for run in sorted(sph, key=lambda r: -spacing_of(r.summary))[:-1]:
         part = run.history[run.history["t"] <= t_max]
         ax.plot(part["t"], part[f"p8.{column}"] * scale, color="tab:blue", lw=0.7, alpha=0.45, zorder=2)
@@ -131,8 +140,7 @@ def radial_velocity_panels(family, reference, tol, results, out, title, t_max, l
             after = h[(h["t"] >= cut) & (h["t"] <= t_max)]
             ax.plot(after["t"], after[column] * CM_PER_US_TO_M_PER_S, color=lighter(colour), ls="--", lw=1.1,
                     zorder=2, label=f"{long_fem.label} after t_ref (a sample)" if t_ref is not None else None)
-        sph, _ = next(((runs, "") for runs in family.level_sets if runs), ([], ""))
-        sph = [r for r in sph if column in r.history]
+        sph = [r for r in _levels_to(family, t_max) if column in r.history]
         if sph:
             span = min(r.summary["t_reached"] for r in sph)
             ts = t[t <= span]
