@@ -54,6 +54,24 @@ def describe_record(summary: dict) -> str:
             f"at t = {float(summary.get('t_reached', 0.0)):g} us")
 
 
+# What a record holds (design §3): a run's files, and the study's note of the run that made it.
+RECORD_FILES = ("summary.json", "history.csv", "checkpoint.npz", "study_run.json")
+
+
+def foreign_entries(record: Path) -> list[str]:
+    """The entries of a record directory that no run or study of this program writes there
+    (RECORD_FILES, and snapshots/ of VTU files and their snapshots.pvd): what replacing the
+    record would delete."""
+    out = []
+    for entry in sorted(record.iterdir()):
+        if entry.name == "snapshots" and entry.is_dir() and not entry.is_symlink():
+            out += [f"snapshots/{p.name}" for p in sorted(entry.iterdir())
+                    if p.is_symlink() or not p.is_file() or not (p.suffix == ".vtu" or p.name == "snapshots.pvd")]
+        elif entry.name not in RECORD_FILES or entry.is_symlink() or not entry.is_file():
+            out.append(entry.name)
+    return out
+
+
 def inspect_out(out_dir: Path) -> dict | None:
     """What a run's `--out` names, before anything there is touched: None when it is absent or
     an empty directory (a new record goes there), the summary when it is a record this program
@@ -78,6 +96,13 @@ def inspect_out(out_dir: Path) -> dict | None:
         except (OSError, ValueError):
             summary = None
     if isinstance(summary, dict) and summary.get("format") == RECORD_FORMAT:
+        foreign = foreign_entries(out_dir)
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+            raise RecordError(f"--out {out_dir} is a run record that also holds files this program did not write "
+                              f"({shown}); nothing was written or removed; allowed: a record holding only its own "
+                              f"files ({', '.join(RECORD_FILES)}, snapshots/*.vtu and snapshots.pvd): move the "
+                              "others out first")
         return read_summary(out_dir)
     shown = ", ".join(entries[:5]) + (f" and {len(entries) - 5} more" if len(entries) > 5 else "")
     raise RecordError(f"--out {out_dir} is a directory that is not a run record (it holds {shown}); nothing "
@@ -100,7 +125,7 @@ class RecordLock:
         self.path = out_dir.with_name(f".{out_dir.name}.jetbench-lock")
         self.took_over = None
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = _open_lock_file(self.path)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -108,6 +133,11 @@ class RecordLock:
                 os.close(fd)
                 raise RecordLocked(f"{out_dir} is being written by another run ({holder}); wait for it to end "
                                    "or choose another --out") from None
+            if os.pread(fd, 1, 0) and _lock_holder(fd, default=None) is None:
+                os.close(fd)     # a file of that name that no run of this program wrote: leave it
+                raise RecordError(f"{self.path} exists and is not a lock this program wrote; nothing was written; "
+                                  "allowed: no file there, or a lock left by a run of this program (move the "
+                                  "file away)")
             # The file may have been removed by a run that ended between our open and lock:
             # then this lock is on a file nobody else will see; take the lock again.
             try:
@@ -136,6 +166,28 @@ class RecordLock:
             pass
         os.close(self.fd)     # closing the descriptor drops the flock
         self.fd = None
+
+
+def _open_lock_file(path: Path) -> int:
+    """The lock file's descriptor, never through a link: O_NOFOLLOW refuses a symbolic link (whose
+    target would be overwritten), and a file with another hard link is refused too."""
+    import errno
+    import stat
+
+    allowed = "allowed: no file there, or a lock left by a run of this program"
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise RecordError(f"{path} is a symbolic link (to {os.readlink(path)}); nothing was written; "
+                              f"{allowed}") from None
+        raise
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode) or info.st_nlink != 1:
+        os.close(fd)
+        raise RecordError(f"{path} is not a plain file of its own (a hard link or a special file); nothing was "
+                          f"written; {allowed}")
+    return fd
 
 
 def _lock_holder(fd, default="holder unknown"):

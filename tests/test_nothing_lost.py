@@ -97,6 +97,42 @@ def test_a_record_is_replaced_only_with_overwrite(tmp_path, capsys):
     assert read_summary(out)["t_reached"] == pytest.approx(0.1)
 
 
+def test_the_lock_never_writes_through_a_link_or_over_a_users_file(tmp_path, capsys):
+    """Data loss 1 of issue 40: `ln -s thesis.txt .rec.jetbench-lock` made the run write its
+    pid into thesis.txt. A symbolic link, a hard link or a user's file in the lock's place is
+    exit 2 with one line naming it; the user's file keeps its bytes and no record is made."""
+    thesis = tmp_path / "thesis.txt"
+    thesis.write_text("data\n")
+    lock = tmp_path / ".rec.jetbench-lock"
+    for make, words in ((lambda: lock.symlink_to(thesis), "is a symbolic link"),
+                        (lambda: os.link(thesis, lock), "is not a plain file of its own"),
+                        (lambda: lock.write_text("my notes\n"), "is not a lock this program wrote")):
+        make()
+        assert _sph("--out", tmp_path / "rec", "--t-end", "0.05") == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err
+        assert thesis.read_text() == "data\n" and not (tmp_path / "rec").exists()
+        lock_text = lock.read_text() if not lock.is_symlink() else None
+        assert lock_text in (None, "data\n", "my notes\n")        # left as the user made it
+        lock.unlink()
+
+
+def test_overwrite_and_resume_refuse_a_record_holding_a_users_file(tmp_path, capsys):
+    """Data loss 5 of issue 40: `--overwrite` deleted NOTES.txt inside a record. A record that
+    holds a file no run or study writes is exit 2 naming it, for --overwrite and --resume alike;
+    the record and the file keep their bytes."""
+    out = tmp_path / "D"
+    assert _sph("--out", out, "--t-end", "0.05") == 0
+    (out / "NOTES.txt").write_text("n\n")
+    (out / "snapshots" / "my_plot.png").write_bytes(b"png")
+    before = _tree(out)
+    for flag in ("--overwrite", "--resume"):
+        assert _sph("--out", out, "--t-end", "0.1", flag) == 2
+        err = capsys.readouterr().err
+        assert "NOTES.txt, snapshots/my_plot.png" in err and err.count("\n") == 1, err
+        assert _tree(out) == before
+
+
 def test_the_cleanup_removes_only_this_programs_temporaries_of_dead_runs(tmp_path):
     """The third data-loss command: a user's `.mydata.backup-20190101` (and a name in an older
     pattern) beside the record survive a run; a temporary of exactly this program's pattern
