@@ -75,21 +75,52 @@ def plan(study: Study, out: Path):
 # An --out a study may use: new, empty, or one a study wrote (its marker, or the files of an
 # older version's study).
 STUDY_MARKER = ".jetbench-study"
-STUDY_FILES = (STUDY_MARKER, "tasks.json", "study.json")
+
+
+def marker_study(out: Path) -> str | None:
+    """The study name in `out`'s marker (STUDY_MARKER, written by claim_out), or None when there is
+    no marker this program wrote (none, a link, or text that is not one)."""
+    marker = out / STUDY_MARKER
+    if marker.is_symlink() or not marker.is_file():
+        return None
+    try:
+        name = json.loads(marker.read_text()).get("study")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return name if isinstance(name, str) else None
 
 
 def claim_out(out: Path, name: str):
     """Make `out` this study's directory, or StudyError when it is a directory (or file) that
-    no study wrote: nothing of a user's is written over."""
+    this study did not write: only the marker a study writes makes a directory a study's (a
+    user's tasks.json or study.csv does not), and a study's directory is another study's to
+    keep. Nothing of a user's, or of another study's, is written over."""
+    allowed = f"allowed: a new path, an empty directory or study {name!r}'s own directory"
     if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise StudyError(f"--out {out} is {'a symbolic link' if out.is_symlink() else 'a file'}; allowed: a new "
-                         "path, an empty directory or a study's directory")
-    if out.is_dir() and any(out.iterdir()) and not any((out / f).exists() for f in STUDY_FILES):
-        shown = ", ".join(sorted(p.name for p in out.iterdir())[:5])
-        raise StudyError(f"--out {out} is a directory that no study wrote (it holds {shown}); nothing was written; "
-                         "allowed: a new path, an empty directory or a study's directory")
+        raise StudyError(f"--out {out} is {'a symbolic link' if out.is_symlink() else 'a file'}; nothing was "
+                         f"written; {allowed}")
+    if out.is_dir() and any(out.iterdir()):
+        owner = marker_study(out)
+        if owner is None:
+            shown = ", ".join(sorted(p.name for p in out.iterdir())[:5])
+            raise StudyError(f"--out {out} is a directory that no study wrote (it holds {shown}); nothing was "
+                             f"written; {allowed}")
+        if owner != name:
+            raise StudyError(f"--out {out} is study {owner!r}'s directory; nothing was written; {allowed}")
+        return
     out.mkdir(parents=True, exist_ok=True)
-    (out / STUDY_MARKER).write_text(json.dumps({"study": name}) + "\n")
+    write_atomically(out / STUDY_MARKER, json.dumps({"study": name}) + "\n")
+
+
+def write_atomically(path: Path, text: str):
+    """Write `text` to `path` through a sibling temporary and a rename, so that a reader (or a
+    run killed mid-write) sees the old file or the new one, never a part."""
+    tmp = path.with_name(f".{path.name}.jetbench-partial-{os.getpid()}")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
 
 
 LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
@@ -295,7 +326,7 @@ def _execute(study, out, scheduler, workers, quiet, security, connect_timeout):
             if cluster is not None:
                 cluster.close()
     wall = time.perf_counter() - start
-    tasks_path.write_text(json.dumps(tasks, indent=1) + "\n")
+    write_atomically(tasks_path, json.dumps(tasks, indent=1) + "\n")
     return {"wall_s": wall, "ran": len(todo), "reused": len(steps) - len(todo), "tasks": tasks,
             "signal": signal.Signals(stop.signum).name if stop.signum else None}
 

@@ -447,6 +447,29 @@ def test_two_studies_into_one_out_the_second_is_refused(tmp_path):
     assert "2 ran, 0 reused" in stdout and len(_table(out)) == 2
 
 
+def test_a_users_tasks_json_or_another_studys_directory_is_not_this_studys(tmp_path):
+    """Data loss 3 of issue 40: a user's tasks.json made a directory a study (its study.csv
+    overwritten, tasks.json merged, then a traceback), and a study run into another study's
+    directory replaced its table. Only the marker a study writes makes a directory a study's,
+    and only this study's: exit 2, one line, every byte kept."""
+    mine = tmp_path / "X"
+    mine.mkdir()
+    (mine / "tasks.json").write_text('{"my":"todo"}')
+    (mine / "study.csv").write_text("a,b\n")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / ".jetbench-study").write_text('{"study": "another"}\n')
+    (other / "study.csv").write_text("their,table\n")
+    before = {p: p.read_bytes() for d in (mine, other) for p in d.iterdir()}
+    study = _study(tmp_path, TWO_BY_TWO)
+    for out, words in ((mine, "is a directory that no study wrote (it holds study.csv, tasks.json)"),
+                       (other, "is study 'another''s directory")):
+        res = _run_study(study, out)
+        assert res.returncode == 2 and words in res.stderr, res.stderr
+        assert "Traceback" not in res.stderr and res.stderr.count("\n") == 1
+    assert {p: p.read_bytes() for d in (mine, other) for p in d.iterdir()} == before
+
+
 def test_a_study_out_that_no_study_wrote_is_refused(tmp_path):
     """A user's directory as --out: exit 2 naming what is there, and nothing written into it."""
     out = tmp_path / "mine"
