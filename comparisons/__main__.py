@@ -179,8 +179,9 @@ def execute(args, parser) -> int:
     if args.command == "report":
         if not args.out:
             parser.error("report needs --out")
-        from .report import build
+        from .report import build, claim_report_out
         try:
+            claim_report_out(Path(args.out))
             horizon = ale_horizon(args.ale_ensemble, ale_runs)
             tangling = json.loads(Path(args.tangling).read_text()) if args.tangling else None
         except (RecordError, ValueError, OSError, KeyError) as exc:

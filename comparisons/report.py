@@ -8,8 +8,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from pathlib import Path
 
+from impact.contract import RecordError
 from impact.provenance import code_version, library_versions
 
 from . import curve_figures, curve_report, curves, figures
@@ -352,6 +354,30 @@ def phases_section(sel: Selection, out: Path) -> tuple[list[str], tuple]:
              f"| neighbouring lines tangle | {fmt(boundaries[1])} | {fmt(ale_boundaries[1])} | 10 µs |",
              f"| new steady flow | {fmt(boundaries[2])} | {fmt(ale_boundaries[2])} | 60 µs |", ""]
     return lines, fig
+
+
+REPORT_MARKER = ".jetbench-report"
+
+
+def claim_report_out(out: Path):
+    """Make `out` a report's directory, as a run's --out is checked (impact/out_dir.py): a new
+    path, an empty directory, or a directory a report wrote (its marker REPORT_MARKER). A link,
+    a file or a directory of anything else is RecordError, before anything is written."""
+    out = Path(out)
+    allowed = "allowed: a new path, an empty directory, or a report's directory (it holds .jetbench-report)"
+    if out.is_symlink():
+        raise RecordError(f"--out {out} is a symbolic link (to {os.readlink(out)}); nothing was written; {allowed}")
+    if out.exists() and not out.is_dir():
+        raise RecordError(f"--out {out} is a file, not a report's directory; nothing was written; {allowed}")
+    if out.is_dir() and any(out.iterdir()):
+        marker = out / REPORT_MARKER
+        if marker.is_symlink() or not marker.is_file():
+            shown = ", ".join(sorted(p.name for p in out.iterdir())[:5])
+            raise RecordError(f"--out {out} is a directory that no report wrote (it holds {shown}); nothing was "
+                              f"written; {allowed}")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    (out / REPORT_MARKER).write_text("a report of python -m comparisons report; its files are rewritten by the next\n")
 
 
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None, other_studies=(),

@@ -119,6 +119,29 @@ def test_the_report_page_renders_in_chromium(paper_run_res1, fem_paper_run, tmp_
     assert (out / "index.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_report_out_is_refused_where_a_report_would_write_over_a_users_files(paper_run_res1, fem_paper_run,
+                                                                              tmp_path, capsys):
+    """Data loss 2 of issue 40: `report --out R` replaced a user's R/report.md silently, and
+    followed a link. A directory no report wrote, a file or a link is exit 2 with one line, and
+    every byte is kept; the refusal comes before anything is written."""
+    mine = tmp_path / "R"
+    mine.mkdir()
+    (mine / "report.md").write_text("mine\n")
+    afile = tmp_path / "afile"
+    afile.write_text("mine\n")
+    link = tmp_path / "link"
+    link.symlink_to(mine)
+    before = {str(p): p.read_bytes() for p in tmp_path.rglob("*") if p.is_file() and not p.is_symlink()}
+    for out, words in ((mine, "is a directory that no report wrote (it holds report.md)"),
+                       (afile, "is a file, not a report's directory"), (link, "is a symbolic link")):
+        code = comparisons_main(["report", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
+                                 "--fem", str(fem_paper_run[1]), "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2 and words in err and err.count("\n") == 1, err
+    after = {str(p): p.read_bytes() for p in tmp_path.rglob("*") if p.is_file() and not p.is_symlink()}
+    assert after == before
+
+
 def test_the_committed_report_page_renders_in_chromium():
     """The committed reports/paper/index.html (what a reader opens first) passes the same."""
     assert_page_shows_the_report(ROOT / "reports" / "paper")
