@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .contract import CHECKPOINT, STATUSES, SUMMARY_KEYS, UNDEFINED_ALLOWED, RecordError, required_columns
+from .contract import (CHECKPOINT, RECORD_FORMAT, STATUSES, SUMMARY_KEYS, UNDEFINED_ALLOWED, RecordError,
+                       required_columns)
 from .schedule import TIME_EPS
 
 
@@ -99,6 +100,8 @@ def read_summary(run_dir) -> dict:
     missing = [k for k in SUMMARY_KEYS if k not in summary]
     if missing:
         raise RecordError(f"{path}: not a run record summary (missing {', '.join(missing)})")
+    if summary.get("format") != RECORD_FORMAT:
+        raise RecordError(f"{path}: record format {summary.get('format')!r}; this program reads {RECORD_FORMAT!r}")
     if summary["status"] not in STATUSES:
         raise RecordError(f"{path}: status {summary['status']!r} not one of {STATUSES}")
     return summary
@@ -110,7 +113,8 @@ def read_history(run_dir, summary: dict | None = None):
     With `summary` (the record's own), the history is validated as the comparisons need it,
     and any violation is a RecordError naming the record and the row: it ends with a whole
     line, has rows, every column `required_columns` names, finite values (NaN only where
-    UNDEFINED_ALLOWED says), strictly increasing times, and reaches the summary's t_reached."""
+    UNDEFINED_ALLOWED says), strictly increasing times, reaches the summary's t_reached, and
+    holds as many rows as its own cadence writes (`history_rows_expected`: none lost or added)."""
     import pandas as pd
 
     path = Path(run_dir) / "history.csv"
@@ -125,6 +129,25 @@ def read_history(run_dir, summary: dict | None = None):
     if summary is not None:
         _check_history(path, frame, summary)
     return frame
+
+
+def _history_every(summary: dict) -> int | None:
+    values = (summary.get("resolved_case") or {}).get("values") or {}
+    every = values.get(f"{summary.get('method')}.history_every")
+    return every if isinstance(every, int) and every > 0 else None
+
+
+def history_rows_expected(summary: dict) -> tuple[int, int] | None:
+    """(fewest, most) history rows a record's own cadence writes (the solvers' loops: the row of
+    step 0, every `history_every`-th step, each snapshot step and the last): exactly steps + 1
+    for a row every step. None where the summary does not say its cadence."""
+    every, steps = _history_every(summary), summary.get("steps")
+    if every is None or not isinstance(steps, int) or steps < 0:
+        return None
+    if every == 1:
+        return steps + 1, steps + 1
+    snapshots = len(summary.get("snapshot_times") or [])
+    return steps // every + 1, min(steps + 1, steps // every + 2 + snapshots)
 
 
 def _check_history(path: Path, frame, summary: dict):
@@ -162,6 +185,13 @@ def _check_history(path: Path, frame, summary: dict):
     if t[-1] < reached - TIME_EPS * max(1.0, abs(reached)):
         raise RecordError(f"{path}: damaged history: it ends at t = {float(t[-1])!r} us, before the t_reached = "
                           f"{reached!r} us of its summary (rows lost); a comparison would judge part of the run")
+    expected = history_rows_expected(summary)
+    if expected is not None and not expected[0] <= len(frame) <= expected[1]:
+        lo, hi = expected
+        raise RecordError(f"{path}: damaged history: {len(frame)} rows where its cadence asks "
+                          + (f"{lo}" if lo == hi else f"{lo} to {hi}")
+                          + f" ({summary['steps']} steps, a row every {_history_every(summary)} and at the "
+                          "snapshots and the end): rows are missing or added")
 
 
 def read_snapshots(run_dir) -> list[tuple[float, Path]]:

@@ -396,6 +396,21 @@ def _no_snapshots(h):
     shutil.rmtree(h.parent / "snapshots")
 
 
+def _rows_deleted(h):
+    """Issue 40, silent wrong answer 9: `sed -i 3,5d history.csv` (rows inside, the end kept)."""
+    lines = _rows(h)
+    h.write_text("".join(lines[:2] + lines[5:]))
+
+
+def _another_format(h):
+    """Issue 40, 9: a summary of another record format, which only record_check refused."""
+    import json
+
+    s = json.loads((h.parent / "summary.json").read_text())
+    s["format"] = "jetbench-run-record/2"
+    (h.parent / "summary.json").write_text(json.dumps(s))
+
+
 @pytest.mark.parametrize("damage, words", [
     (_cut_mid_line, "its last line is cut off"),
     (_nan_cell, r"p8.ur is nan \(empty, cut or not finite\) at data row 3"),
@@ -406,7 +421,9 @@ def _no_snapshots(h):
     (_no_probe_column, r"history lacks the column\(s\) p8.vr"),
     (_header_only, r"a header and no rows"),
     (_no_snapshots, r"no snapshots/snapshots.pvd"),
-], ids=["cut", "nan", "inf", "empty", "order", "early", "column", "header", "snapshots"])
+    (_rows_deleted, r"damaged history: \d+ rows where its cadence asks \d+ .*rows are missing or added"),
+    (_another_format, r"record format 'jetbench-run-record/2'; this program reads 'jetbench-run-record/1'"),
+], ids=["cut", "nan", "inf", "empty", "order", "early", "column", "header", "snapshots", "rows", "format"])
 def test_comparisons_refuse_a_corrupt_history_naming_record_and_row(tmp_path, capsys, short_record, damage, words):
     """`comparisons check` on a record whose history was damaged each way listed here:
     exit 2 with the record's path and the row, never a gate computed on part of a run."""
