@@ -371,6 +371,7 @@ def case_from_dict(raw: dict, overrides: dict | None = None, where: str = "case"
             values[f"{solver}.snapshots"] = tuple(t for t in values[f"{solver}.snapshots"] if t <= t_end)
     probes = _resolve_probes(probes_raw, values, where)
     _check_consistency(values, where)
+    _check_derived(values, where)
     return Case(values=values, probes=probes, source=where)
 
 
@@ -407,6 +408,38 @@ def _resolve_probes(probes_raw, values, where) -> tuple:
                             f"allowed: 0 <= r <= {R} and 0 <= z <= {H} cm")
         probes.append(Probe(name, r, z))
     return tuple(probes)
+
+
+# Every derived scale of the model (below), in the internal units (cm, µs, g, Mbar), must lie in
+# [DERIVED_RANGE]: the square roots of the smallest normal and the largest double, so that a
+# product of any two is still a finite, normal number. A case outside it (a density of 1e-300
+# g/cm^3, a speed of 1e308 m/s) is not a physical model the solvers can compute.
+DERIVED_RANGE = (math.sqrt(2.2250738585072014e-308), math.sqrt(1.7976931348623157e308))
+
+
+def derived_scales(values) -> dict:
+    """{name: (value in internal units, the keys it is made of)}: the model's mass, speeds,
+    plateau pressure, kinetic energy and the time a signal takes to cross the radius, which every
+    solver computes from the case before its first step."""
+    rho, u, C, S1 = (values["material.density"], values["impact.velocity"], values["material.eos.C"],
+                     values["material.eos.S1"])
+    R, H = values["geometry.radius"], values["geometry.height"]
+    mass = rho * math.pi * R * R * H
+    us = C + S1 * u
+    return {"mass ρ0·πR²H": (mass, ("material.density", "geometry.radius", "geometry.height")),
+            "shock speed C + S1·u": (us, ("material.eos.C", "material.eos.S1", "impact.velocity")),
+            "plateau pressure ρ0·Us·u": (rho * us * u, ("material.density", "material.eos.C", "impact.velocity")),
+            "kinetic energy ½·m·u²": (0.5 * mass * u * u, ("material.density", "impact.velocity")),
+            "crossing time R/(C + u)": (R / (C + u), ("geometry.radius", "material.eos.C", "impact.velocity"))}
+
+
+def _check_derived(values, where):
+    lo, hi = DERIVED_RANGE
+    for name, (value, keys) in derived_scales(values).items():
+        if not (math.isfinite(value) and lo <= abs(value) <= hi and value > 0):
+            shown = ", ".join(f"{k} = {values[k]!r}" for k in keys)
+            raise CaseError(f"{where}: the {name} is {value!r} in the internal units (cm, µs, g, Mbar) from {shown}; "
+                            f"allowed: values whose derived scales are finite and within [{lo:.3g}, {hi:.3g}]")
 
 
 def _check_consistency(values, where):

@@ -56,7 +56,7 @@ def check_memory(case, solver: str, available: int | None = None):
         return
     shrink = (available / need) ** (1.0 / memory["power"])
     size_key = memory.get("size_key")
-    if size_key and case[key] == 1:
+    if size_key and case[key] == 1 and case[size_key]:
         # An element size rather than a factor: the size that would fit.
         key, value = size_key, case[size_key]
         allowed = f"{size_key} >= {value / shrink:.3g} cm here"

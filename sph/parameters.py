@@ -70,7 +70,8 @@ BYTES_PER_UNIT = 1500
 PAPER_PARTICLES = 1472   # sph/layout.py PAPER_MODEL: 16 layers x 92 (tests/test_layout.py ties the two)
 PAPER_RZ_PARTICLES = 96  # its r–z form: 16 layers x 6 rings
 # What check_memory says: the key that sizes a run, what it counts, and how the count grows.
-MEMORY = {"key": "sph.resolution", "what": "particles", "bytes_per_unit": BYTES_PER_UNIT, "power": 3}
+MEMORY = {"key": "sph.resolution", "what": "particles", "bytes_per_unit": BYTES_PER_UNIT, "power": 3,
+          "size_key": "sph.spacing"}
 
 
 def base_spacing(case) -> float:

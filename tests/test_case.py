@@ -85,3 +85,34 @@ def test_cli_bad_case_exits_2_and_writes_no_record(tmp_path):
     assert proc.returncode == 2
     assert "geometry.radius" in proc.stderr and "-1" in proc.stderr
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("sets, words", [
+    (["material.density=\"1e-300 g/cm^3\""], r"the mass ρ0·πR²H is 1.357\d*e-301 .* material.density = 1e-300"),
+    (["impact.velocity=\"1e308 m/s\""], r"the shock speed C \+ S1·u is .*e\+304 .* impact.velocity = 1e\+304"),
+    (["sph.layout=lattice", "sph.spacing=\"1e-5 cm\""], r"key 'sph.spacing' has value 1e-05: .* allowed: sph.spacing >= "),
+], ids=["density", "velocity", "spacing"])
+def test_a_value_whose_derived_scales_cannot_be_computed_is_refused_at_load(tmp_path, sets, words):
+    """Issue 40, bad values 13: a density of 1e-300 g/cm³ gave a SystemError traceback, a speed of
+    1e308 m/s ran and wrote a failed record, and a tiny lattice spacing was blamed on
+    sph.resolution. Each is exit 2 with one line naming the key at load, and no record: a
+    derived scale (mass, shock speed, plateau, energy, crossing time) outside
+    [√(smallest normal), √(largest double)] makes products of two not representable."""
+    import re
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "sph", "run", str(PAPER), "--out", str(out), "--t-end", "0.05",
+                           *[a for s in sets for a in ("--set", s)]], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and re.search(words, proc.stderr), proc.stderr
+    assert proc.stderr.count("\n") == 1 and not list(tmp_path.iterdir())
+
+
+def test_numba_threads_that_are_not_a_count_are_one_line_and_exit_2(tmp_path):
+    """Issue 40, 13: NUMBA_NUM_THREADS=0 gave a traceback from Numba's import."""
+    import os
+
+    proc = subprocess.run([sys.executable, "-m", "sph", "run", str(PAPER), "--out", str(tmp_path / "run")],
+                          capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, NUMBA_NUM_THREADS="0"))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "NUMBA_NUM_THREADS has value '0'; allowed: a whole number > 0" in proc.stderr
+    assert not list(tmp_path.iterdir())
