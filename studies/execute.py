@@ -283,6 +283,27 @@ def _ignoring_sigint(start):
         signal.signal(signal.SIGINT, previous)
 
 
+def read_tasks(path: Path) -> dict:
+    """OUT/tasks.json, checked: {"solver/run_id": {outcome, ...}}, {} when there is none yet.
+    Anything else (cut, not JSON, another shape) is a StudyError naming the file; nothing is
+    run and nothing written (the records it describes are kept)."""
+    if not path.exists():
+        return {}
+    try:
+        tasks = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise StudyError(f"{path} is damaged ({exc.__class__.__name__}: {exc}); nothing was run or written; "
+                         "allowed: the task list a study wrote (move it away to start a new one: the records "
+                         "are kept and reused)") from None
+    bad = None if isinstance(tasks, dict) else "not a JSON object"
+    if bad is None:
+        bad = next((f"entry {k!r} is {type(v).__name__}" for k, v in tasks.items() if not isinstance(v, dict)), None)
+    if bad:
+        raise StudyError(f"{path} is not a study's task list ({bad}); nothing was run or written; allowed: the "
+                         "task list a study wrote (move it away to start a new one: the records are kept and reused)")
+    return tasks
+
+
 def execute(study: Study, out, scheduler=None, workers=None, quiet=False, security=None,
             connect_timeout=CONNECT_TIMEOUT_S) -> dict:
     """Run what the plan says; returns {run_id: task outcome} and writes OUT/tasks.json. One
@@ -304,7 +325,7 @@ def execute(study: Study, out, scheduler=None, workers=None, quiet=False, securi
 def _execute(study, out, scheduler, workers, quiet, security, connect_timeout):
     steps = plan(study, out)
     tasks_path = out / "tasks.json"
-    tasks = json.loads(tasks_path.read_text()) if tasks_path.exists() else {}
+    tasks = read_tasks(tasks_path)
     todo = [(spec, action, case) for spec, action, _, case in steps if action != "reuse"]
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr))
     say(f"study {study.name}: {len(steps)} runs, {len(steps) - len(todo)} reused, "

@@ -470,6 +470,23 @@ def test_a_users_tasks_json_or_another_studys_directory_is_not_this_studys(tmp_p
     assert {p: p.read_bytes() for d in (mine, other) for p in d.iterdir()} == before
 
 
+@pytest.mark.parametrize("text, words", [('{"sph/a": {"outcome": "rec', "is damaged (JSONDecodeError"),
+                                         ('["a list"]', "is not a study's task list (not a JSON object)"),
+                                         ('{"sph/a": 3}', "is not a study's task list (entry 'sph/a' is int)")],
+                         ids=["cut", "list", "entry"])
+def test_a_damaged_task_list_is_refused_and_kept(tmp_path, text, words):
+    """Issue 40, 11: a cut tasks.json gave a JSONDecodeError traceback on every later run. It is
+    checked on read: exit 2 with one line naming it, and the directory keeps its bytes."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".jetbench-study").write_text('{"study": "study"}\n')
+    (out / "tasks.json").write_text(text)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    res = _run_study(_study(tmp_path, TWO_BY_TWO), out)
+    assert res.returncode == 2 and words in res.stderr and res.stderr.count("\n") == 1, res.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
 def test_a_study_out_that_no_study_wrote_is_refused(tmp_path):
     """A user's directory as --out: exit 2 naming what is there, and nothing written into it."""
     out = tmp_path / "mine"
