@@ -42,7 +42,37 @@ def load(study_dir):
                      na_values={c: ["", "nan"] for c in ("spacing_cm", "cpu_s", "wall_s", *meta["metrics"])})
     if "row" not in df:
         df["row"] = ""
+    _check_table(study_dir, df, meta)
     return df, meta
+
+
+TABLE_COLUMNS = ("solver", "status", "record", "spacing_cm")
+
+
+def _check_table(study_dir: Path, df, meta):
+    """A study table as its study wrote it (ValueError naming the file and what is wrong): its
+    columns, every record path inside the study's own directory, and one row per record of the
+    list study.json keeps (studies/table.py), so that a row edited, deleted or added by hand is
+    refused rather than read as a level (or silently missing one)."""
+    where = study_dir / "study.csv"
+    missing = [c for c in (*TABLE_COLUMNS, *meta.get("metrics", ())) if c not in df.columns]
+    if missing:
+        raise ValueError(f"{where} lacks the column(s) {', '.join(missing)} its study writes; not a study's table "
+                         "as written (run the study again to rewrite it)")
+    root = study_dir.resolve()
+    for record in df["record"].astype(str):
+        if record and root not in (root / record).resolve().parents:
+            raise ValueError(f"{where}: record {record!r} is outside the study's directory {study_dir}; a table's "
+                             "records are its own runs (run the study again to rewrite it)")
+    listed = meta.get("records")
+    if listed is not None and sorted(map(str, listed)) != sorted(df["record"].astype(str)):
+        lost = sorted(set(map(str, listed)) - set(df["record"].astype(str)))
+        added = sorted(set(df["record"].astype(str)) - set(map(str, listed)))
+        raise ValueError(f"{where} does not hold the rows its study wrote (study.json): "
+                         + "; ".join(x for x in (f"missing {', '.join(lost[:3])}" if lost else "",
+                                                 f"not written by it {', '.join(added[:3])}" if added else "",
+                                                 "a row repeated" if not lost and not added else "") if x)
+                         + " (run the study again to rewrite it)")
 
 
 def records(study_dir, case):

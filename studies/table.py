@@ -89,6 +89,9 @@ def write(study, out: Path, tasks: dict) -> Path:
             "metric_time_us": study.metric_time, "factors": {k: list(v) for k, v in study.factors},
             "one_at_a_time": {name: dict(changes) for name, changes in study.one_at_a_time},
             "ensemble": {"members": study.members, "perturbation": study.perturbation} if study.members else None,
-            "controls": {name: entry for name, entry in study.controls}}
+            "controls": {name: entry for name, entry in study.controls},
+            # The records the table holds, one per row: readers check the table against it
+            # (comparisons/study_section.py: load), so a row deleted or added by hand is found.
+            "records": [r.get("record", "") for r in table]}
     (out / "study.json").write_text(json.dumps(meta, indent=1, default=str) + "\n")
     return path

@@ -7,6 +7,7 @@ import contextlib
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -682,3 +683,30 @@ def test_a_resumed_runs_cost_is_summed_over_its_sittings():
     assert (third["cpu_s"], third["sittings"]) == (3800.0, 3)
     unknown = with_earlier_sittings(last, None)
     assert unknown["cpu_s"] is None and unknown["wall_s"] is None and not isinstance(unknown["sittings"], int)
+
+
+def test_a_hand_edited_study_table_is_refused_by_its_readers(tmp_path):
+    """Issue 40, silent wrong answers 10: a record path `../../OTHER` was read as a level from
+    outside the study, a deleted row silently dropped its level, a renamed header gave a
+    KeyError traceback. The readers (comparisons/study_section.py: load) check the table against
+    the record list study.json keeps: each is a ValueError naming the file."""
+    import json
+
+    from comparisons.study_section import load
+
+    study = tmp_path / "s"
+    study.mkdir()
+    records = ["runs/sph/a", "runs/sph/b"]
+    (study / "study.json").write_text(json.dumps({"factors": {"sph.resolution": [1, 2]}, "metrics": ["p8.ur"],
+                                                  "records": records}))
+    header = "solver,status,record,row,sph.resolution,spacing_cm,p8.ur\n"
+    rows = ["sph,complete,runs/sph/a,,1,0.04,0.06\n", "sph,complete,runs/sph/b,,2,0.02,0.061\n"]
+    (study / "study.csv").write_text(header + "".join(rows))
+    assert list(load(study)[0]["record"]) == records            # the table as written loads
+    for text, words in ((header + rows[0] + rows[1].replace("runs/sph/b", "../../OTHER"), "is outside the study"),
+                        (header + rows[0], "missing runs/sph/b"),
+                        (header + "".join(rows) + rows[1], "a row repeated"),
+                        (header.replace("spacing_cm", "spacing") + "".join(rows), "lacks the column(s) spacing_cm")):
+        (study / "study.csv").write_text(text)
+        with pytest.raises(ValueError, match=re.escape(words)):
+            load(study)
