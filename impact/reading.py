@@ -35,11 +35,13 @@ class StateField:
     """What one checkpoint entry must be: its dtype kinds ("f" float, "i" integer, "b" bool),
     its shape (None for a length that is not fixed), and for integers the half-open range
     [low, high) of its values (indices into other arrays: a wrong one would be read out of
-    bounds by a compiled kernel). Float arrays must be finite."""
+    bounds by a compiled kernel). Float arrays must be finite, and with `positive` > 0 (a mass, a
+    density, a smoothing length, a time step: the state's invariants)."""
     kinds: str
     shape: tuple = ()
     low: int | None = None
     high: int | None = None
+    positive: bool = False
 
 
 _KIND_WORDS = {"f": "float", "i": "integer", "b": "bool"}
@@ -63,6 +65,8 @@ def check_state(st: dict, fields: dict, where) -> None:
             bad = f"shape {a.shape}, expected {want}"
         elif kind == "f" and not np.isfinite(a).all():
             bad = "values that are not finite"
+        elif kind == "f" and f.positive and a.size and a.min() <= 0:
+            bad = f"a value {float(a.min())!r}, expected > 0"
         elif kind == "i" and a.size and ((f.low is not None and a.min() < f.low) or (f.high is not None and a.max() >= f.high)):
             bad = f"values in [{a.min()}, {a.max()}], expected [{f.low}, {f.high})"
         if bad:

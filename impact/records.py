@@ -150,6 +150,10 @@ class RunRecordWriter:
         st = self.checkpoint_state = read_checkpoint(self.out_dir)
         if self.check_checkpoint is not None:
             self.check_checkpoint(st, self.out_dir / CHECKPOINT)
+        t_state = float(np.asarray(st.get("t", np.nan)))
+        if not (math.isfinite(t_state) and 0.0 <= t_state <= reached + TIME_EPS * max(1.0, reached)):
+            raise RecordError(f"{self.out_dir / CHECKPOINT}: damaged or foreign checkpoint: its time t = {t_state!r} us "
+                              f"is outside the record's span [0, {reached:g}] us; the record was left as it is")
         self.previous_wall_s = float(summary.get("wall_s", 0.0))
         history = read_history_rows(self.out_dir)
         self.columns, self.rows = history if history is not None else (None, [])

@@ -42,8 +42,10 @@ def check_checkpoint(n_probes: int, st: dict, where):
     nr, nz = int(st["nr"]), int(st["nz"])
     n_el, n_nodes = nr * nz, (nr + 1) * (nz + 1)
     nodal, element = StateField("f", (n_nodes, 2)), StateField("f", (n_el,))
-    fields = {"x": nodal, "v_half": nodal, "acc": nodal, "E": element, "E_before": element, "m_el": element,
-              "V0": element, "M": StateField("f", (n_nodes,)), "alive": StateField("b", (n_el,)),
+    positive = StateField("f", (n_el,), positive=True)
+    fields = {"x": nodal, "v_half": nodal, "acc": nodal, "E": element, "E_before": element, "m_el": positive,
+              "V0": positive, "M": StateField("f", (n_nodes,), positive=True), "alive": StateField("b", (n_el,)),
+              "dt_prev": StateField("f", positive=True),
               "probe_elements": StateField("i", (n_probes,), 0, n_el), "probe_weights": StateField("f", (n_probes, 4)),
               "pending_snapshots": StateField("f", (None,)), "step": StateField("i", (), 1, None),
               "rezones": StateField("i", (), 0, None), "remeshes": StateField("i", (), 0, None)}

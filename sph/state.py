@@ -35,8 +35,9 @@ def state_fields(n: int, n_tracers: int, st: dict) -> dict:
     within the arrays they index."""
     n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
     vec, scalar = StateField("f", (n, 3)), StateField("f", (n,))
-    fields = {"x": vec, "v_half": vec, "acc": vec, "x_build": vec, "m": scalar, "rho": scalar, "e": scalar,
-              "h": scalar, "alpha": scalar, "balsara": scalar, "h_build": scalar,
+    positive = StateField("f", (n,), positive=True)
+    fields = {"x": vec, "v_half": vec, "acc": vec, "x_build": vec, "m": positive, "rho": positive, "e": scalar,
+              "h": positive, "alpha": scalar, "balsara": scalar, "h_build": positive,
               "particle_id": StateField("i", (n,), 0, n), "position_of": StateField("i", (n,), 0, n),
               "src": StateField("i", (None,), 0, n), "start": StateField("i", (n + 1,), 0, None),
               "index": StateField("i", (None,), 0, n + n_src), "pending_snapshots": StateField("f", (None,)),
@@ -44,6 +45,7 @@ def state_fields(n: int, n_tracers: int, st: dict) -> dict:
               "tracer_index": StateField("i", (None,), 0, n + n_src),
               "step": StateField("i", (), 1, None), "n_chunks": StateField("i", (), 1, 1 << 16),
               "n_builds": StateField("i", (), 1, None), "expected_pairs": StateField("i", (), 0, None)}
+    fields["dt_prev"] = StateField("f", positive=True)
     fields.update({k: StateField("f") for k in STATE_NUMBERS if k not in fields})
     return fields
 

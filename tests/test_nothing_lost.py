@@ -260,6 +260,19 @@ def _damage_missing_key(path):
         np.savez(fh, **st)
 
 
+def _set_in_checkpoint(key, value, index=None):
+    """A damage of issue 40, silent wrong answer 7: one checkpoint value set out of its range."""
+    def damage(path):
+        st = read_checkpoint(path.parent)
+        if index is None:
+            st[key] = np.asarray(value, dtype=st[key].dtype)
+        else:
+            st[key][index] = value
+        with open(path, "wb") as fh:
+            np.savez(fh, **st)
+    return damage
+
+
 def _damage_lost_rows(path):
     history = path.parent / "history.csv"
     lines = history.read_text().splitlines(keepends=True)
@@ -273,7 +286,14 @@ def _damage_lost_rows(path):
     (_damage_index, r"checkpoint.npz: damaged or foreign checkpoint: 'index' has values in \[.*1000000000\]"),
     (_damage_missing_key, r"checkpoint.npz: damaged or foreign checkpoint: no 'rho'"),
     (_damage_lost_rows, r"history.csv: 16 rows, but the checkpoint at step 20 was taken after 20"),
-], ids=["truncated", "bit-flip", "shape", "index", "missing-key", "lost-rows"])
+    (_set_in_checkpoint("t", 1e9), r"its time t = 1000000000.0 us is outside the record's span \[0, "),
+    (_set_in_checkpoint("t", -5.0), r"its time t = -5.0 us is outside the record's span"),
+    (_set_in_checkpoint("dt_prev", -1.0), r"'dt_prev' has a value -1.0, expected > 0"),
+    (_set_in_checkpoint("rho", 0.0, 7), r"'rho' has a value 0.0, expected > 0"),
+    (_set_in_checkpoint("m", -1.0, 7), r"'m' has a value -1.0, expected > 0"),
+    (_set_in_checkpoint("h", 0.0, slice(None)), r"'h' has a value 0.0, expected > 0"),
+], ids=["truncated", "bit-flip", "shape", "index", "missing-key", "lost-rows", "t-late", "t-negative", "dt",
+        "rho", "m", "h"])
 def test_a_damaged_record_is_refused_on_resume_and_left_as_it_was(tmp_path, monkeypatch, capsys, damage, words):
     """Each damage a record can suffer (cut, non-finite, empty, out of order…): exit 2 naming the file and what is wrong (no traceback, no
     segfault), and the record, damaged as it is, still there for the user to look at."""
@@ -308,6 +328,14 @@ def test_a_damaged_fem_checkpoint_is_refused(tmp_path, monkeypatch, capsys):
     assert main(["run", str(PAPER), "--out", str(out), "--t-end", "1", "--quiet", "--resume"]) == 2
     err = capsys.readouterr().err
     assert "'probe_elements' has values in [" in err and "1800], expected [0, 1800)" in err, err
+    # Issue 40, 7: a nodal mass of 0 gave a ZeroDivisionError; it is outside the state's invariants.
+    st["probe_elements"][0] = 0
+    st["M"][5] = 0.0
+    with open(out / "checkpoint.npz", "wb") as fh:
+        np.savez(fh, **st)
+    assert main(["run", str(PAPER), "--out", str(out), "--t-end", "1", "--quiet", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "'M' has a value 0.0, expected > 0" in err and err.count("\n") == 1, err
 
 
 # --- a run that would never end -----------------------------------------------------------------
