@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 
@@ -87,6 +88,19 @@ def read_history_rows(run_dir):
         raise RecordError(f"{path}: damaged history ({exc})") from None
     if any(len(r) != len(columns) for r in rows):
         raise RecordError(f"{path}: damaged history (rows of unequal length)")
+    # What a resumed run would carry into its record: non-finite values only where the contract
+    # allows them (UNDEFINED_ALLOWED), and a time that increases from row to row (a duplicated or
+    # swapped row would be published as part of a complete record).
+    may_be_nan = [bool(UNDEFINED_ALLOWED.fullmatch(c)) for c in columns]
+    t_col = columns.index("t") if "t" in columns else 0
+    for i, row in enumerate(rows):
+        for j, v in enumerate(row):
+            if not math.isfinite(v) and not (math.isnan(v) and may_be_nan[j]):
+                raise RecordError(f"{path}: damaged history: {columns[j]} is {v!r} at data row {i + 1}; "
+                                  "the record was left as it is")
+        if i and not row[t_col] > rows[i - 1][t_col]:
+            raise RecordError(f"{path}: damaged history: time does not increase at data row {i + 1} (t = "
+                              f"{row[t_col]!r} after {rows[i - 1][t_col]!r}); the record was left as it is")
     return (columns, rows) if rows else None
 
 

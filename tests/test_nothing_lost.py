@@ -273,6 +273,21 @@ def _set_in_checkpoint(key, value, index=None):
     return damage
 
 
+def _history_edit(edit):
+    """Issue 40, silent wrong answer 8: a resume kept a damaged history and published it complete."""
+    def damage(path):
+        history = path.parent / "history.csv"
+        lines = history.read_text().splitlines(keepends=True)
+        history.write_text("".join(edit(lines)))
+    return damage
+
+
+def _nan_in_row_3(lines):
+    cells = lines[3].rstrip("\n").split(",")
+    cells[lines[0].rstrip("\n").split(",").index("p8.ur")] = "nan"
+    return lines[:3] + [",".join(cells) + "\n"] + lines[4:]
+
+
 def _damage_lost_rows(path):
     history = path.parent / "history.csv"
     lines = history.read_text().splitlines(keepends=True)
@@ -292,8 +307,11 @@ def _damage_lost_rows(path):
     (_set_in_checkpoint("rho", 0.0, 7), r"'rho' has a value 0.0, expected > 0"),
     (_set_in_checkpoint("m", -1.0, 7), r"'m' has a value -1.0, expected > 0"),
     (_set_in_checkpoint("h", 0.0, slice(None)), r"'h' has a value 0.0, expected > 0"),
+    (_history_edit(_nan_in_row_3), r"history.csv: damaged history: p8.ur is nan at data row 3"),
+    (_history_edit(lambda ls: ls[:3] + [ls[4], ls[3]] + ls[5:]), r"time does not increase at data row 4"),
+    (_history_edit(lambda ls: ls[:4] + [ls[3]] + ls[5:]), r"time does not increase at data row 4"),
 ], ids=["truncated", "bit-flip", "shape", "index", "missing-key", "lost-rows", "t-late", "t-negative", "dt",
-        "rho", "m", "h"])
+        "rho", "m", "h", "nan-row", "swapped-rows", "duplicated-row"])
 def test_a_damaged_record_is_refused_on_resume_and_left_as_it_was(tmp_path, monkeypatch, capsys, damage, words):
     """Each damage a record can suffer (cut, non-finite, empty, out of order…): exit 2 naming the file and what is wrong (no traceback, no
     segfault), and the record, damaged as it is, still there for the user to look at."""
