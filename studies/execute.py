@@ -207,19 +207,53 @@ def _cluster(scheduler, workers, security=None, connect_timeout=CONNECT_TIMEOUT_
     from distributed import Client, LocalCluster
 
     if scheduler:
+        # Plain tcp:// outside the loopback is neither encrypted nor authenticated whatever
+        # --security holds (a security file without TLS does not make it so): always said.
         warning = scheduler_warning(scheduler)
-        if warning and security is None:
+        if warning:
             print(warning, file=sys.stderr)
-        try:
-            return Client(scheduler, timeout=f"{connect_timeout}s", security=security), None
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__}: "
-                             f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
+        return _connect(Client, scheduler, security, connect_timeout), None
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     n = workers or cores
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:0", silence_logs=40)
     return Client(cluster), cluster
+
+
+def _connect(Client, scheduler, security, timeout_s):
+    """A Client on `scheduler` within `timeout_s` for the whole handshake, not only the TCP
+    connect: a peer that accepts and never answers, or answers what is not Dask's protocol (an
+    HTTP service), is a StudyError naming it, never a hang or a MemoryError. The attempt runs
+    in a daemon thread, which an unanswered handshake leaves behind as the study exits."""
+    import threading
+
+    box = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(scheduler, timeout=f"{timeout_s}s", security=security)
+        except BaseException as exc:      # MemoryError from a non-Dask reply among them
+            box["error"] = exc
+
+    thread = threading.Thread(target=attempt, name="jetbench-connect", daemon=True)
+    thread.start()
+    thread.join(timeout_s + HANDSHAKE_GRACE_S)
+    if thread.is_alive():
+        raise StudyError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout_s:g} s (the "
+                         "connection was taken but the handshake never completed); nothing was run")
+    exc = box.get("error")
+    if exc is None:
+        return box["client"]
+    if isinstance(exc, (OSError, TimeoutError, ValueError, TypeError)):
+        raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
+    raise StudyError(f"--scheduler {scheduler}: the peer there is not a Dask scheduler (its answer could not be "
+                     f"read as Dask's protocol: {exc.__class__.__name__}); nothing was run") from None
+
+
+# Past --connect-timeout, the seconds the handshake may still take before the study gives up on
+# it (Dask's own timeout usually answers first).
+HANDSHAKE_GRACE_S = 3.0
 
 
 def _worker_deaths(keys, dask_scheduler=None):

@@ -547,6 +547,30 @@ def test_an_unreachable_or_malformed_scheduler_is_one_line_and_exit_2(tmp_path, 
     assert "Traceback" not in res.stderr and res.stderr.strip().count("\n") == 0, res.stderr
 
 
+def test_a_peer_that_takes_the_connection_and_never_answers_cannot_hang_a_study(tmp_path):
+    """Issue 40, 12: a listener that accepts and never replies kept `--connect-timeout 5` hanging
+    past 150 s. The timeout bounds the whole handshake: exit 2 with one line naming the address,
+    within the timeout and its grace (HANDSHAKE_GRACE_S = 3 s) plus the start of Python."""
+    import socket
+
+    from studies.execute import HANDSHAKE_GRACE_S
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    address = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+    start = time.monotonic()
+    try:
+        res = _run_study(_study(tmp_path, TWO_BY_TWO), tmp_path / "out", "--scheduler", address,
+                         "--connect-timeout", "2")
+    finally:
+        listener.close()
+    took = time.monotonic() - start
+    assert res.returncode == 2 and f"--scheduler {address}: no Dask scheduler answered within 2 s" in res.stderr
+    assert res.stderr.strip().count("\n") == 0 and "Traceback" not in res.stderr, res.stderr
+    assert took < 2 + HANDSHAKE_GRACE_S + 30, took        # 30 s: Python, Dask's import, a loaded machine
+
+
 def test_the_cluster_path_warns_of_plain_tcp_and_takes_tls_settings(tmp_path):
     """A plain tcp:// scheduler off the loopback range draws the warning (loopback, and tls://,
     do not); TLS files go into distributed.Security, all three or none; a Dask configuration
