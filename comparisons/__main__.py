@@ -179,7 +179,7 @@ def execute(args, parser) -> int:
     if args.command == "report":
         if not args.out:
             parser.error("report needs --out")
-        from .report import build, claim_report_out
+        from .report import build, claim_report_out, staged_report
         try:
             claim_report_out(Path(args.out))
             horizon = ale_horizon(args.ale_ensemble, ale_runs)
@@ -191,12 +191,14 @@ def execute(args, parser) -> int:
             from .curve_report import cpu_of
 
             other_levels = [r for d in args.other_study for r in records(d, case)[0] if r.method == "sph"]
-            md, results = build(case, runs, args.out, ale_runs=ale_runs, study_dir=args.study, levels=levels,
-                                sensitivity_rows=rows, other_studies=args.other_study, beside=beside,
-                                horizon=horizon, tangling=tangling, reference=reference,
-                                reference_dirs=args.reference, late_levels=late, declared=declared,
-                                cpu=cpu_of([args.study, *args.reference, *args.other_study, args.late_study]),
-                                other_levels=other_levels)
+            with staged_report(Path(args.out)) as stage:
+                md, results = build(case, runs, stage, ale_runs=ale_runs, study_dir=args.study, levels=levels,
+                                    sensitivity_rows=rows, other_studies=args.other_study, beside=beside,
+                                    horizon=horizon, tangling=tangling, reference=reference,
+                                    reference_dirs=args.reference, late_levels=late, declared=declared,
+                                    cpu=cpu_of([args.study, *args.reference, *args.other_study, args.late_study]),
+                                    other_levels=other_levels)
+            md = Path(args.out) / md.name
         except RecordError as exc:      # a record read only while the report is written (snapshots)
             print(f"error: {exc}", file=sys.stderr)
             return 2

@@ -101,13 +101,13 @@ def clumping(record):
     """The last snapshot of an SPH record: (t, lowest z, number below the wall, nearest-
     neighbour distances over the record's spacing, positions, that spacing). Wall crossings
     and tensile clumping at the cavitating bottom (issue: what each dissipation form does there)."""
-    import meshio
+    from impact.reading import read_vtu
     from scipy.spatial import cKDTree
 
     from impact.reading import read_snapshots, read_summary
 
     t, vtu = read_snapshots(record)[-1]
-    x = meshio.read(vtu).points
+    x = read_vtu(vtu).points
     distance, _ = cKDTree(x).query(x, k=2)
     spacing = read_summary(record)["spacing"]
     return t, float(x[:, 2].min()), int(np.count_nonzero(x[:, 2] < 0.0)), distance[:, 1] / spacing, x, spacing

@@ -41,9 +41,9 @@ def wall_impulse(history):
 def body_state(vtu, method: str, geometry: str) -> dict:
     """Mass, P_z, z_cm, the top of the axis column (z, v_z) and the mass above the initial
     top height (filled in by `audit`) of one snapshot."""
-    import meshio
+    from impact.reading import read_vtu
 
-    mesh = meshio.read(vtu)
+    mesh = read_vtu(vtu)
     x, v = mesh.points, mesh.point_data["velocity"]
     if method == "sph":
         m, h = mesh.point_data["mass"], mesh.point_data["h"]

@@ -49,11 +49,11 @@ def probe_pyvista() -> str | None:
 
 
 def _load(snapshots):
-    import meshio
+    from impact.reading import read_vtu
 
     frames = []
     for t, path in snapshots:
-        mesh = meshio.read(path)
+        mesh = read_vtu(path)
         frames.append((float(t), np.asarray(mesh.points), mesh.point_data))
     return frames
 
@@ -149,11 +149,11 @@ def _fem_frame_name(t):
 
 def _load_fem(fem_snapshots):
     """[(t, r-z node coordinates (n, 2), quads (m, 4), point_data)] from FEM snapshot VTUs."""
-    import meshio
+    from impact.reading import read_vtu
 
     frames = []
     for t, path in fem_snapshots:
-        mesh = meshio.read(path)
+        mesh = read_vtu(path)
         quads = np.concatenate([np.asarray(b.data) for b in mesh.cells if b.type == "quad"]
                                or [np.zeros((0, 4), dtype=int)])
         eroded = mesh.cell_data.get("eroded")

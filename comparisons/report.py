@@ -5,10 +5,12 @@ the output directory, from run records only.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 from impact.contract import RecordError
@@ -378,6 +380,22 @@ def claim_report_out(out: Path):
         return
     out.mkdir(parents=True, exist_ok=True)
     (out / REPORT_MARKER).write_text("a report of python -m comparisons report; its files are rewritten by the next\n")
+
+
+@contextlib.contextmanager
+def staged_report(out: Path):
+    """Build the report in `.OUT.jetbench-partial-PID` beside `out` and move each file into
+    `out` only when the whole report is written, so that a report that stops half-way (a
+    damaged record read late, a full disk) leaves `out` as it was, never part new and part old."""
+    stage = out.with_name(f".{out.name}.jetbench-partial-{os.getpid()}")
+    shutil.rmtree(stage, ignore_errors=True)      # this process's own name only
+    stage.mkdir(parents=True)
+    try:
+        yield stage
+        for path in sorted(stage.iterdir()):
+            os.replace(path, out / path.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None, other_studies=(),

@@ -212,6 +212,25 @@ def _check_history(path: Path, frame, summary: dict):
                           "snapshots and the end): rows are missing or added")
 
 
+def read_vtu(path):
+    """One snapshot (meshio.Mesh). A file meshio cannot read whole (cut, damaged, foreign) is a
+    RecordError naming it, so a report stops with one line before it writes anything (meshio's
+    own complaint, which it prints before calling sys.exit, is folded into that line)."""
+    import contextlib
+    import io
+
+    import meshio
+
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+            return meshio.read(path)
+    except (Exception, SystemExit) as exc:   # ReadError, ParseError, EOFError…, and meshio's sys.exit(1)
+        why = " ".join(said.getvalue().split()) or (str(exc).splitlines() or [""])[0]
+        raise RecordError(f"{path}: damaged snapshot ({exc.__class__.__name__}"
+                          + (f": {why[:200]}" if why else "") + ")") from None
+
+
 def read_snapshots(run_dir) -> list[tuple[float, Path]]:
     """(time, VTU path) of each snapshot, from the .pvd collection."""
     import xml.etree.ElementTree as ET

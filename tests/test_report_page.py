@@ -142,6 +142,26 @@ def test_report_out_is_refused_where_a_report_would_write_over_a_users_files(pap
     assert after == before
 
 
+def test_a_damaged_snapshot_stops_the_report_before_it_writes_anything(paper_run_res1, fem_paper_run, tmp_path,
+                                                                        capsys):
+    """Issue 40, 9: a truncated VTU gave exit 1 and a partial report. It is exit 2 with one line
+    naming the file, and the report's directory holds nothing of the report (it is built beside
+    it and moved in only whole)."""
+    import shutil
+
+    sph = tmp_path / "sph"
+    shutil.copytree(paper_run_res1[1], sph)
+    vtu = sorted((sph / "snapshots").glob("*.vtu"))[-1]
+    vtu.write_bytes(vtu.read_bytes()[:200])
+    out = tmp_path / "report"
+    code = comparisons_main(["report", "--case", str(PAPER), "--sph", str(sph), "--fem", str(fem_paper_run[1]),
+                             "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and f"{vtu}: damaged snapshot" in err and err.count("\n") == 1, err
+    assert [p.name for p in out.iterdir()] == [".jetbench-report"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report", "sph"]      # no stage left beside
+
+
 def test_the_committed_report_page_renders_in_chromium():
     """The committed reports/paper/index.html (what a reader opens first) passes the same."""
     assert_page_shows_the_report(ROOT / "reports" / "paper")
