@@ -734,3 +734,28 @@ def test_a_hand_edited_study_table_is_refused_by_its_readers(tmp_path):
         (study / "study.csv").write_text(text)
         with pytest.raises(ValueError, match=re.escape(words)):
             load(study)
+
+
+@pytest.mark.parametrize("statuses", [("lost", "lost"), ("complete", "unreadable")], ids=["all-lost", "cut-history"])
+def test_the_study_section_reads_a_table_of_lost_or_unreadable_runs(tmp_path, statuses):
+    """Issue 40, 11: a study whose tasks were all lost, or whose reused record had a cut history
+    (its row "unreadable", studies/table.py), crashed the report's study section with a pandas
+    ValueError. The section says how many runs are usable and reports no level it cannot read."""
+    import json
+
+    from comparisons.checks import load_tolerances
+    from comparisons.study_section import section
+
+    study = tmp_path / "s"
+    study.mkdir()
+    (study / "study.json").write_text(json.dumps({"name": "s", "solvers": ["sph"], "metrics": ["p8.ur"],
+                                                  "factors": {"sph.resolution": [1, 2]}, "one_at_a_time": {},
+                                                  "records": ["runs/sph/a", "runs/sph/b"]}))
+    rows = [f"sph,{st},runs/sph/{name},,{k},{'0.04' if st == 'complete' else ''},1,1,"
+            f"{'0.06' if st == 'complete' else ''},\n" for st, name, k in zip(statuses, "ab", (1, 2))]
+    (study / "study.csv").write_text("solver,status,record,row,sph.resolution,spacing_cm,cpu_s,wall_s,p8.ur,message\n"
+                                     + "".join(rows))
+    lines, _ = section(study, load_tolerances()["convergence"], tmp_path / "figures")
+    text = "\n".join(lines)
+    assert "fewer than two usable spacings" in text
+    assert text.split("\n")[2].startswith("2 runs")             # every row counted, none read as a level
