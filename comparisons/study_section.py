@@ -403,8 +403,10 @@ def section(study_dir, settings, out, reference_dirs=()):
     for _, runs in failures.groupby([family, failures["status"]], sort=False):
         r = runs.iloc[0]
         msg = cell(str(r.get("message", ""))[:160])     # a message is text, never a cell break
-        reached = runs["t_reached_us"].astype(float) if "t_reached_us" in runs else None
-        at = (f"{reached.min():.4g}–{reached.max():.4g}" if reached is not None and len(runs) > 1
+        # A lost or unreadable run has no time reached (an empty cell), never a number.
+        reached = (pd.to_numeric(runs["t_reached_us"], errors="coerce").dropna() if "t_reached_us" in runs
+                   else pd.Series(dtype=float))
+        at = (f"{reached.min():.4g}–{reached.max():.4g}" if len(runs) > 1 and len(reached)
               else r.get("t_reached_us", ""))
         lines.append(f"| {METHOD.get(r['solver'], r['solver'])} | `{r['record']}`"
                      + (f" and {len(runs) - 1} more members" if len(runs) > 1 else "")

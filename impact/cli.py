@@ -19,6 +19,7 @@ from typing import Callable
 
 from .case import CaseError, load_case, parse_override, resolve_case
 from .contract import RecordError
+from .reading import read_summary
 from .records import environment_error
 
 
@@ -63,6 +64,8 @@ class RunCommand:
                 overrides[f"{self.solver}.t_end"] = parse_override(f"v={args.t_end}")[1]
             if getattr(args, self.factor) is not None:
                 overrides[self.factor_key] = getattr(args, self.factor)
+            if args.resume and args.t_end is None:
+                overrides = {**record_end(args.out, self.solver), **overrides}
             if args.checkpoint_every < 0:
                 raise CaseError(f"--checkpoint-every has value {args.checkpoint_every}; allowed: a number of "
                                 "steps >= 0")
@@ -79,11 +82,44 @@ class RunCommand:
         if summary["status"] != "complete":
             print(f"  {summary['message']}", file=sys.stderr)
         if summary["status"] == "interrupted":
-            print(f"  continue with: {command} {shlex.quote(args.case)} --out {shlex.quote(args.out)} --resume",
-                  file=sys.stderr)
+            print(f"  continue with: {self.continue_command(args, command)}", file=sys.stderr)
             if summary.get("signal"):
                 return 128 + int(signal.Signals[summary["signal"]])
         return 0 if summary["status"] in self.ok_statuses else 1
+
+
+    def continue_command(self, args, command: str) -> str:
+        """The command that continues the record `args` wrote: the same case and options, with
+        --resume (which continues to the record's own end and snapshot times, `record_end`)."""
+        words = [args.case, "--out", args.out]
+        if args.t_end is not None:
+            words += ["--t-end", args.t_end]
+        if getattr(args, self.factor) is not None:
+            words += [f"--{self.factor}", str(getattr(args, self.factor))]
+        for text in args.set:
+            words += ["--set", text]
+        if args.quiet:
+            words.append("--quiet")
+        if args.checkpoint_every:
+            words += ["--checkpoint-every", str(args.checkpoint_every)]
+        return " ".join([command, *map(shlex.quote, words), "--resume"])
+
+
+def record_end(out, solver: str) -> dict:
+    """The end time and snapshot times of the record at `out`, as case overrides: what
+    `--resume` without --t-end continues to (design §10). Empty where `out` holds no readable
+    record; the writer then says why it cannot be resumed."""
+    try:
+        summary = read_summary(out)
+    except (RecordError, OSError):
+        return {}
+    values = (summary.get("resolved_case") or {}).get("values") or {}
+    overrides = {}
+    if isinstance(summary.get("t_end"), (int, float)) and not isinstance(summary.get("t_end"), bool):
+        overrides[f"{solver}.t_end"] = float(summary["t_end"])
+        if isinstance(values.get(f"{solver}.snapshots"), list):
+            overrides[f"{solver}.snapshots"] = values[f"{solver}.snapshots"]
+    return overrides
 
 
 def run_command(argv, command: RunCommand, prog: str) -> int:

@@ -70,24 +70,29 @@ def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, qu
     run = make()
     grant.usable = getattr(run, "usable_threads", grant.usable)
     t_end = case[f"{method}.t_end"]
-    writer = RunRecordWriter(out_dir, method, case.name, case.hash(method), resume=resume, t_end=t_end,
-                             overwrite=overwrite, check_checkpoint=run.check_checkpoint)
     snapshots = case[f"{method}.snapshots"]
+    writer = RunRecordWriter(out_dir, method, case.name, case.hash(method), resume=resume, t_end=t_end,
+                             overwrite=overwrite, check_checkpoint=run.check_checkpoint, snapshots=snapshots,
+                             resolved_case=case.to_dict())
     times = OutputTimes(t_end, snapshots)
     if resume:
-        st = writer.checkpoint_state
-        run.resume(st)
-        times.pending = (times.pending_after(snapshots, [t for t, _ in writer.snapshots])
-                         if writer.extending else st["pending_snapshots"].tolist())
+        run.resume(writer.checkpoint_state)
+        times.pending = writer.pending_snapshots     # rebuilt for this end (impact/schedule.py: continuation)
     else:
         run.start()
     final = FinalCheckpoint(writer, t_end)
     step0 = run.step_count
     loop_start = time.perf_counter()
+
+    def state():
+        # What a resume to another end must know (schedule.continuation): whether the end time
+        # has shaped a step yet.
+        return dict(run.checkpoint(times), end_shaped=times.end_has_shaped)
+
     with TimeLoop(writer, checkpoint_every, run.t, step0, None if quiet else progress_bar(t_end, method)) as loop:
         while not (run.whole() and loop.at_step_top(run.t, run.step_count, time.perf_counter() - wall_start,
-                                                     lambda: run.checkpoint(times))):
-            final.at_step_top(run.t, run.dt_prev, lambda: dict(run.checkpoint(times), **writer.resume_marks())
+                                                     state)):
+            final.at_step_top(run.t, run.dt_prev, lambda: dict(state(), **writer.resume_marks())
                               if run.whole() else None)
             grant.apply()
             if run.step(times, writer, loop, final.keep):

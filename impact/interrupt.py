@@ -2,12 +2,16 @@
 
 SIGINT and SIGTERM are a stop request that the loop polls once a step: a signal never lands
 in the middle of a step; the loop sees it at the top of the next one, where its state is
-whole, saves a checkpoint and ends with status "interrupted". A second Ctrl-C stops at once
-(KeyboardInterrupt), without a checkpoint. A numerical blow-up (`BlowUp`) ends it "failed".
+whole, saves a checkpoint and ends with status "interrupted". A second Ctrl-C is the same
+request: the handler never raises, so no signal lands inside a compiled (Numba) call or
+between a checkpoint's files, and no whole checkpoint is ever traded for none (Ctrl-\\,
+SIGQUIT, ends at once and leaves the record as it was last published). A numerical blow-up
+(`BlowUp`) ends it "failed".
 """
 from __future__ import annotations
 
 import math
+import os
 import signal
 import threading
 
@@ -29,10 +33,17 @@ class StopRequest:
     def signal_name(self) -> str:
         return signal.Signals(self.signum).name if self.signum is not None else ""
 
+    # What a repeated Ctrl-C prints (os.write: a handler must not re-enter Python's buffered I/O).
+    REPEATED = (b"\nnote: stopping at the top of the step now running, where the state is whole, with a "
+                b"checkpoint; Ctrl-\\ ends at once and keeps the record as it was last published\n")
+
     def _handle(self, signum, frame):
+        # Never raise here: a handler runs between bytecodes, possibly inside Numba's dispatch or
+        # a checkpoint's write, where an exception turns into a SystemError or a half-written file.
         if self.signum is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.signum = signum
+            os.write(2, self.REPEATED)
+        if self.signum is None:
+            self.signum = signum
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
@@ -72,9 +83,9 @@ def check_energy_drift(total: float, initial: float, limit: float, key: str, t: 
 class TimeLoop:
     """How a solver's time loop ends, for both solvers: a context manager around the loop.
 
-    Inside it SIGINT/SIGTERM are stop requests, served by `at_step_top`; a BlowUp ends the run
-    "failed" and a second Ctrl-C "interrupted" (no checkpoint), both with their message; any
-    other exception drops the run's work directory and propagates. Afterwards `status`,
+    Inside it SIGINT/SIGTERM are stop requests, served by `at_step_top` (a second one is the
+    same request); a BlowUp ends the run "failed" with its message; any other exception drops
+    the run's work directory, leaving the record as it was, and propagates. Afterwards `status`,
     `message` and `checkpoint` (the state of an interrupted run, or None) say how it ended,
     and signals are ignored until `release`, which the solver calls once its record is
     published.
@@ -105,10 +116,6 @@ class TimeLoop:
             return False
         if issubclass(exc_type, BlowUp):
             self.status, self.message = "failed", str(exc)
-            return True
-        if issubclass(exc_type, KeyboardInterrupt):
-            self.status = "interrupted"
-            self.message = f"aborted by a second Ctrl-C at t = {self.t:.6g} us, step {self.step}; no checkpoint"
             return True
         self.writer.abandon()
         self.release()

@@ -43,7 +43,8 @@ from .out_dir import (RecordExists, RecordLock, describe_record, inspect_out, re
                       temporary_name)
 from .provenance import code_version, library_versions
 from .reading import read_checkpoint, read_history_rows, read_snapshots, read_summary
-from .schedule import TIME_EPS
+from .schedule import TIME_EPS, continuation
+from .solvers import SOLVERS
 from .units import RECORD_UNITS
 def _json_default(obj):
     if isinstance(obj, np.generic):
@@ -78,15 +79,20 @@ class RunRecordWriter:
     It holds the record's RecordLock from its creation to `finish` or `abandon`."""
 
     def __init__(self, out_dir, method: str, case_name: str, case_hash: str, resume: bool = False,
-                 t_end: float | None = None, overwrite: bool = False, check_checkpoint=None):
+                 t_end: float | None = None, overwrite: bool = False, check_checkpoint=None, snapshots=None,
+                 resolved_case: dict | None = None):
         """A new record at `out_dir`; with `resume`, one that goes on from the record there:
         an interrupted one, or a complete one extended to a later `t_end` (its history rows and
         snapshots up to its checkpoint are kept; `checkpoint_state` has the state to continue
         from, and `extending` says which). A record already at `out_dir` is replaced only with
         `overwrite` (RecordExists otherwise); it stays in place until the new one is published.
         `check_checkpoint(checkpoint, path)` raises RecordError unless the checkpoint to resume
-        from is one of this run (`check_state`)."""
+        from is one of this run (`check_state`). `snapshots` (the case's snapshot times) and
+        `resolved_case` (Case.to_dict) are this run's: a resume checks the record against them
+        and rebuilds the snapshot times still to take (`pending_snapshots`)."""
         self.t_end = t_end
+        self.case_snapshots, self.resolved_case = snapshots, resolved_case
+        self.pending_snapshots: list[float] | None = None
         self.check_checkpoint = check_checkpoint
         self.extending = False
         self.out_dir = Path(out_dir).absolute()
@@ -145,8 +151,10 @@ class RunRecordWriter:
                               "or a 'complete' one extended (--resume --t-end LATER)")
         if summary["case_hash"] != self.case_hash:
             raise RecordError(f"{where}: made from another case or other settings (case_hash "
-                              f"{summary['case_hash']} there, {self.case_hash} now); resume with the same case "
-                              f"file and options (the end time may differ)")
+                              f"{summary['case_hash']} there, {self.case_hash} now"
+                              f"{_case_differences(summary.get('resolved_case'), self.resolved_case, self.method)}); "
+                              "resume with the same case file and options (the end time may differ); the record "
+                              "was left as it is")
         st = self.checkpoint_state = read_checkpoint(self.out_dir)
         if self.check_checkpoint is not None:
             self.check_checkpoint(st, self.out_dir / CHECKPOINT)
@@ -159,6 +167,7 @@ class RunRecordWriter:
         self.columns, self.rows = history if history is not None else (None, [])
         self.snapshots = [(t, path.name) for t, path in read_snapshots(self.out_dir)]
         _check_resume_marks(self.out_dir, st, self.rows, self.snapshots)
+        self.pending_snapshots = self._continuation(summary, st, t_state)
         shutil.copytree(self.out_dir, self.tmp_dir, ignore=shutil.ignore_patterns(CHECKPOINT))
         # The rows and snapshots written after the checkpoint's step top (an extension's
         # checkpoint is a few steps before the end) are written again by the resumed run.
@@ -166,6 +175,28 @@ class RunRecordWriter:
         for _, name in self.snapshots[int(st["snapshot_count"]):]:
             (self.tmp_dir / "snapshots" / name).unlink(missing_ok=True)
         del self.snapshots[int(st["snapshot_count"]):]
+
+    def _continuation(self, summary: dict, st: dict, t_state: float) -> list[float] | None:
+        """The snapshot times still to take from the checkpoint `st` for this run's end and
+        snapshots (schedule.continuation); RecordError where the record cannot go on as one
+        run to this end."""
+        if self.case_snapshots is None:
+            return None
+        where = self.out_dir
+        old_end = summary.get("t_end")
+        old_snapshots = ((summary.get("resolved_case") or {}).get("values") or {}).get(f"{self.method}.snapshots")
+        if not isinstance(old_end, (int, float)) or not isinstance(old_snapshots, list):
+            raise RecordError(f"{where / 'summary.json'}: no end time or snapshot times of its run (written by an "
+                              "older version); run the case again")
+        end_shaped = bool(st["end_shaped"]) if "end_shaped" in st else None
+        taken = [t for t, _ in self.snapshots[:int(st["snapshot_count"])]]
+        try:
+            return continuation(t_state=t_state, old_end=float(old_end), old_snapshots=old_snapshots,
+                                new_end=float(self.t_end), new_snapshots=self.case_snapshots, taken=taken,
+                                end_shaped=end_shaped, extending=self.extending)
+        except ValueError as exc:
+            raise RecordError(f"{where}: a run to {old_end:g} us cannot go on as one to {self.t_end:g} us: {exc}; "
+                              "the record was left as it is") from None
 
     def resume_marks(self) -> dict:
         """What a checkpoint taken now adds to the solver's state: how many history rows and
@@ -269,6 +300,24 @@ class RunRecordWriter:
         publish); the record at `out_dir`, if any, was never touched."""
         shutil.rmtree(self.tmp_dir, ignore_errors=True)
         self.lock.release()
+
+
+def _case_differences(old: dict | None, new: dict | None, method: str, shown: int = 4) -> str:
+    """The text `; KEY: OLD there, NEW now, ...` naming the resolved values (and probes) in
+    which two cases (Case.to_dict) differ, as far as they enter `method`'s case hash
+    (Case.hash); empty where the record's is unknown."""
+    if not isinstance(old, dict) or not isinstance(new, dict):
+        return ""
+    other = tuple(f"{s}." for s in SOLVERS if s != method)
+    skip = (f"{method}.t_end", f"{method}.snapshots")
+    a, b = old.get("values") or {}, new.get("values") or {}
+    keys = [k for k in sorted(set(a) | set(b)) if not k.startswith(other) and k not in skip and a.get(k) != b.get(k)]
+    parts = [f"{k}: {a.get(k, 'absent')!r} there, {b.get(k, 'absent')!r} now" for k in keys[:shown]]
+    if len(keys) > shown:
+        parts.append(f"and {len(keys) - shown} more")
+    if old.get("probes") != new.get("probes"):
+        parts.append("the probes differ")
+    return "; " + ", ".join(parts) if parts else ""
 
 
 def _check_resume_marks(out_dir, st, rows, snapshots):

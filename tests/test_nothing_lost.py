@@ -226,6 +226,124 @@ def test_an_impossible_out_is_one_line_and_exit_2(tmp_path, capsys):
         assert err.startswith("error: cannot write the record at") and err.count("\n") == 1, err
 
 
+# --- a resume continues exactly the run it interrupted (design §10) ---------------------------
+
+def _same_outputs(a: Path, b: Path):
+    """history.csv and every snapshot byte-equal, and the same snapshot times: "one run"."""
+    assert filecmp.cmp(a / "history.csv", b / "history.csv", shallow=False)
+    assert read_summary(a)["snapshot_times"] == read_summary(b)["snapshot_times"]
+    names = sorted(p.name for p in (a / "snapshots").iterdir())
+    assert names == sorted(p.name for p in (b / "snapshots").iterdir())
+    for name in names:
+        assert filecmp.cmp(a / "snapshots" / name, b / "snapshots" / name, shallow=False), name
+
+
+def test_a_second_ctrl_c_is_the_same_request_and_never_raises():
+    """Silent-wrong-answer 4, its cause: the handler raised KeyboardInterrupt on a second
+    Ctrl-C, wherever Python happened to be (inside Numba's dispatch: a SystemError; during a
+    resume: the whole checkpoint traded for none). Now no signal raises: two, three Ctrl-C
+    and a SIGTERM all leave one request, the first one's."""
+    from impact.interrupt import StopRequest
+
+    with StopRequest() as stop:
+        for signum in (signal.SIGINT, signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+            os.kill(os.getpid(), signum)      # served at the next bytecode, in this thread
+        assert stop.requested and stop.signal_name == "SIGINT"
+
+
+def test_a_double_ctrl_c_during_a_resume_keeps_a_resumable_record(tmp_path, monkeypatch, capfd):
+    """Data loss 4: Ctrl-C, --resume, then Ctrl-C twice within one step. Before: the
+    record became "aborted by a second Ctrl-C; no checkpoint" and the next --resume was exit 2.
+    Now: exit 130 with a checkpoint at the step top after the signals, the hint quoting every
+    option, and a last --resume that equals one uninterrupted run byte for byte."""
+    import impact.driver as driver
+
+    out = tmp_path / "run"
+    _interrupted_record(out, monkeypatch, t_end="2", step=20)
+    original = driver.advance
+
+    def advance(bar, t, step, dt):
+        if step == 60:
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+        original(bar, t, step, dt)
+
+    monkeypatch.setattr(driver, "advance", advance)
+    capfd.readouterr()
+    assert _sph("--out", out, "--t-end", "2", "--resume") == 130
+    monkeypatch.undo()
+    err = capfd.readouterr().err
+    assert "note: stopping at the top of the step now running" in err
+    assert f"--out {out} --t-end 2 --quiet --resume" in err             # every option of the command
+    assert read_summary(out)["status"] == "interrupted"
+    assert int(read_checkpoint(out)["step"]) == 60
+    assert _sph("--out", out, "--t-end", "2", "--resume") == 0
+    assert _sph("--out", tmp_path / "straight", "--t-end", "2") == 0
+    _same_outputs(out, tmp_path / "straight")
+
+
+def test_resume_alone_continues_to_the_records_own_end(tmp_path, monkeypatch):
+    """Silent wrong answer 6, the hint: `run --t-end 1.5`, Ctrl-C, then the hint's
+    `--resume`. Before: without --t-end it went on to the case's 90 µs. Now the record keeps
+    its end and snapshot times (summary t_end, resolved_case) and --resume alone continues to
+    them: the record equals one run to 1.5 µs."""
+    out = tmp_path / "run"
+    _interrupted_record(out, monkeypatch, t_end="1.5", step=20)
+    assert _sph("--out", out, "--resume") == 0
+    assert read_summary(out)["t_reached"] == 1.5
+    assert _sph("--out", tmp_path / "straight", "--t-end", "1.5") == 0
+    _same_outputs(out, tmp_path / "straight")
+
+
+@pytest.mark.parametrize("first_end, new_end", [("8", "10"), ("8", "5")], ids=["later", "earlier"])
+def test_resume_to_another_end_equals_one_run_to_it(tmp_path, monkeypatch, first_end, new_end):
+    """Silent wrong answer 6: a run to 8 µs interrupted at step 100 (1.4 µs), resumed with
+    --t-end 10 (the 9 µs snapshot and the 10 µs end, which a run to 8 never takes) or
+    --t-end 5 (its own end snapshot). Before: the checkpoint's pending snapshot times, those
+    of a run to 8 µs, were kept, so snapshots were missing or extra and the steps around them
+    differed. Now they are rebuilt for the new end: the record equals one run to it."""
+    out = tmp_path / "run"
+    _interrupted_record(out, monkeypatch, t_end=first_end, step=100)
+    assert _sph("--out", out, "--t-end", new_end, "--resume") == 0
+    assert _sph("--out", tmp_path / "straight", "--t-end", new_end) == 0
+    _same_outputs(out, tmp_path / "straight")
+    assert read_summary(out)["snapshot_times"][-1] == float(new_end)
+
+
+def test_resume_to_another_end_after_the_end_shaped_its_steps_is_refused(tmp_path, monkeypatch, capsys):
+    """A checkpoint taken after the end time shortened a step continues only the run to that
+    end: a run to a later end takes other steps from there, so no byte-equal record exists.
+    Exit 2 saying how to go on, the record untouched; --resume alone still completes it."""
+    out = tmp_path / "run"
+    assert _sph("--out", tmp_path / "straight", "--t-end", "1") == 0
+    last = read_summary(tmp_path / "straight")["steps"]
+    # Served at the last step top, t = 1 µs itself: after the steps the end time shortened.
+    _interrupted_record(out, monkeypatch, t_end="1", step=last)
+    assert bool(read_checkpoint(out)["end_shaped"])
+    before = _tree(out)
+    capsys.readouterr()
+    assert _sph("--out", out, "--t-end", "2", "--resume") == 2
+    err = capsys.readouterr().err
+    assert "shortened to land on its end time 1 us" in err and "--resume alone continues it to 1 us" in err
+    assert _tree(out) == before
+    assert _sph("--out", out, "--resume") == 0
+    _same_outputs(out, tmp_path / "straight")
+
+
+def test_resume_with_other_options_is_refused_naming_them(tmp_path, monkeypatch, capsys):
+    """Other options than the end time are refused (exit 2), naming the differing keys with
+    both values, the record untouched; so are other snapshot times before the checkpoint."""
+    out = tmp_path / "run"
+    _interrupted_record(out, monkeypatch, t_end="1", step=20)
+    before = _tree(out)
+    capsys.readouterr()
+    assert _sph("--out", out, "--resume", "--set", "sph.courant=0.2") == 2
+    assert "sph.courant: 0.3 there, 0.2 now" in capsys.readouterr().err
+    assert _sph("--out", out, "--resume", "--set", "sph.snapshots=[0.0, 0.1]") == 2
+    assert "its snapshot times up to 1 us were [0.0], and are [0.0, 0.1] now" in capsys.readouterr().err
+    assert _tree(out) == before
+
+
 # --- damaged checkpoints and histories, on resume ---------------------------------------------
 
 def _damage_truncated(path):

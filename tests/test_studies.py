@@ -411,7 +411,10 @@ def test_a_study_whose_end_time_grows_extends_its_records(tmp_path):
     extended history equals that of a study run to the later end from the start."""
     body = 'solvers = ["sph"]\nt_end = "{}"\n[factors]\n"material.pressure_cutoff" = ["0 Mbar"]\n'
     out, fresh = tmp_path / "out", tmp_path / "fresh"
-    later = _study(tmp_path, body.format("0.1 us"), name="later.toml")
+    # The same study (its name is the file's stem) with its t_end edited: only the study's
+    # own directory may be taken up again (design §6, its marker).
+    (tmp_path / "later").mkdir()
+    later = _study(tmp_path, body.format("0.1 us"), name="later/study.toml")
     # The study run to the later end from the start, beside the first (they share nothing).
     from_start = _start_study(later, fresh, "--workers", "1")
     assert _run_study(_study(tmp_path, body.format("0.05 us")), out, "--workers", "1").returncode == 0
