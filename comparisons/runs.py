@@ -38,7 +38,10 @@ def load_run(path, expected_method=None) -> Run:
     check_snapshots(path)
     resolution = None
     if summary["method"] == "sph":
-        resolution = int(summary.get("resolved_case", {}).get("values", {}).get("sph.resolution", 1))
+        resolution = summary.get("resolved_case", {}).get("values", {}).get("sph.resolution", 1)
+        if not isinstance(resolution, int) or isinstance(resolution, bool):
+            raise RecordError(f"{path}: damaged summary: its resolved case's sph.resolution is {resolution!r}, "
+                              "not a whole number")
         # (Records from before sph.geometry are 3D.)
         rz = summary.get("geometry", "3d") == "axisymmetric"
         label = f"SPH{' r-z' if rz else ''} res {resolution} ({summary.get('n_particles', '?')} particles)"

@@ -35,11 +35,14 @@ def load(study_dir):
     """(study.csv as a frame, study.json). Key columns are read as text, as the study wrote
     them; a table from before one-at-a-time rows gets an empty `row` column."""
     study_dir = Path(study_dir)
-    meta = json.loads((study_dir / "study.json").read_text())
-    meta.setdefault("one_at_a_time", {})
+    meta = _read_meta(study_dir / "study.json")
     keys = list(meta["factors"]) + [k for changes in meta["one_at_a_time"].values() for k in changes]
-    df = pd.read_csv(study_dir / "study.csv", dtype={k: str for k in keys + ["row"]}, keep_default_na=False,
-                     na_values={c: ["", "nan"] for c in ("spacing_cm", "cpu_s", "wall_s", *meta["metrics"])})
+    try:
+        df = pd.read_csv(study_dir / "study.csv", dtype={k: str for k in keys + ["row"]}, keep_default_na=False,
+                         na_values={c: ["", "nan"] for c in NUMBER_COLUMNS + tuple(meta["metrics"])})
+    except (ValueError, UnicodeDecodeError) as exc:      # pandas' ParserError and EmptyDataError among them
+        raise ValueError(f"{study_dir / 'study.csv'} is not a study's table as written ({exc.__class__.__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); run the study again to rewrite it") from None
     if "row" not in df:
         df["row"] = ""
     _check_table(study_dir, df, meta)
@@ -47,6 +50,28 @@ def load(study_dir):
 
 
 TABLE_COLUMNS = ("solver", "status", "record", "spacing_cm")
+# The columns studies/table.py writes as numbers (empty where a run has none).
+NUMBER_COLUMNS = ("spacing_cm", "t_reached_us", "cpu_s", "wall_s")
+
+
+def _read_meta(path: Path) -> dict:
+    """study.json, with the entries the readers index: ValueError naming the file otherwise."""
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(f"{path} is not readable as a study's description ({exc.__class__.__name__}); run the study "
+                         "again to rewrite it") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path} is not a study's description (not a JSON object); run the study again")
+    meta.setdefault("one_at_a_time", {})
+    shapes = {"factors": dict, "one_at_a_time": dict, "metrics": list}
+    bad = next((k for k, kind in shapes.items() if not isinstance(meta.get(k), kind)), None)
+    if bad is None and not all(isinstance(v, dict) for v in meta["one_at_a_time"].values()):
+        bad = "one_at_a_time"
+    if bad is not None:
+        raise ValueError(f"{path}: {bad!r} is {json.dumps(meta.get(bad))[:40]}; not a study's description as written "
+                         "(run the study again to rewrite it)")
+    return meta
 
 
 def _check_table(study_dir: Path, df, meta):
@@ -59,6 +84,13 @@ def _check_table(study_dir: Path, df, meta):
     if missing:
         raise ValueError(f"{where} lacks the column(s) {', '.join(missing)} its study writes; not a study's table "
                          "as written (run the study again to rewrite it)")
+    for column in (c for c in (*NUMBER_COLUMNS, *meta.get("metrics", ())) if c in df.columns):
+        raw = df[column]
+        numbers = pd.to_numeric(raw, errors="coerce")
+        odd = numbers.isna() & raw.notna() & ~raw.astype(str).str.strip().isin(["", "nan", "NaN"])
+        if odd.any():
+            raise ValueError(f"{where}: column {column} holds {str(raw[odd].iloc[0])!r} where its study writes a number; "
+                             "not a study's table as written (run the study again to rewrite it)")
     root = study_dir.resolve()
     for record in df["record"].astype(str):
         if record and root not in (root / record).resolve().parents:

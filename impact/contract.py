@@ -57,6 +57,37 @@ SUMMARY_FIELDS = {
     "units": "the record's units (impact.units.RECORD_UNITS)",
 }
 SUMMARY_KEYS = tuple(SUMMARY_FIELDS)
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v and abs(v) != float("inf")
+
+
+def _count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _optional(check):
+    return lambda v: v is None or check(v)
+
+
+# What each summary entry a reader relies on must be, where present (impact/reading.py:
+# read_summary): every reader gets these types or a RecordError naming the key, never a
+# TypeError of its own. A non-finite float is written as its string (records.py _clean_json).
+SUMMARY_TYPES = {
+    "format": lambda v: isinstance(v, str), "method": lambda v: isinstance(v, str),
+    "case": lambda v: isinstance(v, str), "case_hash": lambda v: isinstance(v, str),
+    "status": lambda v: isinstance(v, str), "message": lambda v: isinstance(v, str),
+    "t_reached": lambda v: _number(v) and v >= 0, "steps": _count, "wall_s": lambda v: _number(v) and v >= 0,
+    "code_version": lambda v: isinstance(v, str), "units": lambda v: isinstance(v, dict),
+    "versions": lambda v: isinstance(v, dict),
+    "snapshot_times": lambda v: isinstance(v, list) and all(_number(t) for t in v),
+    "probes": lambda v: isinstance(v, dict) and all(isinstance(p, dict) for p in v.values()),
+    "resolved_case": lambda v: isinstance(v, dict) and isinstance(v.get("values"), dict)
+    and isinstance(v.get("probes", []), list),
+    "t_end": _number, "energy_relative_error": lambda v: _number(v) or isinstance(v, str),
+    "resumed_from_step": _optional(_count), "signal": _optional(lambda v: isinstance(v, str)),
+}
 # Keys a complete record of either method writes, which comparisons/ and studies/ read.
 COMMON_FIELDS = {
     "versions": "Python and the numerical libraries, as installed (impact.records.library_versions)",

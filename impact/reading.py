@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
 import os
@@ -12,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .contract import (CHECKPOINT, RECORD_FORMAT, STATUSES, SUMMARY_KEYS, UNDEFINED_ALLOWED, RecordError,
-                       required_columns)
+from .contract import (CHECKPOINT, RECORD_FORMAT, STATUSES, SUMMARY_KEYS, SUMMARY_TYPES, UNDEFINED_ALLOWED,
+                       RecordError, required_columns)
 from .schedule import TIME_EPS
 
 
@@ -81,13 +82,20 @@ def read_history_rows(run_dir):
         raise RecordError(f"{run_dir}: no history.csv")
     try:
         with open(path, newline="") as fh:
-            lines = list(csv.reader(fh))
+            text = fh.read()
+        if text and not text.endswith("\n"):
+            raise RecordError(f"{path}: damaged history: its last line is cut off (no line end); the record was "
+                              "left as it is")
+        lines = list(csv.reader(io.StringIO(text, newline="")))
         columns = lines[0]
         rows = [[float(v) for v in line] for line in lines[1:]]
     except (IndexError, ValueError, csv.Error, UnicodeDecodeError) as exc:
         raise RecordError(f"{path}: damaged history ({exc})") from None
     if any(len(r) != len(columns) for r in rows):
         raise RecordError(f"{path}: damaged history (rows of unequal length)")
+    if len(set(columns)) != len(columns) or not all(columns):
+        raise RecordError(f"{path}: damaged history: an empty or repeated column name in its header; the record "
+                          "was left as it is")
     # What a resumed run would carry into its record: non-finite values only where the contract
     # allows them (UNDEFINED_ALLOWED), and a time that increases from row to row (a duplicated or
     # swapped row would be published as part of a complete record).
@@ -122,7 +130,18 @@ def read_summary(run_dir) -> dict:
         raise RecordError(f"{path}: record format {summary.get('format')!r}; this program reads {RECORD_FORMAT!r}")
     if summary["status"] not in STATUSES:
         raise RecordError(f"{path}: status {summary['status']!r} not one of {STATUSES}")
+    if summary["method"] not in ("sph", "fem"):
+        raise RecordError(f"{path}: method {summary['method']!r}; allowed: 'sph' or 'fem'")
+    bad = next((k for k, ok in SUMMARY_TYPES.items() if k in summary and not ok(summary[k])), None)
+    if bad is not None:
+        raise RecordError(f"{path}: damaged summary: {bad!r} is {_short(summary[bad])}; not what its writer writes "
+                          "(contract.py SUMMARY_TYPES)")
     return summary
+
+
+def _short(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def read_history(run_dir, summary: dict | None = None):
@@ -203,6 +222,9 @@ def _check_history(path: Path, frame, summary: dict):
     if t[-1] < reached - TIME_EPS * max(1.0, abs(reached)):
         raise RecordError(f"{path}: damaged history: it ends at t = {float(t[-1])!r} us, before the t_reached = "
                           f"{reached!r} us of its summary (rows lost); a comparison would judge part of the run")
+    if t[-1] > reached + TIME_EPS * max(1.0, abs(reached)):
+        raise RecordError(f"{path}: damaged history: it ends at t = {float(t[-1])!r} us, after the t_reached = "
+                          f"{reached!r} us of its summary (rows added)")
     expected = history_rows_expected(summary)
     if expected is not None and not expected[0] <= len(frame) <= expected[1]:
         lo, hi = expected

@@ -38,7 +38,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .contract import CHECKPOINT, RECORD_FORMAT, STATUSES, RecordError
+from .contract import CHECKPOINT, RECORD_FORMAT, STATUSES, RecordError, required_columns
 from .out_dir import (RecordExists, RecordLock, describe_record, inspect_out, recover_temporaries, replace_directory,
                       temporary_name)
 from .provenance import code_version, library_versions
@@ -166,7 +166,7 @@ class RunRecordWriter:
         history = read_history_rows(self.out_dir)
         self.columns, self.rows = history if history is not None else (None, [])
         self.snapshots = [(t, path.name) for t, path in read_snapshots(self.out_dir)]
-        _check_resume_marks(self.out_dir, st, self.rows, self.snapshots)
+        _check_resume_marks(self.out_dir, st, self.rows, self.snapshots, self.columns, summary)
         self.pending_snapshots = self._continuation(summary, st, t_state)
         shutil.copytree(self.out_dir, self.tmp_dir, ignore=shutil.ignore_patterns(CHECKPOINT))
         # The rows and snapshots written after the checkpoint's step top (an extension's
@@ -188,7 +188,11 @@ class RunRecordWriter:
         if not isinstance(old_end, (int, float)) or not isinstance(old_snapshots, list):
             raise RecordError(f"{where / 'summary.json'}: no end time or snapshot times of its run (written by an "
                               "older version); run the case again")
-        end_shaped = bool(st["end_shaped"]) if "end_shaped" in st else None
+        flag = st.get("end_shaped")
+        if flag is not None and (flag.shape != () or flag.dtype.kind not in "biu"):
+            raise RecordError(f"{where / CHECKPOINT}: damaged or foreign checkpoint: 'end_shaped' is not one flag; "
+                              "the record was left as it is")
+        end_shaped = None if flag is None else bool(flag)
         taken = [t for t, _ in self.snapshots[:int(st["snapshot_count"])]]
         try:
             return continuation(t_state=t_state, old_end=float(old_end), old_snapshots=old_snapshots,
@@ -208,6 +212,11 @@ class RunRecordWriter:
             self.columns = list(row)
             if self.columns[0] != "t":
                 raise ValueError("the first history column must be 't'")
+        elif len(row) != len(self.columns) or any(c not in row for c in self.columns):
+            # A resumed record's header (read from it) is not the one this run writes.
+            raise RecordError(f"{self.out_dir / 'history.csv'}: its columns are not the ones this run writes "
+                              f"({', '.join(sorted(set(self.columns) ^ set(row))[:3])} differ); the record was left "
+                              "as it is")
         self.rows.append([row[c] for c in self.columns])
 
     def add_snapshot(self, t: float, points: np.ndarray, point_data: dict, cells=None, cell_data=None):
@@ -246,6 +255,12 @@ class RunRecordWriter:
                    "steps": int(steps), "wall_s": float(self.previous_wall_s + wall_s),
                    "code_version": self.code_version, "versions": library_versions(), "units": RECORD_UNITS,
                    "snapshot_times": [t for t, _ in self.snapshots]}
+        # Every record says the end and the case it was run for, a periodic checkpoint's too:
+        # what --resume alone continues to (impact/cli.py: record_end, schedule.continuation).
+        if self.t_end is not None:
+            summary["t_end"] = self.t_end
+        if self.resolved_case is not None:
+            summary["resolved_case"] = self.resolved_case
         summary.update(extra)
         text = json.dumps(_clean_json(summary), indent=2, default=_json_default)
         with open(directory / "summary.json", "w") as fh:
@@ -320,14 +335,32 @@ def _case_differences(old: dict | None, new: dict | None, method: str, shown: in
     return "; " + ", ".join(parts) if parts else ""
 
 
-def _check_resume_marks(out_dir, st, rows, snapshots):
+def _check_resume_marks(out_dir, st, rows, snapshots, columns=None, summary=None):
     """A checkpoint's history_rows and snapshot_count against what the record holds: a record
-    that lost history rows or snapshots cannot be resumed without a gap."""
+    that lost history rows or snapshots cannot be resumed without a gap; an interrupted one
+    holds exactly the rows its checkpoint counted (rows added after it would be dropped
+    unseen), ending at its t_reached; and the history has every column the contract requires."""
     where = Path(out_dir)
     for key in ("history_rows", "snapshot_count"):
         if key not in st or st[key].shape != () or st[key].dtype.kind not in "iu" or int(st[key]) < 0:
             raise RecordError(f"{where / CHECKPOINT}: damaged or foreign checkpoint (no count {key!r}; written by "
                               "an older version?); run the case again")
+    if summary is not None and columns is not None:
+        missing = [c for c in required_columns(summary) if c not in columns]
+        if missing:
+            raise RecordError(f"{where / 'history.csv'}: lacks the column(s) {', '.join(missing[:3])} its run writes; "
+                              "the record was left as it is")
+    if summary is not None and summary.get("status") == "interrupted" and "history_rows" in st \
+            and len(rows) > int(st["history_rows"]):
+        raise RecordError(f"{where / 'history.csv'}: {len(rows)} rows, but its checkpoint was taken after "
+                          f"{int(st['history_rows'])}: rows were added; the record was left as it is")
+    if summary is not None and rows and columns is not None and columns[0] != "t":
+        raise RecordError(f"{where / 'history.csv'}: its first column is {columns[0]!r}, not 't'; the record was left "
+                          "as it is")
+    reached = float(summary["t_reached"]) if summary is not None else None
+    if reached is not None and rows and rows[-1][0] > reached + TIME_EPS * max(1.0, reached):
+        raise RecordError(f"{where / 'history.csv'}: ends at t = {rows[-1][0]!r} us, after the record's t_reached = "
+                          f"{reached!r} us: rows were added; the record was left as it is")
     if len(rows) < int(st["history_rows"]):
         raise RecordError(f"{where / 'history.csv'}: {len(rows)} rows, but the checkpoint at step {int(st['step'])} "
                           f"was taken after {int(st['history_rows'])}; the history lost rows, and resuming would "

@@ -11,6 +11,7 @@ not come back is marked "lost" in the table, and the others go on.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -317,6 +318,30 @@ def _ignoring_sigint(start):
         signal.signal(signal.SIGINT, previous)
 
 
+def _seconds(v) -> bool:
+    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0)
+
+
+def _whole(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+# What a task entry's fields must be, where present (read_tasks): what _run_tasks and the
+# worker (studies/worker.py: run_solver) write, and what the plan, the table and the summary
+# lines read. Unknown fields are kept and read by nobody.
+TASK_OUTCOMES = ("recorded", "no record", "not started", "lost")
+TASK_FIELDS = {
+    "outcome": lambda v: v in TASK_OUTCOMES, "cpu_s": _seconds, "wall_s": _seconds,
+    "peak_rss_mb": lambda v: v is not None and _seconds(v), "t_reached": lambda v: v is not None and _seconds(v),
+    "worker_deaths": _whole, "threads": _whole, "threads_most": _whole,
+    "returncode": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "sittings": lambda v: _whole(v) or isinstance(v, str),
+    "stderr": lambda v: isinstance(v, str), "error": lambda v: isinstance(v, str),
+    "host": lambda v: isinstance(v, str), "source": lambda v: isinstance(v, str),
+    "status": lambda v: isinstance(v, str), "not_started": lambda v: isinstance(v, bool),
+}
+
+
 def read_tasks(path: Path) -> dict:
     """OUT/tasks.json, checked: {"solver/run_id": {outcome, ...}}, {} when there is none yet.
     Anything else (cut, not JSON, another shape) is a StudyError naming the file; nothing is
@@ -332,6 +357,9 @@ def read_tasks(path: Path) -> dict:
     bad = None if isinstance(tasks, dict) else "not a JSON object"
     if bad is None:
         bad = next((f"entry {k!r} is {type(v).__name__}" for k, v in tasks.items() if not isinstance(v, dict)), None)
+    if bad is None:
+        bad = next((f"entry {k!r} has {f} = {json.dumps(v)[:40]}" for k, task in tasks.items()
+                    for f, v in task.items() if f in TASK_FIELDS and not TASK_FIELDS[f](v)), None)
     if bad:
         raise StudyError(f"{path} is not a study's task list ({bad}); nothing was run or written; allowed: the "
                          "task list a study wrote (move it away to start a new one: the records are kept and reused)")
@@ -393,7 +421,7 @@ def with_earlier_sittings(res: dict, earlier: dict | None) -> dict:
     None (not known) and `sittings` says so, never the last sitting's alone."""
     out = dict(res)
     known = bool(earlier) and earlier.get("outcome") == "recorded" and earlier.get("cpu_s") is not None \
-        and earlier.get("wall_s") is not None
+        and earlier.get("wall_s") is not None and isinstance(earlier.get("sittings", 1), int)
     if known:
         out["cpu_s"] = float(earlier["cpu_s"]) + float(res["cpu_s"])
         out["wall_s"] = float(earlier["wall_s"]) + float(res["wall_s"])

@@ -98,7 +98,8 @@ def test_a_reader_that_stops_early_ends_the_command_quietly():
 
 def test_the_resume_hint_quotes_the_command_the_user_typed(tmp_path, monkeypatch, capsys):
     """SIGTERM during `jetbench run sph`: the hint to go on is a `jetbench run sph` line with
-    the user's own case and --out; the record itself names no command."""
+    the user's own case, --out and every other option (issue 40, 6: the hint dropped them);
+    the record itself names no command."""
     from jetbench.cli import main
 
     signal_at_step(monkeypatch, 10, signal.SIGTERM)
@@ -106,7 +107,7 @@ def test_the_resume_hint_quotes_the_command_the_user_typed(tmp_path, monkeypatch
     code = main(["run", "sph", "paper", "--out", str(out), "--t-end", "0.5", "--quiet"])
     assert code == 128 + signal.SIGTERM
     err = capsys.readouterr().err
-    assert f"continue with: jetbench run sph paper --out '{out}' --resume" in err
+    assert f"continue with: jetbench run sph paper --out '{out}' --t-end 0.5 --quiet --resume" in err
     assert "python -m" not in read_summary(out)["message"]
 
 
