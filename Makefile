@@ -219,8 +219,8 @@ check: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(RZ_CONTROL
 	$(PY) -m impact.record_check $(RUNS)/sph $(RUNS)/sph_res2 $(RUNS)/fem $(RUNS)/fem_ale \
 	  $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),$(RUNS)/fem_ale_$(m))) \
 	  $(wildcard $(PAPER_STUDY)/runs/sph/* $(PAPER_STUDY)/runs/fem/* $(REF_STUDY)/runs/fem/*)
-	$(PY) -m comparisons check $(COMPARE)
-	$(PY) -m comparisons check $(RZ_COMPARE)
+	$(PY) -m comparisons check --strict $(COMPARE)
+	$(PY) -m comparisons check --strict $(RZ_COMPARE)
 
 # The study behind the SPH dissipation default (README "Dissipation"): every option (the four
 # sph.av_switch forms of the artificial viscosity, and sph.dissipation = riemann, delta_sph)

@@ -26,7 +26,7 @@ from pathlib import Path
 from impact.case import CaseError, load_case, resolve_case
 from impact.contract import RecordError
 
-from .checks import evaluate, failing_gates, format_table
+from .checks import evaluate, format_table
 from .models import one_physical_model
 from .runs import load_run
 
@@ -76,6 +76,10 @@ def main(argv=None, prog="python -m comparisons") -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     for name, text in COMMANDS.items():
         add_arguments(sub.add_parser(name, help=text, description=text))
+    sub.choices["check"].add_argument(
+        "--strict", action="store_true",
+        help="exit 1 also when a gate is INCONCLUSIVE, NOT EVALUATED or NOT RUN (without it only a FAIL, or a "
+             "negative control not caught, exits 1); make check uses it")
     args = parser.parse_args(argv)
     return execute(args, parser)
 
@@ -213,9 +217,13 @@ def execute(args, parser) -> int:
         return 0
     results = evaluate(case, levels if levels is not None else runs)
     print(format_table(results))
-    gates = failing_gates(results)
+    # design §8: a FAIL fails the check; INCONCLUSIVE (the levels cannot decide), NOT EVALUATED
+    # (the runs given do not allow the gate) and NOT RUN (a gate for a level not given) are
+    # named, each under its own word, and fail it only with --strict.
+    gates = [r for r in results if r.kind == "gate" and r.status != "PASS"]
     for r in gates:
         print(f"GATE {r.status}: {r.id} ({r.run}): {r.detail}", file=sys.stderr)
+    failing = [r for r in gates if r.status == "FAIL" or getattr(args, "strict", False)]
     from .checks import controls_caught, group_controls, negative_controls
     from .runs import fem_levels
 
@@ -238,7 +246,10 @@ def execute(args, parser) -> int:
 
     print(f"gates: {counts_line([r for r in results if r.kind == 'gate'])}; findings: "
           f"{counts_line([r for r in results if r.kind == 'finding'])} (findings never fail the build)")
-    return 1 if gates or uncaught else 0
+    if gates and not failing:
+        print(f"not failing the check without --strict: {', '.join(f'{r.id} ({r.status})' for r in gates)}",
+              file=sys.stderr)
+    return 1 if failing or uncaught else 0
 
 
 if __name__ == "__main__":

@@ -105,6 +105,13 @@ class RunCommand:
         return " ".join([command, *map(shlex.quote, words), "--resume"])
 
 
+def compiling_note(summary: dict) -> str:
+    """The words " (of which 35.8 s compiling)" for a figure of merit, where the run compiled kernels
+    (impact/compiling.py); empty on a warm cache."""
+    seconds = summary.get("compile_s") or 0.0
+    return f" (of which {seconds:.1f} s compiling)" if seconds >= 0.05 else ""
+
+
 def record_end(out, solver: str) -> dict:
     """The end time and snapshot times of the record at `out`, as case overrides: what
     `--resume` without --t-end continues to (design §10). Empty where `out` holds no readable

@@ -16,6 +16,7 @@ import time
 from typing import Callable, Protocol
 
 from .case import Case
+from .compiling import CompileWatch
 from .host import check_memory
 from .interrupt import TimeLoop
 from .progress import advance, progress_bar
@@ -64,6 +65,12 @@ class SolverRun(Protocol):
 def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, quiet: bool = False,
           resume: bool = False, checkpoint_every: int = 0, overwrite: bool = False) -> dict:
     """Run `make()` on `case` into the record `out_dir`; return its summary."""
+    with CompileWatch(method.upper()) as compiles:
+        return _drive(case, out_dir, method, make, compiles, quiet=quiet, resume=resume,
+                      checkpoint_every=checkpoint_every, overwrite=overwrite)
+
+
+def _drive(case, out_dir, method, make, compiles, *, quiet, resume, checkpoint_every, overwrite) -> dict:
     wall_start = time.perf_counter()
     check_memory(case, method)
     grant = ThreadGrant()
@@ -98,14 +105,18 @@ def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, qu
             if run.step(times, writer, loop, final.keep):
                 break
             advance(loop.bar, run.t, run.step_count, run.dt_prev)
-    return _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant)
+    return _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant, compiles)
 
 
-def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant) -> dict:
+def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant, compiles) -> dict:
     """Publish the record with its summary (the figure of merit included) and return it. A
-    complete record keeps the final checkpoint, so it can be extended."""
-    wall_s = time.perf_counter() - wall_start
-    loop_s = time.perf_counter() - loop_start
+    complete record keeps the final checkpoint, so it can be extended. The loop's seconds,
+    and the rates made of them, leave out the compilation (impact/compiling.py)."""
+    import numba
+
+    now = time.perf_counter()
+    wall_s = now - wall_start
+    loop_s = now - loop_start - compiles.seconds(loop_start, now)
     status, message, checkpoint = loop.status, loop.message, loop.checkpoint
     t_end = case[f"{method}.t_end"]
     if status == "complete":
@@ -122,6 +133,8 @@ def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step
         "probes": run.probes_summary(),
         "resolved_case": case.to_dict(),
         "t_end": t_end,
+        "compile_s": compiles.seconds(),
+        "threads": numba.get_num_threads(),       # at the end (a study's grant may have changed it)
     })
     if grant.path:
         extra["thread_grants"] = grant.taken      # a study's grants, in order (impact/threads.py)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from impact.cli import RunCommand, run_command
+from impact.cli import RunCommand, compiling_note, run_command
 from impact.contract import FINISHED_STATUSES
 
 
@@ -14,8 +14,9 @@ def _runner():
 
 
 def _figure_of_merit(case, s):
+    # The rate is the time loop's, without the compilation (impact/compiling.py).
     return (f"fem {case.name}: {s['status']} at t = {s['t_reached']:.4g} us; {s['n_elements']} elements, "
-            f"{s['steps']} steps, {s['wall_s']:.2f} s wall, {s['element_steps_per_s']:.3g} element-steps/s, "
+            f"{s['steps']} steps, {s['wall_s']:.2f} s wall{compiling_note(s)}, {s['element_steps_per_s']:.3g} element-steps/s, "
             f"energy error {100 * s['energy_relative_error']:+.3f} % (hourglass {s['hourglass_energy']:.3g})")
 
 

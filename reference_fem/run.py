@@ -120,7 +120,9 @@ class FEMRun:
         n_el = s.n_elements
         return {
             "n_elements": n_el, "n_nodes": len(s.x), "element_size": list(self.mesh.element_size),
-            "element_steps_per_s": n_el * (s.step - step0) / wall_s if wall_s > 0 else 0.0,
+            # Throughput of the time loop (set-up and compilation excluded, impact/driver.py).
+            "loop_s": loop_s,
+            "element_steps_per_s": n_el * (s.step - step0) / loop_s if loop_s > 0 else 0.0,
             "hourglass_energy": s.ledger.hourglass_energy, "contact_energy": s.ledger.contact_energy,
             "threads": numba.get_num_threads(),
             "mode": case["fem.mode"], "validity": case["fem.validity"], "rezones": s.rezones,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from impact.cli import RunCommand, run_command
+from impact.cli import RunCommand, compiling_note, run_command
 
 
 def _runner():
@@ -13,8 +13,9 @@ def _runner():
 
 
 def _figure_of_merit(case, s):
+    # The rate is the time loop's, without the compilation (impact/compiling.py).
     return (f"sph {case.name}: {s['status']} at t = {s['t_reached']:.4g} us; {s['n_particles']} particles, "
-            f"{s['steps']} steps, {s['wall_s']:.2f} s wall, {s['particle_steps_per_s']:.3g} particle-steps/s, "
+            f"{s['steps']} steps, {s['wall_s']:.2f} s wall{compiling_note(s)}, {s['particle_steps_per_s']:.3g} particle-steps/s, "
             f"energy error {100 * s['energy_relative_error']:+.3f} %")
 
 

@@ -228,3 +228,38 @@ def test_the_compile_step_runs_valid_cases_of_both_geometries_and_both_fem_modes
         assert case[f"{solver}.t_end"] <= 0.1          # short: the compile step is not a run
         reached.add((solver, case["sph.geometry"] if solver == "sph" else case["fem.mode"]))
     assert reached == {("sph", "3d"), ("sph", "axisymmetric"), ("fem", "lagrangian"), ("fem", "ale")}
+
+
+def test_the_first_compilation_is_announced_once_and_timed_apart_from_the_loop(capsys):
+    """Issue 41, 3: a cold first run was silent for about 45 s, and its rate included the
+    compile (2.64e3 particle-steps/s against 4.5e4 warm). CompileWatch prints one line before
+    the first compilation, none for a function already compiled, and times every compile, so
+    the driver takes it out of the loop's seconds (impact/driver.py)."""
+    import time
+
+    import numba
+
+    from impact.compiling import CompileWatch
+
+    @numba.njit(cache=False)
+    def twice(x):
+        return 2.0 * x
+
+    @numba.njit(cache=False)
+    def thrice(x):
+        return 3.0 * x
+
+    with CompileWatch("SPH") as watch:
+        start = time.perf_counter()
+        twice(1.0)
+        thrice(1.0)
+        twice(2.0)                      # compiled already: neither printed nor timed again
+        end = time.perf_counter()
+    err = capsys.readouterr().err
+    assert err.count("compiling the SPH kernels (first run only; `jetbench compile` does it ahead)") == 1
+    assert len(watch.intervals) == 2                           # one per compilation
+    # Every compile lies inside the calls, and takes time (an njit compile is tens of ms).
+    assert 0.0 < watch.seconds() <= end - start
+    assert watch.seconds(end, end + 10.0) == 0.0
+    twice(3.0)
+    assert capsys.readouterr().err == ""                      # no listener once the run is over

@@ -69,13 +69,20 @@ def test_gates_pass_on_the_ci_runs(family_run_res1, family_run_res2, fem_paper_r
         assert any(l.startswith(f"| {gate} |") and "**PASS**" in l for l in gate_rows), gate
 
 
-def test_a_gate_that_cannot_be_evaluated_says_so_and_fails(paper_run_res1, fem_paper_run, capsys):
-    """One SPH level: the approach gates cannot be evaluated, and say so; that fails the check."""
-    code = comparisons_main(["check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
-                             "--fem", str(fem_paper_run[1])])
-    out = capsys.readouterr().out
-    assert code == 1
-    assert "needs a FEM run and two SPH levels" in out
+def test_a_gate_that_cannot_be_evaluated_says_so_and_fails_only_the_strict_check(paper_run_res1, fem_paper_run,
+                                                                                 capsys):
+    """One SPH level: the approach gates cannot be evaluated, and say so. Counted by result
+    (issue 41: "3 gate(s) failing" was printed where none FAILed): NOT EVALUATED is named and
+    fails the check only with --strict (design §8's exit table); no FAIL, so exit 0 without."""
+    args = ["check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]), "--fem", str(fem_paper_run[1])]
+    code = comparisons_main(args)
+    out = capsys.readouterr()
+    assert code == 0, out.out + out.err
+    assert "needs a FEM run and two SPH levels" in out.out
+    line = next(l for l in out.out.splitlines() if l.startswith("gates: "))
+    assert " 0 FAIL " in line and "NOT EVALUATED" in line and "NOT RUN" in line      # every result counted
+    assert "not failing the check without --strict: " in out.err and "approach.p8.ur (NOT EVALUATED)" in out.err
+    assert comparisons_main([*args, "--strict"]) == 1
 
 
 def test_foreign_record_is_a_clear_error(tmp_path, capsys):
