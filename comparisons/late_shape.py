@@ -41,14 +41,15 @@ def wall_impulse(history):
 def body_state(vtu, method: str, geometry: str) -> dict:
     """Mass, P_z, z_cm, the top of the axis column (z, v_z) and the mass above the initial
     top height (filled in by `audit`) of one snapshot."""
-    from impact.reading import read_vtu
+    from impact.reading import meridian_axes, read_vtu
 
     mesh = read_vtu(vtu)
     x, v = mesh.points, mesh.point_data["velocity"]
+    ir, iz = meridian_axes(x) if (method == "fem" or geometry == "axisymmetric") else (0, 2)
     if method == "sph":
         m, h = mesh.point_data["mass"], mesh.point_data["h"]
-        if geometry == "axisymmetric":    # r–z snapshots hold (r, z, 0)
-            r, z, vz = x[:, 0], x[:, 1], v[:, 1]
+        if geometry == "axisymmetric":    # r–z snapshots: the meridian plane (impact/reading.py)
+            r, z, vz = x[:, ir], x[:, iz], v[:, iz]
         else:
             r, z, vz = np.hypot(x[:, 0], x[:, 1]), x[:, 2], v[:, 2]
         on_axis = r < 0.5 * float(np.median(h))     # the particles of the axis column
@@ -59,15 +60,15 @@ def body_state(vtu, method: str, geometry: str) -> dict:
     live = mesh.cell_data["eroded"][0] <= 0 if "eroded" in mesh.cell_data else np.ones(len(cells), bool)
     cells = cells[live]
     rho = mesh.cell_data["density"][0][live]
-    r, z = x[cells][:, :, 0], x[cells][:, :, 1]
+    r, z = x[cells][:, :, ir], x[cells][:, :, iz]
     area = 0.5 * np.abs((r * np.roll(z, -1, axis=1)).sum(1) - (z * np.roll(r, -1, axis=1)).sum(1))
     m = rho * 2.0 * np.pi * r.mean(axis=1) * area
-    vz = v[cells][:, :, 1].mean(axis=1)
+    vz = v[cells][:, :, iz].mean(axis=1)
     nodes = np.unique(cells.ravel())
-    axis = nodes[np.abs(x[nodes, 0]) < 1e-12]
-    top = axis[int(np.argmax(x[axis, 1]))]
+    axis = nodes[np.abs(x[nodes, ir]) < 1e-12]
+    top = axis[int(np.argmax(x[axis, iz]))]
     return {"mass": float(m.sum()), "P_z": float((m * vz).sum()), "z_cm": float((m * z.mean(axis=1)).sum() / m.sum()),
-            "top_z": float(x[top, 1]), "top_vz": float(v[top, 1]), "z": z.mean(axis=1), "m": m}
+            "top_z": float(x[top, iz]), "top_vz": float(v[top, iz]), "z": z.mean(axis=1), "m": m}
 
 
 def audit(record, method: str) -> dict:

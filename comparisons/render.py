@@ -148,12 +148,14 @@ def _fem_frame_name(t):
 
 
 def _load_fem(fem_snapshots):
-    """[(t, r-z node coordinates (n, 2), quads (m, 4), point_data)] from FEM snapshot VTUs."""
-    from impact.reading import read_vtu
+    """[(t, r-z node coordinates (n, 2), quads (m, 4), point_data)] from FEM snapshot VTUs
+    (the meridian plane's columns, impact/reading.py: meridian_axes)."""
+    from impact.reading import meridian_axes, read_vtu
 
     frames = []
     for t, path in fem_snapshots:
         mesh = read_vtu(path)
+        axes = list(meridian_axes(mesh.points))
         quads = np.concatenate([np.asarray(b.data) for b in mesh.cells if b.type == "quad"]
                                or [np.zeros((0, 4), dtype=int)])
         eroded = mesh.cell_data.get("eroded")
@@ -161,7 +163,7 @@ def _load_fem(fem_snapshots):
         # Eroded elements (ALE erosion) by quad, drawn apart from the body.
         data["_eroded"] = (np.concatenate([np.asarray(a) for a in eroded]) > 0 if eroded
                            else np.zeros(len(quads), dtype=bool))
-        frames.append((float(t), np.asarray(mesh.points)[:, :2], quads, data))
+        frames.append((float(t), np.asarray(mesh.points)[:, axes], quads, data))
     return frames
 
 

@@ -234,6 +234,15 @@ def _check_history(path: Path, frame, summary: dict):
                           "snapshots and the end): rows are missing or added")
 
 
+def meridian_axes(points) -> tuple[int, int]:
+    """The columns (r, z) of an axisymmetric snapshot's points (the FEM's, the r–z SPH's):
+    (0, 2), r along x and the axis along z as every snapshot is written (design §3), or (0, 1)
+    for a record written before that, which held (r, z, 0)."""
+    points = np.asarray(points)
+    legacy = points.size and not np.any(points[:, 2]) and np.any(points[:, 1])
+    return (0, 1) if legacy else (0, 2)
+
+
 def read_vtu(path):
     """One snapshot (meshio.Mesh). A file meshio cannot read whole (cut, damaged, foreign) is a
     RecordError naming it, so a report stops with one line before it writes anything (meshio's

@@ -73,8 +73,11 @@ def snapshot(writer, t, x, v, p, rho, conn, n_nodes, alive):
     count = np.bincount(conn.ravel(), minlength=n_nodes).astype(float)
     p_node = np.bincount(conn.ravel(), weights=np.repeat(p, 4), minlength=n_nodes) / count
     rho_node = np.bincount(conn.ravel(), weights=np.repeat(rho, 4), minlength=n_nodes) / count
-    points = np.column_stack([x, np.zeros(len(x))])
-    velocity = np.column_stack([v, np.zeros(len(v))])
+    # One axis system for every snapshot (design §3): r along x, the axis along z, as the 3D
+    # SPH writes its particles, so the meridian plane y = 0 overlays them in ParaView.
+    zero = np.zeros(len(x))
+    points = np.column_stack([x[:, 0], zero, x[:, 1]])
+    velocity = np.column_stack([v[:, 0], zero, v[:, 1]])
     writer.add_snapshot(t, points, {"pressure": p_node, "density": rho_node, "velocity": velocity},
                         cells=[("quad", conn)],
                         cell_data={"pressure": [p], "density": [rho], "eroded": [(~alive).astype(float)]})

@@ -151,9 +151,11 @@ def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, 
                                        s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
     if snap_now:
         k = s.position_of
-        # The r–z plane as the FEM writes it: points (r, z, 0), velocity (v_r, v_z, 0).
-        points = np.column_stack([s.x[k, 0], s.x[k, 2], np.zeros(len(k))])
-        velocity = np.column_stack([v_now[k, 0], v_now[k, 2], np.zeros(len(k))])
+        # The meridian plane as every snapshot has it (design §3): points (r, 0, z), velocity
+        # (v_r, 0, v_z), the 3D SPH's and the FEM's axes.
+        zero = np.zeros(len(k))
+        points = np.column_stack([s.x[k, 0], zero, s.x[k, 2]])
+        velocity = np.column_stack([v_now[k, 0], zero, v_now[k, 2]])
         writer.add_snapshot(t, points, {"pressure": p[k], "density": s.rho[k], "velocity": velocity,
                                         "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k],
                                         "av_alpha": alpha_used[k], "particle_id": s.particle_id[k],

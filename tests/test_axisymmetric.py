@@ -146,14 +146,14 @@ def test_rz_paper_case_conserves_mass_and_energy_and_the_axial_momentum_balances
         h = read_history(d)
         snaps = [meshio.read(path) for _, path in read_snapshots(d)]
         first, last = snaps[0], snaps[-1]
-        pz0 = (first.point_data["mass"] * first.point_data["velocity"][:, 1]).sum()
-        pz1 = (last.point_data["mass"] * last.point_data["velocity"][:, 1]).sum()
+        pz0 = (first.point_data["mass"] * first.point_data["velocity"][:, 2]).sum()
+        pz1 = (last.point_data["mass"] * last.point_data["velocity"][:, 2]).sum()
         impulse = np.trapezoid(h["wall.force"], h["t"])
         assert pz1 - pz0 == pytest.approx(impulse, rel=0.01), k
 
 
 def test_no_particle_crosses_the_axis_and_the_axis_column_stays_on_it(rz_paper_runs):
-    """Snapshots list (r, z): every r ≥ 0, and the particles that start at r = 0 have r = 0
+    """Snapshots list (r, 0, z): every r ≥ 0, and the particles that start at r = 0 have r = 0
     and v_r = 0 exactly at every snapshot (they are held, as the FEM's axis nodes)."""
     for k, (case, d) in rz_paper_runs.items():
         snaps = [meshio.read(path) for _, path in read_snapshots(d)]
@@ -230,3 +230,28 @@ def test_the_h_bound_follows_a_ring_outward_and_still_catches_a_density_blow_up(
     assert diagnose(x[:2], v[:2], rho[:2], e[:2], h[:2], h0, 1.0, ids[:2]).startswith("h outside [0.1, 10] x h0")
     assert diagnose(x, v, rho, e, h, h_ref, 1.0, ids, "h0·√(r̃0/r̃)").startswith(
         "h outside [0.1, 10] x h0·√(r̃0/r̃) = 0.0007071 cm at t = 1 us: particle 2")
+
+
+def test_every_snapshot_has_the_axis_along_z_so_the_methods_overlay(rz_paper_runs, paper_run_res1, fem_paper_run):
+    """Issue 41, 5: the FEM wrote (r, z) into (x, y), so loaded beside the 3D SPH in ParaView
+    its mesh lay flat across the cylinder. Every snapshot now has r along x and the axis along
+    z (design §3). Read with meshio at t = 0: the FEM mesh and the r–z particles lie in the
+    meridian plane y = 0 with x ≥ 0, and their z and x ranges are the 3D particles' within a
+    particle spacing (a particle sits half a spacing inside the surface, a mesh node on it)."""
+    import meshio
+
+    def first(d):
+        return meshio.read(read_snapshots(d)[0][1])
+
+    case, rz = rz_paper_runs[1]
+    sph3d, fem, rz0 = first(paper_run_res1[1]), first(fem_paper_run[1]), first(rz)
+    spacing = read_summary(paper_run_res1[1])["spacing"]
+    lo3, hi3 = sph3d.points.min(axis=0), sph3d.points.max(axis=0)
+    assert lo3[0] < -0.9 * case.radius and lo3[2] > 0.0 and hi3[2] < case.height      # 3D: the cylinder itself
+    for mesh, what in ((fem, "FEM"), (rz0, "r–z SPH")):
+        lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+        assert lo[1] == hi[1] == 0.0 and lo[0] >= 0.0, what                           # the meridian plane
+        assert abs(hi[0] - hi3[0]) <= spacing and abs(hi[2] - hi3[2]) <= spacing, what
+        assert abs(lo[2] - lo3[2]) <= spacing, what
+        assert np.all(mesh.point_data["velocity"][:, 1] == 0.0)                      # v_θ: none
+        assert mesh.point_data["velocity"][:, 2].mean() < 0.0, what                   # towards the wall, along z
