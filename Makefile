@@ -32,7 +32,7 @@ DEBIAN_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 chromium
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON3) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c $(CONSTRAINTS) -e '.[test]'
+	$(PY) -m pip install -q -c $(CONSTRAINTS) -e '.[render,study,test]'
 	@# The Numba kernels into their cache, two solvers at a time (about 40 s on 2 cores).
 	$(PY) -m jetbench compile --jobs 2
 	@# Best effort where this is not root: figures fall back to matplotlib (and the report
@@ -52,7 +52,7 @@ constraints:
 	rm -rf .venv-constraints
 	$(PYTHON3) -m venv .venv-constraints
 	.venv-constraints/bin/python -m pip install -q --upgrade pip
-	.venv-constraints/bin/python -m pip install -q -e '.[test]'
+	.venv-constraints/bin/python -m pip install -q -e '.[render,study,test]'
 	{ echo "# The versions make venv installs and CI tests (make constraints writes this file)."; \
 	  .venv-constraints/bin/python -m pip freeze --exclude-editable; } > $(CONSTRAINTS)
 	rm -rf .venv-constraints

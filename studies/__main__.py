@@ -66,6 +66,12 @@ def execute(args) -> int:
     except StudyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    try:
+        import distributed  # noqa: F401  (the scheduler of every study, local or a cluster)
+    except ImportError:
+        print("error: a study runs on Dask, which this installation lacks; allowed: pip install 'jetbench[study]' "
+              "(dask[distributed] and bokeh; make venv installs it)", file=sys.stderr)
+        return 2
     from . import table
     from .execute import execute, security_of
 

@@ -263,3 +263,41 @@ def test_the_first_compilation_is_announced_once_and_timed_apart_from_the_loop(c
     assert watch.seconds(end, end + 10.0) == 0.0
     twice(3.0)
     assert capsys.readouterr().err == ""                      # no listener once the run is over
+
+
+@pytest.mark.integration
+def test_the_core_install_runs_both_solvers_check_and_report_without_the_extras(paper_run_res1, fem_paper_run,
+                                                                                tmp_path):
+    """Issue 41, 6: pyvista/VTK (the 3D Fig. 6) and Dask/bokeh (studies) are extras
+    (pyproject.toml [render], [study]). With them made unimportable (stub packages first on
+    the path, for this process and every child), the solvers run, `check` judges and `report`
+    writes its page with matplotlib figures and says so; `study` is exit 2 naming the extra.
+    The extras are hidden as an absent package is: sys.modules[name] = None makes `import`
+    raise ImportError and importlib.util.find_spec return None (what pint probes)."""
+    stubs = tmp_path / "stubs"
+    stubs.mkdir()
+    (stubs / "sitecustomize.py").write_text(
+        "import sys\nfor name in ('pyvista', 'vtk', 'vtkmodules', 'dask', 'distributed', 'bokeh'):\n"
+        "    sys.modules[name] = None\n")
+    env = dict(os.environ, PYTHONPATH=f"{stubs}{os.pathsep}{ROOT}")
+    probe = subprocess.run([sys.executable, "-c", "import pyvista"], env=env, capture_output=True, text=True)
+    assert probe.returncode == 1 and "ModuleNotFoundError" in probe.stderr        # hidden in every child
+
+    def run(*args):
+        return subprocess.run([sys.executable, *args], cwd=tmp_path, env=env, capture_output=True, text=True,
+                              timeout=600)
+
+    for solver in ("sph", "reference_fem"):
+        res = run("-m", solver, "run", str(PAPER), "--out", f"{solver}-run", "--t-end", "0.3", "--quiet")
+        assert res.returncode == 0, res.stderr
+    res = run("-m", "comparisons", "check", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
+              "--fem", str(fem_paper_run[1]))
+    assert res.returncode in (0, 1) and "Traceback" not in res.stderr and "gates: " in res.stdout, res.stderr
+    res = run("-m", "comparisons", "report", "--case", str(PAPER), "--sph", str(paper_run_res1[1]),
+              "--fem", str(fem_paper_run[1]), "--out", "report")
+    assert res.returncode == 0, res.stderr
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "(matplotlib)" in text and (tmp_path / "report" / "fig6_deformation.png").is_file()
+    res = run("-m", "studies", "run", "smoke", "--out", "study", "--quiet")
+    assert res.returncode == 2 and "pip install 'jetbench[study]'" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "study").exists()
