@@ -26,6 +26,7 @@ import numpy as np
 from impact.reading import read_history, read_summary
 
 from .horizon import spread_of
+from .markdown import write_page
 from .open_question import study_members
 from .quantities import spacing_of, value_at
 
@@ -133,6 +134,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tables.md").write_text("\n".join(text) + "\n")
+    write_page(out, text, "ALE erosion threshold")
     print("\n".join(text))
     return 0
 

@@ -198,11 +198,16 @@ def fig45_p8(sph_histories, fem_histories, out_ur, out_vr, t_max=10.95):
 
 
 def energy_balance(histories, out):
-    """One panel per run: each energy.* column over the initial energy.total, against t (µs)."""
+    """One panel per run, three to a row: each energy.* column over the initial energy.total,
+    against t (µs)."""
     items = [(label, frame) for label, frame in histories.items() if frame is not None]
     n = max(len(items), 1)
-    fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.0), squeeze=False, sharey=True)
-    for ax, (label, frame) in zip(axes[0], items):
+    ncols = min(n, 3)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.6 * nrows), squeeze=False, sharey=True)
+    for ax in axes.ravel()[len(items):]:
+        ax.set_visible(False)
+    for ax, (label, frame) in zip(axes.ravel(), items):
         columns = [c for c in frame.columns if c.startswith("energy.")]
         e0 = float(frame["energy.total"].iloc[0]) if "energy.total" in frame else 0.0
         if not e0:
@@ -217,8 +222,10 @@ def energy_balance(histories, out):
         ax.grid(alpha=0.3)
         if columns:
             ax.legend(fontsize=8)
-    axes[0][0].set_ylabel("energy / initial total energy")
+    for row in axes:
+        row[0].set_ylabel("energy / initial total energy")
     fig.suptitle("Energy balance")
+    fig.tight_layout()
     return _save(fig, out)
 
 

@@ -196,6 +196,9 @@ def main(argv=None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "tables.md").write_text(text)
         figure(audits, out / "late_shape.png")
+        from .markdown import write_page
+
+        write_page(out, text.split("\n") + ["![the late shape](late_shape.png)", ""], "The late shape")
     return 0
 
 

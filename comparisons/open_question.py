@@ -27,6 +27,7 @@ from pathlib import Path
 from impact.reading import read_history
 
 from .horizon import reference_horizon
+from .markdown import write_page
 from .tangling import WINDOW, Estimate, decide_open_question, ensemble_observables
 
 # The families the rule reads, by their study rows (studies/tangling.toml): the default r–z
@@ -265,6 +266,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tables.md").write_text("\n".join(text) + "\n")
+    write_page(out, text, "The open question: does the tangling exist?")
     result = result_of(verdict, interval, power, reasons, rows, t_ref, why, missing)
     (out / "result.json").write_text(json.dumps(result, indent=1, default=float) + "\n")
     print("\n".join(text))

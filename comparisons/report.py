@@ -315,6 +315,86 @@ def header_section(case, sel: Selection, study_dir) -> list[str]:
     return lines
 
 
+# What each headline gate measures, in the words of the findings box (comparisons/tolerances.toml).
+HEADLINE = {"validation.p8.ur": "p8 radial displacement at 10.95 µs",
+            "validation.p8.vr_1_5": "p8 mean radial velocity over 1–5 µs",
+            "validation.p8.ring.ur": "p8's ring-mean radial displacement at 10.95 µs",
+            "validation.ke.ratio": "kinetic energy KE/KE0 at 10.95 µs",
+            "verification.plateau": "the water-hammer plateau pressure"}
+
+
+def findings_section(family_name: str, results, curve_results) -> list[str]:
+    """The box the page opens with (issue: a report leads with what it found): each headline
+    verdict in one line with E ± U_val, the curves counted by result with their FAILs by
+    name, and every other gate that did not PASS, by name."""
+    box = [f"**{family_name} against the axisymmetric FEM.** PASS: the whole interval E ± U_val lies inside "
+           "U_max; FAIL: it lies outside; INCONCLUSIVE: the levels cannot decide (design §6).", ""]
+    for r in results:
+        if r.id in HEADLINE:
+            box.append(f"- {HEADLINE[r.id]} (`{r.id}`): **{r.status}**"
+                       + (f", E = {curves.fmt_interval(r)} against U_max = {100 * r.U_max:g} %"
+                          if r.E is not None and r.U_max is not None else f" ({r.detail[:120]})"))
+    if curve_results:
+        fails = [r for r in curve_results if r.status == "FAIL"]
+        box.append(f"- every probe over its windows (the curves): {curve_report.counts_line(curve_results)}"
+                   + ("; FAIL: " + ", ".join(f"`{r.id.removeprefix('curve.')}` ({curves.fmt_interval(r)})"
+                                             for r in fails) if fails else ""))
+    others = [r for r in results if r.kind == "gate" and r.status != "PASS" and r.id not in HEADLINE]
+    box.append("- the other gates: " + curve_report.counts_line([r for r in results if r.kind == "gate"
+                                                                  and r.id not in HEADLINE])
+               + ("; not passing: " + ", ".join(f"`{r.id}` ({r.status})" for r in others) if others else ""))
+    return ["## Findings", ""] + [f"> {line}" if line else ">" for line in box] + [""]
+
+
+def contents_lines(lines: list[str]) -> list[str]:
+    """A table of contents: every section (## heading) of `lines`, linked to its anchor."""
+    from .markdown import heading_anchors
+
+    titles = [line[3:].strip() for line in lines if line.startswith("## ")]
+    return ["## Contents", ""] + [f"- [{t}](#{a})" for t, a in zip(titles, heading_anchors(titles))] + [""]
+
+
+def inputs_section(study_dir, reference_dirs, other_studies, late_levels, ale_runs, horizon, tangling,
+                   cpu) -> list[str]:
+    """Which make targets made what this report read, with their CPU seconds where a study
+    table keeps them, and which sections need more than `make report` (marked so)."""
+    def cpu_in(directory):
+        total = sum(v for k, v in (cpu or {}).items() if directory and k.startswith(str(directory)))
+        return f"{total:,.0f} CPU s" if total else "—"
+
+    ale_sizes = sorted({round(spacing_of(r.summary), 6) for r in ale_runs})
+    rows = [("the convergence levels, sensitivity rows and 3D controls", "make report (studies/paper.toml)",
+             study_dir, study_dir is not None),
+            *[("the mesh reference", "make report (studies/reference*.toml)", d, True) for d in reference_dirs],
+            *[("the other SPH geometry's study", "make report", d, True) for d in other_studies],
+            ("the 3D family past 10.95 µs (the last curve windows)", "make sph3d-late (not make report)", None,
+             bool(late_levels)),
+            ("the ALE meshes beside the paper's 0.01 cm (" + ", ".join(f"{h:g}" for h in ale_sizes) + " cm)",
+             "make ale-study for 0.02 and 0.005 cm (not make report)", None, len(ale_sizes) > 1),
+            ("the horizon t_ref from the ALE ensembles", "make ale-ensemble (not make report)", None,
+             horizon is not None),
+            ("the open question's verdict (tangling)", "make tangling-study (not make report)", None,
+             tangling is not None)]
+    lines = ["## What built this report", "",
+             "Each input, the make target that makes it and whether this report had it. The inputs that "
+             "`make report` does not make feed parts of two sections: \"The mesh reference after the Lagrangian "
+             "phase (ALE)\" (the ALE meshes, the horizon, the tangling verdict) and the curves' windows past "
+             "10.95 µs of the 3D family; without them those parts are left out or say what is missing.", "",
+             "| input | made by | in this report | cost |", "|---|---|---|---|"]
+    for what, target, directory, present in rows:
+        lines.append(f"| {what} | {target} | {'yes' if present else 'no'}"
+                     + (f" (`{directory}`)" if directory else "") + f" | {cpu_in(directory)} |")
+    return lines + [""]
+
+
+def figure_lines(figs, out: Path) -> list[str]:
+    """Each figure of a section, with its caption, where the section ends."""
+    lines = []
+    for path, caption in figs:
+        lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]
+    return lines
+
+
 def checks_section(results) -> list[str]:
     """The checks table and, in words, what the V&V 20 gates find."""
     gates = [r for r in results if r.kind == "gate"]
@@ -437,18 +517,22 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
         case, family, reference, tol, out, cpu=cpu,
         others=[family_of([r for r in other_levels if r.method == "sph"])] if other_levels else ())
     t_ref = horizon[0] if horizon else (tangling or {}).get("t_ref", tol["curves"]["t_ref"])
-    figs = flow_figures(sel, out, family, reference, tol, curve_results, t_ref)
+    flow_figs = flow_figures(sel, out, family, reference, tol, curve_results, t_ref)
     phase_lines, phase_fig = phases_section(sel, out)
-    figs.append(phase_fig)
-    lines = header_section(case, sel, study_dir) + checks_section(results) + curve_lines + phase_lines
-    figs += curve_figs
+    # Each figure sits at the end of its own section (the paper's figures in theirs).
+    head = header_section(case, sel, study_dir) + inputs_section(
+        study_dir, reference_dirs, other_studies, late_levels, sel.ale_runs, horizon, tangling, cpu)
+    lines = (head[:1] + findings_section(family.name, results, curve_results) + ["<contents>"] + head[1:]
+             + checks_section(results)
+             + ["## The paper's figures and the whole flow", "",
+                "Figs. 2–7 of the paper rebuilt from the long runs and the levels, and the energy balance of "
+                "every run.", ""] + figure_lines(flow_figs, out)
+             + curve_lines + figure_lines(curve_figs, out) + phase_lines + figure_lines([phase_fig], out))
     ale_lines, ale_figs = mesh_reference.section(case, sel.long_sph, sel.ale_runs, tol["convergence"], out,
                                                  beside=beside, horizon=horizon, tangling=tangling)
-    lines += ale_lines
-    figs += ale_figs
+    lines += ale_lines + figure_lines(ale_figs, out)
     conv_lines, conv_fig = convergence_section(case, sel.sph, sel.fem_runs, tol, out, sel.paper_point)
-    lines += conv_lines
-    figs.append(conv_fig)
+    lines += conv_lines + figure_lines([conv_fig], out)
     controls, failed_controls = group_controls(sensitivity_rows)
     sensitivity_rows = [row for row in sensitivity_rows or [] if not control_name(row[0])]
     if controls:
@@ -463,18 +547,16 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
         from .study_section import section as study_section
 
         study_lines, study_figs = study_section(study_dir, tol["convergence"], out, reference_dirs=reference_dirs)
-        lines += study_lines
-        figs += study_figs
+        lines += study_lines + figure_lines(study_figs, out)
         if other_studies:
             from .methods_section import section as methods_section
 
             methods_lines, methods_figs = methods_section([*reference_dirs, study_dir, *other_studies],
                                                           tol["convergence"], out)
-            lines += methods_lines
-            figs += methods_figs
-    lines += ["## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + ["", "## Figures", ""]
-    for path, caption in figs:
-        lines += [f"![{caption}]({Path(path).relative_to(out)})", "", f"*{caption}*", ""]
+            lines += methods_lines + figure_lines(methods_figs, out)
+    lines += ["## Deviations from the paper", ""] + [f"{i + 1}. {d}" for i, d in enumerate(DEVIATIONS)] + [""]
+    at = lines.index("<contents>")
+    lines[at:at + 1] = contents_lines(lines[at + 1:])
     md = out / "report.md"
     title = f"{case.name}: {family.name} against the axisymmetric FEM"
     lines[0] = f"# {title}"

@@ -145,7 +145,15 @@ class Case:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def to_dict(self) -> dict:
-        return {"values": _jsonable(self.values), "probes": [dataclasses.asdict(p) for p in self.probes]}
+        """The resolved case as a record keeps it (summary `resolved_case`): the values in the
+        internal units, each value's unit beside it (`units`, "" for a plain number), the probes."""
+        from .units import INTERNAL_UNITS
+
+        table = parameters()
+        units = {k: ("us" if table[k].kind == "times" else INTERNAL_UNITS.get(table[k].kind, ""))
+                 for k in self.values if k in table}
+        return {"values": _jsonable(self.values), "units": units,
+                "probes": [dataclasses.asdict(p) for p in self.probes]}
 
 
 def _jsonable(values: dict) -> dict:

@@ -87,6 +87,19 @@ SUMMARY_TYPES = {
     and isinstance(v.get("probes", []), list),
     "t_end": _number, "energy_relative_error": lambda v: _number(v) or isinstance(v, str),
     "resumed_from_step": _optional(_count), "signal": _optional(lambda v: isinstance(v, str)),
+    "column_units": lambda v: isinstance(v, dict) and all(isinstance(u, str) for u in v.values()),
+    "started_at": lambda v: isinstance(v, str), "ended_at": lambda v: isinstance(v, str),
+    "host": lambda v: isinstance(v, str), "command": lambda v: isinstance(v, str),
+    "compile_s": lambda v: _number(v) and v >= 0, "threads": lambda v: _count(v) and v > 0,
+}
+# Written by every run from now on (the summary's provenance and units, design §3), not asked
+# of records written before them.
+PROVENANCE_FIELDS = {
+    "column_units": "{history column: its unit} (COLUMN_UNITS)",
+    "started_at": "when the run's first sitting started, ISO 8601 UTC",
+    "ended_at": "when this record was written, ISO 8601 UTC",
+    "host": "the machine of the last sitting", "command": "its command line",
+    "compile_s": "seconds compiling Numba kernels (impact/compiling.py)", "threads": "Numba threads at the end",
 }
 # Keys a complete record of either method writes, which comparisons/ and studies/ read.
 COMMON_FIELDS = {
@@ -117,6 +130,28 @@ HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energ
                    # holding 99 % of the mass
                    "outer.mass", "outer.momentum_r", "shape.front_radius")
 METHOD_COLUMNS = {"sph": (), "fem": ("energy.hourglass", "energy.remap", "energy.eroded")}
+# The unit of every history column (impact/units.py RECORD_UNITS), written into each summary
+# as `column_units`: a probe's quantity by its last name part, the rest by name.
+PROBE_UNITS = {"p": "Mbar", "rho": "g/cm^3", "ur": "cm", "vr": "cm/us", "vz": "cm/us"}
+COLUMN_UNITS = {"t": "us", "wall.force": "Mbar*cm^2 (1e7 N)", "outer.mass": "g", "outer.momentum_r": "g*cm/us",
+                "shape.detached_mass": "1 (a fraction of the mass)", **{c: "1e5 J (g*cm^2/us^2)" for c in
+                                               ("energy.kinetic", "energy.internal", "energy.contact", "energy.total",
+                                                *METHOD_COLUMNS["fem"])},
+                **{c: "cm" for c in ("shape.radius", "shape.height", "shape.radius_body", "shape.height_body",
+                                     "shape.front_radius")}}
+
+
+# The unit of every snapshot field (point and cell data), written into each VTU's FieldData
+# beside its TIME (impact/records.py: add_snapshot) and into the summary (`snapshot_units`).
+SNAPSHOT_UNITS = {"pressure": "Mbar", "density": "g/cm^3", "velocity": "cm/us", "h": "cm", "mass": "g",
+                  "internal_energy": "cm^2/us^2 (1e5 J/g)", "av_alpha": "1", "particle_id": "1", "area": "cm^2",
+                  "eroded": "1 (a flag)", "points": "cm"}
+
+
+def column_units(columns) -> dict:
+    """{column: unit} for a history's columns; KeyError for a column without a declared unit,
+    so a new column cannot enter a record without one."""
+    return {c: COLUMN_UNITS[c] if c in COLUMN_UNITS else PROBE_UNITS[c.rsplit(".", 1)[-1]] for c in columns}
 # The only cells that may be NaN (never ±inf): an eroded FEM element's pressure and density
 # at a probe, and the body measures once no body is connected to the axis.
 UNDEFINED_ALLOWED = re.compile(r"[A-Za-z][A-Za-z0-9_]*(\.ring)?\.(p|rho)|shape\.(radius|height)_body")

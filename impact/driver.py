@@ -81,6 +81,8 @@ def _drive(case, out_dir, method, make, compiles, *, quiet, resume, checkpoint_e
     writer = RunRecordWriter(out_dir, method, case.name, case.hash(method), resume=resume, t_end=t_end,
                              overwrite=overwrite, check_checkpoint=run.check_checkpoint, snapshots=snapshots,
                              resolved_case=case.to_dict())
+    writer.note(f"{'resume' if resume else 'start'}: {writer.command} on {writer.host}; case {case.name} "
+                f"({case.source}), {method} to t_end = {t_end:g} us", echo=False)
     times = OutputTimes(t_end, snapshots)
     if resume:
         run.resume(writer.checkpoint_state)
@@ -138,6 +140,9 @@ def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step
     })
     if grant.path:
         extra["thread_grants"] = grant.taken      # a study's grants, in order (impact/threads.py)
+    if extra["compile_s"]:
+        writer.note(f"compiled the {method.upper()} kernels in {extra['compile_s']:.1f} s (first run only; "
+                    "`jetbench compile` does it ahead)", echo=False)
     try:
         writer.finish(status, message, run.t, run.step_count, wall_s, checkpoint_state=checkpoint, **extra)
     finally:

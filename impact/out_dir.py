@@ -55,7 +55,7 @@ def describe_record(summary: dict) -> str:
 
 
 # What a record holds (design §3): a run's files, and the study's note of the run that made it.
-RECORD_FILES = ("summary.json", "history.csv", "checkpoint.npz", "study_run.json")
+RECORD_FILES = ("summary.json", "history.csv", "checkpoint.npz", "study_run.json", "log.txt")
 
 
 def foreign_entries(record: Path) -> list[str]:

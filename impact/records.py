@@ -31,14 +31,18 @@ import csv
 import json
 import math
 import os
+import shlex
 import shutil
+import socket
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .contract import CHECKPOINT, RECORD_FORMAT, STATUSES, RecordError, required_columns
+from .contract import (CHECKPOINT, RECORD_FORMAT, SNAPSHOT_UNITS, STATUSES, RecordError, column_units,
+                       required_columns)
 from .out_dir import (RecordExists, RecordLock, describe_record, inspect_out, recover_temporaries, replace_directory,
                       temporary_name)
 from .provenance import code_version, library_versions
@@ -67,6 +71,20 @@ def _clean_json(obj):
     return obj
 
 
+def command_line() -> str:
+    """This process's command line as typed: `python -m PACKAGE …` for a module run."""
+    argv = list(sys.argv)
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is not None and spec.name.endswith(".__main__") and argv:
+        argv[:1] = ["python", "-m", spec.name[: -len(".__main__")]]
+    return shlex.join(argv)
+
+
+def utc_now() -> str:
+    """The time now, ISO 8601 in UTC to the second (a record's provenance)."""
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
 def environment_error(exc: OSError, out) -> str:
     """One line for a file-system failure while writing the record at `out`."""
     what = exc.strerror or exc.__class__.__name__
@@ -92,6 +110,9 @@ class RunRecordWriter:
         and rebuilds the snapshot times still to take (`pending_snapshots`)."""
         self.t_end = t_end
         self.case_snapshots, self.resolved_case = snapshots, resolved_case
+        # Provenance (design §3): when, where and by which command; the messages go to log.txt.
+        self.started_at, self.host, self.command = utc_now(), socket.gethostname(), command_line()
+        self.log_lines: list[str] = []
         self.pending_snapshots: list[float] | None = None
         self.check_checkpoint = check_checkpoint
         self.extending = False
@@ -101,7 +122,7 @@ class RunRecordWriter:
         # Before anything is written: a second run into the same record stops here (exit 2).
         self.lock = RecordLock(self.out_dir)
         if self.lock.took_over:
-            print(f"note: {self.lock.took_over}", file=sys.stderr)
+            self.note(f"note: {self.lock.took_over}")
         try:
             self._open(method, case_name, case_hash, resume, overwrite)
         except BaseException:
@@ -120,7 +141,7 @@ class RunRecordWriter:
         self.code_version = code_version()
         recovered = recover_temporaries(self.out_dir)
         if recovered:
-            print(f"note: {recovered}", file=sys.stderr)
+            self.note(f"note: {recovered}")
         existing = inspect_out(self.out_dir)     # again, under the lock
         if existing is not None and not resume and not overwrite:
             raise RecordExists(f"--out {self.out_dir} holds {describe_record(existing)}; nothing was changed; "
@@ -163,6 +184,11 @@ class RunRecordWriter:
             raise RecordError(f"{self.out_dir / CHECKPOINT}: damaged or foreign checkpoint: its time t = {t_state!r} us "
                               f"is outside the record's span [0, {reached:g}] us; the record was left as it is")
         self.previous_wall_s = float(summary.get("wall_s", 0.0))
+        if isinstance(summary.get("started_at"), str):
+            self.started_at = summary["started_at"]        # the first sitting's start
+        log = self.out_dir / "log.txt"
+        if log.is_file():
+            self.log_lines = log.read_text(errors="replace").splitlines()
         history = read_history_rows(self.out_dir)
         self.columns, self.rows = history if history is not None else (None, [])
         self.snapshots = [(t, path.name) for t, path in read_snapshots(self.out_dir)]
@@ -202,6 +228,13 @@ class RunRecordWriter:
             raise RecordError(f"{where}: a run to {old_end:g} us cannot go on as one to {self.t_end:g} us: {exc}; "
                               "the record was left as it is") from None
 
+    def note(self, text: str, echo: bool = True):
+        """A message of the run: on stderr (unless `echo` is False) and, with its time, in the
+        record's log.txt."""
+        if echo:
+            print(text, file=sys.stderr)
+        self.log_lines.append(f"{utc_now()} {text}")
+
     def resume_marks(self) -> dict:
         """What a checkpoint taken now adds to the solver's state: how many history rows and
         snapshots the record holds at this step top (checked, and trimmed to, on resume)."""
@@ -229,7 +262,9 @@ class RunRecordWriter:
         name = f"snapshot_{len(self.snapshots):03d}.vtu"
         mesh = meshio.Mesh(points, cells, point_data={k: np.asarray(v) for k, v in point_data.items()},
                            cell_data=cell_data)
-        meshio.write(self.tmp_dir / "snapshots" / name, mesh, binary=True)
+        path = self.tmp_dir / "snapshots" / name
+        meshio.write(path, mesh, binary=True)
+        _add_field_data(path, t, [*point_data, *(cell_data or {})])
         self.snapshots.append((t, name))
 
     def _write_pvd(self, directory: Path):
@@ -261,6 +296,11 @@ class RunRecordWriter:
             summary["t_end"] = self.t_end
         if self.resolved_case is not None:
             summary["resolved_case"] = self.resolved_case
+        if self.columns:
+            summary["column_units"] = column_units(self.columns)
+        summary["snapshot_units"] = {"TIME": "us", **SNAPSHOT_UNITS}
+        summary.update({"started_at": self.started_at, "ended_at": utc_now(), "host": self.host,
+                        "command": self.command})
         summary.update(extra)
         text = json.dumps(_clean_json(summary), indent=2, default=_json_default)
         with open(directory / "summary.json", "w") as fh:
@@ -273,6 +313,7 @@ class RunRecordWriter:
         of arrays, or the path of one already saved in it) and rename it to the record's name."""
         self._write_history(directory)
         self._write_pvd(directory)
+        (directory / "log.txt").write_text("\n".join(self.log_lines + [f"{utc_now()} {status}: {message}"]) + "\n")
         if isinstance(state, Path):
             os.replace(state, directory / CHECKPOINT)
         elif state is not None:
@@ -315,6 +356,21 @@ class RunRecordWriter:
         publish); the record at `out_dir`, if any, was never touched."""
         shutil.rmtree(self.tmp_dir, ignore_errors=True)
         self.lock.release()
+
+
+def _add_field_data(path: Path, t: float, fields):
+    """Write TIME (µs) and the unit of each field and of the points into the VTU's FieldData
+    (meshio writes none): ParaView and pyvista show them with the mesh, meshio reads TIME back.
+    A unit is a FieldData entry named "unit of FIELD: UNIT" holding 1.0, as VTK's XML string
+    arrays are not read by meshio."""
+    names = [("TIME", t), ("unit of TIME: us", 1.0)]
+    names += [(f"unit of {f}: {SNAPSHOT_UNITS[f]}", 1.0) for f in ("points", *dict.fromkeys(fields))]
+    block = "<FieldData>\n" + "".join(
+        f'<DataArray type="Float64" Name={quoteattr(n)} NumberOfTuples="1" format="ascii">{v!r}</DataArray>\n'
+        for n, v in names) + "</FieldData>\n"
+    text = path.read_bytes()
+    at = text.index(b"<UnstructuredGrid>\n") + len(b"<UnstructuredGrid>\n")
+    path.write_bytes(text[:at] + block.encode() + text[at:])
 
 
 def _case_differences(old: dict | None, new: dict | None, method: str, shown: int = 4) -> str:

@@ -98,7 +98,7 @@ def test_a_complete_run_extended_to_a_later_end_equals_one_run_to_it(tmp_path, s
     # The record holds the contract's files and nothing of the run's work (design §3): the
     # checkpoint an extension starts from, saved near the end, and no candidate beside it.
     for record in (extended, single):
-        assert sorted(p.name for p in record.iterdir()) == ["checkpoint.npz", "history.csv", "snapshots",
+        assert sorted(p.name for p in record.iterdir()) == ["checkpoint.npz", "history.csv", "log.txt", "snapshots",
                                                               "summary.json"]
     assert (extended / "history.csv").read_bytes() == (single / "history.csv").read_bytes()
     names = sorted(p.name for p in (single / "snapshots").iterdir())

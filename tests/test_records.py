@@ -54,3 +54,43 @@ def test_the_records_the_solvers_write_keep_the_contract(paper_run_res1, fem_pap
     problems = check_record(broken)
     assert len(problems) == 2 and "'versions'" in problems[0] and "'h0'" in problems[1]
     assert "h0" in METHOD_FIELDS["sph"]
+
+
+def test_a_record_carries_its_units_and_provenance_and_reads_back_with_them(paper_run_res1, fem_paper_run):
+    """Issue 41, 4: history.csv headers had no units (p8.vz = -0.01 meant -100 m/s), the
+    resolved case was bare numbers, the VTUs had no TIME, and nothing said when, where or how
+    a record was made. The record contract (design §3) now has every one of them, for both
+    solvers, and `jetbench.read_run` hands the history back with its units."""
+    import socket
+    from datetime import datetime
+
+    import meshio
+
+    import jetbench
+    from impact.contract import COLUMN_UNITS, PROBE_UNITS, SNAPSHOT_UNITS
+    from impact.units import registry
+
+    ureg = registry()
+    for d in (paper_run_res1[1], fem_paper_run[1]):
+        run = jetbench.read_run(d)
+        s, units = run.summary, run.history.attrs["units"]
+        assert list(units) == list(run.history.columns)                    # every column, no other
+        assert units["t"] == "us" and units["p8.vz"] == "cm/us" and units["p8.p"] == "Mbar"
+        # Each unit is one pint reads as the dimension its quantity has (a velocity is a length
+        # per time): the map cannot be a list of labels.
+        assert ureg("cm/us").dimensionality == ureg(PROBE_UNITS["vz"]).dimensionality
+        assert ureg(COLUMN_UNITS["outer.momentum_r"]).dimensionality == ureg("g*cm/us").dimensionality
+        case_units = s["resolved_case"]["units"]
+        assert set(case_units) == set(s["resolved_case"]["values"])
+        assert case_units["impact.velocity"] == "cm/us" and case_units["geometry.radius"] == "cm"
+        started, ended = (datetime.fromisoformat(s[k]) for k in ("started_at", "ended_at"))
+        assert started <= ended and started.utcoffset().total_seconds() == 0
+        assert s["host"] == socket.gethostname() and s["threads"] >= 1 and s["compile_s"] >= 0.0
+        log = (d / "log.txt").read_text().splitlines()
+        assert " start: " in log[0] and log[-1].endswith(f"{s['status']}: {s['message']}")
+        for t, vtu in run.snapshots:
+            mesh = meshio.read(vtu)
+            assert mesh.field_data["TIME"][0] == t                          # the pvd's time, exactly
+            named = {k for k in mesh.field_data if k.startswith("unit of ")}
+            for field in [*mesh.point_data, *mesh.cell_data]:
+                assert f"unit of {field}: {SNAPSHOT_UNITS[field]}" in named, field

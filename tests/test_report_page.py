@@ -35,6 +35,11 @@ PROBE = """<script>
   var consoleError = console.error;
   console.error = function () { errors.push('console.error: ' + Array.from(arguments).join(' ')); consoleError.apply(console, arguments); };
   window.addEventListener('load', function () {
+    // The first screen, before anything is opened: where the findings box lies.
+    var box = document.querySelector('#findings + blockquote');
+    var findings = box ? [box.getBoundingClientRect().top, window.innerWidth, window.innerHeight] : null;
+    Array.from(document.querySelectorAll('details')).forEach(function (d) { d.open = true; });
+    var folded = document.querySelectorAll('details').length;
     var tables = Array.from(document.querySelectorAll('table')).map(function (t) {
       var rows = Array.from(t.querySelectorAll('tr'));
       return [rows.length, Math.max.apply(null, rows.map(function (r) { return r.children.length; }))];
@@ -44,12 +49,19 @@ PROBE = """<script>
     var headings = Array.from(document.querySelectorAll('h1,h2,h3,h4')).map(function (h) { return h.tagName + ' ' + h.textContent; });
     var out = document.createElement('pre');
     out.id = 'jetbench-probe';
+    var ids = Array.from(document.querySelectorAll('h2')).map(function (h) { return h.id; });
+    var links = Array.from(document.querySelectorAll('a[href^="#"]')).map(function (a) { return a.getAttribute('href').slice(1); });
     out.textContent = JSON.stringify({errors: errors, tables: tables, images: images, marks: marks, headings: headings,
-                                      text: document.body.innerText});
+                                      text: document.body.innerText, findings: findings, folded: folded,
+                                      ids: ids, links: links});
     document.body.appendChild(out);
   });
 })();
 </script>"""
+
+
+# The first screen a reader meets (issue 41: the findings must be on it): 1400 × 1000 px.
+FIRST_SCREEN = (1400, 1000)
 
 
 def _chromium() -> str:
@@ -70,7 +82,8 @@ def probe_page(index: Path) -> dict:
     probed = index.with_name(".probe-" + index.name)
     probed.write_text(page.replace("<head>", "<head>" + PROBE, 1))
     try:
-        res = subprocess.run(_flags(_chromium()) + ["--virtual-time-budget=10000", "--dump-dom", probed.as_uri()],
+        res = subprocess.run(_flags(_chromium()) + [f"--window-size={FIRST_SCREEN[0]},{FIRST_SCREEN[1]}",
+                                                    "--virtual-time-budget=10000", "--dump-dom", probed.as_uri()],
                              capture_output=True, text=True, timeout=120)
     finally:
         probed.unlink()
@@ -115,6 +128,7 @@ def test_the_report_page_renders_in_chromium(paper_run_res1, fem_paper_run, tmp_
     assert code == 0
     seen = assert_page_shows_the_report(out)
     assert "What this workbench finds" in seen["text"]
+    assert_page_leads_with_its_findings(seen)
     screenshot(out / "index.html", out / "index.png")
     assert (out / "index.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -167,6 +181,19 @@ def test_the_committed_report_page_renders_in_chromium():
     assert_page_shows_the_report(ROOT / "reports" / "paper")
 
 
+def assert_page_leads_with_its_findings(seen: dict):
+    """Issue 41, 2: the findings box starts on the first screen (1400 × 1000), every section
+    has its anchor and the contents link to each one, and the long tables are folded."""
+    assert seen["findings"] is not None, "no findings box under a 'Findings' heading"
+    top, width, height = seen["findings"]
+    # The window is FIRST_SCREEN; the viewport inside it is that less the browser's frame.
+    assert width == FIRST_SCREEN[0] and 0.8 * FIRST_SCREEN[1] <= height <= FIRST_SCREEN[1], seen["findings"]
+    assert 0 <= top < 0.5 * height, seen["findings"]
+    assert all(seen["ids"]) and set(seen["ids"]) <= set(seen["links"]) | {"findings", "contents"}
+    assert set(seen["links"]) <= set(seen["ids"])                   # no link into nowhere
+    assert seen["folded"] >= 1
+
+
 def test_a_broken_page_fails_the_probe(tmp_path):
     """Negative control of the probe itself: a page with a missing figure, a heading mark left as
     text and a table split by a bare bar fails it."""
@@ -184,3 +211,13 @@ def test_a_broken_page_fails_the_probe(tmp_path):
     assert any("failed to load IMG" in e for e in seen["errors"])
     with pytest.raises(AssertionError):
         assert_page_shows_the_report(report)
+    with pytest.raises(AssertionError):           # no findings box at all
+        assert_page_leads_with_its_findings(seen)
+    # A findings box below the first screen (after 1500 px of other content) fails it too.
+    (report / "index.html").write_text(
+        "<!doctype html><html><head><meta charset='utf-8'></head><body><h1>t</h1><div style='height:1500px'></div>"
+        "<h2 id='findings'>Findings</h2><blockquote>late</blockquote><details><table></table></details></body></html>")
+    late = probe_page(report / "index.html")
+    assert late["findings"][0] > FIRST_SCREEN[1]
+    with pytest.raises(AssertionError):
+        assert_page_leads_with_its_findings(late)
