@@ -67,8 +67,9 @@ XDIST     := -n $(TEST_JOBS) --dist worksteal
 test: $(STAMP)
 	NUMBA_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST)
 
-# The edit loop (about a minute): every test but the whole runs, clusters, subprocesses and
-# the browser (marker `integration`), which `make test` and CI run too.
+# The edit loop (about 30 s on 2 cores): every test but the whole runs, clusters, subprocesses and
+# the browser (marker `integration`, given by tests/conftest.py to every test of a whole-run
+# fixture), which `make test` and CI run too.
 test-fast: $(STAMP)
 	NUMBA_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST) -m "not slow and not integration"
 

@@ -14,6 +14,19 @@ from impact.case import load_case
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "cases" / "paper.toml"
 
+# The fixtures that run a whole solver (seconds to tens of seconds each). A test that uses one
+# is an integration test whatever its file says: `make test` runs it, `make test-fast` (the
+# edit loop, under a minute on 2 cores) does not (pytest_collection_modifyitems below).
+WHOLE_RUN_FIXTURES = frozenset({"paper_run_res1", "family_run_res1", "family_run_res2", "fem_paper_run",
+                                "fem_coarse_run", "rz_paper_runs", "control_runs", "fem_fine_run", "records",
+                                "short_record", "other_run"})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if WHOLE_RUN_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.integration)
+
 
 @pytest.fixture(scope="session")
 def paper_case():

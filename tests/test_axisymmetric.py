@@ -164,6 +164,7 @@ def test_no_particle_crosses_the_axis_and_the_axis_column_stays_on_it(rz_paper_r
             assert (snap.points[on_axis, 0] == 0.0).all() and (snap.point_data["velocity"][on_axis, 0] == 0.0).all()
 
 
+@pytest.mark.integration      # 22,016 rings to 1.4 µs: about 14 s
 def test_rz_uniaxial_strain_gives_the_water_hammer_state(tmp_path):
     """A column inside a frictionless outer wall (sph.uniaxial_strain: v_r = 0): a 1D shock.
     At resolution 16 of the paper layout (22016 rings, about 10 s) the plateau behind it is

@@ -33,6 +33,9 @@ from studies.execute import TASK_FIELDS
 
 from .conftest import PAPER, signal_at_step
 
+# 1,800 mutated records, about 30 s of CPU: `make test`, not the edit loop of `make test-fast`.
+pytestmark = pytest.mark.integration
+
 # A reader takes milliseconds per example: 300 examples of each of the six properties cost
 # about 30 s of CPU (measured on this project's 2-core machine), and draw every field of
 # each file several times over (a checkpoint has 40 entries, a history 164 columns). 3000
@@ -357,11 +360,12 @@ def test_a_mutated_study_table_is_refused_by_its_readers(tmp_path_factory, mutat
     (study / "study.csv").write_text(text)
     try:
         load(study)
-        section(study, load_tolerances()["convergence"], study / "figures")
     except ValueError as exc:
         assert "study.csv" in str(exc) and "\n" not in str(exc)
-    else:
-        assert not breaks, "a table breaking its contract was read"
+        return
+    assert not breaks, "a table breaking its contract was read"
+    # A table the reader takes, the section takes too (it draws figures: only these examples).
+    section(study, load_tolerances()["convergence"], study / "figures")
 
 
 # --- tasks.json -------------------------------------------------------------------------------

@@ -256,6 +256,7 @@ def test_viscosity_switch_relaxes_to_its_balance():
     assert abs(rate[2]) < 1e-12
 
 
+@pytest.mark.integration      # five whole runs of the paper case
 def test_every_viscosity_switch_dissipates_less_than_constant_alpha(tmp_path):
     """A constant α = 1 acts as a viscosity ν ≈ αhc/10 wherever particles approach, the
     spreading flow included; each switch lowers α away from compression (Morris–Monaghan in
