@@ -70,3 +70,57 @@ def test_the_checks_see_a_cycle_and_an_upward_import(tmp_path, monkeypatch):
         test_no_module_import_cycle()
     with pytest.raises(AssertionError):
         test_no_package_imports_up_or_across()
+
+
+def _named_in_design() -> dict:
+    """{package: the module names design §3 gives it}: `pkg/x.py` anywhere in §3 names x of
+    pkg; a bare `x.py` names x of the package whose paragraph (**`pkg/`**) it stands in."""
+    import re
+
+    text = (ROOT / "docs" / "design.md").read_text()
+    section = text[text.index("## 3. Architecture"):text.index("### Run records")]
+    named = {p: set() for p in PACKAGES}
+    parts = re.split(r"\*\*`(\w+)/`\*\*", section)
+    for i in range(1, len(parts), 2):
+        for qualifier, name in re.findall(r"(?<![\w.])(?:(\w+)/)?(\w+)\.py\b", parts[i + 1]):
+            named.setdefault(qualifier or parts[i], set()).add(name)
+    return named
+
+
+def test_design_section_3_names_every_module_and_only_modules_that_exist():
+    """Issue 42, 5: design §3 had drifted (sph/settings.py, particle_run.py, rz_run.py and
+    axisymmetric.py were not in it). Every module of every package is named in §3, and every
+    module §3 names exists, so a newcomer's map of the code is the code."""
+    named = _named_in_design()
+    for package in PACKAGES:
+        modules = {f.stem for f in (ROOT / package).glob("*.py")} - {"__init__", "__main__"}
+        assert sorted(modules - named[package]) == [], f"{package}: modules design §3 does not name"
+        assert sorted(named[package] - modules) == [], f"{package}: design §3 names modules that do not exist"
+
+
+# The one lookup that points down-to-up by design (design §3, impact/solvers.py): the solver
+# registry in impact reads each solver's `parameters` module, its case keys, by name.
+RUNTIME_EXCEPTIONS = {("impact.solvers", "parameters")}
+
+
+def test_runtime_module_lookups_stay_inside_the_layering():
+    """Issue 42, 5: impact/solvers.py and jetbench/cli.py load modules through importlib
+    strings, which the import statements do not show. Each such lookup is followed: the module
+    it names exists, and the layering allows the edge, or it is the declared exception
+    (RUNTIME_EXCEPTIONS)."""
+    import re
+
+    from impact.solvers import SOLVERS
+
+    modules = _modules()
+    found = [(m, target) for m, path in modules.items()
+             for target in re.findall(r"import_module\(\s*f?[\"']([\w.{}]+)[\"']", path.read_text())]
+    assert len(found) >= 2, found           # the two lookups of the issue, at least
+    for m, target in found:
+        # A formatted name ({...}) stands for each registered solver's package.
+        names = sorted({re.sub(r"\{[^}]*\}", s.package, target) for s in SOLVERS.values()}) if "{" in target \
+            else [target]
+        for name in names:
+            assert name in modules, (m, name)
+            here, there = m.split(".")[0], name.split(".")[0]
+            assert here == there or there in ALLOWED[here] or (m, name.split(".", 1)[1]) in RUNTIME_EXCEPTIONS, (m, name)
