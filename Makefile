@@ -293,7 +293,7 @@ tangling-study: | $(STAMP)
 	$(if $(WRITTEN_REPORTS),$(PY) -m comparisons.verdict_refresh --tangling $(TANGLING_RESULT) $(WRITTEN_REPORTS))
 
 bench: $(STAMP)
-	$(PY) -m comparisons.bench
+	$(PY) -m jetbench.bench
 
 clean-runs:
 	rm -rf runs

@@ -1,4 +1,4 @@
-"""`python -m comparisons.bench [--only sph|reference_fem]` (make bench): the speed table of design §9.
+"""`python -m jetbench.bench [--only sph|reference_fem]` (make bench): the speed table of design §9.
 
 Each measurement runs a solver's command in a fresh process and reads its run record, so
 the bench sees exactly what a user runs; peak memory is the child's maximum resident set.
@@ -61,7 +61,7 @@ def _simd_report():
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m comparisons.bench")
+    parser = argparse.ArgumentParser(prog="python -m jetbench.bench")
     parser.add_argument("--only", choices=("sph", "reference_fem"), help="one solver's runs")
     options = parser.parse_args(argv)
     rows = []
