@@ -6,8 +6,8 @@ summary every record shares. A solver supplies only what is its own, as a `Solve
 
 The loop, at the top of every step t^n: serve a stop request or a periodic checkpoint
 (once the state is whole), save the final-checkpoint candidate near the end, take one step
-(which writes the history row and the snapshot at t^n and returns True at the run's end),
-and advance the progress bar. The record is published with the method's summary fields and
+(`one_step`: the solver's top, the records the cadence asks at t^n, the checks and the energy
+balance, the advance; True at the run's end), and advance the progress bar. The record is published with the method's summary fields and
 the common ones below; the signals are given back once it is.
 """
 from __future__ import annotations
@@ -18,10 +18,10 @@ from typing import Callable, Protocol
 from .case import Case
 from .compiling import CompileWatch
 from .host import check_memory
-from .interrupt import TimeLoop
+from .interrupt import TimeLoop, check_energy_drift, check_time_step
 from .progress import advance, progress_bar
 from .records import FinalCheckpoint, RunRecordWriter
-from .schedule import OutputTimes
+from .schedule import TIME_EPS, OutputTimes
 from .threads import ThreadGrant
 
 
@@ -46,8 +46,34 @@ class SolverRun(Protocol):
     def checkpoint(self, times: OutputTimes) -> dict:
         """The state as the arrays and numbers of a checkpoint."""
 
-    def step(self, times: OutputTimes, writer: RunRecordWriter, loop: TimeLoop, shaped_by_end) -> bool:
-        """One step from t^n: records at t^n, then t^{n+1}; True when the run ends here."""
+    history_every: int       # a history row every this many steps (and at the snapshots and the end)
+
+    def top(self) -> tuple[str, str] | None:
+        """Steps 1–3 at t^n: the rates and v^n the records and the advance need. None, or
+        (status, message) where the run ends here before taking a step (the Lagrangian FEM's
+        first inverted element): the driver then writes its last row and snapshot."""
+
+    def history_row(self, fresh: bool) -> dict:
+        """The history row at t^n; `fresh`: a snapshot or the end is due (refresh what is
+        otherwise refreshed every few steps)."""
+
+    def snapshot(self) -> dict:
+        """The snapshot at t^n: RunRecordWriter.add_snapshot's points, point_data, cells, cell_data."""
+
+    def check(self) -> str | None:
+        """BlowUp on an unsound state at t^n; a message where the run must end "failed" for a
+        reason of its method's (the ALE's eroded mass); else None."""
+
+    def energy_balance(self) -> tuple:
+        """check_energy_drift's arguments at t^n: (total, initial, limit, key, t, culprit)."""
+
+    def stable_step(self) -> tuple:
+        """The stable Δt from t^n, the first step's (the collapse check's reference) and
+        `culprit()`, the words naming what sets it (called only when the check fails)."""
+
+    def advance(self, dt: float, t_next: float) -> None:
+        """Steps 4–5: t^n to t^{n+1} = t_next over the driver's Δt (shortened to land on the
+        output times)."""
 
     def energy(self) -> tuple[float, float]:
         """(the total energy now, its initial value or None)."""
@@ -90,6 +116,7 @@ def _drive(case, out_dir, method, make, compiles, *, quiet, resume, checkpoint_e
     else:
         run.start()
     final = FinalCheckpoint(writer, t_end)
+    limits = (case[f"{method}.min_dt_ratio"], case[f"{method}.max_steps"], method)
     step0 = run.step_count
     loop_start = time.perf_counter()
 
@@ -104,10 +131,52 @@ def _drive(case, out_dir, method, make, compiles, *, quiet, resume, checkpoint_e
             final.at_step_top(run.t, run.dt_prev, lambda: dict(state(), **writer.resume_marks())
                               if run.whole() else None)
             grant.apply()
-            if run.step(times, writer, loop, final.keep):
+            if one_step(run, times, writer, loop, limits, final.keep):
                 break
             advance(loop.bar, run.t, run.step_count, run.dt_prev)
     return _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant, compiles)
+
+
+def one_step(run: SolverRun, times: OutputTimes, writer, loop: TimeLoop, limits: tuple, shaped_by_end=None) -> bool:
+    """One step from t^n, the same for every solver (design §3): the solver's top (steps 1–3),
+    then the records the cadence asks at t^n (a row every `history_every` steps and at each
+    snapshot and the end; a snapshot at each snapshot time), the solver's checks and the
+    energy balance (design §10), then the clock: the solver's stable Δt checked against
+    collapse (`limits`: min_dt_ratio, max_steps and the solver's name, check_time_step),
+    shortened to land on the next output time (`shaped_by_end()` when the end shapes it,
+    before the advance changes the top state), and the advance to t^{n+1}. True, without
+    advancing, when the run ends at t^n: its end time, a failure, or an ending of its
+    method's (loop.status and loop.message say which)."""
+    ending = run.top()
+    t = run.t
+    if ending is not None:
+        loop.status, loop.message = ending
+        writer.add_history(run.history_row(True))
+        # Its last state is a snapshot, as a complete run's end time is.
+        if not writer.snapshots or writer.snapshots[-1][0] < t - TIME_EPS:
+            writer.add_snapshot(t, **run.snapshot())
+        return True
+    snap_now, last = times.snapshot_due(t), times.finished(t)
+    if run.step_count % run.history_every == 0 or snap_now or last:
+        writer.add_history(run.history_row(snap_now or last))
+    if snap_now:
+        writer.add_snapshot(t, **run.snapshot())
+        times.snapshot_taken()
+    failure = run.check()
+    if failure is not None:
+        loop.status, loop.message = "failed", failure
+        return True
+    check_energy_drift(*run.energy_balance())
+    if last:
+        return True
+    dt, dt_first, culprit = run.stable_step()
+    min_ratio, max_steps, solver = limits
+    check_time_step(dt, dt_first, t, times.t_end, run.step_count, min_ratio, max_steps, solver, culprit)
+    dt, t_next = times.step(t, dt)
+    if times.shaped_by_end and shaped_by_end is not None:
+        shaped_by_end()
+    run.advance(dt, t_next)
+    return False
 
 
 def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step0, resume, grant, compiles) -> dict:

@@ -68,7 +68,9 @@ def history_row(t, x, v, M, radius, p, rho, table: ProbeTable, ledger: Ledger, b
     return row
 
 
-def snapshot(writer, t, x, v, p, rho, conn, n_nodes, alive):
+def snapshot_fields(x, v, p, rho, conn, n_nodes, alive) -> dict:
+    """The snapshot of the mesh (RunRecordWriter.add_snapshot's fields): nodes, quads, nodal
+    and element pressure and density, nodal velocity and the eroded flag."""
     # Element values to nodes by plain averaging, for the point data the contract asks for.
     count = np.bincount(conn.ravel(), minlength=n_nodes).astype(float)
     p_node = np.bincount(conn.ravel(), weights=np.repeat(p, 4), minlength=n_nodes) / count
@@ -78,6 +80,6 @@ def snapshot(writer, t, x, v, p, rho, conn, n_nodes, alive):
     zero = np.zeros(len(x))
     points = np.column_stack([x[:, 0], zero, x[:, 1]])
     velocity = np.column_stack([v[:, 0], zero, v[:, 1]])
-    writer.add_snapshot(t, points, {"pressure": p_node, "density": rho_node, "velocity": velocity},
-                        cells=[("quad", conn)],
-                        cell_data={"pressure": [p], "density": [rho], "eroded": [(~alive).astype(float)]})
+    return {"points": points, "point_data": {"pressure": p_node, "density": rho_node, "velocity": velocity},
+            "cells": [("quad", conn)],
+            "cell_data": {"pressure": [p], "density": [rho], "eroded": [(~alive).astype(float)]}}

@@ -22,8 +22,7 @@ import numpy as np
 from impact.case import Case
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
-from impact.interrupt import BlowUp, check_energy_drift, check_time_step
-from impact.schedule import TIME_EPS, OutputTimes
+from impact.interrupt import BlowUp
 from impact.threads import granted_threads
 
 from .contact import apply_constraints
@@ -34,7 +33,7 @@ from .integrate import (constrained_acceleration, energy_update, kinetic_energy,
 from .liveness import Liveness
 from .mesh import build_mesh
 from .operators import strain_rates, volume_rate
-from .output import diagnose, history_row, largest_energy_element, snapshot, step_setter
+from .output import diagnose, history_row, largest_energy_element, snapshot_fields, step_setter
 from .rezone import erode, rezone_if_due
 from .state import State, check_checkpoint, initial_state, resumed_state
 
@@ -105,8 +104,56 @@ class FEMRun:
     def checkpoint(self, times):
         return self.s.checkpoint(times)
 
-    def step(self, times, writer, loop, shaped_by_end) -> bool:
-        return step(self.s, self.case, self.cfg, times, writer, loop, shaped_by_end)
+    history_every = property(lambda self: self.cfg.history_every)
+
+    # The step (impact/driver.py: one_step), in the phases of the module docstring.
+    def top(self):
+        s, case, cfg = self.s, self.case, self.cfg
+        rezone_if_due(s, case, cfg)
+        live, invalid, rho, p, c = _stress(s, cfg)                                   # 1–2
+        self._rho, self._p = rho, p
+        if invalid.min() <= 0.0:
+            # The end at an inverted element: its records hold v^{n−1/2}, the last velocity.
+            self._v_rec = s.v_half
+            energies_at_top(s, s.v_half)
+            return "element_inverted", inversion_message(s, cfg, invalid)
+        live, v_pred, rates, vol_rate = _rates(s, cfg, live, rho, p, c)
+        q, force, hg_power = _forces(s, cfg, live, v_pred, rates, vol_rate, rho, p, c)  # 3
+        reaction = _accelerate(s, cfg, force)
+        self._v_rec = s.v_half + 0.5 * s.dt_prev * s.acc   # v^n for the records (paper eq. 8)
+        if energies_at_top(s, self._v_rec):
+            s.transit0 = stable_time_step(s.geometry[5], c, vol_rate, cfg.q1, cfg.q2)
+        self._top = (live, rho, p, c, q, rates, vol_rate, reaction, hg_power)
+        return None
+
+    def history_row(self, fresh):
+        s = self.s
+        return history_row(s.t, s.x, self._v_rec, s.M, self.cfg.radius, self._p, self._rho, s.probes_now(), s.ledger,
+                           body_extent(s.x, s.alive, s.nr, s.nz, s.conn, s.m_el, s.body_table))
+
+    def snapshot(self):
+        s = self.s
+        return snapshot_fields(s.x, self._v_rec, self._p, self._rho, s.conn, len(s.x), s.alive)
+
+    def check(self):
+        s = self.s
+        live, rho, p = self._top[0], self._rho, self._p
+        if live.unsound(s.x, self._v_rec, s.E, rho, p):
+            raise BlowUp(diagnose(s.t, s.x, self._v_rec, s.E, np.where(s.alive, rho, 1.0), p, s.conn))
+        return eroded_too_much(s, self.case)
+
+    def energy_balance(self):
+        s = self.s
+        return (s.ledger.total(), s.ledger.energy0, self.cfg.max_energy_error, "fem.max_energy_error", s.t,
+                lambda: largest_energy_element(s.E, self._rho, self._p, s.x, s.conn))
+
+    def stable_step(self):
+        live, rho, p, c, q, rates, vol_rate, reaction, hg_power = self._top
+        return stable_step(self.s, self.cfg, c, vol_rate)
+
+    def advance(self, dt, t_next):
+        live, rho, p, c, q, rates, vol_rate, reaction, hg_power = self._top
+        _advance(self.s, self.cfg, dt, t_next, live, rho, p, c, q, rates, vol_rate, reaction, hg_power)  # 4–5
 
     def energy(self):
         s = self.s
@@ -151,8 +198,6 @@ class Settings:
     erosion_ratio: float      # ALE erosion (fem.ale_erosion_dt_ratio); 0 in the Lagrangian mode
     max_energy_error: float
     courant: float
-    min_dt_ratio: float
-    max_steps: int
     radius: float             # the body's initial radius: impact/integrals.py's cylinder
 
     @classmethod
@@ -164,29 +209,7 @@ class Settings:
                    radial_fixed=case["fem.uniaxial_strain"], wall_pulls=case["impact.wall"] == "bilateral",
                    erosion_ratio=case["fem.ale_erosion_dt_ratio"] if ale else 0.0,
                    max_energy_error=case["fem.max_energy_error"], courant=case["fem.courant"],
-                   min_dt_ratio=case["fem.min_dt_ratio"], max_steps=case["fem.max_steps"],
                    radius=case.radius)
-
-
-def step(s: State, case: Case, cfg: Settings, times: OutputTimes, writer, loop, shaped_by_end=None) -> bool:
-    """One step of the module docstring from t^n to t^{n+1}; the records of t^n are written
-    on the way. Returns True, without advancing, when the run ends at t^n: its last time, or
-    an inverted element or too much eroded mass (loop.status and loop.message say which).
-    `shaped_by_end()` is called when the end time shortens this step's Δt, before the step
-    changes any array of its top state in place."""
-    rezone_if_due(s, case, cfg)
-    live, invalid, rho, p, c = _stress(s, cfg)                                   # 1–2
-    if invalid.min() <= 0.0:
-        _end_at_inversion(s, cfg, writer, loop, invalid, p, rho)
-        return True
-    live, v_pred, rates, vol_rate = _rates(s, cfg, live, rho, p, c)
-    q, force, hg_power = _forces(s, cfg, live, v_pred, rates, vol_rate, rho, p, c)  # 3
-    reaction = _accelerate(s, cfg, force)
-    v_now = s.v_half + 0.5 * s.dt_prev * s.acc   # v^n for the records (paper eq. 8)
-    if _record_and_check(s, case, cfg, times, writer, loop, v_now, rho, p, c, vol_rate, live):
-        return True
-    _advance(s, cfg, times, shaped_by_end, live, rho, p, c, q, rates, vol_rate, reaction, hg_power)  # 4–5
-    return False
 
 
 def _stress(s: State, cfg: Settings):
@@ -204,24 +227,26 @@ def _stress(s: State, cfg: Settings):
     return live, invalid, rho, p, c
 
 
-def _end_at_inversion(s: State, cfg: Settings, writer, loop, invalid, p, rho):
-    """The run's end at an inverted element: its status and words, and the state at the
-    inversion in the records (velocity v^{n−1/2}; a final snapshot as at a complete run's t_end)."""
+def inversion_message(s: State, cfg: Settings, invalid) -> str:
+    """The words of the run's end at an inverted element: which, how and where."""
     x, conn, t = s.x, s.conn, s.t
     volume, min_jac = s.geometry[0], s.geometry[6]
     e_bad = int(np.argmin(invalid))
-    loop.status = "element_inverted"
     what = (f"corner Jacobian {min_jac[e_bad]:.3g} cm^2" if cfg.by_corners
             else f"one-point volume {volume[e_bad]:.3g} cm^3")
-    loop.message = (f"element {e_bad} inverted at t = {t:.6g} us (step {s.step}): {what}, "
-                    f"nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
+    return (f"element {e_bad} inverted at t = {t:.6g} us (step {s.step}): {what}, "
+            f"nodes {conn[e_bad].tolist()} at {x[conn[e_bad]].round(5).tolist()}")
+
+
+def energies_at_top(s: State, v):
+    """The ledger's kinetic and internal energies at t^n (v: v^n, or v^{n−1/2} at an
+    inversion); the first step's are the initial total."""
     ledger = s.ledger
-    ledger.kinetic, ledger.internal = kinetic_energy(s.M, s.v_half), weighted_sum(s.E, s.V0)
-    ledger.energy0 = ledger.kinetic + ledger.internal if ledger.energy0 is None else ledger.energy0
-    writer.add_history(history_row(t, x, s.v_half, s.M, cfg.radius, p, rho, s.probes_now(), ledger,
-                                   body_extent(x, s.alive, s.nr, s.nz, conn, s.m_el, s.body_table)))
-    if not writer.snapshots or writer.snapshots[-1][0] < t - TIME_EPS:
-        snapshot(writer, t, x, s.v_half, p, rho, conn, len(x), s.alive)
+    ledger.kinetic, ledger.internal = kinetic_energy(s.M, v), weighted_sum(s.E, s.V0)
+    if ledger.energy0 is None:
+        ledger.energy0 = ledger.total()
+        return True
+    return False
 
 
 def _rates(s: State, cfg: Settings, live: Liveness, rho, p, c):
@@ -264,53 +289,32 @@ def _accelerate(s: State, cfg: Settings, force):
     return resting_reaction(force, s.M, held)
 
 
-def _record_and_check(s: State, case: Case, cfg: Settings, times, writer, loop, v_now, rho, p, c, vol_rate,
-                      live: Liveness) -> bool:
-    """The energies at t^n, its history row and snapshot when due, then the checks: a sound
-    state, the eroded mass, the energy balance. True when the run ends here."""
-    x, conn, E, M, alive, t = s.x, s.conn, s.E, s.M, s.alive, s.t
-    length = s.geometry[5]
-    s.ledger.kinetic, s.ledger.internal = kinetic_energy(M, v_now), weighted_sum(E, s.V0)
-    if s.ledger.energy0 is None:
-        s.ledger.energy0 = s.ledger.total()
-        s.transit0 = stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
-    snap_now = times.snapshot_due(t)
-    last = times.finished(t)
-    if s.step % cfg.history_every == 0 or snap_now or last:
-        writer.add_history(history_row(t, x, v_now, s.M, cfg.radius, p, rho, s.probes_now(), s.ledger,
-                                       body_extent(x, alive, s.nr, s.nz, conn, s.m_el, s.body_table)))
-    if snap_now:
-        snapshot(writer, t, x, v_now, p, rho, conn, len(x), alive)
-        times.snapshot_taken()
-    if live.unsound(x, v_now, E, rho, p):
-        raise BlowUp(diagnose(t, x, v_now, E, np.where(alive, rho, 1.0), p, conn))
+def eroded_too_much(s: State, case: Case) -> str | None:
+    """The words of an ALE run's end at too much eroded mass (fem.ale_max_eroded_mass), or None."""
+    M = s.M
     if s.ledger.eroded_mass > case["fem.ale_max_eroded_mass"] * M.sum():
-        loop.status = "failed"
-        loop.message = (f"eroded mass {s.ledger.eroded_mass / M.sum():.3%} of the total at t = {t:.6g} us "
-                        f"(step {s.step}) "
-                        f"exceeds fem.ale_max_eroded_mass = {case['fem.ale_max_eroded_mass']}")
-        return True
-    check_energy_drift(s.ledger.total(), s.ledger.energy0, cfg.max_energy_error, "fem.max_energy_error", t,
-                       lambda: largest_energy_element(E, rho, p, x, conn))
-    return last
+        return (f"eroded mass {s.ledger.eroded_mass / M.sum():.3%} of the total at t = {s.t:.6g} us (step {s.step}) "
+                f"exceeds fem.ale_max_eroded_mass = {case['fem.ale_max_eroded_mass']}")
+    return None
 
 
-def _advance(s: State, cfg: Settings, times, shaped_by_end, live: Liveness, rho, p, c, q, rates, vol_rate,
-             reaction, hg_power):
-    """Steps 4–5: Δt, v^{n+1/2} by the central difference under the axis and wall
-    constraints, x^{n+1}, the new geometry and the energy in closed form (design §5)."""
-    x, t = s.x, s.t
-    volume, length = s.geometry[0], s.geometry[5]
+def stable_step(s: State, cfg: Settings, c, vol_rate):
+    """Step 3's stable Δt (design §5), the first step's (for the collapse check) and who sets
+    it; the rezone's references are the first step's Δt."""
+    length = s.geometry[5]
     dt = cfg.courant * stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
-    check_time_step(dt, cfg.courant * s.transit0, t, times.t_end, s.step, cfg.min_dt_ratio,
-                    cfg.max_steps, "fem", lambda: step_setter(length, c, vol_rate, cfg, x, s.conn))
     if s.dt_reference == math.inf:
         s.dt_reference = dt
     if s.dt_remesh_reference == math.inf:
         s.dt_remesh_reference = dt
-    dt, t_next = times.step(t, dt)
-    if times.shaped_by_end and shaped_by_end is not None:
-        shaped_by_end()
+    return dt, cfg.courant * s.transit0, lambda: step_setter(length, c, vol_rate, cfg, s.x, s.conn)
+
+
+def _advance(s: State, cfg: Settings, dt, t_next, live: Liveness, rho, p, c, q, rates, vol_rate, reaction, hg_power):
+    """Steps 4–5 over the driver's Δt: v^{n+1/2} by the central difference under the axis and
+    wall constraints, x^{n+1}, the new geometry and the energy in closed form (design §5)."""
+    x, t = s.x, s.t
+    volume, length = s.geometry[0], s.geometry[5]
     dt_mean = 0.5 * (s.dt_prev + dt)
     s.v_half += dt_mean * s.acc
     v_free = s.v_half.copy()

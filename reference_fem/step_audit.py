@@ -22,6 +22,7 @@ from collections import Counter
 import numpy as np
 
 from impact.case import CaseError, load_case, parse_override, resolve_case
+from impact.driver import one_step
 from impact.schedule import OutputTimes
 
 from . import run as fem_run
@@ -104,7 +105,7 @@ def audit(case, every: int, out=sys.stdout) -> dict:
             print(f"{s.t:.4f} | {k['transit'] / first['transit']:.4f} | {k['cell']} | {k['r']:.4f}, {k['z']:.4f} | "
                   f"{k['length'] / length0[k['element']]:.3f} | {k['c'] / c0:.3f} | {k['signal_over_c']:.3f} | "
                   f"{k['aspect']:.2f} | {k['jacobian']:.3f} | {k['worst_jacobian']:.3f}", file=out)
-        if fem_run.step(s, case, cfg, times, writer, loop):
+        if one_step(fr, times, writer, loop, (case["fem.min_dt_ratio"], case["fem.max_steps"], "fem")):
             break
     print(f"ended at t = {s.t:.6g} us after {s.step} steps ({loop.status}{': ' + loop.message if loop.message else ''})",
           file=out)

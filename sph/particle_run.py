@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from impact.interrupt import check_time_step
-
-from .diagnose import step_setter
-from .integrate import cfl_time_step
+from .diagnose import largest_energy_particle, step_setter
+from .integrate import cfl_time_step, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .neighbours import build_cells, verlet_drift
 from .rates import balsara_factor, viscosity_switch_rate
@@ -40,18 +38,13 @@ def reorder_if_due(s, cfg, with_images, per_particle=PER_PARTICLE):
     return True, reach
 
 
-def next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end):
-    """Step 4's Δt^{n+1/2} (CFL, design §4), checked against collapse, cut to the end time
-    (`shaped_by_end()` told when it is); returns (Δt, t^{n+1})."""
+def stable_step(s, cfg, c, mu_max, alpha_used, beta_used):
+    """Step 4's stable Δt^{n+1/2} (CFL, design §4), the first step's for the collapse check,
+    and who sets it (named only when the driver's check_time_step fails)."""
     dt = cfl_time_step(s.h, c, mu_max, s.acc, cfg.courant, alpha_used, beta_used)
     if s.step == 0:
         s.dt_first = dt
-    check_time_step(dt, s.dt_first, s.t, times.t_end, s.step, cfg.min_dt_ratio, cfg.max_steps, "sph",
-                    lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id))
-    dt, t_next = times.step(s.t, dt)
-    if times.shaped_by_end and shaped_by_end is not None:
-        shaped_by_end()
-    return dt, t_next
+    return dt, s.dt_first, lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id)
 
 
 def update_dissipation(s, cfg, rho_dot, curl, c, dt):
@@ -64,6 +57,29 @@ def update_dissipation(s, cfg, rho_dot, curl, c, dt):
         np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
 
 
+def energies_at_top(s, v_now):
+    """The kinetic and internal energies at t^n (the first step's are the initial total)."""
+    s.kinetic, s.internal = kinetic_and_internal_energy(s.m, v_now, s.e)
+    if s.energy0 is None:
+        s.energy0 = s.kinetic + s.internal
+
+
+def snapshot_fields(s, p, alpha_used, v_now, points=None, velocity=None, extra=None) -> dict:
+    """The snapshot at t^n: the particles in layout order, whatever the storage order
+    (`points`/`velocity` as the geometry writes them, by default the state's own)."""
+    k = s.position_of
+    data = {"pressure": p[k], "density": s.rho[k], "velocity": (v_now if velocity is None else velocity)[k],
+            "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k], "av_alpha": alpha_used[k],
+            "particle_id": s.particle_id[k], **({name: a[k] for name, a in (extra or {}).items()})}
+    return {"points": (s.x if points is None else points)[k], "point_data": data}
+
+
+def energy_balance(s, cfg, v_now) -> tuple:
+    """check_energy_drift's arguments at t^n (design §10)."""
+    return (s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error, "sph.max_energy_error", s.t,
+            lambda: largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
+
+
 class ParticleRun:
     """An SPH run's part of the driver's interface, given `layout`, `h0`, `probe_table` and
     the state `s` of a subclass."""
@@ -71,6 +87,10 @@ class ParticleRun:
     t = property(lambda self: self.s.t)
     step_count = property(lambda self: self.s.step)
     dt_prev = property(lambda self: self.s.dt_prev)
+    history_every = property(lambda self: self.cfg.history_every)
+
+    def energy_balance(self):
+        return energy_balance(self.s, self.cfg, self._v_now)
 
     def whole(self) -> bool:
         # No checkpoint before the first neighbour list.

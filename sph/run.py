@@ -14,16 +14,16 @@ import numpy as np
 from impact.case import Case, CaseError
 from impact.driver import drive
 from impact.eos import pressure_and_sound_speed
-from impact.interrupt import BlowUp, check_energy_drift
-from impact.schedule import OutputTimes
+from impact.interrupt import BlowUp
 
 from .body import connected_body
-from .diagnose import diagnose, largest_energy_particle
-from .integrate import energy_update, kicked, kinetic_and_internal_energy
+from .diagnose import diagnose
+from .integrate import energy_update, kicked
 from .kernels import SUPPORT
 from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
-from .particle_run import ParticleRun, next_time_step, reorder_if_due, update_dissipation
+from .particle_run import (stable_step, ParticleRun, energies_at_top, reorder_if_due, snapshot_fields,
+                           update_dissipation)
 from .probes import ProbeTable, history_row
 from .rates import (NO_GRADIENT, continuity_and_heating_rates, momentum_rate, renormalised_density_gradient,
                     smoothing_length_rate, summation_density)
@@ -45,21 +45,6 @@ def rebuild_neighbours_if_due(s: State, cfg: Settings):
     if rebuild:
         s.src = mirror_sources(s.x, reach)
     return rebuild, reach
-
-
-def step(s: State, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:
-    """One step of the module docstring from t^n to t^{n+1}; the records of t^n are written
-    on the way. Returns True, without advancing, when t^n is the last time. `shaped_by_end()`
-    is called when the end time shortens this step's Δt, before any array of the step's top
-    state is changed in place (x, v, h and α are, below)."""
-    # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
-    # Numba kernels need.)
-    ghosts, dissipation, mu_max = _acceleration(s, cfg, p, c)                      # 1–3
-    v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
-    if _record_and_check(s, cfg, p, times, writer, probe_table, ghosts, dissipation[0], v_now):
-        return True
-    _advance(s, cfg, p, c, times, shaped_by_end, ghosts, dissipation, mu_max)      # 4–5
-    return False
 
 
 def _acceleration(s: State, cfg: Settings, p, c):
@@ -96,51 +81,35 @@ def _acceleration(s: State, cfg: Settings, p, c):
     return (xg, vg, mg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
 
 
-def _record_and_check(s: State, cfg: Settings, p, times, writer, probe_table, ghosts, alpha_used, v_now) -> bool:
-    """The energies at t^n, its history row and snapshot when due, then the checks: a sound
-    state and the energy balance. True when t^n is the last time."""
+def record_row(s: State, cfg: Settings, probe_table, ghosts, v_now, fresh: bool) -> dict:
+    """The history row at t^n (sph/probes.py): the probes at their tracers, the energies, the
+    wall's force and the body; the body is refreshed every body_every steps and when `fresh`."""
     xg, vg, mg, rhog, pg, cg, hg, wall_az = ghosts
-    t = s.t
-    snap_now = times.snapshot_due(t)
-    last = times.finished(t)
-    s.kinetic, s.internal = kinetic_and_internal_energy(s.m, v_now, s.e)
-    if s.energy0 is None:
-        s.energy0 = s.kinetic + s.internal
-    if s.step % cfg.history_every == 0 or snap_now or last:
-        # The connected body is a union over every pair: refreshed every body_every steps.
-        if s.body is None or s.step % cfg.body_every == 0 or snap_now or last:
-            s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
-        # The probes at their tracers, from the state at t^n (v^n, its wall images mirrored).
-        at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
-                                            mirrored_velocity(s.src, v_now, np.empty_like(vg)), mg, rhog, pg, hg,
-                                            cfg.kernel_id)
-        # The wall's force: its images' push, plus the last step's stops (as the FEM's).
-        writer.add_history(history_row(t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic,
-                                       s.internal, s.contact_energy,
-                                       float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
-    if snap_now:
-        # Snapshots list particles in layout order, whatever the storage order.
-        k = s.position_of
-        writer.add_snapshot(t, s.x[k], {"pressure": p[k], "density": s.rho[k], "velocity": v_now[k],
-                                        "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k],
-                                        "av_alpha": alpha_used[k], "particle_id": s.particle_id[k]})
-        times.snapshot_taken()
-    bad = diagnose(s.x, v_now, s.rho, s.e, s.h, cfg.h0, t, s.particle_id)
+    # The connected body is a union over every pair: refreshed every body_every steps.
+    if s.body is None or s.step % cfg.body_every == 0 or fresh:
+        s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
+    # The probes at their tracers, from the state at t^n (v^n, its wall images mirrored).
+    at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
+                                        mirrored_velocity(s.src, v_now, np.empty_like(vg)), mg, rhog, pg, hg,
+                                        cfg.kernel_id)
+    # The wall's force: its images' push, plus the last step's stops (as the FEM's).
+    return history_row(s.t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
+                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body)
+
+
+def check_state(s, cfg, v_now):
+    """BlowUp naming the first unsound particle at t^n (sph/diagnose.py)."""
+    bad = diagnose(s.x, v_now, s.rho, s.e, s.h, cfg.h0, s.t, s.particle_id)
     if bad:
         raise BlowUp(bad)
-    check_energy_drift(s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error,
-                       "sph.max_energy_error", t,
-                       lambda: largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
-    return last
 
 
-def _advance(s: State, cfg: Settings, p, c, times, shaped_by_end, ghosts, dissipation, mu_max):
+def _advance(s: State, cfg: Settings, p, c, dt, t_next, ghosts, dissipation):
     """Steps 4–5: Δt by CFL, v^{n+1/2} by the central difference and the wall's stops, then
     ρ̇, ė, ḣ (and α̇, the limiter) from v^{n+1/2}, and x, ρ, e, h to t^{n+1} (design §3)."""
     xg, vg, mg, rhog, pg, cg, hg, wall_az = ghosts
     alpha_used, beta_used, alpha_g, beta_g = dissipation
     n = s.x.shape[0]
-    dt, t_next = next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end)
     kicked(s.v_half, s.acc, 0.5 * (s.dt_prev + dt), s.v_half)
     removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
     s.contact_energy += removed
@@ -226,5 +195,29 @@ class SPHRun(ParticleRun):
     def resume(self, st):
         self.s = State.from_checkpoint(st)
 
-    def step(self, times, writer, loop, shaped_by_end) -> bool:
-        return step(self.s, self.cfg, self.p, self.c, times, writer, self.probe_table, shaped_by_end)
+    # The step (impact/driver.py: one_step), in the phases of the module docstring.
+    def top(self):
+        # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
+        # Numba kernels need.)
+        s = self.s
+        self._ghosts, self._dissipation, self._mu_max = _acceleration(s, self.cfg, self.p, self.c)   # 1–3
+        self._v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
+        energies_at_top(s, self._v_now)
+        return None
+
+    def history_row(self, fresh):
+        return record_row(self.s, self.cfg, self.probe_table, self._ghosts, self._v_now, fresh)
+
+    def snapshot(self):
+        return snapshot_fields(self.s, self.p, self._dissipation[0], self._v_now)
+
+    def check(self):
+        check_state(self.s, self.cfg, self._v_now)
+        return None
+
+    def stable_step(self):
+        alpha_used, beta_used = self._dissipation[:2]
+        return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
+
+    def advance(self, dt, t_next):
+        _advance(self.s, self.cfg, self.p, self.c, dt, t_next, self._ghosts, self._dissipation)   # 4–5

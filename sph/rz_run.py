@@ -18,21 +18,22 @@ import numpy as np
 
 from impact.case import Case, CaseError
 from impact.eos import pressure_and_sound_speed
-from impact.interrupt import BlowUp, check_energy_drift
+from impact.interrupt import BlowUp
 from impact.reading import StateField
 from impact.schedule import OutputTimes
 
 from .axisymmetric import (area_rate, hold_axis, image_sources, reflected, rz_continuity_and_heating_rates,
                            rz_momentum_rate, rz_renormalised_density_gradient, rz_smoothing_length_rate, with_images)
 from .body import connected_body
-from .diagnose import diagnose, largest_energy_particle, ring_reference_h
-from .integrate import energy_update, kicked, kinetic_and_internal_energy
+from .diagnose import diagnose, ring_reference_h
+from .integrate import energy_update, kicked
 from .kernels import SUPPORT
 from .layout import build_rz_layout
 from .neighbours import build_cells, neighbour_list
 from .probes import ProbeTable, history_row
 from .rates import NO_GRADIENT
-from .particle_run import PER_PARTICLE, ParticleRun, next_time_step, reorder_if_due, update_dissipation
+from .particle_run import (stable_step, PER_PARTICLE, ParticleRun, energies_at_top, reorder_if_due,
+                           snapshot_fields, update_dissipation)
 from .settings import Settings
 from .state import State, check_checkpoint
 from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
@@ -87,16 +88,6 @@ def rebuild_rz_neighbours_if_due(s: RZState, cfg: Settings):
     return rebuild, reach
 
 
-def step(s: RZState, cfg: Settings, p, c, times: OutputTimes, writer, probe_table, shaped_by_end=None) -> bool:
-    """One step of the module docstring; as sph/run.py's step."""
-    images, dissipation, mu_max = _acceleration(s, cfg, p, c)
-    v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
-    if _record_and_check(s, cfg, p, times, writer, probe_table, images, dissipation[0], v_now):
-        return True
-    _advance(s, cfg, p, c, times, shaped_by_end, images, dissipation, mu_max)
-    return False
-
-
 def _acceleration(s: RZState, cfg: Settings, p, c):
     """Steps 1–3: EOS, images and neighbour list at x^n, a^n (with v^n predicted)."""
     n = s.x.shape[0]
@@ -132,43 +123,34 @@ def _interpolation_weights(area, rho, h):
     return area * rho * h
 
 
-def _record_and_check(s: RZState, cfg: Settings, p, times, writer, probe_table, images, alpha_used, v_now) -> bool:
-    """As sph/run.py: energies, history row and snapshot at t^n, then the checks."""
+def record_row(s: RZState, cfg: Settings, probe_table, images, v_now, fresh: bool) -> dict:
+    """As sph/run.py's: the history row at t^n, with the axis images' reflected velocities."""
     xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights = images
-    t = s.t
-    snap_now = times.snapshot_due(t)
-    last = times.finished(t)
-    s.kinetic, s.internal = kinetic_and_internal_energy(s.m, v_now, s.e)
-    if s.energy0 is None:
-        s.energy0 = s.kinetic + s.internal
-    if s.step % cfg.history_every == 0 or snap_now or last:
-        if s.body is None or s.step % cfg.body_every == 0 or snap_now or last:
-            s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
-        at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
-                                            reflected(s.src, s.kind, v_now, np.empty_like(vg)),
-                                            weights, rhog, pg, hg, cfg.kernel_id)
-        writer.add_history(history_row(t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
-                                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body))
-    if snap_now:
-        k = s.position_of
-        # The meridian plane as every snapshot has it (design §3): points (r, 0, z), velocity
-        # (v_r, 0, v_z), the 3D SPH's and the FEM's axes.
-        zero = np.zeros(len(k))
-        points = np.column_stack([s.x[k, 0], zero, s.x[k, 2]])
-        velocity = np.column_stack([v_now[k, 0], zero, v_now[k, 2]])
-        writer.add_snapshot(t, points, {"pressure": p[k], "density": s.rho[k], "velocity": velocity,
-                                        "h": s.h[k], "mass": s.m[k], "internal_energy": s.e[k],
-                                        "av_alpha": alpha_used[k], "particle_id": s.particle_id[k],
-                                        "area": s.area[k]})
-        times.snapshot_taken()
+    if s.body is None or s.step % cfg.body_every == 0 or fresh:
+        s.body = connected_body(s.x, s.h, s.m, s.start, s.index, SUPPORT)
+    at_tracers = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg,
+                                        reflected(s.src, s.kind, v_now, np.empty_like(vg)),
+                                        weights, rhog, pg, hg, cfg.kernel_id)
+    return history_row(s.t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
+                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body)
+
+
+def meridian_snapshot(s: RZState, p, alpha_used, v_now) -> dict:
+    """The snapshot at t^n in the meridian plane as every snapshot has it (design §3): points
+    (r, 0, z), velocity (v_r, 0, v_z), the 3D SPH's and the FEM's axes; and each ring's area."""
+    zero = np.zeros(len(s.x))
+    return snapshot_fields(s, p, alpha_used, v_now, points=np.column_stack([s.x[:, 0], zero, s.x[:, 2]]),
+                           velocity=np.column_stack([v_now[:, 0], zero, v_now[:, 2]]), extra={"area": s.area})
+
+
+def check_rz_state(s: RZState, cfg: Settings, images, v_now):
+    """BlowUp naming the first unsound ring at t^n: sph/diagnose.py's checks against the
+    ring's reference h, and a ring across the axis or of no area."""
+    rmg = images[3]
     h_ref = ring_reference_h(cfg.h0, s.ring_radius0, s.particle_id, rmg)
-    bad = diagnose(s.x, v_now, s.rho, s.e, s.h, h_ref, t, s.particle_id, "h0·√(r̃0/r̃)") or _crossed_axis(s, t)
+    bad = diagnose(s.x, v_now, s.rho, s.e, s.h, h_ref, s.t, s.particle_id, "h0·√(r̃0/r̃)") or _crossed_axis(s, s.t)
     if bad:
         raise BlowUp(bad)
-    check_energy_drift(s.kinetic + s.internal + s.contact_energy, s.energy0, cfg.max_energy_error,
-                       "sph.max_energy_error", t,
-                       lambda: largest_energy_particle(s.x, v_now, s.rho, s.e, s.h, s.particle_id))
-    return last
 
 
 def _crossed_axis(s: RZState, t):
@@ -186,12 +168,11 @@ def _crossed_axis(s: RZState, t):
     return None
 
 
-def _advance(s: RZState, cfg: Settings, p, c, times, shaped_by_end, images, dissipation, mu_max):
+def _advance(s: RZState, cfg: Settings, p, c, dt, t_next, images, dissipation):
     """Steps 4–5 (as sph/run.py), with the hoop rate, the area and the axis held."""
     xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights = images
     alpha_used, beta_used, alpha_g, beta_g = dissipation
     n = s.x.shape[0]
-    dt, t_next = next_time_step(s, cfg, c, mu_max, alpha_used, beta_used, times, shaped_by_end)
     kicked(s.v_half, s.acc, 0.5 * (s.dt_prev + dt), s.v_half)
     hold_axis(s.x, s.v_half)
     if cfg.radial_fixed:
@@ -267,8 +248,30 @@ class SPHRZRun(ParticleRun):
     def _ring_radius0(self):
         return rz_mass_radius(self.layout.mass, self.case.rho0, self.layout.area)
 
-    def step(self, times, writer, loop, shaped_by_end) -> bool:
-        return step(self.s, self.cfg, self.p, self.c, times, writer, self.probe_table, shaped_by_end)
+    # The step (impact/driver.py: one_step), as sph/run.py's SPHRun.
+    def top(self):
+        s = self.s
+        self._images, self._dissipation, self._mu_max = _acceleration(s, self.cfg, self.p, self.c)
+        self._v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
+        energies_at_top(s, self._v_now)
+        return None
+
+    def history_row(self, fresh):
+        return record_row(self.s, self.cfg, self.probe_table, self._images, self._v_now, fresh)
+
+    def snapshot(self):
+        return meridian_snapshot(self.s, self.p, self._dissipation[0], self._v_now)
+
+    def check(self):
+        check_rz_state(self.s, self.cfg, self._images, self._v_now)
+        return None
+
+    def stable_step(self):
+        alpha_used, beta_used = self._dissipation[:2]
+        return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
+
+    def advance(self, dt, t_next):
+        _advance(self.s, self.cfg, self.p, self.c, dt, t_next, self._images, self._dissipation)
 
     def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
         out = super().summary(loop_s, wall_s, step0)

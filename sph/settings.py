@@ -31,8 +31,6 @@ class Settings:
     h0: float
     skin: float
     max_energy_error: float
-    min_dt_ratio: float
-    max_steps: int
     radial_fixed: bool = False   # sph.uniaxial_strain (r–z)
     riemann: bool = False        # sph.dissipation = "riemann": the limited acoustic Riemann solver
     riemann_eta: float = 3.0
@@ -66,5 +64,4 @@ class Settings:
                    variable_h=case["sph.variable_h"], use_summation=case["sph.density"] == "summation",
                    eos=case.eos(), courant=case["sph.courant"], history_every=case["sph.history_every"],
                    body_every=case["sph.body_every"], h0=h0, skin=case["sph.neighbour_skin"] * h0,
-                   max_energy_error=case["sph.max_energy_error"], min_dt_ratio=case["sph.min_dt_ratio"],
-                   max_steps=case["sph.max_steps"], radial_fixed=case["sph.uniaxial_strain"])
+                   max_energy_error=case["sph.max_energy_error"], radial_fixed=case["sph.uniaxial_strain"])
