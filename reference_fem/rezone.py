@@ -54,7 +54,7 @@ def rezone_if_due(s, case, cfg):
     """ALE (design §5): erode what folded since the last step, then rezone and remap when the
     mesh degrades (the stable Δt fell below fem.ale_dt_ratio of its reference, or a corner's
     scaled Jacobian below fem.ale_min_quality), or remesh (reference_fem/remesh.py)."""
-    volume, min_jac = s.geometry[0], s.geometry[6]
+    volume, min_jac = s.geometry.volume, s.geometry.min_jac
     if cfg.erosion_ratio > 0.0:
         # Before a rezone, which must not carry a folded element as a live one.
         folded = s.alive & ((min_jac if cfg.by_corners else volume) <= 0.0)

@@ -122,7 +122,7 @@ class FEMRun:
         reaction = _accelerate(s, cfg, force)
         self._v_rec = s.v_half + 0.5 * s.dt_prev * s.acc   # v^n for the records (paper eq. 8)
         if energies_at_top(s, self._v_rec):
-            s.transit0 = stable_time_step(s.geometry[5], c, vol_rate, cfg.q1, cfg.q2)
+            s.transit0 = stable_time_step(s.geometry.length, c, vol_rate, cfg.q1, cfg.q2)
         self._top = (live, rho, p, c, q, rates, vol_rate, reaction, hg_power)
         return None
 
@@ -230,7 +230,7 @@ def _stress(s: State, cfg: Settings):
 def inversion_message(s: State, cfg: Settings, invalid) -> str:
     """The words of the run's end at an inverted element: which, how and where."""
     x, conn, t = s.x, s.conn, s.t
-    volume, min_jac = s.geometry[0], s.geometry[6]
+    volume, min_jac = s.geometry.volume, s.geometry.min_jac
     e_bad = int(np.argmin(invalid))
     what = (f"corner Jacobian {min_jac[e_bad]:.3g} cm^2" if cfg.by_corners
             else f"one-point volume {volume[e_bad]:.3g} cm^3")
@@ -301,7 +301,7 @@ def eroded_too_much(s: State, case: Case) -> str | None:
 def stable_step(s: State, cfg: Settings, c, vol_rate):
     """Step 3's stable Δt (design §5), the first step's (for the collapse check) and who sets
     it; the rezone's references are the first step's Δt."""
-    length = s.geometry[5]
+    length = s.geometry.length
     dt = cfg.courant * stable_time_step(length, c, vol_rate, cfg.q1, cfg.q2)
     if s.dt_reference == math.inf:
         s.dt_reference = dt
@@ -314,7 +314,7 @@ def _advance(s: State, cfg: Settings, dt, t_next, live: Liveness, rho, p, c, q, 
     """Steps 4–5 over the driver's Δt: v^{n+1/2} by the central difference under the axis and
     wall constraints, x^{n+1}, the new geometry and the energy in closed form (design §5)."""
     x, t = s.x, s.t
-    volume, length = s.geometry[0], s.geometry[5]
+    volume, length = s.geometry.volume, s.geometry.length
     dt_mean = 0.5 * (s.dt_prev + dt)
     s.v_half += dt_mean * s.acc
     v_free = s.v_half.copy()
@@ -328,7 +328,7 @@ def _advance(s: State, cfg: Settings, dt, t_next, live: Liveness, rho, p, c, q, 
     x += dt * s.v_half
     volume_old = volume
     s.update_geometry()
-    volume = s.geometry[0]
+    volume = s.geometry.volume
     E = s.E
     s.E_before = E
     s.E = energy_update(E, s.V0, volume_old, volume, p, q, live.density(s.m_el, volume, cfg.rho0), work, cfg.eos)

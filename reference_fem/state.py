@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -17,6 +18,17 @@ from .forces import node_element_lists
 from .grid import BodyTable, grid_order, grid_topology
 from .operators import element_geometry
 from .probes import ProbePoint, ProbeTable
+
+
+class ElementGeometry(NamedTuple):
+    """Per element, of the nodes' x (reference_fem/operators.py: element_geometry, in its order)."""
+    volume: np.ndarray        # V (Pappus: 2π r_c A)
+    dvdx: np.ndarray          # ∂V/∂x_a (E, 4, 2)
+    b: np.ndarray             # the uniform-gradient b_a (E, 4, 2)
+    area: np.ndarray          # A
+    r_c: np.ndarray           # centroid radius (the nodes' mean)
+    length: np.ndarray        # the time-step length l
+    min_jac: np.ndarray       # the smallest corner Jacobian
 
 
 # The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
@@ -106,7 +118,7 @@ class State:
     rezones: int = 0
     remeshes: int = 0
     transit0: float = math.inf
-    geometry: tuple = ()          # element_geometry(x, conn): volume, dvdx, b, area, r_c, length, min_jac
+    geometry: "ElementGeometry | tuple" = ()     # of x: ElementGeometry(*element_geometry(x, conn))
     probe_table: "ProbeTable | None" = None   # of `probes` (derived; None after they move)
     body_table: "BodyTable" = dataclasses.field(default_factory=lambda: BodyTable())
     ledger: Ledger = dataclasses.field(default_factory=Ledger)
@@ -116,7 +128,7 @@ class State:
         return self.nr * self.nz
 
     def update_geometry(self):
-        self.geometry = element_geometry(self.x, self.conn)
+        self.geometry = ElementGeometry(*element_geometry(self.x, self.conn))
 
     def probes_now(self) -> "ProbeTable":
         if self.probe_table is None:
@@ -162,8 +174,8 @@ def state_from_nodes(case, mesh, x, rho0) -> State:
     """The state at t = 0 over the nodes x of the mesh's grid (element masses from their
     volumes at x, the nodal masses the mesh's own)."""
     n_nodes, n_el = mesh.n_nodes, mesh.n_elements
-    geometry = element_geometry(x, mesh.elements)
-    V0 = geometry[0].copy()
+    geometry = ElementGeometry(*element_geometry(x, mesh.elements))
+    V0 = geometry.volume.copy()
     v_half = np.zeros((n_nodes, 2))
     v_half[:, 1] = -case.velocity
     E = np.full(n_el, case["material.eos.E0"])

@@ -66,7 +66,7 @@ def setter(s, cfg):
     """The element that sets the next step and its measures (dict), from the state at a step top."""
     live, invalid, rho, p, c = fem_run._stress(s, cfg)
     _, _, _, vol_rate = fem_run._rates(s, cfg, live, rho, p, c)
-    length = s.geometry[5]
+    length = s.geometry.length
     transit = element_transit_times(length, c, vol_rate, cfg.q1, cfg.q2)
     e = int(np.argmin(transit))
     # The signal speed over c: 1 without bulk viscosity, above 1 in a compressing element.
@@ -90,7 +90,7 @@ def audit(case, every: int, out=sys.stdout) -> dict:
     times = OutputTimes(case["fem.t_end"], [])
     writer, loop = _NullWriter(), _Loop()
     first = setter(s, cfg)
-    length0 = s.geometry[5].copy()
+    length0 = s.geometry.length.copy()
     c0 = case["material.eos.C"]
     print(f"{s.n_elements} elements ({s.nr} x {s.nz}); first step's transit {first['transit']:.4g} us", file=out)
     print("t (us) | dt/dt0 | cell (i, j) | r, z (cm) | l/l0 | c/c0 | signal/c | aspect | scaled Jacobian | worst "

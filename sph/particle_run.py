@@ -2,6 +2,8 @@
 clock, the checkpoint, the energy and the summary. Each subclass makes its layout, state and step."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .diagnose import largest_energy_particle, step_setter
@@ -9,6 +11,15 @@ from .integrate import cfl_time_step, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .neighbours import build_cells, verlet_drift
 from .rates import balsara_factor, viscosity_switch_rate
+
+class Dissipation(NamedTuple):
+    """The dissipation coefficients a step uses (after the limiter), for the particles and
+    for their images."""
+    alpha: np.ndarray
+    beta: np.ndarray
+    alpha_images: np.ndarray
+    beta_images: np.ndarray
+
 
 # The per-particle arrays of State that follow a particle when the storage is re-sorted.
 PER_PARTICLE = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id")

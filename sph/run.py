@@ -9,6 +9,8 @@ One step, from t^n (x^n, v^{n−1/2}, ρ^n, e^n, h^n):
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from impact.case import Case, CaseError
@@ -22,8 +24,8 @@ from .integrate import energy_update, kicked
 from .kernels import SUPPORT
 from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
-from .particle_run import (stable_step, ParticleRun, energies_at_top, reorder_if_due, snapshot_fields,
-                           update_dissipation)
+from .particle_run import (Dissipation, ParticleRun, energies_at_top, reorder_if_due, snapshot_fields,
+                           stable_step, update_dissipation)
 from .probes import ProbeTable, history_row
 from .rates import (NO_GRADIENT, continuity_and_heating_rates, momentum_rate, renormalised_density_gradient,
                     smoothing_length_rate, summation_density)
@@ -32,6 +34,19 @@ from .settings import Settings
 from .state import State, check_checkpoint
 from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
 from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
+
+
+class WallImages(NamedTuple):
+    """The particles followed by their wall images (sph/wall.py), as the pair kernels take them,
+    and the wall's acceleration of each particle."""
+    x: np.ndarray
+    v: np.ndarray
+    m: np.ndarray
+    rho: np.ndarray
+    p: np.ndarray
+    c: np.ndarray
+    h: np.ndarray
+    wall_az: np.ndarray
 
 
 def _with_wall_images(x, reach):
@@ -78,7 +93,8 @@ def _acceleration(s: State, cfg: Settings, p, c):
     s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, s.start, s.index, cfg.kernel_id,
                                            alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks, cfg.wall_pulls,
                                            cfg.riemann, cfg.riemann_eta, cfg.diffuses, cfg.density_power == 2.0)
-    return (xg, vg, mg, rhog, pg, cg, hg, wall_az), (alpha_used, beta_used, alpha_g, beta_g), mu_max
+    return (WallImages(xg, vg, mg, rhog, pg, cg, hg, wall_az), Dissipation(alpha_used, beta_used, alpha_g, beta_g),
+            mu_max)
 
 
 def record_row(s: State, cfg: Settings, probe_table, ghosts, v_now, fresh: bool) -> dict:
@@ -209,14 +225,14 @@ class SPHRun(ParticleRun):
         return record_row(self.s, self.cfg, self.probe_table, self._ghosts, self._v_now, fresh)
 
     def snapshot(self):
-        return snapshot_fields(self.s, self.p, self._dissipation[0], self._v_now)
+        return snapshot_fields(self.s, self.p, self._dissipation.alpha, self._v_now)
 
     def check(self):
         check_state(self.s, self.cfg, self._v_now)
         return None
 
     def stable_step(self):
-        alpha_used, beta_used = self._dissipation[:2]
+        alpha_used, beta_used = self._dissipation.alpha, self._dissipation.beta
         return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
 
     def advance(self, dt, t_next):

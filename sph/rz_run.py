@@ -13,6 +13,7 @@ One step, from t^n (x^n, v^{n−1/2}, ρ^n, e^n, h^n, A^n):
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,8 +33,8 @@ from .layout import build_rz_layout
 from .neighbours import build_cells, neighbour_list
 from .probes import ProbeTable, history_row
 from .rates import NO_GRADIENT
-from .particle_run import (stable_step, PER_PARTICLE, ParticleRun, energies_at_top, reorder_if_due,
-                           snapshot_fields, update_dissipation)
+from .particle_run import (PER_PARTICLE, Dissipation, ParticleRun, energies_at_top, reorder_if_due,
+                           snapshot_fields, stable_step, update_dissipation)
 from .settings import Settings
 from .state import State, check_checkpoint
 from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
@@ -88,6 +89,21 @@ def rebuild_rz_neighbours_if_due(s: RZState, cfg: Settings):
     return rebuild, reach
 
 
+class AxisImages(NamedTuple):
+    """The rings followed by their axis and wall images (sph/axisymmetric.py), as the r–z pair
+    kernels take them; the wall's acceleration; and the weights the tracers interpolate with."""
+    x: np.ndarray
+    v: np.ndarray
+    area: np.ndarray
+    r_mass: np.ndarray
+    rho: np.ndarray
+    p: np.ndarray
+    c: np.ndarray
+    h: np.ndarray
+    wall_az: np.ndarray
+    weights: np.ndarray
+
+
 def _acceleration(s: RZState, cfg: Settings, p, c):
     """Steps 1–3: EOS, images and neighbour list at x^n, a^n (with v^n predicted)."""
     n = s.x.shape[0]
@@ -114,7 +130,8 @@ def _acceleration(s: RZState, cfg: Settings, p, c):
         acc[:, 0] = 0.0
     s.acc = acc
     weights = _interpolation_weights(ag, rhog, hg)
-    return (xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights), (alpha_used, beta_used, alpha_g, beta_g), mu_max
+    return (AxisImages(xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights),
+            Dissipation(alpha_used, beta_used, alpha_g, beta_g), mu_max)
 
 
 def _interpolation_weights(area, rho, h):
@@ -146,7 +163,7 @@ def meridian_snapshot(s: RZState, p, alpha_used, v_now) -> dict:
 def check_rz_state(s: RZState, cfg: Settings, images, v_now):
     """BlowUp naming the first unsound ring at t^n: sph/diagnose.py's checks against the
     ring's reference h, and a ring across the axis or of no area."""
-    rmg = images[3]
+    rmg = images.r_mass
     h_ref = ring_reference_h(cfg.h0, s.ring_radius0, s.particle_id, rmg)
     bad = diagnose(s.x, v_now, s.rho, s.e, s.h, h_ref, s.t, s.particle_id, "h0·√(r̃0/r̃)") or _crossed_axis(s, s.t)
     if bad:
@@ -260,14 +277,14 @@ class SPHRZRun(ParticleRun):
         return record_row(self.s, self.cfg, self.probe_table, self._images, self._v_now, fresh)
 
     def snapshot(self):
-        return meridian_snapshot(self.s, self.p, self._dissipation[0], self._v_now)
+        return meridian_snapshot(self.s, self.p, self._dissipation.alpha, self._v_now)
 
     def check(self):
         check_rz_state(self.s, self.cfg, self._images, self._v_now)
         return None
 
     def stable_step(self):
-        alpha_used, beta_used = self._dissipation[:2]
+        alpha_used, beta_used = self._dissipation.alpha, self._dissipation.beta
         return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
 
     def advance(self, dt, t_next):
