@@ -31,40 +31,53 @@ class ElementGeometry(NamedTuple):
     min_jac: np.ndarray       # the smallest corner Jacobian
 
 
-# The state a checkpoint holds; the geometry is a function of x and is recomputed on resume.
-# (ALE changes element and nodal masses and moves the probes, so they are state too.)
-STATE_ARRAYS = ("x", "v_half", "acc", "E", "m_el", "V0", "M", "probe_elements", "probe_weights", "pending_snapshots",
-                "alive", "E_before")
-STATE_NUMBERS = ("t", "step", "dt_prev", "dt_reference", "hourglass_energy", "contact_energy", "remap_energy", "rezones",
-                 "wall_force", "energy0", "kinetic", "internal", "nr", "nz", "remeshes", "dt_remesh_reference",
-                 "eroded_energy", "eroded_mass", "transit0")
-# The numbers of the checkpoint that are the energy ledger's (State.ledger).
-LEDGER_NUMBERS = ("hourglass_energy", "contact_energy", "remap_energy", "eroded_energy", "eroded_mass", "wall_force",
-                  "energy0", "kinetic", "internal")
+# Every entry of a FEM checkpoint, declared once (design §10): how the state holds it — an
+# array of the state (ARRAY, copied when read: the loop changes some in place), a float or an
+# integer number of it (FLOAT, INT), a number of its energy ledger (LEDGER), the grid's size
+# (GRID: a remesh may have changed it), the probes' elements and weights (PROBES: ALE moves
+# them), or the snapshot times still to take (TIMES) — and what a sound checkpoint holds there
+# (a StateField, or None where any value is sound: a reference that is +inf until its first
+# step). The geometry is a function of x and is recomputed on resume. The writer
+# (State.checkpoint), the reader (resumed_state) and the validation (check_checkpoint) all read
+# this table.
+ARRAY, FLOAT, INT, LEDGER, GRID, PROBES, TIMES = "array", "float", "int", "ledger", "grid", "probes", "times"
 # The largest grid a checkpoint may name (elements a side): beyond any machine's memory.
 MAX_GRID_SIDE = 1 << 16
 
 
-def check_checkpoint(n_probes: int, st: dict, where):
-    """RecordError unless `st` is a checkpoint of a run with `n_probes` probes
-    (impact.records.check_state): its grid (nr × nz elements, (nr+1)(nz+1) nodes, a remesh
-    may have changed it) sizes every array, and the probes' elements lie in it."""
-    check_state(st, {"nr": StateField("i", (), 1, MAX_GRID_SIDE), "nz": StateField("i", (), 1, MAX_GRID_SIDE)},
-                where)
-    nr, nz = int(st["nr"]), int(st["nz"])
+def checkpoint_table(nr: int = 1, nz: int = 1, n_probes: int = 0) -> dict:
+    """{entry: (kind, StateField or None)} of a checkpoint of an nr × nz grid with `n_probes`
+    probes, in the order the checkpoint is written."""
     n_el, n_nodes = nr * nz, (nr + 1) * (nz + 1)
     nodal, element = StateField("f", (n_nodes, 2)), StateField("f", (n_el,))
     positive = StateField("f", (n_el,), positive=True)
-    fields = {"x": nodal, "v_half": nodal, "acc": nodal, "E": element, "E_before": element, "m_el": positive,
-              "V0": positive, "M": StateField("f", (n_nodes,), positive=True), "alive": StateField("b", (n_el,)),
-              "dt_prev": StateField("f", positive=True),
-              "probe_elements": StateField("i", (n_probes,), 0, n_el), "probe_weights": StateField("f", (n_probes, 4)),
-              "pending_snapshots": StateField("f", (None,)), "step": StateField("i", (), 1, None),
-              "rezones": StateField("i", (), 0, None), "remeshes": StateField("i", (), 0, None)}
-    # The references are +inf until their first step; every other number is finite.
-    fields.update({k: StateField("f") for k in STATE_NUMBERS
-                   if k not in fields and k not in ("nr", "nz", "dt_reference", "dt_remesh_reference", "transit0")})
-    check_state(st, fields, where)
+    number = StateField("f")
+    return {
+        "x": (ARRAY, nodal), "v_half": (ARRAY, nodal), "acc": (ARRAY, nodal), "E": (ARRAY, element),
+        "m_el": (ARRAY, positive), "V0": (ARRAY, positive), "M": (ARRAY, StateField("f", (n_nodes,), positive=True)),
+        "alive": (ARRAY, StateField("b", (n_el,))), "E_before": (ARRAY, element),
+        "t": (FLOAT, number), "step": (INT, StateField("i", (), 1, None)),
+        "dt_prev": (FLOAT, StateField("f", positive=True)), "dt_reference": (FLOAT, None),
+        "hourglass_energy": (LEDGER, number), "contact_energy": (LEDGER, number), "remap_energy": (LEDGER, number),
+        "rezones": (INT, StateField("i", (), 0, None)), "wall_force": (LEDGER, number), "energy0": (LEDGER, number),
+        "kinetic": (LEDGER, number), "internal": (LEDGER, number),
+        "nr": (GRID, StateField("i", (), 1, MAX_GRID_SIDE)), "nz": (GRID, StateField("i", (), 1, MAX_GRID_SIDE)),
+        "remeshes": (INT, StateField("i", (), 0, None)), "dt_remesh_reference": (FLOAT, None),
+        "eroded_energy": (LEDGER, number), "eroded_mass": (LEDGER, number), "transit0": (FLOAT, None),
+        "probe_elements": (PROBES, StateField("i", (n_probes,), 0, n_el)),
+        "probe_weights": (PROBES, StateField("f", (n_probes, 4))),
+        "pending_snapshots": (TIMES, StateField("f", (None,))),
+    }
+
+
+def check_checkpoint(n_probes: int, st: dict, where):
+    """RecordError unless `st` is a checkpoint of a run with `n_probes` probes
+    (impact.reading.check_state, checkpoint_table): its grid (nr × nz elements, (nr+1)(nz+1)
+    nodes, a remesh may have changed it) sizes every array, and the probes' elements lie in it."""
+    grid = {k: field for k, (kind, field) in checkpoint_table().items() if kind == GRID}
+    check_state(st, grid, where)
+    table = checkpoint_table(int(st["nr"]), int(st["nz"]), n_probes)
+    check_state(st, {k: field for k, (kind, field) in table.items() if field is not None and kind != GRID}, where)
 
 
 @dataclasses.dataclass
@@ -91,7 +104,7 @@ class State:
     """Everything the loop carries from one step to the next, at the top of a step (t^n):
     the nodes and elements, the grid (a remesh replaces it), the geometry at x (derived, not
     checkpointed), the probes and the clock; the energy bookkeeping is its `ledger`. A
-    checkpoint is the fields of STATE_ARRAYS + STATE_NUMBERS (the ledger's among them)."""
+    checkpoint is its fields as checkpoint_table declares them (the ledger's among them)."""
     x: np.ndarray
     v_half: np.ndarray          # v^{n−1/2}
     acc: np.ndarray
@@ -136,13 +149,18 @@ class State:
         return self.probe_table
 
     def checkpoint(self, times: OutputTimes) -> dict:
-        """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        out = {k: getattr(self.ledger if k in LEDGER_NUMBERS else self, k) for k in STATE_ARRAYS + STATE_NUMBERS
-               if k not in ("probe_elements", "probe_weights", "pending_snapshots")}
+        """The state as checkpoint_table declares it."""
+        out = {}
+        for k, (kind, _) in checkpoint_table().items():
+            if kind in (ARRAY, FLOAT, INT, GRID):
+                out[k] = getattr(self, k)
+            elif kind == LEDGER:
+                out[k] = getattr(self.ledger, k)
+            elif kind == TIMES:
+                out[k] = np.array(times.pending, dtype=float)
         out["probe_elements"] = np.array([pp.element for pp in self.probes], dtype=np.int64)
         out["probe_weights"] = np.array([pp.weights for pp in self.probes]).reshape(len(self.probes), 4)
-        out["pending_snapshots"] = np.array(times.pending, dtype=float)
-        return out
+        return {k: out[k] for k in checkpoint_table()}      # in the table's order
 
     def set_grid(self, x, nr, nz, case):
         """A new grid of nr × nz elements over the nodes x (after a remesh, or on resume)."""
@@ -185,11 +203,12 @@ def state_from_nodes(case, mesh, x, rho0) -> State:
 
 
 def resumed_state(case, mesh, st) -> State:
-    """The state of a checkpoint (arrays copied: the loop changes some in place)."""
-    arrays = {k: st[k].copy() for k in ("x", "v_half", "acc", "E", "m_el", "V0", "M", "alive", "E_before")}
-    numbers = {k: float(st[k]) for k in ("t", "dt_prev", "dt_reference", "transit0", "dt_remesh_reference")}
-    ledger = Ledger(**{k: float(st[k]) for k in LEDGER_NUMBERS})
-    counts = {k: int(st[k]) for k in ("step", "rezones", "remeshes")}
+    """The state of a checkpoint (checkpoint_table; arrays copied: the loop changes some in place)."""
+    table = checkpoint_table()
+    arrays = {k: st[k].copy() for k, (kind, _) in table.items() if kind == ARRAY}
+    numbers = {k: float(st[k]) for k, (kind, _) in table.items() if kind == FLOAT}
+    ledger = Ledger(**{k: float(st[k]) for k, (kind, _) in table.items() if kind == LEDGER})
+    counts = {k: int(st[k]) for k, (kind, _) in table.items() if kind == INT}
     s = State(**arrays, **numbers, **counts, **mesh_fields(case, mesh), ledger=ledger)
     if s.remeshes:
         s.set_grid(s.x, int(st["nr"]), int(st["nz"]), case)

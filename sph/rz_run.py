@@ -36,7 +36,8 @@ from .rates import NO_GRADIENT
 from .particle_run import (PER_PARTICLE, Dissipation, ParticleRun, energies_at_top, reorder_if_due,
                            snapshot_fields, stable_step, update_dissipation)
 from .settings import Settings
-from .state import State, check_checkpoint
+from .state import (ARRAY, INT, State, check_checkpoint, checkpoint_table, read_checkpoint_fields,
+                    write_checkpoint_fields)
 from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
 from .wall import drift, stop_at_wall, unilateral_wall_rate
 
@@ -51,22 +52,22 @@ class RZState(State):
 
     @classmethod
     def from_checkpoint(cls, st) -> "RZState":
-        base = State.from_checkpoint(st)
-        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(State)}
-        return cls(**fields, area=st["area"], kind=st["kind"], n_axis=int(st["n_axis"]))
+        return cls(**read_checkpoint_fields(st, rz_checkpoint_table))
 
     def checkpoint(self, times: OutputTimes) -> dict:
-        out = State.checkpoint(self, times)
-        out.update(area=self.area, kind=self.kind, n_axis=self.n_axis)
-        return out
+        return write_checkpoint_fields(self, times, rz_checkpoint_table)
+
+
+def rz_checkpoint_table(n: int = 0, n_tracers: int = 0, n_src: int = 0) -> dict:
+    """The 3D run's checkpoint table (sph/state.py) and the areas, the image kinds and the
+    axis images' count."""
+    return {**checkpoint_table(n, n_tracers, n_src), "area": (ARRAY, StateField("f", (n,))),
+            "kind": (ARRAY, StateField("i", (n_src,), 0, 3)), "n_axis": (INT, StateField("i", (), 0, n_src + 1))}
 
 
 def check_rz_checkpoint(n: int, n_tracers: int, st: dict, where):
-    """RecordError unless `st` is a checkpoint of an r–z run of `n` particles: the 3D run's
-    checks (sph/state.py) and the areas, the image kinds and the axis images' count."""
-    n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
-    check_checkpoint(n, n_tracers, st, where, {"area": StateField("f", (n,)), "kind": StateField("i", (n_src,), 0, 3),
-                                               "n_axis": StateField("i", (), 0, n_src + 1)})
+    """RecordError unless `st` is a checkpoint of an r–z run of `n` particles (rz_checkpoint_table)."""
+    check_checkpoint(n, n_tracers, st, where, table=rz_checkpoint_table)
 
 
 def rz_mass_radius(m, rho, area):

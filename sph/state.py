@@ -19,42 +19,88 @@ from .rates import default_chunks
 from .tracers import RING_TRACERS, initial_tracers
 
 
-# The state a checkpoint holds: with it, a resumed run repeats the uninterrupted one bit for
-# bit (the Verlet list and the pair-block count included, as they fix the order of sums).
-STATE_ARRAYS = ("x", "v_half", "m", "rho", "e", "h", "alpha", "balsara", "acc", "particle_id", "position_of",
-                "x_build", "h_build", "src", "start", "index", "pending_snapshots", "tracer_x", "tracer_start",
-                "tracer_index")
-STATE_NUMBERS = ("t", "step", "dt_prev", "n_builds", "expected_pairs", "energy0", "dt_min", "dt_max",
-                 "n_chunks", "kinetic", "internal", "contact_energy", "wall_stop_force", "body_radius",
-                 "body_height", "body_detached", "dt_first")
+# Every entry of an SPH checkpoint, declared once (design §10): how the state holds it — an
+# array (ARRAY), a float or an integer number (FLOAT, INT), one of the connected body's three
+# numbers (BODY), or the snapshot times still to take (TIMES, from the run's OutputTimes) —
+# and what a sound checkpoint holds there (a StateField, whose shapes the run's sizes fill in).
+# With it a resumed run repeats the uninterrupted one bit for bit (the Verlet list and the
+# pair-block count included, as they fix the order of sums). The writer (State.checkpoint),
+# the reader (State.from_checkpoint) and the validation (state_fields) all read this table.
+ARRAY, FLOAT, INT, BODY, TIMES = "array", "float", "int", "body", "times"
+# Arrays the loop changes in place, copied when read (the others it replaces).
+COPIED_ON_READ = ("tracer_x",)
 
 
-def state_fields(n: int, n_tracers: int, st: dict) -> dict:
-    """What a checkpoint of a run of `n` particles and `n_tracers` tracers must hold
-    (impact.records.check_state): every array of STATE_ARRAYS with its shape, the indices
-    within the arrays they index."""
-    n_src = st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
+def checkpoint_table(n: int = 0, n_tracers: int = 0, n_src: int = 0) -> dict:
+    """{entry: (kind, StateField)} of a checkpoint of `n` particles, `n_tracers` tracers and
+    `n_src` wall images; in the order the checkpoint is written."""
     vec, scalar = StateField("f", (n, 3)), StateField("f", (n,))
     positive = StateField("f", (n,), positive=True)
-    fields = {"x": vec, "v_half": vec, "acc": vec, "x_build": vec, "m": positive, "rho": positive, "e": scalar,
-              "h": positive, "alpha": scalar, "balsara": scalar, "h_build": positive,
-              "particle_id": StateField("i", (n,), 0, n), "position_of": StateField("i", (n,), 0, n),
-              "src": StateField("i", (None,), 0, n), "start": StateField("i", (n + 1,), 0, None),
-              "index": StateField("i", (None,), 0, n + n_src), "pending_snapshots": StateField("f", (None,)),
-              "tracer_x": StateField("f", (n_tracers, 3)), "tracer_start": StateField("i", (n_tracers + 1,), 0, None),
-              "tracer_index": StateField("i", (None,), 0, n + n_src),
-              "step": StateField("i", (), 1, None), "n_chunks": StateField("i", (), 1, 1 << 16),
-              "n_builds": StateField("i", (), 1, None), "expected_pairs": StateField("i", (), 0, None)}
-    fields["dt_prev"] = StateField("f", positive=True)
-    fields.update({k: StateField("f") for k in STATE_NUMBERS if k not in fields})
-    return fields
+    number = StateField("f")
+    return {
+        "x": (ARRAY, vec), "v_half": (ARRAY, vec), "m": (ARRAY, positive), "rho": (ARRAY, positive),
+        "e": (ARRAY, scalar), "h": (ARRAY, positive), "alpha": (ARRAY, scalar), "balsara": (ARRAY, scalar),
+        "acc": (ARRAY, vec), "particle_id": (ARRAY, StateField("i", (n,), 0, n)),
+        "position_of": (ARRAY, StateField("i", (n,), 0, n)), "x_build": (ARRAY, vec), "h_build": (ARRAY, positive),
+        "src": (ARRAY, StateField("i", (None,), 0, n)), "start": (ARRAY, StateField("i", (n + 1,), 0, None)),
+        "index": (ARRAY, StateField("i", (None,), 0, n + n_src)),
+        "tracer_x": (ARRAY, StateField("f", (n_tracers, 3))),
+        "tracer_start": (ARRAY, StateField("i", (n_tracers + 1,), 0, None)),
+        "tracer_index": (ARRAY, StateField("i", (None,), 0, n + n_src)),
+        "t": (FLOAT, number), "step": (INT, StateField("i", (), 1, None)),
+        "dt_prev": (FLOAT, StateField("f", positive=True)), "n_builds": (INT, StateField("i", (), 1, None)),
+        "expected_pairs": (INT, StateField("i", (), 0, None)), "energy0": (FLOAT, number),
+        "dt_min": (FLOAT, number), "dt_max": (FLOAT, number), "n_chunks": (INT, StateField("i", (), 1, 1 << 16)),
+        "kinetic": (FLOAT, number), "internal": (FLOAT, number), "contact_energy": (FLOAT, number),
+        "wall_stop_force": (FLOAT, number), "dt_first": (FLOAT, number),
+        "pending_snapshots": (TIMES, StateField("f", (None,))),
+        "body_radius": (BODY, number), "body_height": (BODY, number), "body_detached": (BODY, number),
+    }
 
 
-def check_checkpoint(n: int, n_tracers: int, st: dict, where, extra_fields=None):
+def _n_src(st) -> int:
+    return st["src"].shape[0] if "src" in st and st["src"].ndim == 1 else 0
+
+
+def state_fields(n: int, n_tracers: int, st: dict, table=checkpoint_table) -> dict:
+    """What a checkpoint of a run of `n` particles and `n_tracers` tracers must hold
+    (impact.reading.check_state): every entry of `table` with its shape, the indices within
+    the arrays they index."""
+    return {k: field for k, (_, field) in table(n, n_tracers, _n_src(st)).items()}
+
+
+def read_checkpoint_fields(st, table=checkpoint_table) -> dict:
+    """The state's fields from a (checked) checkpoint, by the table's kinds."""
+    out = {}
+    for k, (kind, _) in table().items():
+        if kind == ARRAY:
+            out[k] = st[k].copy() if k in COPIED_ON_READ else st[k]
+        elif kind == FLOAT:
+            out[k] = float(st[k])
+        elif kind == INT:
+            out[k] = int(st[k])
+    out["body"] = tuple(float(st[k]) for k, (kind, _) in table().items() if kind == BODY)
+    return out
+
+
+def write_checkpoint_fields(state, times: OutputTimes, table=checkpoint_table) -> dict:
+    """The checkpoint of `state`, in the table's order."""
+    out, body = {}, iter(state.body)
+    for k, (kind, _) in table().items():
+        if kind == TIMES:
+            out[k] = np.array(times.pending, dtype=float)
+        elif kind == BODY:
+            out[k] = next(body)
+        else:
+            out[k] = getattr(state, k)
+    return out
+
+
+def check_checkpoint(n: int, n_tracers: int, st: dict, where, table=checkpoint_table):
     """RecordError unless `st` is a checkpoint of a run of `n` particles and `n_tracers`
-    tracers: `state_fields` (and `extra_fields`, a geometry's own), and neighbour lists whose
-    `start` rises from 0 to at most the length of their `index` (what a kernel reads of it)."""
-    check_state(st, {**state_fields(n, n_tracers, st), **(extra_fields or {})}, where)
+    tracers: every entry of `table` (a geometry's own, sph/rz_run.py), and neighbour lists
+    whose `start` rises from 0 to at most the length of their `index` (what a kernel reads of it)."""
+    check_state(st, state_fields(n, n_tracers, st, table), where)
     for start_key, index_key in (("start", "index"), ("tracer_start", "tracer_index")):
         start, index = st[start_key], st[index_key]
         if start[0] != 0 or (np.diff(start) < 0).any() or start[-1] > len(index):
@@ -67,7 +113,7 @@ class State:
     """Everything the loop carries from one step to the next, at the top of a step (t^n):
     the particles (stored in cell order; `particle_id` maps storage to layout order and
     `position_of` back), the Verlet list and its reference state, the clock and the energy
-    bookkeeping. A checkpoint is this object's fields (STATE_ARRAYS + STATE_NUMBERS)."""
+    bookkeeping. A checkpoint is this object's fields as checkpoint_table declares them."""
     x: np.ndarray
     v_half: np.ndarray       # v^{n−1/2}
     m: np.ndarray
@@ -132,17 +178,8 @@ class State:
 
     @classmethod
     def from_checkpoint(cls, st) -> "State":
-        arrays = {k: st[k].copy() if k == "tracer_x" else st[k] for k in STATE_ARRAYS if k != "pending_snapshots"}
-        numbers = {k: float(st[k]) for k in ("t", "dt_prev", "energy0", "dt_min", "dt_max", "kinetic", "internal",
-                                             "contact_energy", "wall_stop_force", "dt_first")}
-        counts = {k: int(st[k]) for k in ("step", "n_builds", "expected_pairs", "n_chunks")}
-        body = tuple(float(st[k]) for k in ("body_radius", "body_height", "body_detached"))
-        return cls(**arrays, **numbers, **counts, body=body)
+        return cls(**read_checkpoint_fields(st))
 
     def checkpoint(self, times: OutputTimes) -> dict:
-        """The state keyed as STATE_ARRAYS + STATE_NUMBERS."""
-        out = {k: getattr(self, k) for k in STATE_ARRAYS + STATE_NUMBERS
-               if k not in ("pending_snapshots", "body_radius", "body_height", "body_detached")}
-        out["pending_snapshots"] = np.array(times.pending, dtype=float)
-        out["body_radius"], out["body_height"], out["body_detached"] = self.body
-        return out
+        """The state as checkpoint_table declares it."""
+        return write_checkpoint_fields(self, times)
