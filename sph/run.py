@@ -20,20 +20,20 @@ from impact.interrupt import BlowUp
 
 from .body import connected_body
 from .diagnose import diagnose
-from .integrate import energy_update, kicked
+from .integrate import kicked
 from .kernels import SUPPORT
 from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
-from .particle_run import (Dissipation, ParticleRun, energies_at_top, reorder_if_due, snapshot_fields,
-                           stable_step, update_dissipation)
+from .particle_run import Dissipation, ParticleRun, energies_at_top, reorder_if_due, snapshot_fields, stable_step
 from .probes import ProbeTable, history_row
-from .rates import (NO_GRADIENT, continuity_and_heating_rates, momentum_rate, renormalised_density_gradient,
-                    smoothing_length_rate, summation_density)
+from .rates import (continuity_and_heating_rates, momentum_rate, renormalised_density_gradient, smoothing_length_rate,
+                    summation_density)
 from .rz_run import SPHRZRun
 from .settings import Settings
 from .state import State, check_checkpoint
-from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
-from .wall import drift, mirror_sources, mirrored_velocity, stop_at_wall, unilateral_wall_rate, with_ghosts
+from .step import advance
+from .tracers import interpolate_at_tracers, tracer_candidates
+from .wall import mirror_sources, mirrored_velocity, with_ghosts
 
 
 class WallImages(NamedTuple):
@@ -120,48 +120,39 @@ def check_state(s, cfg, v_now):
         raise BlowUp(bad)
 
 
-def _advance(s: State, cfg: Settings, p, c, dt, t_next, ghosts, dissipation):
-    """Steps 4–5: Δt by CFL, v^{n+1/2} by the central difference and the wall's stops, then
-    ρ̇, ė, ḣ (and α̇, the limiter) from v^{n+1/2}, and x, ρ, e, h to t^{n+1} (design §3)."""
-    xg, vg, mg, rhog, pg, cg, hg, wall_az = ghosts
-    alpha_used, beta_used, alpha_g, beta_g = dissipation
-    n = s.x.shape[0]
-    kicked(s.v_half, s.acc, 0.5 * (s.dt_prev + dt), s.v_half)
-    removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
-    s.contact_energy += removed
-    s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))
-    vg = mirrored_velocity(s.src, s.v_half, vg)
-    # The tracers move with v^{n+1/2} interpolated at x^n, as the particles drift.
-    tracer_v = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg, vg, mg, rhog, pg, hg,
-                                      cfg.kernel_id)
-    grad_rho = NO_GRADIENT
-    if cfg.delta > 0.0:     # δ-SPH: the renormalised ∇ρ, mirrored onto the wall's images as a velocity is
-        grad_rho = mirrored_velocity(s.src, renormalised_density_gradient(xg, mg, rhog, hg, n, s.start, s.index,
-                                                                          cfg.kernel_id, s.n_chunks),
-                                     np.empty_like(vg))
-    rho_dot, rho_dot_wall, heating, curl, diffusion = continuity_and_heating_rates(
-        xg, vg, mg, rhog, cg, hg, n, s.start, s.index, cfg.kernel_id, alpha_g, beta_g, cfg.eta2, cfg.viscosity,
-        s.n_chunks, cfg.limiter, cfg.riemann, cfg.riemann_eta, pg, cfg.delta, grad_rho)
-    # The wall only pushes (design §4): a particle in tension is not held by it, so its images
-    # change neither its density nor (energy_update) its energy.
-    if not cfg.wall_pulls:
-        rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
-    update_dissipation(s, cfg, rho_dot, curl, c, dt)
-    # The density diffusion moves density, not energy: ρ and h advance with ρ̇ + D, the energy's
-    # work term takes ρ̇ alone, so Σ m(½v² + e) stays balanced by the pressure's work (design §4.9).
-    rho_rate = rho_dot + diffusion if cfg.diffuses else rho_dot
-    if cfg.variable_h:
-        s.h += dt * smoothing_length_rate(s.h, s.rho, rho_rate, cfg.h_rate_dimension)
-    drift(s.x, s.v_half, dt)
-    advance_tracers(s.tracer_x, tracer_v, dt)
-    rho_new = s.rho + dt * rho_rate
-    s.e = energy_update(s.e, s.rho, rho_new, p, rho_dot, heating, dt, cfg.eos)
-    if not cfg.use_summation:
-        s.rho = rho_new
-    s.t = t_next
-    s.step += 1
-    s.dt_prev = dt
-    s.dt_min, s.dt_max = min(s.dt_min, dt), max(s.dt_max, dt)
+class ThreeD:
+    """The 3D particles' part of the step (sph/step.py: Geometry): mirror images across the
+    wall, the particles' masses, the 3D continuity and h rates."""
+
+    def hold(self, s, cfg):
+        pass
+
+    def image_velocity(self, s, v, out):
+        return mirrored_velocity(s.src, v, out)
+
+    def tracer_masses(self, images):
+        return images.m
+
+    def density_gradient(self, s, cfg, images):
+        # δ-SPH: the renormalised ∇ρ, mirrored onto the wall's images as a velocity is.
+        n = s.x.shape[0]
+        return mirrored_velocity(s.src, renormalised_density_gradient(images.x, images.m, images.rho, images.h, n,
+                                                                      s.start, s.index, cfg.kernel_id, s.n_chunks),
+                                 np.empty_like(images.v))
+
+    def continuity(self, s, cfg, images, v_images, dissipation, grad_rho):
+        rho_dot, rho_dot_wall, heating, curl, diffusion = continuity_and_heating_rates(
+            images.x, v_images, images.m, images.rho, images.c, images.h, s.x.shape[0], s.start, s.index,
+            cfg.kernel_id, dissipation.alpha_images, dissipation.beta_images, cfg.eta2, cfg.viscosity, s.n_chunks,
+            cfg.limiter, cfg.riemann, cfg.riemann_eta, images.p, cfg.delta, grad_rho)
+        return rho_dot, rho_dot_wall, heating, curl, diffusion, None
+
+    def shape_rates(self, s, cfg, rho_rate, hoop):
+        h_dot = smoothing_length_rate(s.h, s.rho, rho_rate, cfg.h_rate_dimension) if cfg.variable_h else None
+        return h_dot, None
+
+
+THREE_D = ThreeD()
 
 
 def run(case: Case, out_dir, quiet: bool = False, resume: bool = False, checkpoint_every: int = 0,
@@ -236,4 +227,4 @@ class SPHRun(ParticleRun):
         return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
 
     def advance(self, dt, t_next):
-        _advance(self.s, self.cfg, self.p, self.c, dt, t_next, self._ghosts, self._dissipation)   # 4–5
+        advance(THREE_D, self.s, self.cfg, self.p, self.c, dt, t_next, self._ghosts, self._dissipation)   # 4–5

@@ -27,19 +27,18 @@ from .axisymmetric import (area_rate, hold_axis, image_sources, reflected, rz_co
                            rz_momentum_rate, rz_renormalised_density_gradient, rz_smoothing_length_rate, with_images)
 from .body import connected_body
 from .diagnose import diagnose, ring_reference_h
-from .integrate import energy_update, kicked
+from .integrate import kicked
 from .kernels import SUPPORT
 from .layout import build_rz_layout
 from .neighbours import build_cells, neighbour_list
-from .probes import ProbeTable, history_row
-from .rates import NO_GRADIENT
 from .particle_run import (PER_PARTICLE, Dissipation, ParticleRun, energies_at_top, reorder_if_due,
-                           snapshot_fields, stable_step, update_dissipation)
+                           snapshot_fields, stable_step)
+from .probes import ProbeTable, history_row
 from .settings import Settings
 from .state import (ARRAY, INT, State, check_checkpoint, checkpoint_table, read_checkpoint_fields,
                     write_checkpoint_fields)
-from .tracers import advance_tracers, interpolate_at_tracers, tracer_candidates
-from .wall import drift, stop_at_wall, unilateral_wall_rate
+from .step import advance
+from .tracers import interpolate_at_tracers, tracer_candidates
 
 @dataclasses.dataclass
 class RZState(State):
@@ -186,47 +185,44 @@ def _crossed_axis(s: RZState, t):
     return None
 
 
-def _advance(s: RZState, cfg: Settings, p, c, dt, t_next, images, dissipation):
-    """Steps 4–5 (as sph/run.py), with the hoop rate, the area and the axis held."""
-    xg, vg, ag, rmg, rhog, pg, cg, hg, wall_az, weights = images
-    alpha_used, beta_used, alpha_g, beta_g = dissipation
-    n = s.x.shape[0]
-    kicked(s.v_half, s.acc, 0.5 * (s.dt_prev + dt), s.v_half)
-    hold_axis(s.x, s.v_half)
-    if cfg.radial_fixed:
-        s.v_half[:, 0] = 0.0
-    removed, impulse = stop_at_wall(s.x, s.v_half, s.m, dt)
-    s.contact_energy += removed
-    s.wall_stop_force = impulse / (0.5 * (s.dt_prev + dt))
-    vg = reflected(s.src, s.kind, s.v_half, vg)
-    tracer_v = interpolate_at_tracers(s.tracer_x, s.tracer_start, s.tracer_index, xg, vg,
-                                      weights, rhog, pg, hg, cfg.kernel_id)
-    grad_rho = NO_GRADIENT
-    if cfg.delta > 0.0:     # δ-SPH: the plane's renormalised ∇ρ, reflected onto the images
-        grad_rho = reflected(s.src, s.kind, rz_renormalised_density_gradient(xg, ag, rhog, hg, n, s.start, s.index,
-                                                                             cfg.kernel_id, s.n_chunks),
-                             np.empty_like(vg))
-    rho_dot, rho_dot_wall, hoop, heating, curl, diffusion = rz_continuity_and_heating_rates(
-        xg, vg, ag, rmg, rhog, cg, hg, n, s.n_axis, s.start, s.index, cfg.kernel_id, alpha_g, beta_g, cfg.eta2,
-        cfg.viscosity, s.n_chunks, cfg.riemann, cfg.riemann_eta, pg, cfg.delta, grad_rho)
-    if not cfg.wall_pulls:
-        rho_dot = unilateral_wall_rate(rho_dot, rho_dot_wall, p)
-    update_dissipation(s, cfg, rho_dot, curl, c, dt)
-    # As in 3D: the diffusion moves density (and the area with it, so ρ·A·r̃ stays m), not energy.
-    rho_rate = rho_dot + diffusion if cfg.diffuses else rho_dot
-    area_dot = area_rate(s.area, s.rho, rho_rate, hoop)
-    if cfg.variable_h:
-        s.h += dt * rz_smoothing_length_rate(s.h, s.area, area_dot)
-    drift(s.x, s.v_half, dt)
-    advance_tracers(s.tracer_x, tracer_v, dt)
-    rho_new = s.rho + dt * rho_rate
-    s.e = energy_update(s.e, s.rho, rho_new, p, rho_dot, heating, dt, cfg.eos)
-    s.rho = rho_new
-    s.area = s.area + dt * area_dot
-    s.t = t_next
-    s.step += 1
-    s.dt_prev = dt
-    s.dt_min, s.dt_max = min(s.dt_min, dt), max(s.dt_max, dt)
+class Meridian:
+    """The r–z rings' part of the step (sph/step.py: Geometry, design §4.8): the axis held,
+    images across the axis and the wall, the tracers' area weights, the r–z continuity with its
+    hoop rate, and the area and h rates."""
+
+    def hold(self, s, cfg):
+        hold_axis(s.x, s.v_half)
+        if cfg.radial_fixed:
+            s.v_half[:, 0] = 0.0
+
+    def image_velocity(self, s, v, out):
+        return reflected(s.src, s.kind, v, out)
+
+    def tracer_masses(self, images):
+        return images.weights
+
+    def density_gradient(self, s, cfg, images):
+        # δ-SPH: the plane's renormalised ∇ρ, reflected onto the images.
+        n = s.x.shape[0]
+        return reflected(s.src, s.kind, rz_renormalised_density_gradient(images.x, images.area, images.rho, images.h, n,
+                                                                         s.start, s.index, cfg.kernel_id, s.n_chunks),
+                         np.empty_like(images.v))
+
+    def continuity(self, s, cfg, images, v_images, dissipation, grad_rho):
+        rho_dot, rho_dot_wall, hoop, heating, curl, diffusion = rz_continuity_and_heating_rates(
+            images.x, v_images, images.area, images.r_mass, images.rho, images.c, images.h, s.x.shape[0], s.n_axis,
+            s.start, s.index, cfg.kernel_id, dissipation.alpha_images, dissipation.beta_images, cfg.eta2,
+            cfg.viscosity, s.n_chunks, cfg.riemann, cfg.riemann_eta, images.p, cfg.delta, grad_rho)
+        return rho_dot, rho_dot_wall, heating, curl, diffusion, hoop
+
+    def shape_rates(self, s, cfg, rho_rate, hoop):
+        # As in 3D: the diffusion moves density, and the area with it, so ρ·A·r̃ stays m.
+        area_dot = area_rate(s.area, s.rho, rho_rate, hoop)
+        h_dot = rz_smoothing_length_rate(s.h, s.area, area_dot) if cfg.variable_h else None
+        return h_dot, area_dot
+
+
+MERIDIAN = Meridian()
 
 
 class SPHRZRun(ParticleRun):
@@ -289,7 +285,7 @@ class SPHRZRun(ParticleRun):
         return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
 
     def advance(self, dt, t_next):
-        _advance(self.s, self.cfg, self.p, self.c, dt, t_next, self._images, self._dissipation)
+        advance(MERIDIAN, self.s, self.cfg, self.p, self.c, dt, t_next, self._images, self._dissipation)
 
     def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
         out = super().summary(loop_s, wall_s, step0)
