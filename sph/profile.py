@@ -16,12 +16,13 @@ from pathlib import Path
 
 from impact.case import CaseError, load_case, parse_override
 
-from . import particle_run, run as sph_run, rz_run
+from . import particle_run, run as sph_run, rz_run, step
 
 # The modules whose calls of the passes the profile times (each pass by its name there).
-MODULES = (sph_run, particle_run, rz_run)
+MODULES = (sph_run, particle_run, rz_run, step)
 
-# The passes the 3D loop calls by name (sph/run.py and the step helpers of sph/particle_run.py)
+# The passes the 3D loop calls by name (sph/run.py, steps 4–5 in sph/step.py and the helpers of
+# sph/particle_run.py)
 # (compiled passes only: a Python helper that calls some would count them twice).
 PASSES = ("verlet_drift", "build_cells", "mirror_sources", "neighbour_list", "pressure_and_sound_speed",
           "with_ghosts", "summation_density", "momentum_rate", "kinetic_and_internal_energy", "history_row",

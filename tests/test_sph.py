@@ -294,7 +294,7 @@ def test_blow_up_diagnosis_names_the_first_bad_particle():
 
 def test_profile_times_passes_the_loop_really_calls():
     """`python -m sph.profile` times the loop's passes by name: each must exist in a module
-    it patches (sph.run or sph.particle_run), or the profile would silently report it as
+    it patches (sph.run, sph.rz_run, sph.step or sph.particle_run), or the profile would silently report it as
     Python overhead."""
     from sph.profile import MODULES, PASSES
 
