@@ -180,7 +180,7 @@ LATE_FLOW = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-e
 # The paper report also sets the 3D SPH beside the r–z SPH of the r–z study (its three-method
 # section) and the r–z long runs beside the 3D ones (the whole-flow table at 85 µs).
 $(REPORT)/report.md: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(REF_STUDY)/study.csv $(RZ_LONG) \
-                     $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) | $(STAMP)
+                     $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(ALE_STUDY)) $(wildcard $(TANGLING_RESULT)) | $(STAMP)
 	$(PY) -m comparisons report $(COMPARE) --other-study $(RZ_STUDY) $(foreach r,$(RZ_LONG:.done=),--beside $(r)) \
 	  $(LATE_FLOW) --out $(REPORT)
 
@@ -208,7 +208,7 @@ RZ_COMPARE = --case $(CASE) $(foreach r,$(RZ_LONG:.done=),--sph $(r)) --fem $(RU
 	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
 	  --study $(RZ_STUDY) --controls $(RZ_CONTROLS) $(REFERENCE)
 $(RZ_REPORT)/report.md: $(RZ_LONG) $(RUN_STAMPS) $(RZ_STUDY)/study.csv $(RZ_CONTROLS)/study.csv $(REF_STUDY)/study.csv \
-                        $(PAPER_STUDY)/study.csv $(COMPARISONS_SRC) $(IMPACT_SRC) | $(STAMP)
+                        $(PAPER_STUDY)/study.csv $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(TANGLING_RESULT)) | $(STAMP)
 	$(PY) -m comparisons report $(RZ_COMPARE) --beside $(RUNS)/sph --beside $(RUNS)/sph_res2 --other-study $(PAPER_STUDY) \
 	  $(LATE_FLOW) --out $(RZ_REPORT)
 
@@ -279,18 +279,18 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # it). Run `make ale-ensemble` first for the mesh's part up to t_ref. The committed result is
 # the prior: a family (or the horizon) whose study is not run here, as with
 # `make tangling-study TANGLING_STUDIES=tangling_rz_ends`, keeps its estimate from it, and its
-# row in reports/tangling/tables.md says so (comparisons/open_question.py --prior). The written
-# reports then show the new verdict (comparisons/verdict_refresh.py; the rest of each is as it was).
+# row in reports/tangling/tables.md says so (comparisons/open_question.py --prior). The reports
+# depend on the result: the next `make report` builds them again, in one pass, with the new
+# verdict (their runs are reused; nothing patches a written report).
 TANGLING_STUDIES ?= tangling tangling_3d_res4 tangling_rz_ends
 ALE_MEMBERS = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
               $(foreach r,fem_ale $(foreach m,0.02 0.005,fem_ale_$(m)),$(if $(wildcard $(RUNS)/$(r).done),--ale $(RUNS)/$(r)))
-WRITTEN_REPORTS = $(patsubst %/report.md,%,$(wildcard $(REPORT)/report.md $(RZ_REPORT)/report.md))
 tangling-study: | $(STAMP)
 	$(foreach s,$(TANGLING_STUDIES),$(PY) -m studies run studies/$(s).toml --out runs/study_$(s) $(STUDY_ARGS) &&) true
 	$(PY) -m comparisons.open_question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
 	  $(if $(findstring --ale-study,$(ALE_MEMBERS)),$(ALE_MEMBERS)) \
 	  $(if $(wildcard $(TANGLING_RESULT)),--prior $(TANGLING_RESULT)) --out reports/tangling
-	$(if $(WRITTEN_REPORTS),$(PY) -m comparisons.verdict_refresh --tangling $(TANGLING_RESULT) $(WRITTEN_REPORTS))
+	@echo "the verdict is in reports/tangling/; make report builds the reports again with it"
 
 bench: $(STAMP)
 	$(PY) -m jetbench.bench

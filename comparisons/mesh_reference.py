@@ -127,7 +127,7 @@ def tangling_lines(sph, ale_runs):
 
 
 # The verdict block's first line (with a verdict, or without) and its family table's header
-# start, by which comparisons/verdict_refresh.py finds the block in a written report.
+# start (what a reader, and the tests, find the block by).
 VERDICT_HEAD = "**Verdict (the tangling study, `reports/tangling/`): "
 NO_VERDICT = "**No verdict.**"
 FAMILY_HEAD = "| family | members |"
