@@ -234,7 +234,7 @@ def _verdict_cell(status, detail):
     return f"**{status}** ({klass.group(1) if klass else '?'}; {detail.split('; ', 1)[-1].split(':')[0]})"
 
 
-def main(argv=None) -> int:
+def main(argv=None, prog="python -m comparisons.dissipation") -> int:
     from impact.case import CaseError, load_case
     from impact.contract import RecordError
     from impact.reading import read_history, read_summary
@@ -242,7 +242,7 @@ def main(argv=None) -> int:
     from .quantities import late_state
     from .runs import fem_levels, load_run
 
-    parser = argparse.ArgumentParser(prog="python -m comparisons.dissipation", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     parser.add_argument("--case", required=True)
     parser.add_argument("--dir", required=True, help="the study's records (module docstring)")
     parser.add_argument("--fem", action="append", default=[], help="FEM levels of the case's model (10.95 µs)")

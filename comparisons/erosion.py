@@ -109,8 +109,8 @@ def table(runs, ensemble, default, mesh, t_ref=None) -> list[str]:
     return lines
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m comparisons.erosion", description=__doc__.splitlines()[0])
+def main(argv=None, prog="python -m comparisons.erosion") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     ap.add_argument("--ale", required=True, help="the default ratio's ALE record on the study's mesh")
     ap.add_argument("--study", required=True, help="the erosion study's directory (studies/ale_erosion.toml)")
     ap.add_argument("--ensemble", required=True, help="the ALE ensemble study with members on that mesh")

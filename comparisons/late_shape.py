@@ -176,8 +176,8 @@ def figure(audits, path):
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m comparisons.late_shape", description=__doc__.splitlines()[0])
+def main(argv=None, prog="python -m comparisons.late_shape") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     ap.add_argument("--sph", action="append", default=[], help="an SPH record")
     ap.add_argument("--fem", action="append", default=[], help="a FEM record")
     ap.add_argument("--out", help="a directory for tables.md and late_shape.png")

@@ -194,8 +194,8 @@ def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None 
     return verdict, interval, power, reasons, rows
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m comparisons.open_question", description=__doc__.splitlines()[0])
+def main(argv=None, prog="python -m comparisons.open_question") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     ap.add_argument("--study", action="append", default=[],
                     help="a tangling study's directory (repeat: studies/tangling.toml's and tangling_3d_res4.toml's)")
     ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")

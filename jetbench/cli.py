@@ -5,6 +5,7 @@ bundled case and study files, so an installed copy runs from any directory.
     jetbench report|check --case CASE --sph DIR ...   (python -m comparisons report|check)
     jetbench study STUDY --out DIR [options]          (python -m studies run)
     jetbench convergence --level SPACING:VALUE ...    (python -m comparisons.convergence)
+    jetbench analyse NAME ...                         (an analysis: comparisons.ANALYSES)
     jetbench cases | studies | keys [sph|fem]
     jetbench compile [--jobs N]                      (fill the Numba cache: jetbench/compile.py)
 
@@ -70,6 +71,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("convergence", add_help=False, prefix_chars="\0",
                    help="classify convergence levels given as numbers or records (--help for its options)"
                    ).add_argument("rest", nargs=argparse.REMAINDER)
+    from comparisons import ANALYSES
+
+    text = "one of the analyses of particular questions: " + "; ".join(f"{k}: {v[1]}" for k, v in ANALYSES.items())
+    analyse = sub.add_parser("analyse", help="run an analysis of the records (jetbench analyse NAME --help)",
+                             description=text)
+    analyse.add_argument("name", choices=tuple(ANALYSES), help="the analysis")
+    analyse.add_argument("rest", nargs=argparse.REMAINDER, help="its own options")
     sub.add_parser("cases", help="list the bundled case files", description="list the bundled case files")
     sub.add_parser("studies", help="list the bundled study files", description="list the bundled study files")
     keys = sub.add_parser("keys", help="list the case keys with their defaults, units and meanings",
@@ -107,6 +115,11 @@ def _main(argv=None) -> int:
     if args.command == "convergence":
         from comparisons.convergence import main as convergence_main
         return convergence_main(args.rest, prog="jetbench convergence")
+    if args.command == "analyse":
+        from comparisons import ANALYSES
+
+        module = importlib.import_module(ANALYSES[args.name][0])
+        return module.main(args.rest, prog=f"jetbench analyse {args.name}")
     if args.command == "compile":
         if args.jobs < 1:
             print(f"error: --jobs has value {args.jobs}; allowed: an integer of at least 1", file=sys.stderr)

@@ -116,6 +116,10 @@ def test_runtime_module_lookups_stay_inside_the_layering():
     found = [(m, target) for m, path in modules.items()
              for target in re.findall(r"import_module\(\s*f?[\"']([\w.{}]+)[\"']", path.read_text())]
     assert len(found) >= 2, found           # the two lookups of the issue, at least
+    # jetbench/cli.py's `analyse` looks its modules up in comparisons.ANALYSES.
+    from comparisons import ANALYSES
+
+    found += [("jetbench.cli", module) for module, _ in ANALYSES.values()]
     for m, target in found:
         # A formatted name ({...}) stands for each registered solver's package.
         names = sorted({re.sub(r"\{[^}]*\}", s.package, target) for s in SOLVERS.values()}) if "{" in target \

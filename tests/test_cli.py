@@ -301,3 +301,16 @@ def test_the_core_install_runs_both_solvers_check_and_report_without_the_extras(
     res = run("-m", "studies", "run", "smoke", "--out", "study", "--quiet")
     assert res.returncode == 2 and "pip install 'jetbench[study]'" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "study").exists()
+
+
+def test_every_analysis_has_one_entry_point_under_jetbench(capsys):
+    """Issue 42, 4: the analyses of particular questions are reached as `jetbench analyse NAME`
+    (comparisons.ANALYSES), each one's own options behind it; an unknown name is a usage
+    error (exit 2) naming the allowed ones."""
+    from comparisons import ANALYSES
+
+    for name in ANALYSES:
+        code, out, err = _in_process(capsys, "analyse", name, "--help")
+        assert code == 0 and out.startswith(f"usage: jetbench analyse {name}"), (name, out[:80], err)
+    code, out, err = _in_process(capsys, "analyse", "nothing")
+    assert code == 2 and "invalid choice: 'nothing'" in err and "open-question" in err
