@@ -17,7 +17,7 @@ FEM_ARGS ?=
 IMPACT_SRC      := $(wildcard impact/*.py)
 SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
-COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*.toml)
+COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*/*.py comparisons/*.toml)
 
 .PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion tangling-study study sph3d-late fem-fine step-audit clean-runs
 all: report
@@ -88,7 +88,7 @@ $(RUNS)/sph.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
 	touch $@
 
 # The long runs behind the figures of the whole flow: resolution 1 to 90 µs (above) and
-# resolution 2 to 60 µs, the end of the paper's tangling window (comparisons/tangling.py).
+# resolution 2 to 60 µs, the end of the paper's tangling window (comparisons/analyses/tangling.py).
 # The convergence levels and the sensitivity rows are the study's (studies/paper.toml,
 # below), not runs of this file.
 $(RUNS)/sph_res2.done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
@@ -227,7 +227,7 @@ check: $(RUN_STAMPS) $(PAPER_STUDY)/study.csv $(RZ_STUDY)/study.csv $(RZ_CONTROL
 # sph.av_switch forms of the artificial viscosity, and sph.dissipation = riemann, delta_sph)
 # on the paper case to 90 µs at resolutions 1 and 2, on the lattice family in 3D (1, 2, 4) and
 # r–z (1, 2, 4, 8, 16) to 10.95 µs, and in r–z uniaxial strain (1, 2, 4) to 1.4 µs; then the
-# tables and the decision by the README's criteria (comparisons/dissipation.py), the validation
+# tables and the decision by the README's criteria (comparisons/analyses/dissipation.py), the validation
 # gates against the paper study's FEM levels of the default model (3 to 4 hours on 2 cores).
 AV_OPTIONS   := none morris_monaghan balsara morris_monaghan_balsara
 DISSIPATIONS := riemann delta_sph
@@ -251,7 +251,7 @@ dissipation-study: $(REF_STUDY)/study.csv | $(STAMP)
 	     [ -f $$d/summary.json ] || eval $(PY) -m sph run $(CASE) --out $$d $$opt "$$@" --quiet || true; \
 	   done; done
 	@mkdir -p reports/dissipation
-	$(PY) -m comparisons.dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
+	$(PY) -m comparisons.analyses.dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
 	  $(foreach f,$(wildcard $(REF_STUDY)/runs/fem/element-size=*),--fem $(f)) \
 	  | tee reports/dissipation/tables.md
 
@@ -267,7 +267,7 @@ ale-ensemble: | $(STAMP)
 # on the paper mesh, set against its ensemble (about 12 minutes on 2 cores after ale-ensemble).
 ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 	$(PY) -m studies run studies/ale_erosion.toml --out runs/study_ale_erosion $(STUDY_ARGS)
-	$(PY) -m comparisons.erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \
+	$(PY) -m comparisons.analyses.erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \
 	  --ensemble runs/study_ale_ensemble $(if $(wildcard $(TANGLING_RESULT)),--tangling $(TANGLING_RESULT)) \
 	  --out reports/erosion
 
@@ -279,7 +279,7 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # it). Run `make ale-ensemble` first for the mesh's part up to t_ref. The committed result is
 # the prior: a family (or the horizon) whose study is not run here, as with
 # `make tangling-study TANGLING_STUDIES=tangling_rz_ends`, keeps its estimate from it, and its
-# row in reports/tangling/tables.md says so (comparisons/open_question.py --prior). The reports
+# row in reports/tangling/tables.md says so (comparisons/analyses/open_question.py --prior). The reports
 # depend on the result: the next `make report` builds them again, in one pass, with the new
 # verdict (their runs are reused; nothing patches a written report).
 TANGLING_STUDIES ?= tangling tangling_3d_res4 tangling_rz_ends
@@ -287,7 +287,7 @@ ALE_MEMBERS = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale
               $(foreach r,fem_ale $(foreach m,0.02 0.005,fem_ale_$(m)),$(if $(wildcard $(RUNS)/$(r).done),--ale $(RUNS)/$(r)))
 tangling-study: | $(STAMP)
 	$(foreach s,$(TANGLING_STUDIES),$(PY) -m studies run studies/$(s).toml --out runs/study_$(s) $(STUDY_ARGS) &&) true
-	$(PY) -m comparisons.open_question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
+	$(PY) -m comparisons.analyses.open_question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
 	  $(if $(findstring --ale-study,$(ALE_MEMBERS)),$(ALE_MEMBERS)) \
 	  $(if $(wildcard $(TANGLING_RESULT)),--prior $(TANGLING_RESULT)) --out reports/tangling
 	@echo "the verdict is in reports/tangling/; make report builds the reports again with it"

@@ -6,9 +6,9 @@ ANALYSES names the analyses of particular questions, each one command with one e
 
 # {name: (module, what it answers)}: `jetbench analyse NAME --help` gives each one's options.
 ANALYSES = {
-    "convergence": ("comparisons.convergence", "classify convergence levels given as numbers or records"),
-    "dissipation": ("comparisons.dissipation", "the SPH dissipation study's tables and decision (make dissipation-study)"),
-    "erosion": ("comparisons.erosion", "the ALE body measures against the erosion threshold (make ale-erosion)"),
-    "late-shape": ("comparisons.late_shape", "which method's late shape is right: momentum, centre of mass, ledger"),
-    "open-question": ("comparisons.open_question", "the tangling study's verdict (make tangling-study)"),
+    "convergence": ("comparisons.vv.convergence", "classify convergence levels given as numbers or records"),
+    "dissipation": ("comparisons.analyses.dissipation", "the SPH dissipation study's tables and decision (make dissipation-study)"),
+    "erosion": ("comparisons.analyses.erosion", "the ALE body measures against the erosion threshold (make ale-erosion)"),
+    "late-shape": ("comparisons.analyses.late_shape", "which method's late shape is right: momentum, centre of mass, ledger"),
+    "open-question": ("comparisons.analyses.open_question", "the tangling study's verdict (make tangling-study)"),
 }

@@ -8,11 +8,11 @@ records (fem.mode = "ale"), the mesh reference after the Lagrangian phase.
 
 `--study DIR` (a study's directory, `python -m studies run`): the convergence levels, the
 runs the checks judge and the sensitivity rows are then the study's records, read through
-its study.csv (comparisons/study_section.py: records), and `--sph`/`--fem` give the long
+its study.csv (comparisons/report/study_section.py: records), and `--sph`/`--fem` give the long
 runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, the phases and the ALE
 section). Without it, the `--sph`/`--fem` runs are the levels too. `--other-study DIR` (with
 `--study`): a study of the same case with the other SPH geometry, whose SPH levels join the
-three-method section (comparisons/methods_section.py). `--beside DIR`: a long SPH run of
+three-method section (comparisons/report/methods_section.py). `--beside DIR`: a long SPH run of
 the other geometry, listed only in the whole-flow table at 85 µs. Records of different
 physical models are refused (exit 2).
 """
@@ -26,9 +26,9 @@ from pathlib import Path
 from impact.case import CaseError, load_case, resolve_case
 from impact.contract import RecordError
 
-from .checks import evaluate, format_table
-from .models import one_physical_model
-from .runs import load_run
+from .vv.checks import evaluate, format_table
+from .vv.models import one_physical_model
+from .vv.runs import load_run
 
 
 def add_arguments(p: argparse.ArgumentParser):
@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser):
                         "the Lagrangian phase")
     p.add_argument("--ale-ensemble", action="append", default=[], metavar="DIR",
                    help="an ALE ensemble study (make ale-ensemble): the mesh reference's horizon t_ref "
-                        "(comparisons/horizon.py), after which ALE numbers are samples")
+                        "(comparisons/analyses/horizon.py), after which ALE numbers are samples")
     p.add_argument("--tangling", metavar="FILE",
                    help="the tangling study's result.json (make tangling-study): the open question's verdict")
     p.add_argument("--out", help="output directory (report: required)")
@@ -96,8 +96,8 @@ def ale_horizon(ensemble_dirs, ale_runs):
     ensemble."""
     if not ensemble_dirs:
         return None
-    from .horizon import reference_horizon
-    from .open_question import ale_meshes
+    from .analyses.horizon import reference_horizon
+    from .analyses.open_question import ale_meshes
 
     return reference_horizon(list(ale_meshes(ensemble_dirs, ale_runs).items()))
 
@@ -115,7 +115,7 @@ def execute(args, parser) -> int:
     except (CaseError, RecordError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from .study_section import records
+    from .report.study_section import records
 
     levels, rows = None, None
     if args.study:
@@ -155,7 +155,7 @@ def execute(args, parser) -> int:
     reference, controls, late, declared = None, [], [], {}
     try:
         if args.reference:
-            from .curves import reference_levels
+            from .vv.curves import reference_levels
 
             reference = reference_levels(args.reference, case)
             if not reference.lagrangian:
@@ -183,7 +183,7 @@ def execute(args, parser) -> int:
     if args.command == "report":
         if not args.out:
             parser.error("report needs --out")
-        from .report import build, claim_report_out, staged_report
+        from .report.report import build, claim_report_out, staged_report
         try:
             claim_report_out(Path(args.out))
             horizon = ale_horizon(args.ale_ensemble, ale_runs)
@@ -192,7 +192,7 @@ def execute(args, parser) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         try:
-            from .curve_report import cpu_of
+            from .report.curve_report import cpu_of
 
             other_levels = [r for d in args.other_study for r in records(d, case)[0] if r.method == "sph"]
             with staged_report(Path(args.out)) as stage:
@@ -210,7 +210,7 @@ def execute(args, parser) -> int:
             where = f" ({exc.filename})" if exc.filename else ""
             print(f"error: cannot write the report at {args.out}: {exc.strerror or exc}{where}", file=sys.stderr)
             return 2
-        from .curve_report import counts_line
+        from .report.curve_report import counts_line
 
         gates = [r for r in results if r.kind == "gate"]
         print(f"wrote {md} and index.html; gates: {counts_line(gates)}")
@@ -224,8 +224,8 @@ def execute(args, parser) -> int:
     for r in gates:
         print(f"GATE {r.status}: {r.id} ({r.run}): {r.detail}", file=sys.stderr)
     failing = [r for r in gates if r.status == "FAIL" or getattr(args, "strict", False)]
-    from .checks import controls_caught, group_controls, negative_controls
-    from .runs import fem_levels
+    from .vv.checks import controls_caught, group_controls, negative_controls
+    from .vv.runs import fem_levels
 
     controls, failed_controls = group_controls(rows)
     uncaught = []
@@ -242,7 +242,7 @@ def execute(args, parser) -> int:
         print(f"negative controls: {len(must) - len(uncaught)} of the {len(must)} that must FAIL do"
               + (f"; not caught: {', '.join(uncaught)}" if uncaught else "")
               + (f"; {len(caught) - len(must)} reported as they are" if len(caught) > len(must) else ""))
-    from .curve_report import counts_line
+    from .report.curve_report import counts_line
 
     print(f"gates: {counts_line([r for r in results if r.kind == 'gate'])}; findings: "
           f"{counts_line([r for r in results if r.kind == 'finding'])} (findings never fail the build)")

@@ -4,7 +4,7 @@ bundled case and study files, so an installed copy runs from any directory.
     jetbench run sph|fem CASE --out DIR [options]     (python -m sph|reference_fem run)
     jetbench report|check --case CASE --sph DIR ...   (python -m comparisons report|check)
     jetbench study STUDY --out DIR [options]          (python -m studies run)
-    jetbench convergence --level SPACING:VALUE ...    (python -m comparisons.convergence)
+    jetbench convergence --level SPACING:VALUE ...    (python -m comparisons.vv.convergence)
     jetbench analyse NAME ...                         (an analysis: comparisons.ANALYSES)
     jetbench cases | studies | keys [sph|fem]
     jetbench compile [--jobs N]                      (fill the Numba cache: jetbench/compile.py)
@@ -113,7 +113,7 @@ def _main(argv=None) -> int:
         from studies.__main__ import _main, execute
         return _main(run=lambda: execute(args))
     if args.command == "convergence":
-        from comparisons.convergence import main as convergence_main
+        from comparisons.vv.convergence import main as convergence_main
         return convergence_main(args.rest, prog="jetbench convergence")
     if args.command == "analyse":
         from comparisons import ANALYSES

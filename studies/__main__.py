@@ -96,12 +96,12 @@ def execute(args) -> int:
         where = f" ({exc.filename})" if exc.filename else ""
         print(f"error: cannot write the study at {out}: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
-    from comparisons.checks import load_tolerances
-    from comparisons.study_section import section
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.study_section import section
 
     lines, figs = section(out, load_tolerances()["convergence"], out / "figures")
     lines += [f"![{caption}](figures/{path.name})" for path, caption in figs]
-    from comparisons.markdown import table_safe
+    from comparisons.report.markdown import table_safe
     (out / "study.md").write_text("\n".join(table_safe(lines)) + "\n")
     lost = [k for k, t in result["tasks"].items() if t.get("outcome") == "lost"]
     retried = [k for k, t in result["tasks"].items() if t.get("worker_deaths", 0) > 0 and t.get("outcome") != "lost"]

@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from comparisons.quantities import spacing_of, value_at
+from comparisons.vv.quantities import spacing_of, value_at
 from impact.contract import FINISHED_STATUSES, RecordError
 from impact.reading import read_history, read_summary
 
@@ -91,7 +91,7 @@ def write(study, out: Path, tasks: dict) -> Path:
             "ensemble": {"members": study.members, "perturbation": study.perturbation} if study.members else None,
             "controls": {name: entry for name, entry in study.controls},
             # The records the table holds, one per row: readers check the table against it
-            # (comparisons/study_section.py: load), so a row deleted or added by hand is found.
+            # (comparisons/report/study_section.py: load), so a row deleted or added by hand is found.
             "records": [r.get("record", "") for r in table]}
     (out / "study.json").write_text(json.dumps(meta, indent=1, default=str) + "\n")
     return path

@@ -14,17 +14,29 @@ ALLOWED = {"impact": set(), "sph": {"impact"}, "reference_fem": {"impact"}, "com
 
 
 def _modules() -> dict:
-    return {f"{p}.{f.stem}": f for p in PACKAGES for f in (ROOT / p).glob("*.py")}
+    """{dotted module name: its file} of every module of the packages, subpackages included
+    (`comparisons.vv.checks`; a subpackage's __init__ is the subpackage itself)."""
+    out = {}
+    for p in PACKAGES:
+        for f in (ROOT / p).rglob("*.py"):
+            parts = f.relative_to(ROOT).with_suffix("").parts
+            out[".".join(parts[:-1] if parts[-1] == "__init__" and len(parts) > 2 else parts)] = f
+    return out
 
 
 def _imports(modules) -> dict:
     """{module: the project's modules it imports}."""
     edges = {m: set() for m in modules}
     for m, path in modules.items():
-        package = m.split(".")[0]
+        # The package a relative import starts from: the module's own (its subpackage, if any).
+        here = m.split(".") if path.name == "__init__.py" else m.split(".")[:-1]
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level == 1:
-                targets = [f"{package}.{node.module}"] if node.module else [f"{package}.{a.name}" for a in node.names]
+            if isinstance(node, ast.ImportFrom) and node.level >= 1:
+                base = ".".join(here[:len(here) - node.level + 1])
+                if node.module:
+                    targets = [f"{base}.{node.module}"] + [f"{base}.{node.module}.{a.name}" for a in node.names]
+                else:
+                    targets = [f"{base}.{a.name}" for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
             elif isinstance(node, ast.Import):
@@ -82,7 +94,7 @@ def _named_in_design() -> dict:
     named = {p: set() for p in PACKAGES}
     parts = re.split(r"\*\*`(\w+)/`\*\*", section)
     for i in range(1, len(parts), 2):
-        for qualifier, name in re.findall(r"(?<![\w.])(?:(\w+)/)?(\w+)\.py\b", parts[i + 1]):
+        for qualifier, name in re.findall(r"(?<![\w.])(?:(\w+)/(?:\w+/)?)?(\w+)\.py\b", parts[i + 1]):
             named.setdefault(qualifier or parts[i], set()).add(name)
     return named
 
@@ -93,9 +105,9 @@ def test_design_section_3_names_every_module_and_only_modules_that_exist():
     module §3 names exists, so a newcomer's map of the code is the code."""
     named = _named_in_design()
     for package in PACKAGES:
-        modules = {f.stem for f in (ROOT / package).glob("*.py")} - {"__init__", "__main__"}
+        modules = {f.stem for f in (ROOT / package).rglob("*.py")} - {"__init__", "__main__"}
         assert sorted(modules - named[package]) == [], f"{package}: modules design §3 does not name"
-        assert sorted(named[package] - modules) == [], f"{package}: design §3 names modules that do not exist"
+        assert sorted(named[package] - modules - {"__main__"}) == [], f"{package}: design §3 names modules that do not exist"
 
 
 # The one lookup that points down-to-up by design (design §3, impact/solvers.py): the solver

@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparisons.checks import evaluate, load_tolerances
-from comparisons.runs import Run
+from comparisons.vv.checks import evaluate, load_tolerances
+from comparisons.vv.runs import Run
 from impact.probes import arrival_lag
 
 # The paper's layer 8 (z0 of p2_L8) and Us = C + S1·u of the paper case (design §7 table).

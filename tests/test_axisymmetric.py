@@ -197,7 +197,7 @@ def test_an_rz_record_keeps_the_record_contract_and_reads_as_any_sph_record(rz_p
     """The r–z record is the SPH record (impact/contract.py: the same history columns, the
     probes' ring columns, snapshots): the contract check finds nothing, and comparisons/
     loads it as an SPH run, labelled with its geometry."""
-    from comparisons.runs import load_run
+    from comparisons.vv.runs import load_run
     from impact.record_check import check_record
 
     for k, (case, d) in rz_paper_runs.items():

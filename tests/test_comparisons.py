@@ -4,8 +4,8 @@ import pandas as pd
 import pytest
 
 from comparisons.__main__ import main as comparisons_main
-from comparisons.metrics import line_crossings, sprague_geers
-from comparisons.phases import find_phases
+from comparisons.vv.metrics import line_crossings, sprague_geers
+from comparisons.analyses.phases import find_phases
 from impact.case import load_case
 
 from .conftest import PAPER, made_once
@@ -104,7 +104,7 @@ def _copy_record(src, dst, edit):
 
 
 def test_model_difference_names_the_key_and_both_values():
-    from comparisons.models import model_difference
+    from comparisons.vv.models import model_difference
 
     here = {"material.density": 2.5, "material.pressure_cutoff": "-inf", "geometry.shape": "cylinder"}
     assert model_difference(dict(here), here) is None
@@ -169,7 +169,7 @@ def control_runs(tmp_path_factory):
     only and treat any family alike, so the constant α = 4 and h = 1.5 spacings run in r–z
     (design §4.8), which CI affords at levels the gates can resolve.
     Returns ({control: finished runs}, {control: levels that failed outright})."""
-    from comparisons.runs import load_run
+    from comparisons.vv.runs import load_run
     from impact.reading import read_summary
     from sph.run import run
 
@@ -195,8 +195,8 @@ def test_no_negative_control_passes_every_validation_gate(control_runs, fem_pape
     prove nothing: each control must FAIL a gate that the default, on the same levels, does
     not FAIL. A control a level of which fails outright (summation's energy check) is caught by
     that run's own checks."""
-    from comparisons.checks import negative_controls
-    from comparisons.runs import fem_levels, load_run
+    from comparisons.vv.checks import negative_controls
+    from comparisons.vv.runs import fem_levels, load_run
 
     runs, failed = control_runs
     fem = fem_levels([load_run(fem_paper_run[1], "fem"), load_run(fem_coarse_run[1], "fem")])
@@ -217,7 +217,7 @@ def test_a_control_whose_level_fails_outright_is_caught_and_the_others_are_group
     """A study row `control_NAME_resK` whose run failed (its energy check stopped it) has no
     run: its control counts as caught, by the run's own checks; sensitivity rows are not
     controls."""
-    from comparisons.checks import controls_caught, group_controls
+    from comparisons.vv.checks import controls_caught, group_controls
 
     rows = [("control_summation_res1", None, "failed: total energy changed by -5.09 %"),
             ("control_summation_res2", "run2", None), ("control_alpha4_res1", "a1", None), ("tension", "t", "f")]
@@ -252,8 +252,8 @@ def test_the_three_method_section_fits_cost_and_compares_the_sph_geometries_at_e
     coarser. The fitted exponents are the laws' (3.00, 2.00, to round-off), and at equal
     spacing 3D − r–z is
     (1 + 2h3)/(1 − 2hz) − 1. Without the other geometry the comparison says it cannot be made."""
-    from comparisons.checks import load_tolerances
-    from comparisons.methods_section import section
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.methods_section import section
 
     fem = [("fem", "", h, 0.06 - 0.1 * h, 10.0 * (0.005 / h) ** 2) for h in (0.02, 0.01, 0.005)]
     sph3 = [("sph", "", h, 0.06 * (1 + 2 * h), 100.0 * (0.01 / h) ** 3) for h in (0.04, 0.02, 0.01)]
@@ -279,7 +279,7 @@ def test_the_three_method_section_fits_cost_and_compares_the_sph_geometries_at_e
 
 
 def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the_wall(paper_run_res1, tmp_path):
-    """comparisons.dissipation.clumping reads a record's last snapshot: the nearest partner of
+    """comparisons.analyses.dissipation.clumping reads a record's last snapshot: the nearest partner of
     each particle in units of the record's spacing, and the particles below the wall. Its
     negative control: in a copy of the CI run, one particle moved to 0.1 spacing from another
     and one below the wall; the nearest-partner minimum is then exactly that 0.1 (the run's
@@ -287,7 +287,7 @@ def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the
     particle is below the wall."""
     import meshio
 
-    from comparisons.dissipation import CLUMP, clumping
+    from comparisons.analyses.dissipation import CLUMP, clumping
     from impact.reading import read_snapshots, read_summary
 
     _, z_min, below, nn, _, _ = clumping(paper_run_res1[1])
@@ -306,13 +306,13 @@ def test_the_clumping_table_finds_a_pair_drawn_together_and_a_particle_below_the
 
 
 def test_the_late_shape_audit_finds_the_wall_impulse_in_the_axial_momentum(paper_run_res1, tmp_path):
-    """comparisons/late_shape.py: the wall is the only external force, so P_z(t) − P_z(0) is
+    """comparisons/analyses/late_shape.py: the wall is the only external force, so P_z(t) − P_z(0) is
     ∫ wall.force dt, and the centre of mass follows ∫ P_z/m dt. The SPH's pair forces cancel
     to round-off and the leapfrog applies the wall force once per step; the history's
     trapezoid on its rows differs from the kicks' sum by about one row interval's share of the
     impulse, (max Δt_row / T)·|I|, which bounds the residual. Negative control: a copy whose
     recorded wall force is 1 % too large leaves a residual of 1 % of the impulse, above it."""
-    from comparisons.late_shape import audit
+    from comparisons.analyses.late_shape import audit
 
     a = audit(paper_run_res1[1], "sph")
     h = pd.read_csv(paper_run_res1[1] / "history.csv")

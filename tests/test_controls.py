@@ -19,7 +19,7 @@ DECLARED = {"tension": {"kind": "model", "must_fail": ["validation.p8.ur"]},
 
 
 def _levels(tmp_path_factory, name, change):
-    from comparisons.runs import load_run
+    from comparisons.vv.runs import load_run
     from sph.run import run
 
     out = []
@@ -45,8 +45,8 @@ def test_tension_in_the_sph_only_fails_the_displacement_gate(tmp_path_factory, f
     """The whole model-error interval of p8's displacement at 10.95 µs lies outside U_max = 5 %
     (|E| − U_val > U_max) for the tension control; the default scheme on the same levels is not
     FAILed by it."""
-    from comparisons.checks import control_outcome, negative_controls
-    from comparisons.runs import fem_levels, load_run
+    from comparisons.vv.checks import control_outcome, negative_controls
+    from comparisons.vv.runs import fem_levels, load_run
 
     fem = fem_levels([load_run(fem_paper_run[1], "fem"), load_run(fem_fine_run, "fem")])
     controls = {"tension": _levels(tmp_path_factory, "tension", {"material.pressure_cutoff": -float("inf")}),
@@ -59,8 +59,8 @@ def test_tension_in_the_sph_only_fails_the_displacement_gate(tmp_path_factory, f
     assert control_outcome("tension", results["tension"], declared=DECLARED) is True
     assert gate["default"].status != "FAIL", gate["default"].detail
     # The report's table says what each declaration asked and whether it was met.
-    from comparisons.checks import load_tolerances
-    from comparisons.report import negative_controls_section
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.report import negative_controls_section
 
     rows = {line.split(" | ")[0].lstrip("| "): line
             for line in negative_controls_section(paper_case, controls, {}, fem, load_tolerances(), DECLARED)
@@ -75,8 +75,8 @@ def test_a_control_of_another_model_must_be_declared_a_model_control(fem_paper_r
     import json
     import shutil
 
-    from comparisons.checks import negative_controls
-    from comparisons.runs import load_run
+    from comparisons.vv.checks import negative_controls
+    from comparisons.vv.runs import load_run
 
     fem = load_run(fem_paper_run[1], "fem")
     # A record of the tension model: the FEM record with its cutoff changed (the check reads

@@ -1,4 +1,4 @@
-"""The one convergence procedure (comparisons/convergence.py, README "Convergence"): each
+"""The one convergence procedure (comparisons/vv/convergence.py, README "Convergence"): each
 triple classified by R = ε21/ε32, Celik's order without a hidden sign, Roache's safety
 factor, no extrapolate outside the data, the least-squares fit for four levels or more.
 
@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from comparisons.convergence import (DIVERGENT, GROWING, MONOTONE, OSCILLATORY, TWO_LEVELS, convergence,
+from comparisons.vv.convergence import (DIVERGENT, GROWING, MONOTONE, OSCILLATORY, TWO_LEVELS, convergence,
                                      least_squares_convergence, observed_order_uneven)
 
 from .conftest import ROOT
@@ -193,10 +193,10 @@ def test_the_command_line_takes_levels_and_exits_0_for_any_class():
     """`--level SPACING:VALUE ...`: the divergent SPH plateau prints its class and exit 0; a
     malformed level is exit 2."""
     args = [f"--level={h}:{v}" for h, v in zip(SPH_H, [1.369, 1.516, 1.582])]
-    res = subprocess.run([sys.executable, "-m", "comparisons.convergence", *args], cwd=ROOT, capture_output=True,
+    res = subprocess.run([sys.executable, "-m", "comparisons.vv.convergence", *args], cwd=ROOT, capture_output=True,
                          text=True)
     assert res.returncode == 0 and "class: divergent (R = 2.227)" in res.stdout and "not verified" in res.stdout
-    bad = subprocess.run([sys.executable, "-m", "comparisons.convergence", "--level", "0.01"], cwd=ROOT,
+    bad = subprocess.run([sys.executable, "-m", "comparisons.vv.convergence", "--level", "0.01"], cwd=ROOT,
                          capture_output=True, text=True)
     assert bad.returncode == 2
     assert math.isfinite(convergence(SPH_H, [65.77, 64.68, 55.67]).uncertainty)

@@ -1,4 +1,4 @@
-"""Curves judged over windows (comparisons/curves.py, design §6 "Curves"): a window's mean, end
+"""Curves judged over windows (comparisons/vv/curves.py, design §6 "Curves"): a window's mean, end
 value and rate against their definitions on histories whose integrals are known, the scale and
 the signal floor, and the verdict of whole synthetic families (levels that converge on the
 reference PASS, a family off by 20 % FAILs, too few levels are NOT RUN), on records built here."""
@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparisons import curves
-from comparisons.checks import load_tolerances
-from comparisons.runs import Run
+from comparisons.vv import curves
+from comparisons.vv.checks import load_tolerances
+from comparisons.vv.runs import Run
 
 T = np.linspace(0.0, 12.0, 1201)
 

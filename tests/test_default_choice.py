@@ -1,4 +1,4 @@
-"""The dissipation default's criteria as code (comparisons/dissipation.py: choose_default, the
+"""The dissipation default's criteria as code (comparisons/analyses/dissipation.py: choose_default, the
 README's "Dissipation" criteria in their order), on synthetic evidence: each criterion can
 decide, each excludes what it must, and missing evidence or a tie is "cannot decide", never
 a choice."""
@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from comparisons.dissipation import CRITERIA, Evidence, choose_default
+from comparisons.analyses.dissipation import CRITERIA, Evidence, choose_default
 
 GOOD_RUNS = {1: ("complete", 90.0, -0.003), 2: ("complete", 90.0, -0.002)}
 ALL_INC = {"validation.p8.ur": "INCONCLUSIVE", "validation.p8.vr_1_5": "INCONCLUSIVE",

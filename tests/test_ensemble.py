@@ -110,9 +110,9 @@ def test_the_same_member_is_the_same_run_and_two_members_differ_by_round_off(tmp
 
 
 def test_a_member_and_a_record_from_before_the_ensemble_keys_solve_one_physical_model():
-    """The ensemble keys are not the model (comparisons/models.py): a member, and a record
+    """The ensemble keys are not the model (comparisons/vv/models.py): a member, and a record
     written before the keys existed, compare with the case; a changed model key still does not."""
-    from comparisons.models import model_difference, physical_model
+    from comparisons.vv.models import model_difference, physical_model
 
     case = physical_model({"resolved_case": load_case(PAPER).to_dict()})
     member = physical_model({"resolved_case": load_case(PAPER, {"ensemble.member": 4}).to_dict()})
@@ -125,14 +125,14 @@ def test_a_member_and_a_record_from_before_the_ensemble_keys_solve_one_physical_
 
 
 def test_a_study_section_gives_each_levels_ensemble_mean_and_spread_and_one_line_per_failed_ensemble(tmp_path):
-    """comparisons/study_section.py on a study.csv written here: a level's members count as
+    """comparisons/report/study_section.py on a study.csv written here: a level's members count as
     their mean (the convergence levels) and their spread, 2σ at 5 members or more and the
     range below; members that failed alike are one line of the failures table."""
     import csv
     import json
 
-    from comparisons.checks import load_tolerances
-    from comparisons.study_section import method_levels, section
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.study_section import method_levels, section
 
     cols = ["solver", "status", "record", "row", "member", "sph.resolution", "spacing_cm", "t_reached_us",
             "cpu_s", "p8.ur", "p8.vr", "message"]

@@ -1,10 +1,10 @@
-"""The mesh reference's horizon t_ref (comparisons/horizon.py) on synthetic ensembles whose
+"""The mesh reference's horizon t_ref (comparisons/analyses/horizon.py) on synthetic ensembles whose
 spreads, detached mass and mesh order are known by construction."""
 import numpy as np
 import pandas as pd
 import pytest
 
-from comparisons.horizon import reference_horizon
+from comparisons.analyses.horizon import reference_horizon
 
 
 def _members(n, level, split_at=None, growth=0.0, detach_at=None, t_end=90.0):
@@ -56,9 +56,9 @@ def test_the_mesh_sequence_must_stay_monotone_and_be_judged():
 
 
 def test_an_erosion_ratio_moves_a_measure_only_outside_the_round_off_band():
-    """comparisons/erosion.py: a value outside the default ensemble's mean ± 2σ moves beyond
+    """comparisons/analyses/erosion.py: a value outside the default ensemble's mean ± 2σ moves beyond
     round-off; one inside does not; without two members the ensemble cannot say."""
-    from comparisons.erosion import beyond_round_off
+    from comparisons.analyses.erosion import beyond_round_off
 
     # 10 members evenly in [0.99, 1.01]: mean 1, 2σ = 2·0.00673 (the sample σ of that grid).
     members = np.linspace(0.99, 1.01, 10)

@@ -207,7 +207,7 @@ def test_a_mutated_history_is_refused_by_every_reader(records, tmp_path, which):
     `check` and `report` use) on a complete record, and the resume's on an interrupted one.
     A row lost, added, repeated or out of order, a cut line or a renamed column is refused;
     an undefined value only where the contract allows one (UNDEFINED_ALLOWED)."""
-    from comparisons.runs import load_run
+    from comparisons.vv.runs import load_run
     from impact.records import RunRecordWriter
     from sph.run import SPHRun
 
@@ -273,7 +273,7 @@ def test_a_mutated_summary_is_refused_or_read_never_a_traceback(records, tmp_pat
     load_run and the record check (`python -m impact.record_check`) on a summary with one entry
     deleted or retyped; a missing required key, another format, an unknown status or method, or
     a time reached that is not a finite number is refused."""
-    from comparisons.runs import load_run
+    from comparisons.vv.runs import load_run
     from impact.record_check import check_record
 
     summary = json.loads((records / "complete" / "summary.json").read_text())
@@ -345,12 +345,12 @@ def table_mutations(draw):
 @given(table_mutations())
 def test_a_mutated_study_table_is_refused_by_its_readers(tmp_path_factory, mutation):
     """Silent wrong answers 10 and traceback 11, generalised: the study section's reader
-    (comparisons/study_section.py: load) and the section itself on a table changed in one row
+    (comparisons/report/study_section.py: load) and the section itself on a table changed in one row
     or cell: a row lost or added, a record outside the study or not its own, a renamed column
     or a number column holding text is a ValueError naming study.csv; the section never
     raises another exception."""
-    from comparisons.checks import load_tolerances
-    from comparisons.study_section import load, section
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.study_section import load, section
 
     text, breaks = mutation
     study = tmp_path_factory.mktemp("study")

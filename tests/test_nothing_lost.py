@@ -614,7 +614,7 @@ def short_record(tmp_path_factory) -> Path:
 def test_a_sound_short_record_passes_the_validation(short_record):
     """The control of the cases above: the same record undamaged loads (so each refusal is
     the damage's, not the validation's)."""
-    from comparisons.runs import load_run
+    from comparisons.vv.runs import load_run
 
     run = load_run(short_record, "sph")
     assert run.history["t"].iloc[-1] == pytest.approx(0.3) and len(run.snapshots) >= 1

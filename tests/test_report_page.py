@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from comparisons.__main__ import main as comparisons_main
-from comparisons.markdown import table_shapes
+from comparisons.report.markdown import table_shapes
 from .conftest import PAPER, ROOT
 
 # Whole runs, clusters or a browser: `make test`, not `make test-fast`.

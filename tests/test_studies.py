@@ -715,11 +715,11 @@ def test_a_resumed_runs_cost_is_summed_over_its_sittings():
 def test_a_hand_edited_study_table_is_refused_by_its_readers(tmp_path):
     """Issue 40, silent wrong answers 10: a record path `../../OTHER` was read as a level from
     outside the study, a deleted row silently dropped its level, a renamed header gave a
-    KeyError traceback. The readers (comparisons/study_section.py: load) check the table against
+    KeyError traceback. The readers (comparisons/report/study_section.py: load) check the table against
     the record list study.json keeps: each is a ValueError naming the file."""
     import json
 
-    from comparisons.study_section import load
+    from comparisons.report.study_section import load
 
     study = tmp_path / "s"
     study.mkdir()
@@ -746,8 +746,8 @@ def test_the_study_section_reads_a_table_of_lost_or_unreadable_runs(tmp_path, st
     ValueError. The section says how many runs are usable and reports no level it cannot read."""
     import json
 
-    from comparisons.checks import load_tolerances
-    from comparisons.study_section import section
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.study_section import section
 
     study = tmp_path / "s"
     study.mkdir()

@@ -1,4 +1,4 @@
-"""The open-question measure and verdict (comparisons/tangling.py) on synthetic histories
+"""The open-question measure and verdict (comparisons/analyses/tangling.py) on synthetic histories
 whose crossings are known by construction."""
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import pandas as pd
 
-from comparisons.tangling import LINE_PROBES, crossing_rate_over
+from comparisons.analyses.tangling import LINE_PROBES, crossing_rate_over
 
 
 def _history(t_end, crossing_period=None):
@@ -40,7 +40,7 @@ def test_the_order_index_is_kendalls_tau_of_the_rings():
     2 of the 10 pairs' agreement: τ = (9 − 1)/10 = 0.8 (Kendall's τ-a, here scipy's too)."""
     from scipy.stats import kendalltau
 
-    from comparisons.tangling import order_index
+    from comparisons.analyses.tangling import order_index
 
     ordered = [np.full(3, v) for v in (1.0, 2.0, 3.0, 4.0, 5.0)]
     assert (order_index(ordered) == 1.0).all() and (order_index(ordered[::-1]) == -1.0).all()
@@ -54,7 +54,7 @@ def test_crossings_beyond_a_band_ignore_wobble_and_do_not_depend_on_the_sampling
     0.1–10.1 µs: with a band of 0.5 the slow sine crosses at 2, 4, 6 and 8 µs, whatever the
     sampling (its zero at 10 µs is no crossing: the difference does not clear the band again
     before the record ends); with no band every wobble through zero counts too."""
-    from comparisons.tangling import crossings_beyond
+    from comparisons.analyses.tangling import crossings_beyond
 
     counts = {}
     for n in (2001, 20001):
@@ -70,7 +70,7 @@ def test_crossings_beyond_a_band_ignore_wobble_and_do_not_depend_on_the_sampling
 
 
 def test_the_ensemble_band_is_three_sigmas_of_the_members_differences():
-    from comparisons.tangling import ensemble_band
+    from comparisons.analyses.tangling import ensemble_band
 
     rng = np.random.default_rng(1)
     base = [np.full(400, v) for v in (1.0, 2.0, 3.0)]
@@ -83,7 +83,7 @@ def test_the_ensemble_band_is_three_sigmas_of_the_members_differences():
         ensemble_band(members[:1])
 
 
-# The ensemble observables and the declared rule (comparisons/tangling.py: ensemble_observables,
+# The ensemble observables and the declared rule (comparisons/analyses/tangling.py: ensemble_observables,
 # decide_open_question), on synthetic members whose crossings are known by construction.
 def _members(n, swing, noise, seed=0, t_end=60.0, swap=True):
     """n members of five ordered ring lines 1 m/s apart (0.0001 cm/µs), the first two swapping
@@ -108,7 +108,7 @@ def _members(n, swing, noise, seed=0, t_end=60.0, swap=True):
 
 
 def test_ensemble_crossings_clear_the_band_and_a_wobble_inside_it_does_not():
-    from comparisons.tangling import ensemble_observables
+    from comparisons.analyses.tangling import ensemble_observables
 
     # Swapping lines (amplitude one gap): 2 crossings per 5 µs over the 50 µs window = 0.4/µs,
     # within one crossing at either end of the window.
@@ -127,13 +127,13 @@ def test_ensemble_crossings_clear_the_band_and_a_wobble_inside_it_does_not():
 
 
 def _e(mean, spread, n=10, covered=50.0):
-    from comparisons.tangling import Estimate
+    from comparisons.analyses.tangling import Estimate
 
     return Estimate(mean + spread * np.linspace(-1, 1, n), covered)
 
 
 def test_the_open_question_rule_decides_each_case_and_says_when_it_cannot():
-    from comparisons.tangling import decide_open_question as decide
+    from comparisons.analyses.tangling import decide_open_question as decide
 
     converged = [(1, _e(0.9, 0.01)), (2, _e(1.0, 0.01)), (4, _e(1.02, 0.01))]
     options = [("riemann@4", _e(1.02, 0.01)), ("cubic_spline@4", _e(1.01, 0.01))]
@@ -163,11 +163,11 @@ def test_the_open_question_rule_decides_each_case_and_says_when_it_cannot():
 
 
 def test_a_count_every_member_shares_carries_one_crossing_of_uncertainty_not_zero():
-    """The rule's amendment (comparisons/tangling.py): a crossing rate that every member shares
+    """The rule's amendment (comparisons/analyses/tangling.py): a crossing rate that every member shares
     has a zero interval; its U is one crossing over the window covered, and a family's finer
     level carries its change from the coarser one. Neither may hide a rate that is there."""
-    from comparisons.tangling import Estimate, ensemble_observables
-    from comparisons.tangling import decide_open_question as decide
+    from comparisons.analyses.tangling import Estimate, ensemble_observables
+    from comparisons.analyses.tangling import decide_open_question as decide
 
     # Identical members (no seed noise): the interval is exactly 0, U is 1/50 µs⁻¹.
     rate, _ = ensemble_observables(_members(4, 0.0001, 0.0))
@@ -194,9 +194,9 @@ def test_a_count_every_member_shares_carries_one_crossing_of_uncertainty_not_zer
 
 
 def test_a_family_whose_members_all_ended_early_is_shown_but_never_decides():
-    """comparisons/open_question.py: decide. A family with no complete member is a row of the
+    """comparisons/analyses/open_question.py: decide. A family with no complete member is a row of the
     table, from the part its members ran, and the verdict is what it is without it."""
-    from comparisons.open_question import decide
+    from comparisons.analyses.open_question import decide
 
     ordered = {f"rz_default_res{k}": _members(3, 0.0, 1e-6, swap=False) for k in (2, 4, 8)}
     ordered["rz_riemann_res4"] = _members(3, 0.0, 1e-6, swap=False)
@@ -212,11 +212,11 @@ def test_a_family_whose_members_all_ended_early_is_shown_but_never_decides():
 
 
 def test_a_prior_result_stands_for_the_families_whose_records_are_absent_and_no_other():
-    """comparisons/open_question.py: prior_rows and decide(prior=...). The estimates a result
+    """comparisons/analyses/open_question.py: prior_rows and decide(prior=...). The estimates a result
     file keeps decide as the histories they came from did (the rule reads only their members,
     mean, U and window covered), a family whose records are given is formed from them, not
     from the prior, and a result that cannot say what window a family covered is refused."""
-    from comparisons.open_question import decide, prior_rows, result_of
+    from comparisons.analyses.open_question import decide, prior_rows, result_of
 
     ordered = {f"rz_default_res{k}": _members(3, 0.0, 1e-6, swap=False) for k in (2, 4, 8)}
     ordered["rz_riemann_res4"] = _members(3, 0.0, 1e-6, swap=False)
@@ -250,9 +250,9 @@ def test_a_prior_result_stands_for_the_families_whose_records_are_absent_and_no_
 
 
 def test_a_study_directory_without_its_study_csv_is_refused_by_name_and_nothing_is_written(tmp_path, capsys):
-    """comparisons/open_question.py: a --study that has not finished (no study.csv yet) is a clear
+    """comparisons/analyses/open_question.py: a --study that has not finished (no study.csv yet) is a clear
     error naming it, exit 2, and no result that looks complete."""
-    from comparisons.open_question import main
+    from comparisons.analyses.open_question import main
 
     out = tmp_path / "verdict"
     assert main(["--study", str(tmp_path / "half_run"), "--out", str(out)]) == 2

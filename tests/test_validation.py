@@ -1,10 +1,10 @@
-"""The V&V 20 verdict of ../shared/VV.md (comparisons/validation.py): the model-error interval
+"""The V&V 20 verdict of ../shared/VV.md (comparisons/vv/validation.py): the model-error interval
 E ± U_val inside U_max is PASS, wholly outside it FAIL, across its edge INCONCLUSIVE, and
 |E| > U_val the separate finding "detectably different". The examples are VV.md's."""
 import pytest
 
-from comparisons.convergence import convergence
-from comparisons.validation import FAIL, INCONCLUSIVE, PASS, validate, verdict
+from comparisons.vv.convergence import convergence
+from comparisons.vv.validation import FAIL, INCONCLUSIVE, PASS, validate, verdict
 
 
 @pytest.mark.parametrize("E, U_val, U_max, want", [
@@ -54,7 +54,7 @@ def test_resolving_power_counts_a_fail_only_where_the_unchanged_model_passes():
     not pass cannot tell the change. The sweep's smallest counted change is the resolving power."""
     from types import SimpleNamespace as R
 
-    from comparisons.checks import resolving_power
+    from comparisons.vv.checks import resolving_power
 
     declared = {f"c0_{k}": {"kind": "model", "must_fail": [], "sweep": {"key": "material.eos.C", "factor": k / 100}}
                 for k in (99, 95, 90)}

@@ -1,8 +1,8 @@
 """The tangling study's verdict (design §6, "The open question decided"): reads the records of
 `studies/tangling.toml` (and of the ALE ensembles, up to the horizon t_ref), forms each run
-family's ensemble estimate and applies the rule declared in comparisons/tangling.py.
+family's ensemble estimate and applies the rule declared in comparisons/analyses/tangling.py.
 
-    python -m comparisons.open_question --study runs/study_tangling [--study runs/study_tangling_3d_res4] \\
+    python -m comparisons.analyses.open_question --study runs/study_tangling [--study runs/study_tangling_3d_res4] \\
         [--ale-study runs/study_ale_ensemble ...] --out reports/tangling
 
 It writes OUT/tables.md (every family's estimate, the horizon, the verdict with its interval and
@@ -27,7 +27,7 @@ from pathlib import Path
 from impact.reading import read_history
 
 from .horizon import reference_horizon
-from .markdown import write_page
+from ..report.markdown import write_page
 from .tangling import WINDOW, Estimate, decide_open_question, ensemble_observables
 
 # The families the rule reads, by their study rows (studies/tangling.toml): the default r–z
@@ -68,8 +68,8 @@ def _factorial_family(row) -> str:
 def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
     """{element size: [member histories]} of ALE ensemble studies, each mesh's member 0 the
     ALE record on it (the case itself), and a record's mesh without an ensemble one member
-    (its mean in the mesh sequence, no spread). `ale_records`: loaded runs (comparisons/runs.py)."""
-    from .quantities import spacing_of
+    (its mean in the mesh sequence, no spread). `ale_records`: loaded runs (comparisons/vv/runs.py)."""
+    from ..vv.quantities import spacing_of
 
     meshes = {}
     for d in ensemble_dirs:
@@ -194,7 +194,7 @@ def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None 
     return verdict, interval, power, reasons, rows
 
 
-def main(argv=None, prog="python -m comparisons.open_question") -> int:
+def main(argv=None, prog="python -m comparisons.analyses.open_question") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     ap.add_argument("--study", action="append", default=[],
                     help="a tangling study's directory (repeat: studies/tangling.toml's and tangling_3d_res4.toml's)")
@@ -221,7 +221,7 @@ def main(argv=None, prog="python -m comparisons.open_question") -> int:
             families.setdefault(name, []).extend(histories)
         for name, why in short.items():
             missing.setdefault(name, []).extend(why)
-    from .runs import load_run
+    from ..vv.runs import load_run
 
     ale_missing = {}
     for d in args.ale_study:

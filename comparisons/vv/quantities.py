@@ -137,14 +137,14 @@ def run_row(path, case) -> dict:
 
 
 def main(argv=None) -> int:
-    """`python -m comparisons.quantities --case CASE RUN [RUN ...]`: one Markdown row per record."""
+    """`python -m comparisons.vv.quantities --case CASE RUN [RUN ...]`: one Markdown row per record."""
     import argparse
     import sys
 
     from impact.case import CaseError, load_case
     from impact.contract import RecordError
 
-    parser = argparse.ArgumentParser(prog="python -m comparisons.quantities", description=main.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m comparisons.vv.quantities", description=main.__doc__)
     parser.add_argument("--case", required=True)
     parser.add_argument("runs", nargs="+")
     args = parser.parse_args(argv)

@@ -3,16 +3,16 @@ convergence over three meshes, the 0–30 µs particle-8 window (the span of the
 and the paper's open question on the tangling of the radial-velocity lines.
 
 An ALE record is a FEM record with `mode = "ale"`; the Lagrangian levels stay the reference
-of the 0–10.95 µs checks (comparisons/checks.py), the ALE levels carry the later times.
+of the 0–10.95 µs checks (comparisons/vv/checks.py), the ALE levels carry the later times.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from . import figures
-from .convergence import CELL_HEADER, convergence, formal_order
-from .metrics import on_common_times, sprague_geers
-from .quantities import cell, spacing_of, value_at
+from ..report import figures
+from ..vv.convergence import CELL_HEADER, convergence, formal_order
+from ..vv.metrics import on_common_times, sprague_geers
+from ..vv.quantities import cell, spacing_of, value_at
 from .horizon import spread_of
 from .tangling import WINDOW, crossing_rate_over
 
@@ -83,7 +83,7 @@ def horizon_lines(horizon) -> list[str]:
     t_ref, reason, meshes = horizon
     times = [t for t in (5.0, 10.0, 20.0, 30.0, 50.0, 85.0)]
     lines = ["### The horizon of the mesh reference", "",
-             f"**t_ref = {t_ref:.3g} µs**: {reason} (`comparisons/horizon.py`; the rule: the first time the "
+             f"**t_ref = {t_ref:.3g} µs**: {reason} (`comparisons/analyses/horizon.py`; the rule: the first time the "
              "ensemble spread of p8 u_r exceeds 1 %, the detached mass 1 %, or the mesh sequence reverses beyond "
              "the members' scatter or cannot be judged). After it every ALE number below is a sample, drawn grey.",
              "", "| mesh (members) | " + " | ".join(f"p8 u_r @ {t:g} µs (mm)" for t in times) + " |",
@@ -115,7 +115,7 @@ def p8_window_lines(sph, ale_ref):
 
 def tangling_lines(sph, ale_runs):
     """The single lines' crossing rates over 10–60 µs (raw sign changes, no ensemble): data
-    only; the verdict is the tangling study's (comparisons/open_question.py)."""
+    only; the verdict is the tangling study's (comparisons/analyses/open_question.py)."""
     lines = ["| method | level | crossings per µs (raw) | µs of the window covered |", "|---|---|---|---|"]
     for r in sorted(sph, key=lambda r: -spacing_of(r.summary)):
         rate, covered = crossing_rate_over(r.history)
@@ -136,7 +136,7 @@ FAMILY_HEAD = "| family | members |"
 def verdict_lines(tangling) -> list[str]:
     """The open question's verdict from the tangling study's result.json, or why there is none."""
     if tangling is None:
-        return [f"{NO_VERDICT} The rule (`comparisons/tangling.py: decide_open_question`) reads the tangling "
+        return [f"{NO_VERDICT} The rule (`comparisons/analyses/tangling.py: decide_open_question`) reads the tangling "
                 "study's ensembles (`make tangling-study`), which this report was not given (`--tangling`); raw "
                 "crossings of single lines, above, count noise and depend on the time step, and decide nothing.", ""]
     interval = tangling.get("interval")
@@ -184,7 +184,7 @@ def late_shape_lines(runs, t=LATE_TIME, t_ref=None):
 def section(case, sph, ale_runs, settings, out, beside=(), horizon=None, tangling=None):
     """Markdown lines and figures of the ALE reference; ale_runs finest first; `beside`: long
     SPH runs of the other geometry, in the whole-flow table only; `horizon`: (t_ref, reason,
-    ensembles) of comparisons/horizon.py, or None (then no ALE number is marked a sample, and
+    ensembles) of comparisons/analyses/horizon.py, or None (then no ALE number is marked a sample, and
     the report says the horizon is not measured); `tangling`: the tangling study's result."""
     if not ale_runs:
         return (["## The mesh reference after the Lagrangian phase (ALE)", "",
@@ -206,7 +206,7 @@ def section(case, sph, ale_runs, settings, out, beside=(), horizon=None, tanglin
              "Where it is large the mesh reference describes the body, not the spray, and a body measure that "
              "moves with the erosion ratio is a finding of this numerical choice, not of the model.", "",
              ] + (horizon_lines(horizon) if horizon else [
-                 "The horizon of the mesh reference (t_ref, `comparisons/horizon.py`) is not measured: this report "
+                 "The horizon of the mesh reference (t_ref, `comparisons/analyses/horizon.py`) is not measured: this report "
                  "was given no ALE ensemble (`--ale-ensemble`, `make ale-ensemble`), so its late ALE numbers are "
                  "single samples whose round-off spread is unknown.", ""]) + [
              "### Convergence of the ALE reference", ""] + convergence_lines(ale_runs, settings, horizon) + [""]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import crossing_rate
+from ..vv.metrics import crossing_rate
 
 BOTTOM_PROBES = ("p1", "p2", "p8", "p21", "p39", "p63")
 PAPER_BOUNDARIES = (0.7, 10.0, 60.0)

@@ -6,7 +6,7 @@ when the report is given one), each SPH geometry from the first that has it (the
 study, then `--other-study`). Each method's levels are its study's default group
 (study_section.default_group), labelled by `sph.geometry`. For each method and the study's
 first metric: the convergence of its levels and the fitted cost exponent k; what each costs to
-meet the curves is judged over every probe and window (comparisons/curve_report.py). Then 3D
+meet the curves is judged over every probe and window (comparisons/report/curve_report.py). Then 3D
 against r–z at equal spacing: how much of the 3D SPH's difference from the FEM is not the
 particle method's, since at one spacing the two SPH share kernel, h factor and dissipation and
 differ only by the 3D lattice and the third dimension.
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .convergence import convergence, formal_order
+from ..vv.convergence import convergence, formal_order
 from .figures import _save
 from .study_section import TOLERANCES, cost_exponent, default_group, load, method_levels
 

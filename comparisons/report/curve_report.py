@@ -1,5 +1,5 @@
 """The report's "Curves" section (design §6 "Curves"): the probe × window verdicts of one SPH
-family against the mesh reference (comparisons/curves.py), as a matrix figure and a table, with
+family against the mesh reference (comparisons/vv/curves.py), as a matrix figure and a table, with
 the findings beside them: each level's Sprague–Geers M and P per window, the edge particle's
 speed against ln(1/Δ), and what each method's levels cost to meet the curves within 5 % and 1 %.
 """
@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import curves
+from ..vv import curves
 from .figures import _save
-from .quantities import spacing_of
-from .validation import FAIL, INCONCLUSIVE, PASS
+from ..vv.quantities import spacing_of
+from ..vv.validation import FAIL, INCONCLUSIVE, PASS
 
 COLOURS = {PASS: "#4c9f50", INCONCLUSIVE: "#f2c14e", FAIL: "#d1495b", curves.NOT_EVALUATED: "#c8c8c8",
            curves.NOT_RUN: "#ececec"}

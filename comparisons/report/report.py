@@ -16,16 +16,17 @@ from pathlib import Path
 from impact.contract import RecordError
 from impact.provenance import code_version, library_versions
 
-from . import curve_figures, curve_report, curves, figures
-from .checks import (DEFAULT_CONTROL, control_name, controls_caught, evaluate, failing_gates, format_table,
+from . import curve_figures, curve_report, figures
+from ..vv import curves
+from ..vv.checks import (DEFAULT_CONTROL, control_name, controls_caught, evaluate, failing_gates, format_table,
                      group_controls, load_tolerances, must_fail_text, negative_controls, resolving_power)
-from .convergence import convergence_of
-from .quantities import CONVERGENCE_QUANTITIES, spacing_of
-from . import mesh_reference
-from .phases import PAPER_BOUNDARIES, find_phases
+from ..vv.convergence import convergence_of
+from ..vv.quantities import CONVERGENCE_QUANTITIES, spacing_of
+from ..analyses import mesh_reference
+from ..analyses.phases import PAPER_BOUNDARIES, find_phases
 from .markdown import cell, table_safe, to_html
 from .render import render_deformation
-from .runs import fem_levels
+from ..vv.runs import fem_levels
 
 DEVIATIONS = [
     "Kernel normalisation: eq. (11) with 1/(πh³) integrates to 1.6 in 3D; Johnson's quadratic kernel normalised in 3D, 5/(4πh³)(3q²/16 − 3q/4 + 3/4), is used.",
@@ -37,9 +38,9 @@ DEVIATIONS = [
 
 def convergence_section(case, sph, fem_runs, tol, out, paper_point=None):
     """Markdown lines and the figure of the two methods' convergence, and the V&V 20
-    comparison of each quantity (comparisons/convergence.py, comparisons/validation.py)."""
-    from .convergence import CELL_HEADER
-    from .validation import validate
+    comparison of each quantity (comparisons/vv/convergence.py, comparisons/vv/validation.py)."""
+    from ..vv.convergence import CELL_HEADER
+    from ..vv.validation import validate
 
     settings = tol["convergence"]
     u_max = {c["quantity"]: c["u_max"] for c in tol["check"] if "u_max" in c}
@@ -160,7 +161,7 @@ def negative_controls_section(case, controls, failed, fem_runs, tol, declared=No
 def sensitivity_section(case, main_sph, fem, sph_levels, rows, tol, window, study_dir):
     """Markdown lines of the sensitivity table: each row's effect against the SPH's own
     numerical uncertainty (the convergence procedure on the SPH levels)."""
-    from .sensitivity import evaluate_rows, table
+    from ..analyses.sensitivity import evaluate_rows, table
 
     uncertainty = {}
     for key in ("p8.ur", "p8.vr_1_5"):
@@ -252,7 +253,7 @@ def family_of(sph_levels, late_levels=()) -> curves.Family:
 def flow_figures(sel: Selection, out: Path, family, reference, tol, results, t_ref=None) -> list:
     """Figs. 2–7 and the energy balance: [(path, caption)]. Figs. 3, 4, 5 and 7 draw the finest
     SPH and mesh levels with their uncertainty bands, the windows and their verdicts
-    (comparisons/curve_figures.py); `t_ref`: the mesh reference's horizon, after which Fig. 7
+    (comparisons/report/curve_figures.py); `t_ref`: the mesh reference's horizon, after which Fig. 7
     draws the ALE run in lighter colours."""
     main_sph = sel.main_sph
     h_fem = reference.lagrangian[0].history if reference.lagrangian else (sel.fem.history if sel.fem else None)
@@ -430,7 +431,7 @@ def phases_section(sel: Selection, out: Path) -> tuple[list[str], tuple]:
 
     lines = ["## Flow phases", "",
              "Read off the radial-velocity lines of the bottom probes, SPH and the ALE mesh reference "
-             "(definitions in `comparisons/phases.py`; the ALE column reads only as far as its run reaches):", "",
+             "(definitions in `comparisons/analyses/phases.py`; the ALE column reads only as far as its run reaches):", "",
              "| boundary | SPH | ALE mesh | paper |", "|---|---|---|---|",
              f"| end of impact, steady flow begins | {fmt(boundaries[0])} | {fmt(ale_boundaries[0])} | 0.7 µs |",
              f"| neighbouring lines tangle | {fmt(boundaries[1])} | {fmt(ale_boundaries[1])} | 10 µs |",
@@ -485,17 +486,17 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
 
     `runs`: the long runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, phases,
     the ALE section); `levels`: the convergence levels, which the checks, Figs. 4 and 5 and
-    the convergence table read (a study's records, comparisons/study_section.py: records;
+    the convergence table read (a study's records, comparisons/report/study_section.py: records;
     by default `runs`); `sensitivity_rows`: [(name, SPH run, FEM run or None)], the study's
     one-at-a-time rows and the negative controls' rows; `ale_runs`: ALE records
-    (comparisons/mesh_reference.py), the mesh reference after the Lagrangian phase;
+    (comparisons/analyses/mesh_reference.py), the mesh reference after the Lagrangian phase;
     `study_dir`: the study's directory, whose study.csv gives the "mesh versus particle"
     section; `other_studies`: studies of the other SPH geometry, for the three-method section
-    (comparisons/methods_section.py); `beside`: long SPH runs of the other geometry, in the
+    (comparisons/report/methods_section.py); `beside`: long SPH runs of the other geometry, in the
     whole-flow table at 85 µs only; `horizon`: (t_ref, reason, [(element size, member
-    histories)]) of the ALE ensembles (comparisons/horizon.py); `tangling`: the tangling
-    study's result (comparisons/open_question.py), or None. `reference`: the mesh reference
-    (comparisons/curves.py: Reference; studies/reference.toml, from `reference_dirs`), whose
+    histories)]) of the ALE ensembles (comparisons/analyses/horizon.py); `tangling`: the tangling
+    study's result (comparisons/analyses/open_question.py), or None. `reference`: the mesh reference
+    (comparisons/vv/curves.py: Reference; studies/reference.toml, from `reference_dirs`), whose
     Lagrangian levels then are the FEM levels of every table; `late_levels`: the SPH family to
     a later end (its last curve windows); `declared`: the negative controls' declarations
     (study.json [controls]); `cpu`: {record path: CPU s}; `other_levels`: the other SPH

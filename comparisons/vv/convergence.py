@@ -19,7 +19,7 @@ factor). Four or more: the finest triple classifies them as above, and a monoton
 fitted by weighted least squares, f = f0 + α h^p, as Eça & Hoekstra (2014) do
 (`least_squares_convergence`). The procedure is ../shared/VV.md's (README "Convergence").
 
-`python -m comparisons.convergence --level SPACING:VALUE ...` (or `--run DIR ... --column
+`python -m comparisons.vv.convergence --level SPACING:VALUE ...` (or `--run DIR ... --column
 C --t T`) prints the class, the order, the estimate and its uncertainty; exit 0 for any
 class, 2 for a usage or record error.
 """
@@ -229,7 +229,7 @@ def least_squares_convergence(h, f, formal_order=1.0, R=None) -> Convergence:
 
 
 def convergence_of(runs, case, key, settings, method=None) -> Convergence:
-    """The convergence of quantity `key` (comparisons.quantities.CONVERGENCE_QUANTITIES) over
+    """The convergence of quantity `key` (comparisons.vv.quantities.CONVERGENCE_QUANTITIES) over
     one method's runs, each at its own spacing; `settings` is tolerances.toml [convergence],
     whose `formal_order` names each method's formal order."""
 
@@ -265,7 +265,7 @@ def _level(text):
         raise argparse.ArgumentTypeError(f"{text!r}: expected SPACING:VALUE, e.g. 0.01:0.0621") from None
 
 
-def main(argv=None, prog="python -m comparisons.convergence") -> int:
+def main(argv=None, prog="python -m comparisons.vv.convergence") -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     parser.add_argument("--level", action="append", type=_level, default=[], metavar="SPACING:VALUE",
                         help="one level: its spacing and the quantity's value (repeat; any order)")

@@ -1,7 +1,7 @@
 """How the ALE's late body measures move with the erosion threshold `fem.ale_erosion_dt_ratio`
 (design §5, "Erosion" and "The horizon"; reads run records only).
 
-    python -m comparisons.erosion --ale runs/paper/fem_ale --study runs/study_ale_erosion \\
+    python -m comparisons.analyses.erosion --ale runs/paper/fem_ale --study runs/study_ale_erosion \\
         --ensemble runs/study_ale_ensemble [--tangling reports/tangling/result.json] --out reports/erosion
 
 The ratios' runs (studies/ale_erosion.toml: 0.01 and 0.04) and the default's record (0.02) are on
@@ -11,7 +11,7 @@ ratio whose value lies outside the ensemble's mean ± spread (2σ, or the range 
 each side of the mean) moves it beyond what round-off alone does (for 2σ, a member falls outside
 1 time in 20). After the ensemble's end there is no spread, and a difference is a sample that
 decides nothing. After the horizon t_ref every ALE value is a sample, never a reference
-(comparisons/horizon.py).
+(comparisons/analyses/horizon.py).
 """
 from __future__ import annotations
 
@@ -26,9 +26,9 @@ import numpy as np
 from impact.reading import read_history, read_summary
 
 from .horizon import spread_of
-from .markdown import write_page
+from ..report.markdown import write_page
 from .open_question import study_members
-from .quantities import spacing_of, value_at
+from ..vv.quantities import spacing_of, value_at
 
 TIMES = (30.0, 50.0, 85.0)    # µs: the late Fig. 6 frames
 RATIO_KEY = "fem.ale_erosion_dt_ratio"
@@ -109,7 +109,7 @@ def table(runs, ensemble, default, mesh, t_ref=None) -> list[str]:
     return lines
 
 
-def main(argv=None, prog="python -m comparisons.erosion") -> int:
+def main(argv=None, prog="python -m comparisons.analyses.erosion") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     ap.add_argument("--ale", required=True, help="the default ratio's ALE record on the study's mesh")
     ap.add_argument("--study", required=True, help="the erosion study's directory (studies/ale_erosion.toml)")
@@ -129,7 +129,7 @@ def main(argv=None, prog="python -m comparisons.erosion") -> int:
     text = ["## ALE body measures against the erosion threshold `fem.ale_erosion_dt_ratio`", "",
             f"Mesh {mesh:g} cm. \"outside it\": the ratio's value lies outside the ensemble's mean ± spread (2σ, or "
             f"the range below 5 members) at the default {default:g}, that is, it moves beyond what round-off alone does."
-            + (f" After the horizon t_ref = {t_ref:.3g} µs every value is a sample (comparisons/horizon.py)."
+            + (f" After the horizon t_ref = {t_ref:.3g} µs every value is a sample (comparisons/analyses/horizon.py)."
                if t_ref is not None else ""), "", *table(runs, ensemble, default, mesh, t_ref)]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

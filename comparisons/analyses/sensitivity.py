@@ -5,16 +5,16 @@ numerical uncertainty (the convergence procedure's U of the default's levels): a
 whose effect is inside that uncertainty cannot be told from resolution noise.
 
 The rows are a study's one-at-a-time rows (studies/, `[one_at_a_time]`; read by
-comparisons/study_section.py: records): each an SPH run and, where the row changes the
+comparisons/report/study_section.py: records): each an SPH run and, where the row changes the
 physical model, a FEM run of that model. A row whose model is the default's is compared with
 the default FEM. The factor a row changes is read off the records: the keys whose resolved
 values differ from the default SPH run's.
 """
 from __future__ import annotations
 
-from .checks import agreement
-from .models import model_difference, physical_model
-from .quantities import cell, quantity_values
+from ..vv.checks import agreement
+from ..vv.models import model_difference, physical_model
+from ..vv.quantities import cell, quantity_values
 
 # Keys that only say how long or how finely a run records, not what it solves.
 NOT_A_FACTOR = ("sph.t_end", "sph.snapshots", "fem.t_end", "fem.snapshots", "sph.history_every",

@@ -1,4 +1,4 @@
-"""`python -m comparisons.dissipation --case CASE --dir DIR --fem DIR [--fem DIR ...]` (make
+"""`python -m comparisons.analyses.dissipation --case CASE --dir DIR --fem DIR [--fem DIR ...]` (make
 dissipation-study): the dissipation study's tables from its records (design §4.9; reads
 records only).
 
@@ -8,7 +8,7 @@ option of the artificial viscosity):
   at 85 µs);
 - `lattice.FORM.resK` and `rz.FORM.resK`: the lattice families in 3D (1, 2, 4) and r–z (1, 2, 4,
   8, 16) to 10.95 µs,
-  the levels of the validation gates (comparisons/checks.py: negative_controls, which judges
+  the levels of the validation gates (comparisons/vv/checks.py: negative_controls, which judges
   any levels as the report judges the SPH's) against the `--fem` levels;
 - `uniaxial.FORM.resK`: the r–z column in uniaxial strain to 1.4 µs (the water-hammer plateau
   and the shock speed).
@@ -28,7 +28,7 @@ import numpy as np
 
 from impact.probes import arrival_time
 
-from .convergence import CONVERGED, MONOTONE, OSCILLATORY
+from ..vv.convergence import CONVERGED, MONOTONE, OSCILLATORY
 
 GATES = ("validation.p8.ur", "validation.p8.vr_1_5", "validation.p8.ring.ur", "validation.ke.ratio",
          "verification.plateau")
@@ -69,8 +69,8 @@ def uniaxial_row(case, record):
 
 def verdicts(case, levels, fem):
     """{gate: (status, detail)} of the validation gates on `levels` (records) against `fem`."""
-    from .checks import negative_controls
-    from .runs import load_run
+    from ..vv.checks import negative_controls
+    from ..vv.runs import load_run
 
     runs = [load_run(d, "sph") for d in levels]
     results = negative_controls(case, {"x": runs}, fem, min_levels=2)["x"]
@@ -79,8 +79,8 @@ def verdicts(case, levels, fem):
 
 def arrivals(case, levels, fem):
     """[(sph.arrival.p2_L8, sph.arrival.p2_L12) results] of each level, as the checks judge them."""
-    from .checks import evaluate
-    from .runs import load_run
+    from ..vv.checks import evaluate
+    from ..vv.runs import load_run
 
     runs = [load_run(d, "sph") for d in levels]
     results = evaluate(case, runs + list(fem))
@@ -148,7 +148,7 @@ CRITERIA = ("1 no failure: the paper case to 90 µs complete at resolutions 1 an
             "7 validation verdicts at the finest r–z lattice levels (to resolution 16): fewer FAIL, then more PASS")
 LONG_RESOLUTIONS = (1, 2)
 ENERGY_LIMIT = 0.01
-# Rank of a convergence class (comparisons/convergence.py: Convergence.klass): 0 is best.
+# Rank of a convergence class (comparisons/vv/convergence.py: Convergence.klass): 0 is best.
 CLASS_RANK = {MONOTONE: 0, CONVERGED: 0, OSCILLATORY: 1}
 WORST_CLASS = 2      # divergent, two levels, a fit: nothing verified
 
@@ -234,13 +234,13 @@ def _verdict_cell(status, detail):
     return f"**{status}** ({klass.group(1) if klass else '?'}; {detail.split('; ', 1)[-1].split(':')[0]})"
 
 
-def main(argv=None, prog="python -m comparisons.dissipation") -> int:
+def main(argv=None, prog="python -m comparisons.analyses.dissipation") -> int:
     from impact.case import CaseError, load_case
     from impact.contract import RecordError
     from impact.reading import read_history, read_summary
 
-    from .quantities import late_state
-    from .runs import fem_levels, load_run
+    from ..vv.quantities import late_state
+    from ..vv.runs import fem_levels, load_run
 
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     parser.add_argument("--case", required=True)
@@ -331,9 +331,9 @@ def evidence_of(case, base: Path, fem, settings, gate_verdicts=None) -> list:
 
     from impact.reading import read_history, read_summary
 
-    from .convergence import convergence_of
-    from .quantities import CONVERGENCE_QUANTITIES, quantity_values
-    from .runs import load_run
+    from ..vv.convergence import convergence_of
+    from ..vv.quantities import CONVERGENCE_QUANTITIES, quantity_values
+    from ..vv.runs import load_run
 
     long_runs, lattice, rz = _runs(base, ""), _runs(base, "lattice."), _runs(base, "rz.")
     out = []
@@ -376,8 +376,8 @@ def _counts(verdicts):
 
 def print_decision(case, base: Path, fem, gate_verdicts=None):
     """The default by CRITERIA on the study's records, with each option's evidence."""
-    from .checks import load_tolerances
-    from .convergence import convergence_of
+    from ..vv.checks import load_tolerances
+    from ..vv.convergence import convergence_of
 
     settings = load_tolerances()["convergence"]
     evidence = evidence_of(case, base, fem, settings, gate_verdicts)

@@ -2,7 +2,7 @@
 instants"): every probe of the paper's figures, over the windows declared in
 tolerances.toml [curves] before the runs, each window's time mean and end value one
 validation quantity, through the convergence procedure on each method's levels and the V&V 20
-rule (comparisons/validation.py).
+rule (comparisons/vv/validation.py).
 
 - `Window`, `Quantity`: the declarations, resolved (`windows`, `quantities`): "lagrangian_end"
   is the earliest first inverted element of the Lagrangian reference levels, "t_ref" the
@@ -155,7 +155,7 @@ def reference_levels(study_dirs, case) -> Reference:
     (rows with fem.mode = "ale"), finest first, each of the case's physical model."""
     from .models import model_difference, physical_model
     from .runs import load_run
-    from .study_section import USABLE, load
+    from ..report.study_section import USABLE, load
 
     model = physical_model({"resolved_case": case.to_dict()})
     lagrangian, ale = {}, {}

@@ -4,9 +4,9 @@ they allow.
 
 E = S − D, the finest SPH level minus the finest FEM level (or minus the exact value, for a
 verification against an analytic anchor), relative to a scale: |D| by default, or a declared
-one (comparisons/curves.py: the reference curve's size over its window). U_val = √(U_S² + U_D²),
+one (comparisons/vv/curves.py: the reference curve's size over its window). U_val = √(U_S² + U_D²),
 each method's numerical uncertainty from the one convergence procedure
-(comparisons/convergence.py; U_input = 0: both methods solve one case file), relative to the
+(comparisons/vv/convergence.py; U_input = 0: both methods solve one case file), relative to the
 same scale. V&V 20 bounds the model error by δ ∈ [E − U_val, E + U_val], so against the
 requirement U_max:
 - PASS: |E| + U_val ≤ U_max, the whole interval lies within the requirement;
@@ -46,7 +46,7 @@ class Validation:
         return {k: getattr(self, k) for k in NUMBER_FIELDS + ("verdict",)}
 
 
-# A validation's numbers as checks.json carries them (comparisons/checks.py adds where they were taken).
+# A validation's numbers as checks.json carries them (comparisons/vv/checks.py adds where they were taken).
 NUMBER_FIELDS = ("E", "U_val", "U_max", "U_S", "U_D", "class_S", "class_D", "detectably_different", "scale")
 
 

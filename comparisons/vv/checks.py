@@ -19,7 +19,7 @@ from .quantities import CONVERGENCE_QUANTITIES, spacing_of
 from .runs import fem_levels
 from .validation import NUMBER_FIELDS, validate
 
-TOLERANCES = Path(__file__).with_name("tolerances.toml")
+TOLERANCES = Path(__file__).parent.parent / "tolerances.toml"      # comparisons/tolerances.toml
 
 
 @dataclasses.dataclass
@@ -32,7 +32,7 @@ class Result:
     status: str          # PASS | FAIL | INCONCLUSIVE | NOT RUN | NOT EVALUATED
     rationale: str
     detail: str = ""
-    # A validation entry's numbers (comparisons/validation.py), so that checks.json can be
+    # A validation entry's numbers (comparisons/vv/validation.py), so that checks.json can be
     # judged without its words: E, U_val, U_S, U_D relative to `scale`, U_max, the levels'
     # classes, and whether the methods are detectably different (|E| > U_val).
     quantity: str | None = None
@@ -246,7 +246,7 @@ def evaluate(case, runs, tolerances=None, min_levels=None) -> list[Result]:
 
 
 def _validation_result(entry, base, sph_runs, fem_runs, case, settings, min_levels=None) -> Result:
-    """A V&V 20 gate (comparisons/validation.py): `validation:KEY`, the finest SPH against the
+    """A V&V 20 gate (comparisons/vv/validation.py): `validation:KEY`, the finest SPH against the
     finest FEM, or `verification:KEY`, the finest SPH against the exact value (the plateau
     against ρ0·Us·u), each method's uncertainty from its levels."""
 
@@ -302,7 +302,7 @@ VALIDATION_FIELDS = ("quantity", "probe", "window") + NUMBER_FIELDS
 
 
 def with_numbers(result: Result, v, quantity, probe=None, window=None) -> Result:
-    """`result` with the numbers of the Validation `v` (comparisons/validation.py)."""
+    """`result` with the numbers of the Validation `v` (comparisons/vv/validation.py)."""
     n = v.numbers()
     n.pop("verdict")
     return dataclasses.replace(result, quantity=quantity, probe=probe, window=None if window is None else list(window),
@@ -321,7 +321,7 @@ def control_name(row: str) -> str | None:
 
 def group_controls(rows):
     """({control: [its SPH runs]}, {control: [why a level has no run]}) of a study's rows
-    (comparisons/study_section.py: records); a level whose run failed has no run."""
+    (comparisons/report/study_section.py: records); a level whose run failed has no run."""
     controls, failed = {}, {}
     for name, run, other in rows or []:
         control = control_name(name)

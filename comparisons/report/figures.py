@@ -92,7 +92,7 @@ def fig3_radial_velocity_short(history_sph, out, history_fem=None):
 def fig7_radial_velocity_long(history_sph, out, history_fem=None, sph_name="SPH", fem_name="FEM", t_ref=None):
     """Paper Fig. 7: radial velocity of the same six probes over the whole run (to 90 µs);
     the ALE mesh reference (`history_fem`) dashed, as far as it reaches, and grey after its
-    horizon `t_ref` (comparisons/horizon.py), where it is a sample; the legend, naming the
+    horizon `t_ref` (comparisons/analyses/horizon.py), where it is a sample; the legend, naming the
     SPH resolution and the mesh, outside the curves."""
     t_end = float(history_sph["t"].max())
     fig, ax = plt.subplots(figsize=(9, 4.5))

@@ -1,6 +1,6 @@
 """The paper's curve figures with what judges them (design §6 "Curves"): Figs. 3, 4, 5 and 7
 draw the finest SPH level ± U_S(t) and the finest mesh level ± U_D(t) as bands (the
-convergence procedure at every sample time, comparisons/curves.py: pointwise), shade the
+convergence procedure at every sample time, comparisons/vv/curves.py: pointwise), shade the
 declared windows and write each window's verdict on the plot.
 
 Record units: t in µs, u_r in cm (× 10 → mm), v_r in cm/µs (× 1e4 → m/s).
@@ -14,9 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_rgb  # noqa: E402
 
-from . import curves  # noqa: E402
+from ..vv import curves  # noqa: E402
 from .figures import CM_PER_US_TO_M_PER_S, CM_TO_MM, VR_COLOURS, VR_PROBES, _save  # noqa: E402
-from .quantities import spacing_of  # noqa: E402
+from ..vv.quantities import spacing_of  # noqa: E402
 
 SHORT = {"PASS": "PASS", "FAIL": "FAIL", "INCONCLUSIVE": "INC.", "NOT RUN": "not run", "NOT EVALUATED": "n/e"}
 WINDOW_SHADES = ("0.93", "0.97")

@@ -4,7 +4,7 @@ metric, what it costs to reach it within 5 % and 1 % of the estimates, where eac
 fails, and how its cost grows with resolution; three figures.
 
 Errors are measured against the estimate of the one convergence procedure
-(comparisons/convergence.py) of the method's own levels and of the other method's, over the
+(comparisons/vv/convergence.py) of the method's own levels and of the other method's, over the
 study's default group (the runs whose non-resolution factors are at their first level), and
 only where that estimate is verified: a divergent method's levels say "not verified".
 """
@@ -21,7 +21,7 @@ import pandas as pd
 from impact.contract import FINISHED_STATUSES
 from impact.solvers import SOLVERS
 
-from .convergence import CELL_HEADER, convergence, formal_order
+from ..vv.convergence import CELL_HEADER, convergence, formal_order
 from .figures import _save
 from .markdown import cell
 
@@ -115,8 +115,8 @@ def records(study_dir, case):
     and the runs the checks judge. rows: [(row name, SPH run, FEM run or None)], the
     one-at-a-time rows (the sensitivity table), and for a negative control whose run failed,
     (row name, None, "status: message"). Raises ValueError naming what is missing."""
-    from .models import model_difference, physical_model
-    from .runs import load_run
+    from ..vv.models import model_difference, physical_model
+    from ..vv.runs import load_run
 
     df, meta = load(study_dir)
     model = physical_model({"resolved_case": case.to_dict()})
@@ -174,8 +174,8 @@ def method_levels(group, solver, metric):
 def level_spreads(rows, metric, by):
     """[(key, members, mean, spread)] of the usable runs with the metric, grouped by the column
     `by` (spacing_cm for a method's levels, row for the one-at-a-time rows): an ensemble's mean
-    and spread (2σ, or the range below 5 members: comparisons/horizon.py, spread_of)."""
-    from .horizon import spread_of
+    and spread (2σ, or the range below 5 members: comparisons/analyses/horizon.py, spread_of)."""
+    from ..analyses.horizon import spread_of
 
     g = rows[rows["status"].isin(USABLE)]
     g = g[np.isfinite(g[metric].astype(float))]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import line_crossings
+from ..vv.metrics import line_crossings
 
 WINDOW = (10.0, 60.0)
 LINE_PROBES = ("p2", "p8", "p21", "p39", "p63")
@@ -163,7 +163,7 @@ class Estimate:
 
     @classmethod
     def from_summary(cls, n, mean, ci, u, covered, window=WINDOW):
-        """The Estimate a result file keeps of an ensemble (comparisons/open_question.py): its
+        """The Estimate a result file keeps of an ensemble (comparisons/analyses/open_question.py): its
         members, mean, interval, U and µs covered, without the members' values."""
         e = cls([], covered, window)
         e.values, e.n, e.mean, e.ci, e.u = None, int(n), float(mean), float(ci), float(u)

@@ -14,7 +14,7 @@ of ρ·2πr̄A times the mean of the corner velocities: the element's mass sprea
 corners, not the scheme's lumped masses, so it differs from the scheme's momentum by a
 fraction of a per cent (measured in the README).
 
-    python -m comparisons.late_shape --sph DIR ... --fem DIR ... [--out DIR]
+    python -m comparisons.analyses.late_shape --sph DIR ... --fem DIR ... [--out DIR]
 """
 from __future__ import annotations
 
@@ -176,7 +176,7 @@ def figure(audits, path):
     plt.close(fig)
 
 
-def main(argv=None, prog="python -m comparisons.late_shape") -> int:
+def main(argv=None, prog="python -m comparisons.analyses.late_shape") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     ap.add_argument("--sph", action="append", default=[], help="an SPH record")
     ap.add_argument("--fem", action="append", default=[], help="a FEM record")
@@ -196,7 +196,7 @@ def main(argv=None, prog="python -m comparisons.late_shape") -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "tables.md").write_text(text)
         figure(audits, out / "late_shape.png")
-        from .markdown import write_page
+        from ..report.markdown import write_page
 
         write_page(out, text.split("\n") + ["![the late shape](late_shape.png)", ""], "The late shape")
     return 0

@@ -53,7 +53,7 @@ def reference_horizon(meshes, t_max=90.0, column="p8.ur", judged_from=None):
     """(t_ref, reason, per-mesh rows) of `meshes`: [(element size, [member histories])], any
     order. A mesh with one member has no spread and adds only its mean to the sequence. The
     sequence is judged from `judged_from` on, by default the end of the impact phase on the
-    finest mesh (comparisons/phases.py): before it the front is passing the probe, and the
+    finest mesh (comparisons/analyses/phases.py): before it the front is passing the probe, and the
     meshes' order there is the front's timing, which the 0–10.95 µs gates judge."""
     meshes = sorted(meshes, key=lambda m: -m[0])          # coarsest first
     if judged_from is None:
