@@ -7,10 +7,10 @@ from typing import NamedTuple
 import numpy as np
 
 from .diagnose import largest_energy_particle, step_setter
-from .integrate import cfl_time_step, kinetic_and_internal_energy
+from .integrate import cfl_time_step, kicked, kinetic_and_internal_energy
 from .kernels import SUPPORT
 from .neighbours import build_cells, verlet_drift
-from .rates import balsara_factor, viscosity_switch_rate
+from .step import advance
 
 class Dissipation(NamedTuple):
     """The dissipation coefficients a step uses (after the limiter), for the particles and
@@ -58,16 +58,6 @@ def stable_step(s, cfg, c, mu_max, alpha_used, beta_used):
     return dt, s.dt_first, lambda: step_setter(s.h, c, mu_max, s.acc, alpha_used, beta_used, s.x, s.particle_id)
 
 
-def update_dissipation(s, cfg, rho_dot, curl, c, dt):
-    """Balsara's limiter from this step's rates and the Morris–Monaghan α, when the case asks."""
-    if cfg.limiter:
-        s.balsara = balsara_factor(s.rho, rho_dot, curl, c, s.h)
-    if cfg.switch:
-        s.alpha += dt * viscosity_switch_rate(s.alpha, cfg.alpha_min, cfg.alpha_max, cfg.av_decay, s.h, c, s.rho,
-                                              rho_dot)
-        np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
-
-
 def energies_at_top(s, v_now):
     """The kinetic and internal energies at t^n (the first step's are the initial total)."""
     s.kinetic, s.internal = kinetic_and_internal_energy(s.m, v_now, s.e)
@@ -92,16 +82,34 @@ def energy_balance(s, cfg, v_now) -> tuple:
 
 
 class ParticleRun:
-    """An SPH run's part of the driver's interface, given `layout`, `h0`, `probe_table` and
-    the state `s` of a subclass."""
+    """An SPH run's part of the driver's interface, given `layout`, `h0`, `probe_table`, the
+    state `s`, `accelerate` (steps 1–3) and `geometry` (sph/step.py) of a subclass."""
 
     t = property(lambda self: self.s.t)
     step_count = property(lambda self: self.s.step)
     dt_prev = property(lambda self: self.s.dt_prev)
     history_every = property(lambda self: self.cfg.history_every)
 
+    # The step (impact/driver.py: one_step): steps 1–3 by the subclass's `accelerate` (its
+    # images, dissipation coefficients and largest |μ|), 4–5 by sph/step.py with its `geometry`.
+    def top(self):
+        # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
+        # Numba kernels need.)
+        s = self.s
+        self._images, self._dissipation, self._mu_max = self.accelerate(s, self.cfg, self.p, self.c)
+        self._v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
+        energies_at_top(s, self._v_now)
+        return None
+
     def energy_balance(self):
         return energy_balance(self.s, self.cfg, self._v_now)
+
+    def stable_step(self):
+        d = self._dissipation
+        return stable_step(self.s, self.cfg, self.c, self._mu_max, d.alpha, d.beta)
+
+    def advance(self, dt, t_next):
+        advance(self.geometry, self.s, self.cfg, self.p, self.c, dt, t_next, self._images, self._dissipation)
 
     def whole(self) -> bool:
         # No checkpoint before the first neighbour list.

@@ -24,14 +24,13 @@ from .integrate import kicked
 from .kernels import SUPPORT
 from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
-from .particle_run import Dissipation, ParticleRun, energies_at_top, reorder_if_due, snapshot_fields, stable_step
+from .particle_run import Dissipation, ParticleRun, reorder_if_due, snapshot_fields
 from .probes import ProbeTable, history_row
 from .rates import (continuity_and_heating_rates, momentum_rate, renormalised_density_gradient, smoothing_length_rate,
                     summation_density)
 from .rz_run import SPHRZRun
 from .settings import Settings
 from .state import State, check_checkpoint
-from .step import advance
 from .tracers import interpolate_at_tracers, tracer_candidates
 from .wall import mirror_sources, mirrored_velocity, with_ghosts
 
@@ -202,18 +201,11 @@ class SPHRun(ParticleRun):
     def resume(self, st):
         self.s = State.from_checkpoint(st)
 
-    # The step (impact/driver.py: one_step), in the phases of the module docstring.
-    def top(self):
-        # (No BLAS in this loop: OpenBLAS threads spin after each call and take the cores the
-        # Numba kernels need.)
-        s = self.s
-        self._ghosts, self._dissipation, self._mu_max = _acceleration(s, self.cfg, self.p, self.c)   # 1–3
-        self._v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
-        energies_at_top(s, self._v_now)
-        return None
+    accelerate = staticmethod(_acceleration)       # steps 1–3 (the module docstring)
+    geometry = THREE_D                             # steps 4–5 (sph/step.py)
 
     def history_row(self, fresh):
-        return record_row(self.s, self.cfg, self.probe_table, self._ghosts, self._v_now, fresh)
+        return record_row(self.s, self.cfg, self.probe_table, self._images, self._v_now, fresh)
 
     def snapshot(self):
         return snapshot_fields(self.s, self.p, self._dissipation.alpha, self._v_now)
@@ -221,10 +213,3 @@ class SPHRun(ParticleRun):
     def check(self):
         check_state(self.s, self.cfg, self._v_now)
         return None
-
-    def stable_step(self):
-        alpha_used, beta_used = self._dissipation.alpha, self._dissipation.beta
-        return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
-
-    def advance(self, dt, t_next):
-        advance(THREE_D, self.s, self.cfg, self.p, self.c, dt, t_next, self._ghosts, self._dissipation)   # 4–5

@@ -31,13 +31,11 @@ from .integrate import kicked
 from .kernels import SUPPORT
 from .layout import build_rz_layout
 from .neighbours import build_cells, neighbour_list
-from .particle_run import (PER_PARTICLE, Dissipation, ParticleRun, energies_at_top, reorder_if_due,
-                           snapshot_fields, stable_step)
+from .particle_run import PER_PARTICLE, Dissipation, ParticleRun, reorder_if_due, snapshot_fields
 from .probes import ProbeTable, history_row
 from .settings import Settings
 from .state import (ARRAY, INT, State, check_checkpoint, checkpoint_table, read_checkpoint_fields,
                     write_checkpoint_fields)
-from .step import advance
 from .tracers import interpolate_at_tracers, tracer_candidates
 
 @dataclasses.dataclass
@@ -262,13 +260,8 @@ class SPHRZRun(ParticleRun):
     def _ring_radius0(self):
         return rz_mass_radius(self.layout.mass, self.case.rho0, self.layout.area)
 
-    # The step (impact/driver.py: one_step), as sph/run.py's SPHRun.
-    def top(self):
-        s = self.s
-        self._images, self._dissipation, self._mu_max = _acceleration(s, self.cfg, self.p, self.c)
-        self._v_now = kicked(s.v_half, s.acc, 0.5 * s.dt_prev, np.empty_like(s.v_half))
-        energies_at_top(s, self._v_now)
-        return None
+    accelerate = staticmethod(_acceleration)       # steps 1–3, in r–z
+    geometry = MERIDIAN                            # steps 4–5 (sph/step.py)
 
     def history_row(self, fresh):
         return record_row(self.s, self.cfg, self.probe_table, self._images, self._v_now, fresh)
@@ -279,13 +272,6 @@ class SPHRZRun(ParticleRun):
     def check(self):
         check_rz_state(self.s, self.cfg, self._images, self._v_now)
         return None
-
-    def stable_step(self):
-        alpha_used, beta_used = self._dissipation.alpha, self._dissipation.beta
-        return stable_step(self.s, self.cfg, self.c, self._mu_max, alpha_used, beta_used)
-
-    def advance(self, dt, t_next):
-        advance(MERIDIAN, self.s, self.cfg, self.p, self.c, dt, t_next, self._images, self._dissipation)
 
     def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
         out = super().summary(loop_s, wall_s, step0)

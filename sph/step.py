@@ -14,8 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from .integrate import energy_update, kicked
-from .particle_run import update_dissipation
-from .rates import NO_GRADIENT
+from .rates import NO_GRADIENT, balsara_factor, viscosity_switch_rate
 from .tracers import advance_tracers, interpolate_at_tracers
 from .wall import drift, stop_at_wall, unilateral_wall_rate
 
@@ -41,6 +40,16 @@ class Geometry(Protocol):
 
     def shape_rates(self, s, cfg, rho_rate, hoop) -> tuple:
         """(ḣ or None where h is fixed, the area rate or None where there is no area)."""
+
+
+def update_dissipation(s, cfg, rho_dot, curl, c, dt):
+    """Balsara's limiter from this step's rates and the Morris–Monaghan α, when the case asks."""
+    if cfg.limiter:
+        s.balsara = balsara_factor(s.rho, rho_dot, curl, c, s.h)
+    if cfg.switch:
+        s.alpha += dt * viscosity_switch_rate(s.alpha, cfg.alpha_min, cfg.alpha_max, cfg.av_decay, s.h, c, s.rho,
+                                              rho_dot)
+        np.clip(s.alpha, cfg.alpha_min, cfg.alpha_max, out=s.alpha)
 
 
 def advance(geometry: Geometry, s, cfg, p, c, dt: float, t_next: float, images, dissipation):
