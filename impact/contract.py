@@ -59,15 +59,21 @@ SUMMARY_FIELDS = {
 SUMMARY_KEYS = tuple(SUMMARY_FIELDS)
 
 
-def _number(v) -> bool:
+# What a JSON value of a record or a study's task list may be (SUMMARY_TYPES here,
+# studies/execute.py: TASK_FIELDS): a finite number, one >= 0, a whole count, or None besides.
+def is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v and abs(v) != float("inf")
 
 
-def _count(v) -> bool:
+def is_nonnegative(v) -> bool:
+    return is_number(v) and v >= 0
+
+
+def is_count(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and v >= 0
 
 
-def _optional(check):
+def optional(check):
     return lambda v: v is None or check(v)
 
 
@@ -78,19 +84,19 @@ SUMMARY_TYPES = {
     "format": lambda v: isinstance(v, str), "method": lambda v: isinstance(v, str),
     "case": lambda v: isinstance(v, str), "case_hash": lambda v: isinstance(v, str),
     "status": lambda v: isinstance(v, str), "message": lambda v: isinstance(v, str),
-    "t_reached": lambda v: _number(v) and v >= 0, "steps": _count, "wall_s": lambda v: _number(v) and v >= 0,
+    "t_reached": is_nonnegative, "steps": is_count, "wall_s": is_nonnegative,
     "code_version": lambda v: isinstance(v, str), "units": lambda v: isinstance(v, dict),
     "versions": lambda v: isinstance(v, dict),
-    "snapshot_times": lambda v: isinstance(v, list) and all(_number(t) for t in v),
+    "snapshot_times": lambda v: isinstance(v, list) and all(is_number(t) for t in v),
     "probes": lambda v: isinstance(v, dict) and all(isinstance(p, dict) for p in v.values()),
     "resolved_case": lambda v: isinstance(v, dict) and isinstance(v.get("values"), dict)
     and isinstance(v.get("probes", []), list),
-    "t_end": _number, "energy_relative_error": lambda v: _number(v) or isinstance(v, str),
-    "resumed_from_step": _optional(_count), "signal": _optional(lambda v: isinstance(v, str)),
+    "t_end": is_number, "energy_relative_error": lambda v: is_number(v) or isinstance(v, str),
+    "resumed_from_step": optional(is_count), "signal": optional(lambda v: isinstance(v, str)),
     "column_units": lambda v: isinstance(v, dict) and all(isinstance(u, str) for u in v.values()),
     "started_at": lambda v: isinstance(v, str), "ended_at": lambda v: isinstance(v, str),
     "host": lambda v: isinstance(v, str), "command": lambda v: isinstance(v, str),
-    "compile_s": lambda v: _number(v) and v >= 0, "threads": lambda v: _count(v) and v > 0,
+    "compile_s": is_nonnegative, "threads": lambda v: is_count(v) and v > 0,
 }
 # Written by every run from now on (the summary's provenance and units, design §3), not asked
 # of records written before them.

@@ -11,7 +11,6 @@ not come back is marked "lost" in the table, and the others go on.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import signal
@@ -20,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from impact.contract import ENDED_STATUSES, RecordError
+from impact.contract import ENDED_STATUSES, RecordError, is_count, is_nonnegative, optional
 from impact.host import estimated_cpu_s
 from impact.interrupt import StopRequest
 from impact.out_dir import inspect_out, RecordLock, recover_temporaries, replace_directory, temporary_name
@@ -318,24 +317,16 @@ def _ignoring_sigint(start):
         signal.signal(signal.SIGINT, previous)
 
 
-def _seconds(v) -> bool:
-    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0)
-
-
-def _whole(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
-
-
 # What a task entry's fields must be, where present (read_tasks): what _run_tasks and the
 # worker (studies/worker.py: run_solver) write, and what the plan, the table and the summary
 # lines read. Unknown fields are kept and read by nobody.
 TASK_OUTCOMES = ("recorded", "no record", "not started", "lost")
 TASK_FIELDS = {
-    "outcome": lambda v: v in TASK_OUTCOMES, "cpu_s": _seconds, "wall_s": _seconds,
-    "peak_rss_mb": lambda v: v is not None and _seconds(v), "t_reached": lambda v: v is not None and _seconds(v),
-    "worker_deaths": _whole, "threads": _whole, "threads_most": _whole,
+    "outcome": lambda v: v in TASK_OUTCOMES, "cpu_s": optional(is_nonnegative), "wall_s": optional(is_nonnegative),
+    "peak_rss_mb": is_nonnegative, "t_reached": is_nonnegative,
+    "worker_deaths": is_count, "threads": is_count, "threads_most": is_count,
     "returncode": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "sittings": lambda v: _whole(v) or isinstance(v, str),
+    "sittings": lambda v: is_count(v) or isinstance(v, str),
     "stderr": lambda v: isinstance(v, str), "error": lambda v: isinstance(v, str),
     "host": lambda v: isinstance(v, str), "source": lambda v: isinstance(v, str),
     "status": lambda v: isinstance(v, str), "not_started": lambda v: isinstance(v, bool),
