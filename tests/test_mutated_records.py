@@ -70,6 +70,16 @@ def _tree(path: Path) -> dict:
     return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
+def _resume_writer(out: Path, solver_run):
+    """The record writer a `--resume` of CASE into `out` opens: every check a resume makes of
+    the record (impact/records.py), before any step."""
+    from impact.records import RunRecordWriter
+
+    return RunRecordWriter(out, "sph", CASE.name, CASE.hash("sph"), resume=True, t_end=T_END,
+                           check_checkpoint=solver_run.check_checkpoint, snapshots=CASE["sph.snapshots"],
+                           resolved_case=CASE.to_dict())
+
+
 def _copy(src: Path, dst: Path) -> Path:
     if dst.exists():
         shutil.rmtree(dst)
@@ -127,7 +137,6 @@ def checkpoint_mutations(draw, st0: dict, fields: dict):
 def test_a_mutated_checkpoint_is_refused_or_resumed_never_a_traceback(records, tmp_path):
     """Silent wrong answer 7, generalised: the resume's readers (RunRecordWriter, the solver's
     check_checkpoint and State.from_checkpoint) on a checkpoint mutated in one entry."""
-    from impact.records import RunRecordWriter
     from sph.run import SPHRun
     from sph.state import state_fields
 
@@ -145,9 +154,7 @@ def test_a_mutated_checkpoint_is_refused_or_resumed_never_a_traceback(records, t
             np.savez(fh, **mutated)
         before = _tree(out)
         try:
-            writer = RunRecordWriter(out, "sph", CASE.name, CASE.hash("sph"), resume=True, t_end=T_END,
-                                     check_checkpoint=solver_run.check_checkpoint,
-                                     snapshots=CASE["sph.snapshots"], resolved_case=CASE.to_dict())
+            writer = _resume_writer(out, solver_run)
         except RecordError as exc:
             assert "\n" not in str(exc) and str(out) in str(exc)
             seen["refused"] += 1
@@ -208,7 +215,6 @@ def test_a_mutated_history_is_refused_by_every_reader(records, tmp_path, which):
     A row lost, added, repeated or out of order, a cut line or a renamed column is refused;
     an undefined value only where the contract allows one (UNDEFINED_ALLOWED)."""
     from comparisons.vv.runs import load_run
-    from impact.records import RunRecordWriter
     from sph.run import SPHRun
 
     solver_run = SPHRun(CASE)
@@ -225,9 +231,7 @@ def test_a_mutated_history_is_refused_by_every_reader(records, tmp_path, which):
             if which == "complete":
                 load_run(out, "sph")
             else:
-                RunRecordWriter(out, "sph", CASE.name, CASE.hash("sph"), resume=True, t_end=T_END,
-                                check_checkpoint=solver_run.check_checkpoint, snapshots=CASE["sph.snapshots"],
-                                resolved_case=CASE.to_dict()).abandon()
+                _resume_writer(out, solver_run).abandon()
         except RecordError as exc:
             assert "\n" not in str(exc)
         else:
