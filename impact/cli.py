@@ -19,7 +19,7 @@ from typing import Callable
 
 from .case import CaseError, load_case, parse_override, resolve_case
 from .contract import RecordError
-from .reading import read_summary
+from .reading import read_summary, run_end
 from .records import environment_error
 
 
@@ -120,13 +120,8 @@ def record_end(out, solver: str) -> dict:
         summary = read_summary(out)
     except (RecordError, OSError):
         return {}
-    values = (summary.get("resolved_case") or {}).get("values") or {}
-    overrides = {}
-    if isinstance(summary.get("t_end"), (int, float)) and not isinstance(summary.get("t_end"), bool):
-        overrides[f"{solver}.t_end"] = float(summary["t_end"])
-        if isinstance(values.get(f"{solver}.snapshots"), list):
-            overrides[f"{solver}.snapshots"] = values[f"{solver}.snapshots"]
-    return overrides
+    end = run_end(summary, solver)
+    return {} if end is None else {f"{solver}.t_end": end[0], f"{solver}.snapshots": end[1]}
 
 
 def run_command(argv, command: RunCommand, prog: str) -> int:

@@ -139,6 +139,17 @@ def read_summary(run_dir) -> dict:
     return summary
 
 
+def run_end(summary: dict, method: str) -> tuple[float, list] | None:
+    """(t_end, the case's snapshot times) a record was run for (summary `t_end` and
+    `resolved_case`), or None where it does not say (written by an older version): what a
+    resume continues to (impact/cli.py: record_end, impact/records.py)."""
+    t_end = summary.get("t_end")
+    snapshots = ((summary.get("resolved_case") or {}).get("values") or {}).get(f"{method}.snapshots")
+    if isinstance(t_end, (int, float)) and not isinstance(t_end, bool) and isinstance(snapshots, list):
+        return float(t_end), snapshots
+    return None
+
+
 def _short(value) -> str:
     text = json.dumps(value)
     return text if len(text) <= 60 else text[:57] + "..."

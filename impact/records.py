@@ -46,7 +46,7 @@ from .contract import (CHECKPOINT, RECORD_FORMAT, SNAPSHOT_UNITS, STATUSES, Reco
 from .out_dir import (RecordExists, RecordLock, describe_record, inspect_out, recover_temporaries, replace_directory,
                       temporary_name)
 from .provenance import code_version, library_versions
-from .reading import read_checkpoint, read_history_rows, read_snapshots, read_summary
+from .reading import read_checkpoint, read_history_rows, read_snapshots, read_summary, run_end
 from .schedule import TIME_EPS, continuation
 from .solvers import SOLVERS
 from .units import RECORD_UNITS
@@ -209,11 +209,11 @@ class RunRecordWriter:
         if self.case_snapshots is None:
             return None
         where = self.out_dir
-        old_end = summary.get("t_end")
-        old_snapshots = ((summary.get("resolved_case") or {}).get("values") or {}).get(f"{self.method}.snapshots")
-        if not isinstance(old_end, (int, float)) or not isinstance(old_snapshots, list):
+        end = run_end(summary, self.method)
+        if end is None:
             raise RecordError(f"{where / 'summary.json'}: no end time or snapshot times of its run (written by an "
                               "older version); run the case again")
+        old_end, old_snapshots = end
         flag = st.get("end_shaped")
         if flag is not None and (flag.shape != () or flag.dtype.kind not in "biu"):
             raise RecordError(f"{where / CHECKPOINT}: damaged or foreign checkpoint: 'end_shaped' is not one flag; "
@@ -221,7 +221,7 @@ class RunRecordWriter:
         end_shaped = None if flag is None else bool(flag)
         taken = [t for t, _ in self.snapshots[:int(st["snapshot_count"])]]
         try:
-            return continuation(t_state=t_state, old_end=float(old_end), old_snapshots=old_snapshots,
+            return continuation(t_state=t_state, old_end=old_end, old_snapshots=old_snapshots,
                                 new_end=float(self.t_end), new_snapshots=self.case_snapshots, taken=taken,
                                 end_shaped=end_shaped, extending=self.extending)
         except ValueError as exc:
