@@ -137,9 +137,7 @@ class Case:
         say how far a run goes and what it saves, not what it solves, so a record extended to
         a later end (`--resume --t-end LATER`) is still a record of its case. The ensemble keys
         enter only for a member (ensemble.member ≥ 1): member 0 is the case itself."""
-        dropped = (f"{solver}.t_end", f"{solver}.snapshots") + (ENSEMBLE_KEYS if self["ensemble.member"] == 0 else ())
-        values = {k: v for k, v in self.section(solver).items() if k not in dropped}
-        payload = {"solver": solver, "values": _jsonable(values),
+        payload = {"solver": solver, "values": _jsonable(hashed_values(self.values, solver)),
                    "probes": [dataclasses.asdict(p) for p in self.probes]}
         text = json.dumps(payload, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -154,6 +152,16 @@ class Case:
                  for k in self.values if k in table}
         return {"values": _jsonable(self.values), "units": units,
                 "probes": [dataclasses.asdict(p) for p in self.probes]}
+
+
+def hashed_values(values: dict, solver: str) -> dict:
+    """The resolved values that enter `solver`'s case hash (Case.hash): the problem and the
+    solver's own section, without its end and snapshot times, and without the ensemble keys
+    for member 0 (the case itself). Works on a record's `resolved_case.values` too."""
+    own = tuple(f"{name}." for name in SOLVERS)
+    dropped = (f"{solver}.t_end", f"{solver}.snapshots") + (ENSEMBLE_KEYS if values.get("ensemble.member") == 0 else ())
+    return {k: v for k, v in values.items()
+            if (not k.startswith(own) or k.startswith(solver + ".")) and k not in dropped}
 
 
 def _jsonable(values: dict) -> dict:

@@ -48,7 +48,7 @@ from .out_dir import (RecordExists, RecordLock, describe_record, inspect_out, re
 from .provenance import code_version, library_versions
 from .reading import read_checkpoint, read_history_rows, read_snapshots, read_summary, run_end
 from .schedule import TIME_EPS, continuation
-from .solvers import SOLVERS
+from .case import hashed_values
 from .units import RECORD_UNITS
 def _json_default(obj):
     if isinstance(obj, np.generic):
@@ -376,13 +376,11 @@ def _add_field_data(path: Path, t: float, fields):
 def _case_differences(old: dict | None, new: dict | None, method: str, shown: int = 4) -> str:
     """The text `; KEY: OLD there, NEW now, ...` naming the resolved values (and probes) in
     which two cases (Case.to_dict) differ, as far as they enter `method`'s case hash
-    (Case.hash); empty where the record's is unknown."""
+    (case.hashed_values); empty where the record's is unknown."""
     if not isinstance(old, dict) or not isinstance(new, dict):
         return ""
-    other = tuple(f"{s}." for s in SOLVERS if s != method)
-    skip = (f"{method}.t_end", f"{method}.snapshots")
-    a, b = old.get("values") or {}, new.get("values") or {}
-    keys = [k for k in sorted(set(a) | set(b)) if not k.startswith(other) and k not in skip and a.get(k) != b.get(k)]
+    a, b = (hashed_values(d.get("values") or {}, method) for d in (old, new))
+    keys = [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
     parts = [f"{k}: {a.get(k, 'absent')!r} there, {b.get(k, 'absent')!r} now" for k in keys[:shown]]
     if len(keys) > shown:
         parts.append(f"and {len(keys) - shown} more")
