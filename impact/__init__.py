@@ -16,3 +16,11 @@ def _check_thread_environment():
 
 
 _check_thread_environment()
+
+
+def _key_kernel_cache():
+    from .kernel_cache import use_keyed_cache
+    use_keyed_cache()
+
+
+_key_kernel_cache()

@@ -1,1 +1,5 @@
 """The SPH particle method of design §4 (3D, Numba)."""
+from impact.kernel_cache import use_keyed_cache as _use_keyed_cache
+
+# Before the kernels are declared: Numba's cache keyed by the kernels' sources (impact/kernel_cache.py).
+_use_keyed_cache()

@@ -29,8 +29,9 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_dwdr_2d_inv
-from .rates import (WELL_POSED_MOMENT, artificial_viscosity, block_sums, chunk_bounds, longest_row,
-                    riemann_dissipation)
+from .pair_terms import (delta_coefficient, delta_psi_gradient, pair_artificial_viscosity, pair_riemann_dissipation,
+                         ring_morris_coefficient, riemann_pressure_diffusion, viscous_denominator, wall_pair_pressure)
+from .rates import WELL_POSED_MOMENT, block_max, block_sums, chunk_bounds, longest_row
 
 
 # Image kinds: across the axis (r → −r), the wall (z → −z), and both.
@@ -138,6 +139,14 @@ def _pair(x, h, i, j, kernel_id):
     return dx, dz, r2, r, 0.5 * hsum, dwdr / r if r > 0.0 else 0.0
 
 
+@njit(cache=True, inline="always")
+def _relative_velocity(v, i, j, dx, dz):
+    """v_IJ in the plane (r, z) and v_IJ·x_IJ (pair_terms.relative_velocity without its y column)."""
+    dvx = v[i, 0] - v[j, 0]
+    dvz = v[i, 2] - v[j, 2]
+    return dvx, dvz, dvx * dx + dvz * dz
+
+
 @njit(cache=True, parallel=True)
 def _area_over_mass(r_mass, rho, n_real):
     """2πA/m = 1/(r̃ρ) of the real particles (a pair's J is real where it receives)."""
@@ -148,13 +157,14 @@ def _area_over_mass(r_mass, rho, n_real):
 
 
 @njit(cache=True, parallel=True)
-def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, start, index, kernel_id, alpha,
-                     beta, eta2, viscosity, n_chunks, wall_pulls, riemann, riemann_eta):
+def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, alpha, beta, n_real, n_axis_images, start, index, scheme):
     """v̇ of the module docstring, with the physical viscosity in Morris' form weighted as the
-    pressure (the plane's part of the cylindrical Laplacian, and its hoop part −μ v_r/(ρr²)).
-    Images J ≥ n_real + n_axis_images are the wall's: tensile pressure is dropped in their
-    pairs unless `wall_pulls`. `r_mass` is r̃. Returns (acceleration, wall part of a_z,
-    max |μ_IJ| per particle)."""
+    pressure (pair_terms.ring_morris_coefficient: the plane's part of the cylindrical Laplacian,
+    and its hoop part −μ v_r/(ρr²)). Images J ≥ n_real + n_axis_images are the wall's: tensile
+    pressure is dropped in their pairs unless `scheme.wall_pulls`. `r_mass` is r̃. Returns
+    (acceleration, wall part of a_z, max |μ_IJ| per particle)."""
+    kernel_id, eta2, viscosity, n_chunks = scheme.kernel_id, scheme.eta2, scheme.viscosity, scheme.n_chunks
+    riemann, riemann_eta = scheme.riemann, scheme.riemann_eta
     buf = np.zeros((n_chunks, n_real, 4))
     bounds = chunk_bounds(start, n_chunks)
     wall_from = n_real + n_axis_images
@@ -165,7 +175,7 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
     f_x = np.empty((n_chunks, width))
     f_z = np.empty((n_chunks, width))
     mu_abs = np.empty((n_chunks, width))
-    pulls = 1.0 if wall_pulls else 0.0
+    pulls = 1.0 if scheme.wall_pulls else 0.0
     for k in prange(n_chunks):
         for i in range(bounds[k], bounds[k + 1]):
             s0 = start[i]
@@ -173,20 +183,17 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
             for t in range(row):
                 j = index[s0 + t]
                 dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
-                dvx = v[i, 0] - v[j, 0]
-                dvz = v[i, 2] - v[j, 2]
-                vdotx = dvx * dx + dvz * dz
-                # A wall pair drops tension unless the wall pulls (a select, not a branch).
+                dvx, dvz, vdotx = _relative_velocity(v, i, j, dx, dz)
+                # A wall pair drops tension unless the wall pulls.
                 keep = 1.0 if j < wall_from else pulls
-                pi_ = keep * p[i] + (1.0 - keep) * max(p[i], 0.0)
-                pj = keep * p[j] + (1.0 - keep) * max(p[j], 0.0)
+                pi_ = wall_pair_pressure(p[i], keep)
+                pj = wall_pair_pressure(p[j], keep)
                 rbar = 0.5 * (r_mass[i] + r_mass[j])
-                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
-                visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j]),
-                                                0.5 * (alpha[i] + alpha[j]), 0.5 * (beta[i] + beta[j]))
+                inv_den = viscous_denominator(r2, eta2, hbar)
+                visc, mu = pair_artificial_viscosity(vdotx, hbar, inv_den, c, rho, alpha, beta, i, j)
                 # The pair's force per 2π A_I A_J, and Morris' viscous coefficient.
                 coef = -(r_mass[i] * pi_ + r_mass[j] * pj + rbar * rho[i] * rho[j] * visc) * g
-                kv = rbar * 2.0 * viscosity * (g * r2) * inv_den
+                kv = ring_morris_coefficient(rbar, viscosity, g * r2, inv_den)
                 f_x[k, t] = coef * dx + kv * dvx
                 f_z[k, t] = coef * dz + kv * dvz
                 mu_abs[k, t] = abs(mu) if g != 0.0 else 0.0
@@ -194,9 +201,8 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
                 for t in range(row):    # on the form inside that loop would stop the vectoriser)
                     j = index[s0 + t]
                     dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
-                    vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 2] - v[j, 2]) * dz
-                    visc, mu, _ = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar), rho[i],
-                                                      rho[j], c[i], c[j], riemann_eta)
+                    _, _, vdotx = _relative_velocity(v, i, j, dx, dz)
+                    visc, mu, _ = pair_riemann_dissipation(vdotx, r, r2, hbar, eta2, rho, c, i, j, riemann_eta)
                     coef = -0.5 * (r_mass[i] + r_mass[j]) * rho[i] * rho[j] * visc * g
                     f_x[k, t] += coef * dx
                     f_z[k, t] += coef * dz
@@ -225,36 +231,39 @@ def rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n_real, n_axis_images, st
             buf[k, i, 1] += az
             buf[k, i, 2] += waz
             buf[k, i, 3] = mmax
-    totals = block_sums(buf)             # (the column of max |μ| is summed too, and ignored)
+    return _momentum_totals(block_sums(buf), block_max(buf, 3), x, v, rho, p, viscosity, n_real)
+
+
+@njit(cache=True, parallel=True)
+def _momentum_totals(totals, mu_max, x, v, rho, p, viscosity, n_real):
+    """(acceleration, wall part of a_z, max |μ|) from the blocks' sums, with the hoop terms
+    (rz_momentum_rate; the column of max |μ| in `totals` is summed too, and ignored)."""
     acc = np.zeros((n_real, 3))
     wall_az = np.empty(n_real)
-    mu_max = np.empty(n_real)
     for i in prange(n_real):
-        mm = 0.0
-        for k in range(n_chunks):
-            mm = max(mm, buf[k, i, 3])
         ri = x[i, 0]
         if ri > 0.0:                       # the hoop terms; a particle on the axis is held: a_r = 0
             acc[i, 0] = totals[i, 0] + (p[i] / (rho[i] * ri) - viscosity * v[i, 0] / (rho[i] * ri * ri))
         acc[i, 2] = totals[i, 1]
         wall_az[i] = totals[i, 2]
-        mu_max[i] = mm
     return acc, wall_az, mu_max
 
 
 @njit(cache=True, parallel=True)
-def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axis_images, start, index, kernel_id,
-                                    alpha, beta, eta2, viscosity, n_chunks, riemann, riemann_eta, p, delta, grad_rho):
+def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, p, c, h, alpha, beta, n_real, n_axis_images, start,
+                                    index, scheme, grad_rho):
     """ρ̇ (with ρ̇_wall, its part from the wall's images, for the unilateral rule), the hoop
     rate H, the heating per unit mass and |∇×v| in the plane (for Balsara's limiter), in one
     pass (module docstring). The heating is each dissipative force's work, as in 3D.
 
     The density diffusion of the dissipation forms, as in 3D (sph/rates.py:
-    continuity_and_heating_rates) with the plane's areas for volumes: with `riemann`,
+    continuity_and_heating_rates) with the plane's areas for volumes: with `scheme.riemann`,
     ρ_I Σ_J A_J (p_I − p_J)/Z̄ β² ∂W/∂r; with δ > 0, δ Σ_J h̄ c̄ A_J (r̄_IJ/r̃_I) ψ_IJ·∇W_IJ (the
     weight r̄/r̃_I makes the ring volumes' exchange pairwise: 2πA_I r̃_I·A_J r̄/r̃_I is symmetric),
     with `grad_rho` the plane's renormalised gradients (rz_renormalised_density_gradient).
     Returns (ρ̇, ρ̇_wall, H, heating, |∇×v|, D)."""
+    kernel_id, eta2, viscosity, n_chunks = scheme.kernel_id, scheme.eta2, scheme.viscosity, scheme.n_chunks
+    riemann, riemann_eta, delta = scheme.riemann, scheme.riemann_eta, scheme.delta
     # Per block: D, D from the wall, heating·m, Σ A_J v_IJ × ∇W (the plane's curl), ∂v_r/∂r,
     # and the density diffusion.
     diffusing = riemann or delta > 0.0
@@ -276,15 +285,12 @@ def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axi
             for t in range(row):
                 j = index[s0 + t]
                 dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
-                dvx = v[i, 0] - v[j, 0]
-                dvz = v[i, 2] - v[j, 2]
-                vdotx = dvx * dx + dvz * dz
+                dvx, dvz, vdotx = _relative_velocity(v, i, j, dx, dz)
                 compression = vdotx * g
                 rbar = 0.5 * (r_mass[i] + r_mass[j])
-                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
-                visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j]),
-                                               0.5 * (alpha[i] + alpha[j]), 0.5 * (beta[i] + beta[j]))
-                kv = rbar * 2.0 * viscosity * (g * r2) * inv_den
+                inv_den = viscous_denominator(r2, eta2, hbar)
+                visc, _ = pair_artificial_viscosity(vdotx, hbar, inv_den, c, rho, alpha, beta, i, j)
+                kv = ring_morris_coefficient(rbar, viscosity, g * r2, inv_den)
                 # Per 2π A_I A_J: half the pair's dissipative work, each side's heat.
                 heat_of[k, t] = 0.5 * rbar * rho[i] * rho[j] * visc * compression - 0.5 * kv * (dvx * dvx + dvz * dvz)
                 compression_of[k, t] = compression
@@ -296,17 +302,16 @@ def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axi
                     dx, dz, r2, r, hbar, g = _pair(x, h, i, j, kernel_id)
                     rbar = 0.5 * (r_mass[i] + r_mass[j])
                     if riemann:     # its Π's heat, added (α = β = 0 above), and its pressure diffusion
-                        vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 2] - v[j, 2]) * dz
-                        visc, _, limiter = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar),
-                                                               rho[i], rho[j], c[i], c[j], riemann_eta)
+                        _, _, vdotx = _relative_velocity(v, i, j, dx, dz)
+                        visc, _, limiter = pair_riemann_dissipation(vdotx, r, r2, hbar, eta2, rho, c, i, j,
+                                                                    riemann_eta)
                         heat_of[k, t] += 0.5 * rbar * rho[i] * rho[j] * visc * (vdotx * g)
-                        z_mean = 0.5 * (rho[i] * c[i] + rho[j] * c[j])
-                        diff_of[k, t] = (p[i] - p[j]) / (z_mean + 1e-300) * limiter * limiter * g * r
+                        diff_of[k, t] = riemann_pressure_diffusion(p, rho, c, i, j, limiter) * g * r
                     else:
                         gr = grad_rho[i, 0] + grad_rho[j, 0]
                         gz = grad_rho[i, 2] + grad_rho[j, 2]
-                        psi_grad = -2.0 * (rho[j] - rho[i]) * g - g * (gr * dx + gz * dz)
-                        diff_of[k, t] = delta * hbar * 0.5 * (c[i] + c[j]) * rbar * psi_grad
+                        diff_of[k, t] = delta_coefficient(delta, hbar, c, i, j) * rbar * delta_psi_gradient(
+                            rho, i, j, g, gr * dx + gz * dz)
             d_i = 0.0
             dw_i = 0.0
             q_i = 0.0
@@ -339,13 +344,18 @@ def rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n_real, n_axi
             buf[k, i, 2] += q_i
             buf[k, i, 3] += w_i
             buf[k, i, 4] += dvr_i
+    return _continuity_totals(block_sums(buf), x, v, rho, r_mass, viscosity, n_real, riemann, delta)
+
+
+@njit(cache=True, parallel=True)
+def _continuity_totals(totals, x, v, rho, r_mass, viscosity, n_real, riemann, delta):
+    """(ρ̇, ρ̇_wall, H, heating, |∇×v|, D) from the blocks' sums (rz_continuity_and_heating_rates)."""
     rho_dot = np.empty(n_real)
     rho_dot_wall = np.empty(n_real)
     hoop = np.empty(n_real)
     heating = np.empty(n_real)
     curl_abs = np.empty(n_real)
     diffusion = np.zeros(n_real)
-    totals = block_sums(buf)
     for i in prange(n_real):
         d, dw, q, w, dvr = totals[i, 0], totals[i, 1], totals[i, 2], totals[i, 3], totals[i, 4]
         ri = x[i, 0]

@@ -21,6 +21,8 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_dwdr_inv, kernel_value_inv
+from .pair_terms import (delta_coefficient, delta_psi_gradient, morris_coefficient, pair_artificial_viscosity,
+                         pair_riemann_dissipation, relative_velocity, riemann_pressure_diffusion, viscous_denominator)
 
 
 # What the continuity kernel takes for ⟨∇ρ⟩ when there is no δ-SPH (it reads none).
@@ -34,40 +36,6 @@ def default_chunks() -> int:
     test`'s processes, a study's grant of idle cores: impact/threads.py), and a one-thread run
     still takes the block sums path that the parallel runs take."""
     return max(2, numba.config.NUMBA_NUM_THREADS)
-
-
-@njit(cache=True, inline="always")
-def artificial_viscosity(vdotx, hbar, inv_denominator, cbar, rhobar, alpha, beta):
-    """Monaghan's Π_IJ (design §4): (−α c̄ μ + β μ²)/ρ̄ for approaching pairs, else 0, with
-    μ = h̄ v_IJ·x_IJ/(r² + η²h̄²); `inv_denominator` is 1/(r² + η²h̄²), shared with the
-    physical viscosity. Returns (Π, μ); μ also enters the CFL time step.
-    """
-    # Written without a branch (μ = 0 for separating pairs): the sign of v·x varies from
-    # pair to pair, and a mispredicted branch costs more than the arithmetic.
-    mu = hbar * min(vdotx, 0.0) * inv_denominator
-    return (-alpha * cbar * mu + beta * mu * mu) / rhobar, mu
-
-
-@njit(cache=True, inline="always")
-def riemann_dissipation(vdotx, r, hbar, inv_denominator, rho_i, rho_j, c_i, c_j, eta):
-    """The dissipative part of the limited acoustic Riemann solver's interface pressure
-    (Zhang, Hu & Adams 2017; design §4.9), as a Π_IJ of the momentum equation:
-    2p* = 2p̄ + Z_h β (u_L − u_R), so Π = Z_h β (u_L − u_R)/(ρ_Iρ_J), with u_L − u_R = −v_IJ·x_IJ/r
-    (positive where the pair closes), Z_h = 2Z_IZ_J/(Z_I + Z_J), c̄ = (Z_I + Z_J)/(ρ_I + ρ_J) and
-    the limiter β = min(η·max(u_L − u_R, 0)/c̄, 1): zero for a separating pair, and growing with
-    how fast a pair closes. Returns (Π, μ) as artificial_viscosity does (μ for the time step),
-    and β for the continuity equation's pressure diffusion."""
-    # Branch-free, so the pair loops stay vectorised: 1e-300 keeps a coincident pair (r = 0, a
-    # particle on the wall and its image: v_IJ·x_IJ = 0) and Z_I + Z_J = 0 (both at c = 0) finite, Π = 0.
-    mu = hbar * min(vdotx, 0.0) * inv_denominator
-    du = -vdotx / (r + 1e-300)
-    z_i = rho_i * c_i
-    z_j = rho_j * c_j
-    inv_z_sum = 1.0 / (z_i + z_j + 1e-300)
-    beta = min(eta * max(du, 0.0) * (rho_i + rho_j) * inv_z_sum, 1.0)
-    z_h = 2.0 * z_i * z_j * inv_z_sum
-    pi_ = z_h * beta * du / (rho_i * rho_j)
-    return (pi_ if r > 0.0 else 0.0), mu, (beta if r > 0.0 else 0.0)
 
 
 @njit(cache=True, parallel=True)
@@ -140,26 +108,39 @@ def longest_row(start):
 
 
 @njit(cache=True, parallel=True)
-def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
-                  n_chunks, wall_pulls, riemann, riemann_eta, volume_form, squared=True):
+def block_max(buf, column):
+    """max_k buf[k, ·, column] over the pair blocks: the per-particle maximum of |μ_IJ|."""
+    n_blocks, n = buf.shape[0], buf.shape[1]
+    out = np.empty(n)
+    for i in prange(n):
+        largest = 0.0
+        for k in range(n_blocks):
+            largest = max(largest, buf[k, i, column])
+        out[i] = largest
+    return out
+
+
+@njit(cache=True, parallel=True)
+def momentum_rate(x, v, m, rho, p, c, h, alpha, beta, n_real, start, index, scheme):
     """v̇_I = −Σ_J m_J (p_I/ρ_I² + p_J/ρ_J² + Π_IJ) ∇_I W_IJ + viscous term (design §2.2).
 
-    Π_IJ is Monaghan's artificial viscosity, or with `riemann` the limited Riemann solver's
-    dissipation (riemann_dissipation, design §4.9). With `volume_form` (the Riemann solver and
+    Π_IJ is Monaghan's artificial viscosity, or with `scheme.riemann` the limited Riemann solver's
+    dissipation (sph/pair_terms.py, design §4.9). With `scheme.volume_form` (the Riemann solver and
     δ-SPH) the pressure term is theirs, (p_I + p_J)/(ρ_Iρ_J) (Zhang, Hu & Adams 2017's 2p̄/(ρ_Iρ_J);
     Marrone et al. 2011), the partner of their continuity equation's ρ_I Σ_J V_J form
-    (continuity_and_heating_rates).
-    The physical viscosity uses Morris' form Σ_J m_J (2μ)/(ρ_Iρ_J) (x_IJ·∇_I W)/(r²+η²h̄²) v_IJ.
+    (continuity_and_heating_rates). The physical viscosity is Morris' (pair_terms.morris_coefficient).
     In pairs with a wall ghost, tensile pressure is dropped (the wall only pushes), unless
-    `wall_pulls` (impact.wall = "bilateral").
+    `scheme.wall_pulls` (impact.wall = "bilateral").
     `alpha`, `beta` are per-particle viscosity coefficients; a pair uses their means.
     Returns (acceleration, wall part of a_z, max |μ_IJ| per particle for the time step).
     """
+    kernel_id, eta2, viscosity, wall_pulls = scheme.kernel_id, scheme.eta2, scheme.viscosity, scheme.wall_pulls
+    n_chunks = scheme.n_chunks
     # Per block: a_x, a_y, a_z, wall a_z, max|μ|. (Indexed buf[k, i, ·], never through a
     # view buf[k]: a view is an alias, and with none Numba tells LLVM that no two arrays of
     # the block's loop overlap, which is what lets it vectorise the row loop below.)
     buf = np.zeros((n_chunks, n_real, 5))
-    p_term, p_term_wall = pressure_terms(p, rho, squared)
+    p_term, p_term_wall = pressure_terms(p, rho, scheme.squared)
     bounds = chunk_bounds(start, n_chunks)
     width = longest_row(start)
     # One row's pair terms per block: the force per unit partner mass f and |μ|.
@@ -169,7 +150,9 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
     mu_abs = np.empty((n_chunks, width))
     inside = np.empty((n_chunks, width))   # 1.0 or 0.0 (a bool array stops the vectoriser)
     viscous = viscosity > 0.0
-    riemann_weight = 1.0 if riemann else 0.0
+    volume_form = scheme.volume_form
+    riemann_weight = 1.0 if scheme.riemann else 0.0
+    riemann_eta = scheme.riemann_eta
     tension_dropped = not wall_pulls    # in wall pairs (the wall only pushes)
     for k in prange(n_chunks):
         for i in range(bounds[k], bounds[k + 1]):
@@ -183,19 +166,14 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
                 j = index[s0 + t]
                 dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
                 grad = dwdr / r                      # ∇_I W = grad·(x_I − x_J) = −∇_J W
-                dvx = v[i, 0] - v[j, 0]
-                dvy = v[i, 1] - v[j, 1]
-                dvz = v[i, 2] - v[j, 2]
-                vdotx = dvx * dx + dvy * dy + dvz * dz
+                dvx, dvy, dvz, vdotx = relative_velocity(v, i, j, dx, dy, dz)
                 pushing = p_term_wall[i] + p_term_wall[j]
                 full = p_term[i] + p_term[j]
                 term = pushing if j >= n_real and not wall_pulls else full
-                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
-                visc, mu = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
-                                                0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
-                                                0.5 * (beta[i] + beta[j]))
+                inv_den = viscous_denominator(r2, eta2, hbar)
+                visc, mu = pair_artificial_viscosity(vdotx, hbar, inv_den, c, rho, alpha, beta, i, j)
                 coef = -(term + visc) * grad
-                kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                kv = morris_coefficient(viscosity, rho, i, j, dwdr * r, inv_den)
                 f_x[k, t] = coef * dx + kv * dvx if viscous else coef * dx
                 f_y[k, t] = coef * dy + kv * dvy if viscous else coef * dy
                 f_z[k, t] = coef * dz + kv * dvz if viscous else coef * dz
@@ -206,11 +184,11 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
                 for t in range(row):    # and the Riemann solver's Π added (α = β = 0 above)
                     j = index[s0 + t]
                     dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-                    vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz
                     # (Names of its own: a name shared with the loop above, assigned here under a
                     # condition, can stop the vectoriser there.)
-                    pi_riemann, mu_riemann, _ = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar),
-                                                                    rho[i], rho[j], c[i], c[j], riemann_eta)
+                    _, _, _, vdotx_volume = relative_velocity(v, i, j, dx, dy, dz)
+                    pi_riemann, mu_riemann, _ = pair_riemann_dissipation(vdotx_volume, r, r2, hbar, eta2, rho, c,
+                                                                         i, j, riemann_eta)
                     # (`&`, not `and`: a short-circuit is a branch, which stops the vectoriser)
                     wall_pair = (j >= n_real) & tension_dropped
                     p_sum = max(p[i], 0.0) + max(p[j], 0.0) if wall_pair else p[i] + p[j]
@@ -251,32 +229,12 @@ def momentum_rate(x, v, m, rho, p, c, h, n_real, start, index, kernel_id, alpha,
             buf[k, i, 2] += az
             buf[k, i, 3] += waz
             buf[k, i, 4] = mmax
-    acc = np.empty((n_real, 3))
-    wall_az = np.empty(n_real)
-    mu_max = np.empty(n_real)
-    for i in prange(n_real):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        sw = 0.0
-        mm = 0.0
-        for k in range(n_chunks):
-            sx += buf[k, i, 0]
-            sy += buf[k, i, 1]
-            sz += buf[k, i, 2]
-            sw += buf[k, i, 3]
-            mm = max(mm, buf[k, i, 4])
-        acc[i, 0] = sx
-        acc[i, 1] = sy
-        acc[i, 2] = sz
-        wall_az[i] = sw
-        mu_max[i] = mm
-    return acc, wall_az, mu_max
+    totals = block_sums(buf)             # (the column of max |μ| is summed too, and ignored)
+    return totals[:, 0:3].copy(), totals[:, 3].copy(), block_max(buf, 4)
 
 
 @njit(cache=True, parallel=True)
-def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kernel_id, alpha, beta, eta2, viscosity,
-                                 n_chunks, want_curl, riemann, riemann_eta, p, delta, grad_rho):
+def continuity_and_heating_rates(x, v, m, rho, p, c, h, alpha, beta, n_real, start, index, scheme, grad_rho):
     """Two rates in one pass over the pairs (they share every pair quantity):
 
     continuity (paper eq. 10): ρ̇_I = Σ_J m_J (v_I − v_J)·∇_I W_IJ, or with a form that diffuses
@@ -294,21 +252,21 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
     sums over all particles to the same total as (p_I/ρ_I²)·ρ̇_I; the solver uses the
     latter, particle by particle, in the closed-form energy update (`integrate.energy_update`).
 
-    With `want_curl`, also |∇×v_I| = |(1/ρ_I) Σ_J m_J v_JI × ∇_I W_IJ| (Monaghan 1992), for
+    With `scheme.want_curl`, also |∇×v_I| = |(1/ρ_I) Σ_J m_J v_JI × ∇_I W_IJ| (Monaghan 1992), for
     Balsara's limiter; otherwise that array is zero.
 
     The density diffusion D of the dissipation forms (design §4.9), apart from ρ̇ (the energy's
     work term takes ρ̇ only):
-    - `riemann`: the Riemann solver's interface velocity in the continuity equation, with the
-      pressures `p` (any array when not `riemann`),
-      D_I = ρ_I Σ_J V_J (p_I − p_J)/Z̄ β² ∂W/∂r, Z̄ = (Z_I + Z_J)/2, β its limiter (as SPHinXsys
-      limits it), V = m/ρ; zero for separating pairs;
-    - `delta` > 0 (δ-SPH, Antuono et al. 2010): D_I = δ Σ_J h̄ c̄ V_J ψ_IJ·∇_I W_IJ with
-      ψ_IJ = 2(ρ_J − ρ_I) x_JI/r² − (⟨∇ρ⟩_I + ⟨∇ρ⟩_J), `grad_rho` the renormalised gradients
-      (renormalised_density_gradient; images included; any (·, 3) array when δ = 0): every
-      pair term vanishes in a linear density field.
+    - `scheme.riemann`: the Riemann solver's interface velocity in the continuity equation,
+      D_I = ρ_I Σ_J V_J (p_I − p_J)/Z̄ β² ∂W/∂r (pair_terms.riemann_pressure_diffusion), V = m/ρ;
+      zero for separating pairs;
+    - `scheme.delta` > 0 (δ-SPH, Antuono et al. 2010): D_I = δ Σ_J h̄ c̄ V_J ψ_IJ·∇_I W_IJ
+      (pair_terms.delta_psi_gradient), `grad_rho` the renormalised gradients
+      (renormalised_density_gradient; images included; any (·, 3) array when δ = 0).
     Returns (ρ̇, ρ̇_wall, heating, |∇×v|, D).
     """
+    kernel_id, eta2, viscosity, want_curl = scheme.kernel_id, scheme.eta2, scheme.viscosity, scheme.want_curl
+    n_chunks, riemann, riemann_eta, delta = scheme.n_chunks, scheme.riemann, scheme.riemann_eta, scheme.delta
     # Per block: ρ̇, ρ̇ from the wall, heating, and Σ m_J v_IJ × x_IJ·grad (curl, 3).
     # v_IJ·∇_I W_IJ = v_JI·∇_J W_JI and v_IJ × ∇_I W_IJ = v_JI × ∇_J W_JI, so each term of J
     # is that of I with m_I in place of m_J. (buf is indexed, never viewed: see momentum_rate.)
@@ -338,18 +296,13 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
             for t in range(row):
                 j = index[s0 + t]
                 dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
-                dvx = v[i, 0] - v[j, 0]
-                dvy = v[i, 1] - v[j, 1]
-                dvz = v[i, 2] - v[j, 2]
-                vdotx = dvx * dx + dvy * dy + dvz * dz
+                dvx, dvy, dvz, vdotx = relative_velocity(v, i, j, dx, dy, dz)
                 g = dwdr / r
                 compression = vdotx * g
-                inv_den = 1.0 / (r2 + eta2 * hbar * hbar)
-                visc, _ = artificial_viscosity(vdotx, hbar, inv_den, 0.5 * (c[i] + c[j]),
-                                               0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]),
-                                               0.5 * (beta[i] + beta[j]))
+                inv_den = viscous_denominator(r2, eta2, hbar)
+                visc, _ = pair_artificial_viscosity(vdotx, hbar, inv_den, c, rho, alpha, beta, i, j)
                 heat = 0.5 * visc * compression
-                kv = 2.0 * viscosity / (rho[i] * rho[j]) * (dwdr * r) * inv_den
+                kv = morris_coefficient(viscosity, rho, i, j, dwdr * r, inv_den)
                 compression_of[k, t] = compression
                 heat_of[k, t] = heat - 0.5 * kv * (dvx * dvx + dvy * dvy + dvz * dvz) if viscous else heat
                 if want_curl:   # (loop-invariant: the loop stays vectorised, `python -m sph.simd`)
@@ -362,19 +315,18 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
                     j = index[s0 + t]
                     dx, dy, dz, r2, r, hbar, dwdr = pair_geometry(x, h, i, j, kernel_id)
                     if riemann:     # its Π's heat, added (α = β = 0 above), and its pressure diffusion
-                        vdotx = (v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz
-                        visc, _, limiter = riemann_dissipation(vdotx, r, hbar, 1.0 / (r2 + eta2 * hbar * hbar),
-                                                               rho[i], rho[j], c[i], c[j], riemann_eta)
+                        _, _, _, vdotx = relative_velocity(v, i, j, dx, dy, dz)
+                        visc, _, limiter = pair_riemann_dissipation(vdotx, r, r2, hbar, eta2, rho, c, i, j,
+                                                                    riemann_eta)
                         heat_of[k, t] += 0.5 * visc * (vdotx * (dwdr / r))
-                        z_mean = 0.5 * (rho[i] * c[i] + rho[j] * c[j])
-                        diff_of[k, t] = (p[i] - p[j]) / (z_mean + 1e-300) * limiter * limiter * dwdr
+                        diff_of[k, t] = riemann_pressure_diffusion(p, rho, c, i, j, limiter) * dwdr
                     else:           # δ-SPH: δ h̄ c̄ ψ_IJ·∇_I W_IJ
                         g = dwdr / r
                         gx = grad_rho[i, 0] + grad_rho[j, 0]
                         gy = grad_rho[i, 1] + grad_rho[j, 1]
                         gz = grad_rho[i, 2] + grad_rho[j, 2]
-                        diff_of[k, t] = delta * hbar * 0.5 * (c[i] + c[j]) * (
-                            -2.0 * (rho[j] - rho[i]) * g - g * (gx * dx + gy * dy + gz * dz))
+                        diff_of[k, t] = delta_coefficient(delta, hbar, c, i, j) * delta_psi_gradient(
+                            rho, i, j, g, gx * dx + gy * dy + gz * dz)
             # 2. The sums, in list order.
             drho_i = 0.0
             drho_wall = 0.0
@@ -410,7 +362,12 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
             buf[k, i, 0] += drho_i
             buf[k, i, 1] += drho_wall
             buf[k, i, 2] += heat_i
-    totals = block_sums(buf)
+    return _continuity_totals(block_sums(buf), block_sums(diff_buf), rho, n_real, want_curl, riemann, diffusing)
+
+
+@njit(cache=True, parallel=True)
+def _continuity_totals(totals, diff_totals, rho, n_real, want_curl, riemann, diffusing):
+    """(ρ̇, ρ̇_wall, heating, |∇×v|, D) from the blocks' sums (continuity_and_heating_rates)."""
     curl = np.zeros(n_real)
     if want_curl:
         for i in prange(n_real):
@@ -422,9 +379,8 @@ def continuity_and_heating_rates(x, v, m, rho, c, h, n_real, start, index, kerne
             rho_dot_wall[i] *= rho[i]
     diffusion = np.zeros(n_real)
     if diffusing:
-        sums = block_sums(diff_buf)
         for i in prange(n_real):
-            diffusion[i] = sums[i, 0] * rho[i] if riemann else sums[i, 0]
+            diffusion[i] = diff_totals[i, 0] * rho[i] if riemann else diff_totals[i, 0]
     return rho_dot, rho_dot_wall, heating, curl, diffusion
 
 

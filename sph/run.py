@@ -89,9 +89,8 @@ def _acceleration(s: State, cfg: Settings, p, c):
     beta_used = beta * s.balsara if cfg.limiter else beta
     alpha_g = np.concatenate((alpha_used, alpha_used[s.src]))
     beta_g = np.concatenate((beta_used, beta_used[s.src]))
-    s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, n, s.start, s.index, cfg.kernel_id,
-                                           alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks, cfg.wall_pulls,
-                                           cfg.riemann, cfg.riemann_eta, cfg.diffuses, cfg.density_power == 2.0)
+    s.acc, wall_az, mu_max = momentum_rate(xg, vg, mg, rhog, pg, cg, hg, alpha_g, beta_g, n, s.start, s.index,
+                                           cfg.pair_scheme(s.n_chunks))
     return (WallImages(xg, vg, mg, rhog, pg, cg, hg, wall_az), Dissipation(alpha_used, beta_used, alpha_g, beta_g),
             mu_max)
 
@@ -141,9 +140,8 @@ class ThreeD:
 
     def continuity(self, s, cfg, images, v_images, dissipation, grad_rho):
         rho_dot, rho_dot_wall, heating, curl, diffusion = continuity_and_heating_rates(
-            images.x, v_images, images.m, images.rho, images.c, images.h, s.x.shape[0], s.start, s.index,
-            cfg.kernel_id, dissipation.alpha_images, dissipation.beta_images, cfg.eta2, cfg.viscosity, s.n_chunks,
-            cfg.limiter, cfg.riemann, cfg.riemann_eta, images.p, cfg.delta, grad_rho)
+            images.x, v_images, images.m, images.rho, images.p, images.c, images.h, dissipation.alpha_images,
+            dissipation.beta_images, s.x.shape[0], s.start, s.index, cfg.pair_scheme(s.n_chunks), grad_rho)
         return rho_dot, rho_dot_wall, heating, curl, diffusion, None
 
     def shape_rates(self, s, cfg, rho_rate, hoop):

@@ -121,9 +121,8 @@ def _acceleration(s: RZState, cfg: Settings, p, c):
                                           s.expected_pairs)
         s.expected_pairs = len(s.index)
         s.tracer_start, s.tracer_index = tracer_candidates(s.tracer_x, xg, reach)
-    acc, wall_az, mu_max = rz_momentum_rate(xg, vg, ag, rmg, rhog, pg, cg, hg, n, s.n_axis, s.start, s.index,
-                                              cfg.kernel_id, alpha_g, beta_g, cfg.eta2, cfg.viscosity, s.n_chunks,
-                                              cfg.wall_pulls, cfg.riemann, cfg.riemann_eta)
+    acc, wall_az, mu_max = rz_momentum_rate(xg, vg, ag, rmg, rhog, pg, cg, hg, alpha_g, beta_g, n, s.n_axis, s.start,
+                                              s.index, cfg.pair_scheme(s.n_chunks))
     if cfg.radial_fixed:
         acc[:, 0] = 0.0
     s.acc = acc
@@ -208,9 +207,9 @@ class Meridian:
 
     def continuity(self, s, cfg, images, v_images, dissipation, grad_rho):
         rho_dot, rho_dot_wall, hoop, heating, curl, diffusion = rz_continuity_and_heating_rates(
-            images.x, v_images, images.area, images.r_mass, images.rho, images.c, images.h, s.x.shape[0], s.n_axis,
-            s.start, s.index, cfg.kernel_id, dissipation.alpha_images, dissipation.beta_images, cfg.eta2,
-            cfg.viscosity, s.n_chunks, cfg.riemann, cfg.riemann_eta, images.p, cfg.delta, grad_rho)
+            images.x, v_images, images.area, images.r_mass, images.rho, images.p, images.c, images.h,
+            dissipation.alpha_images, dissipation.beta_images, s.x.shape[0], s.n_axis, s.start, s.index,
+            cfg.pair_scheme(s.n_chunks), grad_rho)
         return rho_dot, rho_dot_wall, heating, curl, diffusion, hoop
 
     def shape_rates(self, s, cfg, rho_rate, hoop):

@@ -7,6 +7,7 @@ import dataclasses
 from impact.case import Case
 
 from .kernels import KERNEL_IDS, PRINTED_QUADRATIC
+from .pair_terms import PairScheme
 
 
 @dataclasses.dataclass
@@ -44,6 +45,14 @@ class Settings:
     def diffuses(self) -> bool:
         """Whether the dissipation form diffuses density (the Riemann solver, δ-SPH)."""
         return self.riemann or self.delta > 0.0
+
+    def pair_scheme(self, n_chunks: int) -> PairScheme:
+        """The choices the pair kernels read, as one argument (sph/pair_terms.py)."""
+        return PairScheme(kernel_id=int(self.kernel_id), n_chunks=int(n_chunks), eta2=float(self.eta2),
+                          viscosity=float(self.viscosity), wall_pulls=bool(self.wall_pulls),
+                          riemann=bool(self.riemann), riemann_eta=float(self.riemann_eta), delta=float(self.delta),
+                          volume_form=bool(self.diffuses), squared=self.density_power == 2.0,
+                          want_curl=bool(self.limiter))
 
     @classmethod
     def of(cls, case: Case, h0: float) -> "Settings":

@@ -10,7 +10,7 @@ scalar pair loop. A function loaded from Numba's cache has no machine code to in
 the counting runs in a child process with an empty cache of its own.
 
 `--kept` prints the counts kept from an earlier count of the same code: the key is the
-source of rates.py and of this file, the Numba and LLVM versions and the host CPU, so a change
+source of every file of sph/ (this one and the kernels' included), the Numba and LLVM versions and the host CPU, so a change
 to any of them counts again (`jetbench compile` counts once when the venv is built; the
 test suite then reads the count).
 """
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from . import rates
+from .pair_terms import PairScheme
 
 PACKED = ("vgatherqpd", "vgatherdpd", "vdivpd", "vsqrtpd", "vmulpd", "vaddpd", "vsubpd", "divpd", "sqrtpd", "mulpd")
 PAIR_MULTIPLIES = 20
@@ -59,9 +60,9 @@ def kept_counts_path() -> Path:
     import llvmlite.binding as llvm
     import numba
 
-    key = hashlib.sha256()
-    for source in (Path(rates.__file__), Path(__file__)):
-        key.update(source.read_bytes())
+    from impact.kernel_cache import source_key
+
+    key = hashlib.sha256(source_key([Path(__file__).resolve().parent]).encode())   # every file of sph/
     key.update(f"{numba.__version__} {llvmlite.__version__} {llvm.get_host_cpu_name()} "
                f"{llvm.get_host_cpu_features().flatten()}".encode())
     return Path(__file__).resolve().parent / "__pycache__" / f"simd-{key.hexdigest()[:20]}.txt"
@@ -97,10 +98,11 @@ def main():
     ones = np.ones(n)
     h = np.full(n, 0.3)
     start, index = _half_list(x, h)
-    rates.momentum_rate(x, v, ones, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, False, False,
-                        3.0, False)
-    rates.continuity_and_heating_rates(x, v, ones, ones, ones, h, n, start, index, 0, ones, ones, 0.01, 0.1, 2, True,
-                                       False, 3.0, ones, 0.0, rates.NO_GRADIENT)
+    # The default scheme with a physical viscosity and Balsara's curl: every term of the row loops.
+    scheme = PairScheme(viscosity=0.1, want_curl=True)
+    rates.momentum_rate(x, v, ones, ones, ones, ones, h, ones, ones, n, start, index, scheme)
+    rates.continuity_and_heating_rates(x, v, ones, ones, ones, ones, h, ones, ones, n, start, index, scheme,
+                                       rates.NO_GRADIENT)
     for kernel in (rates.momentum_rate, rates.continuity_and_heating_rates):
         asm = "\n".join(kernel.inspect_asm().values())
         counts, widest = instruction_counts(asm)

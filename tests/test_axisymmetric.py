@@ -13,6 +13,7 @@ import meshio
 from impact.case import CaseError, load_case
 from impact.probes import arrival_time
 from impact.reading import read_history, read_snapshots, read_summary
+from sph.pair_terms import PairScheme
 from sph.axisymmetric import image_sources, rz_continuity_and_heating_rates, with_images
 from sph.kernels import KERNEL_IDS, SUPPORT, kernel_dwdr_2d_inv, kernel_value_2d_inv
 from sph.layout import build_rz_layout
@@ -66,9 +67,10 @@ def _rates_of(x, v, area, rho, h, n, kernel="quadratic"):
                                                                               zeros, zeros))
     origin, dims, cell_start, order = build_cells(xg, reach)
     start, index = neighbour_list(xg, hg, n, reach, origin, dims, cell_start, order)
-    rho_dot, _, hoop, _, _, _ = rz_continuity_and_heating_rates(xg, vg, ag, rmg, rhog, cg, hg, n, n_axis, start,
-                                                                index, KERNEL_IDS[kernel], alpha, beta, 0.01,
-                                                                0.0, 1, False, 3.0, rhog, 0.0, NO_GRADIENT)
+    rho_dot, _, hoop, _, _, _ = rz_continuity_and_heating_rates(xg, vg, ag, rmg, rhog, rhog, cg, hg, alpha, beta, n,
+                                                                n_axis, start, index,
+                                                                PairScheme(kernel_id=KERNEL_IDS[kernel], n_chunks=1),
+                                                                NO_GRADIENT)
     return rho_dot, hoop, (xg, ag, hg, start, index)
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from sph.axisymmetric import rz_continuity_and_heating_rates, rz_momentum_rate, rz_renormalised_density_gradient
 from sph.neighbours import build_cells, neighbour_list
+from sph.pair_terms import PairScheme
 from sph.rates import NO_GRADIENT, continuity_and_heating_rates, momentum_rate, renormalised_density_gradient
 
 FORMS = ("artificial_viscosity", "riemann", "delta_sph")
@@ -45,10 +46,10 @@ def _rates(form, x, v, m, rho, p, c, h, start, index, eta=3.0):
     beta = np.full(n, 2.0 if form == "artificial_viscosity" else 0.0)
     riemann, delta = form == "riemann", 0.1 if form == "delta_sph" else 0.0
     grad = renormalised_density_gradient(x, m, rho, h, n, start, index, 0, 2) if delta else NO_GRADIENT
-    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, n, start, index, 0, alpha, beta, 0.01, 0.0, 2, False,
-                              riemann, eta, form != "artificial_viscosity")
-    rho_dot, _, heat, _, diff = continuity_and_heating_rates(x, v, m, rho, c, h, n, start, index, 0, alpha, beta,
-                                                             0.01, 0.0, 2, False, riemann, eta, p, delta, grad)
+    scheme = PairScheme(riemann=riemann, riemann_eta=eta, delta=delta, volume_form=form != "artificial_viscosity")
+    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, alpha, beta, n, start, index, scheme)
+    rho_dot, _, heat, _, diff = continuity_and_heating_rates(x, v, m, rho, p, c, h, alpha, beta, n, start, index, scheme,
+                                                             grad)
     return acc, rho_dot, heat, diff
 
 
@@ -108,13 +109,13 @@ def test_the_delta_term_vanishes_in_a_linear_density_field_and_exchanges_volume_
         if rz:
             grad = rz_renormalised_density_gradient(x, area, field, h, n, start, index, 0, 2)
             r_mass = m / (2 * math.pi * field * area)
-            out = rz_continuity_and_heating_rates(x, v, area, r_mass, field, c, h, n, 0, start, index, 0, np.zeros(n),
-                                                  np.zeros(n), 0.01, 0.0, 2, False, 3.0, p, 0.1,
+            out = rz_continuity_and_heating_rates(x, v, area, r_mass, field, p, c, h, np.zeros(n), np.zeros(n), n, 0,
+                                                  start, index, PairScheme(delta=0.1),
                                                   grad if with_gradient else 0 * grad)
             return grad, out[5]
         grad = renormalised_density_gradient(x, m, field, h, n, start, index, 0, 2)
-        out = continuity_and_heating_rates(x, v, m, field, c, h, n, start, index, 0, np.zeros(n), np.zeros(n), 0.01,
-                                           0.0, 2, False, False, 3.0, p, 0.1, grad if with_gradient else 0 * grad)
+        out = continuity_and_heating_rates(x, v, m, field, p, c, h, np.zeros(n), np.zeros(n), n, start, index,
+                                           PairScheme(delta=0.1), grad if with_gradient else 0 * grad)
         return grad, out[4]
 
     grad, d_linear = diffusion(linear)
@@ -149,11 +150,10 @@ def test_rz_forms_conserve_axial_momentum_and_energy_pairwise():
         alpha = np.full(n, {"artificial_viscosity": 1.0, "riemann": 0.0, "delta_sph": 0.02}[form])
         beta = np.full(n, 2.0 if form == "artificial_viscosity" else 0.0)
         riemann = form == "riemann"
-        acc, _, _ = rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, n, 0, start, index, 0, alpha, beta, 0.01, 0.0,
-                                     2, False, riemann, 3.0)
-        rho_dot, _, _, heat, _, _ = rz_continuity_and_heating_rates(x, v, area, r_mass, rho, c, h, n, 0, start, index,
-                                                                    0, alpha, beta, 0.01, 0.0, 2, riemann, 3.0, p,
-                                                                    0.0, NO_GRADIENT)
+        scheme = PairScheme(riemann=riemann)
+        acc, _, _ = rz_momentum_rate(x, v, area, r_mass, rho, p, c, h, alpha, beta, n, 0, start, index, scheme)
+        rho_dot, _, _, heat, _, _ = rz_continuity_and_heating_rates(x, v, area, r_mass, rho, p, c, h, alpha, beta, n, 0,
+                                                                    start, index, scheme, NO_GRADIENT)
         maz = m * acc[:, 2]
         assert abs(maz.sum()) < 1e-12 * np.abs(maz).sum(), form
         power = m * (v * acc).sum(axis=1)

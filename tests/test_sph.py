@@ -13,6 +13,7 @@ from impact.case import load_case
 from impact.probes import arrival_time, bottom_centre_probe, plateau_pressure
 from impact.reading import read_history, read_snapshots, read_summary
 from sph.neighbours import build_cells, neighbour_list
+from sph.pair_terms import PairScheme
 from sph.rates import momentum_rate
 from sph.run import run
 
@@ -199,8 +200,7 @@ def test_momentum_equation_reproduces_a_pressure_gradient():
     v = np.zeros((N, 3))
     origin, dims, cs, order = build_cells(x, 2 * h.max())
     start, index = neighbour_list(x, h, N, 2 * h.max(), origin, dims, cs, order)
-    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, N, start, index, 0, np.ones(N), np.full(N, 2.0), 0.01, 0.0, 2,
-                              False, False, 3.0, False)
+    acc, _, _ = momentum_rate(x, v, m, rho, p, c, h, np.ones(N), np.full(N, 2.0), N, start, index, PairScheme())
     # On a lattice the discrete kernel moment Σ(m/ρ)x⊗∇W is −I to a few per cent at
     # h = 1.3dx; 5 % separates the correct form from the unsquared one (150 % off).
     assert acc[interior, 2] == pytest.approx(-g / rho0, rel=0.05)
@@ -319,9 +319,8 @@ def test_balsara_limiter_tells_compression_from_rotation():
     results = {}
     for name, v in (("compression", -eps * (x - centre)),
                     ("rotation", omega * np.column_stack([-(x[:, 1] - centre[1]), x[:, 0] - centre[0], np.zeros(N)]))):
-        rho_dot, _, _, curl, _ = continuity_and_heating_rates(x, v, m, rho, c, h, N, start, index, 0, 0 * ones,
-                                                              0 * ones, 0.01, 0.0, 2, True, False, 3.0, ones, 0.0,
-                                                              NO_GRADIENT)
+        rho_dot, _, _, curl, _ = continuity_and_heating_rates(x, v, m, rho, ones, c, h, 0 * ones, 0 * ones, N, start,
+                                                              index, PairScheme(want_curl=True), NO_GRADIENT)
         results[name] = (rho_dot, curl, balsara_factor(rho, rho_dot, curl, c, h))
     rho_dot, curl, f = results["compression"]
     assert rho_dot[interior] == pytest.approx(3 * eps * rho[interior], rel=0.05)
