@@ -251,7 +251,7 @@ dissipation-study: $(REF_STUDY)/study.csv | $(STAMP)
 	     [ -f $$d/summary.json ] || eval $(PY) -m sph run $(CASE) --out $$d $$opt "$$@" --quiet || true; \
 	   done; done
 	@mkdir -p reports/dissipation
-	$(PY) -m comparisons.analyses.dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
+	$(PY) -m jetbench analyse dissipation --case $(CASE) --dir $(STUDY) --figures reports/dissipation \
 	  $(foreach f,$(wildcard $(REF_STUDY)/runs/fem/element-size=*),--fem $(f)) \
 	  | tee reports/dissipation/tables.md
 
@@ -267,7 +267,7 @@ ale-ensemble: | $(STAMP)
 # on the paper mesh, set against its ensemble (about 12 minutes on 2 cores after ale-ensemble).
 ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 	$(PY) -m studies run studies/ale_erosion.toml --out runs/study_ale_erosion $(STUDY_ARGS)
-	$(PY) -m comparisons.analyses.erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \
+	$(PY) -m jetbench analyse erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \
 	  --ensemble runs/study_ale_ensemble $(if $(wildcard $(TANGLING_RESULT)),--tangling $(TANGLING_RESULT)) \
 	  --out reports/erosion
 
@@ -287,7 +287,7 @@ ALE_MEMBERS = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale
               $(foreach r,fem_ale $(foreach m,0.02 0.005,fem_ale_$(m)),$(if $(wildcard $(RUNS)/$(r).done),--ale $(RUNS)/$(r)))
 tangling-study: | $(STAMP)
 	$(foreach s,$(TANGLING_STUDIES),$(PY) -m studies run studies/$(s).toml --out runs/study_$(s) $(STUDY_ARGS) &&) true
-	$(PY) -m comparisons.analyses.open_question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
+	$(PY) -m jetbench analyse open-question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
 	  $(if $(findstring --ale-study,$(ALE_MEMBERS)),$(ALE_MEMBERS)) \
 	  $(if $(wildcard $(TANGLING_RESULT)),--prior $(TANGLING_RESULT)) --out reports/tangling
 	@echo "the verdict is in reports/tangling/; make report builds the reports again with it"
