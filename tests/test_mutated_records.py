@@ -33,7 +33,7 @@ from studies.execute import TASK_FIELDS
 
 from .conftest import PAPER, signal_at_step
 
-# 1,800 mutated records, about 30 s of CPU: `make test`, not the edit loop of `make test-fast`.
+# 1,800 mutated records (and 20 tables the section renders), about 40 s of CPU: `make test`, not the edit loop of `make test-fast`.
 pytestmark = pytest.mark.integration
 
 # A reader takes milliseconds per example: 300 examples of each of the six properties cost
@@ -353,8 +353,7 @@ def test_a_mutated_study_table_is_refused_by_its_readers(tmp_path_factory, mutat
     or cell: a row lost or added, a record outside the study or not its own, a renamed column
     or a number column holding text is a ValueError naming study.csv; the section never
     raises another exception."""
-    from comparisons.vv.checks import load_tolerances
-    from comparisons.report.study_section import load, section
+    from comparisons.report.study_section import load
 
     text, breaks = mutation
     study = tmp_path_factory.mktemp("study")
@@ -368,7 +367,35 @@ def test_a_mutated_study_table_is_refused_by_its_readers(tmp_path_factory, mutat
         assert "study.csv" in str(exc) and "\n" not in str(exc)
         return
     assert not breaks, "a table breaking its contract was read"
-    # A table the reader takes, the section takes too (it draws figures: only these examples).
+
+
+# The section draws its figures (about 1.3 s an example): the tables the reader takes are the free
+# message cell's (table_mutations' one action that keeps the contract), twenty of them.
+@settings(max_examples=20, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.integers(min_value=0, max_value=len(STUDY_ROWS) - 1), st.text(alphabet="abc xyz,\"'|*#<>", max_size=12))
+def test_a_study_table_the_reader_takes_the_section_takes_too(tmp_path_factory, row, message):
+    """The study section (comparisons/report/study_section.py: section) on a table whose message
+    cell holds any text (commas, quotes and markdown's characters included, quoted as a CSV
+    writer quotes them) renders without an exception."""
+    import csv
+    import io
+
+    from comparisons.vv.checks import load_tolerances
+    from comparisons.report.study_section import load, section
+
+    rows = [r.split(",") for r in STUDY_ROWS]
+    rows[row][10] = message
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(STUDY_HEADER.split(","))
+    writer.writerows(rows)
+    study = tmp_path_factory.mktemp("study")
+    (study / "study.json").write_text(json.dumps({"name": "s", "solvers": ["sph"], "metrics": ["p8.ur"],
+                                                  "factors": {"sph.resolution": [1, 2, 3]}, "one_at_a_time": {},
+                                                  "records": STUDY_RECORDS}))
+    (study / "study.csv").write_text(buffer.getvalue())
+    load(study)
     section(study, load_tolerances()["convergence"], study / "figures")
 
 

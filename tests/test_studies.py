@@ -681,7 +681,7 @@ def test_the_longest_run_starts_first_and_is_given_the_core_the_others_leave(tmp
     from studies.worker import host_cores
 
     study = _study(tmp_path, '''solvers = ["sph"]
-t_end = "4 us"
+t_end = "2 us"
 [factors]
 "sph.resolution" = [1, 2]
 ''')
