@@ -134,17 +134,22 @@ HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energ
                    "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass",
                    # impact/integrals.py: the mass and radial momentum beyond r = 1.2 R, and the radius
                    # holding 99 % of the mass
-                   "outer.mass", "outer.momentum_r", "shape.front_radius")
+                   "outer.mass", "outer.momentum_r", "shape.front_radius",
+                   # impact/integrals.py: the late flow's measures (LATE_FLOW_COLUMNS)
+                   "mass.r_mean", "mass.z_cm", "outer.mass_1R", "outer.mass_2R", "outer.mass_3R",
+                   "sheet.thickness_2R", "sheet.thickness_3R", "sheet.thickness_4R", "sheet.speed_2R")
 METHOD_COLUMNS = {"sph": (), "fem": ("energy.hourglass", "energy.remap", "energy.eroded")}
 # The unit of every history column (impact/units.py RECORD_UNITS), written into each summary
 # as `column_units`: a probe's quantity by its last name part, the rest by name.
 PROBE_UNITS = {"p": "Mbar", "rho": "g/cm^3", "ur": "cm", "vr": "cm/us", "vz": "cm/us"}
 COLUMN_UNITS = {"t": "us", "wall.force": "Mbar*cm^2 (1e7 N)", "outer.mass": "g", "outer.momentum_r": "g*cm/us",
+                **{f"outer.mass_{k}R": "g" for k in (1, 2, 3)}, "sheet.speed_2R": "cm/us",
                 "shape.detached_mass": "1 (a fraction of the mass)", **{c: "1e5 J (g*cm^2/us^2)" for c in
                                                ("energy.kinetic", "energy.internal", "energy.contact", "energy.total",
                                                 *METHOD_COLUMNS["fem"])},
                 **{c: "cm" for c in ("shape.radius", "shape.height", "shape.radius_body", "shape.height_body",
-                                     "shape.front_radius")}}
+                                     "shape.front_radius", "mass.r_mean", "mass.z_cm", "sheet.thickness_2R",
+                                     "sheet.thickness_3R", "sheet.thickness_4R")}}
 
 
 # The unit of every snapshot field (point and cell data), written into each VTU's FieldData

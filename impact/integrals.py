@@ -12,6 +12,19 @@
 - `shape.front_radius`: r_f, the smallest radius within which FRONT_MASS_FRACTION of the mass
   lies (the mass-weighted quantile of r), the front of the sheet without its last fragments,
   which `shape.radius` (the largest r of any particle or node) follows.
+
+The late flow's measures (design §6, "The late flow"): after the impact phase the flow is a round
+jet impinging on the wall, with a thin sheet spreading along it.
+- `mass.r_mean`, `mass.z_cm`: the mass-weighted mean radius and the centre of mass's height.
+- `outer.mass_<k>R` for k in FLUX_RADII: the mass beyond r = kR. Mass is conserved, so its change
+  over a window divided by the window's length is the mean radial mass flux through that
+  cylinder, with no band to choose.
+- `sheet.thickness_<k>R` for k in SHEET_RADII: the mass in the annulus kR ± SHEET_BAND·R over
+  ρ0 times the annulus' area, the thickness of a sheet of density ρ0 (p ≈ 0 there, so ρ ≈ ρ0).
+  For a sheet of h(r) = R²/(2r), the mass conservation's profile, this is exact whatever the
+  band: the mass per unit radius of that sheet is constant, ρ0·πR².
+- `sheet.speed_<k>R` for k = SHEET_FROM: the mass-weighted mean speed |v| of the material beyond
+  r = kR; by Bernoulli along the free surface (p = 0) it tends to u0 far from the axis.
 """
 from __future__ import annotations
 
@@ -21,6 +34,20 @@ from numba import njit
 OUTER_RADIUS_FACTOR = 1.2      # the cylinder r = 1.2 R: outside the body at t = 0, inside the sheet by 3 µs
 FRONT_MASS_FRACTION = 0.99     # r_f holds 99 % of the mass
 _BINS = 1024                   # histogram bins for the quantile's first pass (the second is exact)
+FLUX_RADII = (1.0, 2.0, 3.0)   # outer.mass_<k>R
+SHEET_RADII = (2.0, 3.0, 4.0)  # sheet.thickness_<k>R: the sheet is thinner than R/4 beyond 2R
+SHEET_BAND = 0.25              # the annulus kR ± 0.25 R: at least 2 spacings of the paper's layout (0.03 cm)
+SHEET_FROM = 2.0               # sheet.speed_2R: the sheet beyond 2R, past the turning flow near the axis
+
+
+def _factor_name(k: float) -> str:
+    return f"{k:g}R"
+
+
+# The columns late_flow_integrals adds, in its order (impact/contract.py: HISTORY_COLUMNS).
+LATE_FLOW_COLUMNS = ("mass.r_mean", "mass.z_cm", *(f"outer.mass_{_factor_name(k)}" for k in FLUX_RADII),
+                     *(f"sheet.thickness_{_factor_name(k)}" for k in SHEET_RADII),
+                     f"sheet.speed_{_factor_name(SHEET_FROM)}")
 
 
 @njit(cache=True)
@@ -71,14 +98,33 @@ def radial_integrals(r, v_r, m, r_outer, fraction):
     return m_out, p_out, rs[order[count - 1]]
 
 
-def history_integrals(r, v_r, m, radius) -> dict:
-    """The history columns of the module docstring from the points' radii, radial velocities
-    and masses, for a body of initial radius `radius` (cm)."""
-    m_out, p_out, r_front = radial_integrals(np.ascontiguousarray(r, dtype=np.float64),
-                                             np.ascontiguousarray(v_r, dtype=np.float64),
-                                             np.ascontiguousarray(m, dtype=np.float64),
-                                             OUTER_RADIUS_FACTOR * radius, FRONT_MASS_FRACTION)
-    return {"outer.mass": m_out, "outer.momentum_r": p_out, "shape.front_radius": r_front}
+def late_flow_integrals(r, z, v_r, v_z, m, radius, density) -> dict:
+    """The late flow's columns of the module docstring (LATE_FLOW_COLUMNS) from the points'
+    (r, z), (v_r, v_z) and masses, for a body of initial radius `radius` (cm) and density ρ0."""
+    total = float(m.sum())
+    row = {"mass.r_mean": float((m * r).sum()) / total, "mass.z_cm": float((m * z).sum()) / total}
+    for k in FLUX_RADII:
+        row[f"outer.mass_{_factor_name(k)}"] = float(m[r > k * radius].sum())
+    band = SHEET_BAND * radius
+    for k in SHEET_RADII:
+        inner, outer = k * radius - band, k * radius + band
+        in_band = (r >= inner) & (r < outer)
+        row[f"sheet.thickness_{_factor_name(k)}"] = float(m[in_band].sum()) / (density * np.pi * (outer ** 2 - inner ** 2))
+    beyond = r > SHEET_FROM * radius
+    m_beyond = float(m[beyond].sum())
+    # No material there yet (before the sheet arrives): no speed, NaN rather than a 0 that reads as one.
+    row[f"sheet.speed_{_factor_name(SHEET_FROM)}"] = (float((m[beyond] * np.hypot(v_r[beyond], v_z[beyond])).sum())
+                                                      / m_beyond if m_beyond > 0.0 else float("nan"))
+    return row
+
+
+def history_integrals(r, z, v_r, v_z, m, radius, density) -> dict:
+    """The history columns of the module docstring from the points' (r, z), (v_r, v_z) and
+    masses, for a body of initial radius `radius` (cm) and density `density` (g/cm³)."""
+    r, z, v_r, v_z, m = (np.ascontiguousarray(a, dtype=np.float64) for a in (r, z, v_r, v_z, m))
+    m_out, p_out, r_front = radial_integrals(r, v_r, m, OUTER_RADIUS_FACTOR * radius, FRONT_MASS_FRACTION)
+    return {"outer.mass": m_out, "outer.momentum_r": p_out, "shape.front_radius": r_front,
+            **late_flow_integrals(r, z, v_r, v_z, m, radius, density)}
 
 
 def cylindrical(x, v):

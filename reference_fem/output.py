@@ -47,7 +47,7 @@ def diagnose(t, x, v, E, rho, p, conn):
     return None
 
 
-def history_row(t, x, v, M, radius, p, rho, table: ProbeTable, ledger: Ledger, body):
+def history_row(t, x, v, M, radius, density, p, rho, table: ProbeTable, ledger: Ledger, body):
     values = probe_values(x, v, p, rho, table.element, table.nodes, table.weights, table.r0)
     row = {"t": t}
     row.update(zip(table.columns, values.ravel().tolist()))
@@ -64,7 +64,7 @@ def history_row(t, x, v, M, radius, p, rho, table: ProbeTable, ledger: Ledger, b
     # Without erosion the mesh is one connected body, and its extent is the body's.
     row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
     # The nodes with their lumped masses, as the SPH's particles (x is (r, z)).
-    row.update(history_integrals(x[:, 0], v[:, 0], M, radius))
+    row.update(history_integrals(x[:, 0], x[:, 1], v[:, 0], v[:, 1], M, radius, density))
     return row
 
 

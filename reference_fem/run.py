@@ -128,8 +128,8 @@ class FEMRun:
 
     def history_row(self, fresh):
         s = self.s
-        return history_row(s.t, s.x, self._v_rec, s.M, self.cfg.radius, self._p, self._rho, s.probes_now(), s.ledger,
-                           body_extent(s.x, s.alive, s.nr, s.nz, s.conn, s.m_el, s.body_table))
+        return history_row(s.t, s.x, self._v_rec, s.M, self.cfg.radius, self.cfg.rho0, self._p, self._rho,
+                           s.probes_now(), s.ledger, body_extent(s.x, s.alive, s.nr, s.nz, s.conn, s.m_el, s.body_table))
 
     def snapshot(self):
         s = self.s

@@ -23,9 +23,10 @@ class ProbeTable:
                       "Shepard-normalised kernel interpolate of the particles' velocity; p, rho and v interpolated the "
                       "same way; the ring mean is the point's value (axisymmetry) (sph/tracers.py)")
 
-    def __init__(self, probes, radius: float, axisymmetric: bool = False):
+    def __init__(self, probes, radius: float, density: float, axisymmetric: bool = False):
         self.names = [pr.name for pr in probes]
         self.radius = radius              # the body's initial radius: impact/integrals.py's cylinder
+        self.density = density            # ρ0: impact/integrals.py's sheet thickness
         self.axisymmetric = axisymmetric
         x0, self.first = initial_tracers(probes, 1 if axisymmetric else RING_TRACERS)
         self.measured_by = self.MEASURED_BY_RZ if axisymmetric else self.MEASURED_BY
@@ -59,5 +60,5 @@ def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, in
     row["shape.radius_body"], row["shape.height_body"], row["shape.detached_mass"] = body
     # r–z particles are rings stored at (r, 0, z): x and v_x are already r and v_r.
     r, v_r = (x[:, 0], v[:, 0]) if table.axisymmetric else cylindrical(x, v)
-    row.update(history_integrals(r, v_r, m, table.radius))
+    row.update(history_integrals(r, x[:, 2], v_r, v[:, 2], m, table.radius, table.density))
     return row

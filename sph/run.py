@@ -186,7 +186,7 @@ class SPHRun(ParticleRun):
         self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
-        self.probe_table = ProbeTable(case.probes, case.radius)
+        self.probe_table = ProbeTable(case.probes, case.radius, case.rho0)
         self.n_tracers = int(self.probe_table.first[-1])
         self.s: State | None = None
 

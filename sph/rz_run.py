@@ -240,7 +240,7 @@ class SPHRZRun(ParticleRun):
         self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
-        self.probe_table = ProbeTable(case.probes, case.radius, axisymmetric=True)
+        self.probe_table = ProbeTable(case.probes, case.radius, case.rho0, axisymmetric=True)
         self.n_tracers = int(self.probe_table.first[-1])
         self.s = None
 
