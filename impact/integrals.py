@@ -24,7 +24,8 @@ jet impinging on the wall, with a thin sheet spreading along it.
   For a sheet of h(r) = R²/(2r), the mass conservation's profile, this is exact whatever the
   band: the mass per unit radius of that sheet is constant, ρ0·πR².
 - `sheet.speed_<k>R` for k = SHEET_FROM: the mass-weighted mean speed |v| of the material beyond
-  r = kR; by Bernoulli along the free surface (p = 0) it tends to u0 far from the axis.
+  r = kR; by Bernoulli along the free surface (p = 0) it tends to u0 far from the axis. It is 0
+  while no material lies there (`outer.mass_<k>R` = 0 on the same row), every cell being finite.
 """
 from __future__ import annotations
 
@@ -112,9 +113,10 @@ def late_flow_integrals(r, z, v_r, v_z, m, radius, density) -> dict:
         row[f"sheet.thickness_{_factor_name(k)}"] = float(m[in_band].sum()) / (density * np.pi * (outer ** 2 - inner ** 2))
     beyond = r > SHEET_FROM * radius
     m_beyond = float(m[beyond].sum())
-    # No material there yet (before the sheet arrives): no speed, NaN rather than a 0 that reads as one.
+    # No material there yet (before the sheet arrives): 0, as the record contract wants every cell
+    # finite; outer.mass_2R = 0 on the same row says there is no sheet to have a speed.
     row[f"sheet.speed_{_factor_name(SHEET_FROM)}"] = (float((m[beyond] * np.hypot(v_r[beyond], v_z[beyond])).sum())
-                                                      / m_beyond if m_beyond > 0.0 else float("nan"))
+                                                      / m_beyond if m_beyond > 0.0 else 0.0)
     return row
 
 

@@ -46,10 +46,11 @@ def test_nothing_lies_beyond_the_cylinder_at_the_start_and_the_front_is_the_oute
     out = history_integrals(r, np.full(100, 0.3), np.ones(100), np.ones(100), np.ones(100), radius=0.24, density=2.5)
     assert {k: out[k] for k in ("outer.mass", "outer.momentum_r", "shape.front_radius")} == {
         "outer.mass": 0.0, "outer.momentum_r": 0.0, "shape.front_radius": 0.24}
-    # Nothing beyond R either: no sheet yet, so no thickness, and no sheet speed (NaN, not 0).
+    # Nothing beyond R either: no sheet yet, so no thickness, and a sheet speed of 0 (the contract's
+    # cells are finite; outer.mass_2R = 0 says there is no sheet).
     assert all(out[f"outer.mass_{k}R"] == 0.0 for k in (1, 2, 3))
     assert all(out[f"sheet.thickness_{k}R"] == 0.0 for k in (2, 3, 4))
-    assert np.isnan(out["sheet.speed_2R"])
+    assert out["sheet.speed_2R"] == 0.0
     assert out["mass.r_mean"] == pytest.approx(0.24, rel=1e-15) and out["mass.z_cm"] == pytest.approx(0.3, rel=1e-15)
     assert OUTER_RADIUS_FACTOR > 1 and 0 < FRONT_MASS_FRACTION < 1
 
