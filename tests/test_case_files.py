@@ -184,8 +184,10 @@ def test_a_set_override_raises_only_case_errors(path, value):
 @given(mutated_cases())
 @pytest.mark.integration
 def test_the_command_exits_0_or_2_and_writes_a_record_only_for_a_run(tmp_path_factory, raw):
-    """The command on a mutated case file: exit 0 (a complete record) or 2 (a one-line case
-    error, no record), never a traceback. 12 examples: each is a solver process (about 2 s)."""
+    """The command on a mutated case file: exit 0 (a complete record), 2 (a one-line case
+    error, no record) or 1 (a valid case that blows up, such as a huge E0: a record whose status is
+    `failed` with the diagnosis in its message, the standards' "a blow-up stops with a diagnosis"),
+    never a traceback. 12 examples: each is a solver process (about 2 s)."""
     tmp = tmp_path_factory.mktemp("mutated")
     path = tmp / "case.toml"
     path.write_text(toml_text(raw), encoding="utf-8", errors="surrogatepass")
@@ -198,9 +200,13 @@ def test_the_command_exits_0_or_2_and_writes_a_record_only_for_a_run(tmp_path_fa
     assume(valid is None or estimated_size(valid, "sph") <= 20_000)
     res = _run(path, tmp / "out", timeout=300)
     assert "Traceback" not in res.stderr, res.stderr
-    assert res.returncode in (0, 2), res.stderr
+    assert res.returncode in (0, 1, 2), res.stderr
     if res.returncode == 2:
         assert not (tmp / "out").exists()
     else:
         from impact.reading import read_summary
-        assert read_summary(tmp / "out")["status"] == "complete"
+        summary = read_summary(tmp / "out")
+        if res.returncode == 0:
+            assert summary["status"] == "complete"
+        else:
+            assert summary["status"] == "failed" and summary["message"] and summary["message"] in res.stderr
