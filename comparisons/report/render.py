@@ -1,11 +1,12 @@
-"""Paper Fig. 6: the liquid's deformation at the snapshot times, from SPH snapshot VTUs.
+"""Paper Fig. 6: the liquid's deformation at the snapshot times, from snapshot VTUs.
 
-Particles are drawn as spheres with pyvista (VTK, off screen), all frames with the same
-camera and bounds so the spreading on the wall is visible, coloured by velocity magnitude
-(or pressure). Where VTK cannot render (no EGL/OSMesa, a crash in its set-up), the frames
+`cross_sections` draws the figure to read: per time the r–z cross-section of both methods on
+one scale (SPH particles right, the FEM mesh mirrored left), each frame at its own extent.
+`render_deformation` keeps the 3D rendering as a figure of its own: particles drawn as spheres
+with pyvista (VTK, off screen), each frame's camera fitted to its body, with a ruler, coloured
+by velocity magnitude (or pressure). Where VTK cannot render (no EGL/OSMesa, a crash in its set-up), the frames
 are drawn with matplotlib's 3D scatter instead. A subprocess probe guards the first
-attempt, so a VTK crash cannot take this process down. FEM snapshots (r-z quad meshes),
-where given, are drawn with matplotlib as the mirrored section, under the SPH frames.
+attempt, so a VTK crash cannot take this process down.
 """
 from __future__ import annotations
 
@@ -82,17 +83,18 @@ def _render_pyvista(frames, out_dir, scalar):
 
     pyvista.OFF_SCREEN = True
     label, value, clim = SCALARS[scalar]
-    reach, top = _bounds(frames)
     data0 = frames[0][2]
     radius = 0.5 * float(np.median(np.cbrt(data0["mass"] / data0["density"])))
     sphere = pyvista.Sphere(radius=radius, theta_resolution=10, phi_resolution=10)
-    centre = (0.0, 0.0, 0.35 * top)
-    distance = 2.6 * max(reach, top)
-    camera = [(0.0, -distance, centre[2] + 0.45 * distance), centre, (0.0, 0.0, 1.0)]
-    wall = pyvista.Plane(center=(0, 0, -radius), direction=(0, 0, 1),
-                         i_size=2.2 * reach, j_size=2.2 * reach)
     paths = []
     for t, pts, data in frames:
+        # The camera and the wall fitted to this frame's body (a late sheet is ten times the
+        # cylinder's width): the ruler gives the scale that changes from frame to frame.
+        reach, top = _bounds([(t, pts, data)])
+        centre = (0.0, 0.0, 0.35 * top)
+        distance = 2.6 * max(reach, top)
+        camera = [(0.0, -distance, centre[2] + 0.45 * distance), centre, (0.0, 0.0, 1.0)]
+        wall = pyvista.Plane(center=(0, 0, -radius), direction=(0, 0, 1), i_size=2.2 * reach, j_size=2.2 * reach)
         cloud = pyvista.PolyData(pts)
         cloud[label] = value(data)
         glyphs = cloud.glyph(geom=sphere, scale=False, orient=False)
@@ -121,9 +123,9 @@ def _render_matplotlib(frames, out_dir, scalar):
     import matplotlib.pyplot as plt
 
     label, value, clim = SCALARS[scalar]
-    reach, top = _bounds(frames)
     paths = []
     for t, pts, data in frames:
+        reach, top = _bounds([(t, pts, data)])       # fitted to this frame's body, as the pyvista frames
         fig = plt.figure(figsize=(6.5, 5.2))
         ax = fig.add_subplot(projection="3d")
         sc = ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=value(data), cmap="jet",
@@ -141,10 +143,6 @@ def _render_matplotlib(frames, out_dir, scalar):
         path = Path(out_dir) / _frame_name(t)
         paths.append(_save_frame(fig, path))
     return paths
-
-
-def _fem_frame_name(t):
-    return f"fig6_fem_t{t:05.1f}us.png"
 
 
 def _load_fem(fem_snapshots):
@@ -167,102 +165,28 @@ def _load_fem(fem_snapshots):
     return frames
 
 
-def _render_fem(fem_frames, out_dir, scalar, reach, top, sph_frames=()):
-    """The FEM r-z mesh at each time, mirrored to negative r (the body's section), with
-    element edges drawn and elements filled by the node-mean of `scalar`; all frames on the
-    same axes limits (reach in r, top in z) and equal aspect. Where an SPH snapshot has the
-    same time, its particles' (r, z) are drawn over the right half, on the same scale, so
-    the two shapes compare by eye."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import PolyCollection
-
-    label, value, clim = SCALARS[scalar]
-    paths = []
-    for t, rz, quads, data in fem_frames:
-        fig, ax = plt.subplots(figsize=(6.5, 4.2))
-        nodal = value(data) if all(k in data for k in ("velocity", "pressure")) else None
-        eroded = data["_eroded"]
-        live = quads[~eroded]
-        for sign in (1.0, -1.0):
-            polys = rz[live] * np.array([sign, 1.0])
-            coll = PolyCollection(polys, edgecolors="black", linewidths=0.15, cmap="jet")
-            if nodal is not None:
-                coll.set_array(nodal[live].mean(axis=1))
-                coll.set_clim(*clim)
-            else:
-                coll.set_facecolor("lightsteelblue")
-            ax.add_collection(coll)
-            if eroded.any():
-                ax.add_collection(PolyCollection(rz[quads[eroded]] * np.array([sign, 1.0]), facecolors="0.8",
-                                                 edgecolors="0.6", linewidths=0.15,
-                                                 label="eroded elements" if sign > 0 else None))
-        ax.axhline(0.0, color="0.4", lw=1.5)
-        ax.axvline(0.0, color="0.5", lw=0.5, ls=":")
-        sph_here = [pts for ts, pts, _ in sph_frames if abs(ts - t) <= 1e-6]
-        if sph_here:
-            pts = sph_here[0]
-            ax.scatter(np.hypot(pts[:, 0], pts[:, 1]), pts[:, 2], s=0.6, c="black", alpha=0.5, linewidths=0,
-                       label="SPH particles (r, z)")
-        if sph_here or eroded.any():
-            ax.legend(loc="upper right", fontsize=7, markerscale=8)
-        ax.set_xlim(-1.05 * reach, 1.05 * reach)
-        ax.set_ylim(-0.03 * top, 1.05 * top)
-        ax.set_aspect("equal")
-        ax.set_xlabel("r (cm), mirrored")
-        ax.set_ylabel("z (cm)")
-        ax.set_title(f"FEM{' (ALE, eroding)' if eroded.any() else ''} t = {t:g} µs"
-                     + (" with the SPH particles" if sph_here else ""))
-        if nodal is not None:
-            fig.colorbar(coll, ax=ax, shrink=0.8, label=label)
-        path = Path(out_dir) / _fem_frame_name(t)
-        paths.append(_save_frame(fig, path))
-    return paths
-
-
-def _strip(paths, times, out, fem_rows=None):
-    """The frames side by side, titled (a) t = 0 µs, (b) …, as the paper's Fig. 6; with
-    `fem_rows` (one FEM PNG path or None per frame) a second row shows the FEM mesh under
-    each SPH frame, or an empty panel where the FEM mesh no longer exists."""
+def _strip(paths, times, out):
+    """The 3D frames side by side, titled (a) t = 0 µs, (b) …, as the paper's Fig. 6."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = 1 if fem_rows is None else 2
-    fig, axes = plt.subplots(rows, len(paths), figsize=(3.2 * len(paths), 3.2 * rows),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(paths), figsize=(3.2 * len(paths), 3.2), squeeze=False)
     for i, (ax, path, t) in enumerate(zip(axes[0], paths, times)):
         ax.imshow(plt.imread(path))
         ax.set_title(f"({chr(ord('a') + i)}) t = {t:g} µs")
         ax.axis("off")
-    if fem_rows is not None:
-        for ax, fem_path in zip(axes[1], fem_rows):
-            ax.axis("off")
-            if fem_path is not None:
-                ax.imshow(plt.imread(fem_path))
-            else:
-                ax.text(0.5, 0.5, "FEM mesh no longer valid", ha="center", va="center",
-                        transform=ax.transAxes, fontsize=10, color="0.35")
-                ax.add_patch(plt.Rectangle((0.04, 0.1), 0.92, 0.8, transform=ax.transAxes,
-                                           fill=False, ec="0.7", ls="--"))
-    fig.suptitle("Fig. 6 — deformation of the liquid cylinder on the wall"
-                 + ("" if fem_rows is None else " (top SPH, bottom FEM)"))
+    fig.suptitle("Fig. 6 in 3D — the liquid cylinder on the wall, each frame at its own scale (its ruler, cm)")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return Path(out)
 
 
-def render_deformation(snapshots, out_dir, fem_snapshots=None, renderer=None, scalar="speed"):
-    """Paper Fig. 6 from [(t, vtu_path), ...]: one PNG per time plus fig6_deformation.png.
-
-    With `fem_snapshots` ([(t, vtu_path), ...] of r-z quad meshes) each FEM time also gets
-    fig6_fem_t…us.png, and the strip gets a second row: under each SPH frame the FEM mesh
-    at that time (times equal within 1e-6), else an empty "FEM mesh no longer valid" panel.
-    Returns (paths, renderer_name): SPH frames, then FEM frames, the strip last.
+def render_deformation(snapshots, out_dir, renderer=None, scalar="speed"):
+    """The 3D rendering of Fig. 6 from [(t, vtu_path), ...]: one PNG per time plus
+    fig6_deformation.png. Returns (paths, renderer_name): the frames, the strip last.
     `renderer` is "auto" or None (pyvista, else matplotlib) or "matplotlib".
     """
     out_dir = Path(out_dir)
@@ -282,18 +206,116 @@ def render_deformation(snapshots, out_dir, fem_snapshots=None, renderer=None, sc
     if paths is None:
         name = "matplotlib"
         paths = _render_matplotlib(frames, out_dir, scalar)
-    times = [t for t, _, _ in frames]
-    fem_paths, fem_rows = [], None
-    if fem_snapshots:
-        fem_frames = _load_fem(fem_snapshots)
-        reach, top = _bounds(frames)
-        for _, rz, _, _ in fem_frames:
-            reach = max(reach, float(np.abs(rz[:, 0]).max()))
-            top = max(top, float(rz[:, 1].max()))
-        fem_paths = _render_fem(fem_frames, out_dir, scalar, reach, top, frames)
-        fem_rows = []
-        for t in times:
-            match = [p for (tf, _, _, _), p in zip(fem_frames, fem_paths) if abs(tf - t) <= 1e-6]
-            fem_rows.append(match[0] if match else None)
-    strip = _strip(paths, times, out_dir / "fig6_deformation.png", fem_rows)
-    return paths + fem_paths + [strip], name
+    strip = _strip(paths, [t for t, _, _ in frames], out_dir / "fig6_deformation.png")
+    return paths + [strip], name
+
+
+def _nice_length(span):
+    """A scale bar's length: the largest of 1, 2, 5 × 10^k cm not over a fifth of `span`."""
+    target = span / 5.0
+    power = 10.0 ** np.floor(np.log10(target))
+    return max(k * power for k in (1.0, 2.0, 5.0) if k * power <= target)
+
+
+def _sph_section(frame):
+    """(r, z, speed or pressure data) of an SPH snapshot's particles: r = √(x² + y²) (a 3D
+    particle's distance from the axis; an r–z snapshot's points are (r, 0, z))."""
+    t, pts, data = frame
+    return np.hypot(pts[:, 0], pts[:, 1]), pts[:, 2], data
+
+
+def cross_sections(sph_snapshots, fem_snapshots, out, t_ref=None, scalar="speed", fem_name="FEM"):
+    """Fig. 6 for reading (design §6, "Fig. 6"): one r–z cross-section per SPH snapshot time,
+    the SPH particles at (r, z) on the right and the FEM mesh at that time mirrored to −r on the
+    left (live elements filled by the node mean of `scalar`, eroded ones grey), one colour map
+    for both, equal aspect, each frame zoomed to that time's extent of both bodies, with a
+    length scale. A FEM frame later than `t_ref` (the mesh reference's horizon) is marked a
+    sample; a time with no FEM snapshot says so.
+
+    Returns (path, panels): panels one dict per frame with t, the extent drawn (r_extent,
+    z_extent, cm), the FEM frame's time (or None) and whether it is a sample."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    from matplotlib.colors import Normalize
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    label, value, clim = SCALARS[scalar]
+    norm = Normalize(*clim)
+    frames = _load(sph_snapshots)
+    fem_frames = _load_fem(fem_snapshots) if fem_snapshots else []
+    panels, extents = [], []
+    for frame in frames:
+        t = frame[0]
+        r, z, _ = _sph_section(frame)
+        fem = min(fem_frames, key=lambda f: abs(f[0] - t), default=None)
+        fem = fem if fem is not None and abs(fem[0] - t) <= 1e-3 else None
+        r_extent, z_extent = float(r.max(initial=0.0)), float(z.max(initial=0.0))
+        if fem is not None:
+            r_extent = max(r_extent, float(np.abs(fem[1][:, 0]).max()))
+            z_extent = max(z_extent, float(fem[1][:, 1].max()))
+        r_extent, z_extent = 1.05 * r_extent, 1.08 * z_extent
+        extents.append((r_extent, z_extent))
+        panels.append({"t": t, "r_extent": r_extent, "z_extent": z_extent,
+                       "fem_t": None if fem is None else fem[0],
+                       "sample": fem is not None and t_ref is not None and fem[0] > t_ref})
+    # One row per frame, its height the frame's own aspect, within 0.12 (a flat late sheet stays
+    # legible) and 0.6 (the standing cylinder is drawn narrower, not taller).
+    ratios = [min(max(z / (2 * r), 0.12), 0.6) for r, z in extents]
+    width = 11.0
+    fig, axes = plt.subplots(len(frames), 1, figsize=(width, width * sum(ratios) + 0.6 * len(frames)),
+                             gridspec_kw={"height_ratios": ratios}, squeeze=False, layout="constrained")
+    for ax, (r_extent, z_extent) in zip(axes[:, 0], extents):
+        ax.set_xlim(-r_extent, r_extent)
+        ax.set_ylim(-0.04 * z_extent, z_extent)
+        ax.set_aspect("equal")
+        ax.set_anchor("C")
+    fig.canvas.draw()          # the axes' drawn widths, for the particles' marker size below
+    data0 = frames[0][2]
+    # The particle spacing: √A in r–z (a snapshot with areas), ∛(m/ρ) in 3D.
+    spacing = (float(np.median(np.sqrt(data0["area"]))) if "area" in data0 else
+               float(np.median(np.cbrt(data0["mass"] / data0["density"]))) if "mass" in data0 else 0.0)
+    for i, (ax, frame, panel) in enumerate(zip(axes[:, 0], frames, panels)):
+        t = panel["t"]
+        r, z, data = _sph_section(frame)
+        fem = next((f for f in fem_frames if panel["fem_t"] is not None and f[0] == panel["fem_t"]), None)
+        r_extent, z_extent = panel["r_extent"], panel["z_extent"]
+        if fem is not None:
+            _, rz, quads, fdata = fem
+            eroded = fdata["_eroded"]
+            mirrored = rz * np.array([-1.0, 1.0])
+            live = PolyCollection(mirrored[quads[~eroded]], edgecolors="0.2", linewidths=0.1, cmap="jet", norm=norm)
+            if all(k in fdata for k in ("velocity", "pressure")):
+                live.set_array(value(fdata)[quads[~eroded]].mean(axis=1))
+            else:
+                live.set_facecolor("lightsteelblue")
+            ax.add_collection(live)
+            if eroded.any():
+                ax.add_collection(PolyCollection(mirrored[quads[eroded]], facecolors="0.8", edgecolors="0.6",
+                                                 linewidths=0.1))
+        # A marker 0.7 of a particle spacing across, in points, from the axes' drawn width.
+        points_per_cm = ax.get_window_extent().width * 72.0 / fig.dpi / (2 * r_extent)
+        size = max((0.7 * spacing * points_per_cm) ** 2, 0.3) if spacing > 0 else 2.0
+        ax.scatter(r, z, c=value(data), cmap="jet", norm=norm, s=size, linewidths=0)
+        ax.axhline(0.0, color="0.3", lw=1.2)
+        ax.axvline(0.0, color="0.5", lw=0.5, ls=":")
+        ax.set_yticks([])
+        ax.tick_params(labelsize=7)
+        length = _nice_length(2 * r_extent)
+        ax.add_artist(AnchoredSizeBar(ax.transData, length, f"{length:g} cm", "upper right", frameon=False,
+                                      size_vertical=0.012 * z_extent, fontproperties={"size": 7}))
+        if fem is None:
+            left = f"no {fem_name} snapshot at this time"
+        else:
+            left = f"{fem_name} (mirrored), {'a sample: after the horizon' if panel['sample'] else 'the reference'}"
+        ax.set_title(f"({chr(ord('a') + i)}) t = {t:g} µs — left: {left}; right: SPH particles (r, z)", fontsize=8,
+                     loc="left")
+    axes[-1, 0].set_xlabel("r (cm): FEM at −r, SPH at +r", fontsize=8)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="jet"), ax=axes[:, 0].tolist(), shrink=0.5, label=label)
+    fig.suptitle("Fig. 6 — the cross-section r–z at the snapshot times, each frame at its own extent, equal aspect"
+                 + (f" (mesh reference horizon t_ref = {t_ref:.3g} µs)" if t_ref is not None else ""), fontsize=9)
+    fig.savefig(out, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+    return Path(out), panels

@@ -25,7 +25,7 @@ from ..vv.quantities import CONVERGENCE_QUANTITIES, spacing_of
 from ..analyses import mesh_reference
 from ..analyses.phases import PAPER_BOUNDARIES, find_phases
 from .markdown import cell, table_safe, to_html
-from .render import render_deformation
+from .render import cross_sections, render_deformation
 from ..vv.runs import fem_levels
 
 DEVIATIONS = [
@@ -274,11 +274,18 @@ def flow_figures(sel: Selection, out: Path, family, reference, tol, results, t_r
                      f"{family.name} level ± U_S(t) (coarser levels thin, the paper's 1472-particle layout dash-dotted) "
                      "against the finest Lagrangian mesh ± U_D(t) (coarser meshes thin), the windows shaded with the "
                      "verdicts on the mean and the end value"))
-    paths, renderer = render_deformation(main_sph.snapshots, out,
-                                         fem_snapshots=sel.fem_long.snapshots if sel.fem_long else None)
+    if main_sph.snapshots:
+        fem_name = ("ALE" if sel.fem_long.summary.get("mode") == "ale" else "Lagrangian FEM") if sel.fem_long else "FEM"
+        path, _ = cross_sections(main_sph.snapshots, sel.fem_long.snapshots if sel.fem_long else None,
+                                 out / "fig6_cross_sections.png", t_ref=t_ref, fem_name=fem_name)
+        figs.append((path, f"Fig. 6: the r–z cross-section at the snapshot times, {main_sph.label}'s particles at "
+                           f"(r, z) on the right and the {fem_name} mesh mirrored on the left (eroded elements grey), "
+                           "coloured by speed on one scale, each frame zoomed to that time's extent at equal aspect "
+                           "with a length scale; a mesh frame after the horizon t_ref is marked a sample"))
+    paths, renderer = render_deformation(main_sph.snapshots, out)
     if paths:
-        figs.append((paths[-1], f"Fig. 6: deformation at the snapshot times; SPH particles coloured by speed "
-                                f"({renderer}), the FEM r–z mesh below while it lives"))
+        figs.append((paths[-1], f"Fig. 6 in 3D: {main_sph.label}'s particles as spheres coloured by speed "
+                                f"({renderer}), each frame's camera fitted to its body, with a ruler in cm"))
     long_fem = sel.ale_runs[0] if sel.ale_runs else None      # the finest ALE mesh given
     t_end = float(main_sph.summary["t_reached"])
     figs.append((curve_figures.radial_velocity_panels(
