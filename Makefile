@@ -19,7 +19,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion tangling-study study sph3d-late fem-fine step-audit clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion late-flow tangling-study study sph3d-late fem-fine step-audit clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -270,6 +270,18 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 	$(PY) -m jetbench analyse erosion --ale $(RUNS)/fem_ale --study runs/study_ale_erosion \
 	  --ensemble runs/study_ale_ensemble $(if $(wildcard $(TANGLING_RESULT)),--tangling $(TANGLING_RESULT)) \
 	  --out reports/erosion
+
+# The late flow over windows (design §6 "The late flow", tolerances.toml [late_flow]): the r–z
+# paper layout at resolutions 2, 4, 8 and 16 to 90 µs (16: about 10 minutes on 2 cores) against
+# the ALE levels 0.02, 0.01 and 0.005 cm to 90 µs (make ale-study), with U_ens from the ALE
+# ensembles where `make ale-ensemble` has run them (to 50 µs: later windows have none, and say so).
+RZ_LATE := $(RZ_RUNS)/sph_res2.done $(RZ_LONG) $(RZ_RUNS)/sph_res16.done
+LATE_REPORT := reports/late_flow
+late-flow: $(RZ_LATE) $(RUNS)/fem_ale.done $(ALE_STUDY) | $(STAMP)
+	@mkdir -p $(LATE_REPORT)
+	$(PY) -m jetbench analyse late-flow $(foreach r,$(RZ_LATE:.done=),--sph $(r)) --ale $(RUNS)/fem_ale \
+	  $(foreach m,0.02 0.005,--ale $(RUNS)/fem_ale_$(m)) \
+	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) --out $(LATE_REPORT)
 
 # The paper's open question decided by the rule declared before its runs (design §6, "The open
 # question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, with 2 members

@@ -9,6 +9,7 @@ ANALYSES = {
     "convergence": ("comparisons.vv.convergence", "classify convergence levels given as numbers or records"),
     "dissipation": ("comparisons.analyses.dissipation", "the SPH dissipation study's tables and decision (make dissipation-study)"),
     "erosion": ("comparisons.analyses.erosion", "the ALE body measures against the erosion threshold (make ale-erosion)"),
+    "late-flow": ("comparisons.analyses.late_flow", "the late flow's integrals over windows: r–z SPH against the ALE while it holds (U_D with the ensemble)"),
     "late-shape": ("comparisons.analyses.late_shape", "which method's late shape is right: momentum, centre of mass, ledger"),
     "open-question": ("comparisons.analyses.open_question", "the tangling study's verdict (make tangling-study)"),
 }

@@ -1,0 +1,221 @@
+"""The late flow judged over windows (design §6, "The late flow"), from records only.
+
+The quantities are the history columns of impact/integrals.py, both methods', declared in
+tolerances.toml [late_flow] with the windows (20–30, 30–50, 50–75 and 75–90 µs) before the
+runs. Each quantity in each window is one number per record: the time mean, the rate (the
+change over the window by its length: for `outer.mass_kR` the mean mass flux through r = kR)
+or the mean of KE/KE0.
+
+- The r–z SPH levels go through the convergence classifier (comparisons/vv/convergence.py):
+  its class and estimate ± U_S.
+- The ALE levels give the mesh's U_num the same way, and an ALE ensemble on the finest mesh
+  that has one gives U_ens: 2σ of its members, or their range below 5 members
+  (comparisons/analyses/horizon.py: spread_of). U_D = √(U_num² + U_ens²) (V&V 20: the ensemble's
+  scatter is a term of the reference's uncertainty, not a reason to drop it).
+- The ALE is a reference for a quantity in a window while U_D ≤ U_max·|D|, its levels are
+  verified, and its detached mass (eroded elements and islands) stays at or below U_max over
+  the window: beyond that share, material the quantity no longer sees could carry more than
+  the agreement asked for. Otherwise the window's row says which, and gives the SPH's
+  self-convergence alone.
+- Where the ALE holds, E = (S − D)/|D| and U_val = √(U_S² + U_D²) go through the V&V 20 rule
+  (comparisons/vv/validation.py: validate): PASS only when the whole E ± U_val lies inside U_max.
+
+`horizon_of` gives, per quantity, the start of the first window where the ALE stops being a
+reference: the horizon of that comparison, in place of the one t_ref of p8 u_r.
+
+    jetbench analyse late-flow --sph DIR ... --ale DIR ... [--ale-study DIR] [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..vv.convergence import convergence
+from ..vv.quantities import spacing_of, value_at, window_mean
+from ..vv.validation import INCONCLUSIVE, validate
+from .horizon import spread_of
+
+MEAN, RATE, RATIO_TO_START = "mean", "rate", "ratio_to_start"
+NOT_A_REFERENCE = "SPH ONLY"
+
+
+@dataclasses.dataclass(frozen=True)
+class LateQuantity:
+    column: str
+    statistic: str        # mean | rate | ratio_to_start (the window mean over the first row's value)
+    reason: str
+
+    @property
+    def name(self) -> str:
+        return {MEAN: self.column, RATE: f"d({self.column})/dt",
+                RATIO_TO_START: f"{self.column}/{self.column}(0)"}[self.statistic]
+
+
+def declarations(tolerances) -> tuple[list, list, float]:
+    """(windows [(id, start, end, reason)], quantities [LateQuantity], U_max) of [late_flow]."""
+    table = tolerances["late_flow"]
+    windows = [(w["id"], float(w["start"]), float(w["end"]), w["reason"]) for w in table["window"]]
+    quantities = [LateQuantity(c, q["statistic"], q["reason"]) for q in table["quantity"] for c in q["columns"]]
+    for q in quantities:
+        if q.statistic not in (MEAN, RATE, RATIO_TO_START):
+            raise ValueError(f"tolerances.toml [late_flow] quantity {q.column}: statistic {q.statistic!r}; "
+                             f"allowed: {MEAN}, {RATE}, {RATIO_TO_START}")
+    return windows, quantities, float(table["u_max"])
+
+
+def window_value(history, quantity: LateQuantity, start: float, end: float) -> float:
+    """One record's number for `quantity` over [start, end] (ValueError if the run ends before)."""
+    if quantity.statistic == RATE:
+        window_mean(history, quantity.column, start, end)      # the same "ends before" check
+        return (value_at(history, quantity.column, end) - value_at(history, quantity.column, start)) / (end - start)
+    mean = window_mean(history, quantity.column, start, end)
+    if quantity.statistic == RATIO_TO_START:
+        return mean / float(history[quantity.column].iloc[0])
+    return mean
+
+
+def _reaching(records, end):
+    return [r for r in records if float(r.history["t"].iloc[-1]) >= end - 1e-9]
+
+
+def levels_of(records, quantity, start, end, formal_order):
+    """The convergence of `quantity` over the records (one spacing each) that reach `end`; None
+    below two such levels."""
+    here = _reaching(records, end)
+    if len(here) < 2:
+        return None
+    return convergence([spacing_of(r.summary) for r in here], [window_value(r.history, quantity, start, end)
+                                                                for r in here], formal_order)
+
+
+def ensemble_uncertainty(members, quantity, start, end) -> float | None:
+    """U_ens: the spread (spread_of) of the members' values that reach `end`; None below two."""
+    values = [window_value(h, quantity, start, end) for h in members if float(h["t"].iloc[-1]) >= end - 1e-9]
+    return spread_of(values)[1] if len(values) >= 2 else None
+
+
+def mesh_reference(levels, members, quantity, start, end, u_max, formal_order):
+    """(D, U_num, U_ens, why_not): D the ALE's convergence with its uncertainty replaced by U_D
+    (None when the ALE is not a reference here), and the reason when it is not."""
+    conv = levels_of(levels, quantity, start, end, formal_order)
+    if conv is None:
+        return None, None, None, f"fewer than two ALE levels reach {end:g} µs"
+    u_ens = ensemble_uncertainty(members, quantity, start, end)
+    if not conv.verified:
+        return None, None, u_ens, f"the ALE levels are not verified ({conv.klass})"
+    if u_ens is None:
+        return None, conv.uncertainty, None, "no ALE ensemble of two or more members reaches the window's end"
+    u_d = math.hypot(conv.uncertainty, u_ens)
+    scale = abs(conv.fine)
+    if scale == 0.0 or u_d > u_max * scale:
+        return None, conv.uncertainty, u_ens, (f"U_D = √(U_num² + U_ens²) = {u_d:.3g} exceeds U_max·|D| = "
+                                              f"{u_max * scale:.3g}")
+    detached = max(float(np.max(r.history["shape.detached_mass"].to_numpy()[
+        (r.history["t"].to_numpy() >= start) & (r.history["t"].to_numpy() <= end)], initial=0.0))
+        for r in _reaching(levels, end))
+    if detached > u_max:
+        return None, conv.uncertainty, u_ens, (f"the ALE's detached mass reaches {detached:.1%} > U_max = "
+                                              f"{u_max:.0%} in the window")
+    return dataclasses.replace(conv, uncertainty=u_d), conv.uncertainty, u_ens, None
+
+
+def judge(sph, ale, members, quantity, window, u_max, orders) -> dict:
+    """One row of the late-flow table: the SPH's class and estimate ± U_S, the ALE's value ± U_D
+    while it holds, E ± U_val and the verdict (or the SPH's self-convergence alone)."""
+    wid, start, end, _ = window
+    row = {"quantity": quantity.name, "window": wid, "start": start, "end": end}
+    S = levels_of(sph, quantity, start, end, orders["sph"])
+    if S is None:
+        return {**row, "verdict": "NOT RUN", "detail": f"fewer than two SPH levels reach {end:g} µs"}
+    row.update(sph_class=S.klass, sph_fine=S.fine, sph_estimate=S.estimate, U_S=S.uncertainty)
+    D, u_num, u_ens, why_not = mesh_reference(ale, members, quantity, start, end, u_max, orders["fem"])
+    row.update(U_num=u_num, U_ens=u_ens, ale_why_not=why_not)
+    if D is None:
+        return {**row, "verdict": NOT_A_REFERENCE if S.verified else INCONCLUSIVE,
+                "detail": f"the ALE is not a reference: {why_not}; the SPH's self-convergence alone"}
+    v = validate(S, D, u_max)
+    return {**row, "ale_fine": D.fine, "U_D": D.uncertainty, "E": v.E, "U_val": v.U_val, "verdict": v.verdict,
+            "detail": v.detail}
+
+
+def horizon_of(rows) -> dict:
+    """{quantity: the start of its first window where the ALE is not a reference, or None}."""
+    out = {}
+    for row in sorted(rows, key=lambda r: r["start"]):
+        if row["quantity"] not in out:
+            out[row["quantity"]] = None
+        if out[row["quantity"]] is None and row.get("ale_fine") is None and row["verdict"] != "NOT RUN":
+            out[row["quantity"]] = row["start"]
+    return out
+
+
+def _cell(x, fmt="{:.4g}"):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
+
+
+def table(rows, u_max) -> list[str]:
+    lines = [f"| quantity | window | r–z SPH class | SPH estimate ± U_S | ALE ± U_D (U_num, U_ens) | E ± U_val "
+             f"(U_max {u_max:.0%}) | verdict |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ale = (f"not a reference: {r.get('ale_why_not') or '–'}" if r.get("ale_fine") is None else
+               f"{_cell(r['ale_fine'])} ± {_cell(r['U_D'])} ({_cell(r['U_num'])}, {_cell(r['U_ens'])})")
+        e = "–" if r.get("E") is None else f"{100 * r['E']:+.2f} % ± {_cell(None if r.get('U_val') is None else 100 * r['U_val'], '{:.2f}')} %"
+        lines.append(f"| {r['quantity']} | {r['window']} | {r.get('sph_class', '–')} | "
+                     f"{_cell(r.get('sph_estimate'))} ± {_cell(r.get('U_S'))} | {ale} | {e} | {r['verdict']} |")
+    return lines
+
+
+def main(argv=None, prog="python -m comparisons.analyses.late_flow") -> int:
+    from impact.contract import RecordError
+
+    from ..vv.checks import load_tolerances
+    from ..vv.runs import load_run
+
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sph", action="append", default=[], help="an r–z SPH level (a record to 90 µs)")
+    ap.add_argument("--ale", action="append", default=[], help="an ALE level")
+    ap.add_argument("--ale-study", action="append", default=[],
+                    help="an ALE ensemble study's directory: its members on the finest mesh give U_ens")
+    ap.add_argument("--out", help="a directory for tables.md and result.json")
+    args = ap.parse_args(argv)
+    try:
+        tol = load_tolerances()
+        windows, quantities, u_max = declarations(tol)
+        orders = tol["convergence"]["formal_order"]
+        sph = [load_run(d, "sph") for d in args.sph]
+        ale = [load_run(d, "fem") for d in args.ale]
+        members = ensemble_members(args.ale_study, ale)
+        rows = [judge(sph, ale, members, q, w, u_max, orders) for q in quantities for w in windows]
+    except (RecordError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    lines = ["# The late flow over windows (r–z SPH against the ALE while it holds)", ""] + table(rows, u_max)
+    lines += ["", "Horizon of each comparison (the first window where the ALE stops being a reference):", ""]
+    lines += [f"- {q}: {'none to 90 µs' if t is None else f'{t:g} µs'}" for q, t in horizon_of(rows).items()]
+    print("\n".join(lines))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "tables.md").write_text("\n".join(lines) + "\n")
+        (out / "result.json").write_text(json.dumps({"u_max": u_max, "rows": rows, "horizon": horizon_of(rows)},
+                                                    indent=1, default=float))
+    return 0
+
+
+def ensemble_members(ale_study_dirs, ale) -> list:
+    """The member histories on the finest ALE mesh that has two or more (open_question.ale_meshes:
+    each mesh's member 0 is the ALE record on it); [] when none has."""
+    from .open_question import ale_meshes
+
+    meshes = {size: hs for size, hs in ale_meshes(ale_study_dirs, ale).items() if len(hs) >= 2}
+    return meshes[min(meshes)] if meshes else []
+
+
+if __name__ == "__main__":
+    sys.exit(main())
