@@ -274,14 +274,21 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # The late flow over windows (design §6 "The late flow", tolerances.toml [late_flow]): the r–z
 # paper layout at resolutions 2, 4, 8 and 16 to 90 µs (16: about 10 minutes on 2 cores) against
 # the ALE levels 0.02, 0.01 and 0.005 cm to 90 µs (make ale-study), with U_ens from the ALE
-# ensembles where `make ale-ensemble` has run them (to 50 µs: later windows have none, and say so).
+# ensembles where `make ale-ensemble` has run them (to 50 µs: later windows have none, and say so);
+# then the impinging sheet's analytic limits for the r–z SPH, the 3D SPH (1472 particles and
+# resolution 2) and the ALE (comparisons/analyses/sheet_limits.py): reports/late_flow/.
+comma := ,
+space := $(empty) $(empty)
 RZ_LATE := $(RZ_RUNS)/sph_res2.done $(RZ_LONG) $(RZ_RUNS)/sph_res16.done
 LATE_REPORT := reports/late_flow
-late-flow: $(RZ_LATE) $(RUNS)/fem_ale.done $(ALE_STUDY) | $(STAMP)
+late-flow: $(RZ_LATE) $(RUN_STAMPS) $(ALE_STUDY) | $(STAMP)
 	@mkdir -p $(LATE_REPORT)
 	$(PY) -m jetbench analyse late-flow $(foreach r,$(RZ_LATE:.done=),--sph $(r)) --ale $(RUNS)/fem_ale \
 	  $(foreach m,0.02 0.005,--ale $(RUNS)/fem_ale_$(m)) \
 	  $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) --out $(LATE_REPORT)
+	$(PY) -m jetbench analyse sheet-limits --case $(CASE) \
+	  --family "r–z SPH=$(subst $(space),$(comma),$(RZ_LATE:.done=))" --family "3D SPH=$(RUNS)/sph,$(RUNS)/sph_res2" \
+	  --family "ALE=$(RUNS)/fem_ale_0.02,$(RUNS)/fem_ale,$(RUNS)/fem_ale_0.005" --out $(LATE_REPORT)/sheet
 
 # The paper's open question decided by the rule declared before its runs (design §6, "The open
 # question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, with 2 members

@@ -23,9 +23,10 @@ jet impinging on the wall, with a thin sheet spreading along it.
   ρ0 times the annulus' area, the thickness of a sheet of density ρ0 (p ≈ 0 there, so ρ ≈ ρ0).
   For a sheet of h(r) = R²/(2r), the mass conservation's profile, this is exact whatever the
   band: the mass per unit radius of that sheet is constant, ρ0·πR².
-- `sheet.speed_<k>R` for k = SHEET_FROM: the mass-weighted mean speed |v| of the material beyond
-  r = kR; by Bernoulli along the free surface (p = 0) it tends to u0 far from the axis. It is 0
-  while no material lies there (`outer.mass_<k>R` = 0 on the same row), every cell being finite.
+- `sheet.speed_<k>R` for k = SHEET_FROM: the mass-weighted mean speed |v| of the material in the
+  annulus kR ± SHEET_BAND·R, where the thickness is measured; by Bernoulli along the free surface
+  (p = 0) the sheet moves at u0 there once it is fed by the quasi-steady jet. It is 0 while no
+  material lies there, every cell being finite.
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ _BINS = 1024                   # histogram bins for the quantile's first pass (t
 FLUX_RADII = (1.0, 2.0, 3.0)   # outer.mass_<k>R
 SHEET_RADII = (2.0, 3.0, 4.0)  # sheet.thickness_<k>R: the sheet is thinner than R/4 beyond 2R
 SHEET_BAND = 0.25              # the annulus kR ± 0.25 R: at least 2 spacings of the paper's layout (0.03 cm)
-SHEET_FROM = 2.0               # sheet.speed_2R: the sheet beyond 2R, past the turning flow near the axis
+SHEET_FROM = 2.0               # sheet.speed_2R: the annulus at 2R, past the turning flow near the axis
 
 
 def _factor_name(k: float) -> str:
@@ -111,12 +112,12 @@ def late_flow_integrals(r, z, v_r, v_z, m, radius, density) -> dict:
         inner, outer = k * radius - band, k * radius + band
         in_band = (r >= inner) & (r < outer)
         row[f"sheet.thickness_{_factor_name(k)}"] = float(m[in_band].sum()) / (density * np.pi * (outer ** 2 - inner ** 2))
-    beyond = r > SHEET_FROM * radius
-    m_beyond = float(m[beyond].sum())
+    in_band = (r >= SHEET_FROM * radius - band) & (r < SHEET_FROM * radius + band)
+    m_band = float(m[in_band].sum())
     # No material there yet (before the sheet arrives): 0, as the record contract wants every cell
-    # finite; outer.mass_2R = 0 on the same row says there is no sheet to have a speed.
-    row[f"sheet.speed_{_factor_name(SHEET_FROM)}"] = (float((m[beyond] * np.hypot(v_r[beyond], v_z[beyond])).sum())
-                                                      / m_beyond if m_beyond > 0.0 else 0.0)
+    # finite; sheet.thickness_2R = 0 on the same row says there is no sheet to have a speed.
+    row[f"sheet.speed_{_factor_name(SHEET_FROM)}"] = (float((m[in_band] * np.hypot(v_r[in_band], v_z[in_band])).sum())
+                                                      / m_band if m_band > 0.0 else 0.0)
     return row
 
 

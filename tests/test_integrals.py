@@ -47,7 +47,7 @@ def test_nothing_lies_beyond_the_cylinder_at_the_start_and_the_front_is_the_oute
     assert {k: out[k] for k in ("outer.mass", "outer.momentum_r", "shape.front_radius")} == {
         "outer.mass": 0.0, "outer.momentum_r": 0.0, "shape.front_radius": 0.24}
     # Nothing beyond R either: no sheet yet, so no thickness, and a sheet speed of 0 (the contract's
-    # cells are finite; outer.mass_2R = 0 says there is no sheet).
+    # cells are finite; the thickness 0 says there is no sheet).
     assert all(out[f"outer.mass_{k}R"] == 0.0 for k in (1, 2, 3))
     assert all(out[f"sheet.thickness_{k}R"] == 0.0 for k in (2, 3, 4))
     assert out["sheet.speed_2R"] == 0.0
@@ -71,10 +71,12 @@ def _impinging_sheet(radius=0.24, density=2.5, u0=1.0, rings=4000, layers=8):
 def test_the_sheet_thickness_of_the_mass_balance_is_read_back_where_it_was_put():
     """The sheet of h = R²/(2r): the annulus estimator is exact for it (its mass per unit radius
     is constant), so the only error is the count of whole rings in the band, at most one ring of
-    2·SHEET_BAND·R/δ = 500 each side: 1/250 relative. The speed beyond 2R is u0 (every point moves
-    at u0); z_cm is the mean of h/2 weighted by equal ring masses."""
+    2·SHEET_BAND·R/δ = 500 each side: 1/250 relative. The speed in the annulus at 2R is u0 (every
+    point moves at u0; a point outside the annulus at 3u0 must not count); z_cm is the mean of h/2
+    weighted by equal ring masses."""
     radius = 0.24
     r, z, v_r, v_z, m, delta = _impinging_sheet(radius)
+    v_r = np.where(r > 2.5 * radius, 3.0, v_r)         # the fast front, beyond the annulus 2R ± R/4
     out = history_integrals(r, z, v_r, v_z, m, radius=radius, density=2.5)
     ring_share = delta / (2 * SHEET_BAND * radius)
     for k in (2, 3, 4):
