@@ -20,29 +20,19 @@ from sph.neighbours import build_cells, neighbour_list
 from sph.pair_terms import PairScheme
 from sph.rates import continuity_and_heating_rates, momentum_rate
 
+from .test_dissipation import _cloud as dissipation_cloud
+
 ROUND_OFF = 1e-11
 
 
 def _cloud(rz, n_real=220, n_images=40, seed=3):
-    """Jittered particles; the last `n_images` rows are images (they give to the real ones and
-    receive nothing). Pressures of both signs, so the wall pairs' tension rule acts."""
+    """test_dissipation's jittered cloud (pressures of both signs, so the wall pairs' tension rule
+    acts), with per-particle α, β, whose last `n_images` rows are images: they give to the real
+    ones and receive nothing."""
+    x, v, m, rho, p, c, h, _, _ = dissipation_cloud(n=n_real + n_images, seed=seed, rz=rz)
     rng = np.random.default_rng(seed)
-    n = n_real + n_images
-    x = rng.random((n, 3))
-    if rz:
-        x[:, 0] += 1.0          # off the axis: every real particle has r > 0
-        x[:, 1] = 0.0
-    dx = (1.0 / n) ** (0.5 if rz else 1.0 / 3.0)
-    h = dx * (1.2 + 0.3 * rng.random(n))
-    rho = 2.5 * (1.0 + 0.05 * rng.standard_normal(n))
-    p = 0.01 * rng.standard_normal(n)
-    c = 0.5 * (1.0 + 0.1 * rng.random(n))
-    v = 0.05 * rng.standard_normal((n, 3))
-    if rz:
-        v[:, 1] = 0.0
-    m = rho * dx ** (2 if rz else 3)
-    alpha = 0.5 + rng.random(n)
-    beta = 1.0 + rng.random(n)
+    alpha = 0.5 + rng.random(len(m))
+    beta = 1.0 + rng.random(len(m))
     reach = 2.0 * h.max()
     origin, dims, cell_start, order = build_cells(x, reach)
     start, index = neighbour_list(x, h, n_real, reach, origin, dims, cell_start, order)
@@ -205,26 +195,20 @@ def test_rz_kernels_equal_the_equations_written_out(scheme):
             psi_grad = -2 * (rho[j] - rho[i]) * g - g * ((grad_rho[i, 0] + grad_rho[j, 0]) * dr
                                                          + (grad_rho[i, 2] + grad_rho[j, 2]) * dz)
             t_diff = scheme.delta * hbar * (c[i] + c[j]) / 2 * rbar * psi_grad
-        acc[i, [0, 2]] += s_of[i] * area[j] * force
-        d_plane[i] += area[j] * compression
-        heat[i] += area[j] * heat_pair * s_of[i]
-        curl[i] += area[j] * (dvz_ * dr - dvr_ * dz) * g
-        dvr[i] += area[j] * (-dvr_ * dr * g)
-        mu_max[i] = max(mu_max[i], abs(mu) if g != 0.0 else 0.0)
-        if diffusing:
-            diff[i] += area[j] * t_diff
+        # I receives; so does J when it is real (an image gives only). The force and the
+        # diffusion are antisymmetric (sign −1 for J), the rest symmetric.
+        for a, b, sign in [(i, j, 1.0)] + ([(j, i, -1.0)] if j < n_real else []):
+            acc[a, [0, 2]] += sign * s_of[a] * area[b] * force
+            d_plane[a] += area[b] * compression
+            heat[a] += area[b] * heat_pair * s_of[a]
+            curl[a] += area[b] * (dvz_ * dr - dvr_ * dz) * g
+            dvr[a] += area[b] * (-dvr_ * dr * g)
+            mu_max[a] = max(mu_max[a], abs(mu) if g != 0.0 else 0.0)
+            if diffusing:
+                diff[a] += sign * area[b] * t_diff
         if j >= wall_from:
             wall_az[i] += s_of[i] * area[j] * force[1]
             d_wall[i] += area[j] * compression
-        elif j < n_real:
-            acc[j, [0, 2]] -= s_of[j] * area[i] * force
-            d_plane[j] += area[i] * compression
-            heat[j] += area[i] * heat_pair * s_of[j]
-            curl[j] += area[i] * (dvz_ * dr - dvr_ * dz) * g
-            dvr[j] += area[i] * (-dvr_ * dr * g)
-            mu_max[j] = max(mu_max[j], abs(mu) if g != 0.0 else 0.0)
-            if diffusing:
-                diff[j] -= area[i] * t_diff
     real = slice(0, n_real)
     ri = x[real, 0]
     acc[:, 0] += p[real] / (rho[real] * ri) - scheme.viscosity * v[real, 0] / (rho[real] * ri ** 2)
