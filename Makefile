@@ -126,6 +126,11 @@ RZ_RUNS   := runs/rz
 RZ_STUDY  := runs/study_rz
 RZ_REPORT := reports/rz
 RZ_LONG   := $(RZ_RUNS)/sph_res4.done $(RZ_RUNS)/sph_res8.done
+# The late flow's levels to 90 µs (design §6 "The late flow"; resolution 16 about 10 minutes on 2 cores):
+# the r–z report's late-flow table and `make late-flow`.
+RZ_LATE   := $(RZ_RUNS)/sph_res2.done $(RZ_LONG) $(RZ_RUNS)/sph_res16.done
+comma := ,
+space := $(empty) $(empty)
 
 RUN_STAMPS  := $(RUNS)/sph.done $(RUNS)/sph_res2.done $(RUNS)/fem.done $(RUNS)/fem_ale.done
 
@@ -207,10 +212,10 @@ $(RZ_CONTROLS)/study.csv: studies/controls_rz.toml $(CASE) $(SPH_SRC) $(IMPACT_S
 RZ_COMPARE = --case $(CASE) $(foreach r,$(RZ_LONG:.done=),--sph $(r)) --fem $(RUNS)/fem \
 	  --ale $(RUNS)/fem_ale $(foreach m,0.02 0.005,$(if $(wildcard $(RUNS)/fem_ale_$(m).done),--ale $(RUNS)/fem_ale_$(m))) \
 	  --study $(RZ_STUDY) --controls $(RZ_CONTROLS) $(REFERENCE)
-$(RZ_REPORT)/report.md: $(RZ_LONG) $(RUN_STAMPS) $(RZ_STUDY)/study.csv $(RZ_CONTROLS)/study.csv $(REF_STUDY)/study.csv \
+$(RZ_REPORT)/report.md: $(RZ_LATE) $(RUN_STAMPS) $(RZ_STUDY)/study.csv $(RZ_CONTROLS)/study.csv $(REF_STUDY)/study.csv \
                         $(PAPER_STUDY)/study.csv $(COMPARISONS_SRC) $(IMPACT_SRC) $(wildcard $(TANGLING_RESULT)) | $(STAMP)
 	$(PY) -m comparisons report $(RZ_COMPARE) --beside $(RUNS)/sph --beside $(RUNS)/sph_res2 --other-study $(PAPER_STUDY) \
-	  $(LATE_FLOW) --out $(RZ_REPORT)
+	  $(LATE_FLOW) $(foreach r,$(RZ_LATE:.done=),--late-flow $(r)) --out $(RZ_REPORT)
 
 # The gates on the full runs of `make report` (CI runs the same code path on short runs).
 # Every record behind the report keeps the record contract (impact/contract.py, checked by
@@ -277,9 +282,6 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # ensembles where `make ale-ensemble` has run them (to 50 µs: later windows have none, and say so);
 # then the impinging sheet's analytic limits for the r–z SPH, the 3D SPH (1472 particles and
 # resolution 2) and the ALE (comparisons/analyses/sheet_limits.py): reports/late_flow/.
-comma := ,
-space := $(empty) $(empty)
-RZ_LATE := $(RZ_RUNS)/sph_res2.done $(RZ_LONG) $(RZ_RUNS)/sph_res16.done
 LATE_REPORT := reports/late_flow
 late-flow: $(RZ_LATE) $(RUN_STAMPS) $(ALE_STUDY) | $(STAMP)
 	@mkdir -p $(LATE_REPORT)

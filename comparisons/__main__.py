@@ -63,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser):
                         "curve window after the Lagrangian run's end")
     p.add_argument("--controls", action="append", default=[], metavar="DIR",
                    help="a study of negative controls (studies/controls_rz.toml), declared in its [controls]")
+    p.add_argument("--late-flow", action="append", default=[], metavar="DIR",
+                   help="an SPH level to 90 µs for the late flow's table over windows (make late-flow's levels; "
+                        "comparisons/analyses/late_flow.py), judged against the --ale records")
     p.add_argument("--late-study", metavar="DIR",
                    help="a study of the same SPH family to a later end (studies/late_3d.toml), for the curve "
                         "windows past the study's end")
@@ -143,6 +146,7 @@ def execute(args, parser) -> int:
             return 2
     try:
         beside = [load_run(d, "sph") for d in args.beside]
+        late_flow_levels = [load_run(d, "sph") for d in args.late_flow]
     except RecordError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -172,11 +176,11 @@ def execute(args, parser) -> int:
     if levels is not None and reference is not None:
         levels = [r for r in levels if r.method != "fem"] + list(reference.lagrangian)
     rows = (rows or []) + controls if (rows or controls) else rows
-    for run in runs + ale_runs + beside + (levels or []) + late:
+    for run in runs + ale_runs + beside + (levels or []) + late + late_flow_levels:
         if run.summary["case"] != case.name:
             print(f"error: {run.path} is a run of case {run.summary['case']!r}, not {case.name!r}", file=sys.stderr)
             return 2
-    problem = one_physical_model(case, case_path, runs + ale_runs + beside + (levels or []) + late)
+    problem = one_physical_model(case, case_path, runs + ale_runs + beside + (levels or []) + late + late_flow_levels)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -201,7 +205,7 @@ def execute(args, parser) -> int:
                                     horizon=horizon, tangling=tangling, reference=reference,
                                     reference_dirs=args.reference, late_levels=late, declared=declared,
                                     cpu=cpu_of([args.study, *args.reference, *args.other_study, args.late_study]),
-                                    other_levels=other_levels)
+                                    other_levels=other_levels, late_flow_levels=late_flow_levels)
             md = Path(args.out) / md.name
         except RecordError as exc:      # a record read only while the report is written (snapshots)
             print(f"error: {exc}", file=sys.stderr)

@@ -99,3 +99,25 @@ def test_the_declared_windows_and_quantities_are_the_issues():
     assert [(w[1], w[2]) for w in windows] == [(20.0, 30.0), (30.0, 50.0), (50.0, 75.0), (75.0, 90.0)]
     assert {q.column for q in quantities} <= set(HISTORY_COLUMNS)
     assert 0 < u_max < 1
+
+
+def test_the_report_section_says_not_run_below_two_levels_and_otherwise_gives_every_row():
+    """comparisons/analyses/late_flow.py: section, the report's part: one SPH level to 90 µs cannot
+    make a table ("Not run", naming what it needs); three give one row per quantity and window."""
+    from comparisons.analyses.late_flow import section
+
+    tol = load_tolerances()
+    windows, quantities, _ = declarations(tol)
+    one = section(_levels("sph", [0.01], 1.0, 0.2), [], None, tol)
+    assert any(line.startswith("Not run") and "--late-flow" in line for line in one)
+    columns = {"mass.r_mean": 1.0, "mass.z_cm": 0.1, "energy.kinetic": 2.0, "outer.mass_1R": 0.1,
+               "outer.mass_2R": 0.1, "outer.mass_3R": 0.1, "sheet.thickness_2R": 0.05, "sheet.thickness_3R": 0.03,
+               "sheet.thickness_4R": 0.02, "sheet.speed_2R": 0.01}
+    levels = _levels("sph", [0.04, 0.02, 0.01], 1.0, 0.2)
+    for run in levels:
+        for column, value in columns.items():
+            run.history[column] = value * (1.0 + 0.001 * run.history["t"])
+    lines = section(levels, [], None, tol)
+    rows = [line for line in lines if line.startswith("| ") and "---" not in line][1:]    # past the header
+    assert len(rows) == len(windows) * len(quantities)
+    assert all("SPH ONLY" in row for row in rows)         # no ALE given: never a verdict against it

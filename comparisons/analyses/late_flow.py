@@ -160,7 +160,7 @@ def _cell(x, fmt="{:.4g}"):
 
 
 def table(rows, u_max) -> list[str]:
-    lines = [f"| quantity | window | r–z SPH class | SPH estimate ± U_S | ALE ± U_D (U_num, U_ens) | E ± U_val "
+    lines = [f"| quantity | window | SPH class | SPH estimate ± U_S | ALE ± U_D (U_num, U_ens) | E ± U_val "
              f"(U_max {u_max:.0%}) | verdict |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         ale = (f"not a reference: {r.get('ale_why_not') or '–'}" if r.get("ale_fine") is None else
@@ -168,6 +168,30 @@ def table(rows, u_max) -> list[str]:
         e = "–" if r.get("E") is None else f"{100 * r['E']:+.2f} % ± {_cell(None if r.get('U_val') is None else 100 * r['U_val'], '{:.2f}')} %"
         lines.append(f"| {r['quantity']} | {r['window']} | {r.get('sph_class', '–')} | "
                      f"{_cell(r.get('sph_estimate'))} ± {_cell(r.get('U_S'))} | {ale} | {e} | {r['verdict']} |")
+    return lines
+
+
+def section(sph, ale, horizon, tolerances) -> list[str]:
+    """The report's section: the table over every declared quantity and window, the SPH levels
+    `sph` against the ALE records `ale`, U_ens from the horizon's ensembles (`horizon`: (t_ref,
+    reason, [(element size, member histories)]) of comparisons/analyses/horizon.py, or None)."""
+    windows, quantities, u_max = declarations(tolerances)
+    lines = ["## The late flow over windows", ""]
+    if len([r for r in sph if float(r.history["t"].iloc[-1]) >= windows[0][2] - 1e-9]) < 2:
+        return lines + [f"Not run: the table needs two or more SPH levels to {windows[-1][2]:g} µs (`--late-flow`, "
+                        "`make late-flow`).", ""]
+    meshes = [(size, hs) for size, hs in (horizon[2] if horizon else []) if len(hs) >= 2]
+    members = min(meshes, key=lambda m: m[0])[1] if meshes else []
+    orders = tolerances["convergence"]["formal_order"]
+    rows = [judge(sph, ale, members, q, w, u_max, orders) for q in quantities for w in windows]
+    lines += ["The late flow's integrals (impact/integrals.py) over the windows of tolerances.toml [late_flow], "
+              "each a mean, a rate (the mass flux through r = kR) or the mean of KE/KE0: the SPH levels' class "
+              "and estimate ± U_S; the ALE a reference while its levels are verified, U_D = √(U_num² + U_ens²) ≤ "
+              "U_max·|D| and its detached mass ≤ U_max (design §6, \"The late flow\"); else the SPH's "
+              "self-convergence alone (SPH ONLY) with the reason.", ""] + table(rows, u_max) + [""]
+    lines += ["Each comparison's horizon (the first window without a reference): "
+              + "; ".join(f"{q}: {'none to the last window' if t is None else f'{t:g} µs'}"
+                          for q, t in horizon_of(rows).items()) + ".", ""]
     return lines
 
 

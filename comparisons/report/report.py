@@ -22,7 +22,7 @@ from ..vv.checks import (DEFAULT_CONTROL, control_name, controls_caught, evaluat
                      group_controls, load_tolerances, must_fail_text, negative_controls, resolving_power)
 from ..vv.convergence import convergence_of
 from ..vv.quantities import CONVERGENCE_QUANTITIES, spacing_of
-from ..analyses import mesh_reference
+from ..analyses import late_flow, mesh_reference
 from ..analyses.phases import PAPER_BOUNDARIES, find_phases
 from .markdown import cell, table_safe, to_html
 from .render import cross_sections, render_deformation
@@ -488,7 +488,7 @@ def staged_report(out: Path):
 
 def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=None, levels=None, other_studies=(),
           beside=(), horizon=None, tangling=None, reference=None, reference_dirs=(), late_levels=(), declared=None,
-          cpu=None, other_levels=()) -> tuple[Path, list]:
+          cpu=None, other_levels=(), late_flow_levels=()) -> tuple[Path, list]:
     """Write every figure and the report; return (report.md path, check results).
 
     `runs`: the long runs behind the figures of the whole flow (Figs. 2, 3, 6, 7, phases,
@@ -507,7 +507,8 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     Lagrangian levels then are the FEM levels of every table; `late_levels`: the SPH family to
     a later end (its last curve windows); `declared`: the negative controls' declarations
     (study.json [controls]); `cpu`: {record path: CPU s}; `other_levels`: the other SPH
-    geometry's levels, for the cost of the curves."""
+    geometry's levels, for the cost of the curves; `late_flow_levels`: the SPH levels to 90 µs of the
+    late flow's table (comparisons/analyses/late_flow.py: section)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tol = load_tolerances()
@@ -539,6 +540,7 @@ def build(case, runs, out_dir, sensitivity_rows=None, ale_runs=(), study_dir=Non
     ale_lines, ale_figs = mesh_reference.section(case, sel.long_sph, sel.ale_runs, tol["convergence"], out,
                                                  beside=beside, horizon=horizon, tangling=tangling)
     lines += ale_lines + figure_lines(ale_figs, out)
+    lines += late_flow.section(late_flow_levels, sel.ale_runs, horizon, tol)
     conv_lines, conv_fig = convergence_section(case, sel.sph, sel.fem_runs, tol, out, sel.paper_point)
     lines += conv_lines + figure_lines([conv_fig], out)
     controls, failed_controls = group_controls(sensitivity_rows)
