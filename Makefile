@@ -19,7 +19,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion late-flow tangling-study study sph3d-late fem-fine step-audit clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion late-flow late-study tangling-study study sph3d-late fem-fine step-audit clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -291,6 +291,14 @@ late-flow: $(RZ_LATE) $(RUN_STAMPS) $(ALE_STUDY) | $(STAMP)
 	$(PY) -m jetbench analyse sheet-limits --case $(CASE) \
 	  --family "r–z SPH=$(subst $(space),$(comma),$(RZ_LATE:.done=))" --family "3D SPH=$(RUNS)/sph,$(RUNS)/sph_res2" \
 	  --family "ALE=$(RUNS)/fem_ale_0.02,$(RUNS)/fem_ale,$(RUNS)/fem_ale_0.005" --out $(LATE_REPORT)/sheet
+
+# The late flow with the r–z resolution 32 added (22,000 × 4 particles). Estimated, not measured:
+# about 4–5 hours on 2 cores. Resolution 8 took 348 s at one thread (5,504 particles, 80,603
+# steps); each doubling takes 4 times the particles and twice the steps. The r–z step shrinks as
+# the rings move out (h ∝ A^(1/2), A ∝ 1/r at constant volume): resolution 8's Δt falls from
+# 3.8 ns at 1 µs to 0.44 ns at 85 µs.
+late-study: $(RZ_RUNS)/sph_res32.done
+	$(MAKE) late-flow RZ_LATE="$(RZ_LATE) $(RZ_RUNS)/sph_res32.done"
 
 # The paper's open question decided by the rule declared before its runs (design §6, "The open
 # question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, with 2 members
