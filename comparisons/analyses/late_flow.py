@@ -178,7 +178,8 @@ def section(sph, ale, horizon, tolerances) -> list[str]:
     windows, quantities, u_max = declarations(tolerances)
     lines = ["## The late flow over windows", ""]
     if len([r for r in sph if float(r.history["t"].iloc[-1]) >= windows[0][2] - 1e-9]) < 2:
-        return lines + [f"Not run: the table needs two or more SPH levels to {windows[-1][2]:g} µs (`--late-flow`, "
+        return lines + [f"Not run: the table needs two or more SPH levels reaching the first window's end, "
+                        f"{windows[0][2]:g} µs, and to {windows[-1][2]:g} µs for every window (`--late-flow`, "
                         "`make late-flow`).", ""]
     meshes = [(size, hs) for size, hs in (horizon[2] if horizon else []) if len(hs) >= 2]
     members = min(meshes, key=lambda m: m[0])[1] if meshes else []
