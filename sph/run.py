@@ -26,8 +26,8 @@ from .layout import build_layout
 from .neighbours import build_cells, neighbour_list
 from .particle_run import Dissipation, ParticleRun, reorder_if_due, snapshot_fields
 from .probes import ProbeTable, history_row
-from .rates import (continuity_and_heating_rates, momentum_rate, renormalised_density_gradient, smoothing_length_rate,
-                    summation_density)
+from .particle_rates import smoothing_length_rate
+from .rates import continuity_and_heating_rates, momentum_rate, renormalised_density_gradient, summation_density
 from .rz_run import SPHRZRun
 from .settings import Settings
 from .state import State, check_checkpoint

@@ -14,7 +14,8 @@ from typing import Protocol
 import numpy as np
 
 from .integrate import energy_update, kicked
-from .rates import NO_GRADIENT, balsara_factor, viscosity_switch_rate
+from .particle_rates import balsara_factor, viscosity_switch_rate
+from .rates import NO_GRADIENT
 from .tracers import advance_tracers, interpolate_at_tracers
 from .wall import drift, stop_at_wall, unilateral_wall_rate
 

@@ -243,7 +243,7 @@ def test_viscosity_switch_relaxes_to_its_balance():
     """Morris–Monaghan α̇ = −(α − α_min)k + s(α_max − α), k = ℓc/h, s = max(ρ̇/ρ, 0): with no
     compression α decays towards α_min at rate k; under steady compression s the rate
     vanishes at α* = (k·α_min + s·α_max)/(k + s) (algebra, so only round-off is allowed)."""
-    from sph.rates import viscosity_switch_rate
+    from sph.particle_rates import viscosity_switch_rate
 
     h, c, rho = np.full(3, 0.06), np.full(3, 0.54), np.full(3, 2.5)
     k, s = 0.2 * 0.54 / 0.06, 0.5
@@ -306,7 +306,8 @@ def test_balsara_limiter_tells_compression_from_rotation():
     v = −εx (∇·v = −3ε, ∇×v = 0) gives f = 1 and a rigid rotation v = ω × x (∇·v = 0,
     |∇×v| = 2ω) gives f = 0, each to the lattice's discrete-moment error (a few per cent
     at h = 1.3dx, as in the momentum test); the SPH curl itself must be 2ω to 5 %."""
-    from sph.rates import NO_GRADIENT, balsara_factor, continuity_and_heating_rates
+    from sph.particle_rates import balsara_factor
+    from sph.rates import NO_GRADIENT, continuity_and_heating_rates
 
     x, h, m, rho, interior = _lattice()
     N = len(x)
@@ -449,7 +450,8 @@ def test_the_printed_equations_are_the_papers_and_are_refused_where_they_do_not_
     for p/ρ²), eq. (13) without the dimension (ḣ = h∇·v, three times the corrected rate); only
     in 3D with the quadratic kernel and the artificial viscosity, which the paper printed."""
     from impact.case import CaseError
-    from sph.rates import pressure_terms, smoothing_length_rate
+    from sph.particle_rates import smoothing_length_rate
+    from sph.rates import pressure_terms
     from sph.run import run
 
     p, rho = np.array([0.01, -0.002]), np.array([2.4, 2.3])
