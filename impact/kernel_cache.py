@@ -23,6 +23,7 @@ KEPT = 4        # keyed directories kept (the newest by use)
 PACKAGES = ("impact", "sph", "reference_fem")
 _ROOT_ENV = "NUMBA_CACHE_DIR"
 _HERE = Path(__file__).resolve().parent
+_keyed_here: Path | None = None     # this process's keyed directory, once computed
 
 
 def source_key(package_dirs) -> str:
@@ -39,12 +40,17 @@ def use_keyed_cache() -> Path:
     """Point numba.config.CACHE_DIR at the kernels' keyed directory (called by each package that
     declares kernels, before it declares them); returns it. The root is read from the
     environment, not from Numba's config, so a second call does not nest in the first's."""
+    global _keyed_here
     import numba
 
+    # impact/, sph/ and reference_fem/ each call this when imported: the sources are hashed once.
+    if _keyed_here is not None and numba.config.CACHE_DIR == str(_keyed_here):
+        return _keyed_here
     root = Path(os.environ.get(_ROOT_ENV) or _HERE.parent / ".numba-cache")
     if _is_keyed(root):
         root = root.parent      # set by this module in a parent process (below)
     keyed = root / f"kernels-{source_key(_HERE.parent / name for name in PACKAGES)}"
+    _keyed_here = keyed
     if numba.config.CACHE_DIR == str(keyed):
         return keyed
     try:
