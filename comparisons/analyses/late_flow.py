@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..vv.convergence import convergence
-from ..vv.quantities import spacing_of, value_at, window_mean
+from ..vv.quantities import reaches, spacing_of, value_at, window_mean
 from ..vv.validation import INCONCLUSIVE, validate
 from .horizon import spread_of
 
@@ -71,8 +71,7 @@ def declarations(tolerances) -> tuple[list, list, float]:
 
 def window_value(history, quantity: LateQuantity, start: float, end: float) -> float:
     """One record's number for `quantity` over [start, end] (ValueError if the run ends before)."""
-    if quantity.statistic == RATE:
-        window_mean(history, quantity.column, start, end)      # the same "ends before" check
+    if quantity.statistic == RATE:      # (value_at refuses an end beyond the run)
         return (value_at(history, quantity.column, end) - value_at(history, quantity.column, start)) / (end - start)
     mean = window_mean(history, quantity.column, start, end)
     if quantity.statistic == RATIO_TO_START:
@@ -81,7 +80,7 @@ def window_value(history, quantity: LateQuantity, start: float, end: float) -> f
 
 
 def _reaching(records, end):
-    return [r for r in records if float(r.history["t"].iloc[-1]) >= end - 1e-9]
+    return [r for r in records if reaches(r.history, end)]
 
 
 def levels_of(records, quantity, start, end, formal_order):
@@ -96,7 +95,7 @@ def levels_of(records, quantity, start, end, formal_order):
 
 def ensemble_uncertainty(members, quantity, start, end) -> float | None:
     """U_ens: the spread (spread_of) of the members' values that reach `end`; None below two."""
-    values = [window_value(h, quantity, start, end) for h in members if float(h["t"].iloc[-1]) >= end - 1e-9]
+    values = [window_value(h, quantity, start, end) for h in members if reaches(h, end)]
     return spread_of(values)[1] if len(values) >= 2 else None
 
 
@@ -144,6 +143,20 @@ def judge(sph, ale, members, quantity, window, u_max, orders) -> dict:
             "detail": v.detail}
 
 
+def judge_all(sph, ale, members, tolerances) -> list[dict]:
+    """Every declared quantity in every declared window (judge), quantity by quantity."""
+    windows, quantities, u_max = declarations(tolerances)
+    orders = tolerances["convergence"]["formal_order"]
+    return [judge(sph, ale, members, q, w, u_max, orders) for q in quantities for w in windows]
+
+
+def horizon_lines(rows) -> list[str]:
+    """Each comparison's horizon in words (horizon_of)."""
+    return ["Each comparison's horizon (the first window without a reference): "
+            + "; ".join(f"{q}: {'none to the last window' if t is None else f'{t:g} µs'}"
+                        for q, t in horizon_of(rows).items()) + "."]
+
+
 def horizon_of(rows) -> dict:
     """{quantity: the start of its first window where the ALE is not a reference, or None}."""
     out = {}
@@ -175,25 +188,19 @@ def section(sph, ale, horizon, tolerances) -> list[str]:
     """The report's section: the table over every declared quantity and window, the SPH levels
     `sph` against the ALE records `ale`, U_ens from the horizon's ensembles (`horizon`: (t_ref,
     reason, [(element size, member histories)]) of comparisons/analyses/horizon.py, or None)."""
-    windows, quantities, u_max = declarations(tolerances)
+    windows, _, u_max = declarations(tolerances)
     lines = ["## The late flow over windows", ""]
-    if len([r for r in sph if float(r.history["t"].iloc[-1]) >= windows[0][2] - 1e-9]) < 2:
+    if len(_reaching(sph, windows[0][2])) < 2:
         return lines + [f"Not run: the table needs two or more SPH levels reaching the first window's end, "
                         f"{windows[0][2]:g} µs, and to {windows[-1][2]:g} µs for every window (`--late-flow`, "
                         "`make late-flow`).", ""]
-    meshes = [(size, hs) for size, hs in (horizon[2] if horizon else []) if len(hs) >= 2]
-    members = min(meshes, key=lambda m: m[0])[1] if meshes else []
-    orders = tolerances["convergence"]["formal_order"]
-    rows = [judge(sph, ale, members, q, w, u_max, orders) for q in quantities for w in windows]
+    rows = judge_all(sph, ale, finest_ensemble(horizon[2] if horizon else []), tolerances)
     lines += ["The late flow's integrals (impact/integrals.py) over the windows of tolerances.toml [late_flow], "
               "each a mean, a rate (the mass flux through r = kR) or the mean of KE/KE0: the SPH levels' class "
               "and estimate ± U_S; the ALE a reference while its levels are verified, U_D = √(U_num² + U_ens²) ≤ "
               "U_max·|D| and its detached mass ≤ U_max (design §6, \"The late flow\"); else the SPH's "
               "self-convergence alone (SPH ONLY) with the reason.", ""] + table(rows, u_max) + [""]
-    lines += ["Each comparison's horizon (the first window without a reference): "
-              + "; ".join(f"{q}: {'none to the last window' if t is None else f'{t:g} µs'}"
-                          for q, t in horizon_of(rows).items()) + ".", ""]
-    return lines
+    return lines + horizon_lines(rows) + [""]
 
 
 def main(argv=None, prog="python -m comparisons.analyses.late_flow") -> int:
@@ -211,18 +218,15 @@ def main(argv=None, prog="python -m comparisons.analyses.late_flow") -> int:
     args = ap.parse_args(argv)
     try:
         tol = load_tolerances()
-        windows, quantities, u_max = declarations(tol)
-        orders = tol["convergence"]["formal_order"]
+        u_max = declarations(tol)[2]
         sph = [load_run(d, "sph") for d in args.sph]
         ale = [load_run(d, "fem") for d in args.ale]
-        members = ensemble_members(args.ale_study, ale)
-        rows = [judge(sph, ale, members, q, w, u_max, orders) for q in quantities for w in windows]
+        rows = judge_all(sph, ale, ensemble_members(args.ale_study, ale), tol)
     except (RecordError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    lines = ["# The late flow over windows (r–z SPH against the ALE while it holds)", ""] + table(rows, u_max)
-    lines += ["", "Horizon of each comparison (the first window where the ALE stops being a reference):", ""]
-    lines += [f"- {q}: {'none to 90 µs' if t is None else f'{t:g} µs'}" for q, t in horizon_of(rows).items()]
+    lines = (["# The late flow over windows (r–z SPH against the ALE while it holds)", ""] + table(rows, u_max)
+             + [""] + horizon_lines(rows))
     print("\n".join(lines))
     if args.out:
         out = Path(args.out)
@@ -238,8 +242,14 @@ def ensemble_members(ale_study_dirs, ale) -> list:
     each mesh's member 0 is the ALE record on it); [] when none has."""
     from .open_question import ale_meshes
 
-    meshes = {size: hs for size, hs in ale_meshes(ale_study_dirs, ale).items() if len(hs) >= 2}
-    return meshes[min(meshes)] if meshes else []
+    return finest_ensemble(ale_meshes(ale_study_dirs, ale).items())
+
+
+def finest_ensemble(meshes) -> list:
+    """The member histories of the finest of `meshes` ([(element size, [histories])]) that has two
+    or more; [] when none has."""
+    with_spread = [(size, hs) for size, hs in meshes if len(hs) >= 2]
+    return min(with_spread, key=lambda m: m[0])[1] if with_spread else []
 
 
 if __name__ == "__main__":

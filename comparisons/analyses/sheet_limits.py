@@ -42,7 +42,7 @@ import sys
 from pathlib import Path
 
 from ..vv.convergence import Convergence, convergence
-from ..vv.quantities import spacing_of, value_at, window_mean
+from ..vv.quantities import reaches, spacing_of, value_at, window_mean
 from ..vv.validation import INCONCLUSIVE, validate
 
 CHECKS = ("thickness_2R", "speed_2R", "front_acceleration")
@@ -79,12 +79,11 @@ def quasi_steady_window(case, steady_after: float, column_at_least: float):
 
 
 def record_value(history, check: str, start: float, end: float) -> float:
-    """One record's number for a check over [start, end]."""
+    """One record's number for a check over [start, end] (ValueError if the run ends before)."""
     if check == "thickness_2R":
         return window_mean(history, "sheet.thickness_2R", start, end)
     if check == "speed_2R":
         return window_mean(history, "sheet.speed_2R", start, end)
-    window_mean(history, "shape.front_radius", start, end)          # ValueError when the run ends before
     mid = 0.5 * (start + end)
     r0, rm, r1 = (value_at(history, "shape.front_radius", t) for t in (start, mid, end))
     return (r1 - rm) / (end - mid) - (rm - r0) / (mid - start)
@@ -95,7 +94,7 @@ def judge(records, check, window, case, u_max, formal_order, resolved_spacings) 
     start, end = window
     exact, allowance, scale = analytic(check, case, end - start)
     row = {"check": check, "window": f"{start:g}–{end:g} µs", "exact": exact, "allowance": allowance}
-    here = [r for r in records if float(r.history["t"].iloc[-1]) >= end - 1e-9]
+    here = [r for r in records if reaches(r.history, end)]
     if not here:
         return {**row, "verdict": "NOT RUN", "detail": f"no level reaches {end:g} µs"}
     spacings = [spacing_of(r.summary) for r in here]

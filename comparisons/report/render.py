@@ -246,7 +246,7 @@ def cross_sections(sph_snapshots, fem_snapshots, out, t_ref=None, scalar="speed"
     norm = Normalize(*clim)
     frames = _load(sph_snapshots)
     fem_frames = _load_fem(fem_snapshots) if fem_snapshots else []
-    panels, extents = [], []
+    panels, extents, matched = [], [], []     # matched: each frame's FEM frame, or None
     for frame in frames:
         t = frame[0]
         r, z, _ = _sph_section(frame)
@@ -258,6 +258,7 @@ def cross_sections(sph_snapshots, fem_snapshots, out, t_ref=None, scalar="speed"
             z_extent = max(z_extent, float(fem[1][:, 1].max()))
         r_extent, z_extent = 1.05 * r_extent, 1.08 * z_extent
         extents.append((r_extent, z_extent))
+        matched.append(fem)
         panels.append({"t": t, "r_extent": r_extent, "z_extent": z_extent,
                        "fem_t": None if fem is None else fem[0],
                        "sample": fem is not None and t_ref is not None and fem[0] > t_ref})
@@ -277,10 +278,9 @@ def cross_sections(sph_snapshots, fem_snapshots, out, t_ref=None, scalar="speed"
     # The particle spacing: √A in r–z (a snapshot with areas), ∛(m/ρ) in 3D.
     spacing = (float(np.median(np.sqrt(data0["area"]))) if "area" in data0 else
                float(np.median(np.cbrt(data0["mass"] / data0["density"]))) if "mass" in data0 else 0.0)
-    for i, (ax, frame, panel) in enumerate(zip(axes[:, 0], frames, panels)):
+    for i, (ax, frame, panel, fem) in enumerate(zip(axes[:, 0], frames, panels, matched)):
         t = panel["t"]
         r, z, data = _sph_section(frame)
-        fem = next((f for f in fem_frames if panel["fem_t"] is not None and f[0] == panel["fem_t"]), None)
         r_extent, z_extent = panel["r_extent"], panel["z_extent"]
         if fem is not None:
             _, rz, quads, fdata = fem

@@ -25,10 +25,15 @@ def value_at(history, column, t):
     return float(np.interp(t, ts, history[column].to_numpy()))
 
 
+def reaches(history, t) -> bool:
+    """Whether a history runs to time t (within 1e-9 µs)."""
+    return float(history["t"].iloc[-1]) >= t - 1e-9
+
+
 def window_mean(history, column, t0, t1):
     """Trapezoidal time mean of a column over [t0, t1] (uneven time steps weigh evenly)."""
     ts = history["t"].to_numpy()
-    if ts[-1] < t1 - 1e-9:
+    if not reaches(history, t1):
         raise ValueError(f"the run ends at {ts[-1]:.4g} us, before {t1} us")
     inside = (ts >= t0) & (ts <= t1)
     y = history[column].to_numpy()[inside]
