@@ -56,13 +56,13 @@ def test_agreeing_converged_methods_pass_and_a_ten_percent_offset_fails():
     members = [r.history for r in _levels("fem", [0.01] * 3, 1.0, 0.2)]
     for k, h in enumerate(members):
         h["shape.front_radius"] *= 1.0 + 0.0025 * (k - 1)
-    row = judge(sph, ale, members, R_F, WINDOW, 0.05, ORDERS)
+    row = judge(sph, ale, [(0.01, members)], R_F, WINDOW, 0.05, ORDERS)
     assert row["verdict"] == PASS, row["detail"]
     assert row["U_ens"] == pytest.approx(0.005 * 1.002, rel=1e-6)         # the range of three members
     assert row["U_D"] == pytest.approx(np.hypot(row["U_num"], row["U_ens"]))
     offset = _levels("fem", [0.04, 0.02, 0.01], 1.1, 0.2)
     members_offset = [r.history for r in _levels("fem", [0.01] * 2, 1.1, 0.2)]
-    assert judge(sph, offset, members_offset, R_F, WINDOW, 0.05, ORDERS)["verdict"] == FAIL
+    assert judge(sph, offset, [(0.01, members_offset)], R_F, WINDOW, 0.05, ORDERS)["verdict"] == FAIL
 
 
 def test_the_ale_stops_being_a_reference_for_each_named_reason():
@@ -72,14 +72,31 @@ def test_the_ale_stops_being_a_reference_for_each_named_reason():
     ale = _levels("fem", [0.04, 0.02, 0.01], 1.0, 0.2)
     wide = [r.history for r in _levels("fem", [0.01] * 2, 1.0, 0.2)]
     wide[1]["shape.front_radius"] *= 1.2
-    row = judge(sph, ale, wide, R_F, WINDOW, 0.05, ORDERS)
+    row = judge(sph, ale, [(0.01, wide)], R_F, WINDOW, 0.05, ORDERS)
     assert row["verdict"] == NOT_A_REFERENCE and "U_D" in row["detail"]
     eroded = _levels("fem", [0.04, 0.02, 0.01], 1.0, 0.2, detached=0.2)
     members = [r.history for r in _levels("fem", [0.01] * 2, 1.0, 0.2)]
-    row = judge(sph, eroded, members, R_F, WINDOW, 0.05, ORDERS)
+    row = judge(sph, eroded, [(0.01, members)], R_F, WINDOW, 0.05, ORDERS)
     assert row["verdict"] == NOT_A_REFERENCE and "detached mass" in row["detail"]
     row = judge(sph, ale, [], R_F, WINDOW, 0.05, ORDERS)
     assert row["verdict"] == NOT_A_REFERENCE and "ensemble" in row["detail"]
+
+
+def test_each_window_takes_the_finest_ensemble_that_reaches_its_end():
+    """design §6 "The late flow": U_ens of a window comes from the finest mesh whose members reach
+    the window's end. A finer ensemble stopping at 40 µs (spread 20 %, which would stop the ALE
+    being a reference) does not speak for 30–50 µs: the coarser one reaching 90 µs (spread 0.5 %)
+    does. Before 40 µs the finer one is taken, and its 20 % is beyond U_max."""
+    sph = _levels("sph", [0.04, 0.02, 0.01], 1.0, 0.2)
+    ale = _levels("fem", [0.04, 0.02, 0.01], 1.0, 0.2)
+    coarse = [r.history for r in _levels("fem", [0.01] * 2, 1.0, 0.2)]
+    coarse[1]["shape.front_radius"] *= 1.005
+    fine = [_run("fem", 0.005, lambda t: np.full(t.size, 1.0 + 0.2 * k), t=T[T <= 40.0]).history for k in range(2)]
+    meshes = [(0.01, coarse), (0.005, fine)]
+    row = judge(sph, ale, meshes, R_F, WINDOW, 0.05, ORDERS)
+    assert row["U_ens"] == pytest.approx(0.005 * 1.002, rel=1e-6) and row["verdict"] == PASS
+    early = judge(sph, ale, meshes, R_F, ("20-30", 20.0, 30.0, "test"), 0.05, ORDERS)
+    assert early["U_ens"] == pytest.approx(0.2, rel=1e-12) and early["verdict"] == NOT_A_REFERENCE
 
 
 def test_the_horizon_is_the_first_window_without_a_reference():

@@ -8,8 +8,9 @@ or the mean of KE/KE0.
 
 - The r–z SPH levels go through the convergence classifier (comparisons/vv/convergence.py):
   its class and estimate ± U_S.
-- The ALE levels give the mesh's U_num the same way, and an ALE ensemble on the finest mesh
-  that has one gives U_ens: 2σ of its members, or their range below 5 members
+- The ALE levels give the mesh's U_num the same way, and an ALE ensemble gives U_ens: per
+  window, that of the finest mesh with two or more members reaching the window's end (a finer
+  ensemble that stops earlier says nothing of the window), 2σ of its members or their range below 5
   (comparisons/analyses/horizon.py: spread_of). U_D = √(U_num² + U_ens²) (V&V 20: the ensemble's
   scatter is a term of the reference's uncertainty, not a reason to drop it).
 - The ALE is a reference for a quantity in a window while U_D ≤ U_max·|D|, its levels are
@@ -99,13 +100,14 @@ def ensemble_uncertainty(members, quantity, start, end) -> float | None:
     return spread_of(values)[1] if len(values) >= 2 else None
 
 
-def mesh_reference(levels, members, quantity, start, end, u_max, formal_order):
+def mesh_reference(levels, meshes, quantity, start, end, u_max, formal_order):
     """(D, U_num, U_ens, why_not): D the ALE's convergence with its uncertainty replaced by U_D
-    (None when the ALE is not a reference here), and the reason when it is not."""
+    (None when the ALE is not a reference here), and the reason when it is not. `meshes`:
+    [(element size, [member histories])], the ensemble taken from ensemble_at."""
     conv = levels_of(levels, quantity, start, end, formal_order)
     if conv is None:
         return None, None, None, f"fewer than two ALE levels reach {end:g} µs"
-    u_ens = ensemble_uncertainty(members, quantity, start, end)
+    u_ens = ensemble_uncertainty(ensemble_at(meshes, end), quantity, start, end)
     if not conv.verified:
         return None, None, u_ens, f"the ALE levels are not verified ({conv.klass})"
     if u_ens is None:
@@ -124,7 +126,7 @@ def mesh_reference(levels, members, quantity, start, end, u_max, formal_order):
     return dataclasses.replace(conv, uncertainty=u_d), conv.uncertainty, u_ens, None
 
 
-def judge(sph, ale, members, quantity, window, u_max, orders) -> dict:
+def judge(sph, ale, meshes, quantity, window, u_max, orders) -> dict:
     """One row of the late-flow table: the SPH's class and estimate ± U_S, the ALE's value ± U_D
     while it holds, E ± U_val and the verdict (or the SPH's self-convergence alone)."""
     wid, start, end, _ = window
@@ -133,7 +135,7 @@ def judge(sph, ale, members, quantity, window, u_max, orders) -> dict:
     if S is None:
         return {**row, "verdict": "NOT RUN", "detail": f"fewer than two SPH levels reach {end:g} µs"}
     row.update(sph_class=S.klass, sph_fine=S.fine, sph_estimate=S.estimate, U_S=S.uncertainty)
-    D, u_num, u_ens, why_not = mesh_reference(ale, members, quantity, start, end, u_max, orders["fem"])
+    D, u_num, u_ens, why_not = mesh_reference(ale, meshes, quantity, start, end, u_max, orders["fem"])
     row.update(U_num=u_num, U_ens=u_ens, ale_why_not=why_not)
     if D is None:
         return {**row, "verdict": NOT_A_REFERENCE if S.verified else INCONCLUSIVE,
@@ -143,11 +145,11 @@ def judge(sph, ale, members, quantity, window, u_max, orders) -> dict:
             "detail": v.detail}
 
 
-def judge_all(sph, ale, members, tolerances) -> list[dict]:
+def judge_all(sph, ale, meshes, tolerances) -> list[dict]:
     """Every declared quantity in every declared window (judge), quantity by quantity."""
     windows, quantities, u_max = declarations(tolerances)
     orders = tolerances["convergence"]["formal_order"]
-    return [judge(sph, ale, members, q, w, u_max, orders) for q in quantities for w in windows]
+    return [judge(sph, ale, meshes, q, w, u_max, orders) for q in quantities for w in windows]
 
 
 def horizon_lines(rows) -> list[str]:
@@ -194,7 +196,7 @@ def section(sph, ale, horizon, tolerances) -> list[str]:
         return lines + [f"Not run: the table needs two or more SPH levels reaching the first window's end, "
                         f"{windows[0][2]:g} µs, and to {windows[-1][2]:g} µs for every window (`--late-flow`, "
                         "`make late-flow`).", ""]
-    rows = judge_all(sph, ale, finest_ensemble(horizon[2] if horizon else []), tolerances)
+    rows = judge_all(sph, ale, horizon[2] if horizon else [], tolerances)
     lines += ["The late flow's integrals (impact/integrals.py) over the windows of tolerances.toml [late_flow], "
               "each a mean, a rate (the mass flux through r = kR) or the mean of KE/KE0: the SPH levels' class "
               "and estimate ± U_S; the ALE a reference while its levels are verified, U_D = √(U_num² + U_ens²) ≤ "
@@ -221,7 +223,7 @@ def main(argv=None, prog="python -m comparisons.analyses.late_flow") -> int:
         u_max = declarations(tol)[2]
         sph = [load_run(d, "sph") for d in args.sph]
         ale = [load_run(d, "fem") for d in args.ale]
-        rows = judge_all(sph, ale, ensemble_members(args.ale_study, ale), tol)
+        rows = judge_all(sph, ale, ensemble_meshes(args.ale_study, ale), tol)
     except (RecordError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -237,18 +239,19 @@ def main(argv=None, prog="python -m comparisons.analyses.late_flow") -> int:
     return 0
 
 
-def ensemble_members(ale_study_dirs, ale) -> list:
-    """The member histories on the finest ALE mesh that has two or more (open_question.ale_meshes:
-    each mesh's member 0 is the ALE record on it); [] when none has."""
+def ensemble_meshes(ale_study_dirs, ale) -> list:
+    """[(element size, [member histories])] of the ALE ensemble studies (open_question.ale_meshes:
+    each mesh's member 0 is the ALE record on it)."""
     from .open_question import ale_meshes
 
-    return finest_ensemble(ale_meshes(ale_study_dirs, ale).items())
+    return list(ale_meshes(ale_study_dirs, ale).items())
 
 
-def finest_ensemble(meshes) -> list:
-    """The member histories of the finest of `meshes` ([(element size, [histories])]) that has two
-    or more; [] when none has."""
-    with_spread = [(size, hs) for size, hs in meshes if len(hs) >= 2]
+def ensemble_at(meshes, end) -> list:
+    """The member histories of the finest of `meshes` ([(element size, [histories])]) with two
+    or more members reaching `end`; [] when none has."""
+    with_spread = [(size, [h for h in hs if reaches(h, end)]) for size, hs in meshes]
+    with_spread = [(size, hs) for size, hs in with_spread if len(hs) >= 2]
     return min(with_spread, key=lambda m: m[0])[1] if with_spread else []
 
 
