@@ -19,7 +19,7 @@ SPH_SRC         := $(wildcard sph/*.py)
 FEM_SRC         := $(wildcard reference_fem/*.py)
 COMPARISONS_SRC := $(wildcard comparisons/*.py comparisons/*/*.py comparisons/*.toml)
 
-.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion late-flow late-study tangling-study study sph3d-late fem-fine step-audit clean-runs
+.PHONY: all venv constraints test test-fast test-slow report check bench dissipation-study ale-study ale-ensemble ale-erosion late-flow late-study bench-late tangling-study study sph3d-late fem-fine step-audit clean-runs
 all: report
 
 # The library versions the tests and the tolerances were obtained with (`make constraints`
@@ -300,29 +300,32 @@ late-flow: $(RZ_LATE) $(RUN_STAMPS) $(ALE_STUDY) | $(STAMP)
 late-study: $(RZ_RUNS)/sph_res32.done
 	$(MAKE) late-flow RZ_LATE="$(RZ_LATE) $(RZ_RUNS)/sph_res32.done"
 
-# The paper's open question decided by the rule declared before its runs (design §6, "The open
-# question decided"): studies/tangling.toml, ensembles of 10 members to 60 µs, with 2 members
-# the 3D lattice's resolution 4 (studies/tangling_3d_res4.toml) and the r–z lattice's 1 and 16
-# (studies/tangling_rz_ends.toml); about 70, 55 and 115 minutes on 2 cores, and a second call
-# resumes what is done. Then the verdict in reports/tangling/ (committed; `make report` reads
-# it). Run `make ale-ensemble` first for the mesh's part up to t_ref. The committed result is
-# the prior: a family (or the horizon) whose study is not run here, as with
-# `make tangling-study TANGLING_STUDIES=tangling_rz_ends`, keeps its estimate from it, and its
-# row in reports/tangling/tables.md says so (comparisons/analyses/open_question.py --prior). The reports
-# depend on the result: the next `make report` builds them again, in one pass, with the new
-# verdict (their runs are reused; nothing patches a written report).
-TANGLING_STUDIES ?= tangling tangling_3d_res4 tangling_rz_ends
+# The paper's open question measured and decided (design §6, "The open question: disorder and its
+# power"): studies/disorder.toml (the r–z paper layout at resolutions 2, 4 and 8 and the 3D paper
+# layout, 5 members each at the SPH's own velocity noise, to 60 µs; about 15 minutes on 2 cores (estimated)),
+# the printed scheme's three forms at 1472 particles beside it (design §4.10: two stop early, which
+# is their finding), against the ALE levels and their ensembles (make ale-study, make ale-ensemble)
+# up to the horizon. The verdict in reports/tangling/ (committed; `make report` reads it, and
+# builds the reports again with it: their runs are reused, nothing patches a written report).
+DISORDER := runs/study_disorder
+PRINTED_FORMS := paper_as_printed paper_printed_h_dimension paper_printed_normalised_kernel
 ALE_MEMBERS = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
               $(foreach r,fem_ale $(foreach m,0.02 0.005,fem_ale_$(m)),$(if $(wildcard $(RUNS)/$(r).done),--ale $(RUNS)/$(r)))
-tangling-study: | $(STAMP)
-	$(foreach s,$(TANGLING_STUDIES),$(PY) -m studies run studies/$(s).toml --out runs/study_$(s) $(STUDY_ARGS) &&) true
-	$(PY) -m jetbench analyse open-question $(foreach s,$(TANGLING_STUDIES),--study runs/study_$(s)) \
-	  $(if $(findstring --ale-study,$(ALE_MEMBERS)),$(ALE_MEMBERS)) \
-	  $(if $(wildcard $(TANGLING_RESULT)),--prior $(TANGLING_RESULT)) --out reports/tangling
+tangling-study: $(RUN_STAMPS) | $(STAMP)
+	$(PY) -m studies run studies/disorder.toml --out $(DISORDER) $(STUDY_ARGS)
+	$(foreach f,$(PRINTED_FORMS),$(PY) -m sph run $(CASE) --out $(RUNS)/sph_$(f) --overwrite --quiet --t-end 60 \
+	  --set sph.formulation=$(f) --set sph.max_energy_error=1000 $(SPH_ARGS) || true;) true
+	$(PY) -m jetbench analyse open-question --sph-study $(DISORDER) $(ALE_MEMBERS) \
+	  $(foreach f,$(PRINTED_FORMS),--beside "$(f)=$(RUNS)/sph_$(f)") --noise-power --out reports/tangling
 	@echo "the verdict is in reports/tangling/; make report builds the reports again with it"
 
 bench: $(STAMP)
 	$(PY) -m jetbench.bench
+
+# The same with the r–z SPH's late levels to 90 µs (resolutions 8, 16 and 32; design §9): about
+# 4 minutes, about an hour and (estimated) 8 hours on 2 cores.
+bench-late: $(STAMP)
+	$(PY) -m jetbench.bench --late
 
 clean-runs:
 	rm -rf runs

@@ -12,5 +12,5 @@ ANALYSES = {
     "late-flow": ("comparisons.analyses.late_flow", "the late flow's integrals over windows: r–z SPH against the ALE while it holds (U_D with the ensemble)"),
     "late-shape": ("comparisons.analyses.late_shape", "which method's late shape is right: momentum, centre of mass, ledger"),
     "sheet-limits": ("comparisons.analyses.sheet_limits", "the impinging sheet's analytic limits per method: thickness R²/(2r), speed u0, a ballistic front"),
-    "open-question": ("comparisons.analyses.open_question", "the tangling study's verdict (make tangling-study)"),
+    "open-question": ("comparisons.analyses.open_question", "the open question's verdict: the v_r lines' disorder per window against the mesh, with its power (make tangling-study)"),
 }

@@ -128,8 +128,10 @@ METHOD_FIELDS = {
 }
 
 # history.csv: `t`, the probes' `<probe>.<q>` for q in PROBE_QUANTITIES (an SPH record also
-# has the ring means `<probe>.ring.<q>`), and these.
+# has the ring means `<probe>.ring.<q>` and, of the particle nearest the probe's point at t = 0,
+# `<probe>.particle.<q>` for q in PARTICLE_QUANTITIES), and these.
 PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
+PARTICLE_QUANTITIES = ("ur", "vr")
 HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energy.total", "wall.force",
                    "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass",
                    # impact/integrals.py: the mass and radial momentum beyond r = 1.2 R, and the radius
@@ -176,6 +178,7 @@ def required_columns(summary: dict) -> list[str]:
         columns += [f"{name}.{q}" for q in PROBE_QUANTITIES]
         if rings:
             columns += [f"{name}.ring.{q}" for q in PROBE_QUANTITIES]
+            columns += [f"{name}.particle.{q}" for q in PARTICLE_QUANTITIES]
     return columns
 
 

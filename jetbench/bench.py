@@ -1,10 +1,12 @@
-"""`python -m jetbench.bench [--only sph|reference_fem]` (make bench): the speed table of design §9.
+"""`python -m jetbench.bench [--only sph|reference_fem] [--late]` (make bench, make bench-late): the
+speed table of design §9.
 
 Each measurement runs a solver's command in a fresh process and reads its run record, so
 the bench sees exactly what a user runs; peak memory is the child's maximum resident set.
 "Cold" runs with an empty Numba cache (JIT compilation included), "warm" with the cache
 the cold run filled. The table is printed and written to reports/bench/bench.json (with
-`--only`, one solver's runs, to bench-SOLVER.json). For the SPH, it also prints what the
+`--only`, one solver's runs, to bench-SOLVER.json; with `--late`, which adds the r–z late levels
+to 90 µs, -late before .json). For the SPH, it also prints what the
 compiler made of the pair loops (`sph.simd`: packed or scalar arithmetic).
 """
 from __future__ import annotations
@@ -34,6 +36,10 @@ SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
                                "--set", "sph.layout=paper"]),
             ("sph r-z res 16", ["--resolution", "16", "--t-end", "10.95", "--set", "sph.geometry=axisymmetric",
                                 "--set", "sph.layout=paper"])]
+# With --late: the r–z SPH's late levels to 90 µs (design §6 "The late flow", §9), which take
+# minutes to hours on 2 cores: resolutions 8 (5,504 particles), 16 (22,016) and 32 (88,064).
+RZ = ["--set", "sph.geometry=axisymmetric", "--set", "sph.layout=paper"]
+LATE_SPH_RUNS = [(f"sph r-z res {k} 90us", ["--resolution", str(k), *RZ]) for k in (8, 16, 32)]
 # The Lagrangian FEM runs go to fem.t_end or, as they do, to their first inverted element;
 # the ALE run to 90 µs.
 FEM_RUNS = [("fem 0.01 cm", []),
@@ -63,12 +69,14 @@ def _simd_report():
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m jetbench.bench")
     parser.add_argument("--only", choices=("sph", "reference_fem"), help="one solver's runs")
+    parser.add_argument("--late", action="store_true",
+                        help="add the r-z SPH's late levels to 90 us (resolutions 8, 16, 32: hours on 2 cores)")
     options = parser.parse_args(argv)
     rows = []
     simd = None
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for module, runs in (("sph", SPH_RUNS), ("reference_fem", FEM_RUNS)):
+        for module, runs in (("sph", SPH_RUNS + (LATE_SPH_RUNS if options.late else [])), ("reference_fem", FEM_RUNS)):
             if options.only and module != options.only:
                 continue
             cache = tmp / f"cache-{module}"
@@ -126,7 +134,7 @@ def main(argv=None):
         print(f"target {name}: {value:.3g} (limit {limit:g}) {'met' if met else 'NOT met'}")
     out = ROOT / "reports" / "bench"
     out.mkdir(parents=True, exist_ok=True)
-    name = f"bench-{options.only}.json" if options.only else "bench.json"
+    name = (f"bench-{options.only}" if options.only else "bench") + ("-late" if options.late else "") + ".json"
     (out / name).write_text(json.dumps({"machine": machine, "runs": rows, "simd": simd,
                                                 "bytes_per_particle": per_particle,
                                                 "targets": [dict(zip(("target", "value", "limit", "met"), t))
@@ -143,6 +151,14 @@ def _targets(rows, per_particle):
     if "sph r-z res 16" in by:   # issue target: r–z resolution 16 to 10.95 µs in 120 s on 2 cores
         wall = by["sph r-z res 16"]["wall_s"]
         out.append(("SPH r-z resolution 16 to 10.95 us, wall s", wall, 120.0, wall <= 120.0))
+    if "sph r-z res 16 90us" in by:   # design §9: the late flow's resolution 16 within make report's budget
+        r = by["sph r-z res 16 90us"]
+        out.append((f"SPH r-z resolution 16 to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 300.0,
+                    r["wall_s"] <= 300.0 and r["t_reached_us"] >= 90.0 - 1e-9))
+    if "sph r-z res 32 90us" in by:
+        r = by["sph r-z res 32 90us"]
+        out.append((f"SPH r-z resolution 32 to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 1800.0,
+                    r["wall_s"] <= 1800.0 and r["t_reached_us"] >= 90.0 - 1e-9))
     if "sph r-z res 4" in by and "sph res 1" in by:   # at a similar particle count, r–z at least the 3D rate
         rz, d3 = by["sph r-z res 4"]["particle_steps_per_s"], by["sph res 1"]["particle_steps_per_s"]
         out.append(("SPH r-z (1408 particles) particle-steps/s over 3D's (1472)", rz / d3, 1.0, rz >= d3))

@@ -6,6 +6,7 @@ bundled case and study files, so an installed copy runs from any directory.
     jetbench study STUDY --out DIR [options]          (python -m studies run)
     jetbench convergence --level SPACING:VALUE ...    (python -m comparisons.vv.convergence)
     jetbench analyse NAME ...                         (an analysis: comparisons.ANALYSES)
+    jetbench tangling RUN [RUN ...] [--json [FILE]]   (python -m comparisons.tangling)
     jetbench cases | studies | keys [sph|fem]
     jetbench compile [--jobs N]                      (fill the Numba cache: jetbench/compile.py)
 
@@ -78,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
                              description=text)
     analyse.add_argument("name", choices=tuple(ANALYSES), help="the analysis")
     analyse.add_argument("rest", nargs=argparse.REMAINDER, help="its own options")
+    sub.add_parser("tangling", add_help=False, prefix_chars="\0",
+                   help="the disorder of any records' radial-velocity lines per window (jetbench tangling --help)"
+                   ).add_argument("rest", nargs=argparse.REMAINDER)
     sub.add_parser("cases", help="list the bundled case files", description="list the bundled case files")
     sub.add_parser("studies", help="list the bundled study files", description="list the bundled study files")
     keys = sub.add_parser("keys", help="list the case keys with their defaults, units and meanings",
@@ -115,6 +119,9 @@ def _main(argv=None) -> int:
     if args.command == "convergence":
         from comparisons.vv.convergence import main as convergence_main
         return convergence_main(args.rest, prog="jetbench convergence")
+    if args.command == "tangling":
+        from comparisons.tangling import main as tangling_main
+        return tangling_main(args.rest, prog="jetbench tangling")
     if args.command == "analyse":
         from comparisons import ANALYSES
 

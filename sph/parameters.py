@@ -26,8 +26,12 @@ PARAMETERS = {
     "sph.formulation": P("choice", "corrected",
                          "the equations: corrected (design §2), or paper_as_printed, the paper's eqs. (7), (11) and (13) "
                          "as printed (no squares in the momentum equation, the quadratic kernel's 1/(πh³), dh/dt = h∇·v; "
-                         "design §4.10), in 3D with the quadratic kernel and the artificial viscosity only",
-                         choices=("corrected", "paper_as_printed")),
+                         "design §4.10), in 3D with the quadratic kernel and the artificial viscosity only; "
+                         "paper_printed_h_dimension, the same with eq. (13) given its dimension, dh/dt = (h/3)∇·v; "
+                         "paper_printed_normalised_kernel, the same with eq. (11) normalised (design §4.10: which "
+                         "printed equation stops the printed scheme at 24 µs)",
+                         choices=("corrected", "paper_as_printed", "paper_printed_h_dimension",
+                                  "paper_printed_normalised_kernel")),
     "sph.density": P("choice", "continuity", "density by the continuity equation or by summation",
                      choices=("continuity", "summation")),
     "sph.courant": P("dimensionless", 0.3, "Courant number of the CFL time step",

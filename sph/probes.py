@@ -1,10 +1,11 @@
-"""The SPH's probes (design §7): the case's material points as tracers (sph/tracers.py),
+"""The SPH's probes (design §7): the case's material points as tracers (sph/tracers.py), the
+particle nearest each point at t = 0 followed as itself (the paper's Fig. 7 plots particles),
 their history columns, and the history row of t^n."""
 from __future__ import annotations
 
 import numpy as np
 
-from impact.contract import PROBE_QUANTITIES
+from impact.contract import PARTICLE_QUANTITIES, PROBE_QUANTITIES
 from impact.integrals import cylindrical, history_integrals
 
 from .body import body_extent
@@ -23,7 +24,7 @@ class ProbeTable:
                       "Shepard-normalised kernel interpolate of the particles' velocity; p, rho and v interpolated the "
                       "same way; the ring mean is the point's value (axisymmetry) (sph/tracers.py)")
 
-    def __init__(self, probes, radius: float, density: float, axisymmetric: bool = False):
+    def __init__(self, probes, radius: float, density: float, layout_x, axisymmetric: bool = False):
         self.names = [pr.name for pr in probes]
         self.radius = radius              # the body's initial radius: impact/integrals.py's cylinder
         self.density = density            # ρ0: impact/integrals.py's sheet thickness
@@ -35,14 +36,33 @@ class ProbeTable:
         self.measured = [(float(np.hypot(*x0[k, :2])), float(x0[k, 2])) for k in self.first[:-1]]
         self.columns = [f"{name}.{q}" for name in self.names for q in PROBE_QUANTITIES]
         self.ring_columns = [f"{name}.ring.{q}" for name in self.names for q in PROBE_QUANTITIES]
+        # The particle nearest each probe's first tracer at t = 0, by its layout index: in the
+        # paper's layout the paper's own particle (1, 2, 8, 21, 39, 63 in the bottom layer).
+        layout_x = np.asarray(layout_x, dtype=float)
+        self.particle = np.array([int(np.argmin(((layout_x - x0[k]) ** 2).sum(axis=1))) for k in self.first[:-1]],
+                                 dtype=np.int64)
+        self.particle_r0 = np.hypot(layout_x[self.particle, 0], layout_x[self.particle, 1])
+        self.particle_columns = [f"{name}.particle.{q}" for name in self.names for q in PARTICLE_QUANTITIES]
 
     def summary(self) -> dict:
         return {name: {"r0": r, "z0": z, "measured_by": self.measured_by,
-                       "ring_tracers": int(self.first[k + 1] - self.first[k])}
+                       "ring_tracers": int(self.first[k + 1] - self.first[k]),
+                       "particle": int(self.particle[k]), "particle_r0": float(self.particle_r0[k])}
                 for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
 
+    def particle_values(self, x, v, position_of) -> list:
+        """(u_r, v_r) of each probe's particle, in PARTICLE_QUANTITIES order per probe, from the
+        state in storage order (`position_of` maps a layout index to its storage place)."""
+        k = position_of[self.particle]
+        if self.axisymmetric:           # r–z particles are stored at (r, 0, z)
+            r, v_r = x[k, 0], v[k, 0]
+        else:
+            r, v_r = cylindrical(x[k], v[k])
+        return np.column_stack([r - self.particle_r0, v_r]).ravel().tolist()
 
-def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body):
+
+def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body,
+                position_of):
     # The probes from their tracers in one compiled pass; the shape in another.
     point, ring_mean = probe_values(tracer_x, at_tracers, table.first, table.r0)
     point, ring_mean = point.ravel(), ring_mean.ravel()
@@ -50,6 +70,7 @@ def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, in
     row = {"t": t}
     row.update(zip(table.columns, point.tolist()))
     row.update(zip(table.ring_columns, ring_mean.tolist()))
+    row.update(zip(table.particle_columns, table.particle_values(x, v, position_of)))
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
     row["energy.contact"] = contact

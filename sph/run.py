@@ -29,7 +29,7 @@ from .probes import ProbeTable, history_row
 from .particle_rates import smoothing_length_rate
 from .rates import continuity_and_heating_rates, momentum_rate, renormalised_density_gradient, summation_density
 from .rz_run import SPHRZRun
-from .settings import Settings
+from .settings import PRINTED_FORMULATIONS, Settings
 from .state import State, check_checkpoint
 from .tracers import interpolate_at_tracers, tracer_candidates
 from .wall import mirror_sources, mirrored_velocity, with_ghosts
@@ -108,7 +108,8 @@ def record_row(s: State, cfg: Settings, probe_table, ghosts, v_now, fresh: bool)
                                         cfg.kernel_id)
     # The wall's force: its images' push, plus the last step's stops (as the FEM's).
     return history_row(s.t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
-                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body)
+                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body,
+                       s.position_of)
 
 
 def check_state(s, cfg, v_now):
@@ -174,19 +175,19 @@ class SPHRun(ParticleRun):
         if case["sph.uniaxial_strain"]:
             raise CaseError(f"{case.source}: key 'sph.uniaxial_strain' has value true, which only "
                             f"sph.geometry = 'axisymmetric' offers; allowed with sph.geometry = '3d': false")
-        if case["sph.formulation"] == "paper_as_printed":
+        if case["sph.formulation"] in PRINTED_FORMULATIONS:
             # The paper printed its scheme for the quadratic kernel and the artificial viscosity.
             for key, want in (("sph.kernel", "quadratic"), ("sph.dissipation", "artificial_viscosity")):
                 if case[key] != want:
                     raise CaseError(f"{case.source}: key {key!r} has value {case[key]!r}, which sph.formulation = "
-                                    f"'paper_as_printed' does not take; allowed with it: {want!r}")
+                                    f"{case['sph.formulation']!r} does not take; allowed with it: {want!r}")
         self.case = case
         self.layout = build_layout(case)
         self.h0 = case["sph.h_factor"] * self.layout.spacing
         self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
-        self.probe_table = ProbeTable(case.probes, case.radius, case.rho0)
+        self.probe_table = ProbeTable(case.probes, case.radius, case.rho0, self.layout.position)
         self.n_tracers = int(self.probe_table.first[-1])
         self.s: State | None = None
 

@@ -146,7 +146,8 @@ def record_row(s: RZState, cfg: Settings, probe_table, images, v_now, fresh: boo
                                         reflected(s.src, s.kind, v_now, np.empty_like(vg)),
                                         weights, rhog, pg, hg, cfg.kernel_id)
     return history_row(s.t, s.x, v_now, s.m, s.tracer_x, at_tracers, probe_table, s.kinetic, s.internal,
-                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body)
+                       s.contact_energy, float((s.m * wall_az).sum()) + s.wall_stop_force, s.body,
+                       s.position_of)
 
 
 def meridian_snapshot(s: RZState, p, alpha_used, v_now) -> dict:
@@ -240,7 +241,7 @@ class SPHRZRun(ParticleRun):
         self.cfg = Settings.of(case, self.h0)
         n = self.layout.n
         self.p, self.c = np.empty(n), np.empty(n)
-        self.probe_table = ProbeTable(case.probes, case.radius, case.rho0, axisymmetric=True)
+        self.probe_table = ProbeTable(case.probes, case.radius, case.rho0, self.layout.position, axisymmetric=True)
         self.n_tracers = int(self.probe_table.first[-1])
         self.s = None
 

@@ -9,6 +9,12 @@ from impact.case import Case
 from .kernels import KERNEL_IDS, PRINTED_QUADRATIC
 from .pair_terms import PairScheme
 
+# The sph.formulation values that take some of the paper's eqs. (7), (11) and (13) as printed
+# (design §4.10), and which of the three each takes as printed.
+PRINTED_EQUATIONS = {"paper_as_printed": (7, 11, 13), "paper_printed_h_dimension": (7, 11),
+                     "paper_printed_normalised_kernel": (7, 13)}
+PRINTED_FORMULATIONS = tuple(PRINTED_EQUATIONS)
+
 
 @dataclasses.dataclass
 class Settings:
@@ -37,7 +43,8 @@ class Settings:
     riemann_eta: float = 3.0
     delta: float = 0.0           # δ-SPH's δ (0: no density diffusion)
     # sph.formulation = "paper_as_printed" (design §4.10): eq. (7)'s σ/ρ for σ/ρ², eq. (13)'s
-    # dh/dt = h∇·v for (h/3)∇·v (the kernel is PRINTED_QUADRATIC)
+    # dh/dt = h∇·v for (h/3)∇·v (the kernel is PRINTED_QUADRATIC); the two other printed
+    # formulations correct one of them (PRINTED_EQUATIONS)
     density_power: float = 2.0
     h_rate_dimension: float = 3.0
 
@@ -60,9 +67,10 @@ class Settings:
         av = form == "artificial_viscosity"
         # The Riemann solver needs no artificial viscosity; δ-SPH takes a small constant one (β = 0).
         alpha_max = case["sph.av_alpha"] if av else (case["sph.delta_alpha"] if form == "delta_sph" else 0.0)
-        printed = case["sph.formulation"] == "paper_as_printed"
-        return cls(kernel_id=PRINTED_QUADRATIC if printed else KERNEL_IDS[case["sph.kernel"]], alpha_max=alpha_max,
-                   density_power=1.0 if printed else 2.0, h_rate_dimension=1.0 if printed else 3.0,
+        printed = PRINTED_EQUATIONS.get(case["sph.formulation"], ())
+        return cls(kernel_id=PRINTED_QUADRATIC if 11 in printed else KERNEL_IDS[case["sph.kernel"]],
+                   alpha_max=alpha_max, density_power=1.0 if 7 in printed else 2.0,
+                   h_rate_dimension=1.0 if 13 in printed else 3.0,
                    alpha_min=min(case["sph.av_alpha_min"], alpha_max), beta_max=case["sph.av_beta"] if av else 0.0,
                    eta2=case["sph.av_eta2"], av_decay=case["sph.av_decay"],
                    switch=av and case["sph.av_switch"] in ("morris_monaghan", "morris_monaghan_balsara"),

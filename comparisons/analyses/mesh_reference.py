@@ -126,32 +126,24 @@ def tangling_lines(sph, ale_runs):
     return lines
 
 
-# The verdict block's first line (with a verdict, or without) and its family table's header
-# start (what a reader, and the tests, find the block by).
-VERDICT_HEAD = "**Verdict (the tangling study, `reports/tangling/`): "
+# The verdict block's first line (with a verdict, or without): what a reader, and the tests,
+# find the block by.
+VERDICT_HEAD = "**Verdict (the open question's rule, `reports/tangling/`):** "
 NO_VERDICT = "**No verdict.**"
-FAMILY_HEAD = "| family | members |"
 
 
 def verdict_lines(tangling) -> list[str]:
-    """The open question's verdict from the tangling study's result.json, or why there is none."""
-    if tangling is None:
-        return [f"{NO_VERDICT} The rule (`comparisons/analyses/tangling.py: decide_open_question`) reads the tangling "
-                "study's ensembles (`make tangling-study`), which this report was not given (`--tangling`); raw "
-                "crossings of single lines, above, count noise and depend on the time step, and decide nothing.", ""]
-    interval = tangling.get("interval")
-    lines = [f"{VERDICT_HEAD}{tangling['verdict']}**"
-             + (f", the finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs beyond the ensemble's "
-                f"3σ band; power: a rate of {tangling['power']:.2g}/µs could not have been missed" if interval else "")
-             + ".", ""]
-    lines += [f"- {r}" for r in tangling.get("reasons", [])] + [""]
-    lines += [f"{FAMILY_HEAD} crossings/µs (mean ± 95 %) | its U (≥ 1 crossing/window) | disorder (1 − τ)/2 |",
-              "|---|---|---|---|---|"]
-    for name, f in sorted(tangling.get("families", {}).items()):
-        u = f.get("u")      # a result from before the rule's amendment has no U
-        lines.append(f"| {name} | {f['members']} | {f['rate']:.3g} ± {f['ci']:.2g} | "
-                     f"{'—' if u is None else f'{u:.2g}'} | {f['disorder']:.3g} |")
-    return lines + [""]
+    """The open question's verdict per window from its result.json (comparisons/analyses/open_question.py),
+    or why there is none."""
+    if tangling is None or "windows" not in tangling:
+        return [f"{NO_VERDICT} The rule (`comparisons/analyses/open_question.py`) reads the disorder study's "
+                "ensembles and the ALE levels (`make tangling-study`), whose result this report was not given "
+                "(`--tangling`) or was given in an older form; raw crossings of single lines, above, count noise "
+                "and depend on the time step, and decide nothing.", ""]
+    from .open_question import tables
+
+    summary = "; ".join(f"{w['window']} µs {w['line_sets']['particles']['verdict']}" for w in tangling["windows"])
+    return [f"{VERDICT_HEAD}the particle lines: {summary}.", ""] + tables(tangling) + [""]
 
 
 def late_shape_lines(runs, t=LATE_TIME, t_ref=None):

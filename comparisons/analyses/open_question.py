@@ -1,39 +1,28 @@
-"""The tangling study's verdict (design §6, "The open question decided"): reads the records of
-`studies/tangling.toml` (and of the ALE ensembles, up to the horizon t_ref), forms each run
-family's ensemble estimate and applies the rule declared in comparisons/analyses/tangling.py.
+"""The open question's verdict (design §6, "The open question: disorder and its power"): the
+physical criterion for each inversion, the sheet phase's collapse, the rule declared before the
+runs, and its command, over the disorder measure of comparisons/analyses/disorder.py.
 
-    python -m comparisons.analyses.open_question --study runs/study_tangling [--study runs/study_tangling_3d_res4] \\
-        [--ale-study runs/study_ale_ensemble ...] --out reports/tangling
+    jetbench analyse open-question --sph-study runs/study_disorder [--sph DIR ...] --ale DIR ...
+        [--ale-study runs/study_ale_ensemble ...] [--beside NAME=DIR,...] [--noise-power] --out reports/tangling
 
-It writes OUT/tables.md (every family's estimate, the horizon, the verdict with its interval and
-power) and OUT/result.json, which `make report` reads. A family with members still to run is
-shown with the members it has; the rule says when that cannot decide.
-
-`--prior OUT/result.json` lets a machine that holds only some of the studies' records decide
-on all of them: each family, and the horizon, that no study given here supplies is taken from
-the earlier result (its ensemble estimate as that run formed it), and its row names the result
-it came from. A family that a study given here supplies is always formed again from its records.
+It writes OUT/tables.md and OUT/result.json (with the horizon `t_ref`), which `make report` reads.
+It also holds the readers of study directories that the late-flow and erosion analyses share.
 """
 from __future__ import annotations
 
-import argparse
 import csv
-import json
+import dataclasses
 import math
-import subprocess
-import sys
 from pathlib import Path
+
+import numpy as np
 
 from impact.reading import read_history
 
-from .horizon import reference_horizon
-from ..report.markdown import write_page
-from .tangling import WINDOW, Estimate, decide_open_question, ensemble_observables
-
-# The families the rule reads, by their study rows (studies/tangling.toml): the default r–z
-# lattice levels are the factorial runs, options are rows named rz_<option>_res<k>, the 3D
-# families lattice3d_res<k> and paper3d_res1, and the printed scheme paper3d_printed_res1.
-PRINTED_ROW = "paper3d_printed_res1"
+from .disorder import (LINE_SETS, PAPER_LINES, SAMPLE_DT, FamilyDisorder, alternating_tangling, correlated_noise,
+                       declarations, family_disorder, group_levels, lines_of, paper_amplitude, power_of, smooth,
+                       velocity_scale)
+from .tangling import crossings_beyond
 
 
 def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]:
@@ -81,197 +70,339 @@ def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
     return meshes
 
 
-def _resolution(name: str) -> int:
-    return int(name.rsplit("_res", 1)[1])
+# ---- The physical criterion and the sheet's collapse -----------------------------------------
+
+RADIUS_COLUMNS = {"particles": "particle.ur", "tracers": "ur", "ring means": "ring.ur"}
 
 
-ENDED = " (ended early)"
+def radii_of(history, summary, line_set, t, probes=PAPER_LINES):
+    """r(t) of each line on `t`: its initial radius (the probe's particle's, for `particles`) plus
+    its recorded radial displacement."""
+    suffix = RADIUS_COLUMNS[line_set]
+    out = []
+    for p in probes:
+        info = summary["probes"][p]
+        column = f"{p}.{suffix}" if f"{p}.{suffix}" in history else f"{p}.ur"
+        r0 = info.get("particle_r0", info["r0"]) if column.endswith("particle.ur") else info["r0"]
+        out.append(r0 + np.interp(t, history["t"].to_numpy(), history[column].to_numpy()))
+    return np.array(out)
 
 
-def prior_rows(result: dict, source: str) -> list:
-    """[(name, rate Estimate, disorder Estimate, source)] of the families a previous result
-    (this program's result.json) holds, for the families whose records are not on this machine;
-    `source` names the records it was formed from and the result that first carried it.
-    A result written before it kept each family's window covered gives it as 1/U where U is
-    the floor of one crossing over the window (Estimate.u); where the interval set U instead,
-    the window cannot be known and the family is refused."""
-    t_ref = result.get("t_ref")
-    rows = []
-    for name, f in result["families"].items():
-        window = tuple(f["window"]) if "window" in f else (
-            (WINDOW[0], min(WINDOW[1], t_ref)) if name.startswith("ALE ") and t_ref is not None else WINDOW)
-        covered = f.get("covered")
-        if covered is None:
-            if not f["u"] > f["ci"]:
-                raise ValueError(f"{source}: family {name!r} keeps no 'covered', and its U ({f['u']:.3g}) is its "
-                                 f"interval, not the one-crossing floor 1/covered: rerun its study instead")
-            covered = 1.0 / f["u"]
-        rate = Estimate.from_summary(f["members"], f["rate"], f["ci"], f["u"], covered, window)
-        disorder = Estimate.from_summary(f["members"], f["disorder"], f.get("disorder_ci", float("nan")),
-                                         f.get("disorder_ci", float("nan")), covered, window)
-        rows.append((name, rate, disorder, _carried(f.get("source"), source)))
-    return rows
+def inversions(t, V, band):
+    """[(pair i, start time)]: each time a neighbouring pair goes into inversion (v_i above v_{i+1}
+    by more than its band, having been ordered by more than it: crossings_beyond's trigger)."""
+    out = []
+    for i in range(V.shape[0] - 1):
+        for tc in crossings_beyond(t, V[i + 1], V[i], band[i]):
+            k = int(np.searchsorted(t, tc))
+            after = slice(k, min(k + 5, len(t)))
+            if np.mean(V[i, after] - V[i + 1, after]) > 0.0:
+                out.append((i, float(tc)))
+    return out
 
 
-CARRIED = " (carried in "
+def thickening(V, R, i, k0, k1) -> bool:
+    """Whether the flow between lines i and i+1 compresses radially and thickens over samples
+    [k0, k1): ∂u_r/∂r < 0 and ∂u_r/∂r + ū_r/r̄ < 0 (the sheet's thickness rate, incompressible:
+    ḣ/h = −(∂u_r/∂r + u_r/r)), by their mean."""
+    dr = R[i + 1, k0:k1] - R[i, k0:k1]
+    if dr.size == 0 or np.any(dr <= 0.0):
+        return False
+    dudr = (V[i + 1, k0:k1] - V[i, k0:k1]) / dr
+    hoop = 0.5 * (V[i, k0:k1] + V[i + 1, k0:k1]) / (0.5 * (R[i, k0:k1] + R[i + 1, k0:k1]))
+    return bool(np.mean(dudr) < 0.0 and np.mean(dudr + hoop) < 0.0)
 
 
-def _carried(formed_from: str | None, prior: str) -> str:
-    """A prior row's source: the records it was formed from and the first result that carried
-    it here, so that running the same command again writes the same result."""
-    formed_from = formed_from or "an earlier run"     # a result from before rows kept their source
-    return formed_from if CARRIED in formed_from else f"{formed_from}{CARRIED}{prior})"
+def physical_criterion(level, finer, line_set, window, decl) -> dict:
+    """design §6: for each inversion of a neighbouring pair that starts in `window` on the record
+    `level` ((history, summary)), whether the flow between the two compressed radially and
+    thickened over the smoothing time after it, and whether the same pair inverts and thickens
+    within one smoothing time of it on the next finer record `finer` (None: not testable).
+    An inversion with neither is numerical."""
+    width = float(decl["smoothing"])
+    counts = {"inversions": 0, "thickening": 0, "persists": 0, "numerical": 0, "testable": finer is not None}
+    _, start, end = window
+    h, s = level
+    t, V = lines_of(h, line_set)
+    R = radii_of(h, s, line_set, t)
+    delta = V[1:] - V[:-1]
+    n = max(1, int(round(width / SAMPLE_DT)))
+    sigma = np.sqrt(np.mean((delta - np.array([smooth(d, n) for d in delta])) ** 2, axis=1))
+    band = float(decl["band_sigmas"]) * sigma
+    if finer is not None:
+        tf, Vf = lines_of(finer[0], line_set)
+        Rf = radii_of(finer[0], finer[1], line_set, tf)
+    for i, tc in inversions(t, V, band):
+        if not start <= tc <= end:
+            continue
+        counts["inversions"] += 1
+        k0 = int(np.searchsorted(t, tc))
+        thick = thickening(V, R, i, k0, k0 + n)
+        persists = False
+        if finer is not None:
+            a, b = int(np.searchsorted(tf, tc - width)), int(np.searchsorted(tf, tc + width))
+            inverted = np.flatnonzero(Vf[i, a:b] > Vf[i + 1, a:b])
+            persists = bool(inverted.size) and thickening(Vf, Rf, i, a + int(inverted[0]), a + int(inverted[0]) + n)
+        counts["thickening"] += thick
+        counts["persists"] += persists
+        counts["numerical"] += not thick and not persists
+    return counts
 
 
-def result_of(verdict, interval, power, reasons, rows, t_ref=None, t_ref_reason="", missing=None) -> dict:
-    """The result file's content (OUT/result.json, read by `make report` and by `prior_rows`):
-    the verdict, and each table row's estimates with what a later run needs to read them again."""
-    return {"verdict": verdict, "interval": interval, "power": power, "reasons": reasons, "t_ref": t_ref,
-            "t_ref_reason": t_ref_reason,
-            "families": {n: {"members": r.n, "rate": r.mean, "ci": r.ci, "u": r.u, "covered": r.covered,
-                             "window": list(r.window), "disorder": d.mean, "disorder_ci": d.ci, "source": src}
-                         for n, r, d, src in rows},
-            "missing": missing or {}}
+def sheet_collapse(history, line_set, window, u0, max_shift=20.0) -> float | None:
+    """The residual of u_i(t) ≈ F(t − t_i) over `window` (the sheet phase: every bottom particle on
+    one curve shifted in time): each off-axis line against the next one out, at the shift in
+    [−max_shift, max_shift] µs that fits it best, the largest rms residual over u0. None where
+    the record does not cover the window."""
+    t, V = lines_of(history, line_set)
+    keep = (t >= window[1]) & (t <= window[2])
+    if keep.sum() < 10:
+        return None
+    worst = 0.0
+    for line, ref in zip(V[1:-1], V[2:]):
+        best = math.inf
+        for shift in np.arange(-max_shift, max_shift + 1e-9, 0.1):
+            moved = np.interp(t[keep] - shift, t, ref, left=np.nan, right=np.nan)
+            ok = ~np.isnan(moved)
+            if ok.sum() >= 0.5 * keep.sum():
+                best = min(best, float(np.sqrt(np.mean((line[keep][ok] - moved[ok]) ** 2))))
+        worst = max(worst, best)
+    return worst / u0
 
 
-def _provenance(path: Path) -> str:
-    """The path of a prior result, with the commit that last wrote it where git tracks it
-    unchanged, so that a row taken from it names the result it came from."""
-    git = ["git", "-C", str(path.parent)]
-    try:
-        changed = subprocess.run(git + ["status", "--porcelain", "--", path.name], capture_output=True, text=True,
-                                 timeout=10).stdout.strip()
-        commit = subprocess.run(git + ["log", "-1", "--format=%h", "--", path.name], capture_output=True,
-                                text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return str(path)
-    return f"{path} at {commit}" if commit and not changed else str(path)
+# ---- The verdict --------------------------------------------------------------------------
+# The rule, declared with tolerances.toml [open_question] before the runs it reads
+# (studies/disorder.toml, the ALE levels and ensembles). Per window and line set, from the SPH
+# family S (its finest level's X̄ ± U_S), the mesh reference R while the window ends by the
+# horizon t_ref (X̄ ± U_R, the ALE levels and their ensemble), the power P (power_of, the
+# alternating tangling) and Fig. 7's size A (paper_amplitude):
+# - with R: E = X_S − X_R and U_val = √(U_S² + U_R²), by V&V 20 against U_max (in u0):
+#   - **physical**: R shows disorder (X_R − U_R > 0) and the SPH agrees with it (|E| + U_val ≤ U_max);
+#   - **numerical**: the SPH's disorder exceeds the mesh's beyond the agreement (E − U_val > U_max),
+#     or R shows none though a tangling of Fig. 7's size would show on it (P_R ≤ A): the
+#     tangling the paper saw is not in the flow;
+# - without R (after the horizon), from the SPH family alone (three levels or more, verified):
+#   - **physical**: S shows disorder at a verified estimate (X − U > 0) and none of its inversions
+#     on the second finest level is numerical (physical_criterion);
+#   - **numerical**: S shows none though Fig. 7's size would show (P_S ≤ A), or an inversion is
+#     numerical (neither thickening nor persisting on the finer level);
+# - **undecided** otherwise, with the reason: a missing term of U, unverified levels, or a power
+#   above Fig. 7's size. Never counted as a decision.
+PHYSICAL, NUMERICAL, UNDECIDED = "physical", "numerical", "undecided"
 
 
-def decide(families: dict, ale: dict, t_ref: float | None, partial: dict | None = None, prior=(), source=""):
-    """(verdict, interval, power, reasons, table rows) from the families' histories; the
-    printed scheme's family, when none of its members completed, from the part its members
-    ran (`partial`), which the rule then cannot read if it covers too little of the window.
-    `prior`: rows of `prior_rows`, each taken for a family none of the histories give (the ALE
-    rows only when no ALE mesh is given). A table row is (name, rate, disorder, source)."""
-    families = dict(families)
-    if PRINTED_ROW not in families and partial and PRINTED_ROW in partial:
-        families[PRINTED_ROW + ENDED] = partial[PRINTED_ROW]
-    # Any other family none of whose members completed: shown with the part its members ran, as
-    # an estimate the rule cannot use (it covers less than MIN_COVER of the window, or is no
-    # level or option the rule reads), never as a level of the default family.
-    ended = {f"{name}{ENDED}": hs for name, hs in (partial or {}).items()
-             if name not in families and name != PRINTED_ROW and not name.startswith("rz_default_res")}
-    rows = []
-    for name, hs in sorted({**families, **ended}.items()):
-        rows.append((name, *ensemble_observables(hs, WINDOW), source))
-    if t_ref is not None:
-        window = (WINDOW[0], min(WINDOW[1], t_ref))
-        for label, hs in sorted(ale.items()):
-            rate, disorder = ensemble_observables(hs, window) if window[1] > window[0] else (None, None)
-            if rate is not None:
-                rows.append((f"{label} (to t_ref = {t_ref:.3g} µs)", rate, disorder, source))
-    have = {name.removesuffix(ENDED) for name, *_ in rows}
-    any_mesh = any(name.startswith("ALE ") for name in have)
-
-    def wanted(name):
-        return not any_mesh if name.startswith("ALE ") else name.removesuffix(ENDED) not in have
-
-    rows += [r for r in prior if wanted(r[0])]
-    rows.sort(key=lambda r: (r[0].startswith("ALE "), r[0]))
-    # The rule's inputs by the rows' names: a family that ended early is no estimate, except
-    # the printed scheme's, which the rule reads to say it cannot be read.
-    estimates = {name: rate for name, rate, *_ in rows if not name.startswith("ALE ")
-                 and (not name.endswith(ENDED) or name.startswith(PRINTED_ROW))}
-    levels = sorted(((_resolution(n), e) for n, e in estimates.items() if n.startswith("rz_default_res")))
-    options = [(f"{n.rsplit('_res', 1)[0]}@{_resolution(n)}", e) for n, e in estimates.items()
-               if n.startswith("rz_") and not n.startswith("rz_default_res")]
-    others = [(n, e) for n, e in estimates.items() if n.startswith(("lattice3d_", "paper3d_"))
-              and not n.startswith(PRINTED_ROW)]
-    printed = next(((n, e) for n, e in estimates.items() if n.startswith(PRINTED_ROW)), None)
-    meshes = [(name, rate) for name, rate, *_ in rows if name.startswith("ALE ")]
-    verdict, interval, power, reasons = decide_open_question(levels, options, printed, meshes, others)
-    return verdict, interval, power, reasons, rows
+def verdict(S: FamilyDisorder, R: FamilyDisorder | None, power_S, power_R, paper, criterion, u_max):
+    """(verdict, [reasons]) of one window and line set by the rule above."""
+    if S.X is None:
+        return UNDECIDED, [f"the SPH family does not cover the window ({S.note})"]
+    if S.U is None:
+        return UNDECIDED, [f"the SPH's U is not known: {S.note}"]
+    if R is not None:
+        if R.X is None or R.U is None:
+            return UNDECIDED, [f"the mesh reference has no U here ({R.note})"]
+        E, U_val = S.X - R.X, math.hypot(S.U, R.U)
+        head = (f"SPH X̄ = {S.X:.4g} ± {S.U:.2g} u0, mesh {R.X:.4g} ± {R.U:.2g} u0: "
+                f"E = {E:+.4g} ± {U_val:.2g} u0 against U_max = {u_max:g} u0")
+        if R.X - R.U > 0.0 and abs(E) + U_val <= u_max:
+            return PHYSICAL, [head, "the mesh shows the disorder and the SPH agrees with it"]
+        if E - U_val > u_max:
+            return NUMERICAL, [head, "the SPH's disorder exceeds the mesh's beyond the agreement asked"]
+        if not R.X - R.U > 0.0 and power_R is not None and power_R <= paper:
+            return NUMERICAL, [head, f"the mesh shows none, and a tangling of Fig. 7's size ({paper:.3g} u0) would "
+                                     f"show on it (power {power_R:.3g} u0): the paper's tangling is not in the flow"]
+        why = ("the power on the mesh is above Fig. 7's size" if power_R is None or power_R > paper
+               else "the interval crosses U_max")
+        return UNDECIDED, [head, why]
+    head = f"after the horizon: SPH X̄ = {S.X:.4g} ± {S.U:.2g} u0 ({S.klass or 'one level'})"
+    if S.klass is None or S.U_num is None or len(S.levels) < 3:
+        return UNDECIDED, [head, "the SPH alone decides only on three verified levels or more"]
+    numerical_inversions = criterion is not None and criterion["testable"] and criterion["numerical"] > 0
+    if numerical_inversions:
+        return NUMERICAL, [head, f"{criterion['numerical']} of {criterion['inversions']} inversions neither thicken "
+                                 "nor persist on the finer level"]
+    if S.detected and criterion is not None and criterion["testable"]:
+        return PHYSICAL, [head, "the disorder is beyond its U at a verified estimate, and every inversion thickens "
+                                "or persists on the finer level"]
+    if not S.detected and power_S is not None and power_S <= paper:
+        return NUMERICAL, [head, f"no disorder beyond U, and a tangling of Fig. 7's size ({paper:.3g} u0) would show "
+                                 f"(power {power_S:.3g} u0): the paper's tangling is not in the flow"]
+    return UNDECIDED, [head, "power above Fig. 7's size" if power_S is None or power_S > paper
+                       else "the physical criterion cannot be tested"]
 
 
-def main(argv=None, prog="python -m comparisons.analyses.open_question") -> int:
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    ap.add_argument("--study", action="append", default=[],
-                    help="a tangling study's directory (repeat: studies/tangling.toml's and tangling_3d_res4.toml's)")
-    ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study's directory")
-    ap.add_argument("--ale", action="append", default=[],
-                    help="an ALE record (each mesh's member 0; read only beside an --ale-study)")
-    ap.add_argument("--prior", help="a previous result.json of this program: its families (and its t_ref) stand "
-                                    "for those whose studies are not given here, each row naming where it came from")
-    ap.add_argument("--out", required=True)
+# ---- The analysis over families, and its command ----------------------------------------------
+
+def family_table(name, records, decl, formal_order, line_sets=tuple(LINE_SETS)) -> dict:
+    """{line set: [FamilyDisorder]} of one family."""
+    return {ls: family_disorder(records, ls, decl, formal_order) for ls in line_sets}
+
+
+def judge_windows(sph, ale, t_ref, decl, orders, others=()) -> list[dict]:
+    """Per window, per line set: the SPH family's and the mesh's disorder, the power on each,
+    Fig. 7's size, the physical criterion on the SPH's second finest level against its finest,
+    the sheet's collapse residual, and the verdict (the rule above). `sph`, `ale`: (history,
+    summary) records; `others`: [(name, records)] shown beside, without a verdict."""
+    u_max = float(decl["u_max"])
+    sph_levels = group_levels(sph)
+    finest = [sph[k[0]] for k in sph_levels.values()]
+    level, finer = (finest[-2], finest[-1]) if len(finest) >= 2 else (finest[-1], None)
+    tangling = lambda rate: (lambda a, k: alternating_tangling(a, rate, 2.0 * math.pi * k / int(decl["power_trials"])))
+    out = []
+    tables = {ls: family_disorder(sph, ls, decl, orders["sph"]) for ls in LINE_SETS}
+    ale_tables = {ls: family_disorder(ale, ls, decl, orders["fem"]) for ls in LINE_SETS} if ale else {}
+    powers = {ls: power_of(sph, ls, decl, tangling(float(decl["paper_rate"])), orders["sph"]) for ls in LINE_SETS}
+    ale_powers = ({ls: power_of(ale, ls, decl, tangling(float(decl["paper_rate"])), orders["fem"]) for ls in LINE_SETS}
+                  if ale else {})
+    beside = {name: {ls: family_disorder(recs, ls, decl, orders["sph"]) for ls in LINE_SETS} for name, recs in others}
+    for w, window in enumerate(decl["windows"]):
+        wid, start, end = window
+        within = ale and t_ref is not None and end <= t_ref
+        rows = {}
+        for ls in LINE_SETS:
+            S = tables[ls][w]
+            R = ale_tables[ls][w] if within else None
+            paper = paper_amplitude(sph, ls, window)
+            criterion = physical_criterion(level, finer, ls, window, decl) if S.X is not None else None
+            v, reasons = verdict(S, R, powers[ls][w], ale_powers[ls][w] if within else None, paper, criterion, u_max)
+            rows[ls] = {"sph": dataclasses.asdict(S), "ale": None if R is None else dataclasses.asdict(R),
+                        "power_sph": powers[ls][w], "power_ale": ale_powers[ls][w] if within else None,
+                        "paper_amplitude": paper, "criterion": criterion,
+                        "collapse": sheet_collapse(finer[0] if finer else level[0], ls, window,
+                                                   velocity_scale(level[1])),
+                        "beside": {name: dataclasses.asdict(t[ls][w]) for name, t in beside.items()},
+                        "verdict": v, "reasons": reasons}
+        out.append({"window": wid, "start": start, "end": end, "within_horizon": bool(within), "line_sets": rows})
+    return out
+
+
+def noise_power(records, decl, formal_order, line_set="particles") -> dict:
+    """{time scale: [per window, the smallest correlated-noise amplitude the rule takes for
+    disorder in detect_fraction of the trials, or None]} (power_of with correlated_noise)."""
+    return {tau: power_of(records, line_set, decl, lambda a, k, tau=tau: correlated_noise(a, tau, 1000 + k),
+                          formal_order) for tau in decl["noise_times"]}
+
+
+def _fmt(x, f="{:.3g}"):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f.format(x)
+
+
+def tables(result) -> list[str]:
+    """The verdict table: per window and line set."""
+    lines = [f"The mesh's horizon t_ref = {_fmt(result['t_ref'])} µs; U_max = {result['u_max']:g} u0. Disorder in "
+             "units of u0: D̄ the mean of D(t), X̄ = D̄ − the noise floor ± U (time, levels, ensemble); P the power "
+             "(the smallest alternating tangling told apart in 80 % of trials), A Fig. 7's size.", "",
+             "| window | lines | SPH D̄ / X̄ ± U (class) | crossings | mesh X̄ ± U | P (SPH, mesh) | A | inversions: "
+             "thickening, persisting, numerical | collapse residual | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for w in result["windows"]:
+        for ls, r in w["line_sets"].items():
+            S, R, c = r["sph"], r["ale"], r["criterion"] or {}
+            lines.append(
+                f"| {w['window']} µs | {ls} | {_fmt(S['D'])} / {_fmt(S['X'])} ± {_fmt(S['U'])} ({S['klass'] or 'one level'}) "
+                f"| {_fmt(S['crossings'], '{}')} | {'after the horizon' if R is None else f'{_fmt(R[chr(88)])} ± {_fmt(R[chr(85)])}'} "
+                f"| {_fmt(r['power_sph'])}, {_fmt(r['power_ale'])} | {_fmt(r['paper_amplitude'])} "
+                f"| {c.get('inversions', '–')}: {c.get('thickening', '–')}, {c.get('persists', '–') if c.get('testable') else 'untested'}, "
+                f"{c.get('numerical', '–')} | {_fmt(r['collapse'])} | **{r['verdict']}**: {'; '.join(r['reasons'])} |")
+    if result.get("beside"):
+        lines += ["", "Beside (no verdict): each family's X̄ ± U per window, particle lines.", "",
+                  "| family | " + " | ".join(w["window"] + " µs" for w in result["windows"]) + " |",
+                  "|---|" + "---|" * len(result["windows"])]
+        for name in result["beside"]:
+            cells = [w["line_sets"]["particles"]["beside"][name] for w in result["windows"]]
+            lines.append(f"| {name} | " + " | ".join(f"{_fmt(c['X'])} ± {_fmt(c['U'])}" for c in cells) + " |")
+    if result.get("noise_power"):
+        lines += ["", "Correlated noise (Ornstein–Uhlenbeck) the rule takes for disorder in 80 % of trials, smallest "
+                  "amplitude in u0 (particle lines of the SPH family; – none of the amplitudes tried):", "",
+                  "| time scale | " + " | ".join(w["window"] + " µs" for w in result["windows"]) + " |",
+                  "|---|" + "---|" * len(result["windows"])]
+        for tau, p in result["noise_power"].items():
+            lines.append(f"| {tau} µs | " + " | ".join(_fmt(x) for x in p) + " |")
+    return lines
+
+
+def _records(dirs):
+    from impact.reading import read_history, read_summary
+
+    return [(read_history(d), read_summary(d)) for d in dirs]
+
+
+def study_records(study) -> dict:
+    """{family: [(history, summary)]} of a study's complete members (open_question.py's family
+    names: rz_default_res<k>, a row's name, ale_<size>cm)."""
+    out = {}
+    with open(study / "study.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            if row["status"] != "complete" or not row["record"]:
+                continue
+            name = ((row["row"] or _factorial_family(row)) if row["solver"] == "sph"
+                    else f"ale_{row['fem.element_size'].replace(' ', '')}")
+            out.setdefault(name, []).extend(_records([study / row["record"]]))
+    return out
+
+
+def main(argv=None, prog="python -m comparisons.analyses.disorder") -> int:
+    """The open question's verdict over the declared windows: `--sph` the judged SPH family's
+    records (levels and members), `--ale` the ALE levels, `--ale-study` their ensembles (the
+    horizon t_ref and U_ens), `--beside NAME=DIR,...` families shown without a verdict."""
+    import argparse
+    import json
+    import sys
+    from pathlib import Path
+
+    from impact.contract import RecordError
+
+    from ..vv.checks import load_tolerances
+    from ..vv.quantities import spacing_of
+    from .horizon import reference_horizon
+
+    ap = argparse.ArgumentParser(prog=prog, description=main.__doc__.split(":")[0])
+    ap.add_argument("--sph", action="append", default=[], help="a record of the judged SPH family")
+    ap.add_argument("--sph-study", action="append", default=[], help="a study whose complete SPH members join --sph")
+    ap.add_argument("--ale", action="append", default=[], help="an ALE level")
+    ap.add_argument("--ale-study", action="append", default=[], help="an ALE ensemble study")
+    ap.add_argument("--beside", action="append", default=[], metavar="NAME=DIR[,DIR...]")
+    ap.add_argument("--noise-power", action="store_true", help="also measure the correlated noise's power")
+    ap.add_argument("--out", help="a directory for tables.md and result.json")
     args = ap.parse_args(argv)
-    if not args.study and not args.prior:
-        ap.error("give a tangling study (--study) or a previous result (--prior)")
-    for flag, dirs in (("--study", args.study), ("--ale-study", args.ale_study)):
-        for d in dirs:
-            if not (Path(d) / "study.csv").exists():
-                print(f"error: {flag} {d}: no study.csv there (run the study first: python -m studies run)",
-                      file=sys.stderr)
-                return 2
-    partial = {}
-    families, missing = {}, {}
-    for d in args.study:
-        more, short = study_members(Path(d), partial)
-        for name, histories in more.items():
-            families.setdefault(name, []).extend(histories)
-        for name, why in short.items():
-            missing.setdefault(name, []).extend(why)
-    from ..vv.runs import load_run
-
-    ale_missing = {}
-    for d in args.ale_study:
-        ale_missing.update(study_members(Path(d))[1])
-    # The ALE records are the ensembles' member 0: without an ensemble they make no mesh row.
-    meshes = ale_meshes(args.ale_study, [load_run(d, "fem") for d in args.ale]) if args.ale_study else {}
-    ale = {f"ALE {size:g} cm ({len(hs)} members)": hs for size, hs in sorted(meshes.items())}
-    prior, prior_result = [], {}
-    if args.prior:
-        prior_result = json.loads(Path(args.prior).read_text())
-        prior_source = _provenance(Path(args.prior))
-        prior = prior_rows(prior_result, prior_source)
-    t_ref, why = None, "no ALE ensemble given"
-    if args.ale_study:
-        t_ref, why, _ = reference_horizon(list(meshes.items()))
-    elif prior_result.get("t_ref") is not None:
-        why = prior_result["t_ref_reason"]      # with the result that first carried it
-        t_ref, why = prior_result["t_ref"], why if "; from " in why else f"{why}; from {prior_source}"
-    here = ", ".join(args.study + args.ale_study + args.ale)
-    verdict, interval, power, reasons, rows = decide(families, ale, t_ref, partial, prior, source=here)
-    # The members that did not complete, of the families in the table: those of the studies
-    # given here, and the prior's for its families taken.
-    missing = {**missing, **ale_missing}
-    taken = {name.removesuffix(ENDED) for name, *_, src in rows if src != here}
-    missing.update({k: v for k, v in prior_result.get("missing", {}).items() if k in taken and k not in missing})
-    lines = ["| family | members | crossings/µs beyond 3σ (mean ± 95 % interval) | its U (≥ 1 crossing/window) "
-             "| disorder (1 − τ)/2 | window covered (µs) | records |",
-             "|---|---|---|---|---|---|---|"]
-    for name, rate, disorder, src in rows:
-        # A prior result written before it kept the disorder's interval has none to show.
-        spread = f" ± {disorder.ci:.2g}" if math.isfinite(disorder.ci) else ""
-        lines.append(f"| {name} | {rate.n} | {rate.mean:.3g} ± {rate.ci:.2g} | {rate.u:.2g} | "
-                     f"{disorder.mean:.3g}{spread} | {rate.covered:.3g} | {src} |")
-    text = ["## The open question: tangling over 10–60 µs", "", *lines, "",
-            f"Horizon of the mesh reference: t_ref = {t_ref if t_ref is None else f'{t_ref:.3g} µs'} ({why}).", "",
-            f"**Verdict: {verdict}**" + (f" (finest level {interval[0]:.3g} ± {interval[1]:.2g} crossings/µs; "
-                                         f"power: a rate of {power:.2g}/µs could not have been missed)" if interval else ""),
-            "", *[f"- {r}" for r in reasons]]
-    if missing:
-        text += ["", "Members without a complete record: " + "; ".join(
-            f"{k}: {', '.join(v)}" for k, v in sorted(missing.items()))]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "tables.md").write_text("\n".join(text) + "\n")
-    write_page(out, text, "The open question: does the tangling exist?")
-    result = result_of(verdict, interval, power, reasons, rows, t_ref, why, missing)
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=float) + "\n")
-    print("\n".join(text))
+    try:
+        tol = load_tolerances()
+        decl = declarations(tol)
+        orders = tol["convergence"]["formal_order"]
+        sph = _records(args.sph)
+        beside = []
+        for d in args.sph_study:
+            for name, recs in study_records(Path(d)).items():
+                (sph.extend(recs) if name.startswith("rz_default") else beside.append((name, recs)))
+        for spec in args.beside:
+            name, _, dirs = spec.partition("=")
+            if not name or not dirs:
+                raise ValueError(f"--beside {spec!r}: allowed: NAME=DIR[,DIR...]")
+            beside.append((name, _records(dirs.split(","))))
+        if not sph:
+            raise ValueError("no SPH record given (--sph, --sph-study)")
+        ale = _records(args.ale)
+        for d in args.ale_study:
+            for recs in study_records(Path(d)).values():
+                ale.extend(recs)
+        t_ref = None
+        if ale:
+            meshes = {}
+            for h, s in ale:
+                meshes.setdefault(spacing_of(s), []).append(h)
+            t_ref = reference_horizon(list(meshes.items()))[0]
+        result = {"t_ref": t_ref, "u_max": float(decl["u_max"]),
+                  "windows": judge_windows(sph, ale, t_ref, decl, orders, beside),
+                  "beside": [name for name, _ in beside]}
+        if args.noise_power:
+            result["noise_power"] = {str(k): v for k, v in noise_power(sph, decl, orders["sph"]).items()}
+    except (RecordError, ValueError, OSError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    lines = ["# The paper's open question: disorder of the v_r lines, its power and the verdict", ""] + tables(result)
+    print("\n".join(lines))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "tables.md").write_text("\n".join(lines) + "\n")
+        (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

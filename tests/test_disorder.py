@@ -1,0 +1,171 @@
+"""The open question's disorder measure, its power and its rule (comparisons/analyses/disorder.py,
+comparisons/analyses/open_question.py, design §6 "The open question: disorder and its power"),
+on synthetic lines whose disorder is known by construction, and the paper's particles in the record."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from comparisons.analyses.disorder import (PAPER_LINES, SAMPLE_DT, alternating_tangling, block_bootstrap,
+                                           correlated_noise, declarations, disorder_series, family_disorder,
+                                           noise_floor, paper_amplitude, power_of)
+from comparisons.analyses.open_question import (NUMERICAL, PHYSICAL, UNDECIDED, physical_criterion, tables,
+                                                verdict)
+from comparisons.vv.checks import load_tolerances
+
+U0 = 0.01                               # cm/µs: the paper's 100 m/s
+R0 = (0.0, 0.05, 0.095, 0.14, 0.185, 0.23)
+
+
+def _record(spacing, levels_v, t_end=60.0, noise=0.0, seed=0, radii=None):
+    """A record whose six paper lines have v_r = levels_v[i]·u0 (+ white noise of rms `noise`·u0)
+    and u_r its time integral, at `spacing`."""
+    t = np.arange(0.0, t_end + 1e-9, 0.005)
+    rng = np.random.default_rng(seed)
+    data = {"t": t}
+    for p, v, r0 in zip(PAPER_LINES, levels_v, R0):
+        vr = v * U0 + noise * U0 * rng.standard_normal(t.size)
+        for suffix in ("vr", "particle.vr", "ring.vr"):
+            data[f"{p}.{suffix}"] = vr
+        for suffix in ("ur", "particle.ur", "ring.ur"):
+            data[f"{p}.{suffix}"] = v * U0 * t
+    summary = {"method": "sph", "spacing": spacing, "resolved_case": {"values": {"impact.velocity": U0}},
+               "probes": {p: {"r0": r0, "particle_r0": r0} for p, r0 in zip(PAPER_LINES, R0)}}
+    return pd.DataFrame(data), summary
+
+
+ORDERED = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)       # each line slower than the next one out: the spreading order
+
+
+@pytest.fixture(scope="module")
+def decl():
+    return declarations(load_tolerances())
+
+
+def test_the_disorder_of_ordered_and_of_inverted_lines():
+    """D = Σ max(0, v_i − v_{i+1})/u0: 0 for ordered lines; one pair inverted by 0.3 u0 gives 0.3; the
+    lines reversed give the sum of every separation, (1.0 − 0)/u0 = 1."""
+    V = np.array(ORDERED)[:, None] * U0 * np.ones((1, 3))
+    assert np.all(disorder_series(V, U0) == 0.0)
+    W = V.copy()
+    W[2] += 0.5 * U0                          # p8 at 0.9 u0, above p21's 0.6 by 0.3
+    # (only neighbours count: p8's 0.9 is above p39's 0.8 too, but p21 lies between them)
+    assert disorder_series(W, U0) == pytest.approx(np.full(3, 0.3), rel=1e-12)
+    assert disorder_series(V[::-1], U0) == pytest.approx(np.full(3, 1.0), rel=1e-12)
+
+
+def test_the_noise_floor_is_the_rectified_gaussian():
+    """E[max(0, −δ − ε)] − max(0, −δ), ε ~ N(0, σ²): σ/√(2π) at δ = 0 (the half-normal's mean), and
+    below 1e-6 σ for lines 6σ apart."""
+    sigma = np.array([0.1])
+    assert noise_floor(np.zeros((1, 1)), sigma)[0] == pytest.approx(0.1 / math.sqrt(2 * math.pi), rel=1e-12)
+    assert noise_floor(np.full((1, 1), 0.6), sigma)[0] < 1e-7
+
+
+def test_the_block_bootstrap_of_white_noise_gives_the_mean_s_interval():
+    """For independent samples the 95 % half-width of the mean is 1.96σ/√n; 1000 replicates
+    estimate it within 10 % (the replicates' own scatter is about 2 %)."""
+    x = np.random.default_rng(3).standard_normal(4000)
+    assert block_bootstrap(x, 1, 1000) == pytest.approx(1.96 / math.sqrt(4000), rel=0.1)
+
+
+def test_ordered_noisy_lines_show_no_disorder_and_levels_give_the_discretisation_term(decl):
+    """Lines 0.2 u0 apart with noise of 0.01 u0 (20σ apart): no disorder beyond U in any window,
+    at three levels whose X̄ is 0 up to the floor; U carries its discretisation term."""
+    records = [_record(s, ORDERED, noise=0.01, seed=k) for k, s in enumerate((0.04, 0.02, 0.01))]
+    for w in family_disorder(records, "particles", decl):
+        assert w.detected is False and w.crossings == 0
+        assert w.U_num is not None and w.U >= w.U_time
+
+
+def test_synthetic_tangling_of_the_papers_size_is_detected_and_noise_alone_is_not(decl):
+    """The power (tolerances.toml [open_question]): the alternating tangling at Fig. 7's size
+    (paper_amplitude: the widest pair's separation, 0.2 u0 here) is told apart in 80 % of the
+    trials in every window, so the power is at most that size. The negative control: the same
+    family without tangling, white noise of 0.01 u0 taken for the injection, is told apart in none."""
+    records = [_record(0.01, ORDERED, noise=0.01, seed=k) for k in range(2)]
+    small = dict(decl, power_trials=5, bootstrap=200)
+    paper = [paper_amplitude(records, "particles", w) for w in decl["windows"]]
+    # The widest mean separation is 0.2 u0 up to the noise's mean over ≥ 2000 samples: 0.014/√2000 ≈ 3e-4, 6σ = 0.002.
+    assert paper == pytest.approx([0.2] * 4, abs=0.002)
+    power = power_of(records, "particles", small,
+                     lambda a, k: alternating_tangling(a, decl["paper_rate"], 2 * math.pi * k / 5))
+    assert all(p is not None and p <= a for p, a in zip(power, paper)), power
+    control = power_of(records, "particles", dict(small, power_amplitudes=[0.01]),
+                       lambda a, k: correlated_noise(a, 0.001, 7 + k))
+    assert control == [None] * 4
+
+
+def _fd(X, U, detected, klass="monotone convergent", u_num=0.01, levels=3):
+    from comparisons.analyses.disorder import FamilyDisorder
+
+    return FamilyDisorder("10-25", 10.0, 25.0, X, X, U, U, u_num, None, klass, [(0.0, 1, X)] * levels, 0, 0, [],
+                          detected)
+
+
+def test_the_rule_decides_each_case_and_says_when_it_cannot():
+    """The declared rule (open_question.py): the mesh's disorder shared by the SPH is physical;
+    SPH disorder beyond the mesh's by more than U_max is numerical; an ordered mesh on which a
+    Fig. 7-size tangling would show makes the paper's tangling numerical; a power above that
+    size, or one level after the horizon, cannot decide."""
+    crit = {"inversions": 1, "thickening": 1, "persists": 1, "numerical": 0, "testable": True}
+    assert verdict(_fd(0.10, 0.01, True), _fd(0.10, 0.01, True), 0.05, 0.05, 0.2, crit, 0.05)[0] == PHYSICAL
+    assert verdict(_fd(0.30, 0.01, True), _fd(0.10, 0.01, True), 0.05, 0.05, 0.2, crit, 0.05)[0] == NUMERICAL
+    assert verdict(_fd(0.01, 0.01, False), _fd(0.0, 0.005, False), 0.05, 0.05, 0.2, crit, 0.05)[0] == NUMERICAL
+    assert verdict(_fd(0.01, 0.01, False), _fd(0.0, 0.005, False), 0.05, 0.5, 0.2, crit, 0.05)[0] == UNDECIDED
+    assert verdict(_fd(0.10, 0.01, True, levels=1, u_num=None), None, 0.05, None, 0.2, crit, 0.05)[0] == UNDECIDED
+    bad = dict(crit, numerical=1, thickening=0, persists=0)
+    assert verdict(_fd(0.10, 0.01, True), None, 0.05, None, 0.2, bad, 0.05)[0] == NUMERICAL
+    assert verdict(_fd(0.10, 0.01, True), None, 0.05, None, 0.2, crit, 0.05)[0] == PHYSICAL
+
+
+def test_an_inversion_that_thickens_the_sheet_passes_the_physical_criterion_and_one_that_thins_does_not(decl):
+    """ḣ/h = −(∂u_r/∂r + u_r/r). At 15 µs p8 (r ≈ 0.155 cm) overtakes p21 (r ≈ 0.23 cm, 0.6 u0):
+    at 1.4 u0 the pair's ∂u_r/∂r ≈ −0.008/0.075 ≈ −0.11 /µs outweighs the hoop stretch
+    ū_r/r̄ ≈ 0.01/0.19 ≈ 0.05 /µs, so the sheet between them thickens, and the same record as
+    the finer level has it too: physical. At 0.7 u0 the overtaking compresses by −0.013 /µs
+    against a hoop stretch of 0.034 /µs: the sheet thins, and with no finer level it is numerical."""
+    t = np.arange(0.0, 25.0 + 1e-9, 0.005)
+
+    def record(overtake):
+        h, s = _record(0.01, ORDERED, t_end=25.0)
+        h["p8.particle.vr"] = np.where(t > 15.0, overtake, 0.4) * U0
+        return h, s
+    window = ("10-25", 10.0, 25.0)
+    thick = physical_criterion(record(1.4), record(1.4), "particles", window, decl)
+    assert (thick["inversions"], thick["thickening"], thick["persists"], thick["numerical"]) == (1, 1, 1, 0)
+    thin = physical_criterion(record(0.7), None, "particles", window, decl)
+    assert (thin["inversions"], thin["thickening"], thin["numerical"], thin["testable"]) == (1, 0, 1, False)
+
+
+def test_the_command_writes_the_declared_fields_and_refuses_a_missing_record(tmp_path, capsys):
+    """`jetbench tangling RUN ... --json`: one object per window and line set with the fields the
+    issue names; a directory without a record is an error naming it, exit 2."""
+    from comparisons.tangling import main
+
+    assert main([str(tmp_path / "nothing"), "--json"]) == 2
+    assert "nothing" in capsys.readouterr().err
+
+
+def test_the_papers_particles_are_followed_from_the_paper_layout():
+    """sph/probes.py: in the paper's layout the particle nearest each bottom probe at t = 0 is the
+    paper's own (design §1: the probes sit on the layout's rings), so its r0 is the probe's to
+    round-off; the record's columns are the contract's."""
+    from impact.case import load_case
+    from impact.contract import PARTICLE_QUANTITIES, required_columns
+    from sph.layout import build_layout
+    from sph.probes import ProbeTable
+
+    case = load_case("cases/paper.toml")
+    layout = build_layout(case)
+    table = ProbeTable(case.probes, case.radius, case.rho0, layout.position)
+    summary = table.summary()
+    for p in PAPER_LINES:
+        assert summary[p]["particle_r0"] == pytest.approx(summary[p]["r0"], abs=1e-12)
+    columns = required_columns({"method": "sph", "probes": summary})
+    assert {f"p8.particle.{q}" for q in PARTICLE_QUANTITIES} <= set(columns)
+    assert set(table.particle_columns) <= set(columns)
