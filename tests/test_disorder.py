@@ -142,13 +142,39 @@ def test_an_inversion_that_thickens_the_sheet_passes_the_physical_criterion_and_
     assert (thin["inversions"], thin["thickening"], thin["numerical"], thin["testable"]) == (1, 0, 1, False)
 
 
-def test_the_command_writes_the_declared_fields_and_refuses_a_missing_record(tmp_path, capsys):
-    """`jetbench tangling RUN ... --json`: one object per window and line set with the fields the
-    issue names; a directory without a record is an error naming it, exit 2."""
+def test_the_command_writes_the_declared_fields_and_refuses_a_missing_record(paper_run_res1, tmp_path, capsys):
+    """`jetbench tangling RUN ... --json FILE` (comparisons/tangling.py) on the paper case to 10.95 µs:
+    one object per window and line set with the fields window, D, U, crossings, detected and
+    lines; the 0–10 µs window is measured (D ≥ 0, U > 0), the others, less than half covered, are
+    not (None). A directory without a record is an error naming it, exit 2, and no file."""
     from comparisons.tangling import main
 
-    assert main([str(tmp_path / "nothing"), "--json"]) == 2
-    assert "nothing" in capsys.readouterr().err
+    out = tmp_path / "rows.json"
+    assert main([str(paper_run_res1[1]), "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert {(r["window"], r["lines"]) for r in rows} == {(w, ls) for w in ("0-10", "10-25", "25-40", "40-60")
+                                                         for ls in ("particles", "tracers", "ring means")}
+    for r in rows:
+        assert {"window", "D", "U", "crossings", "detected", "lines"} <= set(r)
+        if r["window"] == "0-10":
+            assert r["D"] >= 0.0 and r["U"] > 0.0 and isinstance(r["detected"], bool) and r["crossings"] >= 0
+        else:
+            assert r["D"] is None and r["detected"] is None
+    missing = tmp_path / "missing.json"
+    assert main([str(tmp_path / "nothing"), "--json", str(missing)]) == 2
+    assert "nothing" in capsys.readouterr().err and not missing.exists()
+
+
+def test_the_record_follows_the_papers_particle_8(paper_run_res1):
+    """The SPH record's `p8.particle.ur|vr` (sph/probes.py): the paper's particle 8 itself, which
+    starts at the probe's point (u_r = 0 at t = 0) and, in the impact phase's radial spreading,
+    moves out with the tracer at that point to within a particle spacing by 10.95 µs."""
+    from impact.reading import read_history
+
+    _, out, summary = paper_run_res1
+    h = read_history(out)
+    assert h["p8.particle.ur"].iloc[0] == 0.0
+    assert abs(h["p8.particle.ur"].iloc[-1] - h["p8.ur"].iloc[-1]) < summary["spacing"]
 
 
 def test_the_papers_particles_are_followed_from_the_paper_layout():

@@ -52,14 +52,23 @@ def velocity_scale(summary) -> float:
     return float(summary["resolved_case"]["values"]["impact.velocity"])
 
 
-def lines_of(history, line_set: str, probes=PAPER_LINES):
+def lines_of(history, line_set: str, mesh: bool = False, probes=PAPER_LINES):
     """(t, V) on the SAMPLE_DT grid over the record: V (lines, samples), ordered by initial
-    radius. A mesh record has no particle or ring columns: its node's value stands for both."""
+    radius. A mesh record (`mesh`) has no particle or ring columns: its node's value stands for
+    both. An SPH record without them is older than the particle columns: KeyError naming one."""
     suffix = LINE_SETS[line_set]
     t_rec = history["t"].to_numpy()
     t = np.arange(t_rec[0], t_rec[-1] + 1e-12, SAMPLE_DT)
-    columns = [f"{p}.{suffix}" if f"{p}.{suffix}" in history else f"{p}.vr" for p in probes]
+    columns = [f"{p}.vr" if mesh else f"{p}.{suffix}" for p in probes]
+    missing = [c for c in columns if c not in history]
+    if missing:
+        raise KeyError(f"the record has no column {missing[0]!r} (the {line_set} lines; an SPH record "
+                       f"written before the particle columns must be run again)")
     return t, np.array([np.interp(t, t_rec, history[c].to_numpy()) for c in columns])
+
+
+def is_mesh(summary) -> bool:
+    return summary.get("method") == "fem"
 
 
 def disorder_series(V, u0):
@@ -170,7 +179,7 @@ def window_disorder(t, V, u0, window, decl) -> WindowDisorder | None:
 def record_disorder(history, summary, line_set, decl, inject=None) -> list:
     """[WindowDisorder or None] of one record over the declared windows; `inject(t, V, u0)`, if
     given, returns the lines with synthetic tangling or noise added (power_of)."""
-    t, V = lines_of(history, line_set)
+    t, V = lines_of(history, line_set, is_mesh(summary))
     u0 = velocity_scale(summary)
     if inject is not None:
         V = inject(t, V, u0)
@@ -301,7 +310,7 @@ def paper_amplitude(records, line_set, window) -> float:
     difference then swings by twice the widest separation, so every pair inverts, by as much
     as its own separation or more."""
     history, summary = records[list(group_levels(records).values())[-1][0]]
-    t, V = lines_of(history, line_set)
+    t, V = lines_of(history, line_set, is_mesh(summary))
     keep = (t >= window[1]) & (t <= window[2])
     if keep.sum() < 2:
         return math.nan

@@ -20,8 +20,8 @@ import numpy as np
 from impact.reading import read_history
 
 from .disorder import (LINE_SETS, PAPER_LINES, SAMPLE_DT, FamilyDisorder, alternating_tangling, correlated_noise,
-                       declarations, family_disorder, group_levels, lines_of, paper_amplitude, power_of, smooth,
-                       velocity_scale)
+                       declarations, family_disorder, group_levels, is_mesh, lines_of, paper_amplitude, power_of,
+                       smooth, velocity_scale)
 from .tangling import crossings_beyond
 
 
@@ -82,7 +82,7 @@ def radii_of(history, summary, line_set, t, probes=PAPER_LINES):
     out = []
     for p in probes:
         info = summary["probes"][p]
-        column = f"{p}.{suffix}" if f"{p}.{suffix}" in history else f"{p}.ur"
+        column = f"{p}.ur" if is_mesh(summary) else f"{p}.{suffix}"
         r0 = info.get("particle_r0", info["r0"]) if column.endswith("particle.ur") else info["r0"]
         out.append(r0 + np.interp(t, history["t"].to_numpy(), history[column].to_numpy()))
     return np.array(out)
@@ -123,14 +123,14 @@ def physical_criterion(level, finer, line_set, window, decl) -> dict:
     counts = {"inversions": 0, "thickening": 0, "persists": 0, "numerical": 0, "testable": finer is not None}
     _, start, end = window
     h, s = level
-    t, V = lines_of(h, line_set)
+    t, V = lines_of(h, line_set, is_mesh(s))
     R = radii_of(h, s, line_set, t)
     delta = V[1:] - V[:-1]
     n = max(1, int(round(width / SAMPLE_DT)))
     sigma = np.sqrt(np.mean((delta - np.array([smooth(d, n) for d in delta])) ** 2, axis=1))
     band = float(decl["band_sigmas"]) * sigma
     if finer is not None:
-        tf, Vf = lines_of(finer[0], line_set)
+        tf, Vf = lines_of(finer[0], line_set, is_mesh(finer[1]))
         Rf = radii_of(finer[0], finer[1], line_set, tf)
     for i, tc in inversions(t, V, band):
         if not start <= tc <= end:
@@ -149,12 +149,13 @@ def physical_criterion(level, finer, line_set, window, decl) -> dict:
     return counts
 
 
-def sheet_collapse(history, line_set, window, u0, max_shift=20.0) -> float | None:
+def sheet_collapse(history, summary, line_set, window, max_shift=20.0) -> float | None:
     """The residual of u_i(t) ≈ F(t − t_i) over `window` (the sheet phase: every bottom particle on
     one curve shifted in time): each off-axis line against the next one out, at the shift in
     [−max_shift, max_shift] µs that fits it best, the largest rms residual over u0. None where
     the record does not cover the window."""
-    t, V = lines_of(history, line_set)
+    t, V = lines_of(history, line_set, is_mesh(summary))
+    u0 = velocity_scale(summary)
     keep = (t >= window[1]) & (t <= window[2])
     if keep.sum() < 10:
         return None
@@ -267,8 +268,7 @@ def judge_windows(sph, ale, t_ref, decl, orders, others=()) -> list[dict]:
             rows[ls] = {"sph": dataclasses.asdict(S), "ale": None if R is None else dataclasses.asdict(R),
                         "power_sph": powers[ls][w], "power_ale": ale_powers[ls][w] if within else None,
                         "paper_amplitude": paper, "criterion": criterion,
-                        "collapse": sheet_collapse(finer[0] if finer else level[0], ls, window,
-                                                   velocity_scale(level[1])),
+                        "collapse": sheet_collapse(*(finer or level), ls, window),
                         "beside": {name: dataclasses.asdict(t[ls][w]) for name, t in beside.items()},
                         "verdict": v, "reasons": reasons}
         out.append({"window": wid, "start": start, "end": end, "within_horizon": bool(within), "line_sets": rows})
