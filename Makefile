@@ -260,9 +260,10 @@ dissipation-study: $(REF_STUDY)/study.csv | $(STAMP)
 	  $(foreach f,$(wildcard $(REF_STUDY)/runs/fem/element-size=*),--fem $(f)) \
 	  | tee reports/dissipation/tables.md
 
-# The mesh reference's horizon t_ref (design §5 "The horizon"): ALE ensembles of 8 members on
-# the 0.02 and 0.01 cm meshes and of 2 on 0.005 cm (with each mesh's ALE record, member 0), to
-# 50 µs (about 20 and 40 minutes on 2 cores; a second call resumes what is done).
+# The mesh reference's horizon t_ref (design §5 "The horizon") and the late flow's U_ens (§6): ALE
+# ensembles of 8 members on the 0.02 and 0.01 cm meshes to 90 µs and of 2 on 0.005 cm to 50 µs
+# (with each mesh's ALE record, member 0): about 31 and 40 minutes on 2 cores; a second call
+# resumes what is done.
 ALE_ENSEMBLES := runs/study_ale_ensemble runs/study_ale_ensemble_fine
 ale-ensemble: | $(STAMP)
 	$(PY) -m studies run studies/ale_ensemble.toml --out runs/study_ale_ensemble $(STUDY_ARGS)
@@ -279,7 +280,7 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 # The late flow over windows (design §6 "The late flow", tolerances.toml [late_flow]): the r–z
 # paper layout at resolutions 2, 4, 8 and 16 to 90 µs (16: about 10 minutes on 2 cores) against
 # the ALE levels 0.02, 0.01 and 0.005 cm to 90 µs (make ale-study), with U_ens from the ALE
-# ensembles where `make ale-ensemble` has run them (to 50 µs: later windows have none, and say so);
+# ensembles where `make ale-ensemble` has run them (each window from the finest mesh whose members reach its end);
 # then the impinging sheet's analytic limits for the r–z SPH, the 3D SPH (1472 particles and
 # resolution 2) and the ALE (comparisons/analyses/sheet_limits.py): reports/late_flow/.
 LATE_REPORT := reports/late_flow

@@ -108,6 +108,8 @@ def autocorrelation_time(x) -> float:
         return 1.0
     f = np.fft.rfft(y, 2 * n)
     acf = np.fft.irfft(f * np.conj(f))[:n]
+    if acf[0] <= 0.0:
+        return 1.0
     acf /= acf[0]
     below = np.flatnonzero(acf < 0.0)
     k = below[0] if below.size else n
@@ -141,16 +143,17 @@ class WindowDisorder:
     floor: float
     X: float
     U_time: float           # X̄'s bootstrap half-width over time
-    crossings: int          # beyond band_sigmas·σ
+    crossings: int | None   # beyond band_sigmas·σ (None: not counted)
     sign_changes: int
     noise: list             # σ_i / u0 of each neighbouring pair
     block: int              # the bootstrap's block, samples
     covered: float          # µs of the window the record covers
 
 
-def window_disorder(t, V, u0, window, decl) -> WindowDisorder | None:
+def window_disorder(t, V, u0, window, decl, count=True) -> WindowDisorder | None:
     """The disorder of lines V (on t) over `window` = (id, start, end); None below half the
-    window covered."""
+    window covered. `count` False leaves the crossings uncounted (None): the power's trials read
+    X̄ and U only."""
     wid, start, end = window
     keep = (t >= start - 1e-9) & (t <= end + 1e-9)
     covered = float(t[keep][-1] - t[keep][0]) if keep.sum() >= 2 else 0.0
@@ -170,20 +173,22 @@ def window_disorder(t, V, u0, window, decl) -> WindowDisorder | None:
     u_time = block_bootstrap(X, block, int(decl["bootstrap"]))
     band = float(decl["band_sigmas"]) * sigma
     tk = t[keep]
-    crossings = sum(len(crossings_beyond(tk, V[i, keep], V[i + 1, keep], band[i])) for i in range(len(band)))
+    crossings = (sum(len(crossings_beyond(tk, V[i, keep], V[i + 1, keep], band[i])) for i in range(len(band)))
+                 if count else None)
     sign_changes = int(sum(np.count_nonzero(np.diff(np.sign(d[keep])) != 0) for d in delta))
     return WindowDisorder(wid, start, end, float(D.mean()), float(floor.mean()), float(X.mean()), u_time,
-                          int(crossings), sign_changes, (sigma / u0).tolist(), block, covered)
+                          crossings, sign_changes, (sigma / u0).tolist(), block, covered)
 
 
 def record_disorder(history, summary, line_set, decl, inject=None) -> list:
     """[WindowDisorder or None] of one record over the declared windows; `inject(t, V, u0)`, if
-    given, returns the lines with synthetic tangling or noise added (power_of)."""
+    given, returns the lines with synthetic tangling or noise added (power_of), whose trials
+    count no crossings."""
     t, V = lines_of(history, line_set, is_mesh(summary))
     u0 = velocity_scale(summary)
     if inject is not None:
         V = inject(t, V, u0)
-    return [window_disorder(t, V, u0, w, decl) for w in decl["windows"]]
+    return [window_disorder(t, V, u0, w, decl, count=inject is None) for w in decl["windows"]]
 
 
 # ---- A family of records: levels (by spacing) and members (same spacing) -------------------

@@ -304,12 +304,15 @@ def tables(result) -> list[str]:
                 f"| {c.get('inversions', '–')}: {c.get('thickening', '–')}, {c.get('persists', '–') if c.get('testable') else 'untested'}, "
                 f"{c.get('numerical', '–')} | {_fmt(r['collapse'])} | **{r['verdict']}**: {'; '.join(r['reasons'])} |")
     if result.get("beside"):
-        lines += ["", "Beside (no verdict): each family's X̄ ± U per window, particle lines.", "",
+        lines += ["", "Beside (no verdict): each family's D̄ / X̄ ± U (crossings) per window, particle lines; – where "
+                  "the family does not cover half the window.", "",
                   "| family | " + " | ".join(w["window"] + " µs" for w in result["windows"]) + " |",
                   "|---|" + "---|" * len(result["windows"])]
         for name in result["beside"]:
             cells = [w["line_sets"]["particles"]["beside"][name] for w in result["windows"]]
-            lines.append(f"| {name} | " + " | ".join(f"{_fmt(c['X'])} ± {_fmt(c['U'])}" for c in cells) + " |")
+            lines.append(f"| {name} | " + " | ".join(
+                "–" if c["X"] is None else f"{_fmt(c['D'])} / {_fmt(c['X'])} ± {_fmt(c['U'])} ({_fmt(c['crossings'], '{}')})"
+                for c in cells) + " |")
     if result.get("noise_power"):
         lines += ["", "Correlated noise (Ornstein–Uhlenbeck) the rule takes for disorder in 80 % of trials, smallest "
                   "amplitude in u0 (particle lines of the SPH family; – none of the amplitudes tried):", "",
@@ -406,3 +409,9 @@ def main(argv=None, prog="python -m comparisons.analyses.disorder") -> int:
         (out / "tables.md").write_text("\n".join(lines) + "\n")
         (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
     return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
