@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparisons.analyses.disorder import (PAPER_LINES, SAMPLE_DT, alternating_tangling, block_bootstrap,
+from comparisons.analyses.disorder import (PAPER_LINES, alternating_tangling, block_bootstrap,
                                            correlated_noise, declarations, disorder_series, family_disorder,
                                            noise_floor, paper_amplitude, power_of)
 from comparisons.analyses.open_question import (NUMERICAL, PHYSICAL, UNDECIDED, physical_criterion, tables,
@@ -195,3 +195,14 @@ def test_the_papers_particles_are_followed_from_the_paper_layout():
     columns = required_columns({"method": "sph", "probes": summary})
     assert {f"p8.particle.{q}" for q in PARTICLE_QUANTITIES} <= set(columns)
     assert set(table.particle_columns) <= set(columns)
+
+
+def test_a_study_without_its_study_csv_is_refused_by_name_and_nothing_is_written(tmp_path, capsys):
+    """comparisons/analyses/open_question.py: a --sph-study that has not finished (no study.csv yet)
+    is an error naming the file, exit 2, and no result that looks complete."""
+    from comparisons.analyses.open_question import main
+
+    out = tmp_path / "verdict"
+    assert main(["--sph-study", str(tmp_path / "half_run"), "--out", str(out)]) == 2
+    assert "half_run/study.csv" in capsys.readouterr().err
+    assert not out.exists()

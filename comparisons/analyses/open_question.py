@@ -354,6 +354,7 @@ def main(argv=None, prog="python -m comparisons.analyses.disorder") -> int:
 
     from impact.contract import RecordError
 
+    from ..report.markdown import write_page
     from ..vv.checks import load_tolerances
     from ..vv.quantities import spacing_of
     from .horizon import reference_horizon
@@ -408,6 +409,7 @@ def main(argv=None, prog="python -m comparisons.analyses.disorder") -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "tables.md").write_text("\n".join(lines) + "\n")
         (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
+        write_page(out, lines[2:], "The open question: does the tangling exist?")
     return 0
 
 
