@@ -126,7 +126,8 @@ RZ_RUNS   := runs/rz
 RZ_STUDY  := runs/study_rz
 RZ_REPORT := reports/rz
 RZ_LONG   := $(RZ_RUNS)/sph_res4.done $(RZ_RUNS)/sph_res8.done
-# The late flow's levels to 90 µs (design §6 "The late flow"; resolution 16 about 10 minutes on 2 cores):
+# The late flow's levels to 90 µs (design §6 "The late flow"; resolution 16 about an hour on 2 cores,
+# design §9):
 # the r–z report's late-flow table and `make late-flow`.
 RZ_LATE   := $(RZ_RUNS)/sph_res2.done $(RZ_LONG) $(RZ_RUNS)/sph_res16.done
 comma := ,
@@ -278,7 +279,7 @@ ale-erosion: $(RUNS)/fem_ale.done | $(STAMP)
 	  --out reports/erosion
 
 # The late flow over windows (design §6 "The late flow", tolerances.toml [late_flow]): the r–z
-# paper layout at resolutions 2, 4, 8 and 16 to 90 µs (16: about 10 minutes on 2 cores) against
+# paper layout at resolutions 2, 4, 8 and 16 to 90 µs (16: about an hour on 2 cores) against
 # the ALE levels 0.02, 0.01 and 0.005 cm to 90 µs (make ale-study), with U_ens from the ALE
 # ensembles where `make ale-ensemble` has run them (each window from the finest mesh whose members reach its end);
 # then the impinging sheet's analytic limits for the r–z SPH, the 3D SPH (1472 particles and
@@ -294,10 +295,9 @@ late-flow: $(RZ_LATE) $(RUN_STAMPS) $(ALE_STUDY) | $(STAMP)
 	  --family "ALE=$(RUNS)/fem_ale_0.02,$(RUNS)/fem_ale,$(RUNS)/fem_ale_0.005" --out $(LATE_REPORT)/sheet
 
 # The late flow with the r–z resolution 32 added (22,000 × 4 particles). Estimated, not measured:
-# about 4–5 hours on 2 cores. Resolution 8 took 348 s at one thread (5,504 particles, 80,603
-# steps); each doubling takes 4 times the particles and twice the steps. The r–z step shrinks as
-# the rings move out (h ∝ A^(1/2), A ∝ 1/r at constant volume): resolution 8's Δt falls from
-# 3.8 ns at 1 µs to 0.44 ns at 85 µs.
+# about 8 hours on 2 cores. Resolution 8 took 348 s at one thread (5,504 particles, 80,603
+# steps); each doubling takes 4 times the particles and at least twice the steps, more where the
+# particles held on the axis set the step after 60 µs (design §9).
 late-study: $(RZ_RUNS)/sph_res32.done
 	$(MAKE) late-flow RZ_LATE="$(RZ_LATE) $(RZ_RUNS)/sph_res32.done"
 
