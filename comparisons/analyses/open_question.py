@@ -46,8 +46,8 @@ def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]
 
 
 def _factorial_family(row) -> str:
-    """A factorial run's family name: the default r–z lattice (studies/tangling.toml) as
-    rz_default_res<k>; a 3D one (studies/tangling_3d_res4.toml) by its layout."""
+    """A factorial run's family name: an r–z level (studies/disorder.toml's judged family) as
+    rz_default_res<k>; a 3D one by its layout."""
     k = row.get("sph.resolution") or "1"
     if row.get("sph.geometry") == "axisymmetric":
         return f"rz_default_res{k}"
