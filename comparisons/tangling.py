@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
 from .analyses.disorder import LINE_SETS, declarations, family_disorder
+from .vv.quantities import finite_cell as _cell
 
 
 def rows_of(records, line_sets, decl, formal_order) -> list[dict]:
@@ -31,10 +31,6 @@ def rows_of(records, line_sets, decl, formal_order) -> list[dict]:
                          "X": f.X, "U": f.U, "U_time": f.U_time, "U_num": f.U_num, "U_ens": f.U_ens,
                          "crossings": f.crossings, "detected": f.detected, "levels": f.levels, "note": f.note})
     return rows
-
-
-def _cell(x, fmt="{:.4g}"):
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
 
 
 def main(argv=None, prog="python -m comparisons.tangling") -> int:

@@ -40,6 +40,7 @@ SPH_RUNS = [("sph res 1", ["--resolution", "1", "--t-end", "10"]),
 # minutes to hours on 2 cores: resolutions 8 (5,504 particles), 16 (22,016) and 32 (88,064).
 RZ = ["--set", "sph.geometry=axisymmetric", "--set", "sph.layout=paper"]
 LATE_SPH_RUNS = [(f"sph r-z res {k} 90us", ["--resolution", str(k), *RZ]) for k in (8, 16, 32)]
+LATE_LIMITS_S = {16: 300.0, 32: 1800.0}      # design §9's targets for the late levels, wall s on 2 cores
 # The Lagrangian FEM runs go to fem.t_end or, as they do, to their first inverted element;
 # the ALE run to 90 µs.
 FEM_RUNS = [("fem 0.01 cm", []),
@@ -151,14 +152,11 @@ def _targets(rows, per_particle):
     if "sph r-z res 16" in by:   # issue target: r–z resolution 16 to 10.95 µs in 120 s on 2 cores
         wall = by["sph r-z res 16"]["wall_s"]
         out.append(("SPH r-z resolution 16 to 10.95 us, wall s", wall, 120.0, wall <= 120.0))
-    if "sph r-z res 16 90us" in by:   # design §9: the late flow's resolution 16 within make report's budget
-        r = by["sph r-z res 16 90us"]
-        out.append((f"SPH r-z resolution 16 to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 300.0,
-                    r["wall_s"] <= 300.0 and r["t_reached_us"] >= 90.0 - 1e-9))
-    if "sph r-z res 32 90us" in by:
-        r = by["sph r-z res 32 90us"]
-        out.append((f"SPH r-z resolution 32 to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"], 1800.0,
-                    r["wall_s"] <= 1800.0 and r["t_reached_us"] >= 90.0 - 1e-9))
+    for k, limit in LATE_LIMITS_S.items():     # design §9: the late flow's levels within make report's budget
+        r = by.get(f"sph r-z res {k} 90us")
+        if r:
+            out.append((f"SPH r-z resolution {k} to 90 us (reached {r['t_reached_us']:.4g} us), wall s", r["wall_s"],
+                        limit, r["wall_s"] <= limit and r["t_reached_us"] >= 90.0 - 1e-9))
     if "sph r-z res 4" in by and "sph res 1" in by:   # at a similar particle count, r–z at least the 3D rate
         rz, d3 = by["sph r-z res 4"]["particle_steps_per_s"], by["sph res 1"]["particle_steps_per_s"]
         out.append(("SPH r-z (1408 particles) particle-steps/s over 3D's (1472)", rz / d3, 1.0, rz >= d3))

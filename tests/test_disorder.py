@@ -206,3 +206,23 @@ def test_a_study_without_its_study_csv_is_refused_by_name_and_nothing_is_written
     assert main(["--sph-study", str(tmp_path / "half_run"), "--out", str(out)]) == 2
     assert "half_run/study.csv" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_windows_are_judged_end_to_end_on_ordered_lines(decl):
+    """open_question.judge_windows over whole families: ordered lines (0.2 u0 apart, noise 0.01 u0)
+    in three SPH levels and an ordered mesh. Inside the horizon (25 µs) the mesh shows no disorder
+    while a tangling below Fig. 7's size (0.15 u0 against 0.2 u0, the widest separation: its swing
+    of 0.3 u0 inverts every pair) is told apart on it, so the paper's tangling is not in the flow:
+    numerical, in every line set."""
+    from comparisons.analyses.open_question import judge_windows
+
+    small = dict(decl, power_trials=3, bootstrap=100, power_amplitudes=[0.15])
+    sph = [_record(s, ORDERED, noise=0.01, seed=k) for k, s in enumerate((0.04, 0.02, 0.01))]
+    ale = []
+    for k, s in enumerate((0.02, 0.01, 0.005)):
+        h, summary = _record(s, ORDERED, noise=0.001, seed=10 + k)
+        ale.append((h, dict(summary, method="fem", element_size=[s, s])))
+    rows = judge_windows(sph, ale, 25.0, small, {"sph": 1.0, "fem": 1.0})
+    assert [w["within_horizon"] for w in rows] == [True, True, False, False]
+    for w in rows[:2]:
+        assert {r["verdict"] for r in w["line_sets"].values()} == {NUMERICAL}, w["line_sets"]["particles"]["reasons"]

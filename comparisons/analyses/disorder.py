@@ -150,6 +150,16 @@ class WindowDisorder:
     covered: float          # µs of the window the record covers
 
 
+def neighbour_differences(V, decl):
+    """(δ_i = v_{i+1} − v_i, its part slower than decl['smoothing'] µs, the rest: the noise) of
+    each neighbouring pair, over the whole record, so that a window's edge does not shorten the
+    mean."""
+    width = max(1, int(round(float(decl["smoothing"]) / SAMPLE_DT)))
+    delta = V[1:] - V[:-1]
+    slow = np.array([smooth(d, width) for d in delta])
+    return delta, slow, delta - slow
+
+
 def window_disorder(t, V, u0, window, decl, count=True) -> WindowDisorder | None:
     """The disorder of lines V (on t) over `window` = (id, start, end); None below half the
     window covered. `count` False leaves the crossings uncounted (None): the power's trials read
@@ -159,11 +169,7 @@ def window_disorder(t, V, u0, window, decl, count=True) -> WindowDisorder | None
     covered = float(t[keep][-1] - t[keep][0]) if keep.sum() >= 2 else 0.0
     if covered < 0.5 * (end - start):
         return None
-    width = max(1, int(round(float(decl["smoothing"]) / SAMPLE_DT)))
-    delta = V[1:] - V[:-1]
-    # The slow part over the whole record, so a window's edge does not shorten the mean.
-    slow = np.array([smooth(d, width) for d in delta])
-    fast = delta - slow
+    delta, slow, fast = neighbour_differences(V, decl)
     sigma = np.sqrt(np.mean(fast[:, keep] ** 2, axis=1))
     D = disorder_series(V[:, keep], u0)
     floor = noise_floor(slow[:, keep], sigma) / u0
@@ -330,12 +336,14 @@ def _told_apart(clean: FamilyDisorder, injected: FamilyDisorder) -> bool:
     return injected.X - clean.X > math.hypot(clean.U, injected.U)
 
 
-def power_of(records, line_set, decl, make_injection, formal_order=1.0) -> list:
+def power_of(records, line_set, decl, make_injection, formal_order=1.0, clean=None) -> list:
     """Per declared window, the smallest amplitude of `decl['power_amplitudes']` that the rule
     tells apart in at least decl['detect_fraction'] of decl['power_trials'] trials, None when
     none is; `make_injection(amplitude, trial)` gives a trial's injection. The grid is climbed
-    from below and a window stops at its first amplitude detected."""
-    clean = family_disorder(records, line_set, decl, formal_order)
+    from below and a window stops at its first amplitude detected. `clean`: the family's own
+    family_disorder, when the caller has it."""
+    if clean is None:
+        clean = family_disorder(records, line_set, decl, formal_order)
     trials, need = int(decl["power_trials"]), float(decl["detect_fraction"])
     quick = dict(decl, bootstrap=min(int(decl["bootstrap"]), 200))
     power = [None] * len(decl["windows"])

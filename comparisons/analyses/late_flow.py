@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..vv.convergence import convergence
-from ..vv.quantities import reaches, spacing_of, value_at, window_mean
+from ..vv.quantities import finite_cell as _cell, reaches, spacing_of, value_at, window_mean
 from ..vv.validation import INCONCLUSIVE, validate
 from .horizon import spread_of
 
@@ -95,8 +95,9 @@ def levels_of(records, quantity, start, end, formal_order):
 
 
 def ensemble_uncertainty(members, quantity, start, end) -> float | None:
-    """U_ens: the spread (spread_of) of the members' values that reach `end`; None below two."""
-    values = [window_value(h, quantity, start, end) for h in members if reaches(h, end)]
+    """U_ens: the spread (spread_of) of the members' values (each reaching `end`: ensemble_at);
+    None below two."""
+    values = [window_value(h, quantity, start, end) for h in members]
     return spread_of(values)[1] if len(values) >= 2 else None
 
 
@@ -168,10 +169,6 @@ def horizon_of(rows) -> dict:
         if out[row["quantity"]] is None and row.get("ale_fine") is None and row["verdict"] != "NOT RUN":
             out[row["quantity"]] = row["start"]
     return out
-
-
-def _cell(x, fmt="{:.4g}"):
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
 
 
 def table(rows, u_max) -> list[str]:

@@ -20,8 +20,9 @@ import numpy as np
 from impact.reading import read_history
 
 from .disorder import (LINE_SETS, PAPER_LINES, SAMPLE_DT, FamilyDisorder, alternating_tangling, correlated_noise,
-                       declarations, family_disorder, group_levels, is_mesh, lines_of, paper_amplitude, power_of,
-                       smooth, velocity_scale)
+                       declarations, family_disorder, group_levels, is_mesh, lines_of, neighbour_differences,
+                       paper_amplitude, power_of, velocity_scale)
+from ..vv.quantities import finite_cell
 from .tangling import crossings_beyond
 
 
@@ -29,20 +30,24 @@ def study_members(study: Path, partial: dict | None = None) -> tuple[dict, dict]
     """{family: [history of each complete member]} and {family: members not complete}; the
     histories of members that ended early go to `partial` ({family: [history]}) when given."""
     families, missing = {}, {}
+    for name, row in study_rows(study):
+        if row["status"] != "complete" or not row["record"]:
+            missing.setdefault(name, []).append(f"member {row['member']}: {row['status']}"
+                                                + (f" at {float(row['t_reached_us']):.3g} µs" if row.get("t_reached_us") else ""))
+            if partial is not None and row["record"] and (study / row["record"] / "history.csv").exists():
+                partial.setdefault(name, []).append(read_history(study / row["record"]))
+            continue
+        families.setdefault(name, []).append(read_history(study / row["record"]))
+    return families, missing
+
+
+def study_rows(study: Path):
+    """(family, row) of each row of a study's study.csv, the family named as the readers here
+    name it: a row's name or the factorial's (_factorial_family), ale_<size>cm for the mesh."""
     with open(study / "study.csv", newline="") as f:
         for row in csv.DictReader(f):
-            if row["solver"] == "sph":
-                name = row["row"] or _factorial_family(row)
-            else:
-                name = f"ale_{row['fem.element_size'].replace(' ', '')}"
-            if row["status"] != "complete" or not row["record"]:
-                missing.setdefault(name, []).append(f"member {row['member']}: {row['status']}"
-                                                    + (f" at {float(row['t_reached_us']):.3g} µs" if row.get("t_reached_us") else ""))
-                if partial is not None and row["record"] and (study / row["record"] / "history.csv").exists():
-                    partial.setdefault(name, []).append(read_history(study / row["record"]))
-                continue
-            families.setdefault(name, []).append(read_history(study / row["record"]))
-    return families, missing
+            yield ((row["row"] or _factorial_family(row)) if row["solver"] == "sph"
+                   else f"ale_{row['fem.element_size'].replace(' ', '')}"), row
 
 
 def _factorial_family(row) -> str:
@@ -125,9 +130,8 @@ def physical_criterion(level, finer, line_set, window, decl) -> dict:
     h, s = level
     t, V = lines_of(h, line_set, is_mesh(s))
     R = radii_of(h, s, line_set, t)
-    delta = V[1:] - V[:-1]
     n = max(1, int(round(width / SAMPLE_DT)))
-    sigma = np.sqrt(np.mean((delta - np.array([smooth(d, n) for d in delta])) ** 2, axis=1))
+    sigma = np.sqrt(np.mean(neighbour_differences(V, decl)[2] ** 2, axis=1))
     band = float(decl["band_sigmas"]) * sigma
     if finer is not None:
         tf, Vf = lines_of(finer[0], line_set, is_mesh(finer[1]))
@@ -233,11 +237,6 @@ def verdict(S: FamilyDisorder, R: FamilyDisorder | None, power_S, power_R, paper
 
 # ---- The analysis over families, and its command ----------------------------------------------
 
-def family_table(name, records, decl, formal_order, line_sets=tuple(LINE_SETS)) -> dict:
-    """{line set: [FamilyDisorder]} of one family."""
-    return {ls: family_disorder(records, ls, decl, formal_order) for ls in line_sets}
-
-
 def judge_windows(sph, ale, t_ref, decl, orders, others=()) -> list[dict]:
     """Per window, per line set: the SPH family's and the mesh's disorder, the power on each,
     Fig. 7's size, the physical criterion on the SPH's second finest level against its finest,
@@ -251,9 +250,10 @@ def judge_windows(sph, ale, t_ref, decl, orders, others=()) -> list[dict]:
     out = []
     tables = {ls: family_disorder(sph, ls, decl, orders["sph"]) for ls in LINE_SETS}
     ale_tables = {ls: family_disorder(ale, ls, decl, orders["fem"]) for ls in LINE_SETS} if ale else {}
-    powers = {ls: power_of(sph, ls, decl, tangling(float(decl["paper_rate"])), orders["sph"]) for ls in LINE_SETS}
-    ale_powers = ({ls: power_of(ale, ls, decl, tangling(float(decl["paper_rate"])), orders["fem"]) for ls in LINE_SETS}
-                  if ale else {})
+    powers = {ls: power_of(sph, ls, decl, tangling(float(decl["paper_rate"])), orders["sph"], tables[ls])
+              for ls in LINE_SETS}
+    ale_powers = ({ls: power_of(ale, ls, decl, tangling(float(decl["paper_rate"])), orders["fem"], ale_tables[ls])
+                   for ls in LINE_SETS} if ale else {})
     beside = {name: {ls: family_disorder(recs, ls, decl, orders["sph"]) for ls in LINE_SETS} for name, recs in others}
     for w, window in enumerate(decl["windows"]):
         wid, start, end = window
@@ -278,12 +278,13 @@ def judge_windows(sph, ale, t_ref, decl, orders, others=()) -> list[dict]:
 def noise_power(records, decl, formal_order, line_set="particles") -> dict:
     """{time scale: [per window, the smallest correlated-noise amplitude the rule takes for
     disorder in detect_fraction of the trials, or None]} (power_of with correlated_noise)."""
+    clean = family_disorder(records, line_set, decl, formal_order)
     return {tau: power_of(records, line_set, decl, lambda a, k, tau=tau: correlated_noise(a, tau, 1000 + k),
-                          formal_order) for tau in decl["noise_times"]}
+                          formal_order, clean) for tau in decl["noise_times"]}
 
 
 def _fmt(x, f="{:.3g}"):
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f.format(x)
+    return finite_cell(x, f)
 
 
 def tables(result) -> list[str]:
@@ -333,17 +334,13 @@ def study_records(study) -> dict:
     """{family: [(history, summary)]} of a study's complete members (open_question.py's family
     names: rz_default_res<k>, a row's name, ale_<size>cm)."""
     out = {}
-    with open(study / "study.csv", newline="") as f:
-        for row in csv.DictReader(f):
-            if row["status"] != "complete" or not row["record"]:
-                continue
-            name = ((row["row"] or _factorial_family(row)) if row["solver"] == "sph"
-                    else f"ale_{row['fem.element_size'].replace(' ', '')}")
+    for name, row in study_rows(study):
+        if row["status"] == "complete" and row["record"]:
             out.setdefault(name, []).extend(_records([study / row["record"]]))
     return out
 
 
-def main(argv=None, prog="python -m comparisons.analyses.disorder") -> int:
+def main(argv=None, prog="python -m comparisons.analyses.open_question") -> int:
     """The open question's verdict over the declared windows: `--sph` the judged SPH family's
     records (levels and members), `--ale` the ALE levels, `--ale-study` their ensembles (the
     horizon t_ref and U_ens), `--beside NAME=DIR,...` families shown without a verdict."""

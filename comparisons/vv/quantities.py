@@ -116,6 +116,11 @@ def cell(value, fmt):
     return "—" if value is None else format(value, fmt)
 
 
+def finite_cell(x, fmt="{:.4g}"):
+    """A table cell of a number that may be missing or not finite: "–" then, else `fmt` of it."""
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
+
+
 def relative(value, reference):
     return value / reference - 1.0 if reference else math.nan
 
