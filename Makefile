@@ -302,21 +302,39 @@ late-study: $(RZ_RUNS)/sph_res32.done
 	$(MAKE) late-flow RZ_LATE="$(RZ_LATE) $(RZ_RUNS)/sph_res32.done"
 
 # The paper's open question measured and decided (design §6, "The open question: disorder and its
-# power"): studies/disorder.toml (the r–z paper layout at resolutions 2, 4 and 8 and the 3D paper
-# layout, 5 members each at the SPH's own velocity noise, to 60 µs; about 15 minutes on 2 cores (estimated)),
-# the printed scheme's three forms at 1472 particles beside it (design §4.10: two stop early, which
-# is their finding), against the ALE levels and their ensembles (make ale-study, make ale-ensemble)
-# up to the horizon. The verdict in reports/tangling/ (committed; `make report` reads it, and
-# builds the reports again with it: their runs are reused, nothing patches a written report).
+# power"), under the rule declared there before these runs: studies/disorder.toml (the r–z paper
+# layout at resolutions 2, 4 and 8 and the 3D paper layout, 5 members each at the SPH's own
+# velocity noise, to 60 µs; about 15 minutes on 2 cores), the r–z resolution 16 as the finest
+# level (one run to 60 µs, about 40 minutes), the printed scheme's three forms at 1472 particles
+# beside it (design §4.10: two stop early, which is their finding), and the mesh up to its
+# horizon: studies/disorder_ale.toml (ALE 0.02 and 0.01 cm, 8 members each, to 40 µs; about 10
+# minutes) and the ALE on 0.005 cm to 40 µs (about 10 minutes). The verdict in reports/tangling/
+# (committed; `make report` reads it, and builds the reports again with it: their runs are
+# reused, nothing patches a written report). About 1.5 hours on 2 cores in all.
 DISORDER := runs/study_disorder
+DISORDER_ALE := runs/study_disorder_ale
+DISORDER_RZ16 := $(RUNS)/sph_rz_res16
+DISORDER_ALE_FINE := $(RUNS)/fem_ale_0.005_t40
 PRINTED_FORMS := paper_as_printed paper_printed_h_dimension paper_printed_normalised_kernel
-ALE_MEMBERS = $(foreach d,$(ALE_ENSEMBLES),$(if $(wildcard $(d)/study.csv),--ale-study $(d))) \
-              $(foreach r,fem_ale $(foreach m,0.02 0.005,fem_ale_$(m)),$(if $(wildcard $(RUNS)/$(r).done),--ale $(RUNS)/$(r)))
-tangling-study: $(RUN_STAMPS) | $(STAMP)
+$(DISORDER_RZ16).done: $(CASE) $(SPH_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m sph run $(CASE) --out $(DISORDER_RZ16) --overwrite --quiet --resolution 16 --t-end 60 \
+	  --set sph.geometry=axisymmetric --set sph.layout=paper $(SPH_ARGS)
+	touch $@
+$(DISORDER_ALE_FINE).done: $(CASE) $(FEM_SRC) $(IMPACT_SRC) | $(STAMP)
+	@mkdir -p $(RUNS)
+	@rm -f $@
+	$(PY) -m reference_fem run $(CASE) --out $(DISORDER_ALE_FINE) --overwrite --quiet --t-end 40 \
+	  --set fem.mode=ale --set fem.element_size=0.005 $(FEM_ARGS)
+	touch $@
+tangling-study: $(DISORDER_RZ16).done $(DISORDER_ALE_FINE).done | $(STAMP)
 	$(PY) -m studies run studies/disorder.toml --out $(DISORDER) $(STUDY_ARGS)
+	$(PY) -m studies run studies/disorder_ale.toml --out $(DISORDER_ALE) $(STUDY_ARGS)
 	$(foreach f,$(PRINTED_FORMS),$(PY) -m sph run $(CASE) --out $(RUNS)/sph_$(f) --overwrite --quiet --t-end 60 \
 	  --set sph.formulation=$(f) --set sph.max_energy_error=1000 $(SPH_ARGS) || true;) true
-	$(PY) -m jetbench analyse open-question --sph-study $(DISORDER) $(ALE_MEMBERS) \
+	$(PY) -m jetbench analyse open-question --sph-study $(DISORDER) --sph $(DISORDER_RZ16) \
+	  --ale-study $(DISORDER_ALE) --ale $(DISORDER_ALE_FINE) \
 	  $(foreach f,$(PRINTED_FORMS),--beside "$(f)=$(RUNS)/sph_$(f)") --noise-power --out reports/tangling
 	@echo "the verdict is in reports/tangling/; make report builds the reports again with it"
 

@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from .analyses.disorder import LINE_SETS, declarations, family_disorder
+from .analyses.disorder import LINE_SETS, declarations, family_disorder, judged_sets
 from .vv.quantities import finite_cell as _cell
 
 
@@ -41,7 +41,7 @@ def main(argv=None, prog="python -m comparisons.tangling") -> int:
 
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", metavar="RUN", help="a run record's directory")
-    ap.add_argument("--lines", choices=(*LINE_SETS, "all"), default="all", help="the line set (default: all)")
+    ap.add_argument("--lines", choices=(*LINE_SETS, "all"), default="all", help="the line set (default: all those the records have)")
     ap.add_argument("--json", nargs="?", const="-", metavar="FILE", help="write the rows as JSON (stdout without FILE)")
     args = ap.parse_args(argv)
     try:
@@ -52,7 +52,9 @@ def main(argv=None, prog="python -m comparisons.tangling") -> int:
         if len(methods) != 1:
             raise ValueError(f"the runs mix methods {sorted(map(str, methods))}; allowed: records of one method")
         order = tol["convergence"]["formal_order"][methods.pop()]
-        line_sets = tuple(LINE_SETS) if args.lines == "all" else (args.lines,)
+        # `all`: the sets that differ on these records (no ring means in r–z or on a mesh; the
+        # layer where every record has one).
+        line_sets = tuple(judged_sets([s for _, s in records])) if args.lines == "all" else (args.lines,)
         rows = rows_of(records, line_sets, decl, order)
     except (RecordError, ValueError, OSError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)

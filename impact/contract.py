@@ -132,6 +132,15 @@ METHOD_FIELDS = {
 # `<probe>.particle.<q>` for q in PARTICLE_QUANTITIES), and these.
 PROBE_QUANTITIES = ("p", "rho", "ur", "vr", "vz")
 PARTICLE_QUANTITIES = ("ur", "vr")
+# The bottom layer (design §6 "The open question"): the summary's `layer` names, in order of
+# initial radius, the material points of the method's own lowest row (the SPH's lowest
+# particles, one per ring; the mesh's tracers at its lowest elements' centres), and each has
+# the columns `<name>.<q>` for q in LAYER_QUANTITIES. A record without `layer` has none.
+LAYER_QUANTITIES = ("ur", "vr")
+
+
+def layer_name(k: int) -> str:
+    return f"layer_{k:03d}"
 HISTORY_COLUMNS = ("energy.kinetic", "energy.internal", "energy.contact", "energy.total", "wall.force",
                    "shape.radius", "shape.height", "shape.radius_body", "shape.height_body", "shape.detached_mass",
                    # impact/integrals.py: the mass and radial momentum beyond r = 1.2 R, and the radius
@@ -179,6 +188,8 @@ def required_columns(summary: dict) -> list[str]:
         if rings:
             columns += [f"{name}.ring.{q}" for q in PROBE_QUANTITIES]
             columns += [f"{name}.particle.{q}" for q in PARTICLE_QUANTITIES]
+    for name in (summary.get("layer") or {}).get("names", []):
+        columns += [f"{name}.{q}" for q in LAYER_QUANTITIES]
     return columns
 
 

@@ -85,7 +85,8 @@ class SolverRun(Protocol):
         """Per probe: its initial r0, z0 and how it is measured."""
 
     # Optional: `usable_threads(granted) -> int`, the threads it takes of a study's grant
-    # (impact/threads.py); without it, all of them.
+    # (impact/threads.py); without it, all of them. `layer_summary() -> dict`, the bottom
+    # layer's names, r0, z0 and how it is measured (impact/contract.py LAYER_QUANTITIES).
 
 
 def drive(case: Case, out_dir, method: str, make: Callable[[], SolverRun], *, quiet: bool = False,
@@ -202,6 +203,7 @@ def _finish(case, method, run, writer, loop, final, wall_start, loop_start, step
         "energy_final": energy_now,
         "energy_relative_error": (energy_now - energy0) / energy0 if energy0 else 0.0,
         "probes": run.probes_summary(),
+        **({"layer": run.layer_summary()} if hasattr(run, "layer_summary") else {}),
         "resolved_case": case.to_dict(),
         "t_end": t_end,
         "compile_s": compiles.seconds(),

@@ -50,7 +50,7 @@ def diagnose(t, x, v, E, rho, p, conn):
 def history_row(t, x, v, M, radius, density, p, rho, table: ProbeTable, ledger: Ledger, body):
     values = probe_values(x, v, p, rho, table.element, table.nodes, table.weights, table.r0)
     row = {"t": t}
-    row.update(zip(table.columns, values.ravel().tolist()))
+    row.update(zip(table.columns, values.ravel()[table.pick].tolist()))
     row["energy.kinetic"] = ledger.kinetic
     row["energy.internal"] = ledger.internal
     row["energy.hourglass"] = ledger.hourglass_energy

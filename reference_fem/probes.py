@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from impact.contract import PROBE_QUANTITIES
+from impact.contract import LAYER_QUANTITIES, PROBE_QUANTITIES, layer_name
 
 from .ale import locate
 from .mesh import AxisymmetricMesh
@@ -17,7 +17,7 @@ from .mesh import AxisymmetricMesh
 class ProbePoint:
     """A material point: its element and the shape-function weights at its (r, z)."""
 
-    def __init__(self, name, r, z, mesh: AxisymmetricMesh):
+    def __init__(self, name, r, z, mesh: AxisymmetricMesh, layer: bool = False):
         dr, dz = mesh.element_size
         nr, nz = mesh.shape
         i = min(int(r / dr), nr - 1)
@@ -25,7 +25,7 @@ class ProbePoint:
         corners = mesh.nodes[mesh.elements]
         lo = corners.min(axis=1)
         hit = np.flatnonzero((np.abs(lo[:, 0] - i * dr) < 1e-9 * dr) & (np.abs(lo[:, 1] - j * dz) < 1e-9 * dz))
-        self.name, self.r0, self.z0 = name, r, z
+        self.name, self.r0, self.z0, self.layer = name, r, z, layer
         self.element = int(hit[0])
         nodes = mesh.elements[self.element]
         # Bilinear weights on the initial rectangle: N_a = (1 ± ξ)(1 ± η)/4.
@@ -89,4 +89,19 @@ class ProbeTable:
         self.nodes = np.array([pp.nodes for pp in probes], dtype=np.int64).reshape(n, 4)
         self.weights = np.array([pp.weights for pp in probes], dtype=float).reshape(n, 4)
         self.r0 = np.array([pp.r0 for pp in probes], dtype=float)
-        self.columns = [f"{pp.name}.{q}" for pp in probes for q in PROBE_QUANTITIES]
+        # A case probe's columns are PROBE_QUANTITIES, a layer point's LAYER_QUANTITIES; `pick`
+        # takes them from probe_values' rows, flattened.
+        self.columns, pick = [], []
+        for k, pp in enumerate(probes):
+            for q in LAYER_QUANTITIES if pp.layer else PROBE_QUANTITIES:
+                self.columns.append(f"{pp.name}.{q}")
+                pick.append(len(PROBE_QUANTITIES) * k + PROBE_QUANTITIES.index(q))
+        self.pick = np.array(pick, dtype=np.int64)
+
+
+def bottom_layer(mesh: AxisymmetricMesh) -> list:
+    """The bottom layer (impact/contract.py LAYER_QUANTITIES): a tracer at the centre of each
+    element of the mesh's lowest row, ordered by radius, as the SPH's lowest particle row
+    sits half a spacing above the wall."""
+    dr, dz = mesh.element_size
+    return [ProbePoint(layer_name(i), (i + 0.5) * dr, 0.5 * dz, mesh, layer=True) for i in range(mesh.shape[0])]

@@ -89,7 +89,7 @@ class FEMRun:
     dt_prev = property(lambda self: self.s.dt_prev)
 
     def check_checkpoint(self, st, where):
-        check_checkpoint(len(self.case.probes), st, where)
+        check_checkpoint(len(self.case.probes) + self.mesh.shape[0], st, where)   # and the bottom layer
 
     def start(self):
         self.s = initial_state(self.case, self.mesh, self.cfg.rho0)
@@ -160,7 +160,14 @@ class FEMRun:
         return s.ledger.total(), s.ledger.energy0
 
     def probes_summary(self) -> dict:
-        return {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in self.s.probes}
+        return {pp.name: {"element": pp.element, "r0": pp.r0, "z0": pp.z0} for pp in self.s.probes if not pp.layer}
+
+    def layer_summary(self) -> dict:
+        layer = [pp for pp in self.s.probes if pp.layer]
+        return {"names": [pp.name for pp in layer], "r0": [pp.r0 for pp in layer],
+                "z0": layer[0].z0 if layer else 0.0,
+                "measured_by": "tracers at the centres of the initial mesh's lowest element row, ordered by radius "
+                               "(reference_fem/probes.py bottom_layer; the ALE rezone carries them)"}
 
     def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
         s, case = self.s, self.case

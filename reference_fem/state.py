@@ -17,7 +17,7 @@ from impact.schedule import OutputTimes
 from .forces import node_element_lists
 from .grid import BodyTable, grid_order, grid_topology
 from .operators import element_geometry
-from .probes import ProbePoint, ProbeTable
+from .probes import ProbePoint, ProbeTable, bottom_layer
 
 
 class ElementGeometry(NamedTuple):
@@ -122,7 +122,7 @@ class State:
     node_start: np.ndarray
     node_elements: np.ndarray
     node_corners: np.ndarray
-    probes: list
+    probes: list                # the case's probes, then the bottom layer's tracers (probes.py)
     t: float = 0.0
     step: int = 0
     dt_prev: float = 0.0
@@ -171,12 +171,12 @@ class State:
 
 def mesh_fields(case, mesh) -> dict:
     """The State fields of the case's own grid: connectivity, axis nodes, node → element
-    lists and the probes."""
+    lists and the probes (the case's and the bottom layer's)."""
     nr, nz = mesh.shape
     conn = mesh.elements
     return dict(nr=nr, nz=nz, conn=conn, order=grid_order(nr, nz), on_axis=mesh.nodes[:, 0] <= 1e-12 * case.radius,
                 **dict(zip(("node_start", "node_elements", "node_corners"), node_element_lists(conn, mesh.n_nodes))),
-                probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes])
+                probes=[ProbePoint(pr.name, pr.r, pr.z, mesh) for pr in case.probes] + bottom_layer(mesh))
 
 
 def initial_state(case, mesh, rho0) -> State:

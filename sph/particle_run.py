@@ -125,6 +125,9 @@ class ParticleRun:
     def probes_summary(self) -> dict:
         return self.probe_table.summary()
 
+    def layer_summary(self) -> dict:
+        return self.probe_table.layer_summary()
+
     def summary(self, loop_s: float, wall_s: float, step0: int) -> dict:
         s, n = self.s, self.layout.n
         # The half list holds each real pair once and each real–ghost pair once.

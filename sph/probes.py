@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from impact.contract import PARTICLE_QUANTITIES, PROBE_QUANTITIES
+from impact.contract import LAYER_QUANTITIES, PARTICLE_QUANTITIES, PROBE_QUANTITIES, layer_name
 from impact.integrals import cylindrical, history_integrals
 
 from .body import body_extent
@@ -43,6 +43,18 @@ class ProbeTable:
                                  dtype=np.int64)
         self.particle_r0 = np.hypot(layout_x[self.particle, 0], layout_x[self.particle, 1])
         self.particle_columns = [f"{name}.particle.{q}" for name in self.names for q in PARTICLE_QUANTITIES]
+        # The bottom layer (impact/contract.py LAYER_QUANTITIES): followed as particles, like the probes'.
+        self.layer = bottom_layer(layout_x, axisymmetric)
+        self.layer_r0 = np.hypot(layout_x[self.layer, 0], layout_x[self.layer, 1])
+        self.layer_z0 = float(layout_x[self.layer[0], 2]) if len(self.layer) else 0.0
+        self.layer_names = [layer_name(k) for k in range(len(self.layer))]
+        self.layer_columns = [f"{name}.{q}" for name in self.layer_names for q in LAYER_QUANTITIES]
+
+    def layer_summary(self) -> dict:
+        return {"names": self.layer_names, "r0": self.layer_r0.tolist(), "z0": self.layer_z0,
+                "particle": self.layer.tolist(),
+                "measured_by": "the particles of the layout's lowest row, one per ring (the one nearest azimuth 0), "
+                               "each followed as itself, ordered by initial radius (sph/probes.py bottom_layer)"}
 
     def summary(self) -> dict:
         return {name: {"r0": r, "z0": z, "measured_by": self.measured_by,
@@ -50,15 +62,36 @@ class ProbeTable:
                        "particle": int(self.particle[k]), "particle_r0": float(self.particle_r0[k])}
                 for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
 
-    def particle_values(self, x, v, position_of) -> list:
-        """(u_r, v_r) of each probe's particle, in PARTICLE_QUANTITIES order per probe, from the
-        state in storage order (`position_of` maps a layout index to its storage place)."""
-        k = position_of[self.particle]
+    def particle_values(self, x, v, position_of, which=None, r0=None) -> list:
+        """(u_r, v_r) of each probe's particle (or of the layout indices `which`, initial radii
+        `r0`), in PARTICLE_QUANTITIES order per particle, from the state in storage order
+        (`position_of` maps a layout index to its storage place)."""
+        which, r0 = (self.particle, self.particle_r0) if which is None else (which, r0)
+        k = position_of[which]
         if self.axisymmetric:           # r–z particles are stored at (r, 0, z)
             r, v_r = x[k, 0], v[k, 0]
         else:
             r, v_r = cylindrical(x[k], v[k])
-        return np.column_stack([r - self.particle_r0, v_r]).ravel().tolist()
+        return np.column_stack([r - r0, v_r]).ravel().tolist()
+
+
+def bottom_layer(layout_x, axisymmetric: bool) -> np.ndarray:
+    """Layout indices of the lowest particle row, one per ring, ordered by initial radius: in
+    3D the ring's particle nearest azimuth 0 (the paper numbers each ring from there: 1, 2, 8,
+    21, 39, 63 in its layout), in r–z every particle of the row (each is a ring)."""
+    x = np.asarray(layout_x, dtype=float)
+    z = x[:, 2]
+    scale = max(float(np.ptp(z)), float(np.abs(x).max()), 1e-300)
+    row = np.flatnonzero(np.abs(z - z.min()) <= 1e-9 * scale)
+    r = np.hypot(x[row, 0], x[row, 1])
+    if axisymmetric:
+        return row[np.argsort(r, kind="stable")].astype(np.int64)
+    azimuth = np.abs(np.arctan2(x[row, 1], x[row, 0]))
+    ring = np.round(r / (1e-9 * scale)).astype(np.int64)    # equal radii to round-off
+    chosen = {}
+    for k in np.lexsort((azimuth, ring)):                   # by ring, then nearest azimuth 0 first
+        chosen.setdefault(int(ring[k]), int(row[k]))
+    return np.array([chosen[q] for q in sorted(chosen)], dtype=np.int64)
 
 
 def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, internal, contact, wall_force, body,
@@ -71,6 +104,7 @@ def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, in
     row.update(zip(table.columns, point.tolist()))
     row.update(zip(table.ring_columns, ring_mean.tolist()))
     row.update(zip(table.particle_columns, table.particle_values(x, v, position_of)))
+    row.update(zip(table.layer_columns, table.particle_values(x, v, position_of, table.layer, table.layer_r0)))
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
     row["energy.contact"] = contact

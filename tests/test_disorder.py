@@ -23,7 +23,7 @@ R0 = (0.0, 0.05, 0.095, 0.14, 0.185, 0.23)
 
 def _record(spacing, levels_v, t_end=60.0, noise=0.0, seed=0, radii=None):
     """A record whose six paper lines have v_r = levels_v[i]·u0 (+ white noise of rms `noise`·u0)
-    and u_r its time integral, at `spacing`."""
+    and u_r its time integral, at `spacing`; its bottom layer is the same six lines."""
     t = np.arange(0.0, t_end + 1e-9, 0.005)
     rng = np.random.default_rng(seed)
     data = {"t": t}
@@ -33,8 +33,11 @@ def _record(spacing, levels_v, t_end=60.0, noise=0.0, seed=0, radii=None):
             data[f"{p}.{suffix}"] = vr
         for suffix in ("ur", "particle.ur", "ring.ur"):
             data[f"{p}.{suffix}"] = v * U0 * t
+    for k, p in enumerate(PAPER_LINES):
+        data[f"layer_{k:03d}.vr"], data[f"layer_{k:03d}.ur"] = data[f"{p}.vr"], data[f"{p}.ur"]
     summary = {"method": "sph", "spacing": spacing, "resolved_case": {"values": {"impact.velocity": U0}},
-               "probes": {p: {"r0": r0, "particle_r0": r0} for p, r0 in zip(PAPER_LINES, R0)}}
+               "probes": {p: {"r0": r0, "particle_r0": r0} for p, r0 in zip(PAPER_LINES, R0)},
+               "layer": {"names": [f"layer_{k:03d}" for k in range(6)], "r0": list(R0), "z0": 0.0234375}}
     return pd.DataFrame(data), summary
 
 
@@ -108,19 +111,100 @@ def _fd(X, U, detected, klass="monotone convergent", u_num=0.01, levels=3):
 
 
 def test_the_rule_decides_each_case_and_says_when_it_cannot():
-    """The declared rule (open_question.py): the mesh's disorder shared by the SPH is physical;
-    SPH disorder beyond the mesh's by more than U_max is numerical; an ordered mesh on which a
-    Fig. 7-size tangling would show makes the paper's tangling numerical; a power above that
-    size, or one level after the horizon, cannot decide."""
+    """The declared rule (open_question.py), the mesh asked first inside the horizon: disorder on
+    the mesh that the SPH does not exceed by U_max over its whole interval is physical, also
+    where the SPH shows less (it damps the tangling, it does not make it); SPH disorder beyond
+    the mesh's by more than U_max is numerical; an ordered mesh on which a Fig. 7-size tangling
+    would show makes the paper's tangling numerical, whatever the SPH's U; an interval across
+    U_max, a mesh's power above that size, an unknown SPH U beside a disordered mesh, or one
+    level after the horizon cannot decide."""
     crit = {"inversions": 1, "thickening": 1, "persists": 1, "numerical": 0, "testable": True}
     assert verdict(_fd(0.10, 0.01, True), _fd(0.10, 0.01, True), 0.05, 0.05, 0.2, crit, 0.05)[0] == PHYSICAL
+    # E = −0.08 ± 0.014: the whole interval is below U_max = 0.05.
+    assert verdict(_fd(0.02, 0.01, True), _fd(0.10, 0.01, True), 0.05, 0.05, 0.2, crit, 0.05)[0] == PHYSICAL
     assert verdict(_fd(0.30, 0.01, True), _fd(0.10, 0.01, True), 0.05, 0.05, 0.2, crit, 0.05)[0] == NUMERICAL
+    # E = 0.04 ± 0.032: from 0.008 to 0.072, across U_max.
+    assert verdict(_fd(0.14, 0.03, True), _fd(0.10, 0.01, True), 0.05, 0.05, 0.2, crit, 0.05)[0] == UNDECIDED
     assert verdict(_fd(0.01, 0.01, False), _fd(0.0, 0.005, False), 0.05, 0.05, 0.2, crit, 0.05)[0] == NUMERICAL
+    unknown = _fd(0.05, None, None, klass="divergent", u_num=None)
+    assert verdict(unknown, _fd(0.0, 0.005, False), None, 0.05, 0.2, crit, 0.05)[0] == NUMERICAL
+    assert verdict(unknown, _fd(0.10, 0.01, True), None, 0.05, 0.2, crit, 0.05)[0] == UNDECIDED
     assert verdict(_fd(0.01, 0.01, False), _fd(0.0, 0.005, False), 0.05, 0.5, 0.2, crit, 0.05)[0] == UNDECIDED
     assert verdict(_fd(0.10, 0.01, True, levels=1, u_num=None), None, 0.05, None, 0.2, crit, 0.05)[0] == UNDECIDED
     bad = dict(crit, numerical=1, thickening=0, persists=0)
     assert verdict(_fd(0.10, 0.01, True), None, 0.05, None, 0.2, bad, 0.05)[0] == NUMERICAL
     assert verdict(_fd(0.10, 0.01, True), None, 0.05, None, 0.2, crit, 0.05)[0] == PHYSICAL
+
+
+def test_a_decision_with_the_mesh_stands_only_if_its_negative_control_fails_it():
+    """open_question.controls: Fig. 7's tangling put into the SPH's records must take a physical
+    verdict away (the SPH then adds more than U_max), and put into the mesh's it must take a
+    numerical one away (the mesh then shows disorder); a control that leaves the verdict as it
+    was has not failed it."""
+    from comparisons.analyses.open_question import controls
+
+    crit = {"inversions": 1, "thickening": 1, "persists": 1, "numerical": 0, "testable": True}
+    S, R = _fd(0.10, 0.01, True), _fd(0.10, 0.01, True)
+    assert controls(PHYSICAL, S, R, _fd(0.60, 0.02, True), None, 0.05, 0.05, 0.2, crit, 0.05)["failed"]
+    assert not controls(PHYSICAL, S, R, S, None, 0.05, 0.05, 0.2, crit, 0.05)["failed"]
+    ordered = _fd(0.0, 0.005, False)
+    assert controls(NUMERICAL, S, ordered, None, _fd(0.5, 0.02, True), 0.05, 0.05, 0.2, crit, 0.05)["failed"]
+    assert not controls(NUMERICAL, S, ordered, None, ordered, 0.05, 0.05, 0.2, crit, 0.05)["failed"]
+    assert controls(UNDECIDED, S, R, S, R, 0.05, 0.05, 0.2, crit, 0.05) is None
+
+
+def test_the_layers_disorder_tends_to_the_profiles_total_decrease():
+    """disorder.py: over a layer of n lines sampling a smooth v_r(r) the sum over inverted pairs
+    telescopes, so D = Σ max(0, v_i − v_{i+1}) is the profile's total decrease, whatever the line
+    count. v_r = u0·(r/R + 0.3·sin θ), θ = 3πr/R, falls where 1 + 0.9π·cos θ < 0, on
+    (θ1, 2π − θ1) and (2π + θ1, 3π], by 0.3·(sin a − sin b) − (b − a)/(3π) over each (a, b).
+    The samples miss only the top of a fall between the samples either side of its maximum
+    (≤ max|v''|·Δr²/2 each, v'' = −2.7π²·sin θ·u0/R²), which bounds the tolerance: it falls as
+    Δr², and at 32, 128 and 512 lines D must be within it."""
+    u0 = 1.0
+    theta1 = math.acos(-1.0 / (0.9 * math.pi))
+    falls = [(theta1, 2 * math.pi - theta1), (2 * math.pi + theta1, 3 * math.pi)]
+    exact = sum(0.3 * (math.sin(a) - math.sin(b)) - (b - a) / (3 * math.pi) for a, b in falls) * u0
+    assert exact > 0.3                                   # a fall of a third of u0: not a vanishing case
+    for n in (32, 128, 512):
+        r = np.linspace(0.0, 1.0, n)
+        v = (r + 0.3 * np.sin(3 * math.pi * r))[:, None] * np.ones((1, 3))
+        dr = 1.0 / (n - 1)
+        tolerance = 2 * 0.5 * 2.7 * math.pi ** 2 * dr ** 2
+        assert disorder_series(v, u0)[0] == pytest.approx(exact, abs=tolerance), n
+
+
+def test_the_bottom_layer_is_the_lowest_row_one_per_ring_in_each_method():
+    """sph/probes.py bottom_layer: in the paper's 1472-particle layout the lowest row's particle
+    nearest azimuth 0 of each ring is the paper's own particle 1, 2, 8, 21, 39, 63 (the probes'
+    particles); in r–z at resolution 2 it is every particle of the lowest row, by radius.
+    reference_fem/probes.py bottom_layer: a tracer at each lowest element's centre. The record
+    contract asks each name's u_r and v_r."""
+    from impact.case import load_case
+    from impact.contract import required_columns
+    from reference_fem.mesh import build_mesh
+    from reference_fem.probes import bottom_layer as mesh_layer
+    from sph.layout import build_layout, build_rz_layout
+    from sph.probes import ProbeTable
+
+    case = load_case("cases/paper.toml")
+    layout = build_layout(case)
+    table = ProbeTable(case.probes, case.radius, case.rho0, layout.position)
+    assert table.layer.tolist() == table.particle[:6].tolist()
+    rz = load_case("cases/paper.toml", {"sph.geometry": "axisymmetric", "sph.resolution": 2})
+    rz_layout = build_rz_layout(rz)
+    rz_table = ProbeTable(rz.probes, rz.radius, rz.rho0, rz_layout.position, axisymmetric=True)
+    z = rz_layout.position[:, 2]
+    lowest = np.flatnonzero(np.isclose(z, z.min()))
+    assert sorted(rz_table.layer.tolist()) == sorted(lowest.tolist()) and np.all(np.diff(rz_table.layer_r0) > 0)
+    mesh = build_mesh(case)
+    layer = mesh_layer(mesh)
+    dr, dz = mesh.element_size
+    assert len(layer) == mesh.shape[0]
+    assert [pp.r0 for pp in layer] == pytest.approx([(i + 0.5) * dr for i in range(mesh.shape[0])])
+    assert {pp.z0 for pp in layer} == {0.5 * dz}
+    columns = required_columns({"method": "fem", "probes": {}, "layer": {"names": [pp.name for pp in layer]}})
+    assert {f"{layer[0].name}.ur", f"{layer[-1].name}.vr"} <= set(columns)
 
 
 def test_an_inversion_that_thickens_the_sheet_passes_the_physical_criterion_and_one_that_thins_does_not(decl):
@@ -153,7 +237,7 @@ def test_the_command_writes_the_declared_fields_and_refuses_a_missing_record(pap
     assert main([str(paper_run_res1[1]), "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
     assert {(r["window"], r["lines"]) for r in rows} == {(w, ls) for w in ("0-10", "10-25", "25-40", "40-60")
-                                                         for ls in ("particles", "tracers", "ring means")}
+                                                         for ls in ("particles", "tracers", "ring means", "layer")}
     for r in rows:
         assert {"window", "D", "U", "crossings", "detected", "lines"} <= set(r)
         if r["window"] == "0-10":
@@ -225,4 +309,7 @@ def test_the_windows_are_judged_end_to_end_on_ordered_lines(decl):
     rows = judge_windows(sph, ale, 25.0, small, {"sph": 1.0, "fem": 1.0})
     assert [w["within_horizon"] for w in rows] == [True, True, False, False]
     for w in rows[:2]:
+        assert set(w["line_sets"]) == {"particles", "tracers", "ring means", "layer"}
         assert {r["verdict"] for r in w["line_sets"].values()} == {NUMERICAL}, w["line_sets"]["particles"]["reasons"]
+        # Each decision's negative control, Fig. 7's tangling put into the mesh's records, failed it.
+        assert all(r["control"]["failed"] for r in w["line_sets"].values())

@@ -2,13 +2,18 @@
 a continuous disorder measure of the radial-velocity lines, its uncertainty, and the power of
 the test that reads it, from records only.
 
-The lines are the v_r histories of the paper's Fig. 7 particles, 1, 2, 8, 21, 39 and 63 of the
-1472-particle layout, ordered by initial radius (PAPER_LINES), in three sets (LINE_SETS):
+The lines are v_r histories ordered by initial radius, in four sets (LINE_SETS). Three follow
+the paper's Fig. 7 particles, 1, 2, 8, 21, 39 and 63 of the 1472-particle layout (PAPER_LINES):
 - `particles`: the particle nearest each material point at t = 0, followed as itself
-  (`<probe>.particle.vr`; the mesh's node there, `<probe>.vr`, in a mesh record);
+  (`<probe>.particle.vr`; the mesh's tracer there, `<probe>.vr`, in a mesh record);
 - `tracers`: a passive tracer at the material point (`<probe>.vr`), the kernel interpolate;
 - `ring means`: the ring mean of the tracers around the axis (`<probe>.ring.vr`; in r–z and on
-  the mesh the point's value).
+  the mesh the point's value, so there it is the tracers' set and is not judged again).
+The fourth, `layer`, is the record's whole bottom layer (impact/contract.py LAYER_QUANTITIES:
+the SPH's lowest particles, one per ring; the mesh's tracers at its lowest elements' centres),
+`<name>.vr` for the summary's `layer` names. Its line count grows with resolution, and D then
+tends to the total decrease of v_r along the layer (the sum over inverted pairs telescopes),
+so its levels converge to a quantity of the flow, not of the line count.
 
 D(t) = Σ_i max(0, v_i − v_{i+1}) / u0 over neighbouring lines: 0 while each line is slower
 than the next one out, the order of a spreading flow; each inverted pair adds its inversion.
@@ -36,7 +41,8 @@ from scipy.special import ndtr
 from .tangling import crossings_beyond
 
 PAPER_LINES = ("p1", "p2", "p8", "p21", "p39", "p63")
-LINE_SETS = {"particles": "particle.vr", "tracers": "vr", "ring means": "ring.vr"}
+# Each set's column infix in an SPH record: `<name>.<infix><q>` (a mesh record: `<name>.<q>`).
+LINE_SETS = {"particles": "particle.", "tracers": "", "ring means": "ring.", "layer": ""}
 SAMPLE_DT = 0.01          # µs: the common grid the lines are compared on
 
 
@@ -52,19 +58,54 @@ def velocity_scale(summary) -> float:
     return float(summary["resolved_case"]["values"]["impact.velocity"])
 
 
-def lines_of(history, line_set: str, mesh: bool = False, probes=PAPER_LINES):
+def line_names(summary, line_set: str) -> list:
+    """The set's lines in order of initial radius: the paper's probes, or the record's bottom
+    layer (KeyError for a record written before the layer, naming it)."""
+    if line_set != "layer":
+        return list(PAPER_LINES)
+    names = (summary.get("layer") or {}).get("names")
+    if not names:
+        raise KeyError("the record has no bottom layer (`layer` in its summary): a record written before the layer "
+                       "lines must be run again for the `layer` set")
+    return list(names)
+
+
+def line_column(summary, line_set: str, name: str, quantity: str = "vr") -> str:
+    return f"{name}.{quantity}" if is_mesh(summary) else f"{name}.{LINE_SETS[line_set]}{quantity}"
+
+
+def line_radii0(summary, line_set: str):
+    """Each line's initial radius: the probe's particle's for `particles`, the layer's own."""
+    if line_set == "layer":
+        return np.asarray(summary["layer"]["r0"], dtype=float)
+    info = [summary["probes"][p] for p in PAPER_LINES]
+    key = "particle_r0" if line_set == "particles" and not is_mesh(summary) else "r0"
+    return np.array([i.get(key, i["r0"]) for i in info], dtype=float)
+
+
+def lines_of(history, summary, line_set: str, quantity: str = "vr"):
     """(t, V) on the SAMPLE_DT grid over the record: V (lines, samples), ordered by initial
-    radius. A mesh record (`mesh`) has no particle or ring columns: its node's value stands for
-    both. An SPH record without them is older than the particle columns: KeyError naming one."""
-    suffix = LINE_SETS[line_set]
+    radius. A mesh record has no particle or ring columns: its tracer's value stands for both.
+    An SPH record without them is older than the particle columns: KeyError naming one."""
     t_rec = history["t"].to_numpy()
     t = np.arange(t_rec[0], t_rec[-1] + 1e-12, SAMPLE_DT)
-    columns = [f"{p}.vr" if mesh else f"{p}.{suffix}" for p in probes]
+    columns = [line_column(summary, line_set, p, quantity) for p in line_names(summary, line_set)]
     missing = [c for c in columns if c not in history]
     if missing:
         raise KeyError(f"the record has no column {missing[0]!r} (the {line_set} lines; an SPH record "
                        f"written before the particle columns must be run again)")
     return t, np.array([np.interp(t, t_rec, history[c].to_numpy()) for c in columns])
+
+
+def judged_sets(summaries) -> list:
+    """The line sets that differ on these records: `ring means` only where some record is 3D
+    (in r–z and on the mesh it is the tracers' set), `layer` only where every record has it."""
+    out = ["particles", "tracers"]
+    if any(not is_mesh(s) and s["resolved_case"]["values"].get("sph.geometry") != "axisymmetric" for s in summaries):
+        out.append("ring means")
+    if all((s.get("layer") or {}).get("names") for s in summaries):
+        out.append("layer")
+    return out
 
 
 def is_mesh(summary) -> bool:
@@ -190,7 +231,7 @@ def record_disorder(history, summary, line_set, decl, inject=None) -> list:
     """[WindowDisorder or None] of one record over the declared windows; `inject(t, V, u0)`, if
     given, returns the lines with synthetic tangling or noise added (power_of), whose trials
     count no crossings."""
-    t, V = lines_of(history, line_set, is_mesh(summary))
+    t, V = lines_of(history, summary, line_set)
     u0 = velocity_scale(summary)
     if inject is not None:
         V = inject(t, V, u0)
@@ -207,8 +248,8 @@ class FamilyDisorder:
     """A family's disorder over one window: the finest level's member mean of X̄ with
     U = √(U_time² + U_num² + U_ens²) (U_num from the levels' X̄ through the convergence
     classifier, or their range where they differ by less than their own time scatter, None
-    below two levels; U_ens the finest level's member spread, None below two
-    members), D̄ and the crossings of its member 0, and `detected` = X̄ − U > 0."""
+    below two levels; U_ens the member spread of the finest level with two members or more,
+    None without one), D̄ and the crossings of its member 0, and `detected` = X̄ − U > 0."""
     window: str
     start: float
     end: float
@@ -262,7 +303,13 @@ def family_disorder(records, line_set, decl, formal_order=1.0, per_record=None) 
         fine_spacing, fine = rows[-1]
         X = means[-1][2]
         u_time = float(np.sqrt(np.mean([x.U_time ** 2 for x in fine])) / math.sqrt(len(fine)))
-        u_ens = spread_of([x.X for x in fine])[1] if len(fine) >= 2 else None
+        # The ensemble term from the finest level with two members or more: a finest level run
+        # once takes its spread from the level below (its perturbation's effect one spacing
+        # coarser), and says so.
+        with_members = [(sp, v) for sp, v in rows if len(v) >= 2]
+        u_ens = spread_of([x.X for x in with_members[-1][1]])[1] if with_members else None
+        ens_note = ("" if len(fine) >= 2 or not with_members else
+                    f"U_ens from the {len(with_members[-1][1])} members at spacing {with_members[-1][0]:.3g} cm")
         klass, u_num, note = None, None, ""
         # Each level's scatter: its time interval, and its noise floor, a model trusted to its own size.
         level_u = [float(math.hypot(np.sqrt(np.mean([x.U_time ** 2 for x in v])) / math.sqrt(len(v)),
@@ -280,6 +327,7 @@ def family_disorder(records, line_set, decl, formal_order=1.0, per_record=None) 
                 note = f"the levels are not verified ({conv.klass})"
         else:
             note = "one level: no discretisation term"
+        note = "; ".join(n for n in (note, ens_note) if n)
         terms = [u_time] + [u for u in (u_num, u_ens) if u is not None]
         U = float(math.sqrt(sum(u * u for u in terms))) if (len(means) < 2 or u_num is not None) else None
         first = fine[0]
@@ -321,7 +369,7 @@ def paper_amplitude(records, line_set, window) -> float:
     difference then swings by twice the widest separation, so every pair inverts, by as much
     as its own separation or more."""
     history, summary = records[list(group_levels(records).values())[-1][0]]
-    t, V = lines_of(history, line_set, is_mesh(summary))
+    t, V = lines_of(history, summary, line_set)
     keep = (t >= window[1]) & (t <= window[2])
     if keep.sum() < 2:
         return math.nan

@@ -19,9 +19,9 @@ import numpy as np
 
 from impact.reading import read_history
 
-from .disorder import (LINE_SETS, PAPER_LINES, SAMPLE_DT, FamilyDisorder, alternating_tangling, correlated_noise,
-                       declarations, family_disorder, group_levels, is_mesh, lines_of, neighbour_differences,
-                       paper_amplitude, power_of, velocity_scale)
+from .disorder import (SAMPLE_DT, FamilyDisorder, alternating_tangling, correlated_noise, declarations,
+                       family_disorder, group_levels, judged_sets, line_radii0, lines_of, neighbour_differences,
+                       paper_amplitude, power_of, record_disorder, velocity_scale)
 from ..vv.quantities import finite_cell
 from .tangling import crossings_beyond
 
@@ -77,20 +77,11 @@ def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
 
 # ---- The physical criterion and the sheet's collapse -----------------------------------------
 
-RADIUS_COLUMNS = {"particles": "particle.ur", "tracers": "ur", "ring means": "ring.ur"}
-
-
-def radii_of(history, summary, line_set, t, probes=PAPER_LINES):
-    """r(t) of each line on `t`: its initial radius (the probe's particle's, for `particles`) plus
-    its recorded radial displacement."""
-    suffix = RADIUS_COLUMNS[line_set]
-    out = []
-    for p in probes:
-        info = summary["probes"][p]
-        column = f"{p}.ur" if is_mesh(summary) else f"{p}.{suffix}"
-        r0 = info.get("particle_r0", info["r0"]) if column.endswith("particle.ur") else info["r0"]
-        out.append(r0 + np.interp(t, history["t"].to_numpy(), history[column].to_numpy()))
-    return np.array(out)
+def radii_of(history, summary, line_set, t):
+    """r(t) of each line on `t`: its initial radius (the probe's particle's, for `particles`; the
+    layer's own) plus its recorded radial displacement."""
+    t_lines, U = lines_of(history, summary, line_set, "ur")
+    return line_radii0(summary, line_set)[:, None] + np.array([np.interp(t, t_lines, u) for u in U])
 
 
 def inversions(t, V, band):
@@ -128,13 +119,13 @@ def physical_criterion(level, finer, line_set, window, decl) -> dict:
     counts = {"inversions": 0, "thickening": 0, "persists": 0, "numerical": 0, "testable": finer is not None}
     _, start, end = window
     h, s = level
-    t, V = lines_of(h, line_set, is_mesh(s))
+    t, V = lines_of(h, s, line_set)
     R = radii_of(h, s, line_set, t)
     n = max(1, int(round(width / SAMPLE_DT)))
     sigma = np.sqrt(np.mean(neighbour_differences(V, decl)[2] ** 2, axis=1))
     band = float(decl["band_sigmas"]) * sigma
     if finer is not None:
-        tf, Vf = lines_of(finer[0], line_set, is_mesh(finer[1]))
+        tf, Vf = lines_of(finer[0], finer[1], line_set)
         Rf = radii_of(finer[0], finer[1], line_set, tf)
     for i, tc in inversions(t, V, band):
         if not start <= tc <= end:
@@ -158,7 +149,7 @@ def sheet_collapse(history, summary, line_set, window, max_shift=20.0) -> float 
     one curve shifted in time): each off-axis line against the next one out, at the shift in
     [−max_shift, max_shift] µs that fits it best, the largest rms residual over u0. None where
     the record does not cover the window."""
-    t, V = lines_of(history, line_set, is_mesh(summary))
+    t, V = lines_of(history, summary, line_set)
     u0 = velocity_scale(summary)
     keep = (t >= window[1]) & (t <= window[2])
     if keep.sum() < 10:
@@ -177,47 +168,61 @@ def sheet_collapse(history, summary, line_set, window, max_shift=20.0) -> float 
 
 # ---- The verdict --------------------------------------------------------------------------
 # The rule, declared with tolerances.toml [open_question] before the runs it reads
-# (studies/disorder.toml, the ALE levels and ensembles). Per window and line set, from the SPH
+# (studies/disorder.toml, studies/disorder_ale.toml). Per window and line set, from the SPH
 # family S (its finest level's X̄ ± U_S), the mesh reference R while the window ends by the
 # horizon t_ref (X̄ ± U_R, the ALE levels and their ensemble), the power P (power_of, the
-# alternating tangling) and Fig. 7's size A (paper_amplitude):
-# - with R: E = X_S − X_R and U_val = √(U_S² + U_R²), by V&V 20 against U_max (in u0):
-#   - **physical**: R shows disorder (X_R − U_R > 0) and the SPH agrees with it (|E| + U_val ≤ U_max);
-#   - **numerical**: the SPH's disorder exceeds the mesh's beyond the agreement (E − U_val > U_max),
-#     or R shows none though a tangling of Fig. 7's size would show on it (P_R ≤ A): the
-#     tangling the paper saw is not in the flow;
+# alternating tangling) and Fig. 7's size A (paper_amplitude). The question is whether the
+# tangling is in the flow or an SPH error, so the mesh, an independent method, is asked first:
+# - with R:
+#   - R shows none (X_R − U_R ≤ 0): **numerical** where a tangling of Fig. 7's size would show on
+#     it (P_R ≤ A): the tangling the paper saw is not in the flow, whatever the SPH's U;
+#   - R shows disorder (X_R − U_R > 0): the flow has it. By V&V 20, E = X_S − X_R and
+#     U_val = √(U_S² + U_R²) against U_max (in u0): **physical** where the SPH adds less than
+#     U_max over the whole interval (E + U_val ≤ U_max; an SPH that shows less than the flow
+#     damps the tangling, it does not make it); **numerical** where it adds more (E − U_val > U_max);
+#   - each decision stands only if its negative control fails it (`controls`): Fig. 7's tangling
+#     put into the SPH's records must not be found physical, and put into the mesh's records it
+#     must not be found numerical;
 # - without R (after the horizon), from the SPH family alone (three levels or more, verified):
 #   - **physical**: S shows disorder at a verified estimate (X − U > 0) and none of its inversions
 #     on the second finest level is numerical (physical_criterion);
 #   - **numerical**: S shows none though Fig. 7's size would show (P_S ≤ A), or an inversion is
 #     numerical (neither thickening nor persisting on the finer level);
-# - **undecided** otherwise, with the reason: a missing term of U, unverified levels, or a power
-#   above Fig. 7's size. Never counted as a decision.
+# - **undecided** otherwise, with the reason: a missing term of U, unverified levels, a power
+#   above Fig. 7's size, or a control that did not fail. Never counted as a decision.
+# (Until 2026-12-25 the branch with R asked for two-sided agreement, |E| + U_val ≤ U_max, before
+# the mesh's own finding, and the SPH's U before either; design §6 says what that rule gave.)
 PHYSICAL, NUMERICAL, UNDECIDED = "physical", "numerical", "undecided"
 
 
 def verdict(S: FamilyDisorder, R: FamilyDisorder | None, power_S, power_R, paper, criterion, u_max):
-    """(verdict, [reasons]) of one window and line set by the rule above."""
+    """(verdict, [reasons]) of one window and line set by the rule above (its controls apart:
+    `controls`)."""
     if S.X is None:
         return UNDECIDED, [f"the SPH family does not cover the window ({S.note})"]
-    if S.U is None:
-        return UNDECIDED, [f"the SPH's U is not known: {S.note}"]
     if R is not None:
         if R.X is None or R.U is None:
             return UNDECIDED, [f"the mesh reference has no U here ({R.note})"]
+        mesh = f"mesh X̄ = {R.X:.4g} ± {R.U:.2g} u0"
+        if not R.X - R.U > 0.0:
+            if power_R is not None and power_R <= paper:
+                return NUMERICAL, [mesh, f"the mesh shows no disorder beyond its U, and a tangling of Fig. 7's size "
+                                         f"({paper:.3g} u0) would show on it (power {power_R:.3g} u0): the paper's "
+                                         "tangling is not in the flow"]
+            return UNDECIDED, [mesh, "the mesh shows none, but its power is above Fig. 7's size"]
+        if S.U is None:
+            return UNDECIDED, [mesh, f"the mesh shows disorder, but the SPH's U is not known ({S.note}): whether it "
+                                     "adds disorder of its own cannot be told"]
         E, U_val = S.X - R.X, math.hypot(S.U, R.U)
-        head = (f"SPH X̄ = {S.X:.4g} ± {S.U:.2g} u0, mesh {R.X:.4g} ± {R.U:.2g} u0: "
-                f"E = {E:+.4g} ± {U_val:.2g} u0 against U_max = {u_max:g} u0")
-        if R.X - R.U > 0.0 and abs(E) + U_val <= u_max:
-            return PHYSICAL, [head, "the mesh shows the disorder and the SPH agrees with it"]
+        head = f"SPH X̄ = {S.X:.4g} ± {S.U:.2g} u0, {mesh}: E = {E:+.4g} ± {U_val:.2g} u0 against U_max = {u_max:g} u0"
+        if E + U_val <= u_max:
+            return PHYSICAL, [head, "the mesh shows the disorder, and the SPH adds less than U_max to it over the "
+                                    "whole interval"]
         if E - U_val > u_max:
-            return NUMERICAL, [head, "the SPH's disorder exceeds the mesh's beyond the agreement asked"]
-        if not R.X - R.U > 0.0 and power_R is not None and power_R <= paper:
-            return NUMERICAL, [head, f"the mesh shows none, and a tangling of Fig. 7's size ({paper:.3g} u0) would "
-                                     f"show on it (power {power_R:.3g} u0): the paper's tangling is not in the flow"]
-        why = ("the power on the mesh is above Fig. 7's size" if power_R is None or power_R > paper
-               else "the interval crosses U_max")
-        return UNDECIDED, [head, why]
+            return NUMERICAL, [head, "the SPH's disorder exceeds the flow's by more than U_max over the whole interval"]
+        return UNDECIDED, [head, "the interval crosses U_max"]
+    if S.U is None:
+        return UNDECIDED, [f"the SPH's U is not known: {S.note}"]
     head = f"after the horizon: SPH X̄ = {S.X:.4g} ± {S.U:.2g} u0 ({S.klass or 'one level'})"
     if S.klass is None or S.U_num is None or len(S.levels) < 3:
         return UNDECIDED, [head, "the SPH alone decides only on three verified levels or more"]
@@ -235,42 +240,78 @@ def verdict(S: FamilyDisorder, R: FamilyDisorder | None, power_S, power_R, paper
                        else "the physical criterion cannot be tested"]
 
 
+def controls(decision, S, R, S_tangled, R_tangled, power_S, power_R, paper, criterion, u_max) -> dict:
+    """The negative control of a decision with the mesh (the rule above): the verdict again with
+    Fig. 7's tangling put into the SPH's records (`S_tangled`), which a physical verdict's
+    control must not find physical, and into the mesh's (`R_tangled`), which a numerical one's
+    must not find numerical. {control's verdict, whether it failed the decision, and what it
+    was}; None without a decision with the mesh."""
+    if R is None or decision not in (PHYSICAL, NUMERICAL):
+        return None
+    if decision == PHYSICAL:
+        v = verdict(S_tangled, R, power_S, power_R, paper, criterion, u_max)[0]
+        return {"control": "Fig. 7's tangling put into the SPH's records", "verdict": v, "failed": v != PHYSICAL}
+    v = verdict(S, R_tangled, power_S, power_R, paper, criterion, u_max)[0]
+    return {"control": "Fig. 7's tangling put into the mesh's records", "verdict": v, "failed": v != NUMERICAL}
+
+
 # ---- The analysis over families, and its command ----------------------------------------------
 
+def tangled(records, line_set, decl, formal_order, amplitude) -> list:
+    """[FamilyDisorder] of the records with Fig. 7's tangling (alternating, at its rate, phase 0)
+    of `amplitude` u0 put in: the negative controls' families."""
+    inject = alternating_tangling(amplitude, float(decl["paper_rate"]), 0.0)
+    per_record = [record_disorder(h, s, line_set, decl, inject) for h, s in records]
+    return family_disorder(records, line_set, decl, formal_order, per_record)
+
+
 def judge_windows(sph, ale, t_ref, decl, orders, others=()) -> list[dict]:
-    """Per window, per line set: the SPH family's and the mesh's disorder, the power on each,
-    Fig. 7's size, the physical criterion on the SPH's second finest level against its finest,
-    the sheet's collapse residual, and the verdict (the rule above). `sph`, `ale`: (history,
-    summary) records; `others`: [(name, records)] shown beside, without a verdict."""
+    """Per window, per line set (judged_sets): the SPH family's and the mesh's disorder, the
+    power on each, Fig. 7's size, the physical criterion on the SPH's second finest level
+    against its finest, the sheet's collapse residual, the verdict (the rule above) and its
+    negative control. `sph`, `ale`: (history, summary) records; `others`: [(name, records)]
+    shown beside, without a verdict."""
     u_max = float(decl["u_max"])
     sph_levels = group_levels(sph)
     finest = [sph[k[0]] for k in sph_levels.values()]
     level, finer = (finest[-2], finest[-1]) if len(finest) >= 2 else (finest[-1], None)
     tangling = lambda rate: (lambda a, k: alternating_tangling(a, rate, 2.0 * math.pi * k / int(decl["power_trials"])))
+    sets = judged_sets([s for _, s in sph] + [s for _, s in ale])
     out = []
-    tables = {ls: family_disorder(sph, ls, decl, orders["sph"]) for ls in LINE_SETS}
-    ale_tables = {ls: family_disorder(ale, ls, decl, orders["fem"]) for ls in LINE_SETS} if ale else {}
+    tables = {ls: family_disorder(sph, ls, decl, orders["sph"]) for ls in sets}
+    ale_tables = {ls: family_disorder(ale, ls, decl, orders["fem"]) for ls in sets} if ale else {}
     powers = {ls: power_of(sph, ls, decl, tangling(float(decl["paper_rate"])), orders["sph"], tables[ls])
-              for ls in LINE_SETS}
+              for ls in sets}
     ale_powers = ({ls: power_of(ale, ls, decl, tangling(float(decl["paper_rate"])), orders["fem"], ale_tables[ls])
-                   for ls in LINE_SETS} if ale else {})
-    beside = {name: {ls: family_disorder(recs, ls, decl, orders["sph"]) for ls in LINE_SETS} for name, recs in others}
+                   for ls in sets} if ale else {})
+    beside = {name: {ls: family_disorder(recs, ls, decl, orders["sph"])
+                     for ls in sets if ls in judged_sets([s for _, s in recs])} for name, recs in others}
     for w, window in enumerate(decl["windows"]):
         wid, start, end = window
         within = ale and t_ref is not None and end <= t_ref
         rows = {}
-        for ls in LINE_SETS:
+        for ls in sets:
             S = tables[ls][w]
             R = ale_tables[ls][w] if within else None
             paper = paper_amplitude(sph, ls, window)
             criterion = physical_criterion(level, finer, ls, window, decl) if S.X is not None else None
-            v, reasons = verdict(S, R, powers[ls][w], ale_powers[ls][w] if within else None, paper, criterion, u_max)
+            power_R = ale_powers[ls][w] if within else None
+            v, reasons = verdict(S, R, powers[ls][w], power_R, paper, criterion, u_max)
+            control = None
+            if within and v in (PHYSICAL, NUMERICAL):
+                S_t = tangled(sph, ls, decl, orders["sph"], paper)[w] if v == PHYSICAL else None
+                R_t = tangled(ale, ls, decl, orders["fem"], paper)[w] if v == NUMERICAL else None
+                control = controls(v, S, R, S_t, R_t, powers[ls][w], power_R, paper, criterion, u_max)
+                if not control["failed"]:
+                    reasons = reasons + [f"but its negative control ({control['control']}) was found {control['verdict']} "
+                                         "too, so the decision does not stand"]
+                    v = UNDECIDED
             rows[ls] = {"sph": dataclasses.asdict(S), "ale": None if R is None else dataclasses.asdict(R),
-                        "power_sph": powers[ls][w], "power_ale": ale_powers[ls][w] if within else None,
+                        "power_sph": powers[ls][w], "power_ale": power_R,
                         "paper_amplitude": paper, "criterion": criterion,
                         "collapse": sheet_collapse(*(finer or level), ls, window),
-                        "beside": {name: dataclasses.asdict(t[ls][w]) for name, t in beside.items()},
-                        "verdict": v, "reasons": reasons}
+                        "beside": {name: dataclasses.asdict(t[ls][w]) for name, t in beside.items() if ls in t},
+                        "verdict": v, "reasons": reasons, "control": control}
         out.append({"window": wid, "start": start, "end": end, "within_horizon": bool(within), "line_sets": rows})
     return out
 
@@ -287,14 +328,22 @@ def _fmt(x, f="{:.3g}"):
     return finite_cell(x, f)
 
 
+def _control_cell(control) -> str:
+    if control is None:
+        return "–"
+    return f"{control['verdict']} ({'failed it' if control['failed'] else 'did not fail it'})"
+
+
 def tables(result) -> list[str]:
     """The verdict table: per window and line set."""
     lines = [f"The mesh's horizon t_ref = {_fmt(result['t_ref'])} µs; U_max = {result['u_max']:g} u0. Disorder in "
              "units of u0: D̄ the mean of D(t), X̄ = D̄ − the noise floor ± U (time, levels, ensemble); P the power "
-             "(the smallest alternating tangling told apart in 80 % of trials), A Fig. 7's size.", "",
+             "(the smallest alternating tangling told apart in 80 % of trials), A Fig. 7's size; the control: the verdict "
+             "with Fig. 7's tangling put into the SPH's records (for a physical verdict) or the mesh's (for a numerical "
+             "one), which must differ for the decision to stand. `layer`: the whole bottom layer of each record.", "",
              "| window | lines | SPH D̄ / X̄ ± U (class) | crossings | mesh X̄ ± U | P (SPH, mesh) | A | inversions: "
-             "thickening, persisting, numerical | collapse residual | verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "thickening, persisting, numerical | collapse residual | control | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for w in result["windows"]:
         for ls, r in w["line_sets"].items():
             S, R, c = r["sph"], r["ale"], r["criterion"] or {}
@@ -303,14 +352,19 @@ def tables(result) -> list[str]:
                 f"| {_fmt(S['crossings'], '{}')} | {'after the horizon' if R is None else f'{_fmt(R[chr(88)])} ± {_fmt(R[chr(85)])}'} "
                 f"| {_fmt(r['power_sph'])}, {_fmt(r['power_ale'])} | {_fmt(r['paper_amplitude'])} "
                 f"| {c.get('inversions', '–')}: {c.get('thickening', '–')}, {c.get('persists', '–') if c.get('testable') else 'untested'}, "
-                f"{c.get('numerical', '–')} | {_fmt(r['collapse'])} | **{r['verdict']}**: {'; '.join(r['reasons'])} |")
-    if result.get("beside"):
-        lines += ["", "Beside (no verdict): each family's D̄ / X̄ ± U (crossings) per window, particle lines; – where "
+                f"{c.get('numerical', '–')} | {_fmt(r['collapse'])} | {_control_cell(r.get('control'))} "
+                f"| **{r['verdict']}**: {'; '.join(r['reasons'])} |")
+    for ls in ("particles", "layer") if result.get("beside") else ():
+        if ls not in result["windows"][0]["line_sets"]:
+            continue
+        lines += ["", f"Beside (no verdict): each family's D̄ / X̄ ± U (crossings) per window, {ls} lines; – where "
                   "the family does not cover half the window.", "",
                   "| family | " + " | ".join(w["window"] + " µs" for w in result["windows"]) + " |",
                   "|---|" + "---|" * len(result["windows"])]
         for name in result["beside"]:
-            cells = [w["line_sets"]["particles"]["beside"][name] for w in result["windows"]]
+            if name not in result["windows"][0]["line_sets"][ls]["beside"]:
+                continue
+            cells = [w["line_sets"][ls]["beside"][name] for w in result["windows"]]
             lines.append(f"| {name} | " + " | ".join(
                 "–" if c["X"] is None else f"{_fmt(c['D'])} / {_fmt(c['X'])} ± {_fmt(c['U'])} ({_fmt(c['crossings'], '{}')})"
                 for c in cells) + " |")
