@@ -174,6 +174,23 @@ def test_the_layers_disorder_tends_to_the_profiles_total_decrease():
         assert disorder_series(v, u0)[0] == pytest.approx(exact, abs=tolerance), n
 
 
+def test_the_tangling_put_into_a_layer_is_the_six_lines_field_sampled_finer():
+    """disorder.py alternating_tangling with layer_signs: at the paper's six radii a layer's lines
+    swing exactly as the six lines do (±1, alternating), and between two of them by the linear
+    field between (0 at the midpoint of 0.05 and 0.095 cm), so a finer layer is given the same
+    tangling of the flow, not one alternating from line to line."""
+    from comparisons.analyses.disorder import layer_signs
+
+    radii = [0.0, 0.05, 0.0725, 0.095, 0.14, 0.185, 0.23, 0.238]
+    summary = {"probes": {p: {"r0": r0} for p, r0 in zip(PAPER_LINES, R0)},
+               "layer": {"names": [f"layer_{k:03d}" for k in range(len(radii))], "r0": radii}}
+    assert layer_signs(summary).tolist() == pytest.approx([1.0, -1.0, 0.0, 1.0, -1.0, 1.0, -1.0, -1.0])
+    t = np.array([5.0])
+    six = alternating_tangling(0.1, 0.05, 0.0)(t, np.zeros((6, 1)), U0)
+    layer = alternating_tangling(0.1, 0.05, 0.0)(t, np.zeros((len(radii), 1)), U0, layer_signs(summary))
+    assert layer[[0, 1, 3, 4, 5, 6], 0] == pytest.approx(six[:, 0])
+
+
 def test_the_bottom_layer_is_the_lowest_row_one_per_ring_in_each_method():
     """sph/probes.py bottom_layer: in the paper's 1472-particle layout the lowest row's particle
     nearest azimuth 0 of each ring is the paper's own particle 1, 2, 8, 21, 39, 63 (the probes'

@@ -228,13 +228,13 @@ def window_disorder(t, V, u0, window, decl, count=True) -> WindowDisorder | None
 
 
 def record_disorder(history, summary, line_set, decl, inject=None) -> list:
-    """[WindowDisorder or None] of one record over the declared windows; `inject(t, V, u0)`, if
-    given, returns the lines with synthetic tangling or noise added (power_of), whose trials
-    count no crossings."""
+    """[WindowDisorder or None] of one record over the declared windows; `inject(t, V, u0, sign)`,
+    if given, returns the lines with synthetic tangling or noise added (power_of; a layer passes
+    its layer_signs), whose trials count no crossings."""
     t, V = lines_of(history, summary, line_set)
     u0 = velocity_scale(summary)
     if inject is not None:
-        V = inject(t, V, u0)
+        V = inject(t, V, u0, layer_signs(summary) if line_set == "layer" else None)
     return [window_disorder(t, V, u0, w, decl, count=inject is None) for w in decl["windows"]]
 
 
@@ -340,18 +340,29 @@ def family_disorder(records, line_set, decl, formal_order=1.0, per_record=None) 
 # ---- Power: synthetic tangling of known size put into the records ---------------------------
 
 def alternating_tangling(amplitude, rate, phase):
-    """v_i += A·u0·sin(2π·rate·t + phase + π·i): neighbours swing against each other, so each
-    neighbouring difference swings by 2A and the pair crosses wherever 2A exceeds its separation."""
-    def inject(t, V, u0):
-        sign = np.where(np.arange(V.shape[0]) % 2 == 0, 1.0, -1.0)[:, None]
-        return V + amplitude * u0 * sign * np.sin(2.0 * math.pi * rate * t + phase)[None, :]
+    """v_i += A·u0·s_i·sin(2π·rate·t + phase), s_i = (−1)^i: neighbours swing against each other,
+    so each neighbouring difference swings by 2A and the pair crosses wherever 2A exceeds its
+    separation. A layer's lines (`sign`, layer_signs) carry the same field of r: ±1 at the
+    paper's six radii and linear between, so the tangling put in is the same flow's, sampled
+    finer, not one that alternates from each line to the next."""
+    def inject(t, V, u0, sign=None):
+        sign = np.where(np.arange(V.shape[0]) % 2 == 0, 1.0, -1.0) if sign is None else np.asarray(sign)
+        return V + amplitude * u0 * sign[:, None] * np.sin(2.0 * math.pi * rate * t + phase)[None, :]
     return inject
+
+
+def layer_signs(summary):
+    """The alternating tangling's s(r0) on the record's bottom layer: ±1 at the paper's six radii
+    (the probes' r0), linear between them and held beyond."""
+    paper_r0 = [summary["probes"][p]["r0"] for p in PAPER_LINES]
+    alternate = [1.0 if k % 2 == 0 else -1.0 for k in range(len(PAPER_LINES))]
+    return np.interp(line_radii0(summary, "layer"), paper_r0, alternate)
 
 
 def correlated_noise(amplitude, time_scale, seed):
     """v_i += an Ornstein–Uhlenbeck process of rms A·u0 and correlation time `time_scale` µs,
     independent for each line (seeded: the same trial is the same noise)."""
-    def inject(t, V, u0):
+    def inject(t, V, u0, sign=None):
         rng = np.random.default_rng(seed)
         a = math.exp(-SAMPLE_DT / time_scale)
         xi = rng.standard_normal(V.shape)
@@ -367,7 +378,9 @@ def paper_amplitude(records, line_set, window) -> float:
     """Fig. 7's size in a window (tolerances.toml [open_question]): the largest mean |v_{i+1} − v_i|
     of a neighbouring pair over the window, on the family's finest record, in u0. Each
     difference then swings by twice the widest separation, so every pair inverts, by as much
-    as its own separation or more."""
+    as its own separation or more. Fig. 7 plots the paper's six lines, so a layer takes the
+    size of the particles' lines (its tangling put in is the same field: layer_signs)."""
+    line_set = "particles" if line_set == "layer" else line_set
     history, summary = records[list(group_levels(records).values())[-1][0]]
     t, V = lines_of(history, summary, line_set)
     keep = (t >= window[1]) & (t <= window[2])
