@@ -59,10 +59,11 @@ def _factorial_family(row) -> str:
     return f"{'lattice3d' if row.get('sph.layout') == 'lattice' else 'paper3d'}_res{k}"
 
 
-def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
+def ale_meshes(ensemble_dirs, ale_records=(), pairs=()) -> dict:
     """{element size: [member histories]} of ALE ensemble studies, each mesh's member 0 the
     ALE record on it (the case itself), and a record's mesh without an ensemble one member
-    (its mean in the mesh sequence, no spread). `ale_records`: loaded runs (comparisons/vv/runs.py)."""
+    (its mean in the mesh sequence, no spread). `ale_records`: loaded runs (comparisons/vv/runs.py);
+    `pairs`: (history, summary) records, members and levels alike."""
     from ..vv.quantities import spacing_of
 
     meshes = {}
@@ -70,8 +71,8 @@ def ale_meshes(ensemble_dirs, ale_records=()) -> dict:
         families, _ = study_members(Path(d))
         for name, histories in families.items():
             meshes.setdefault(float(name[len("ale_"):-len("cm")]), []).extend(histories)
-    for run in ale_records:
-        meshes.setdefault(spacing_of(run.summary), []).append(run.history)
+    for history, summary in [(run.history, run.summary) for run in ale_records] + list(pairs):
+        meshes.setdefault(spacing_of(summary), []).append(history)
     return meshes
 
 
@@ -407,7 +408,6 @@ def main(argv=None, prog="python -m comparisons.analyses.open_question") -> int:
 
     from ..report.markdown import write_page
     from ..vv.checks import load_tolerances
-    from ..vv.quantities import spacing_of
     from .horizon import reference_horizon
 
     ap = argparse.ArgumentParser(prog=prog, description=main.__doc__.split(":")[0])
@@ -439,12 +439,7 @@ def main(argv=None, prog="python -m comparisons.analyses.open_question") -> int:
         for d in args.ale_study:
             for recs in study_records(Path(d)).values():
                 ale.extend(recs)
-        t_ref = None
-        if ale:
-            meshes = {}
-            for h, s in ale:
-                meshes.setdefault(spacing_of(s), []).append(h)
-            t_ref = reference_horizon(list(meshes.items()))[0]
+        t_ref = reference_horizon(list(ale_meshes((), pairs=ale).items()))[0] if ale else None
         result = {"t_ref": t_ref, "u_max": float(decl["u_max"]),
                   "windows": judge_windows(sph, ale, t_ref, decl, orders, beside),
                   "beside": [name for name, _ in beside]}
