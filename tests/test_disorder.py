@@ -330,3 +330,11 @@ def test_the_windows_are_judged_end_to_end_on_ordered_lines(decl):
         assert {r["verdict"] for r in w["line_sets"].values()} == {NUMERICAL}, w["line_sets"]["particles"]["reasons"]
         # Each decision's negative control, Fig. 7's tangling put into the mesh's records, failed it.
         assert all(r["control"]["failed"] for r in w["line_sets"].values())
+    # The reports' open-question section (mesh_reference.verdict_lines) gives each window's verdict
+    # and, per window and line set, the table with the control's outcome.
+    from comparisons.analyses.mesh_reference import verdict_lines
+
+    section = verdict_lines({"t_ref": 25.0, "u_max": small["u_max"], "windows": rows})
+    assert "0-10 µs numerical; 10-25 µs numerical" in section[0]
+    assert sum(line.startswith("| 0-10 µs |") for line in section) == 4
+    assert any("(failed it)" in line for line in section)
