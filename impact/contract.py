@@ -89,6 +89,10 @@ SUMMARY_TYPES = {
     "versions": lambda v: isinstance(v, dict),
     "snapshot_times": lambda v: isinstance(v, list) and all(is_number(t) for t in v),
     "probes": lambda v: isinstance(v, dict) and all(isinstance(p, dict) for p in v.values()),
+    # The bottom layer (LAYER_QUANTITIES): names and initial radii, one each per line.
+    "layer": lambda v: isinstance(v, dict) and isinstance(v.get("names"), list)
+    and all(isinstance(n, str) for n in v["names"]) and isinstance(v.get("r0"), list)
+    and len(v["r0"]) == len(v["names"]) and all(is_number(r) for r in v["r0"]) and is_number(v.get("z0")),
     "resolved_case": lambda v: isinstance(v, dict) and isinstance(v.get("values"), dict)
     and isinstance(v.get("probes", []), list),
     "t_end": is_number, "energy_relative_error": lambda v: is_number(v) or isinstance(v, str),

@@ -222,6 +222,14 @@ def test_the_bottom_layer_is_the_lowest_row_one_per_ring_in_each_method():
     assert {pp.z0 for pp in layer} == {0.5 * dz}
     columns = required_columns({"method": "fem", "probes": {}, "layer": {"names": [pp.name for pp in layer]}})
     assert {f"{layer[0].name}.ur", f"{layer[-1].name}.vr"} <= set(columns)
+    # The summary's `layer` is typed (contract.py SUMMARY_TYPES): the reader refuses another
+    # value by name instead of failing on it.
+    from impact.contract import SUMMARY_TYPES
+
+    written = rz_table.layer_summary()
+    assert SUMMARY_TYPES["layer"](written)
+    assert not SUMMARY_TYPES["layer"](True)
+    assert not SUMMARY_TYPES["layer"](dict(written, r0=written["r0"][:-1]))
 
 
 def test_an_inversion_that_thickens_the_sheet_passes_the_physical_criterion_and_one_that_thins_does_not(decl):
