@@ -34,6 +34,7 @@ from .liveness import Liveness
 from .mesh import build_mesh
 from .operators import strain_rates, volume_rate
 from .output import diagnose, history_row, largest_energy_element, snapshot_fields, step_setter
+from .probes import bottom_layer
 from .rezone import erode, rezone_if_due
 from .state import State, check_checkpoint, initial_state, resumed_state
 
@@ -89,7 +90,7 @@ class FEMRun:
     dt_prev = property(lambda self: self.s.dt_prev)
 
     def check_checkpoint(self, st, where):
-        check_checkpoint(len(self.case.probes) + self.mesh.shape[0], st, where)   # and the bottom layer
+        check_checkpoint(len(self.case.probes) + len(bottom_layer(self.mesh)), st, where)
 
     def start(self):
         self.s = initial_state(self.case, self.mesh, self.cfg.rho0)

@@ -62,11 +62,10 @@ class ProbeTable:
                        "particle": int(self.particle[k]), "particle_r0": float(self.particle_r0[k])}
                 for k, (name, (r, z)) in enumerate(zip(self.names, self.measured))}
 
-    def particle_values(self, x, v, position_of, which=None, r0=None) -> list:
-        """(u_r, v_r) of each probe's particle (or of the layout indices `which`, initial radii
-        `r0`), in PARTICLE_QUANTITIES order per particle, from the state in storage order
-        (`position_of` maps a layout index to its storage place)."""
-        which, r0 = (self.particle, self.particle_r0) if which is None else (which, r0)
+    def particle_values(self, x, v, position_of, which, r0) -> list:
+        """(u_r, v_r) of the particles of layout indices `which` (a probe's particle, the layer's),
+        initial radii `r0`, in PARTICLE_QUANTITIES order per particle, from the state in storage
+        order (`position_of` maps a layout index to its storage place)."""
         k = position_of[which]
         if self.axisymmetric:           # r–z particles are stored at (r, 0, z)
             r, v_r = x[k, 0], v[k, 0]
@@ -103,7 +102,7 @@ def history_row(t, x, v, m, tracer_x, at_tracers, table: ProbeTable, kinetic, in
     row = {"t": t}
     row.update(zip(table.columns, point.tolist()))
     row.update(zip(table.ring_columns, ring_mean.tolist()))
-    row.update(zip(table.particle_columns, table.particle_values(x, v, position_of)))
+    row.update(zip(table.particle_columns, table.particle_values(x, v, position_of, table.particle, table.particle_r0)))
     row.update(zip(table.layer_columns, table.particle_values(x, v, position_of, table.layer, table.layer_r0)))
     row["energy.kinetic"] = kinetic
     row["energy.internal"] = internal
